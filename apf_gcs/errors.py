@@ -1,0 +1,52 @@
+"""The project's exceptions. Each carries what a user needs in one line."""
+
+from __future__ import annotations
+
+
+class ApfError(Exception):
+    """Base of every error apf-gcs reports to a user; ``exit_code`` is the
+    process exit status the command line uses for it."""
+
+    exit_code = 1
+
+
+class MissionError(ApfError):
+    """A mission file (or a file it names) is bad: which file, where, why."""
+
+    exit_code = 2
+
+    def __init__(self, file: str, key: str, reason: str) -> None:
+        self.file, self.key, self.reason = file, key, reason
+        super().__init__(f"{file}: {key}: {reason}" if key else f"{file}: {reason}")
+
+
+class ConfigError(ApfError):
+    """A bad flag or parameter-file value."""
+
+    exit_code = 2
+
+
+class LinkTimeout(ApfError):
+    """No answer from the vehicle in time."""
+
+    exit_code = 3
+
+    def __init__(self, what: str, timeout_s: float) -> None:
+        self.what, self.timeout_s = what, timeout_s
+        super().__init__(f"timed out after {timeout_s:g} s waiting for {what}")
+
+
+class CommandRejected(ApfError):
+    """The vehicle answered a command with something other than ACCEPTED."""
+
+    exit_code = 4
+
+    def __init__(self, command: str, result: str) -> None:
+        self.command, self.result = command, result
+        super().__init__(f"vehicle refused {command}: {result}")
+
+
+class PilotTookOver(ApfError):
+    """Someone else changed the vehicle's mode: apf-gcs stops commanding."""
+
+    exit_code = 5

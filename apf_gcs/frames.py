@@ -1,0 +1,135 @@
+"""Frames and every conversion between them. Nothing else in the project
+converts between ENU and NED, FLU and FRD, or the paper's command signs and
+MAVLink's.
+
+The one world frame
+-------------------
+``ENU``: local east-north-up metres, origin at the vehicle's home. This is the
+paper's frame (its eq. 2 has gravity along -z) and the frame of missions,
+target feeds, logs and the tracking law. Yaw in ENU (``yaw_enu_rad``) is
+counter-clockwise from east, as in the paper's eq. 15.
+
+The body frame of the law is ``FLU`` (x forward, y left, z up): eq. 15 rotates
+V_C into it. The paper's normalised AR Drone commands follow FLU signs:
+
+* pitch command > 0 flies forward, roll command > 0 flies *left*,
+* yaw-rate command > 0 turns counter-clockwise seen from above,
+* vertical command > 0 climbs.
+
+MAVLink's neighbours differ from all of this: its local frame is ``NED``
+(x north, y east, z down), its body frame ``FRD``, its yaw clockwise from
+north, a positive roll (right side down) flies right, a positive pitch (nose
+up) flies backwards, a positive body yaw rate turns clockwise.
+"""
+
+from __future__ import annotations
+
+import math
+
+Vec3 = tuple[float, float, float]
+
+TWO_PI = 2.0 * math.pi
+
+
+def wrap_pi(angle_rad: float) -> float:
+    """Wrap an angle into [-pi, pi)."""
+    return (angle_rad + math.pi) % TWO_PI - math.pi
+
+
+# --- world frame: ENU <-> NED ----------------------------------------------
+
+def enu_to_ned(v_enu: Vec3) -> Vec3:
+    """A position or velocity in ENU as NED: (e, n, u) -> (n, e, -u)."""
+    e, n, u = v_enu
+    return (n, e, -u)
+
+
+def ned_to_enu(v_ned: Vec3) -> Vec3:
+    """A position or velocity in NED as ENU: (n, e, d) -> (e, n, -d)."""
+    n, e, d = v_ned
+    return (e, n, -d)
+
+
+def yaw_enu_to_ned(yaw_enu_rad: float) -> float:
+    """Yaw counter-clockwise from east -> clockwise from north, in [-pi, pi)."""
+    return wrap_pi(math.pi / 2.0 - yaw_enu_rad)
+
+
+def yaw_ned_to_enu(yaw_ned_rad: float) -> float:
+    """Yaw clockwise from north -> counter-clockwise from east, in [-pi, pi)."""
+    return wrap_pi(math.pi / 2.0 - yaw_ned_rad)
+
+
+def yaw_rate_enu_to_ned(yaw_rate_enu_rad_s: float) -> float:
+    """Counter-clockwise (about up) -> clockwise (about down) yaw rate."""
+    return -yaw_rate_enu_rad_s
+
+
+def yaw_rate_ned_to_enu(yaw_rate_ned_rad_s: float) -> float:
+    """Clockwise (about down) -> counter-clockwise (about up) yaw rate."""
+    return -yaw_rate_ned_rad_s
+
+
+# --- body frames: FLU (the law's) <-> FRD (MAVLink's) -----------------------
+
+def flu_to_frd(v_flu: Vec3) -> Vec3:
+    """A body vector in FLU as FRD: (f, l, u) -> (f, -l, -u)."""
+    f, l, u = v_flu
+    return (f, -l, -u)
+
+
+def frd_to_flu(v_frd: Vec3) -> Vec3:
+    """A body vector in FRD as FLU: (f, r, d) -> (f, -r, -d)."""
+    f, r, d = v_frd
+    return (f, -r, -d)
+
+
+def world_enu_to_body_flu(v_enu: Vec3, yaw_enu_rad: float) -> Vec3:
+    """Rotate a world ENU vector into the yaw-only body frame FLU (eq. 15)."""
+    c, s = math.cos(yaw_enu_rad), math.sin(yaw_enu_rad)
+    x, y, z = v_enu
+    return (c * x + s * y, -s * x + c * y, z)
+
+
+def body_flu_to_world_enu(v_flu: Vec3, yaw_enu_rad: float) -> Vec3:
+    """Rotate a yaw-only body FLU vector into world ENU (inverse of eq. 15)."""
+    c, s = math.cos(yaw_enu_rad), math.sin(yaw_enu_rad)
+    f, l, u = v_flu
+    return (c * f - s * l, s * f + c * l, u)
+
+
+# --- attitude: the paper's tilt angles <-> MAVLink's roll and pitch ----------
+
+def tilt_flu_to_mavlink(roll_left_rad: float, pitch_forward_rad: float) -> tuple[float, float]:
+    """The law's tilt (roll that flies left, pitch that flies forward, both
+    positive) as MAVLink (roll_rad right-side-down, pitch_rad nose-up)."""
+    return (-roll_left_rad, -pitch_forward_rad)
+
+
+def tilt_mavlink_to_flu(roll_rad: float, pitch_rad: float) -> tuple[float, float]:
+    """MAVLink roll and pitch as the law's tilt (roll_left, pitch_forward)."""
+    return (-roll_rad, -pitch_rad)
+
+
+def euler_to_quaternion(roll_rad: float, pitch_rad: float, yaw_rad: float) -> tuple[float, float, float, float]:
+    """Z-Y-X Euler angles (MAVLink: body FRD in NED) to a unit quaternion
+    (w, x, y, z), scalar first as MAVLink sends it."""
+    cr, sr = math.cos(roll_rad / 2), math.sin(roll_rad / 2)
+    cp, sp = math.cos(pitch_rad / 2), math.sin(pitch_rad / 2)
+    cy, sy = math.cos(yaw_rad / 2), math.sin(yaw_rad / 2)
+    return (
+        cr * cp * cy + sr * sp * sy,
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+    )
+
+
+def quaternion_to_euler(q: tuple[float, float, float, float]) -> tuple[float, float, float]:
+    """A unit quaternion (w, x, y, z) to Z-Y-X Euler (roll, pitch, yaw) in rad."""
+    w, x, y, z = q
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    sinp = max(-1.0, min(1.0, 2 * (w * y - z * x)))
+    pitch = math.asin(sinp)
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return roll, pitch, yaw

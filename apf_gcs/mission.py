@@ -1,0 +1,420 @@
+"""Mission files: a YAML description of the target's motion, compiled into a
+:class:`Trajectory` that gives the target's position and velocity (ENU m,
+m/s) at any mission time.
+
+The schema (every key optional unless marked; unknown keys are errors)::
+
+    name: rectangle                 # text
+    description: ...                # text
+    start_m: [0.5, 0.5, 0.5]        # the target's first position, ENU m (required)
+    drone_start_m: [0, 0, 0]        # where the drone starts (offline runs)
+    start_delay_s: 20               # the target waits this long, then moves
+    speed_m_s: 0.7                  # default speed of every moving segment, > 0
+    repeat: 1                       # the path runs this many times, >= 1
+    duration_s: 200                 # the run's length (default: path end + 10 s)
+    altitude_steps:                 # at mission time at_s the altitude jumps by dz_m
+      - {at_s: 60, dz_m: 0.5}
+    path:                           # a list of segments, each a one-key mapping:
+      - line: {to_m: [x, y] | [x, y, z], speed_m_s: s}
+      - polyline: {points_m: [[x, y], ...], speed_m_s: s}   # >= 2 waypoints
+      - arc: {center_m: [x, y], angle_deg: a, speed_m_s: s} # a > 0 counter-clockwise
+      - circle: {center_m: [x, y], turns: 1, clockwise: false, speed_m_s: s}
+      - figure_eight: {center_m: [x, y], radius_m: r, turns: 1, speed_m_s: s}
+      - hold: {duration_s: d}
+      - climb: {dz_m: dz, speed_m_s: s}                      # a vertical line
+      - step: {dz_m: dz}                                     # an instant jump
+      - recorded: {file: track.csv}  # CSV rows t,x,y,z (s, ENU m), t from 0
+
+A 2-D point keeps the current altitude. ``arc`` turns about ``center_m`` at
+the current distance from it. ``figure_eight`` goes to ``center_m`` and flies
+two tangent circles of ``radius_m`` east and west of it, crossing there.
+``recorded`` plays a CSV relative to its own start; its positions are absolute.
+A bad file raises :class:`MissionError` naming the file, the key and why.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from bisect import bisect_right
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+
+from .errors import MissionError
+from .frames import Vec3
+
+TOP_KEYS = {"name", "description", "start_m", "drone_start_m", "start_delay_s", "speed_m_s",
+            "repeat", "duration_s", "altitude_steps", "path"}
+SEGMENT_KEYS = {
+    "line": ({"to_m"}, {"speed_m_s"}),
+    "polyline": ({"points_m"}, {"speed_m_s"}),
+    "arc": ({"center_m", "angle_deg"}, {"speed_m_s"}),
+    "circle": ({"center_m"}, {"turns", "clockwise", "speed_m_s"}),
+    "figure_eight": ({"center_m", "radius_m"}, {"turns", "speed_m_s"}),
+    "hold": ({"duration_s"}, set()),
+    "climb": ({"dz_m"}, {"speed_m_s"}),
+    "step": ({"dz_m"}, set()),
+    "recorded": ({"file"}, set()),
+}
+
+
+# --- pieces of a trajectory: each gives position and velocity at local time tau
+
+@dataclass(frozen=True, slots=True)
+class Linear:
+    """p(tau) = p0 + v tau, for a line, a climb or a hold (v = 0)."""
+
+    duration_s: float
+    p0: Vec3
+    v: Vec3
+
+    def at(self, tau: float) -> tuple[Vec3, Vec3]:
+        p0, v = self.p0, self.v
+        return (p0[0] + v[0] * tau, p0[1] + v[1] * tau, p0[2] + v[2] * tau), v
+
+    @property
+    def end(self) -> Vec3:
+        return self.at(self.duration_s)[0]
+
+
+@dataclass(frozen=True, slots=True)
+class Arc:
+    """A horizontal arc about (cx, cy) of radius r from angle theta0 at rate
+    omega (rad/s, > 0 counter-clockwise), at altitude z."""
+
+    duration_s: float
+    cx: float
+    cy: float
+    r: float
+    theta0: float
+    omega: float
+    z: float
+
+    def at(self, tau: float) -> tuple[Vec3, Vec3]:
+        th = self.theta0 + self.omega * tau
+        c, s = math.cos(th), math.sin(th)
+        return (self.cx + self.r * c, self.cy + self.r * s, self.z), (-self.r * self.omega * s, self.r * self.omega * c, 0.0)
+
+    @property
+    def end(self) -> Vec3:
+        return self.at(self.duration_s)[0]
+
+
+@dataclass(frozen=True, slots=True)
+class Recorded:
+    """Linear interpolation of recorded samples; velocity is the slope."""
+
+    duration_s: float
+    t: tuple[float, ...]
+    p: tuple[Vec3, ...]
+
+    def at(self, tau: float) -> tuple[Vec3, Vec3]:
+        i = min(max(bisect_right(self.t, tau) - 1, 0), len(self.t) - 2)
+        t0, t1 = self.t[i], self.t[i + 1]
+        p0, p1 = self.p[i], self.p[i + 1]
+        a = (tau - t0) / (t1 - t0)
+        v = tuple((p1[k] - p0[k]) / (t1 - t0) for k in range(3))
+        return tuple(p0[k] + a * (p1[k] - p0[k]) for k in range(3)), v
+
+    @property
+    def end(self) -> Vec3:
+        return self.p[-1]
+
+
+Piece = Linear | Arc | Recorded
+ZERO: Vec3 = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """The target's motion over mission time t (s, from the start of the run)."""
+
+    name: str
+    start_m: Vec3
+    drone_start_m: Vec3
+    start_delay_s: float
+    duration_s: float
+    pieces: tuple[Piece, ...]
+    starts_s: tuple[float, ...]  # mission time at which each piece begins
+    altitude_steps: tuple[tuple[float, float], ...] = ()  # (at_s, dz_m), sorted
+    description: str = ""
+    source: str = ""
+
+    @property
+    def path_end_s(self) -> float:
+        if not self.pieces:
+            return self.start_delay_s
+        return self.starts_s[-1] + self.pieces[-1].duration_s
+
+    def at(self, t_s: float) -> tuple[Vec3, Vec3]:
+        """Position (ENU m) and velocity (ENU m/s) of the target at time t_s."""
+        if t_s < self.start_delay_s or not self.pieces:
+            pos, vel = self.start_m, ZERO
+        elif t_s >= self.path_end_s:
+            pos, vel = self.pieces[-1].end, ZERO
+        else:
+            i = bisect_right(self.starts_s, t_s) - 1
+            pos, vel = self.pieces[i].at(t_s - self.starts_s[i])
+        dz = 0.0
+        for at_s, step_m in self.altitude_steps:
+            if t_s >= at_s:
+                dz += step_m
+        if dz:
+            pos = (pos[0], pos[1], pos[2] + dz)
+        return pos, vel
+
+
+# --- validation helpers: each names the key path it checks --------------------
+
+class _Checker:
+    def __init__(self, file: str) -> None:
+        self.file = file
+
+    def fail(self, key: str, reason: str) -> MissionError:
+        return MissionError(self.file, key, reason)
+
+    def mapping(self, value, key: str, required: set[str], optional: set[str]) -> dict:
+        if not isinstance(value, dict):
+            raise self.fail(key, f"must be a mapping, got {_kind(value)}")
+        for k in value:
+            if k not in required and k not in optional:
+                known = ", ".join(sorted(required | optional))
+                raise self.fail(f"{key}.{k}" if key else str(k), f"unknown key (known: {known})")
+        for k in sorted(required):
+            if k not in value:
+                raise self.fail(f"{key}.{k}" if key else k, "missing")
+        return value
+
+    def number(self, value, key: str, *, positive: bool = False, non_negative: bool = False) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.fail(key, f"must be a number, got {_kind(value)}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise self.fail(key, f"must be finite, got {value}")
+        if positive and value <= 0:
+            raise self.fail(key, f"must be > 0, got {value:g}")
+        if non_negative and value < 0:
+            raise self.fail(key, f"must be >= 0, got {value:g}")
+        return value
+
+    def integer(self, value, key: str, minimum: int) -> int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.fail(key, f"must be a whole number, got {_kind(value)}")
+        if value < minimum:
+            raise self.fail(key, f"must be >= {minimum}, got {value}")
+        return value
+
+    def point(self, value, key: str, z_default: float | None) -> Vec3:
+        if not isinstance(value, list) or len(value) not in ((2, 3) if z_default is not None else (3,)):
+            want = "[x, y] or [x, y, z]" if z_default is not None else "[x, y, z]"
+            raise self.fail(key, f"must be a list {want}, got {_kind(value)}")
+        xs = [self.number(v, f"{key}[{i}]") for i, v in enumerate(value)]
+        return (xs[0], xs[1], xs[2] if len(xs) == 3 else z_default)
+
+    def text(self, value, key: str) -> str:
+        if not isinstance(value, str):
+            raise self.fail(key, f"must be text, got {_kind(value)}")
+        return value
+
+
+def _kind(value) -> str:
+    if value is None:
+        return "nothing"
+    if isinstance(value, bool):
+        return f"a boolean ({value})"
+    if isinstance(value, (int, float)):
+        return f"a number ({value!r})"
+    if isinstance(value, str):
+        return f"text ({value!r})" if len(value) < 40 else "text"
+    if isinstance(value, list):
+        return f"a list of {len(value)}"
+    if isinstance(value, dict):
+        return "a mapping"
+    return type(value).__name__
+
+
+def load_mission(path: str | Path) -> Trajectory:
+    """Read, validate and compile a mission file."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise MissionError(str(path), "", "no such file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise MissionError(str(path), "", f"cannot read: {exc}") from None
+    try:
+        doc = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}" if mark else ""
+        problem = getattr(exc, "problem", None) or "invalid YAML"
+        raise MissionError(str(path), where, f"invalid YAML: {problem}") from None
+    return compile_mission(doc, str(path), base_dir=path.parent)
+
+
+def compile_mission(doc, file: str = "<mission>", base_dir: Path = Path(".")) -> Trajectory:
+    """Validate a parsed mission document and build its trajectory."""
+    ck = _Checker(file)
+    ck.mapping(doc, "", {"start_m"}, TOP_KEYS - {"start_m"})
+    name = ck.text(doc.get("name", Path(file).stem), "name")
+    description = ck.text(doc.get("description", ""), "description")
+    start = ck.point(doc["start_m"], "start_m", None)
+    drone_start = ck.point(doc.get("drone_start_m", [0.0, 0.0, 0.0]), "drone_start_m", None)
+    delay = ck.number(doc.get("start_delay_s", 0.0), "start_delay_s", non_negative=True)
+    speed = ck.number(doc.get("speed_m_s", 0.7), "speed_m_s", positive=True)
+    repeat = ck.integer(doc.get("repeat", 1), "repeat", 1)
+    segments = doc.get("path", [])
+    if not isinstance(segments, list):
+        raise ck.fail("path", f"must be a list of segments, got {_kind(segments)}")
+
+    steps_doc = doc.get("altitude_steps", [])
+    if not isinstance(steps_doc, list):
+        raise ck.fail("altitude_steps", f"must be a list, got {_kind(steps_doc)}")
+    steps = []
+    for i, s in enumerate(steps_doc):
+        key = f"altitude_steps[{i}]"
+        ck.mapping(s, key, {"at_s", "dz_m"}, set())
+        steps.append((ck.number(s["at_s"], f"{key}.at_s", non_negative=True), ck.number(s["dz_m"], f"{key}.dz_m")))
+
+    builder = _Builder(ck, start, delay, speed, base_dir)
+    for _ in range(repeat):
+        for i, seg in enumerate(segments):
+            builder.segment(seg, f"path[{i}]")
+
+    path_end = builder.t
+    duration = ck.number(doc.get("duration_s", path_end + 10.0), "duration_s", positive=True)
+    return Trajectory(
+        name=name,
+        start_m=start,
+        drone_start_m=drone_start,
+        start_delay_s=delay,
+        duration_s=duration,
+        pieces=tuple(builder.pieces),
+        starts_s=tuple(builder.starts),
+        altitude_steps=tuple(sorted(steps)),
+        description=description,
+        source=file,
+    )
+
+
+class _Builder:
+    """Appends pieces, tracking where and when the target is."""
+
+    def __init__(self, ck: _Checker, start: Vec3, t0: float, speed: float, base_dir: Path) -> None:
+        self.ck, self.pos, self.t, self.speed, self.base_dir = ck, start, t0, speed, base_dir
+        self.pieces: list[Piece] = []
+        self.starts: list[float] = []
+        self._csv_cache: dict[Path, Recorded] = {}
+
+    def add(self, piece: Piece) -> None:
+        if piece.duration_s <= 0.0:
+            return
+        self.pieces.append(piece)
+        self.starts.append(self.t)
+        self.t += piece.duration_s
+        self.pos = piece.end
+
+    def line_to(self, target: Vec3, speed: float) -> None:
+        d = tuple(target[k] - self.pos[k] for k in range(3))
+        length = math.sqrt(sum(x * x for x in d))
+        if length > 0:
+            self.add(Linear(length / speed, self.pos, tuple(x / length * speed for x in d)))
+
+    def arc(self, cx: float, cy: float, angle_rad: float, speed: float, key: str) -> None:
+        r = math.hypot(self.pos[0] - cx, self.pos[1] - cy)
+        if r <= 1e-9:
+            raise self.ck.fail(f"{key}.center_m", "the arc's centre is where the target already is")
+        theta0 = math.atan2(self.pos[1] - cy, self.pos[0] - cx)
+        omega = math.copysign(speed / r, angle_rad)
+        self.add(Arc(abs(angle_rad) / abs(omega), cx, cy, r, theta0, omega, self.pos[2]))
+
+    def segment(self, seg, key: str) -> None:
+        ck = self.ck
+        if not isinstance(seg, dict) or len(seg) != 1:
+            raise ck.fail(key, f"must be a one-key mapping such as {{line: ...}}, got {_kind(seg)}")
+        kind, body = next(iter(seg.items()))
+        if kind not in SEGMENT_KEYS:
+            raise ck.fail(f"{key}.{kind}", f"unknown segment (known: {', '.join(SEGMENT_KEYS)})")
+        key = f"{key}.{kind}"
+        required, optional = SEGMENT_KEYS[kind]
+        ck.mapping(body, key, required, optional)
+        speed = ck.number(body["speed_m_s"], f"{key}.speed_m_s", positive=True) if "speed_m_s" in body else self.speed
+        z = self.pos[2]
+        if kind == "line":
+            self.line_to(ck.point(body["to_m"], f"{key}.to_m", z), speed)
+        elif kind == "polyline":
+            pts = body["points_m"]
+            if not isinstance(pts, list) or len(pts) < 2:
+                got = f"{len(pts)}" if isinstance(pts, list) else _kind(pts)
+                raise ck.fail(f"{key}.points_m", f"needs at least two waypoints, got {got}")
+            for j, p in enumerate(pts):
+                self.line_to(ck.point(p, f"{key}.points_m[{j}]", self.pos[2]), speed)
+        elif kind == "arc":
+            cx, cy, _ = ck.point(body["center_m"], f"{key}.center_m", z)
+            angle = ck.number(body["angle_deg"], f"{key}.angle_deg")
+            if angle == 0:
+                raise ck.fail(f"{key}.angle_deg", "must not be 0")
+            self.arc(cx, cy, math.radians(angle), speed, key)
+        elif kind == "circle":
+            cx, cy, _ = ck.point(body["center_m"], f"{key}.center_m", z)
+            turns = ck.number(body.get("turns", 1), f"{key}.turns", positive=True)
+            cw = body.get("clockwise", False)
+            if not isinstance(cw, bool):
+                raise ck.fail(f"{key}.clockwise", f"must be true or false, got {_kind(cw)}")
+            self.arc(cx, cy, (-1 if cw else 1) * 2 * math.pi * turns, speed, key)
+        elif kind == "figure_eight":
+            cx, cy, _ = ck.point(body["center_m"], f"{key}.center_m", z)
+            r = ck.number(body["radius_m"], f"{key}.radius_m", positive=True)
+            turns = ck.integer(body.get("turns", 1), f"{key}.turns", 1)
+            self.line_to((cx, cy, z), speed)
+            for _ in range(turns):
+                self.arc(cx + r, cy, 2 * math.pi, speed, key)  # east lobe, counter-clockwise
+                self.arc(cx - r, cy, -2 * math.pi, speed, key)  # west lobe, clockwise
+        elif kind == "hold":
+            self.add(Linear(ck.number(body["duration_s"], f"{key}.duration_s", positive=True), self.pos, ZERO))
+        elif kind == "climb":
+            dz = ck.number(body["dz_m"], f"{key}.dz_m")
+            self.line_to((self.pos[0], self.pos[1], z + dz), speed)
+        elif kind == "step":
+            dz = ck.number(body["dz_m"], f"{key}.dz_m")
+            self.pos = (self.pos[0], self.pos[1], z + dz)
+        elif kind == "recorded":
+            rec = self.recorded(ck.text(body["file"], f"{key}.file"), f"{key}.file")
+            if rec.p[0] != self.pos:
+                self.line_to(rec.p[0], speed)
+            self.add(rec)
+
+    def recorded(self, name: str, key: str) -> Recorded:
+        path = (self.base_dir / name).resolve()
+        if path in self._csv_cache:
+            return self._csv_cache[path]
+        try:
+            with path.open(newline="", encoding="utf-8") as f:
+                rows = list(csv.reader(f))
+        except (OSError, UnicodeDecodeError) as exc:
+            raise self.ck.fail(key, f"cannot read {name}: {getattr(exc, 'strerror', None) or exc}") from None
+        ts: list[float] = []
+        ps: list[Vec3] = []
+        for lineno, row in enumerate(rows, 1):
+            if not row or (lineno == 1 and row[0].strip().lower() in ("t", "t_s", "time", "time_s")):
+                continue
+            try:
+                if len(row) != 4:
+                    raise ValueError(f"expected 4 columns t,x,y,z, got {len(row)}")
+                t, x, y, z = (float(c) for c in row)
+                if not all(math.isfinite(v) for v in (t, x, y, z)):
+                    raise ValueError("non-finite value")
+                if ts and t <= ts[-1]:
+                    raise ValueError(f"time {t:g} does not increase")
+            except ValueError as exc:
+                raise self.ck.fail(key, f"{name} line {lineno}: {exc}") from None
+            ts.append(t)
+            ps.append((x, y, z))
+        if len(ts) < 2:
+            raise self.ck.fail(key, f"{name}: needs at least two samples, got {len(ts)}")
+        t0 = ts[0]
+        rec = Recorded(ts[-1] - t0, tuple(t - t0 for t in ts), tuple(ps))
+        self._csv_cache[path] = rec
+        return rec

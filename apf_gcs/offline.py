@@ -1,0 +1,174 @@
+"""The offline closed loop: the law against the AR Drone model, no MAVLink.
+
+Deterministic: a fixed model step, the law evaluated every control period
+with the commands held in between (a zero-order hold, as a real controller
+does), the target sampled from the mission at the same instants.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim.model import ArDroneModel, ModelParams
+
+from .law import BatchParams, LawParams, VehicleScales, track, track_batch
+from .mission import Trajectory
+
+# The columns of a run's log, in order; the CSV header uses these names.
+LOG_COLUMNS = (
+    "t_s",
+    "target_e_m", "target_n_m", "target_u_m",
+    "target_ve_m_s", "target_vn_m_s", "target_vu_m_s",
+    "drone_e_m", "drone_n_m", "drone_u_m",
+    "drone_ve_m_s", "drone_vn_m_s", "drone_vu_m_s",
+    "drone_yaw_enu_rad",
+    "v_e_m_s", "v_n_m_s", "v_u_m_s",
+    "vc_e_m_s", "vc_n_m_s", "vc_u_m_s",
+    "cmd_roll", "cmd_pitch", "cmd_yaw_rate", "cmd_vertical",
+    "error_m",
+)
+COL = {name: i for i, name in enumerate(LOG_COLUMNS)}
+
+
+def log_row(t_s, target_pos, target_vel, drone_pos, drone_vel, yaw, out) -> list[float]:
+    """One log row from a law evaluation (the offline and the live loops share it)."""
+    err = math.dist(drone_pos, target_pos)
+    return [t_s, *target_pos, *target_vel, *drone_pos, *drone_vel, yaw,
+            *out.v_grad_enu_m_s, *out.v_cmd_enu_m_s, *out.commands.as_tuple(), err]
+
+
+@dataclass(frozen=True)
+class Metrics:
+    """Tracking quality over the tracking phase (target moving to the end)."""
+
+    rms_error_m: float
+    p95_error_m: float
+    max_error_m: float
+    max_horizontal_error_m: float
+    mean_error_m: float
+    duration_s: float
+    steps: int
+
+    def as_dict(self) -> dict:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+
+def metrics(log: np.ndarray, tracking_from_s: float) -> Metrics:
+    """Metrics of a log (rows of LOG_COLUMNS) from ``tracking_from_s`` on."""
+    t = log[:, COL["t_s"]]
+    phase = log[t >= tracking_from_s]
+    if len(phase) == 0:
+        phase = log
+    err = phase[:, COL["error_m"]]
+    dh = np.hypot(phase[:, COL["drone_e_m"]] - phase[:, COL["target_e_m"]],
+                  phase[:, COL["drone_n_m"]] - phase[:, COL["target_n_m"]])
+    return Metrics(
+        rms_error_m=float(np.sqrt(np.mean(err ** 2))),
+        p95_error_m=float(np.percentile(err, 95)),
+        max_error_m=float(err.max()),
+        max_horizontal_error_m=float(dh.max()),
+        mean_error_m=float(err.mean()),
+        duration_s=float(t[-1] - t[0]) if len(t) > 1 else 0.0,
+        steps=int(len(log)),
+    )
+
+
+@dataclass(frozen=True)
+class SimResult:
+    trajectory: Trajectory
+    params: LawParams
+    log: np.ndarray  # (steps, len(LOG_COLUMNS))
+    metrics: Metrics
+
+
+def _substeps(control_period_s: float, model_step_s: float) -> int:
+    if not (math.isfinite(control_period_s) and control_period_s > 0):
+        raise ValueError(f"control period must be a finite number > 0 s, got {control_period_s!r}")
+    n = round(control_period_s / model_step_s)
+    if n < 1 or abs(n * model_step_s - control_period_s) > 1e-9:
+        raise ValueError(
+            f"control period {control_period_s:g} s must be a whole multiple of the model step {model_step_s:g} s")
+    return n
+
+
+def simulate(
+    traj: Trajectory,
+    params: LawParams = LawParams(),
+    scales: VehicleScales = VehicleScales(),
+    control_period_s: float = 0.05,
+    model_step_s: float = 0.01,
+    model_params: ModelParams = ModelParams(),
+) -> SimResult:
+    """Fly one mission offline with the scalar law."""
+    sub = _substeps(control_period_s, model_step_s)
+    model = ArDroneModel(model_step_s, model_params)
+    state = model.initial(1, traj.drone_start_m)
+    steps = int(math.floor(traj.duration_s / control_period_s + 1e-9)) + 1
+    rows = []
+    cmd = np.zeros((1, 4))
+    for k in range(steps):
+        t = k * control_period_s
+        pos = tuple(state.position_enu_m[0].tolist())
+        vel = tuple(state.velocity_enu_m_s[0].tolist())
+        yaw = float(state.lin[0, 6])
+        tgt, tgt_v = traj.at(t)
+        out = track(pos, yaw, tgt, tgt_v, params, scales)
+        rows.append(log_row(t, tgt, tgt_v, pos, vel, yaw, out))
+        cmd[0] = out.commands.as_tuple()
+        state = model.advance(state, cmd, sub)
+    log = np.asarray(rows)
+    return SimResult(traj, params, log, metrics(log, traj.start_delay_s))
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """N runs of one mission. t_s: (T,); target_enu_m: (T, 3);
+    drone_enu_m: (N, T, 3); commands: (N, T, 4); error_m: (N, T)."""
+
+    trajectory: Trajectory
+    params: tuple[LawParams, ...]
+    t_s: np.ndarray
+    target_enu_m: np.ndarray
+    drone_enu_m: np.ndarray
+    commands: np.ndarray
+    error_m: np.ndarray
+
+    def metrics(self, i: int) -> Metrics:
+        phase = self.t_s >= self.trajectory.start_delay_s
+        err = self.error_m[i, phase]
+        dh = np.hypot(*(self.drone_enu_m[i, phase, :2] - self.target_enu_m[phase, :2]).T)
+        return Metrics(float(np.sqrt(np.mean(err ** 2))), float(np.percentile(err, 95)), float(err.max()),
+                       float(dh.max()), float(err.mean()), float(self.t_s[-1] - self.t_s[0]), len(self.t_s))
+
+
+def simulate_batch(
+    traj: Trajectory,
+    params: list[LawParams],
+    scales: VehicleScales = VehicleScales(),
+    control_period_s: float = 0.05,
+    model_step_s: float = 0.01,
+    model_params: ModelParams = ModelParams(),
+) -> BatchResult:
+    """Fly one mission N times at once, one LawParams per run, vectorised."""
+    sub = _substeps(control_period_s, model_step_s)
+    n = len(params)
+    bp = BatchParams.stack(list(params))
+    model = ArDroneModel(model_step_s, model_params)
+    state = model.initial(n, traj.drone_start_m)
+    steps = int(math.floor(traj.duration_s / control_period_s + 1e-9)) + 1
+    t_s = np.arange(steps) * control_period_s
+    samples = [traj.at(float(t)) for t in t_s]
+    tgt = np.array([s[0] for s in samples])
+    tgt_v = np.array([s[1] for s in samples])
+    drone = np.empty((n, steps, 3))
+    cmds = np.empty((n, steps, 4))
+    for k in range(steps):
+        pos = state.position_enu_m
+        drone[:, k] = pos
+        cmds[:, k] = track_batch(pos, state.yaw_enu_rad, tgt[k], tgt_v[k], bp, scales)
+        state = model.advance(state, cmds[:, k], sub)
+    err = np.linalg.norm(drone - tgt[None], axis=2)
+    return BatchResult(traj, tuple(params), t_s, tgt, drone, cmds, err)

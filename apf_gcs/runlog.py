@@ -1,0 +1,32 @@
+"""Writing a run: the control-loop CSV and its figure."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+
+from .figures import plot_runs
+from .mission import Trajectory
+from .offline import COL, LOG_COLUMNS
+
+
+def write_csv(path: Path, log: np.ndarray) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f)
+        w.writerow(LOG_COLUMNS)
+        w.writerows([f"{v:.6g}" for v in row] for row in log)
+    return path
+
+
+def write_run(outdir: Path, name: str, log: np.ndarray, traj: Trajectory, title: str | None = None) -> tuple[Path, Path]:
+    """``<outdir>/<name>.csv`` and ``<outdir>/<name>.png``."""
+    outdir = Path(outdir)
+    csv_path = write_csv(outdir / f"{name}.csv", log)
+    target = log[:, [COL["target_e_m"], COL["target_n_m"], COL["target_u_m"]]]
+    drone = log[:, [COL["drone_e_m"], COL["drone_n_m"], COL["drone_u_m"]]]
+    png = plot_runs(outdir / f"{name}.png", title or f"{name}: target and drone", log[:, COL["t_s"]], target,
+                    [drone], [log[:, COL["error_m"]]], ["drone"], traj.start_delay_s)
+    return csv_path, png

@@ -1,0 +1,1 @@
+"""The bundled AR Drone 2.0 vehicle: its identified model (``sim.model``)."""
