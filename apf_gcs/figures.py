@@ -15,6 +15,7 @@ import numpy as np  # noqa: E402
 def _axes():
     fig = plt.figure(figsize=(13, 4.6), layout="constrained")
     ax3 = fig.add_subplot(1, 3, 1, projection="3d")
+    ax3.set_box_aspect(None, zoom=0.82)
     axp = fig.add_subplot(1, 3, 2)
     axe = fig.add_subplot(1, 3, 3)
     ax3.set(xlabel="x east [m]", ylabel="y north [m]", zlabel="z up [m]")

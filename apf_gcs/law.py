@@ -128,11 +128,15 @@ def attraction(drone_enu_m: Vec3, target_enu_m: Vec3, params: LawParams) -> tupl
     dx = drone_enu_m[0] - target_enu_m[0]
     dy = drone_enu_m[1] - target_enu_m[1]
     dz = drone_enu_m[2] - target_enu_m[2]
-    distance = math.sqrt(dx * dx + dy * dy + dz * dz)
+    distance = math.hypot(dx, dy, dz)  # hypot: no underflow for tiny offsets
     if distance < params.dead_zone_m:
         return (0.0, 0.0, 0.0), False, True
     # eq. 12: grad U = 2 (p_R - p_T), so |grad U| = 2 |p_R - p_T|
     grad_len = 2.0 * distance
+    if grad_len == 0.0 or params.v_max_m_s == 0.0:
+        # V is zero: return +0.0 so that V_T + V keeps V_T's exact value (a
+        # -0.0 would flip atan2 of a zero course from 0 to pi in eq. 20).
+        return (0.0, 0.0, 0.0), grad_len > 0.0, False
     if grad_len <= params.v_max_m_s:  # eq. 13, first branch: V = -grad U
         return (-2.0 * dx, -2.0 * dy, -2.0 * dz), False, False
     scale = params.v_max_m_s / grad_len  # eq. 13, second branch
@@ -223,13 +227,13 @@ def track_batch(
     """Eqs. 11-20 for N runs: positions (N, 3), yaw (N,), target (N, 3) or
     (3,). Returns the commands as (N, 4): roll, pitch, yaw_rate, vertical."""
     d = drone_enu_m - target_enu_m
-    distance = np.sqrt(np.einsum("ij,ij->i", d, d))
+    distance = np.hypot(np.hypot(d[:, 0], d[:, 1]), d[:, 2])
     grad_len = 2.0 * distance
     # eq. 13 with the dead zone
     with np.errstate(divide="ignore", invalid="ignore"):
         scale = np.where(grad_len <= params.v_max_m_s, 1.0, params.v_max_m_s / grad_len)
     scale = np.where(distance < params.dead_zone_m, 0.0, scale)
-    vc = target_vel_enu_m_s + (-2.0 * scale)[:, None] * d  # eq. 14
+    vc = target_vel_enu_m_s + ((-2.0 * scale)[:, None] * d + 0.0)  # eq. 14; + 0.0 clears -0.0 as in track()
     c, s = np.cos(yaw_enu_rad), np.sin(yaw_enu_rad)
     vcr_x = c * vc[:, 0] + s * vc[:, 1]  # eq. 15
     vcr_y = -s * vc[:, 0] + c * vc[:, 1]

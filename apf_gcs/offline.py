@@ -48,9 +48,24 @@ class Metrics:
     p95_error_m: float
     max_error_m: float
     max_horizontal_error_m: float
+    rms_vertical_error_m: float
     mean_error_m: float
     duration_s: float
     steps: int
+
+    @classmethod
+    def of(cls, err: np.ndarray, dh: np.ndarray, dv: np.ndarray, duration_s: float, steps: int) -> "Metrics":
+        """From the 3-D, horizontal and vertical errors of the tracking phase."""
+        return cls(
+            rms_error_m=float(np.sqrt(np.mean(err ** 2))),
+            p95_error_m=float(np.percentile(err, 95)),
+            max_error_m=float(err.max()),
+            max_horizontal_error_m=float(dh.max()),
+            rms_vertical_error_m=float(np.sqrt(np.mean(dv ** 2))),
+            mean_error_m=float(err.mean()),
+            duration_s=duration_s,
+            steps=int(steps),
+        )
 
     def as_dict(self) -> dict:
         return {k: getattr(self, k) for k in self.__dataclass_fields__}
@@ -65,15 +80,8 @@ def metrics(log: np.ndarray, tracking_from_s: float) -> Metrics:
     err = phase[:, COL["error_m"]]
     dh = np.hypot(phase[:, COL["drone_e_m"]] - phase[:, COL["target_e_m"]],
                   phase[:, COL["drone_n_m"]] - phase[:, COL["target_n_m"]])
-    return Metrics(
-        rms_error_m=float(np.sqrt(np.mean(err ** 2))),
-        p95_error_m=float(np.percentile(err, 95)),
-        max_error_m=float(err.max()),
-        max_horizontal_error_m=float(dh.max()),
-        mean_error_m=float(err.mean()),
-        duration_s=float(t[-1] - t[0]) if len(t) > 1 else 0.0,
-        steps=int(len(log)),
-    )
+    dv = phase[:, COL["drone_u_m"]] - phase[:, COL["target_u_m"]]
+    return Metrics.of(err, dh, dv, float(t[-1] - t[0]) if len(t) > 1 else 0.0, len(log))
 
 
 @dataclass(frozen=True)
@@ -139,9 +147,9 @@ class BatchResult:
     def metrics(self, i: int) -> Metrics:
         phase = self.t_s >= self.trajectory.start_delay_s
         err = self.error_m[i, phase]
-        dh = np.hypot(*(self.drone_enu_m[i, phase, :2] - self.target_enu_m[phase, :2]).T)
-        return Metrics(float(np.sqrt(np.mean(err ** 2))), float(np.percentile(err, 95)), float(err.max()),
-                       float(dh.max()), float(err.mean()), float(self.t_s[-1] - self.t_s[0]), len(self.t_s))
+        diff = self.drone_enu_m[i, phase] - self.target_enu_m[phase]
+        return Metrics.of(err, np.hypot(diff[:, 0], diff[:, 1]), diff[:, 2], float(self.t_s[-1] - self.t_s[0]),
+                          len(self.t_s))
 
 
 def simulate_batch(

@@ -79,11 +79,12 @@ def reproduce(outdir: str | Path, missions_dir: Path = MISSIONS_DIR) -> list[dic
 
 def write_table(path: Path, rows: list[dict]) -> None:
     lines = [
-        "| figure | mission | run | RMS [m] | mean [m] | p95 [m] | max [m] | max horiz. [m] |",
-        "|---|---|---|---:|---:|---:|---:|---:|",
+        "| figure | mission | run | RMS [m] | mean [m] | p95 [m] | max [m] | max horiz. [m] | RMS vert. [m] |",
+        "|---|---|---|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
         lines.append(
             f"| {r['figure']} | {r['mission']} | {r['run']} | {r['rms_error_m']:.3f} | {r['mean_error_m']:.3f} "
-            f"| {r['p95_error_m']:.3f} | {r['max_error_m']:.3f} | {r['max_horizontal_error_m']:.3f} |")
+            f"| {r['p95_error_m']:.3f} | {r['max_error_m']:.3f} | {r['max_horizontal_error_m']:.3f} "
+            f"| {r['rms_vertical_error_m']:.3f} |")
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")

@@ -1,0 +1,126 @@
+"""The offline closed loop against the paper's bands, and its command line."""
+
+import csv
+import json
+import math
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from apf_gcs.law import LawParams
+from apf_gcs.mission import load_mission
+from apf_gcs.offline import COL, LOG_COLUMNS, simulate, simulate_batch
+
+MISSIONS = Path(__file__).resolve().parent.parent / "missions"
+
+
+@pytest.fixture(scope="module")
+def runs():
+    return {name: simulate(load_mission(MISSIONS / f"{name}.yaml")) for name in ("rectangle", "circle")}
+
+
+def steady_errors(res, skip_after_step_s=10.0):
+    """Errors while tracking, leaving out the 10 s that follow the altitude step."""
+    t, err = res.log[:, COL["t_s"]], res.log[:, COL["error_m"]]
+    keep = (t >= 30.0) & ~((t >= 60.0) & (t < 60.0 + skip_after_step_s))
+    return err[keep]
+
+
+def test_rectangle_stays_inside_the_papers_band(runs):
+    # Paper: steady error below 0.2-0.5 m; above 1 m only in turns of 90 degrees or more.
+    res = runs["rectangle"]
+    err = steady_errors(res)
+    assert np.median(err) < 0.5
+    assert res.metrics.rms_error_m < 0.5
+    assert res.metrics.max_error_m < 1.5
+
+
+def test_circle_stays_inside_the_papers_band(runs):
+    res = runs["circle"]
+    err = steady_errors(res)
+    assert np.percentile(err, 95) < 0.2  # no sharp turns on a circle
+    assert res.metrics.max_horizontal_error_m < 1.0
+
+
+def test_the_altitude_step_is_tracked(runs):
+    log = runs["circle"].log
+    t = log[:, COL["t_s"]]
+    dz = log[:, COL["drone_u_m"]] - log[:, COL["target_u_m"]]
+    assert dz[(t > 59.0) & (t < 60.0)].max() < 0.05
+    assert abs(dz[np.searchsorted(t, 60.0)]) > 0.45
+    assert np.abs(dz[(t > 66.0) & (t < 80.0)]).max() < 0.05
+
+
+def test_infinite_dead_zone_flies_exactly_like_v_max_zero():
+    traj = load_mission(MISSIONS / "circle.yaml")
+    a = simulate(traj, LawParams(dead_zone_m=math.inf))
+    b = simulate(traj, LawParams(v_max_m_s=0.0))
+    assert np.array_equal(a.log[:, :COL["v_e_m_s"]], b.log[:, :COL["v_e_m_s"]])
+    assert a.metrics.rms_error_m > 1.0  # the error is never reduced
+
+
+def test_batch_runs_equal_single_runs():
+    traj = load_mission(MISSIONS / "triangle.yaml")
+    params = [LawParams(), replace(LawParams(), v_max_m_s=0.7, k_yaw=0.5), LawParams(dead_zone_m=0.3, k_vh=0.5)]
+    batch = simulate_batch(traj, params)
+    for i, p in enumerate(params):
+        single = simulate(traj, p)
+        np.testing.assert_allclose(batch.error_m[i], single.log[:, COL["error_m"]], atol=1e-9)
+        assert batch.metrics(i).rms_error_m == pytest.approx(single.metrics.rms_error_m, rel=1e-9)
+
+
+def test_the_loop_is_deterministic():
+    traj = load_mission(MISSIONS / "figure_eight.yaml")
+    assert np.array_equal(simulate(traj).log, simulate(traj).log)
+
+
+@pytest.mark.parametrize("period", [0.065, 0.01])
+def test_stable_from_15_to_100_hz(period):
+    res = simulate(load_mission(MISSIONS / "circle.yaml"), control_period_s=period, model_step_s=0.005)
+    assert res.metrics.rms_error_m < 0.3
+
+
+def test_simulate_command_writes_csv_png_and_json(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "apf_gcs", "simulate", str(MISSIONS / "circle.yaml"), "--json",
+                        "--out", str(tmp_path), "--k-yaw", "0.5", "--control-period", "0.05"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    summary = json.loads(r.stdout)
+    for key in ("rms_error_m", "p95_error_m", "max_error_m", "max_horizontal_error_m", "duration_s", "steps"):
+        assert isinstance(summary[key], (int, float))
+    assert summary["steps"] == 4001 and summary["duration_s"] == 200.0
+    with open(summary["csv"], newline="") as f:
+        rows = list(csv.reader(f))
+    assert tuple(rows[0]) == LOG_COLUMNS and len(rows) == 4002
+    assert Path(summary["png"]).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize("flags", [["--v-max", "nan"], ["--k-yaw", "-1"], ["--dead-zone", "-inf"],
+                                   ["--control-period", "0.033"], ["--bogus"]])
+def test_bad_flags_give_one_line_and_exit_2(tmp_path, flags):
+    r = subprocess.run([sys.executable, "-m", "apf_gcs", "simulate", str(MISSIONS / "circle.yaml"),
+                        "--out", str(tmp_path), *flags], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2
+    assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
+
+
+def test_parameter_file_sets_law_options_and_flags_win(tmp_path):
+    from apf_gcs.cli import OneLineParser, add_law_options, law_from_args
+
+    (tmp_path / "p.yaml").write_text("k_yaw: 0.5\ndead_zone_m: .inf\nv_max_m_s: 2.0\n")
+    p = OneLineParser()
+    add_law_options(p)
+    law, _, _ = law_from_args(p.parse_args(["--params", str(tmp_path / "p.yaml"), "--v-max", "1.4"]))
+    assert (law.k_yaw, law.dead_zone_m, law.v_max_m_s) == (0.5, math.inf, 1.4)
+    (tmp_path / "bad.yaml").write_text("k_yaw: lots\n")
+    from apf_gcs.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="k_yaw: not a number"):
+        law_from_args(p.parse_args(["--params", str(tmp_path / "bad.yaml")]))
+    (tmp_path / "bad2.yaml").write_text("kyaw: 1\n")
+    with pytest.raises(ConfigError, match="kyaw: unknown parameter"):
+        law_from_args(p.parse_args(["--params", str(tmp_path / "bad2.yaml")]))
