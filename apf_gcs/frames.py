@@ -133,3 +133,24 @@ def quaternion_to_euler(q: tuple[float, float, float, float]) -> tuple[float, fl
     pitch = math.asin(sinp)
     yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
     return roll, pitch, yaw
+
+
+# --- geodetic <-> local NED (flat earth about home, good to a few km) ---------
+
+EARTH_RADIUS_M = 6378137.0
+
+
+def ned_to_geodetic(ned_m: Vec3, home_lat_deg: float, home_lon_deg: float, home_alt_m: float) -> Vec3:
+    """A local NED offset from home as (lat_deg, lon_deg, alt_m above MSL)."""
+    n, e, d = ned_m
+    lat = home_lat_deg + math.degrees(n / EARTH_RADIUS_M)
+    lon = home_lon_deg + math.degrees(e / (EARTH_RADIUS_M * math.cos(math.radians(home_lat_deg))))
+    return (lat, lon, home_alt_m - d)
+
+
+def geodetic_to_ned(lat_deg: float, lon_deg: float, alt_m: float,
+                    home_lat_deg: float, home_lon_deg: float, home_alt_m: float) -> Vec3:
+    """(lat_deg, lon_deg, alt_m above MSL) as a local NED offset from home."""
+    n = math.radians(lat_deg - home_lat_deg) * EARTH_RADIUS_M
+    e = math.radians(lon_deg - home_lon_deg) * EARTH_RADIUS_M * math.cos(math.radians(home_lat_deg))
+    return (n, e, home_alt_m - alt_m)

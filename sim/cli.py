@@ -1,0 +1,110 @@
+"""apf-sim: the bundled, MAVLink-speaking AR Drone 2.0 simulator.
+
+    apf-sim [--mavlink URL] [--sysid N] [--compid N] [--speedup N] [--seed N]
+            [--home LAT,LON,ALT] [--physics-hz HZ] [--param NAME=VALUE ...]
+            [--duration S] [--allow-remote] [--start-at E,N,U]
+
+It exits 0 on SIGINT or SIGTERM (or after --duration sim seconds), printing one
+JSON line of counters to stderr; a bad flag is one line and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import signal
+import sys
+
+from apf_gcs.cli import OneLineParser, number
+
+
+def _floats(n: int, what: str):
+    def parse(text: str) -> tuple[float, ...]:
+        parts = text.split(",")
+        try:
+            values = tuple(float(p) for p in parts)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{what}: not numbers: {text!r}") from None
+        if len(values) != n or not all(math.isfinite(v) for v in values):
+            raise argparse.ArgumentTypeError(f"{what}: needs {n} finite numbers, got {text!r}")
+        return values
+
+    return parse
+
+
+def _param(text: str) -> tuple[str, float]:
+    name, sep, value = text.partition("=")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}")
+    return name.strip(), number(minimum=None)(value)
+
+
+def parse_args(argv):
+    p = OneLineParser(prog="apf-sim", description="AR Drone 2.0 simulator that speaks MAVLink 2 like ArduCopter.")
+    p.add_argument("--mavlink", default="udpout:127.0.0.1:14550",
+                   help="pymavlink connection string (udpout:, udpin:, udp:, tcpin:, tcp:)")
+    p.add_argument("--sysid", type=int, default=1, choices=range(1, 256), metavar="1..255")
+    p.add_argument("--compid", type=int, default=1, choices=range(1, 256), metavar="1..255")
+    p.add_argument("--speedup", type=number(), default=1.0, help="sim time runs this many times faster")
+    p.add_argument("--seed", type=int, default=0, help="seed of the wind and noise generators")
+    p.add_argument("--home", type=_floats(3, "--home"), default=None, help="home LAT,LON,ALT (deg, deg, m MSL)")
+    p.add_argument("--physics-hz", type=number(), default=100.0, help="fixed physics rate (100)")
+    p.add_argument("--param", type=_param, action="append", default=[], help="initial parameter NAME=VALUE")
+    p.add_argument("--duration", type=number(), default=None, help="stop after this many sim seconds")
+    p.add_argument("--start-at", type=_floats(3, "--start-at"), default=(0.0, 0.0, 0.0),
+                   help="start position E,N,U in m (U = 0: on the ground)")
+    p.add_argument("--start-yaw", type=number(minimum=-360), default=0.0,
+                   help="start heading, deg clockwise from north (0, as ArduCopter SITL)")
+    p.add_argument("--allow-remote", action="store_true", help="allow binding to a non-loopback address")
+    args = p.parse_args(argv)
+    if not 0.01 <= args.speedup <= 1000:
+        p.error(f"argument --speedup: must be in 0.01..1000, got {args.speedup:g}")
+    if not 10 <= args.physics_hz <= 1000:
+        p.error(f"argument --physics-hz: must be in 10..1000, got {args.physics_hz:g}")
+    return p, args
+
+
+def main(argv: list[str] | None = None) -> int:
+    from .bridge import Bridge, Home, check_loopback, summary
+    from .vehicle import Landed, Vehicle
+
+    p, args = parse_args(sys.argv[1:] if argv is None else argv)
+    vehicle = Vehicle(dt_s=1.0 / args.physics_hz, seed=args.seed)
+    for name, value in args.param:
+        param = vehicle.params.get(name)
+        if param is None:
+            p.error(f"argument --param: unknown parameter {name!r} (known: {', '.join(vehicle.params)})")
+        if not param.lo <= value <= param.hi:
+            p.error(f"argument --param: {name} must be in {param.lo:g}..{param.hi:g}, got {value:g}")
+        param.value = value
+    from apf_gcs.frames import yaw_ned_to_enu
+
+    vehicle.state = vehicle.model.initial(1, args.start_at, yaw_ned_to_enu(math.radians(args.start_yaw)))
+    if args.start_at[2] > 0:
+        vehicle.landed = Landed.IN_AIR
+    try:
+        if not args.allow_remote:
+            check_loopback(args.mavlink)
+        bridge = Bridge(vehicle, args.mavlink, args.sysid, args.compid, args.speedup,
+                        Home(*args.home) if args.home else Home())
+        bridge.open()
+    except (ValueError, OSError) as exc:
+        print(f"apf-sim: error: {exc}", file=sys.stderr)
+        return 2
+
+    def stop(signum, frame):
+        bridge.stopping = True
+
+    signal.signal(signal.SIGINT, stop)
+    signal.signal(signal.SIGTERM, stop)
+    try:
+        bridge.run(args.duration)
+    finally:
+        bridge.close()
+        print(f"apf-sim: stats {json.dumps(summary(bridge))}", file=sys.stderr, flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

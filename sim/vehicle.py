@@ -1,0 +1,331 @@
+"""The simulated vehicle: the AR Drone model behind an ArduPilot-Copter-like
+state machine (modes, arming, take-off, landing, GUIDED setpoints, the
+setpoint timeout, ground contact, wind and sensor noise).
+
+No sockets and no clock: ``step()`` advances sim time by one fixed physics
+step; the MAVLink bridge (sim/bridge.py) owns the socket and the pacing.
+Everything is in the world frame ENU and FLU signs; the bridge converts from
+MAVLink's NED/FRD through apf_gcs.frames.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import autopilot
+from .model import PSI, U, V, ArDroneModel, ModelParams
+
+
+class Mode(enum.IntEnum):
+    """ArduCopter custom_mode numbers."""
+
+    STABILIZE = 0
+    ALT_HOLD = 2
+    GUIDED = 4
+    LOITER = 5
+    LAND = 9
+    BRAKE = 17
+
+
+ARMABLE = {Mode.STABILIZE, Mode.ALT_HOLD, Mode.GUIDED, Mode.LOITER}
+
+
+class Result(enum.IntEnum):
+    """MAV_RESULT values, for COMMAND_ACK."""
+
+    ACCEPTED = 0
+    TEMPORARILY_REJECTED = 1
+    DENIED = 2
+    UNSUPPORTED = 3
+    FAILED = 4
+
+
+class Landed(enum.IntEnum):
+    """MAV_LANDED_STATE values."""
+
+    ON_GROUND = 1
+    IN_AIR = 2
+    TAKEOFF = 3
+    LANDING = 4
+
+
+@dataclass
+class Param:
+    value: float
+    lo: float
+    hi: float
+    doc: str
+
+
+def default_params() -> dict[str, Param]:
+    """The simulator's settings, as MAVLink parameters (names <= 16 chars)."""
+    return {
+        "GUID_TIMEOUT": Param(3.0, 0.1, 60.0, "s without a setpoint before the vehicle stops and hovers"),
+        "DISARM_DELAY": Param(10.0, 0.0, 127.0, "s armed on the ground before it disarms itself"),
+        "LAND_SPEED": Param(0.5, 0.1, 0.885, "descent rate in LAND, m/s"),
+        "LAND_DISARM_S": Param(2.0, 0.0, 30.0, "s after touchdown in LAND before disarming"),
+        "WPNAV_SPEED": Param(1.0, 0.1, 3.7, "horizontal speed cap of hold, brake and take-off, m/s"),
+        "SIM_WIND_SPD": Param(0.0, 0.0, 10.0, "steady wind speed, m/s"),
+        "SIM_WIND_DIR": Param(0.0, 0.0, 360.0, "direction the wind blows from, deg clockwise from north"),
+        "SIM_WIND_GUST": Param(0.0, 0.0, 5.0, "gust strength (std of a 2 s Gauss-Markov process), m/s"),
+        "SIM_POS_NOISE": Param(0.0, 0.0, 1.0, "position noise std, m"),
+        "SIM_ATT_NOISE": Param(0.0, 0.0, 0.2, "attitude noise std, rad"),
+    }
+
+
+def _finite(*xs: float) -> bool:
+    return all(isinstance(x, (int, float)) and math.isfinite(x) for x in xs)
+
+
+class Vehicle:
+    """One simulated copter. Commands return (Result, reason)."""
+
+    def __init__(self, dt_s: float = 0.01, seed: int = 0, params: dict[str, Param] | None = None,
+                 model_params: ModelParams = ModelParams()) -> None:
+        self.dt_s = dt_s
+        self.model = ArDroneModel(dt_s, model_params)
+        self.state = self.model.initial(1)
+        self.params = params or default_params()
+        self.rng = np.random.default_rng(seed)
+        self.t_s = 0.0
+        self.mode = Mode.STABILIZE
+        self.armed = False
+        self.landed = Landed.ON_GROUND
+        self._cmd = np.zeros((1, 4))
+        self._gust = np.zeros(3)
+        # the GUIDED controller: what it is doing and with what
+        self._sp_kind = "hold"  # hold | velocity | position | attitude | takeoff | land
+        self._sp_time_s = -math.inf
+        self._hold_enu_m = (0.0, 0.0, 0.0)
+        self._hold_yaw_rad = 0.0
+        self._vel_enu = (0.0, 0.0, 0.0)
+        self._yaw_target: float | None = None
+        self._yaw_rate = 0.0
+        self._att = (0.0, 0.0, 0.0)  # roll_cmd, pitch_cmd, vertical_cmd
+        self._ground_since_s = 0.0
+        self.counters = {"setpoints": 0, "setpoint_timeouts": 0, "ignored_not_guided": 0}
+
+    # --- what the vehicle reports --------------------------------------------
+    def p(self, name: str) -> float:
+        return self.params[name].value
+
+    @property
+    def position_enu_m(self) -> tuple[float, float, float]:
+        return tuple(self.state.position_enu_m[0].tolist())
+
+    @property
+    def velocity_enu_m_s(self) -> tuple[float, float, float]:
+        return tuple(self.state.velocity_enu_m_s[0].tolist())
+
+    @property
+    def yaw_enu_rad(self) -> float:
+        return float(self.state.lin[0, PSI])
+
+    @property
+    def yaw_rate_enu_rad_s(self) -> float:
+        return float(self._cmd[0, 2] * self.model.params.yaw_gain)
+
+    @property
+    def tilt_flu_rad(self) -> tuple[float, float]:
+        """(roll_left, pitch_forward) in rad."""
+        th, ph = self.model.pitch_roll_flu_rad(self.state)
+        return float(ph[0]), float(th[0])
+
+    @property
+    def commands(self) -> tuple[float, float, float, float]:
+        return tuple(self._cmd[0].tolist())
+
+    def noisy_position_enu_m(self) -> tuple[float, float, float]:
+        sd = self.p("SIM_POS_NOISE")
+        pos = self.position_enu_m
+        return pos if sd == 0 else tuple((np.asarray(pos) + self.rng.normal(0.0, sd, 3)).tolist())
+
+    def attitude_noise_rad(self) -> float:
+        sd = self.p("SIM_ATT_NOISE")
+        return 0.0 if sd == 0 else float(self.rng.normal(0.0, sd))
+
+    # --- commands ------------------------------------------------------------
+    def arm(self, arm: bool, force: bool = False) -> tuple[Result, str]:
+        if arm:
+            if self.armed:
+                return Result.ACCEPTED, "already armed"
+            if self.mode not in ARMABLE:
+                return Result.DENIED, f"Arm: mode {self.mode.name} not armable"
+            self.armed = True
+            self._ground_since_s = self.t_s
+            self._hold_here()
+            return Result.ACCEPTED, "armed"
+        if not self.armed:
+            return Result.ACCEPTED, "already disarmed"
+        if self.landed != Landed.ON_GROUND and not force:
+            return Result.DENIED, "Disarm: vehicle is flying (force with param2 = 21196)"
+        self.armed = False
+        return Result.ACCEPTED, "disarmed"
+
+    def set_mode(self, custom_mode: int) -> tuple[Result, str]:
+        try:
+            mode = Mode(custom_mode)
+        except ValueError:
+            return Result.DENIED, f"Mode {custom_mode} not supported"
+        if mode != self.mode:
+            self.mode = mode
+            self._hold_here()
+            if mode == Mode.LAND:
+                self._sp_kind = "land"
+        return Result.ACCEPTED, f"mode {mode.name}"
+
+    def takeoff(self, alt_m: float) -> tuple[Result, str]:
+        if not _finite(alt_m) or not 0.1 <= alt_m <= 100.0:
+            return Result.DENIED, f"Takeoff: altitude {alt_m!r} out of range 0.1..100 m"
+        if self.mode != Mode.GUIDED:
+            return Result.DENIED, "Takeoff: not in GUIDED"
+        if not self.armed:
+            return Result.DENIED, "Takeoff: not armed"
+        if self.landed != Landed.ON_GROUND:
+            return Result.FAILED, "Takeoff: already flying"
+        x, y, _ = self.position_enu_m
+        self._hold_enu_m = (x, y, alt_m)
+        self._sp_kind = "takeoff"
+        self.landed = Landed.TAKEOFF
+        return Result.ACCEPTED, "taking off"
+
+    def land(self) -> tuple[Result, str]:
+        return self.set_mode(Mode.LAND)
+
+    def _guided_setpoint(self) -> bool:
+        if self.mode != Mode.GUIDED or not self.armed or self.landed == Landed.ON_GROUND:
+            self.counters["ignored_not_guided"] += 1
+            return False
+        self.counters["setpoints"] += 1
+        self._sp_time_s = self.t_s
+        return True
+
+    def velocity_setpoint(self, v_enu_m_s, yaw_enu_rad: float | None, yaw_rate_enu_rad_s: float | None) -> bool:
+        """ENU m/s, and a heading or a counter-clockwise rate (neither: hold yaw)."""
+        if not self._guided_setpoint():
+            return False
+        self._sp_kind = "velocity"
+        self._vel_enu = tuple(v_enu_m_s)
+        self._yaw_target = yaw_enu_rad if yaw_enu_rad is not None else (
+            None if yaw_rate_enu_rad_s is not None else self.yaw_enu_rad)
+        self._yaw_rate = yaw_rate_enu_rad_s or 0.0
+        return True
+
+    def position_setpoint(self, p_enu_m, yaw_enu_rad: float | None) -> bool:
+        if not self._guided_setpoint():
+            return False
+        self._sp_kind = "position"
+        self._hold_enu_m = tuple(p_enu_m)
+        self._hold_yaw_rad = self.yaw_enu_rad if yaw_enu_rad is None else yaw_enu_rad
+        return True
+
+    def attitude_setpoint(self, roll_left_rad: float, pitch_fwd_rad: float, yaw_enu_rad: float | None,
+                          yaw_rate_enu_rad_s: float | None, climb_cmd: float) -> bool:
+        """Tilt (FLU rad), a heading to hold and/or a feed-forward yaw rate,
+        and the climb command in [-1, 1] (ArduPilot's thrust-as-climb-rate)."""
+        if not self._guided_setpoint():
+            return False
+        mp = self.model.params
+        roll_gain = (mp.roll_num[1] / mp.roll_den[1])  # DC gain, rad per unit command
+        pitch_gain = (mp.pitch_num[1] / mp.pitch_den[1])
+        self._sp_kind = "attitude"
+        self._att = (roll_left_rad / roll_gain, pitch_fwd_rad / pitch_gain, climb_cmd)
+        self._yaw_target = yaw_enu_rad
+        self._yaw_rate = yaw_rate_enu_rad_s or 0.0
+        return True
+
+    def _hold_here(self) -> None:
+        self._sp_kind = "hold"
+        self._hold_enu_m = self.position_enu_m
+        self._hold_yaw_rad = self.yaw_enu_rad
+
+    # --- physics ---------------------------------------------------------------
+    def _controller(self) -> tuple[float, float, float, float]:
+        """The four commands for this step, from the mode and the setpoint."""
+        yaw = self.yaw_enu_rad
+        body = (float(self.state.lin[0, U]), float(self.state.lin[0, V]))
+        g = autopilot.Gains(max_speed_m_s=self.p("WPNAV_SPEED"))
+        if self.mode == Mode.GUIDED and self._sp_kind in ("velocity", "attitude", "position"):
+            if self.t_s - self._sp_time_s > self.p("GUID_TIMEOUT"):
+                self.counters["setpoint_timeouts"] += 1
+                self._hold_here()  # stop and hover, as ArduPilot does after GUID_TIMEOUT
+        kind = self._sp_kind if self.mode in (Mode.GUIDED, Mode.LAND) else "hold"
+        if kind == "velocity":
+            rate = self._yaw_rate if self._yaw_target is None else autopilot.yaw_rate_toward(self._yaw_target, yaw, g)
+            return autopilot.velocity_commands(self._vel_enu, rate, yaw, body, g)
+        if kind == "attitude":
+            rate = self._yaw_rate
+            if self._yaw_target is not None:
+                rate += autopilot.yaw_rate_toward(self._yaw_target, yaw, g)
+            roll, pitch, climb = self._att
+            yaw_cmd = rate / g.yaw_rate_per_cmd_rad_s
+            return tuple(max(-1.0, min(1.0, c)) for c in (roll, pitch, yaw_cmd, climb))
+        if kind == "land":
+            x, y, _ = self._hold_enu_m
+            v = autopilot.toward_position((x, y, 0.0), self.position_enu_m, g)
+            return autopilot.velocity_commands((v[0], v[1], -self.p("LAND_SPEED")), 0.0, yaw, body, g)
+        # hold, position and take-off: fly to the point and keep the heading
+        v = autopilot.toward_position(self._hold_enu_m, self.position_enu_m, g)
+        return autopilot.velocity_commands(v, autopilot.yaw_rate_toward(self._hold_yaw_rad, yaw, g), yaw, body, g)
+
+    def _wind(self) -> np.ndarray | None:
+        spd, gust = self.p("SIM_WIND_SPD"), self.p("SIM_WIND_GUST")
+        if spd == 0 and gust == 0:
+            return None
+        frm = math.radians(self.p("SIM_WIND_DIR"))  # blows FROM this compass direction
+        steady = np.array([-spd * math.sin(frm), -spd * math.cos(frm), 0.0])
+        if gust > 0:  # first-order Gauss-Markov, time constant 2 s, std = gust
+            a = math.exp(-self.dt_s / 2.0)
+            self._gust = a * self._gust + math.sqrt(1 - a * a) * gust * self.rng.normal(size=3) * (1, 1, 0.3)
+        return steady + self._gust
+
+    def step(self) -> None:
+        """Advance sim time by dt_s."""
+        self.t_s += self.dt_s
+        if not self.armed:
+            self._cmd[:] = 0.0
+            if self.landed != Landed.ON_GROUND:
+                # motors off in the air (a forced disarm): the AR Drone model has
+                # no free fall, so it descends at the model's full rate.
+                self._cmd[0, 3] = -1.0
+                self._advance(self._wind())
+            return
+        on_ground = self.landed == Landed.ON_GROUND
+        self._cmd[0] = self._controller()
+        if on_ground and self._cmd[0, 3] <= 0.0:
+            # armed and idle on the ground: nothing moves
+            self._cmd[:] = 0.0
+            delay = self.p("LAND_DISARM_S") if self.mode == Mode.LAND else self.p("DISARM_DELAY")
+            if self.t_s - self._ground_since_s >= delay:
+                self.armed = False
+            return
+        self._advance(self._wind())
+
+    def _advance(self, wind) -> None:
+        self.state = self.model.step(self.state, self._cmd, wind)
+        z = self.state.lin[0, 8]
+        if z <= 0.0 and self.landed != Landed.ON_GROUND and self._cmd[0, 3] <= 0.0:
+            self._touch_down()
+        elif z > 0.05 and self.landed == Landed.ON_GROUND:
+            self.landed = Landed.IN_AIR
+        elif self.landed == Landed.TAKEOFF and z >= self._hold_enu_m[2] - 0.1:
+            self.landed = Landed.IN_AIR
+        elif self.mode == Mode.LAND and self.landed == Landed.IN_AIR:
+            self.landed = Landed.LANDING
+
+    def _touch_down(self) -> None:
+        self.landed = Landed.ON_GROUND
+        self._ground_since_s = self.t_s
+        # at rest on the ground: no speed, no tilt
+        st = self.state
+        lin = st.lin.copy()
+        lin[0, :6] = 0.0
+        lin[0, 7] = 0.0
+        self.state = type(st)(lin, st.xy_enu_m.copy(), np.zeros((1, 2)), np.zeros(1))
+        self._hold_here()
+        if self.mode == Mode.LAND:
+            self._sp_kind = "land"

@@ -1,0 +1,113 @@
+"""Start apf-sim as a separate process and talk to it with pymavlink alone."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+os.environ["MAVLINK20"] = "1"
+from pymavlink import mavutil  # noqa: E402
+
+mavlink = mavutil.mavlink
+
+
+class Sim:
+    def __init__(self, proc: subprocess.Popen, conn, sysid: int = 1) -> None:
+        self.proc, self.conn, self.sysid = proc, conn, sysid
+        self.stats: dict | None = None
+
+    def recv(self, kind: str | list[str], timeout_s: float = 5.0, cond=None):
+        """The next message of that type (others are dropped), or AssertionError."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            m = self.conn.recv_match(type=kind, blocking=True, timeout=0.05)
+            if m is not None and m.get_srcSystem() == self.sysid and (cond is None or cond(m)):
+                return m
+        raise AssertionError(f"no {kind} within {timeout_s} s")
+
+    def command(self, cmd: int, *params: float, timeout_s: float = 5.0) -> int:
+        p = list(params) + [0.0] * (7 - len(params))
+        self.conn.mav.command_long_send(self.sysid, 1, cmd, 0, *p)
+        return self.recv("COMMAND_ACK", timeout_s, cond=lambda m: m.command == cmd).result
+
+    def set_mode(self, mode: int) -> int:
+        return self.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mode)
+
+    def latest(self, kind: str, timeout_s: float = 5.0):
+        """The newest message of that type: drain what is queued, else wait for one."""
+        last = None
+        while True:
+            m = self.conn.recv_match(blocking=False)
+            if m is None:
+                break
+            if m.get_type() == kind and m.get_srcSystem() == self.sysid:
+                last = m
+        return last if last is not None else self.recv(kind, timeout_s)
+
+    def flush(self, quiet_s: float = 0.3) -> None:
+        """Drop everything queued until the link has been quiet of replies for a moment."""
+        deadline = time.monotonic() + 10 * quiet_s
+        while time.monotonic() < deadline:
+            m = self.conn.recv_match(type=["COMMAND_ACK", "PARAM_VALUE", "STATUSTEXT"], blocking=True,
+                                     timeout=quiet_s)
+            if m is None:
+                return
+
+    def position(self, timeout_s: float = 5.0):
+        return self.latest("LOCAL_POSITION_NED", timeout_s)
+
+    def attitude(self, timeout_s: float = 5.0):
+        return self.latest("ATTITUDE", timeout_s)
+
+    def wait(self, kind: str, cond, timeout_s: float):
+        return self.recv(kind, timeout_s, cond)
+
+    def sim_time_s(self) -> float:
+        return self.position().time_boot_ms / 1000.0
+
+    def take_off(self, alt_m: float = 1.5) -> None:
+        assert self.set_mode(4) == mavlink.MAV_RESULT_ACCEPTED
+        assert self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == mavlink.MAV_RESULT_ACCEPTED
+        assert self.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, alt_m) == mavlink.MAV_RESULT_ACCEPTED
+        self.wait("LOCAL_POSITION_NED", lambda m: -m.z > alt_m - 0.1, 30)
+
+    def stop(self, sig=signal.SIGTERM, timeout_s: float = 10.0) -> int:
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig)
+        try:
+            rc = self.proc.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            raise AssertionError("apf-sim did not stop on a signal") from None
+        err = self.proc.stderr.read()
+        for line in err.splitlines():
+            if line.startswith("apf-sim: stats "):
+                self.stats = json.loads(line[len("apf-sim: stats "):])
+        self.stderr = err
+        return rc
+
+
+@contextlib.contextmanager
+def running_sim(*args: str, sysid: int = 1):
+    """A GCS socket bound to a free loopback port, and apf-sim sending to it."""
+    conn = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=255, source_component=190,
+                                      dialect="ardupilotmega")
+    port = conn.port.getsockname()[1]
+    proc = subprocess.Popen([sys.executable, "-m", "sim", "--mavlink", f"udpout:127.0.0.1:{port}",
+                             "--sysid", str(sysid), *args], stderr=subprocess.PIPE, stdout=subprocess.DEVNULL,
+                            text=True)
+    sim = Sim(proc, conn, sysid)
+    try:
+        sim.recv("HEARTBEAT", 10.0)
+        # now that the vehicle has spoken, the udpin socket knows where to send
+        conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        yield sim
+    finally:
+        if proc.poll() is None:
+            sim.stop()
+        conn.close()
