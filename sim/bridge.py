@@ -154,6 +154,9 @@ class Bridge:
             reason = getattr(msg, "reason", "")
             self.stats["unknown_msgid" if "unknown MAVLink message ID" in reason else "bad_data"] += 1
             return
+        if kind.startswith("UNKNOWN_"):  # pymavlink's MAVLink_unknown: an id no dialect defines
+            self.stats["unknown_msgid"] += 1
+            return
         self.stats["rx"] += 1
         handler = getattr(self, f"on_{kind.lower()}", None)
         if handler is None:
