@@ -62,29 +62,28 @@ def add_law_options(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("tracking law (Kownacki 2024)")
     for flag, dest, default, help_, allow_inf in LAW_OPTIONS:
         g.add_argument(flag, dest=dest, type=number(allow_inf), default=None, help=f"{help_} (default {default:g})")
-    g.add_argument("--params", type=Path, help="YAML file of any of these options (dest names), flags win")
+    p.add_argument("--params", type=Path, help="YAML file setting any option by its dest name (flags win)")
 
 
-def law_from_args(args: argparse.Namespace, extra_keys: set[str] = frozenset()) -> tuple[LawParams, VehicleScales, dict]:
-    """LawParams and VehicleScales from flags over an optional YAML parameter file.
-    Returns also the file's other recognised keys (``extra_keys``) for the caller."""
-    values: dict = {}
-    extras: dict = {}
-    if getattr(args, "params", None):
-        values, extras = read_params_file(args.params, extra_keys)
-    for _, dest, default, _, _ in LAW_OPTIONS:
-        if getattr(args, dest) is not None:
-            values[dest] = getattr(args, dest)
-        values.setdefault(dest, default)
+def law_from_args(args: argparse.Namespace) -> tuple[LawParams, VehicleScales]:
+    """LawParams and VehicleScales from the flags (after ``apply_params_file``)."""
+    values = {dest: (getattr(args, dest) if getattr(args, dest) is not None else default)
+              for _, dest, default, _, _ in LAW_OPTIONS}
     try:
         law = LawParams(**{k: v for k, v in values.items() if k in LAW_FIELDS})
         scales = VehicleScales(**{k: v for k, v in values.items() if k in SCALE_FIELDS})
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
-    return law, scales, extras
+    return law, scales
 
 
-def read_params_file(path: Path, extra_keys: set[str]) -> tuple[dict, dict]:
+def apply_params_file(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """Fill every option the command line left unset from the YAML file named by
+    --params (keys are the options' dest names, e.g. ``v_max_m_s``, ``rate_hz``).
+    Each value goes through the option's own type and choices; flags win."""
+    path = getattr(args, "params", None)
+    if not path:
+        return
     try:
         doc = yaml.safe_load(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
@@ -92,24 +91,31 @@ def read_params_file(path: Path, extra_keys: set[str]) -> tuple[dict, dict]:
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
         raise ConfigError(f"{path}: cannot read parameter file: {str(exc).splitlines()[0]}") from None
     if doc is None:
-        return {}, {}
+        return
     if not isinstance(doc, dict):
         raise ConfigError(f"{path}: a parameter file must be a mapping of option: value")
-    allowed = {dest: allow_inf for _, dest, _, _, allow_inf in LAW_OPTIONS}
-    law, extras = {}, {}
+    actions = {a.dest: a for a in parser._actions if a.dest not in ("help", "params") and a.option_strings}
     for key, value in doc.items():
-        if key in allowed:
-            try:
-                law[key] = number(allowed[key])(str(value)) if not isinstance(value, bool) else None
-            except argparse.ArgumentTypeError as exc:
-                raise ConfigError(f"{path}: {key}: {exc}") from None
-            if law[key] is None:
-                raise ConfigError(f"{path}: {key}: must be a number, got {value!r}")
-        elif key in extra_keys:
-            extras[key] = value
-        else:
-            raise ConfigError(f"{path}: {key}: unknown parameter (known: {', '.join(sorted(set(allowed) | extra_keys))})")
-    return law, extras
+        action = actions.get(key)
+        if action is None:
+            raise ConfigError(f"{path}: {key}: unknown parameter (known: {', '.join(sorted(actions))})")
+        if getattr(args, key) not in (None, False):
+            continue  # the command line wins
+        if action.nargs == 0:  # a store_true flag
+            if not isinstance(value, bool):
+                raise ConfigError(f"{path}: {key}: must be true or false, got {value!r}")
+            setattr(args, key, value)
+            continue
+        if isinstance(value, (bool, dict, list)) or value is None:
+            raise ConfigError(f"{path}: {key}: must be a single value, got {value!r}")
+        text = str(value)
+        try:
+            converted = action.type(text) if action.type else text
+        except (argparse.ArgumentTypeError, ValueError) as exc:
+            raise ConfigError(f"{path}: {key}: {exc}") from None
+        if action.choices is not None and converted not in action.choices:
+            raise ConfigError(f"{path}: {key}: must be one of {', '.join(map(str, action.choices))}, got {value!r}")
+        setattr(args, key, converted)
 
 
 # --- simulate ------------------------------------------------------------------
@@ -122,19 +128,24 @@ def cmd_simulate(argv: list[str]) -> int:
     p = OneLineParser(prog="apf-gcs simulate", description="Fly a mission offline against the AR Drone model.")
     p.add_argument("mission", type=Path, help="mission YAML file")
     add_law_options(p)
-    p.add_argument("--control-period", type=number(minimum=0.001), default=0.05, help="control period [s] (0.05)")
-    p.add_argument("--model-step", type=number(minimum=0.0001), default=0.01, help="model step [s] (0.01)")
+    p.add_argument("--control-period", type=number(minimum=0.001), default=None, help="control period [s] (0.05)")
+    p.add_argument("--model-step", type=number(minimum=0.0001), default=None, help="model step [s] (0.01)")
+    p.add_argument("--output", choices=("attitude", "velocity"), default=None,
+                   help="attitude: the law's commands drive the model (the paper); velocity: its velocity setpoint "
+                        "goes through the simulator's onboard autopilot")
     p.add_argument("--out", type=Path, default=None, help="output folder (default runs/simulate-<mission>)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     args = p.parse_args(argv)
-    law, scales, _ = law_from_args(args)
+    apply_params_file(p, args)
+    law, scales = law_from_args(args)
     traj = load_mission(args.mission)
     try:
-        res = simulate(traj, law, scales, args.control_period, args.model_step)
+        res = simulate(traj, law, scales, args.control_period or 0.05, args.model_step or 0.01,
+                       output=args.output or "attitude")
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
     out = args.out or Path("runs") / f"simulate-{traj.name}"
-    csv_path, png_path = write_run(out, traj.name, res.log, traj)
+    csv_path, png_path = write_run(out, traj.name, res.log, traj.start_delay_s)
     summary = {"mission": traj.name, **res.metrics.as_dict(), "csv": str(csv_path), "png": str(png_path)}
     if args.json:
         print(json.dumps(summary))

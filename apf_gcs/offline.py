@@ -12,7 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.model import ArDroneModel, ModelParams
+from sim import autopilot
+from sim.model import PSI, U, V, ArDroneModel, ModelParams
 
 from .law import BatchParams, LawParams, VehicleScales, track, track_batch
 from .mission import Trajectory
@@ -109,8 +110,16 @@ def simulate(
     control_period_s: float = 0.05,
     model_step_s: float = 0.01,
     model_params: ModelParams = ModelParams(),
+    output: str = "attitude",
 ) -> SimResult:
-    """Fly one mission offline with the scalar law."""
+    """Fly one mission offline with the scalar law.
+
+    output: "attitude" sends the law's four commands straight to the model (the
+    paper); "velocity" sends its velocity setpoint through the simulator's
+    onboard autopilot (sim/autopilot.py), run at every model step as apf-sim does.
+    """
+    if output not in ("attitude", "velocity"):
+        raise ValueError(f"output must be 'attitude' or 'velocity', got {output!r}")
     sub = _substeps(control_period_s, model_step_s)
     model = ArDroneModel(model_step_s, model_params)
     state = model.initial(1, traj.drone_start_m)
@@ -125,8 +134,15 @@ def simulate(
         tgt, tgt_v = traj.at(t)
         out = track(pos, yaw, tgt, tgt_v, params, scales)
         rows.append(log_row(t, tgt, tgt_v, pos, vel, yaw, out))
-        cmd[0] = out.commands.as_tuple()
-        state = model.advance(state, cmd, sub)
+        if output == "attitude":
+            cmd[0] = out.commands.as_tuple()
+            state = model.advance(state, cmd, sub)
+            continue
+        sp = out.velocity
+        for _ in range(sub):
+            cmd[0] = autopilot.velocity_commands(sp.velocity_enu_m_s, sp.yaw_rate_enu_rad_s, float(state.lin[0, PSI]),
+                                                 (float(state.lin[0, U]), float(state.lin[0, V])))
+            state = model.step(state, cmd)
     log = np.asarray(rows)
     return SimResult(traj, params, log, metrics(log, traj.start_delay_s))
 

@@ -8,25 +8,25 @@ from pathlib import Path
 import numpy as np
 
 from .figures import plot_runs
-from .mission import Trajectory
 from .offline import COL, LOG_COLUMNS
 
 
-def write_csv(path: Path, log: np.ndarray) -> Path:
+def write_csv(path: Path, log: np.ndarray, columns: tuple[str, ...] = LOG_COLUMNS) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     with path.open("w", newline="", encoding="utf-8") as f:
         w = csv.writer(f)
-        w.writerow(LOG_COLUMNS)
+        w.writerow(columns)
         w.writerows([f"{v:.6g}" for v in row] for row in log)
     return path
 
 
-def write_run(outdir: Path, name: str, log: np.ndarray, traj: Trajectory, title: str | None = None) -> tuple[Path, Path]:
+def write_run(outdir: Path, name: str, log: np.ndarray, tracking_from_s: float, title: str | None = None,
+              columns: tuple[str, ...] = LOG_COLUMNS) -> tuple[Path, Path]:
     """``<outdir>/<name>.csv`` and ``<outdir>/<name>.png``."""
     outdir = Path(outdir)
-    csv_path = write_csv(outdir / f"{name}.csv", log)
+    csv_path = write_csv(outdir / f"{name}.csv", log, columns)
     target = log[:, [COL["target_e_m"], COL["target_n_m"], COL["target_u_m"]]]
     drone = log[:, [COL["drone_e_m"], COL["drone_n_m"], COL["drone_u_m"]]]
     png = plot_runs(outdir / f"{name}.png", title or f"{name}: target and drone", log[:, COL["t_s"]], target,
-                    [drone], [log[:, COL["error_m"]]], ["drone"], traj.start_delay_s)
+                    [drone], [log[:, COL["error_m"]]], ["drone"], tracking_from_s)
     return csv_path, png

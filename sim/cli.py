@@ -56,6 +56,8 @@ def parse_args(argv):
                    help="start position E,N,U in m (U = 0: on the ground)")
     p.add_argument("--start-yaw", type=number(minimum=-360), default=0.0,
                    help="start heading, deg clockwise from north (0, as ArduCopter SITL)")
+    p.add_argument("--mission", type=str, default=None,
+                   help="fly this mission file by itself from boot (a moving target for apf-gcs to follow)")
     p.add_argument("--allow-remote", action="store_true", help="allow binding to a non-loopback address")
     args = p.parse_args(argv)
     if not 0.01 <= args.speedup <= 1000:
@@ -83,6 +85,15 @@ def main(argv: list[str] | None = None) -> int:
     vehicle.state = vehicle.model.initial(1, args.start_at, yaw_ned_to_enu(math.radians(args.start_yaw)))
     if args.start_at[2] > 0:
         vehicle.landed = Landed.IN_AIR
+    if args.mission:
+        from apf_gcs.errors import MissionError
+        from apf_gcs.mission import load_mission
+
+        try:
+            vehicle.fly_trajectory(load_mission(args.mission))
+        except MissionError as exc:
+            print(f"apf-sim: error: {exc}", file=sys.stderr)
+            return 2
     try:
         if not args.allow_remote:
             check_loopback(args.mavlink)

@@ -108,6 +108,16 @@ class Vehicle:
         self._att = (0.0, 0.0, 0.0)  # roll_cmd, pitch_cmd, vertical_cmd
         self._ground_since_s = 0.0
         self.counters = {"setpoints": 0, "setpoint_timeouts": 0, "ignored_not_guided": 0}
+        self.trajectory = None  # a mission the vehicle flies by itself (a moving-target stand-in)
+
+    def fly_trajectory(self, trajectory) -> None:
+        """Fly ``trajectory`` (an apf_gcs.mission.Trajectory) on sim time, armed and
+        in the air from the start, ignoring setpoints: a stand-in for a moving
+        target such as a ground robot or a mobile landing pad."""
+        self.trajectory = trajectory
+        self.state = self.model.initial(1, trajectory.at(0.0)[0], self.yaw_enu_rad)
+        self.mode, self.armed = Mode.GUIDED, True
+        self.landed = Landed.IN_AIR if trajectory.at(0.0)[0][2] > 0 else Landed.ON_GROUND
 
     # --- what the vehicle reports --------------------------------------------
     def p(self, name: str) -> float:
@@ -197,6 +207,9 @@ class Vehicle:
         return self.set_mode(Mode.LAND)
 
     def _guided_setpoint(self) -> bool:
+        if self.trajectory is not None:
+            self.counters["ignored_not_guided"] += 1
+            return False
         if self.mode != Mode.GUIDED or not self.armed or self.landed == Landed.ON_GROUND:
             self.counters["ignored_not_guided"] += 1
             return False
@@ -249,6 +262,12 @@ class Vehicle:
         yaw = self.yaw_enu_rad
         body = (float(self.state.lin[0, U]), float(self.state.lin[0, V]))
         g = autopilot.Gains(max_speed_m_s=self.p("WPNAV_SPEED"))
+        if self.trajectory is not None:
+            # feed-forward of the path's velocity plus a pull toward its point
+            pos, vel = self.trajectory.at(self.t_s)
+            pull = autopilot.toward_position(pos, self.position_enu_m, g)
+            v = (vel[0] + pull[0], vel[1] + pull[1], vel[2] + pull[2])
+            return autopilot.velocity_commands(v, 0.0, yaw, body, g)
         if self.mode == Mode.GUIDED and self._sp_kind in ("velocity", "attitude", "position"):
             if self.t_s - self._sp_time_s > self.p("GUID_TIMEOUT"):
                 self.counters["setpoint_timeouts"] += 1
@@ -296,7 +315,7 @@ class Vehicle:
             return
         on_ground = self.landed == Landed.ON_GROUND
         self._cmd[0] = self._controller()
-        if on_ground and self._cmd[0, 3] <= 0.0:
+        if on_ground and self._cmd[0, 3] <= 0.0 and self.trajectory is None:
             # armed and idle on the ground: nothing moves
             self._cmd[:] = 0.0
             delay = self.p("LAND_DISARM_S") if self.mode == Mode.LAND else self.p("DISARM_DELAY")

@@ -1,0 +1,331 @@
+"""The MAVLink link: the only module of apf_gcs that imports pymavlink.
+
+It hides pymavlink's rough edges (style.md, point 7):
+
+* MAVLink 2 is chosen with MAVLINK20 before the import, and the link never
+  switches protocol on a stranger's first byte.
+* One reader drains the socket (``loop.add_reader``, never a blocking
+  ``recv_match``) and fans every message out to any number of subscribers;
+  nothing is silently dropped except by a full subscriber queue, and that is
+  counted.
+* ``Link.open`` is an async factory with a timeout; constructors do no I/O.
+* Every command waits for its COMMAND_ACK with a timeout and retries, and a
+  refusal raises :class:`CommandRejected` with ``.command`` and ``.result``.
+* Both directions are written to a .tlog (8-byte big-endian microseconds,
+  then the raw frame), the format mavlogdump.py and MAVExplorer read.
+
+Units and frames: MAVLink's integer units stay in here; what leaves this
+module is SI (m, m/s, rad, s) and NED exactly as the message has it: the
+conversion to ENU is done by the callers through ``frames``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import os
+import struct
+import time
+from collections import Counter
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+os.environ["MAVLINK20"] = "1"
+from pymavlink import mavutil  # noqa: E402
+
+from .errors import CommandRejected, LinkTimeout  # noqa: E402
+
+mavlink = mavutil.mavlink
+
+GUIDED, LOITER, LAND, BRAKE = 4, 5, 9, 17  # ArduCopter custom modes
+TYPE_MASK_VELOCITY_YAW_RATE = 0x05C7  # 1479: use vx, vy, vz and yaw_rate
+TYPE_MASK_POSITION = 0x0DF8  # 3576: use x, y, z only
+ARMED_FLAG = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+RESULT_NAMES = {k: v.name for k, v in mavlink.enums["MAV_RESULT"].items()}
+
+
+def result_name(result: int) -> str:
+    return RESULT_NAMES.get(result, str(result))
+
+
+def message_id(name: str) -> int:
+    return getattr(mavlink, f"MAVLINK_MSG_ID_{name}")
+
+
+@dataclass(frozen=True, slots=True)
+class Received:
+    """A message and when it arrived (time.monotonic(), s)."""
+
+    msg: object
+    rx_mono_s: float
+
+    @property
+    def type(self) -> str:
+        return self.msg.get_type()
+
+    @property
+    def sysid(self) -> int:
+        return self.msg.get_srcSystem()
+
+
+class Subscription:
+    """A bounded queue of the messages of some types from some system."""
+
+    def __init__(self, link: Link, types: Iterable[str] | None, sysid: int | None, maxsize: int) -> None:
+        self._link = link
+        self.types = frozenset(types) if types is not None else None
+        self.sysid = sysid
+        self.queue: asyncio.Queue[Received] = asyncio.Queue(maxsize)
+        self.dropped = 0
+
+    def wants(self, r: Received) -> bool:
+        return (self.types is None or r.type in self.types) and (self.sysid is None or r.sysid == self.sysid)
+
+    def offer(self, r: Received) -> None:
+        if self.queue.full():  # keep the newest: drop the oldest, and count it
+            self.queue.get_nowait()
+            self.dropped += 1
+        self.queue.put_nowait(r)
+
+    async def get(self, timeout_s: float, what: str | None = None) -> Received:
+        try:
+            return await asyncio.wait_for(self.queue.get(), timeout_s)
+        except TimeoutError:
+            raise LinkTimeout(what or f"{'/'.join(sorted(self.types or ['any message']))}", timeout_s) from None
+
+    def get_nowait(self) -> Received | None:
+        try:
+            return self.queue.get_nowait()
+        except asyncio.QueueEmpty:
+            return None
+
+    def close(self) -> None:
+        self._link.unsubscribe(self)
+
+    def __enter__(self) -> Subscription:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+class Tlog:
+    """A telemetry log of both directions, as MAVProxy writes them."""
+
+    def __init__(self, path: Path) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.path = path
+        self._f = path.open("wb")
+        self.frames = 0
+
+    def write(self, frame: bytes, wall_s: float | None = None) -> None:
+        usec = int((time.time() if wall_s is None else wall_s) * 1e6)
+        self._f.write(struct.pack(">Q", usec) + frame)
+        self.frames += 1
+
+    def flush(self) -> None:
+        self._f.flush()
+
+    def close(self) -> None:
+        if not self._f.closed:
+            self._f.close()
+
+
+class Link:
+    """One MAVLink connection, one reader, many subscribers."""
+
+    def __init__(self, conn, tlog: Tlog | None) -> None:
+        self.conn = conn
+        self.mav = conn.mav
+        self.tlog = tlog
+        self.stats: Counter[str] = Counter()
+        self._subs: list[Subscription] = []
+        self._listeners: list[Callable[[Received], None]] = []
+        self.mav.set_send_callback(self._on_send)
+
+    @classmethod
+    async def open(cls, url: str, *, timeout_s: float = 5.0, source_system: int = 255, source_component: int = 190,
+                   tlog_path: Path | None = None) -> Link:
+        """Open a pymavlink connection string (udpin:, udpout:, udp:, tcp:, tcpin:, serial)."""
+        def connect():
+            return mavutil.mavlink_connection(url, source_system=source_system, source_component=source_component,
+                                              dialect="ardupilotmega", autoreconnect=True, retries=1)
+
+        try:
+            conn = await asyncio.wait_for(asyncio.to_thread(connect), timeout_s)
+        except TimeoutError:
+            raise LinkTimeout(f"the connection {url}", timeout_s) from None
+        except (OSError, ValueError) as exc:
+            from .errors import ConfigError
+
+            raise ConfigError(f"cannot open {url}: {exc}") from None
+        conn.mav.robust_parsing = True
+        conn.first_byte = False
+        return cls(conn, Tlog(tlog_path) if tlog_path else None)
+
+    @property
+    def local_port(self) -> int | None:
+        port = getattr(self.conn, "port", None)
+        with contextlib.suppress(OSError, AttributeError):
+            return port.getsockname()[1]
+        return None
+
+    def close(self) -> None:
+        with contextlib.suppress(Exception):
+            asyncio.get_running_loop().remove_reader(self.conn.fd)
+        self.conn.close()
+        if self.tlog:
+            self.tlog.close()
+
+    # --- receiving ------------------------------------------------------------------
+    def subscribe(self, types: Iterable[str] | None = None, sysid: int | None = None, maxsize: int = 64) -> Subscription:
+        sub = Subscription(self, types, sysid, maxsize)
+        self._subs.append(sub)
+        return sub
+
+    def unsubscribe(self, sub: Subscription) -> None:
+        with contextlib.suppress(ValueError):
+            self._subs.remove(sub)
+
+    def add_listener(self, fn: Callable[[Received], None]) -> None:
+        """A plain callback for every message, called from the reader (keep it short)."""
+        self._listeners.append(fn)
+
+    async def run_reader(self) -> None:
+        """The reader task: wake on readable, drain, fan out. Runs until cancelled."""
+        loop = asyncio.get_running_loop()
+        readable = asyncio.Event()
+        fd = self.conn.fd
+        loop.add_reader(fd, readable.set)
+        try:
+            while True:
+                await readable.wait()
+                readable.clear()
+                self.drain()
+                if self.conn.fd != fd:  # tcpin accepted a client: watch its socket
+                    loop.remove_reader(fd)
+                    fd = self.conn.fd
+                    loop.add_reader(fd, readable.set)
+        finally:
+            loop.remove_reader(fd)
+
+    def drain(self, limit: int = 1000) -> None:
+        for _ in range(limit):
+            try:
+                msg = self.conn.recv_msg()
+            except (OSError, ValueError, TypeError, IndexError):
+                self.stats["bad_data"] += 1
+                continue
+            if msg is None:
+                return
+            now = time.monotonic()
+            kind = msg.get_type()
+            if kind == "BAD_DATA" or kind.startswith("UNKNOWN_"):
+                self.stats["bad_data"] += 1
+                continue
+            self.stats["rx"] += 1
+            if self.tlog:
+                self.tlog.write(msg.get_msgbuf())
+            r = Received(msg, now)
+            for fn in self._listeners:
+                fn(r)
+            for sub in self._subs:
+                if sub.wants(r):
+                    sub.offer(r)
+
+    # --- sending --------------------------------------------------------------------
+    def _on_send(self, msg, *args, **kwargs) -> None:
+        self.stats["tx"] += 1
+        if self.tlog:
+            self.tlog.write(msg.get_msgbuf())
+
+    def heartbeat(self) -> None:
+        self.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE)
+
+    async def command(self, target: int, command: int, *params: float, timeout_s: float = 1.0, retries: int = 3,
+                      name: str | None = None) -> None:
+        """COMMAND_LONG and its COMMAND_ACK; raise CommandRejected unless ACCEPTED."""
+        p = [float(x) for x in params] + [0.0] * (7 - len(params))
+        if name is None:
+            known = mavlink.enums["MAV_CMD"].get(command)
+            name = known.name if known is not None else str(command)
+        with self.subscribe(["COMMAND_ACK"], target) as acks:
+            for attempt in range(retries):
+                self.mav.command_long_send(target, 1, command, attempt, *p)
+                deadline = time.monotonic() + timeout_s
+                while (left := deadline - time.monotonic()) > 0:
+                    try:
+                        ack = (await acks.get(left)).msg
+                    except LinkTimeout:
+                        break
+                    if ack.command != command:
+                        continue
+                    if ack.result == mavlink.MAV_RESULT_IN_PROGRESS:
+                        deadline = time.monotonic() + timeout_s
+                        continue
+                    if ack.result != mavlink.MAV_RESULT_ACCEPTED:
+                        raise CommandRejected(name, result_name(ack.result))
+                    return
+        raise LinkTimeout(f"COMMAND_ACK of {name}", timeout_s * retries)
+
+    async def set_message_interval(self, target: int, name: str, hz: float, timeout_s: float = 1.0) -> None:
+        await self.command(target, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, message_id(name), 1e6 / hz,
+                           timeout_s=timeout_s, name=f"SET_MESSAGE_INTERVAL({name})")
+
+    async def request_message(self, target: int, name: str, timeout_s: float = 1.0) -> None:
+        await self.command(target, mavlink.MAV_CMD_REQUEST_MESSAGE, message_id(name), timeout_s=timeout_s,
+                           name=f"REQUEST_MESSAGE({name})")
+
+    async def set_mode(self, target: int, custom_mode: int, timeout_s: float = 1.0) -> None:
+        await self.command(target, mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                           custom_mode, timeout_s=timeout_s, name=f"DO_SET_MODE({custom_mode})")
+
+    async def arm(self, target: int, timeout_s: float = 1.0) -> None:
+        await self.command(target, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, timeout_s=timeout_s, name="ARM")
+
+    async def takeoff(self, target: int, alt_m: float, timeout_s: float = 1.0) -> None:
+        await self.command(target, mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, alt_m, timeout_s=timeout_s,
+                           name="NAV_TAKEOFF")
+
+    def velocity_ned(self, target: int, time_boot_ms: int, v_ned_m_s, yaw_rate_ned_rad_s: float) -> None:
+        """SET_POSITION_TARGET_LOCAL_NED: velocity plus yaw rate (type_mask 1479)."""
+        self.mav.set_position_target_local_ned_send(
+            time_boot_ms & 0xFFFFFFFF, target, 1, mavlink.MAV_FRAME_LOCAL_NED, TYPE_MASK_VELOCITY_YAW_RATE,
+            0.0, 0.0, 0.0, *v_ned_m_s, 0.0, 0.0, 0.0, 0.0, yaw_rate_ned_rad_s)
+
+    def position_ned(self, target: int, time_boot_ms: int, p_ned_m) -> None:
+        """SET_POSITION_TARGET_LOCAL_NED: hold a point (type_mask 3576)."""
+        self.mav.set_position_target_local_ned_send(
+            time_boot_ms & 0xFFFFFFFF, target, 1, mavlink.MAV_FRAME_LOCAL_NED, TYPE_MASK_POSITION,
+            *p_ned_m, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+    def attitude(self, target: int, time_boot_ms: int, q_wxyz, body_yaw_rate_rad_s: float, thrust: float) -> None:
+        """SET_ATTITUDE_TARGET, type_mask 0: the quaternion, roll and pitch rates 0,
+        the yaw rate as feed-forward, and thrust (0.5 holds altitude on ArduPilot)."""
+        self.mav.set_attitude_target_send(time_boot_ms & 0xFFFFFFFF, target, 1, 0, list(q_wxyz), 0.0, 0.0,
+                                          body_yaw_rate_rad_s, thrust)
+
+
+# --- decoding: MAVLink's integer units into SI, NED kept ---------------------------
+
+def local_position(msg) -> tuple[tuple[float, float, float], tuple[float, float, float], float]:
+    """LOCAL_POSITION_NED: (position NED m, velocity NED m/s, time s)."""
+    return (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz), msg.time_boot_ms / 1000.0
+
+
+def global_position(msg) -> tuple[float, float, float, tuple[float, float, float], float]:
+    """GLOBAL_POSITION_INT: (lat_deg, lon_deg, alt_m MSL, velocity NED m/s, time s)."""
+    return (msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0, (msg.vx / 100.0, msg.vy / 100.0, msg.vz / 100.0),
+            msg.time_boot_ms / 1000.0)
+
+
+def follow_target(msg) -> tuple[float, float, float, tuple[float, float, float] | None, float]:
+    """FOLLOW_TARGET: (lat_deg, lon_deg, alt_m MSL, velocity NED m/s or None, time s)."""
+    has_vel = bool(msg.est_capabilities & 0b10)
+    return (msg.lat / 1e7, msg.lon / 1e7, float(msg.alt), tuple(msg.vel) if has_vel else None, msg.timestamp / 1000.0)
+
+
+def home_position(msg) -> tuple[float, float, float]:
+    """HOME_POSITION: (lat_deg, lon_deg, alt_m MSL)."""
+    return msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0

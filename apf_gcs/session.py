@@ -1,0 +1,369 @@
+"""A tracking flight over MAVLink, as one asyncio TaskGroup.
+
+Tasks: the link's reader (fans messages out), the GCS heartbeat (1 Hz), the
+vehicle monitor (mode, armed, landed state, attitude), the target source, the
+status line, and the flight itself (connect, streams, GUIDED, arm, take off,
+track, end). Every wait has a timeout, scaled to wall time by ``speedup``.
+
+The control loop is clocked by the vehicle's LOCAL_POSITION_NED, requested at
+the control rate: each new position is turned into a setpoint at once (the
+latency is the law's compute time, not a timer's phase), on a drift-free
+schedule in vehicle time (next_due += period). If positions stop coming for
+``link_timeout_s`` the link is lost: the stream stops (ArduPilot's own
+GUID_TIMEOUT then stops the vehicle) and the end action is attempted.
+
+Reactions (each tested in tests/test_gcs_integration.py):
+
+* pilot takes over (the mode leaves GUIDED): stop commanding at once, send
+  nothing more, exit code 5;
+* link lost: stop the stream, try the end action, exit code 3;
+* target lost (no fresh sample for ``target_timeout_s``): stream a hold (zero
+  velocity, or level attitude at thrust 0.5) and wait; after
+  ``target_lost_end_s`` end the flight with the end action;
+* Ctrl-C or SIGTERM: a stop setpoint, then the end action, logs, summary;
+* end of the mission: a stop setpoint, then hold (LOITER) or land.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import math
+import signal
+import sys
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import frames
+from . import link as L
+from .errors import ApfError, CommandRejected, LinkTimeout, PilotTookOver
+from .law import LawParams, VehicleScales, track
+from .offline import LOG_COLUMNS, log_row
+
+LIVE_COLUMNS = LOG_COLUMNS + ("vehicle_time_ms", "rx_to_tx_ms", "tx_mono_s")
+
+
+class Interrupted(ApfError):
+    exit_code = 130
+
+
+class TargetLost(ApfError):
+    exit_code = 6
+
+
+@dataclass(frozen=True)
+class FlightConfig:
+    law: LawParams = LawParams()
+    scales: VehicleScales = VehicleScales()
+    output: str = "velocity"  # velocity | attitude
+    rate_hz: float = 20.0
+    takeoff_alt_m: float = 0.5
+    end_action: str = "hold"  # hold | land
+    vehicle_sysid: int = 1
+    duration_s: float | None = None  # of tracking, vehicle time; None: the mission's, or until stopped
+    speedup: float = 1.0  # the vehicle's time over wall time, for wall-clock timeouts
+    heartbeat_timeout_s: float = 10.0  # wall
+    link_timeout_s: float = 2.0  # vehicle time
+    target_timeout_s: float = 1.0  # vehicle time
+    target_lost_end_s: float = 10.0  # vehicle time
+    status_line: bool = True
+
+
+@dataclass
+class VehicleView:
+    """What the monitor task knows of the vehicle."""
+
+    mode: int | None = None
+    armed: bool = False
+    landed_state: int = 0
+    yaw_ned_rad: float | None = None
+    last_heartbeat_mono: float = -math.inf
+    last_rx_mono: float = -math.inf
+    home: tuple[float, float, float] | None = None
+    statustext: list[str] = field(default_factory=list)
+
+
+class Session:
+    def __init__(self, link: L.Link, cfg: FlightConfig, target, trajectory=None) -> None:
+        self.link, self.cfg, self.target, self.traj = link, cfg, target, trajectory
+        self.view = VehicleView()
+        self.rows: list[list[float]] = []
+        self.stats: Counter[str] = Counter()
+        self.stop_requested = False
+        self.pilot_mode: int | None = None  # set when someone else changed the mode
+        self.tracking = False
+        self.airborne = False
+        self.end_reason = "not started"
+        self._wall = lambda vehicle_s: vehicle_s / max(cfg.speedup, 1e-3)
+        self._last_err = math.nan
+        self._loop_hz = 0.0
+
+    # --- background tasks ---------------------------------------------------------------
+    async def heartbeat_loop(self) -> None:
+        while True:
+            self.link.heartbeat()
+            await asyncio.sleep(1.0)
+
+    def on_message(self, r: L.Received) -> None:
+        """The monitor: a listener on the reader, so the view is never behind."""
+        if r.sysid != self.cfg.vehicle_sysid:
+            return
+        self.view.last_rx_mono = r.rx_mono_s
+        m = r.msg
+        kind = r.type
+        if kind == "HEARTBEAT":
+            if m.type == L.mavlink.MAV_TYPE_GCS:
+                return
+            self.view.last_heartbeat_mono = r.rx_mono_s
+            self.view.armed = bool(m.base_mode & L.ARMED_FLAG)
+            if self.tracking and m.custom_mode != L.GUIDED and self.pilot_mode is None:
+                self.pilot_mode = m.custom_mode  # a pilot (or anyone) took over
+            self.view.mode = m.custom_mode
+        elif kind == "ATTITUDE":
+            self.view.yaw_ned_rad = m.yaw
+        elif kind == "EXTENDED_SYS_STATE":
+            self.view.landed_state = m.landed_state
+        elif kind == "HOME_POSITION":
+            self.view.home = L.home_position(m)
+            if hasattr(self.target, "set_home"):
+                self.target.set_home(*self.view.home)
+        elif kind == "STATUSTEXT":
+            self.view.statustext.append(m.text)
+
+    async def status_loop(self) -> None:
+        if not (self.cfg.status_line and sys.stderr.isatty()):
+            return
+        while True:
+            await asyncio.sleep(0.5)
+            age_ms = (time.monotonic() - self.view.last_rx_mono) * 1000
+            mode = {4: "GUIDED", 5: "LOITER", 9: "LAND", 17: "BRAKE", 0: "STABILIZE"}.get(self.view.mode,
+                                                                                      str(self.view.mode))
+            print(f"\r{mode:9} {'ARMED' if self.view.armed else 'disarmed':8} link {age_ms:6.0f} ms  "
+                  f"error {self._last_err:5.2f} m  loop {self._loop_hz:5.1f} Hz ", end="", file=sys.stderr,
+                  flush=True)
+
+    # --- waiting, always with a timeout -------------------------------------------------
+    def check(self) -> None:
+        if self.pilot_mode is not None:
+            raise PilotTookOver(f"the vehicle left GUIDED (mode {self.pilot_mode}): apf-gcs stopped commanding")
+        if self.stop_requested:
+            raise Interrupted("interrupted")
+
+    async def until(self, cond, vehicle_s: float, what: str) -> None:
+        """Wait until cond() is true; the timeout is in vehicle seconds."""
+        timeout = self._wall(vehicle_s) + 2.0
+        deadline = time.monotonic() + timeout
+        while not cond():
+            self.check()
+            if time.monotonic() > deadline:
+                raise LinkTimeout(what, timeout)
+            await asyncio.sleep(0.005)
+
+    async def wait_heartbeat(self) -> None:
+        t0 = time.monotonic()
+        while self.view.mode is None:
+            self.check()
+            if time.monotonic() - t0 > self.cfg.heartbeat_timeout_s:
+                raise LinkTimeout(f"a heartbeat from system {self.cfg.vehicle_sysid}", self.cfg.heartbeat_timeout_s)
+            await asyncio.sleep(0.01)
+
+    def cmd_timeout(self) -> float:
+        return max(0.3, min(1.5, self._wall(1.0) + 0.2))
+
+    # --- the flight ---------------------------------------------------------------------
+    async def setup(self) -> None:
+        sysid, t = self.cfg.vehicle_sysid, self.cmd_timeout()
+        for name, hz in (("LOCAL_POSITION_NED", self.cfg.rate_hz), ("ATTITUDE", self.cfg.rate_hz),
+                         ("EXTENDED_SYS_STATE", 2.0), ("HEARTBEAT", 1.0)):
+            await self.link.set_message_interval(sysid, name, hz, timeout_s=t)
+        with contextlib.suppress(CommandRejected, LinkTimeout):
+            await self.link.request_message(sysid, "HOME_POSITION", timeout_s=t)
+
+    async def take_off(self) -> None:
+        sysid, t = self.cfg.vehicle_sysid, self.cmd_timeout()
+        await self.link.set_mode(sysid, L.GUIDED, timeout_s=t)
+        await self.until(lambda: self.view.mode == L.GUIDED, 3.0, "the vehicle to report GUIDED")
+        await self.link.arm(sysid, timeout_s=t)
+        await self.until(lambda: self.view.armed, 3.0, "the vehicle to report armed")
+        await self.link.takeoff(sysid, self.cfg.takeoff_alt_m, timeout_s=t)
+        self.airborne = True
+        self.tracking = True  # from here on a mode change is a pilot taking over
+        alt = self.cfg.takeoff_alt_m
+        with self.link.subscribe(["LOCAL_POSITION_NED"], sysid, maxsize=4) as sub:
+            while True:
+                self.check()
+                r = await sub.get(self._wall(self.cfg.link_timeout_s) + 1.0, "LOCAL_POSITION_NED during take-off")
+                if -r.msg.z >= alt - 0.05:
+                    return
+                if r.msg.time_boot_ms / 1000.0 > self._takeoff_deadline(r.msg.time_boot_ms):
+                    raise LinkTimeout(f"the vehicle to reach {alt:g} m", alt / 0.3 + 20)
+
+    def _takeoff_deadline(self, t_ms: int) -> float:
+        if not hasattr(self, "_t_takeoff_s"):
+            self._t_takeoff_s = t_ms / 1000.0
+        return self._t_takeoff_s + self.cfg.takeoff_alt_m / 0.3 + 20.0
+
+    def hold_setpoint(self, t_ms: int) -> None:
+        """A stop: zero velocity, or level attitude holding altitude."""
+        if self.cfg.output == "velocity":
+            self.link.velocity_ned(self.cfg.vehicle_sysid, t_ms, (0.0, 0.0, 0.0), 0.0)
+        else:
+            yaw = self.view.yaw_ned_rad or 0.0
+            self.link.attitude(self.cfg.vehicle_sysid, t_ms, frames.euler_to_quaternion(0.0, 0.0, yaw), 0.0, 0.5)
+        self.stats["hold_setpoints"] += 1
+
+    def send_command(self, out, t_ms: int) -> None:
+        s, sysid = self.cfg.scales, self.cfg.vehicle_sysid
+        if self.cfg.output == "velocity":
+            sp = out.velocity
+            self.link.velocity_ned(sysid, t_ms, frames.enu_to_ned(sp.velocity_enu_m_s),
+                                   frames.yaw_rate_enu_to_ned(sp.yaw_rate_enu_rad_s))
+        else:
+            c = out.commands
+            roll, pitch = frames.tilt_flu_to_mavlink(c.roll * s.roll_angle_rad, c.pitch * s.pitch_angle_rad)
+            q = frames.euler_to_quaternion(roll, pitch, self.view.yaw_ned_rad or 0.0)
+            self.link.attitude(sysid, t_ms, q, frames.yaw_rate_enu_to_ned(c.yaw_rate * s.yaw_rate_rad_s),
+                               0.5 + 0.5 * c.vertical)
+        self.stats["setpoints"] += 1
+
+    async def track(self) -> str:
+        cfg = self.cfg
+        period_ms = 1000.0 / cfg.rate_hz
+        next_due = None
+        t0_ms = None
+        lost_since_ms = None
+        duration_s = cfg.duration_s if cfg.duration_s is not None else (
+            self.traj.duration_s if self.traj is not None else math.inf)
+        tick_times = []
+        with self.link.subscribe(["LOCAL_POSITION_NED"], cfg.vehicle_sysid, maxsize=4) as sub:
+            while True:
+                self.check()
+                r = await sub.get(self._wall(cfg.link_timeout_s), "LOCAL_POSITION_NED (link lost)")
+                t_ms = r.msg.time_boot_ms
+                if next_due is not None and t_ms + 0.25 * period_ms < next_due:
+                    continue  # faster than our rate: skip
+                next_due = (next_due or t_ms) + period_ms
+                if next_due < t_ms:
+                    next_due = t_ms + period_ms  # a gap: resume the schedule from now
+                if t0_ms is None:
+                    t0_ms = t_ms
+                    if hasattr(self.target, "start"):
+                        self.target.start(t_ms / 1000.0)
+                mission_t = (t_ms - t0_ms) / 1000.0
+                if mission_t >= duration_s:
+                    return "mission complete"
+                p_ned, v_ned, _ = L.local_position(r.msg)
+                pos, vel = frames.ned_to_enu(p_ned), frames.ned_to_enu(v_ned)
+                yaw = frames.yaw_ned_to_enu(self.view.yaw_ned_rad or 0.0)
+                now = time.monotonic()
+                sample = self.target.sample(t_ms / 1000.0, now)
+                if sample is None:
+                    self.hold_setpoint(t_ms)
+                    lost_since_ms = lost_since_ms if lost_since_ms is not None else t_ms
+                    self.stats["target_lost_ticks"] += 1
+                    if (t_ms - lost_since_ms) / 1000.0 > cfg.target_lost_end_s:
+                        return "target lost"
+                    continue
+                lost_since_ms = None
+                out = track(pos, yaw, sample.position_enu_m, sample.velocity_enu_m_s, cfg.law, cfg.scales)
+                self.send_command(out, t_ms)
+                tx = time.monotonic()
+                self.rows.append(log_row(mission_t, sample.position_enu_m, sample.velocity_enu_m_s, pos, vel, yaw, out)
+                                 + [t_ms, (tx - r.rx_mono_s) * 1000.0, tx])
+                self._last_err = self.rows[-1][LOG_COLUMNS.index("error_m")]
+                tick_times.append(tx)
+                if len(tick_times) > 20:
+                    tick_times.pop(0)
+                    self._loop_hz = 20 / (tick_times[-1] - tick_times[0]) * (1 / max(cfg.speedup, 1e-3))
+
+    async def end(self, reason: str) -> None:
+        """Stop, then hold or land. Best effort: errors are reported, not raised."""
+        self.tracking = False
+        if self.pilot_mode is not None or not self.airborne:
+            return
+        sysid, t = self.cfg.vehicle_sysid, self.cmd_timeout()
+        t_ms = int(self.rows[-1][LIVE_COLUMNS.index("vehicle_time_ms")]) if self.rows else 0
+        for _ in range(3):
+            self.hold_setpoint(t_ms)
+        try:
+            if self.cfg.end_action == "land":
+                await self.link.set_mode(sysid, L.LAND, timeout_s=t)
+                self.stop_requested = False
+                await self.until(lambda: not self.view.armed, self.cfg.takeoff_alt_m / 0.4 + 30.0,
+                                 "the vehicle to land and disarm")
+            else:
+                await self.link.set_mode(sysid, L.LOITER, timeout_s=t)
+        except ApfError as exc:
+            self.stats["end_action_failed"] += 1
+            print(f"apf-gcs: warning: end action {self.cfg.end_action} failed: {exc}", file=sys.stderr)
+
+    async def flight(self) -> str:
+        try:
+            await self.wait_heartbeat()
+            await self.setup()
+            await self.take_off()
+            reason = await self.track()
+        except Interrupted:
+            reason = "interrupted"
+        except PilotTookOver:
+            self.end_reason = "pilot took over"
+            raise
+        except LinkTimeout:
+            self.end_reason = "link lost" if self.airborne else "no vehicle"
+            await self.end(self.end_reason)
+            raise
+        self.end_reason = reason
+        await self.end(reason)
+        return reason
+
+    async def run(self) -> str:
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.add_signal_handler(sig, self.request_stop)
+        self.link.add_listener(self.on_message)
+        try:
+            async with asyncio.TaskGroup() as tg:
+                background = [tg.create_task(c) for c in (self.link.run_reader(), self.heartbeat_loop(),
+                                                          self.target.run(), self.status_loop())]
+                flight = tg.create_task(self.flight())
+                flight.add_done_callback(lambda _: [b.cancel() for b in background])
+        except* ApfError as group:
+            raise group.exceptions[0] from None
+        finally:
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                loop.remove_signal_handler(sig)
+            if self.cfg.status_line and sys.stderr.isatty():
+                print(file=sys.stderr)
+        return flight.result()
+
+    def request_stop(self) -> None:
+        self.stop_requested = True
+
+    # --- results ------------------------------------------------------------------------
+    def log_array(self) -> np.ndarray:
+        return np.asarray(self.rows, dtype=float).reshape(-1, len(LIVE_COLUMNS))
+
+
+def write_logs(session: Session, log_dir: Path, name: str, tracking_from_s: float) -> dict:
+    """The CSV, the figure and the summary of a flight; returns the summary."""
+    from .offline import metrics
+    from .runlog import write_run
+
+    log = session.log_array()
+    summary = {"mission": name, "end_reason": session.end_reason}
+    if len(log):
+        csv_path, png_path = write_run(log_dir, name, log, tracking_from_s, columns=LIVE_COLUMNS)
+        m = metrics(log[:, : len(LOG_COLUMNS)], tracking_from_s)
+        lat = log[:, LIVE_COLUMNS.index("rx_to_tx_ms")]
+        summary.update(m.as_dict())
+        summary.update(csv=str(csv_path), png=str(png_path), latency_ms_median=float(np.median(lat)),
+                       latency_ms_p99=float(np.percentile(lat, 99)))
+    summary.update(setpoints=session.stats["setpoints"], hold_setpoints=session.stats["hold_setpoints"],
+                   target_stats=dict(session.target.stats), link_stats=dict(session.link.stats))
+    if session.link.tlog:
+        summary["tlog"] = str(session.link.tlog.path)
+    return summary

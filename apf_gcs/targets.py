@@ -1,0 +1,261 @@
+"""Target sources: where the point to track comes from.
+
+Every source gives :meth:`sample` -> a :class:`TargetSample` (position ENU m,
+velocity ENU m/s) or ``None`` when it has nothing fresh (the session's
+target-lost reaction then holds the vehicle). Sources:
+
+* :class:`MissionTarget` - the virtual point of a mission file, timed on the
+  vehicle's clock (time_boot_ms), so it stays consistent under --speedup.
+* :class:`LpsTarget` - an external local positioning feed over UDP (OptiTrack,
+  UWB, a ground robot's odometry). One datagram holds one or more lines, each
+  a sample in the mission's local ENU frame, either JSON::
+
+      {"t": 12.35, "x": 1.0, "y": 2.0, "z": 0.5}            # t in s, x y z in m
+      {"t": 12.40, "x": 1.0, "y": 2.1, "z": 0.5, "vx": 0, "vy": 2.0, "vz": 0}
+
+  or CSV: ``t,x,y,z`` or ``t,x,y,z,vx,vy,vz``. ``t`` is the sender's clock
+  (seconds, any origin, increasing).
+* :class:`MavlinkTarget` - another MAVLink system, chosen by sysid, followed
+  from its LOCAL_POSITION_NED, GLOBAL_POSITION_INT or FOLLOW_TARGET.
+
+For the feeds, V_T is the velocity the message carries where it has one, and
+otherwise the output of :class:`VelocityEstimator`: the finite difference of
+consecutive accepted samples (their own timestamps), smoothed by a first-order
+low-pass with time constant ``tau_s`` (0.3 s): v += (1 - exp(-dt/tau)) (v_raw - v).
+Non-finite, duplicate (same t), out-of-order (older t) and implausible (a jump
+faster than 30 m/s) samples are rejected and counted in ``stats``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import math
+import time
+from collections import Counter
+from dataclasses import dataclass
+
+from . import frames
+from .frames import Vec3
+from .mission import Trajectory
+
+MAX_SPEED_M_S = 30.0
+
+
+@dataclass(frozen=True, slots=True)
+class TargetSample:
+    position_enu_m: Vec3
+    velocity_enu_m_s: Vec3
+
+
+class MissionTarget:
+    """The mission's virtual point; mission time 0 is ``start(vehicle_time_s)``."""
+
+    name = "mission"
+
+    def __init__(self, traj: Trajectory) -> None:
+        self.traj = traj
+        self.t0_s: float | None = None
+        self.stats: Counter[str] = Counter()
+
+    def start(self, vehicle_time_s: float) -> None:
+        self.t0_s = vehicle_time_s
+
+    def mission_time_s(self, vehicle_time_s: float) -> float:
+        return vehicle_time_s - (self.t0_s if self.t0_s is not None else vehicle_time_s)
+
+    def sample(self, vehicle_time_s: float, now_mono_s: float) -> TargetSample:
+        pos, vel = self.traj.at(self.mission_time_s(vehicle_time_s))
+        return TargetSample(pos, vel)
+
+    async def run(self) -> None:  # nothing to receive
+        return None
+
+
+class VelocityEstimator:
+    """Accepts timestamped positions, rejects bad ones, estimates velocity."""
+
+    def __init__(self, tau_s: float = 0.3, stats: Counter | None = None) -> None:
+        self.tau_s = tau_s
+        self.stats = stats if stats is not None else Counter()
+        self.t_s: float | None = None
+        self.p: Vec3 | None = None
+        self.v: Vec3 = (0.0, 0.0, 0.0)
+        self.given_v: Vec3 | None = None
+
+    def add(self, t_s: float, p: Vec3, v: Vec3 | None = None) -> bool:
+        """One sample in the sender's clock; True if accepted."""
+        if not all(math.isfinite(x) for x in (t_s, *p, *(v or ()))):
+            self.stats["rejected_non_finite"] += 1
+            return False
+        if self.t_s is not None:
+            if t_s == self.t_s:
+                self.stats["rejected_duplicate"] += 1
+                return False
+            if t_s < self.t_s:
+                self.stats["rejected_out_of_order"] += 1
+                return False
+            dt = t_s - self.t_s
+            raw = tuple((p[k] - self.p[k]) / dt for k in range(3))
+            if math.hypot(*raw) > MAX_SPEED_M_S:
+                self.stats["rejected_jump"] += 1
+                return False
+            a = 1.0 - math.exp(-dt / self.tau_s)
+            self.v = tuple(self.v[k] + a * (raw[k] - self.v[k]) for k in range(3))
+        self.t_s, self.p, self.given_v = t_s, tuple(p), (tuple(v) if v is not None else None)
+        self.stats["accepted"] += 1
+        return True
+
+    @property
+    def velocity(self) -> Vec3:
+        return self.given_v if self.given_v is not None else self.v
+
+
+class _FeedTarget:
+    """A target fed by timestamped samples; fresh for ``timeout_s`` of wall time."""
+
+    name = "feed"
+
+    def __init__(self, timeout_s: float) -> None:
+        self.timeout_s = timeout_s
+        self.stats: Counter[str] = Counter()
+        self.est = VelocityEstimator(stats=self.stats)
+        self.last_rx_mono_s = -math.inf
+
+    def accept(self, t_s: float, p_enu: Vec3, v_enu: Vec3 | None) -> bool:
+        ok = self.est.add(t_s, p_enu, v_enu)
+        if ok:
+            self.last_rx_mono_s = time.monotonic()
+        return ok
+
+    def sample(self, vehicle_time_s: float, now_mono_s: float) -> TargetSample | None:
+        if self.est.p is None or now_mono_s - self.last_rx_mono_s > self.timeout_s:
+            return None
+        return TargetSample(self.est.p, self.est.velocity)
+
+
+class LpsTarget(_FeedTarget):
+    """An external local positioning feed: JSON-line or CSV datagrams over UDP."""
+
+    name = "lps"
+
+    def __init__(self, host: str, port: int, timeout_s: float) -> None:
+        super().__init__(timeout_s)
+        self.host, self.port = host, port
+        self.transport = None
+
+    def feed(self, data: bytes) -> None:
+        """Parse one datagram (any number of lines)."""
+        self.stats["datagrams"] += 1
+        try:
+            text = data.decode("utf-8")
+        except UnicodeDecodeError:
+            self.stats["rejected_undecodable"] += 1
+            return
+        for line in text.splitlines():
+            line = line.strip()
+            if not line:
+                continue
+            parsed = parse_lps_line(line)
+            if parsed is None:
+                self.stats["rejected_malformed"] += 1
+                continue
+            self.accept(*parsed)
+
+    async def run(self) -> None:
+        loop = asyncio.get_running_loop()
+        feed = self.feed
+
+        class Proto(asyncio.DatagramProtocol):
+            def datagram_received(self, data, addr):
+                feed(data)
+
+        self.transport, _ = await loop.create_datagram_endpoint(Proto, local_addr=(self.host, self.port))
+        try:
+            await asyncio.Future()  # until cancelled
+        finally:
+            self.transport.close()
+
+    @property
+    def bound_port(self) -> int | None:
+        with contextlib.suppress(Exception):
+            return self.transport.get_extra_info("sockname")[1]
+        return None
+
+
+def parse_lps_line(line: str) -> tuple[float, Vec3, Vec3 | None] | None:
+    """One LPS sample: (t_s, position ENU, velocity ENU or None), or None if malformed."""
+    try:
+        if line.startswith("{"):
+            d = json.loads(line)
+            if not isinstance(d, dict):
+                return None
+            vals = [d["t"], d["x"], d["y"], d["z"]]
+            vel = [d["vx"], d["vy"], d["vz"]] if "vx" in d else None
+        else:
+            parts = line.split(",")
+            if len(parts) not in (4, 7):
+                return None
+            vals, vel = parts[:4], (parts[4:] if len(parts) == 7 else None)
+        nums = [float(x) for x in vals + (vel or [])]
+        if any(isinstance(x, bool) for x in vals + (vel or [])):
+            return None
+    except (ValueError, KeyError, TypeError, json.JSONDecodeError, RecursionError):
+        return None
+    t, x, y, z = nums[:4]
+    return t, (x, y, z), (tuple(nums[4:]) if vel else None)
+
+
+class MavlinkTarget(_FeedTarget):
+    """Another MAVLink system as the target, by sysid.
+
+    LOCAL_POSITION_NED is used as it is: the target must share the follower's
+    local origin (two vehicles with the same home, or a robot publishing in the
+    same frame). GLOBAL_POSITION_INT and FOLLOW_TARGET are converted to the
+    follower's local frame about the follower's HOME_POSITION (``set_home``).
+    """
+
+    name = "mavlink"
+    TYPES = ("LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "FOLLOW_TARGET")
+
+    def __init__(self, link, sysid: int, timeout_s: float, prefer: str = "auto") -> None:
+        super().__init__(timeout_s)
+        self.link, self.sysid, self.prefer = link, sysid, prefer
+        self.home: tuple[float, float, float] | None = None
+        self._have_local = False
+
+    def set_home(self, lat_deg: float, lon_deg: float, alt_m: float) -> None:
+        self.home = (lat_deg, lon_deg, alt_m)
+
+    def on_message(self, msg) -> None:
+        from . import link as L
+
+        kind = msg.get_type()
+        if self.prefer != "auto" and kind != self.prefer:
+            return
+        if kind == "LOCAL_POSITION_NED":
+            self._have_local = True
+            p, v, t = L.local_position(msg)
+            self.accept(t, frames.ned_to_enu(p), frames.ned_to_enu(v))
+            return
+        if self._have_local and self.prefer == "auto":
+            return  # the local frame, when it is there, wins
+        if self.home is None:
+            self.stats["waiting_for_home"] += 1
+            return
+        if kind == "GLOBAL_POSITION_INT":
+            lat, lon, alt, v, t = L.global_position(msg)
+        else:
+            lat, lon, alt, v, t = L.follow_target(msg)
+        if not all(math.isfinite(x) for x in (lat, lon, alt)) or abs(lat) > 90 or abs(lon) > 180:
+            self.stats["rejected_non_finite"] += 1
+            return
+        ned = frames.geodetic_to_ned(lat, lon, alt, *self.home)
+        self.accept(t, frames.ned_to_enu(ned), frames.ned_to_enu(v) if v is not None else None)
+
+    async def run(self) -> None:
+        with self.link.subscribe(self.TYPES, self.sysid, maxsize=256) as sub:
+            while True:
+                r = await sub.queue.get()
+                self.on_message(r.msg)
