@@ -96,6 +96,8 @@ def build_parser() -> OneLineParser:
                    help="s without a fresh target sample before holding (1.0)")
     p.add_argument("--target-lost-end", type=number(), default=None,
                    help="s of a lost target before ending the flight (10)")
+    p.add_argument("--metrics-from", type=number(), default=None,
+                   help="summary metrics from this tracking time on, s (default: the mission's start_delay_s, or 0)")
     p.add_argument("--log-dir", type=Path, default=None, help="where the .tlog, CSV and PNG go (runs/<name>-<time>)")
     p.add_argument("--sim-param", action="append", default=None, metavar="NAME=VALUE",
                    help="bundled sim: set one of its parameters (wind, noise, ...), repeatable")
@@ -168,7 +170,11 @@ async def fly(args, law, scales) -> int:
         link.close()
         if sim is not None:
             stop_process(sim)
-    summary = write_logs(session, log_dir, name, traj.start_delay_s if traj else 0.0)
+    if args.metrics_from is not None:
+        metrics_from = args.metrics_from
+    else:
+        metrics_from = traj.start_delay_s if traj is not None and target_spec[0] == "mission" else 0.0
+    summary = write_logs(session, log_dir, name, metrics_from)
     summary["exit_code"] = code
     (log_dir / "summary.json").write_text(json.dumps(summary, indent=1) + "\n", encoding="utf-8")
     if args.json:

@@ -243,6 +243,7 @@ class Session:
             while True:
                 self.check()
                 r = await sub.get(self._wall(cfg.link_timeout_s), "LOCAL_POSITION_NED (link lost)")
+                self.check()  # the reader may have seen a mode change while this position waited
                 t_ms = r.msg.time_boot_ms
                 if next_due is not None and t_ms + 0.25 * period_ms < next_due:
                     continue  # faster than our rate: skip

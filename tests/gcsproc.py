@@ -1,0 +1,67 @@
+"""Run apf-gcs (and apf-sim) as processes for the loopback integration tests."""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+os.environ["MAVLINK20"] = "1"
+from pymavlink import mavutil  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+MISSIONS = ROOT / "missions"
+
+
+def free_udp_port() -> int:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+def gcs(*args: str, log_dir: Path, timeout_s: float = 120.0, **popen) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "apf_gcs", *args, "--log-dir", str(log_dir), "--quiet", "--json"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **popen)
+
+
+def finish(proc: subprocess.Popen, timeout_s: float = 120.0) -> tuple[int, dict, str]:
+    out, err = proc.communicate(timeout=timeout_s)
+    summary = json.loads(out.strip().splitlines()[-1]) if out.strip() else {}
+    return proc.returncode, summary, err
+
+
+def sim(*args: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "sim", *args], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True)
+
+
+def stop(proc: subprocess.Popen) -> str:
+    if proc.poll() is None:
+        proc.terminate()
+    try:
+        _, err = proc.communicate(timeout=10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        _, err = proc.communicate()
+    return err or ""
+
+
+def sim_stats(text: str) -> dict:
+    for line in text.splitlines():
+        if line.startswith("apf-sim: stats "):
+            return json.loads(line[len("apf-sim: stats "):])
+    raise AssertionError(f"no stats line in: {text!r}")
+
+
+def tlog_messages(path: Path) -> list:
+    """Every message of a .tlog, read back with pymavlink's own log reader."""
+    log = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
+    msgs = []
+    while (m := log.recv_match()) is not None:
+        msgs.append(m)
+    return msgs

@@ -1,0 +1,211 @@
+"""apf-gcs and apf-sim as separate processes on 127.0.0.1, at --speedup >= 10."""
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from apf_gcs.mission import load_mission
+from apf_gcs.offline import simulate
+from gcsproc import MISSIONS, ROOT, finish, free_udp_port, gcs, sim, sim_stats, stop, tlog_messages
+
+pytestmark = pytest.mark.integration
+SPEEDUP = "20"
+
+
+@pytest.mark.parametrize("output", ["velocity", "attitude"])
+@pytest.mark.parametrize("mission", ["rectangle", "triangle", "circle", "figure_eight"])
+def test_flight_tracks_like_the_offline_simulation(tmp_path, mission, output):
+    path = MISSIONS / f"{mission}.yaml"
+    rc, summary, err = finish(gcs("--mission", str(path), "--speedup", SPEEDUP, "--output", output,
+                                  log_dir=tmp_path))
+    assert rc == 0, err
+    assert summary["end_reason"] == "mission complete"
+    offline = simulate(load_mission(path), output=output).metrics.rms_error_m
+    assert summary["rms_error_m"] == pytest.approx(offline, rel=0.25), (summary["rms_error_m"], offline)
+    assert summary["steps"] > 3900  # 20 Hz for 200 s of vehicle time
+    # complete logs: the CSV, the figure, a .tlog that pymavlink's log reader reads in both directions
+    assert (tmp_path / f"{mission}.png").stat().st_size > 10_000
+    kinds = {m.get_type() for m in tlog_messages(tmp_path / "flight.tlog")}
+    sent = "SET_POSITION_TARGET_LOCAL_NED" if output == "velocity" else "SET_ATTITUDE_TARGET"
+    assert {sent, "LOCAL_POSITION_NED", "ATTITUDE", "HEARTBEAT", "COMMAND_LONG", "COMMAND_ACK"} <= kinds
+    assert sim_stats((tmp_path / "apf-sim.log").read_text())["mode"] == "LOITER"  # holding at the end
+
+
+def test_mavlogdump_reads_the_tlog(tmp_path):
+    rc, _, err = finish(gcs("--mission", str(MISSIONS / "circle.yaml"), "--speedup", SPEEDUP, "--duration", "5",
+                            log_dir=tmp_path))
+    assert rc == 0, err
+    dump = subprocess.run([sys.executable, "-m", "pymavlink.tools.mavlogdump", "--types", "SET_POSITION_TARGET_LOCAL_NED",
+                           str(tmp_path / "flight.tlog")], capture_output=True, text=True, timeout=60)
+    if dump.returncode != 0:  # older pymavlink: the script is installed but not importable as a module
+        dump = subprocess.run(["mavlogdump.py", "--types", "SET_POSITION_TARGET_LOCAL_NED",
+                               str(tmp_path / "flight.tlog")], capture_output=True, text=True, timeout=60)
+    assert dump.returncode == 0, dump.stderr
+    lines = [ln for ln in dump.stdout.splitlines() if "SET_POSITION_TARGET_LOCAL_NED" in ln]
+    assert len(lines) > 90 and "type_mask : 1479" in lines[-1]
+
+
+def test_lps_feed_is_tracked(tmp_path):
+    port = free_udp_port()
+    flight = gcs("--target", f"lps:127.0.0.1:{port}", "--speedup", "10", "--duration", "60", "--metrics-from", "20",
+                 log_dir=tmp_path)
+    time.sleep(1.0)
+    sender = subprocess.Popen([sys.executable, str(ROOT / "examples" / "lps_sender.py"), "--port", str(port),
+                               "--speedup", "10", "--start-delay", "20", "--duration", "200"])
+    try:
+        # garbage on the same port is rejected and counted, never fatal
+        import socket
+
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        for junk in (b"\xff\xfe", b"{not json", b'{"t": 1, "x": "nan"}', b"1,2,3", b'{"t": NaN, "x": 1, "y": 2, "z": 3}',
+                     b"5,1e999,0,0", b"[1,2,3,4]"):
+            s.sendto(junk, ("127.0.0.1", port))
+        rc, summary, err = finish(flight)
+    finally:
+        sender.kill()
+        sender.wait()
+    assert rc == 0, err
+    assert summary["rms_error_m"] < 0.5
+    rejected = sum(v for k, v in summary["target_stats"].items() if k.startswith("rejected"))
+    assert rejected >= 6 and summary["target_stats"]["accepted"] > 300
+
+
+def test_a_second_vehicle_is_tracked_over_mavlink(tmp_path):
+    port = free_udp_port()
+    target = sim("--sysid", "2", "--mission", str(MISSIONS / "circle_target.yaml"), "--mavlink",
+                 f"udpout:127.0.0.1:{port}", "--speedup", "10")
+    vehicle = sim("--sysid", "1", "--mavlink", f"udpout:127.0.0.1:{port}", "--speedup", "10")
+    try:
+        rc, summary, err = finish(gcs("--connect", f"udpin:127.0.0.1:{port}", "--target", "mavlink:2",
+                                      "--speedup", "10", "--duration", "60", "--metrics-from", "15",
+                                      log_dir=tmp_path))
+    finally:
+        stop(target)
+        vstats = sim_stats(stop(vehicle))
+    assert rc == 0, err
+    assert summary["rms_error_m"] < 0.5
+    assert summary["target_stats"]["accepted"] > 400
+    assert vstats["mode"] == "LOITER"
+
+
+@pytest.mark.parametrize("end", ["hold", "land"])
+def test_sigint_mid_flight_leaves_it_holding_or_landed_with_complete_logs(tmp_path, end):
+    flight = gcs("--mission", str(MISSIONS / "rectangle.yaml"), "--speedup", "10", "--end", end, log_dir=tmp_path)
+    deadline = time.monotonic() + 30
+    while not (tmp_path / "flight.tlog").exists() or (tmp_path / "flight.tlog").stat().st_size < 200_000:
+        assert time.monotonic() < deadline and flight.poll() is None
+        time.sleep(0.2)
+    flight.send_signal(signal.SIGINT)
+    rc, summary, err = finish(flight, timeout_s=60)
+    assert rc == 130, err
+    assert summary["end_reason"] == "interrupted" and summary["steps"] > 10
+    stats = sim_stats((tmp_path / "apf-sim.log").read_text())
+    if end == "land":
+        assert (stats["landed"], stats["armed"]) == ("ON_GROUND", False)
+    else:
+        assert (stats["mode"], stats["landed"]) == ("LOITER", "IN_AIR")
+    msgs = tlog_messages(tmp_path / "flight.tlog")
+    # the stream stopped with a stop setpoint: zero velocity, then the end action's mode change
+    stops = [m for m in msgs if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED"][-3:]
+    assert all((m.vx, m.vy, m.vz, m.yaw_rate) == (0, 0, 0, 0) for m in stops)
+    assert json.loads((tmp_path / "summary.json").read_text())["exit_code"] == 130
+    assert (tmp_path / "rectangle.csv").read_text().count("\n") == summary["steps"] + 1
+
+
+def test_a_pilot_taking_over_stops_apf_gcs_commanding(tmp_path):
+    import os
+
+    os.environ["MAVLINK20"] = "1"
+    from pymavlink import mavutil
+
+    port = free_udp_port()
+    vehicle = sim("--mavlink", f"udpin:127.0.0.1:{port}", "--speedup", "10")
+    pilot = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=254, dialect="ardupilotmega")
+    try:
+        flight = gcs("--connect", f"udpout:127.0.0.1:{port}", "--mission", str(MISSIONS / "circle.yaml"),
+                     "--speedup", "10", log_dir=tmp_path)
+        pilot.mav.heartbeat_send(6, 8, 0, 0, 0)
+        deadline = time.monotonic() + 30
+        while True:  # wait until tracking is under way
+            m = pilot.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=1)
+            pilot.mav.heartbeat_send(6, 8, 0, 0, 0)
+            if m is not None and m.time_boot_ms > 25_000:
+                break
+            assert time.monotonic() < deadline
+        pilot.mav.command_long_send(1, 1, 176, 0, 1, 5, 0, 0, 0, 0, 0)  # DO_SET_MODE LOITER
+        rc, summary, err = finish(flight, timeout_s=30)
+    finally:
+        vstats = sim_stats(stop(vehicle))
+        pilot.close()
+    assert rc == 5, err
+    assert "left GUIDED" in err
+    assert vstats["mode"] == "LOITER" and vstats["armed"]  # the pilot's mode stands
+    msgs = tlog_messages(tmp_path / "flight.tlog")
+    i = next(i for i, m in enumerate(msgs) if m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 1
+             and m.custom_mode == 5)
+    after = [m for m in msgs[i:] if m.get_type() in ("SET_POSITION_TARGET_LOCAL_NED", "COMMAND_LONG")]
+    assert after == []  # nothing sent once the pilot had the vehicle
+
+
+def test_link_loss_ends_the_flight_with_exit_3_and_logs(tmp_path):
+    port = free_udp_port()
+    vehicle = sim("--mavlink", f"udpout:127.0.0.1:{port}", "--speedup", "10")
+    flight = gcs("--connect", f"udpin:127.0.0.1:{port}", "--mission", str(MISSIONS / "circle.yaml"), "--speedup", "10",
+                 log_dir=tmp_path)
+    time.sleep(6.0)
+    vehicle.kill()
+    vehicle.wait()
+    t0 = time.monotonic()
+    rc, summary, err = finish(flight, timeout_s=60)
+    assert rc == 3, err
+    assert "link lost" in summary["end_reason"] and "LOCAL_POSITION_NED" in err
+    assert time.monotonic() - t0 < 15
+    assert (tmp_path / "circle.csv").exists() and tlog_messages(tmp_path / "flight.tlog")
+
+
+def test_a_lost_target_makes_it_hold_then_end(tmp_path):
+    port = free_udp_port()
+    flight = gcs("--target", f"lps:127.0.0.1:{port}", "--speedup", "10", "--duration", "120",
+                 "--target-lost-end", "10", "--end", "hold", log_dir=tmp_path)
+    sender = subprocess.Popen([sys.executable, str(ROOT / "examples" / "lps_sender.py"), "--port", str(port),
+                               "--speedup", "10", "--start-delay", "5", "--duration", "25"])
+    try:
+        rc, summary, err = finish(flight, timeout_s=60)
+    finally:
+        sender.kill()
+        sender.wait()
+    assert rc == 6, err
+    assert summary["end_reason"] == "target lost" and summary["hold_setpoints"] > 150
+    stats = sim_stats((tmp_path / "apf-sim.log").read_text())
+    assert (stats["mode"], stats["landed"]) == ("LOITER", "IN_AIR")
+
+
+def test_no_vehicle_is_a_clear_error_and_exit_3(tmp_path):
+    port = free_udp_port()
+    r = subprocess.run([sys.executable, "-m", "apf_gcs", "--connect", f"udpin:127.0.0.1:{port}", "--mission",
+                        str(MISSIONS / "circle.yaml"), "--heartbeat-timeout", "1", "--log-dir", str(tmp_path),
+                        "--quiet"], capture_output=True, text=True, timeout=30)
+    assert r.returncode == 3
+    assert r.stderr.strip() == "apf-gcs: error: timed out after 1 s waiting for a heartbeat from system 1"
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--rate", "5"], "must be in 10..100 Hz"),
+    (["--rate", "nan"], "must be finite"),
+    (["--target", "lps:nowhere"], "expected lps:HOST:PORT"),
+    (["--sysid", "300"], "must be in 1..255"),
+    (["--output", "thrust"], "invalid choice"),
+    (["--v-max", "inf"], "must be finite"),
+    ([], "--mission FILE is needed"),
+    (["--mission", "missing.yaml"], "missing.yaml: no such file"),
+    (["--connect", "bogus:x", "--mission", "missions/circle.yaml"], "cannot open bogus:x"),
+])
+def test_bad_flags_are_one_line_errors(tmp_path, args, message):
+    r = subprocess.run([sys.executable, "-m", "apf_gcs", *args, "--log-dir", str(tmp_path), "--quiet"],
+                       capture_output=True, text=True, timeout=30, cwd=ROOT)
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.strip().count("\n") == 0 and message in r.stderr and "Traceback" not in r.stderr
