@@ -16,7 +16,7 @@ def write_csv(path: Path, log: np.ndarray, columns: tuple[str, ...] = LOG_COLUMN
     with path.open("w", newline="", encoding="utf-8") as f:
         w = csv.writer(f)
         w.writerow(columns)
-        w.writerows([f"{v:.6g}" for v in row] for row in log)
+        w.writerows([repr(float(v)) for v in row] for row in log)  # full precision: timestamps need it
     return path
 
 
