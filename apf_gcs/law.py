@@ -212,7 +212,7 @@ class BatchParams:
     min_course_speed_m_s: np.ndarray
 
     @classmethod
-    def stack(cls, params: list[LawParams]) -> "BatchParams":
+    def stack(cls, params: list[LawParams]) -> BatchParams:
         return cls(*(np.array([getattr(p, f) for p in params], dtype=float) for f in cls.__slots__))
 
 

@@ -179,7 +179,8 @@ class Link:
             self.tlog.close()
 
     # --- receiving ------------------------------------------------------------------
-    def subscribe(self, types: Iterable[str] | None = None, sysid: int | None = None, maxsize: int = 64) -> Subscription:
+    def subscribe(self, types: Iterable[str] | None = None, sysid: int | None = None,
+                  maxsize: int = 64) -> Subscription:
         sub = Subscription(self, types, sysid, maxsize)
         self._subs.append(sub)
         return sub

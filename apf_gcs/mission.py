@@ -95,7 +95,8 @@ class Arc:
     def at(self, tau: float) -> tuple[Vec3, Vec3]:
         th = self.theta0 + self.omega * tau
         c, s = math.cos(th), math.sin(th)
-        return (self.cx + self.r * c, self.cy + self.r * s, self.z), (-self.r * self.omega * s, self.r * self.omega * c, 0.0)
+        speed = self.r * self.omega
+        return (self.cx + self.r * c, self.cy + self.r * s, self.z), (-speed * s, speed * c, 0.0)
 
     @property
     def end(self) -> Vec3:

@@ -55,7 +55,7 @@ class Metrics:
     steps: int
 
     @classmethod
-    def of(cls, err: np.ndarray, dh: np.ndarray, dv: np.ndarray, duration_s: float, steps: int) -> "Metrics":
+    def of(cls, err: np.ndarray, dh: np.ndarray, dv: np.ndarray, duration_s: float, steps: int) -> Metrics:
         """From the 3-D, horizontal and vertical errors of the tracking phase."""
         return cls(
             rms_error_m=float(np.sqrt(np.mean(err ** 2))),

@@ -70,7 +70,7 @@ def reproduce(outdir: str | Path, missions_dir: Path = MISSIONS_DIR) -> list[dic
         png = outdir / f"{s.figure}-{s.mission}.png"
         plot_runs(png, f"{s.figure}: {s.title}", batch.t_s, batch.target_enu_m,
                   list(batch.drone_enu_m), list(batch.error_m), [label for label, _ in runs], traj.start_delay_s)
-        for i, (label, params) in enumerate(runs):
+        for i, (label, _) in enumerate(runs):
             m = batch.metrics(i)
             rows.append({"figure": s.figure, "mission": s.mission, "run": label, "png": png.name, **m.as_dict()})
     write_table(outdir / "metrics.md", rows)

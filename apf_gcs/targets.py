@@ -248,8 +248,11 @@ class MavlinkTarget(_FeedTarget):
             lat, lon, alt, v, t = L.global_position(msg)
         else:
             lat, lon, alt, v, t = L.follow_target(msg)
-        if not all(math.isfinite(x) for x in (lat, lon, alt)) or abs(lat) > 90 or abs(lon) > 180:
+        if not all(math.isfinite(x) for x in (lat, lon, alt)):
             self.stats["rejected_non_finite"] += 1
+            return
+        if abs(lat) > 90 or abs(lon) > 180:
+            self.stats["rejected_out_of_range"] += 1
             return
         ned = frames.geodetic_to_ned(lat, lon, alt, *self.home)
         self.accept(t, frames.ned_to_enu(ned), frames.ned_to_enu(v) if v is not None else None)

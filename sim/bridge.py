@@ -431,8 +431,9 @@ class Bridge:
 
     def send_home_position(self) -> None:
         h = self.home
-        self.mav.home_position_send(int(round(h.lat_deg * 1e7)), int(round(h.lon_deg * 1e7)), int(round(h.alt_m * 1000)),
-                                    0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, int(self.vehicle.t_s * 1e6))
+        self.mav.home_position_send(int(round(h.lat_deg * 1e7)), int(round(h.lon_deg * 1e7)),
+                                    int(round(h.alt_m * 1000)), 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0],
+                                    0.0, 0.0, 0.0, int(self.vehicle.t_s * 1e6))
 
     def send_system_time(self) -> None:
         self.mav.system_time_send(int(time.time() * 1e6), self.time_boot_ms)

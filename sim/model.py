@@ -152,7 +152,8 @@ def _clamp_to_ground(state: ModelState) -> ModelState:
     lin = state.lin.copy()
     lin[below, Z] = 0.0
     lin[below, W1] = np.maximum(lin[below, W1], 0.0)
-    return ModelState(lin, state.xy_enu_m, state.vxy_enu_m_s, np.where(below, np.maximum(state.w_m_s, 0.0), state.w_m_s))
+    w = np.where(below, np.maximum(state.w_m_s, 0.0), state.w_m_s)
+    return ModelState(lin, state.xy_enu_m, state.vxy_enu_m_s, w)
 
 
 class ArDroneModel:

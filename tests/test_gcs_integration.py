@@ -39,8 +39,9 @@ def test_mavlogdump_reads_the_tlog(tmp_path):
     rc, _, err = finish(gcs("--mission", str(MISSIONS / "circle.yaml"), "--speedup", SPEEDUP, "--duration", "5",
                             log_dir=tmp_path))
     assert rc == 0, err
-    dump = subprocess.run([sys.executable, "-m", "pymavlink.tools.mavlogdump", "--types", "SET_POSITION_TARGET_LOCAL_NED",
-                           str(tmp_path / "flight.tlog")], capture_output=True, text=True, timeout=60)
+    dump = subprocess.run([sys.executable, "-m", "pymavlink.tools.mavlogdump", "--types",
+                           "SET_POSITION_TARGET_LOCAL_NED", str(tmp_path / "flight.tlog")],
+                          capture_output=True, text=True, timeout=60)
     if dump.returncode != 0:  # older pymavlink: the script is installed but not importable as a module
         dump = subprocess.run(["mavlogdump.py", "--types", "SET_POSITION_TARGET_LOCAL_NED",
                                str(tmp_path / "flight.tlog")], capture_output=True, text=True, timeout=60)
@@ -61,8 +62,8 @@ def test_lps_feed_is_tracked(tmp_path):
         import socket
 
         s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        for junk in (b"\xff\xfe", b"{not json", b'{"t": 1, "x": "nan"}', b"1,2,3", b'{"t": NaN, "x": 1, "y": 2, "z": 3}',
-                     b"5,1e999,0,0", b"[1,2,3,4]"):
+        for junk in (b"\xff\xfe", b"{not json", b'{"t": 1, "x": "nan"}', b"1,2,3",
+                     b'{"t": NaN, "x": 1, "y": 2, "z": 3}', b"5,1e999,0,0", b"[1,2,3,4]"):
             s.sendto(junk, ("127.0.0.1", port))
         rc, summary, err = finish(flight)
     finally:

@@ -33,8 +33,10 @@ def test_eq_11_gradient_matches_finite_differences_of_the_potential():
         return sum((p[i] - TARGET[i]) ** 2 for i in range(3))
 
     h = 1e-6
-    num = [(u([DRONE[j] + (h if j == i else 0) for j in range(3)]) - u([DRONE[j] - (h if j == i else 0) for j in range(3)]))
-           / (2 * h) for i in range(3)]
+    def shifted(i, d):
+        return [DRONE[j] + (d if j == i else 0.0) for j in range(3)]
+
+    num = [(u(shifted(i, h)) - u(shifted(i, -h))) / (2 * h) for i in range(3)]
     v, _, _ = attraction(DRONE, TARGET, LawParams(v_max_m_s=100.0))
     assert_allclose(v, [-g for g in num], atol=1e-6)
 

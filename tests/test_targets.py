@@ -1,0 +1,146 @@
+"""Target sources: parsing, rejection and counting, the velocity filter, and
+the MAVLink target's frame conversions."""
+
+import math
+import os
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from numpy.testing import assert_allclose
+
+from apf_gcs import frames
+from apf_gcs.mission import load_mission
+from apf_gcs.targets import LpsTarget, MavlinkTarget, MissionTarget, VelocityEstimator, parse_lps_line
+
+os.environ["MAVLINK20"] = "1"
+from pymavlink.dialects.v20 import ardupilotmega as m2  # noqa: E402
+
+ENC = m2.MAVLink(None, srcSystem=2, srcComponent=1)
+
+
+@pytest.mark.parametrize(("line", "want"), [
+    ('{"t": 1.5, "x": 1, "y": 2, "z": 0.5}', (1.5, (1.0, 2.0, 0.5), None)),
+    ('{"t": 1.5, "x": 1, "y": 2, "z": 0.5, "vx": 0.1, "vy": 0, "vz": -0.2}', (1.5, (1.0, 2.0, 0.5), (0.1, 0.0, -0.2))),
+    ("1.5,1,2,0.5", (1.5, (1.0, 2.0, 0.5), None)),
+    ("1.5,1,2,0.5,0.1,0,-0.2", (1.5, (1.0, 2.0, 0.5), (0.1, 0.0, -0.2))),
+])
+def test_lps_lines_parse(line, want):
+    assert parse_lps_line(line) == want
+
+
+@pytest.mark.parametrize("line", ['{"t": 1}', '{"t": 1, "x": "a", "y": 2, "z": 3}', "[1, 2, 3, 4]", "1,2,3",
+                                  "1,2,3,4,5", "a,b,c,d", '{"t": true, "x": 1, "y": 2, "z": 3}', "{", '"x"'])
+def test_malformed_lps_lines_are_refused(line):
+    assert parse_lps_line(line) is None
+
+
+@given(st.one_of(st.binary(max_size=200), st.text(max_size=200).map(str.encode)))
+def test_every_line_of_any_datagram_is_accepted_or_counted(data):
+    t = LpsTarget("127.0.0.1", 0, 1.0)
+    t.feed(data)
+    assert t.stats["datagrams"] == 1
+    rejected = sum(v for k, v in t.stats.items() if k.startswith("rejected"))
+    try:
+        lines = [ln for ln in data.decode("utf-8").splitlines() if ln.strip()]
+    except UnicodeDecodeError:
+        assert rejected == 1 and t.stats["accepted"] == 0
+        return
+    assert t.stats["accepted"] + rejected == len(lines)
+
+
+def test_estimator_rejects_and_counts_bad_samples():
+    e = VelocityEstimator(tau_s=0.3)
+    assert e.add(0.0, (0, 0, 1))
+    assert not e.add(0.0, (0.1, 0, 1))  # duplicate
+    assert not e.add(-1.0, (0.1, 0, 1))  # out of order
+    assert not e.add(0.1, (math.nan, 0, 1))  # non-finite
+    assert not e.add(0.1, (0, 0, 1), (math.inf, 0, 0))
+    assert not e.add(0.1, (100.0, 0, 1))  # 1000 m/s: a jump
+    assert e.add(0.1, (0.1, 0, 1))
+    assert dict(e.stats) == {"accepted": 2, "rejected_duplicate": 1, "rejected_out_of_order": 1,
+                             "rejected_non_finite": 2, "rejected_jump": 1}
+
+
+def test_estimator_converges_to_the_true_velocity_with_the_documented_lag():
+    e = VelocityEstimator(tau_s=0.3)
+    for k in range(200):  # 0.5 m/s east, 0.2 m/s down, sampled at 20 Hz
+        t = k * 0.05
+        e.add(t, (0.5 * t, 0.0, 2.0 - 0.2 * t))
+    assert_allclose(e.velocity, (0.5, 0.0, -0.2), atol=1e-9)
+    # one time constant after a start from rest: 1 - 1/e of the way
+    e2 = VelocityEstimator(tau_s=0.3)
+    for k in range(7):
+        e2.add(k * 0.05, (k * 0.05, 0.0, 0.0))
+    assert e2.velocity[0] == pytest.approx(1 - math.exp(-0.3 / 0.3), rel=1e-9)
+
+
+def test_a_velocity_in_the_message_is_used_as_given():
+    e = VelocityEstimator()
+    e.add(0.0, (0, 0, 0), (1.0, 2.0, 3.0))
+    e.add(0.1, (5, 0, 0), (1.0, 2.0, 3.0))
+    assert e.velocity == (1.0, 2.0, 3.0)
+
+
+def test_a_feed_goes_stale_after_its_timeout():
+    t = LpsTarget("127.0.0.1", 0, timeout_s=0.5)
+    t.feed(b'{"t": 0, "x": 1, "y": 2, "z": 3}\n')
+    now = t.last_rx_mono_s
+    assert t.sample(0.0, now + 0.4).position_enu_m == (1.0, 2.0, 3.0)
+    assert t.sample(0.0, now + 0.6) is None
+
+
+def test_mission_target_runs_on_the_vehicle_clock():
+    traj = load_mission(os.path.join(os.path.dirname(__file__), "..", "missions", "circle.yaml"))
+    t = MissionTarget(traj)
+    t.start(1000.0)  # vehicle time when tracking began
+    assert t.sample(1030.0, 0.0).position_enu_m == traj.at(30.0)[0]
+
+
+def test_mavlink_target_from_local_position_ned_is_converted_to_enu():
+    t = MavlinkTarget(link=None, sysid=2, timeout_s=1.0)
+    t.on_message(ENC.local_position_ned_encode(1000, 4.0, 3.0, -2.0, 0.5, 0.0, -0.1))  # 4 m N, 3 m E, 2 m up
+    s = t.sample(0.0, t.last_rx_mono_s)
+    assert s.position_enu_m == (3.0, 4.0, 2.0) and s.velocity_enu_m_s == (0.0, 0.5, 0.1)
+
+
+def test_mavlink_target_from_global_position_uses_the_followers_home():
+    home = (47.3977420, 8.5455940, 488.0)
+    t = MavlinkTarget(link=None, sysid=2, timeout_s=1.0, prefer="GLOBAL_POSITION_INT")
+    lat, lon, alt = frames.ned_to_geodetic((10.0, -5.0, -3.0), *home)  # 10 m N, 5 m W, 3 m up
+    msg = ENC.global_position_int_encode(2000, round(lat * 1e7), round(lon * 1e7), round(alt * 1000), 3000,
+                                         100, -50, 0, 0)
+    t.on_message(msg)
+    assert t.stats["waiting_for_home"] == 1 and t.sample(0.0, 1e12) is None
+    t.set_home(*home)
+    t.on_message(msg)
+    s = t.sample(0.0, t.last_rx_mono_s)
+    assert_allclose(s.position_enu_m, (-5.0, 10.0, 3.0), atol=0.02)
+    assert_allclose(s.velocity_enu_m_s, (-0.5, 1.0, 0.0), atol=1e-9)
+
+
+def test_mavlink_target_from_follow_target_without_velocity_estimates_it():
+    home = (0.0, 0.0, 0.0)
+    t = MavlinkTarget(link=None, sysid=2, timeout_s=1.0, prefer="FOLLOW_TARGET")
+    t.set_home(*home)
+    for k in range(40):
+        lat, lon, alt = frames.ned_to_geodetic((0.0, 0.4 * k * 0.1, -1.0), *home)  # 0.4 m/s east
+        t.on_message(ENC.follow_target_encode(k * 100, 1, round(lat * 1e7), round(lon * 1e7), alt, [0, 0, 0],
+                                              [0, 0, 0], [1, 0, 0, 0], [0, 0, 0], [0, 0, 0], 0))
+    s = t.sample(0.0, t.last_rx_mono_s)
+    # lat/lon travel as 1e-7 degree integers (about 1.1 cm): the finite differences carry that noise
+    assert_allclose(s.velocity_enu_m_s, (0.4, 0.0, 0.0), atol=0.03)
+    t.on_message(ENC.follow_target_encode(9999, 1, 900000001, 0, 1.0, [0, 0, 0], [0, 0, 0], [1, 0, 0, 0],
+                                          [0, 0, 0], [0, 0, 0], 0))
+    assert t.stats["rejected_out_of_range"] == 1  # latitude 90.0000001: not on Earth
+    t.on_message(ENC.follow_target_encode(10000, 1, 0, 0, float("nan"), [0, 0, 0], [0, 0, 0], [1, 0, 0, 0],
+                                          [0, 0, 0], [0, 0, 0], 0))
+    assert t.stats["rejected_non_finite"] == 1
+
+
+def test_geodetic_round_trip_on_an_asymmetric_offset():
+    home = (-35.363261, 149.165230, 584.0)
+    ned = (123.4, -56.7, -8.9)
+    assert_allclose(frames.geodetic_to_ned(*frames.ned_to_geodetic(ned, *home), *home), ned, atol=1e-6)
+    lat, lon, alt = frames.ned_to_geodetic(ned, *home)
+    assert lat > home[0] and lon < home[1] and alt == pytest.approx(584.0 + 8.9)  # north, west, above
