@@ -42,6 +42,7 @@ GUIDED, LOITER, LAND, BRAKE = 4, 5, 9, 17  # ArduCopter custom modes
 TYPE_MASK_VELOCITY_YAW_RATE = 0x05C7  # 1479: use vx, vy, vz and yaw_rate
 TYPE_MASK_POSITION = 0x0DF8  # 3576: use x, y, z only
 ARMED_FLAG = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+PREARM_CHECK = 0x10000000  # MAV_SYS_STATUS_PREARM_CHECK in onboard_control_sensors_health
 RESULT_NAMES = {k: v.name for k, v in mavlink.enums["MAV_RESULT"].items()}
 
 

@@ -84,6 +84,7 @@ class VehicleView:
     last_heartbeat_mono: float = -math.inf
     last_rx_mono: float = -math.inf
     home: tuple[float, float, float] | None = None
+    prearm_ok: bool = False  # SYS_STATUS health has MAV_SYS_STATUS_PREARM_CHECK
     statustext: list[str] = field(default_factory=list)
 
 
@@ -125,6 +126,8 @@ class Session:
             self.view.mode = m.custom_mode
         elif kind == "ATTITUDE":
             self.view.yaw_ned_rad = m.yaw
+        elif kind == "SYS_STATUS":
+            self.view.prearm_ok = bool(m.onboard_control_sensors_health & L.PREARM_CHECK)
         elif kind == "EXTENDED_SYS_STATE":
             self.view.landed_state = m.landed_state
         elif kind == "HOME_POSITION":
@@ -178,7 +181,7 @@ class Session:
     async def setup(self) -> None:
         sysid, t = self.cfg.vehicle_sysid, self.cmd_timeout()
         for name, hz in (("LOCAL_POSITION_NED", self.cfg.rate_hz), ("ATTITUDE", self.cfg.rate_hz),
-                         ("EXTENDED_SYS_STATE", 2.0), ("HEARTBEAT", 1.0)):
+                         ("EXTENDED_SYS_STATE", 2.0), ("SYS_STATUS", 1.0), ("HEARTBEAT", 1.0)):
             await self.link.set_message_interval(sysid, name, hz, timeout_s=t)
         with contextlib.suppress(CommandRejected, LinkTimeout):
             await self.link.request_message(sysid, "HOME_POSITION", timeout_s=t)
@@ -187,6 +190,8 @@ class Session:
         sysid, t = self.cfg.vehicle_sysid, self.cmd_timeout()
         await self.link.set_mode(sysid, L.GUIDED, timeout_s=t)
         await self.until(lambda: self.view.mode == L.GUIDED, 3.0, "the vehicle to report GUIDED")
+        # ArduCopter arms in GUIDED only once its EKF has a position (about 40 s after boot)
+        await self.until(lambda: self.view.prearm_ok, 90.0, "the vehicle's pre-arm checks (SYS_STATUS)")
         await self.link.arm(sysid, timeout_s=t)
         await self.until(lambda: self.view.armed, 3.0, "the vehicle to report armed")
         await self.link.takeoff(sysid, self.cfg.takeoff_alt_m, timeout_s=t)

@@ -347,3 +347,34 @@ def test_bad_flags_are_one_line_and_exit_2(args):
                        timeout=30)
     assert r.returncode == 2, r.stderr
     assert r.stderr.strip().count("\n") == 0 and "Traceback" not in r.stderr
+
+
+def test_tcp_server_connection_string_works():
+    from simproc import mavutil
+
+    port = None
+    import socket as _s
+
+    with _s.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    proc = subprocess.Popen([sys.executable, "-m", "sim", "--mavlink", f"tcpin:127.0.0.1:{port}", "--speedup", "5"],
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 10
+        conn = None
+        while conn is None:
+            try:
+                conn = mavutil.mavlink_connection(f"tcp:127.0.0.1:{port}", source_system=255, retries=0)
+            except OSError:
+                assert time.monotonic() < deadline
+                time.sleep(0.1)
+        hb = conn.recv_match(type="HEARTBEAT", blocking=True, timeout=10)
+        assert hb is not None and hb.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+        conn.mav.command_long_send(1, 1, mavlink.MAV_CMD_REQUEST_MESSAGE, 0, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+                                   0, 0, 0, 0, 0, 0)
+        assert conn.recv_match(type="AUTOPILOT_VERSION", blocking=True, timeout=10) is not None
+        conn.close()
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(10) == 0
