@@ -20,6 +20,7 @@ class Sim:
     def __init__(self, proc: subprocess.Popen, conn, sysid: int = 1) -> None:
         self.proc, self.conn, self.sysid = proc, conn, sysid
         self.stats: dict | None = None
+        self.last: dict = {}  # the newest message of each type, kept by pump()
 
     def recv(self, kind: str | list[str], timeout_s: float = 5.0, cond=None):
         """The next message of that type (others are dropped), or AssertionError."""
@@ -38,16 +39,26 @@ class Sim:
     def set_mode(self, mode: int) -> int:
         return self.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mode)
 
+    def pump(self, seconds: float = 0.0) -> None:
+        """Keep reading for ``seconds`` (at least until the queue is empty), noting the
+        newest message of each type. Waiting without reading would overflow the
+        socket's receive buffer (a few hundred datagrams) and lose the newest."""
+        deadline = time.monotonic() + seconds
+        while True:
+            left = deadline - time.monotonic()
+            m = self.conn.recv_match(blocking=left > 0, timeout=max(left, 0.0))
+            if m is None:
+                if left <= 0:
+                    return
+                continue
+            if m.get_srcSystem() == self.sysid:
+                self.last[m.get_type()] = m
+
     def latest(self, kind: str, timeout_s: float = 5.0):
         """The newest message of that type: drain what is queued, else wait for one."""
-        last = None
-        while True:
-            m = self.conn.recv_match(blocking=False)
-            if m is None:
-                break
-            if m.get_type() == kind and m.get_srcSystem() == self.sysid:
-                last = m
-        return last if last is not None else self.recv(kind, timeout_s)
+        self.last.pop(kind, None)
+        self.pump()
+        return self.last.get(kind) or self.recv(kind, timeout_s)
 
     def flush(self, quiet_s: float = 0.3) -> None:
         """Drop everything queued until the link has been quiet of replies for a moment."""

@@ -30,7 +30,7 @@ def fly(sim, send, seconds_sim, speedup):
     t_end = time.monotonic() + seconds_sim / speedup
     while time.monotonic() < t_end:
         send()
-        time.sleep(0.05 / speedup)
+        sim.pump(0.05 / speedup)
     return sim.position(), sim.attitude()
 
 
@@ -252,7 +252,7 @@ def test_setpoints_outside_guided_are_ignored():
 def test_speedup_puts_sim_time_in_every_timestamp():
     with running_sim("--speedup", "20") as sim:
         t0, w0 = sim.sim_time_s(), time.monotonic()
-        time.sleep(1.0)
+        sim.pump(1.0)
         t1, w1 = sim.sim_time_s(), time.monotonic()
         assert (t1 - t0) / (w1 - w0) == pytest.approx(20, rel=0.15)
         st = sim.recv("SYSTEM_TIME")
