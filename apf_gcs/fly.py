@@ -116,7 +116,7 @@ def cmd_fly(argv: list[str]) -> int:
 async def fly(args, law, scales) -> int:
     from .link import Link
     from .mission import load_mission
-    from .session import FlightConfig, Session, write_logs
+    from .session import FlightConfig, Session, wall_timeout_s, write_logs
     from .targets import LpsTarget, MavlinkTarget, MissionTarget
 
     target_spec = args.target or ("mission",)
@@ -147,9 +147,9 @@ async def fly(args, law, scales) -> int:
         if target_spec[0] == "mission":
             target = MissionTarget(traj)
         elif target_spec[0] == "lps":
-            target = LpsTarget(target_spec[1], target_spec[2], cfg.target_timeout_s / speedup)
+            target = LpsTarget(target_spec[1], target_spec[2], wall_timeout_s(cfg.target_timeout_s, speedup))
         else:
-            target = MavlinkTarget(link, target_spec[1], cfg.target_timeout_s / speedup,
+            target = MavlinkTarget(link, target_spec[1], wall_timeout_s(cfg.target_timeout_s, speedup),
                                    prefer=args.target_message or "auto")
         session = Session(link, cfg, target, traj)
         code = 0

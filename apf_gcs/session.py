@@ -47,6 +47,15 @@ from .offline import LOG_COLUMNS, log_row
 LIVE_COLUMNS = LOG_COLUMNS + ("vehicle_time_ms", "rx_to_tx_ms", "tx_mono_s")
 
 
+WALL_FLOOR_S = 0.5  # no wall-clock timeout is shorter: a loaded machine stalls that long
+
+
+def wall_timeout_s(vehicle_s: float, speedup: float) -> float:
+    """A timeout given in vehicle seconds, as wall seconds at ``speedup``, never
+    below WALL_FLOOR_S (or the vehicle time itself, if that is shorter)."""
+    return max(vehicle_s / max(speedup, 1e-3), min(vehicle_s, WALL_FLOOR_S))
+
+
 class Interrupted(ApfError):
     exit_code = 130
 
@@ -99,7 +108,7 @@ class Session:
         self.tracking = False
         self.airborne = False
         self.end_reason = "not started"
-        self._wall = lambda vehicle_s: vehicle_s / max(cfg.speedup, 1e-3)
+        self._wall = lambda vehicle_s: wall_timeout_s(vehicle_s, cfg.speedup)
         self._last_err = math.nan
         self._loop_hz = 0.0
 

@@ -144,3 +144,12 @@ def test_geodetic_round_trip_on_an_asymmetric_offset():
     assert_allclose(frames.geodetic_to_ned(*frames.ned_to_geodetic(ned, *home), *home), ned, atol=1e-6)
     lat, lon, alt = frames.ned_to_geodetic(ned, *home)
     assert lat > home[0] and lon < home[1] and alt == pytest.approx(584.0 + 8.9)  # north, west, above
+
+
+def test_wall_timeouts_follow_the_speedup_but_never_drop_below_the_floor():
+    from apf_gcs.session import WALL_FLOOR_S, wall_timeout_s
+
+    assert wall_timeout_s(2.0, 1.0) == 2.0
+    assert wall_timeout_s(20.0, 10.0) == 2.0
+    assert wall_timeout_s(2.0, 20.0) == WALL_FLOOR_S  # not 0.1 s
+    assert wall_timeout_s(0.2, 1.0) == 0.2  # a short vehicle timeout is kept
