@@ -140,19 +140,19 @@ async def fly(args, law, scales) -> int:
     )
     url = args.connect or "udpin:127.0.0.1:0"
     link = await Link.open(url, tlog_path=log_dir / "flight.tlog")
+    if target_spec[0] == "mission":
+        target = MissionTarget(traj)
+    elif target_spec[0] == "lps":
+        target = LpsTarget(target_spec[1], target_spec[2], wall_timeout_s(cfg.target_timeout_s, speedup))
+    else:
+        target = MavlinkTarget(link, target_spec[1], wall_timeout_s(cfg.target_timeout_s, speedup),
+                               prefer=args.target_message or "auto")
+    session = Session(link, cfg, target, traj, csv_path=log_dir / f"{name}.csv")
     sim = None
+    code = 0
     try:
         if args.connect is None:
             sim = start_bundled_sim(link.local_port, cfg, traj, speedup, args.sim_param or [], log_dir)
-        if target_spec[0] == "mission":
-            target = MissionTarget(traj)
-        elif target_spec[0] == "lps":
-            target = LpsTarget(target_spec[1], target_spec[2], wall_timeout_s(cfg.target_timeout_s, speedup))
-        else:
-            target = MavlinkTarget(link, target_spec[1], wall_timeout_s(cfg.target_timeout_s, speedup),
-                                   prefer=args.target_message or "auto")
-        session = Session(link, cfg, target, traj)
-        code = 0
         try:
             await session.run()
             if session.end_reason == "interrupted":
@@ -192,12 +192,16 @@ def start_bundled_sim(port: int, cfg, traj, speedup: float, sim_params: list[str
     start = traj.drone_start_m if traj else (0.0, 0.0, 0.0)
     cmd = [sys.executable, "-m", "sim", "--mavlink", f"udpout:127.0.0.1:{port}", "--speedup", f"{speedup:g}",
            "--sysid", str(cfg.vehicle_sysid), "--start-at", ",".join(f"{x:g}" for x in start),
-           "--start-yaw", "90"]  # facing east: ENU yaw 0, as the offline loop starts
+           "--start-yaw", "90",  # facing east: ENU yaw 0, as the offline loop starts
+           "--exit-with-parent"]
     for item in sim_params:
         cmd += ["--param", item]
     log_dir.mkdir(parents=True, exist_ok=True)
     err = (log_dir / "apf-sim.log").open("w")
-    return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err, stdin=subprocess.DEVNULL)
+    # its own session: a Ctrl-C in the terminal reaches apf-gcs only, which then
+    # ends the flight properly and stops the simulator itself
+    return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err, stdin=subprocess.DEVNULL,
+                            start_new_session=True)
 
 
 def stop_process(proc, timeout_s: float = 5.0) -> None:

@@ -126,7 +126,8 @@ class Tlog:
         self.frames += 1
 
     def flush(self) -> None:
-        self._f.flush()
+        if not self._f.closed:
+            self._f.flush()
 
     def close(self) -> None:
         if not self._f.closed:
@@ -157,10 +158,10 @@ class Link:
             conn = await asyncio.wait_for(asyncio.to_thread(connect), timeout_s)
         except TimeoutError:
             raise LinkTimeout(f"the connection {url}", timeout_s) from None
-        except (OSError, ValueError) as exc:
+        except (OSError, ValueError, OverflowError) as exc:
             from .errors import ConfigError
 
-            raise ConfigError(f"cannot open {url}: {exc}") from None
+            raise ConfigError(f"cannot open {url}: {getattr(exc, 'strerror', None) or exc}") from None
         conn.mav.robust_parsing = True
         conn.first_byte = False
         return cls(conn, Tlog(tlog_path) if tlog_path else None)

@@ -20,13 +20,41 @@ def write_csv(path: Path, log: np.ndarray, columns: tuple[str, ...] = LOG_COLUMN
     return path
 
 
+class CsvStream:
+    """A CSV written as it grows: the header at once, rows appended and flushed
+    by the session's logger task, so a killed process loses at most the last
+    half second."""
+
+    def __init__(self, path: Path, columns: tuple[str, ...]) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.path = path
+        self._f = path.open("w", newline="", encoding="utf-8")
+        self._w = csv.writer(self._f)
+        self._w.writerow(columns)
+        self.written = 0
+
+    def append(self, rows: list[list[float]]) -> None:
+        """Write rows[self.written:] and flush."""
+        new = rows[self.written:]
+        self._w.writerows([repr(float(v)) for v in row] for row in new)
+        self.written += len(new)
+        self._f.flush()
+
+    def close(self) -> None:
+        if not self._f.closed:
+            self._f.close()
+
+
+def write_figure(outdir: Path, name: str, log: np.ndarray, tracking_from_s: float, title: str | None = None) -> Path:
+    """``<outdir>/<name>.png`` from a log whose first columns are LOG_COLUMNS."""
+    target = log[:, [COL["target_e_m"], COL["target_n_m"], COL["target_u_m"]]]
+    drone = log[:, [COL["drone_e_m"], COL["drone_n_m"], COL["drone_u_m"]]]
+    return plot_runs(Path(outdir) / f"{name}.png", title or f"{name}: target and drone", log[:, COL["t_s"]], target,
+                     [drone], [log[:, COL["error_m"]]], ["drone"], tracking_from_s)
+
+
 def write_run(outdir: Path, name: str, log: np.ndarray, tracking_from_s: float, title: str | None = None,
               columns: tuple[str, ...] = LOG_COLUMNS) -> tuple[Path, Path]:
     """``<outdir>/<name>.csv`` and ``<outdir>/<name>.png``."""
-    outdir = Path(outdir)
-    csv_path = write_csv(outdir / f"{name}.csv", log, columns)
-    target = log[:, [COL["target_e_m"], COL["target_n_m"], COL["target_u_m"]]]
-    drone = log[:, [COL["drone_e_m"], COL["drone_n_m"], COL["drone_u_m"]]]
-    png = plot_runs(outdir / f"{name}.png", title or f"{name}: target and drone", log[:, COL["t_s"]], target,
-                    [drone], [log[:, COL["error_m"]]], ["drone"], tracking_from_s)
-    return csv_path, png
+    csv_path = write_csv(Path(outdir) / f"{name}.csv", log, columns)
+    return csv_path, write_figure(outdir, name, log, tracking_from_s, title)

@@ -43,6 +43,7 @@ from . import link as L
 from .errors import ApfError, CommandRejected, LinkTimeout, PilotTookOver
 from .law import LawParams, VehicleScales, track
 from .offline import LOG_COLUMNS, log_row
+from .runlog import CsvStream
 
 LIVE_COLUMNS = LOG_COLUMNS + ("vehicle_time_ms", "rx_to_tx_ms", "tx_mono_s")
 
@@ -98,8 +99,9 @@ class VehicleView:
 
 
 class Session:
-    def __init__(self, link: L.Link, cfg: FlightConfig, target, trajectory=None) -> None:
+    def __init__(self, link: L.Link, cfg: FlightConfig, target, trajectory=None, csv_path: Path | None = None) -> None:
         self.link, self.cfg, self.target, self.traj = link, cfg, target, trajectory
+        self.csv = CsvStream(csv_path, LIVE_COLUMNS) if csv_path is not None else None
         self.view = VehicleView()
         self.rows: list[list[float]] = []
         self.stats: Counter[str] = Counter()
@@ -145,6 +147,21 @@ class Session:
                 self.target.set_home(*self.view.home)
         elif kind == "STATUSTEXT":
             self.view.statustext.append(m.text)
+
+    async def logger_loop(self) -> None:
+        """The logger: stream the control-loop CSV and flush the .tlog twice a second."""
+        try:
+            while True:
+                await asyncio.sleep(0.5)
+                self.flush_logs()
+        finally:
+            self.flush_logs()
+
+    def flush_logs(self) -> None:
+        if self.csv is not None:
+            self.csv.append(self.rows)
+        if self.link.tlog is not None:
+            self.link.tlog.flush()
 
     async def status_loop(self) -> None:
         if not (self.cfg.status_line and sys.stderr.isatty()):
@@ -207,19 +224,17 @@ class Session:
         self.airborne = True
         self.tracking = True  # from here on a mode change is a pilot taking over
         alt = self.cfg.takeoff_alt_m
+        allowed_s = alt / 0.3 + 20.0  # vehicle seconds: a slow climb and some
+        deadline_ms = None
         with self.link.subscribe(["LOCAL_POSITION_NED"], sysid, maxsize=4) as sub:
             while True:
                 self.check()
                 r = await sub.get(self._wall(self.cfg.link_timeout_s) + 1.0, "LOCAL_POSITION_NED during take-off")
                 if -r.msg.z >= alt - 0.05:
                     return
-                if r.msg.time_boot_ms / 1000.0 > self._takeoff_deadline(r.msg.time_boot_ms):
-                    raise LinkTimeout(f"the vehicle to reach {alt:g} m", alt / 0.3 + 20)
-
-    def _takeoff_deadline(self, t_ms: int) -> float:
-        if not hasattr(self, "_t_takeoff_s"):
-            self._t_takeoff_s = t_ms / 1000.0
-        return self._t_takeoff_s + self.cfg.takeoff_alt_m / 0.3 + 20.0
+                deadline_ms = deadline_ms or r.msg.time_boot_ms + allowed_s * 1000.0
+                if r.msg.time_boot_ms > deadline_ms:
+                    raise LinkTimeout(f"the vehicle to reach {alt:g} m", allowed_s)
 
     def hold_setpoint(self, t_ms: int) -> None:
         """A stop: zero velocity, or level attitude holding altitude."""
@@ -343,7 +358,7 @@ class Session:
         try:
             async with asyncio.TaskGroup() as tg:
                 background = [tg.create_task(c) for c in (self.link.run_reader(), self.heartbeat_loop(),
-                                                          self.target.run(), self.status_loop())]
+                                                          self.target.run(), self.logger_loop(), self.status_loop())]
                 flight = tg.create_task(self.flight())
                 flight.add_done_callback(lambda _: [b.cancel() for b in background])
         except* ApfError as group:
@@ -366,16 +381,20 @@ class Session:
 def write_logs(session: Session, log_dir: Path, name: str, tracking_from_s: float) -> dict:
     """The CSV, the figure and the summary of a flight; returns the summary."""
     from .offline import metrics
-    from .runlog import write_run
+    from .runlog import write_figure
 
     log = session.log_array()
     summary = {"mission": name, "end_reason": session.end_reason}
+    if session.csv is not None:
+        session.flush_logs()
+        session.csv.close()
+        summary["csv"] = str(session.csv.path)
     if len(log):
-        csv_path, png_path = write_run(log_dir, name, log, tracking_from_s, columns=LIVE_COLUMNS)
+        png_path = write_figure(log_dir, name, log, tracking_from_s)
         m = metrics(log[:, : len(LOG_COLUMNS)], tracking_from_s)
         lat = log[:, LIVE_COLUMNS.index("rx_to_tx_ms")]
         summary.update(m.as_dict())
-        summary.update(csv=str(csv_path), png=str(png_path), latency_ms_median=float(np.median(lat)),
+        summary.update(png=str(png_path), latency_ms_median=float(np.median(lat)),
                        latency_ms_p99=float(np.percentile(lat, 99)))
     summary.update(setpoints=session.stats["setpoints"], hold_setpoints=session.stats["hold_setpoints"],
                    target_stats=dict(session.target.stats), link_stats=dict(session.link.stats))

@@ -171,7 +171,13 @@ class LpsTarget(_FeedTarget):
             def datagram_received(self, data, addr):
                 feed(data)
 
-        self.transport, _ = await loop.create_datagram_endpoint(Proto, local_addr=(self.host, self.port))
+        try:
+            self.transport, _ = await loop.create_datagram_endpoint(Proto, local_addr=(self.host, self.port))
+        except (OSError, OverflowError) as exc:
+            from .errors import ConfigError
+
+            raise ConfigError(f"cannot listen for the LPS feed on {self.host}:{self.port}: "
+                              f"{getattr(exc, 'strerror', None) or exc}") from None
         try:
             await asyncio.Future()  # until cancelled
         finally:

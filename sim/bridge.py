@@ -87,6 +87,7 @@ class Bridge:
         self.next_due: dict[str, float] = {name: 0.0 for name in self.intervals}
         self.conn = None
         self.stopping = False
+        self.watchdog = None  # a callable checked once a wall second; False stops the loop
 
     # --- connection ---------------------------------------------------------------
     def open(self) -> None:
@@ -106,8 +107,14 @@ class Bridge:
         dt = self.vehicle.dt_s
         wall_step = dt / self.speedup
         wall0 = time.monotonic()
+        next_watch = wall0 + 1.0
         k = 0
         while not self.stopping:
+            if self.watchdog is not None and time.monotonic() >= next_watch:
+                next_watch += 1.0
+                if not self.watchdog():
+                    self.stats["watchdog_stop"] += 1
+                    break
             due = int((time.monotonic() - wall0) / wall_step) - k
             if due > max(10, int(0.25 / wall_step)):  # stalled (a paused process): don't burst, rebase
                 self.stats["overruns"] += 1
@@ -214,16 +221,14 @@ class Bridge:
         elif cmd == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
             res, text = self.set_interval(p[0], p[1])
         elif cmd == mavlink.MAV_CMD_REQUEST_MESSAGE:
-            res, text = self.request_message(p[0])
+            res, text, then_send = self.request_message(p[0])
         elif cmd == mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
-            res, text = self.request_message(mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+            res, text, then_send = self.request_message(mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
         else:
             res, text = Result.UNSUPPORTED, ""
         self.ack(cmd, res, text if res != Result.ACCEPTED else "", msg)
-        if res == Result.ACCEPTED and cmd == mavlink.MAV_CMD_REQUEST_MESSAGE:
-            self.send(self._requested)
-        elif res == Result.ACCEPTED and cmd == mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
-            self.send("AUTOPILOT_VERSION")
+        if cmd in (mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES) and then_send:
+            self.send(then_send)  # the message itself follows its ACK
 
     def on_set_mode(self, msg) -> None:
         if not msg.base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
@@ -253,12 +258,12 @@ class Bridge:
         self.next_due[name] = self.vehicle.t_s
         return Result.ACCEPTED, ""
 
-    def request_message(self, msgid: float) -> tuple[Result, str]:
+    def request_message(self, msgid: float) -> tuple[Result, str, str | None]:
+        """(result, reason, the message to send after the ACK)."""
         name = self._msg_name(msgid)
         if name not in ON_REQUEST:
-            return Result.DENIED, f"Request: message {msgid} not available"
-        self._requested = name
-        return Result.ACCEPTED, ""
+            return Result.DENIED, f"Request: message {msgid} not available", None
+        return Result.ACCEPTED, "", name
 
     def on_request_data_stream(self, msg) -> None:
         names = [n for sid, ns in STREAMS.items() for n in ns] if msg.req_stream_id == 0 else \

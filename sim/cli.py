@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import signal
 import sys
 
@@ -58,6 +59,8 @@ def parse_args(argv):
                    help="start heading, deg clockwise from north (0, as ArduCopter SITL)")
     p.add_argument("--mission", type=str, default=None,
                    help="fly this mission file by itself from boot (a moving target for apf-gcs to follow)")
+    p.add_argument("--exit-with-parent", action="store_true",
+                   help="stop when the process that started it is gone (apf-gcs uses this for its bundled sim)")
     p.add_argument("--allow-remote", action="store_true", help="allow binding to a non-loopback address")
     args = p.parse_args(argv)
     if not 0.01 <= args.speedup <= 1000:
@@ -109,6 +112,9 @@ def main(argv: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
+    if args.exit_with_parent:
+        parent = os.getppid()
+        bridge.watchdog = lambda: os.getppid() == parent  # re-parented: our parent died
     try:
         bridge.run(args.duration)
     finally:

@@ -204,9 +204,48 @@ def test_no_vehicle_is_a_clear_error_and_exit_3(tmp_path):
     ([], "--mission FILE is needed"),
     (["--mission", "missing.yaml"], "missing.yaml: no such file"),
     (["--connect", "bogus:x", "--mission", "missions/circle.yaml"], "cannot open bogus:x"),
+    (["--connect", "udpin:127.0.0.1:99999", "--mission", "missions/circle.yaml"], "cannot open udpin:127.0.0.1:99999"),
 ])
 def test_bad_flags_are_one_line_errors(tmp_path, args, message):
     r = subprocess.run([sys.executable, "-m", "apf_gcs", *args, "--log-dir", str(tmp_path), "--quiet"],
                        capture_output=True, text=True, timeout=30, cwd=ROOT)
     assert r.returncode == 2, r.stderr
     assert r.stderr.strip().count("\n") == 0 and message in r.stderr and "Traceback" not in r.stderr
+
+
+def test_an_lps_port_in_use_is_a_one_line_error_with_logs(tmp_path):
+    import socket
+
+    busy = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    busy.bind(("127.0.0.1", 0))
+    port = busy.getsockname()[1]
+    try:
+        r = subprocess.run([sys.executable, "-m", "apf_gcs", "--target", f"lps:127.0.0.1:{port}", "--speedup", "10",
+                            "--log-dir", str(tmp_path), "--quiet"], capture_output=True, text=True, timeout=60)
+    finally:
+        busy.close()
+    assert r.returncode == 2
+    assert r.stderr.strip().count("\n") == 0 and f"cannot listen for the LPS feed on 127.0.0.1:{port}" in r.stderr
+    assert json.loads((tmp_path / "summary.json").read_text())["exit_code"] == 2
+
+
+def test_a_killed_controller_leaves_readable_logs(tmp_path):
+    flight = gcs("--mission", str(MISSIONS / "circle.yaml"), "--speedup", "10", log_dir=tmp_path)
+    csv_path = tmp_path / "circle.csv"
+    deadline = time.monotonic() + 30
+    while not csv_path.exists() or csv_path.read_text().count("\n") < 100:
+        assert time.monotonic() < deadline and flight.poll() is None
+        time.sleep(0.2)
+    flight.kill()  # SIGKILL: no cleanup at all
+    flight.communicate(timeout=10)
+    lines = csv_path.read_text().splitlines()
+    assert len(lines) > 100 and all(len(ln.split(",")) == len(lines[0].split(",")) for ln in lines[:-1])
+    kinds = {m.get_type() for m in tlog_messages(tmp_path / "flight.tlog")}
+    assert {"SET_POSITION_TARGET_LOCAL_NED", "LOCAL_POSITION_NED"} <= kinds
+    # the bundled simulator (in a session of its own) notices it was orphaned and stops
+    log = tmp_path / "apf-sim.log"
+    deadline = time.monotonic() + 10
+    while "apf-sim: stats" not in log.read_text():
+        assert time.monotonic() < deadline, "the orphaned apf-sim kept running"
+        time.sleep(0.2)
+    assert sim_stats(log.read_text())["watchdog_stop"] == 1
