@@ -313,9 +313,15 @@ class Session:
     async def end(self, reason: str) -> None:
         """Stop, then hold or land. Best effort: errors are reported, not raised."""
         self.tracking = False
-        if self.pilot_mode is not None or not self.airborne:
-            return
         sysid, t = self.cfg.vehicle_sysid, self.cmd_timeout()
+        if self.pilot_mode is not None:
+            return  # never fight the pilot
+        if not self.airborne:
+            if self.view.armed:  # armed on the ground and going nowhere: disarm
+                with contextlib.suppress(ApfError):
+                    await self.link.command(sysid, L.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, timeout_s=t,
+                                            name="DISARM")
+            return
         t_ms = int(self.rows[-1][LIVE_COLUMNS.index("vehicle_time_ms")]) if self.rows else 0
         for _ in range(3):
             self.hold_setpoint(t_ms)
@@ -344,6 +350,10 @@ class Session:
             raise
         except LinkTimeout:
             self.end_reason = "link lost" if self.airborne else "no vehicle"
+            await self.end(self.end_reason)
+            raise
+        except CommandRejected as exc:
+            self.end_reason = f"refused: {exc.command} {exc.result}"
             await self.end(self.end_reason)
             raise
         self.end_reason = reason

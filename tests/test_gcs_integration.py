@@ -249,3 +249,13 @@ def test_a_killed_controller_leaves_readable_logs(tmp_path):
         assert time.monotonic() < deadline, "the orphaned apf-sim kept running"
         time.sleep(0.2)
     assert sim_stats(log.read_text())["watchdog_stop"] == 1
+
+
+def test_a_refused_command_is_exit_4_and_leaves_the_vehicle_disarmed(tmp_path):
+    rc, summary, err = finish(gcs("--mission", str(MISSIONS / "circle.yaml"), "--speedup", "10",
+                                  "--takeoff-alt", "150", log_dir=tmp_path), timeout_s=60)
+    assert rc == 4
+    assert err.strip() == "apf-gcs: error: vehicle refused NAV_TAKEOFF: MAV_RESULT_DENIED"
+    assert summary["end_reason"] == "refused: NAV_TAKEOFF MAV_RESULT_DENIED"
+    stats = sim_stats((tmp_path / "apf-sim.log").read_text())
+    assert (stats["armed"], stats["landed"]) == (False, "ON_GROUND")
