@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+from array import array
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +21,32 @@ def write_csv(path: Path, log: np.ndarray, columns: tuple[str, ...] = LOG_COLUMN
     return path
 
 
+class RowLog:
+    """Control-loop rows in one flat array of doubles (8 bytes a value, not a
+    Python float object each), for flights of hours."""
+
+    def __init__(self, columns: tuple[str, ...]) -> None:
+        self.columns = columns
+        self._data = array("d")
+
+    def append(self, row: list[float]) -> None:
+        if len(row) != len(self.columns):
+            raise ValueError(f"a row has {len(self.columns)} values, got {len(row)}")
+        self._data.extend(row)
+
+    def __len__(self) -> int:
+        return len(self._data) // len(self.columns)
+
+    def value(self, row: int, column: str) -> float:
+        return self._data[row * len(self.columns) + self.columns.index(column)] if row >= 0 else \
+            self._data[(len(self) + row) * len(self.columns) + self.columns.index(column)]
+
+    def array(self, start: int = 0) -> np.ndarray:
+        """Rows start.. as an (n, columns) array (a copy)."""
+        n = len(self.columns)
+        return np.frombuffer(self._data, dtype=float)[start * n:].reshape(-1, n).copy()
+
+
 class CsvStream:
     """A CSV written as it grows: the header at once, rows appended and flushed
     by the session's logger task, so a killed process loses at most the last
@@ -33,10 +60,10 @@ class CsvStream:
         self._w.writerow(columns)
         self.written = 0
 
-    def append(self, rows: list[list[float]]) -> None:
-        """Write rows[self.written:] and flush."""
-        new = rows[self.written:]
-        self._w.writerows([repr(float(v)) for v in row] for row in new)
+    def append(self, rows: RowLog) -> None:
+        """Write the rows not yet written, and flush."""
+        new = rows.array(self.written)
+        self._w.writerows([repr(v) for v in row] for row in new.tolist())
         self.written += len(new)
         self._f.flush()
 

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+from collections import deque
 import math
 import signal
 import sys
@@ -43,7 +44,7 @@ from . import link as L
 from .errors import ApfError, CommandRejected, LinkTimeout, PilotTookOver
 from .law import LawParams, VehicleScales, track
 from .offline import LOG_COLUMNS, log_row
-from .runlog import CsvStream
+from .runlog import CsvStream, RowLog
 
 LIVE_COLUMNS = LOG_COLUMNS + ("vehicle_time_ms", "rx_to_tx_ms", "tx_mono_s")
 
@@ -103,7 +104,7 @@ class Session:
         self.link, self.cfg, self.target, self.traj = link, cfg, target, trajectory
         self.csv = CsvStream(csv_path, LIVE_COLUMNS) if csv_path is not None else None
         self.view = VehicleView()
-        self.rows: list[list[float]] = []
+        self.rows = RowLog(LIVE_COLUMNS)
         self.stats: Counter[str] = Counter()
         self.stop_requested = False
         self.pilot_mode: int | None = None  # set when someone else changed the mode
@@ -267,7 +268,7 @@ class Session:
         lost_since_ms = None
         duration_s = cfg.duration_s if cfg.duration_s is not None else (
             self.traj.duration_s if self.traj is not None else math.inf)
-        tick_times = []
+        ticks_ms: deque[int] = deque(maxlen=21)  # for the status line's loop rate
         with self.link.subscribe(["LOCAL_POSITION_NED"], cfg.vehicle_sysid, maxsize=4) as sub:
             while True:
                 self.check()
@@ -304,11 +305,10 @@ class Session:
                 tx = time.monotonic()
                 self.rows.append(log_row(mission_t, sample.position_enu_m, sample.velocity_enu_m_s, pos, vel, yaw, out)
                                  + [t_ms, (tx - r.rx_mono_s) * 1000.0, tx])
-                self._last_err = self.rows[-1][LOG_COLUMNS.index("error_m")]
-                tick_times.append(tx)
-                if len(tick_times) > 20:
-                    tick_times.pop(0)
-                    self._loop_hz = 20 / (tick_times[-1] - tick_times[0]) * (1 / max(cfg.speedup, 1e-3))
+                self._last_err = self.rows.value(-1, "error_m")
+                ticks_ms.append(t_ms)
+                if len(ticks_ms) > 1 and ticks_ms[-1] > ticks_ms[0]:
+                    self._loop_hz = (len(ticks_ms) - 1) / ((ticks_ms[-1] - ticks_ms[0]) / 1000.0)  # vehicle time
 
     async def end(self, reason: str) -> None:
         """Stop, then hold or land. Best effort: errors are reported, not raised."""
@@ -322,7 +322,7 @@ class Session:
                     await self.link.command(sysid, L.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, timeout_s=t,
                                             name="DISARM")
             return
-        t_ms = int(self.rows[-1][LIVE_COLUMNS.index("vehicle_time_ms")]) if self.rows else 0
+        t_ms = int(self.rows.value(-1, "vehicle_time_ms")) if len(self.rows) else 0
         for _ in range(3):
             self.hold_setpoint(t_ms)
         try:
@@ -385,7 +385,7 @@ class Session:
 
     # --- results ------------------------------------------------------------------------
     def log_array(self) -> np.ndarray:
-        return np.asarray(self.rows, dtype=float).reshape(-1, len(LIVE_COLUMNS))
+        return self.rows.array()
 
 
 def write_logs(session: Session, log_dir: Path, name: str, tracking_from_s: float) -> dict:

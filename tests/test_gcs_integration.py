@@ -259,3 +259,43 @@ def test_a_refused_command_is_exit_4_and_leaves_the_vehicle_disarmed(tmp_path):
     assert summary["end_reason"] == "refused: NAV_TAKEOFF MAV_RESULT_DENIED"
     stats = sim_stats((tmp_path / "apf-sim.log").read_text())
     assert (stats["armed"], stats["landed"]) == (False, "ON_GROUND")
+
+
+SOAK_S = 3600 if __import__("os").environ.get("APF_LONG") else 300
+
+
+def rss_mb(pid: int) -> float | None:
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            for line in f:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        return None
+    return None
+
+
+@pytest.mark.slow
+def test_soak_a_long_flight_keeps_its_schedule_and_its_memory(tmp_path):
+    import csv
+
+    mission = tmp_path / "soak.yaml"
+    mission.write_text(f"start_m: [0.5, 0.5, 1.0]\nstart_delay_s: 5\nduration_s: {SOAK_S}\n"
+                       f"path:\n  - figure_eight: {{center_m: [0.5, 0.5], radius_m: 2.0, turns: {SOAK_S // 30}}}\n")
+    flight = gcs("--mission", str(mission), "--speedup", "30", log_dir=tmp_path / "logs")
+    rss = []
+    while flight.poll() is None:
+        if (r := rss_mb(flight.pid)) is not None:
+            rss.append(r)
+        time.sleep(0.5)
+    rc, summary, err = finish(flight, timeout_s=SOAK_S / 30 * 3 + 60)
+    assert rc == 0, err
+    assert summary["steps"] == pytest.approx(SOAK_S * 20, rel=0.005)  # 20 Hz of vehicle time, no drift
+    assert summary["hold_setpoints"] == 3  # only the three stop setpoints at the end
+    with open(tmp_path / "logs" / "soak.csv", newline="") as f:
+        t_ms = [float(r["vehicle_time_ms"]) for r in csv.DictReader(f)]
+    gaps = [b - a for a, b in zip(t_ms, t_ms[1:], strict=False)]
+    assert max(gaps) <= 100 and sum(gaps) / len(gaps) == pytest.approx(50, rel=0.005)
+    assert summary["rms_error_m"] < 0.3
+    steady = rss[len(rss) // 5:]
+    assert max(steady) - min(steady) < 40  # MB: no growth beyond the flat row log

@@ -153,3 +153,21 @@ def test_wall_timeouts_follow_the_speedup_but_never_drop_below_the_floor():
     assert wall_timeout_s(20.0, 10.0) == 2.0
     assert wall_timeout_s(2.0, 20.0) == WALL_FLOOR_S  # not 0.1 s
     assert wall_timeout_s(0.2, 1.0) == 0.2  # a short vehicle timeout is kept
+
+
+def test_row_log_keeps_rows_flat_and_streams_only_new_ones(tmp_path):
+    from apf_gcs.runlog import CsvStream, RowLog
+
+    log = RowLog(("a", "b"))
+    log.append([1.0, 2.0])
+    log.append([3.0, 4.5])
+    assert len(log) == 2 and log.value(-1, "b") == 4.5 and log.value(0, "a") == 1.0
+    with pytest.raises(ValueError, match="a row has 2 values, got 3"):
+        log.append([1.0, 2.0, 3.0])
+    out = CsvStream(tmp_path / "x.csv", log.columns)
+    out.append(log)
+    log.append([5.0, 6.0])
+    out.append(log)
+    out.close()
+    assert (tmp_path / "x.csv").read_text().splitlines() == ["a,b", "1.0,2.0", "3.0,4.5", "5.0,6.0"]
+    assert log.array(1).tolist() == [[3.0, 4.5], [5.0, 6.0]]
