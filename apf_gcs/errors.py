@@ -41,9 +41,9 @@ class CommandRejected(ApfError):
 
     exit_code = 4
 
-    def __init__(self, command: str, result: str) -> None:
-        self.command, self.result = command, result
-        super().__init__(f"vehicle refused {command}: {result}")
+    def __init__(self, command: str, result: str, detail: str = "") -> None:
+        self.command, self.result, self.detail = command, result, detail
+        super().__init__(f"vehicle refused {command}: {result}" + (f" ({detail})" if detail else ""))
 
 
 class PilotTookOver(ApfError):

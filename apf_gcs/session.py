@@ -92,11 +92,16 @@ class VehicleView:
     armed: bool = False
     landed_state: int = 0
     yaw_ned_rad: float | None = None
-    last_heartbeat_mono: float = -math.inf
+    attitude_mono: float = -math.inf  # when the last ATTITUDE arrived
     last_rx_mono: float = -math.inf
     home: tuple[float, float, float] | None = None
     prearm_ok: bool = False  # SYS_STATUS health has MAV_SYS_STATUS_PREARM_CHECK
-    statustext: list[str] = field(default_factory=list)
+    statustext: deque = field(default_factory=lambda: deque(maxlen=10))  # (arrival, text), newest last
+
+    def recent_text(self, within_s: float = 2.0) -> str:
+        """What the vehicle said lately (STATUSTEXT), to explain a refusal."""
+        now = time.monotonic()
+        return "; ".join(text for t, text in self.statustext if now - t <= within_s)
 
 
 class Session:
@@ -107,7 +112,7 @@ class Session:
         self.rows = RowLog(LIVE_COLUMNS)
         self.stats: Counter[str] = Counter()
         self.stop_requested = False
-        self.pilot_mode: int | None = None  # set when someone else changed the mode
+        self.taken_over: str | None = None  # why someone else has the vehicle now
         self.tracking = False
         self.airborne = False
         self.end_reason = "not started"
@@ -131,13 +136,16 @@ class Session:
         if kind == "HEARTBEAT":
             if m.type == L.mavlink.MAV_TYPE_GCS:
                 return
-            self.view.last_heartbeat_mono = r.rx_mono_s
             self.view.armed = bool(m.base_mode & L.ARMED_FLAG)
-            if self.tracking and m.custom_mode != L.GUIDED and self.pilot_mode is None:
-                self.pilot_mode = m.custom_mode  # a pilot (or anyone) took over
             self.view.mode = m.custom_mode
+            if self.tracking and self.taken_over is None:  # a pilot (or anyone) took over
+                if m.custom_mode != L.GUIDED:
+                    self.taken_over = f"the vehicle left GUIDED (mode {m.custom_mode})"
+                elif not self.view.armed:
+                    self.taken_over = "the vehicle was disarmed"
         elif kind == "ATTITUDE":
             self.view.yaw_ned_rad = m.yaw
+            self.view.attitude_mono = r.rx_mono_s
         elif kind == "SYS_STATUS":
             self.view.prearm_ok = bool(m.onboard_control_sensors_health & L.PREARM_CHECK)
         elif kind == "EXTENDED_SYS_STATE":
@@ -147,7 +155,7 @@ class Session:
             if hasattr(self.target, "set_home"):
                 self.target.set_home(*self.view.home)
         elif kind == "STATUSTEXT":
-            self.view.statustext.append(m.text)
+            self.view.statustext.append((r.rx_mono_s, str(m.text)))
 
     async def logger_loop(self) -> None:
         """The logger: stream the control-loop CSV and flush the .tlog twice a second."""
@@ -178,8 +186,8 @@ class Session:
 
     # --- waiting, always with a timeout -------------------------------------------------
     def check(self) -> None:
-        if self.pilot_mode is not None:
-            raise PilotTookOver(f"the vehicle left GUIDED (mode {self.pilot_mode}): apf-gcs stopped commanding")
+        if self.taken_over is not None:
+            raise PilotTookOver(f"{self.taken_over}: apf-gcs stopped commanding")
         if self.stop_requested:
             raise Interrupted("interrupted")
 
@@ -217,6 +225,7 @@ class Session:
         sysid, t = self.cfg.vehicle_sysid, self.cmd_timeout()
         await self.link.set_mode(sysid, L.GUIDED, timeout_s=t)
         await self.until(lambda: self.view.mode == L.GUIDED, 3.0, "the vehicle to report GUIDED")
+        await self.until(lambda: self.view.yaw_ned_rad is not None, 3.0, "the vehicle's ATTITUDE")
         # ArduCopter arms in GUIDED only once its EKF has a position (about 40 s after boot)
         await self.until(lambda: self.view.prearm_ok, 90.0, "the vehicle's pre-arm checks (SYS_STATUS)")
         await self.link.arm(sysid, timeout_s=t)
@@ -242,8 +251,8 @@ class Session:
         if self.cfg.output == "velocity":
             self.link.velocity_ned(self.cfg.vehicle_sysid, t_ms, (0.0, 0.0, 0.0), 0.0)
         else:
-            yaw = self.view.yaw_ned_rad or 0.0
-            self.link.attitude(self.cfg.vehicle_sysid, t_ms, frames.euler_to_quaternion(0.0, 0.0, yaw), 0.0, 0.5)
+            q = frames.euler_to_quaternion(0.0, 0.0, self.view.yaw_ned_rad or 0.0)
+            self.link.attitude(self.cfg.vehicle_sysid, t_ms, q, 0.0, 0.5)
         self.stats["hold_setpoints"] += 1
 
     def send_command(self, out, t_ms: int) -> None:
@@ -255,7 +264,7 @@ class Session:
         else:
             c = out.commands
             roll, pitch = frames.tilt_flu_to_mavlink(c.roll * s.roll_angle_rad, c.pitch * s.pitch_angle_rad)
-            q = frames.euler_to_quaternion(roll, pitch, self.view.yaw_ned_rad or 0.0)
+            q = frames.euler_to_quaternion(roll, pitch, self.view.yaw_ned_rad)
             self.link.attitude(sysid, t_ms, q, frames.yaw_rate_enu_to_ned(c.yaw_rate * s.yaw_rate_rad_s),
                                0.5 + 0.5 * c.vertical)
         self.stats["setpoints"] += 1
@@ -287,10 +296,12 @@ class Session:
                 mission_t = (t_ms - t0_ms) / 1000.0
                 if mission_t >= duration_s:
                     return "mission complete"
+                now = time.monotonic()
+                if now - self.view.attitude_mono > self._wall(cfg.link_timeout_s):
+                    raise LinkTimeout("ATTITUDE (link lost)", self._wall(cfg.link_timeout_s))
                 p_ned, v_ned, _ = L.local_position(r.msg)
                 pos, vel = frames.ned_to_enu(p_ned), frames.ned_to_enu(v_ned)
-                yaw = frames.yaw_ned_to_enu(self.view.yaw_ned_rad or 0.0)
-                now = time.monotonic()
+                yaw = frames.yaw_ned_to_enu(self.view.yaw_ned_rad)
                 sample = self.target.sample(t_ms / 1000.0, now)
                 if sample is None:
                     self.hold_setpoint(t_ms)
@@ -314,7 +325,7 @@ class Session:
         """Stop, then hold or land. Best effort: errors are reported, not raised."""
         self.tracking = False
         sysid, t = self.cfg.vehicle_sysid, self.cmd_timeout()
-        if self.pilot_mode is not None:
+        if self.taken_over is not None:
             return  # never fight the pilot
         if not self.airborne:
             if self.view.armed:  # armed on the ground and going nowhere: disarm
@@ -354,8 +365,10 @@ class Session:
             raise
         except CommandRejected as exc:
             self.end_reason = f"refused: {exc.command} {exc.result}"
+            await asyncio.sleep(0.05)  # the STATUSTEXT that explains it follows the ACK
+            detail = exc.detail or self.view.recent_text()
             await self.end(self.end_reason)
-            raise
+            raise CommandRejected(exc.command, exc.result, detail) from None
         self.end_reason = reason
         await self.end(reason)
         return reason

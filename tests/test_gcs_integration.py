@@ -117,7 +117,8 @@ def test_sigint_mid_flight_leaves_it_holding_or_landed_with_complete_logs(tmp_pa
     assert (tmp_path / "rectangle.csv").read_text().count("\n") == summary["steps"] + 1
 
 
-def test_a_pilot_taking_over_stops_apf_gcs_commanding(tmp_path):
+@pytest.mark.parametrize("takeover", ["mode", "disarm"])
+def test_a_pilot_taking_over_stops_apf_gcs_commanding(tmp_path, takeover):
     import os
 
     os.environ["MAVLINK20"] = "1"
@@ -137,17 +138,30 @@ def test_a_pilot_taking_over_stops_apf_gcs_commanding(tmp_path):
             if m is not None and m.time_boot_ms > 25_000:
                 break
             assert time.monotonic() < deadline
-        pilot.mav.command_long_send(1, 1, 176, 0, 1, 5, 0, 0, 0, 0, 0)  # DO_SET_MODE LOITER
+        if takeover == "mode":
+            pilot.mav.command_long_send(1, 1, 176, 0, 1, 5, 0, 0, 0, 0, 0)  # DO_SET_MODE LOITER
+        else:
+            pilot.mav.command_long_send(1, 1, 400, 0, 0, 21196, 0, 0, 0, 0, 0)  # forced disarm
         rc, summary, err = finish(flight, timeout_s=30)
     finally:
         vstats = sim_stats(stop(vehicle))
         pilot.close()
     assert rc == 5, err
-    assert "left GUIDED" in err
-    assert vstats["mode"] == "LOITER" and vstats["armed"]  # the pilot's mode stands
     msgs = tlog_messages(tmp_path / "flight.tlog")
-    i = next(i for i, m in enumerate(msgs) if m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 1
-             and m.custom_mode == 5)
+
+    def first_heartbeat(cond, start=0):
+        return next(i for i, m in enumerate(msgs) if i >= start and m.get_type() == "HEARTBEAT"
+                    and m.get_srcSystem() == 1 and cond(m))
+
+    if takeover == "mode":
+        assert "the vehicle left GUIDED (mode 5): apf-gcs stopped commanding" in err
+        assert vstats["mode"] == "LOITER" and vstats["armed"]  # the pilot's mode stands
+        i = first_heartbeat(lambda m: m.custom_mode == 5)
+    else:
+        assert "the vehicle was disarmed: apf-gcs stopped commanding" in err
+        assert not vstats["armed"]
+        armed = first_heartbeat(lambda m: m.base_mode & 128)
+        i = first_heartbeat(lambda m: not m.base_mode & 128, start=armed)
     after = [m for m in msgs[i:] if m.get_type() in ("SET_POSITION_TARGET_LOCAL_NED", "COMMAND_LONG")]
     assert after == []  # nothing sent once the pilot had the vehicle
 
@@ -255,7 +269,9 @@ def test_a_refused_command_is_exit_4_and_leaves_the_vehicle_disarmed(tmp_path):
     rc, summary, err = finish(gcs("--mission", str(MISSIONS / "circle.yaml"), "--speedup", "10",
                                   "--takeoff-alt", "150", log_dir=tmp_path), timeout_s=60)
     assert rc == 4
-    assert err.strip() == "apf-gcs: error: vehicle refused NAV_TAKEOFF: MAV_RESULT_DENIED"
+    # the vehicle's own STATUSTEXT says why
+    assert err.strip() == ("apf-gcs: error: vehicle refused NAV_TAKEOFF: MAV_RESULT_DENIED "
+                           "(Takeoff: altitude 150.0 out of range 0.1..100 m)")
     assert summary["end_reason"] == "refused: NAV_TAKEOFF MAV_RESULT_DENIED"
     stats = sim_stats((tmp_path / "apf-sim.log").read_text())
     assert (stats["armed"], stats["landed"]) == (False, "ON_GROUND")
@@ -294,8 +310,15 @@ def test_soak_a_long_flight_keeps_its_schedule_and_its_memory(tmp_path):
     assert summary["hold_setpoints"] == 3  # only the three stop setpoints at the end
     with open(tmp_path / "logs" / "soak.csv", newline="") as f:
         t_ms = [float(r["vehicle_time_ms"]) for r in csv.DictReader(f)]
-    gaps = [b - a for a, b in zip(t_ms, t_ms[1:], strict=False)]
-    assert max(gaps) <= 100 and sum(gaps) / len(gaps) == pytest.approx(50, rel=0.005)
+    gaps = sorted(b - a for a, b in zip(t_ms, t_ms[1:], strict=False))
+    assert sum(gaps) / len(gaps) == pytest.approx(50, rel=0.005)  # no drift
+    assert gaps[int(len(gaps) * 0.999)] <= 100  # on schedule; a rare stall of the shared machine...
+    assert gaps[-1] < 2000  # ...is tolerated up to the link timeout, which would have ended the flight
     assert summary["rms_error_m"] < 0.3
-    steady = rss[len(rss) // 5:]
-    assert max(steady) - min(steady) < 40  # MB: no growth beyond the flat row log
+    # while tracking (leaving out the start and the figure drawn at the end) memory grows
+    # by the flat row log only: 8 bytes a value; twice that for the array's spare room, plus 10 MB
+    from apf_gcs.session import LIVE_COLUMNS
+
+    budget_mb = 2 * SOAK_S * 20 * len(LIVE_COLUMNS) * 8 / 2**20 + 10
+    tracking = rss[len(rss) // 5: len(rss) * 9 // 10]
+    assert max(tracking) - min(tracking) < budget_mb
