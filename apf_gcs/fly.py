@@ -9,6 +9,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import json
+import math
 import subprocess
 import sys
 import time
@@ -48,6 +49,20 @@ def _target(text: str) -> tuple:
     if kind == "mavlink":
         return ("mavlink", _sysid(rest))
     raise ValueError(f"expected mission, lps:HOST:PORT or mavlink:SYSID, got {text!r}")
+
+
+def _sim_param(text: str) -> str:
+    """NAME=VALUE for the bundled apf-sim, checked here against its own table."""
+    from sim.vehicle import default_params
+
+    name, sep, value = text.partition("=")
+    params = default_params()
+    if not sep or name not in params:
+        raise ValueError(f"expected NAME=VALUE with NAME one of {', '.join(params)}, got {text!r}")
+    v = number(minimum=None)(value) if value else math.nan
+    if not params[name].lo <= v <= params[name].hi:
+        raise ValueError(f"{name} must be in {params[name].lo:g}..{params[name].hi:g}, got {value!r}")
+    return f"{name}={v!r}"
 
 
 def _wrap(fn):
@@ -98,7 +113,7 @@ def build_parser() -> OneLineParser:
     p.add_argument("--metrics-from", type=number(), default=None,
                    help="summary metrics from this tracking time on, s (default: the mission's start_delay_s, or 0)")
     p.add_argument("--log-dir", type=Path, default=None, help="where the .tlog, CSV and PNG go (runs/<name>-<time>)")
-    p.add_argument("--sim-param", action="append", default=None, metavar="NAME=VALUE",
+    p.add_argument("--sim-param", type=_wrap(_sim_param), action="append", default=None, metavar="NAME=VALUE",
                    help="bundled sim: set one of its parameters (wind, noise, ...), repeatable")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object at the end")
     p.add_argument("--quiet", action="store_true", help="no live status line")
@@ -153,6 +168,7 @@ async def fly(args, law, scales) -> int:
     try:
         if args.connect is None:
             sim = start_bundled_sim(link.local_port, cfg, traj, speedup, args.sim_param or [], log_dir)
+            session.peer_gone = lambda: sim_exit_reason(sim, log_dir / "apf-sim.log")
         try:
             await session.run()
             if session.end_reason == "interrupted":
@@ -202,6 +218,14 @@ def start_bundled_sim(port: int, cfg, traj, speedup: float, sim_params: list[str
     # ends the flight properly and stops the simulator itself
     return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err, stdin=subprocess.DEVNULL,
                             start_new_session=True)
+
+
+def sim_exit_reason(proc, log: Path) -> str | None:
+    """None while the bundled simulator runs; else why it stopped (its last line)."""
+    if proc.poll() is None:
+        return None
+    lines = log.read_text(errors="replace").strip().splitlines() if log.exists() else []
+    return f"the bundled apf-sim exited with code {proc.returncode}" + (f": {lines[-1]}" if lines else "")
 
 
 def stop_process(proc, timeout_s: float = 5.0) -> None:

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim import autopilot
-from sim.model import PSI, U, V, ArDroneModel, ModelParams
+from sim.model import PSI, ArDroneModel, ModelParams
 
 from .law import BatchParams, LawParams, VehicleScales, track, track_batch
 from .mission import Trajectory
@@ -126,6 +126,7 @@ def simulate(
     steps = int(math.floor(traj.duration_s / control_period_s + 1e-9)) + 1
     rows = []
     cmd = np.zeros((1, 4))
+    integral = autopilot.NO_INTEGRAL  # of the onboard velocity loop (velocity output)
     for k in range(steps):
         t = k * control_period_s
         pos = tuple(state.position_enu_m[0].tolist())
@@ -140,8 +141,9 @@ def simulate(
             continue
         sp = out.velocity
         for _ in range(sub):
-            cmd[0] = autopilot.velocity_commands(sp.velocity_enu_m_s, sp.yaw_rate_enu_rad_s, float(state.lin[0, PSI]),
-                                                 (float(state.lin[0, U]), float(state.lin[0, V])))
+            ground = (float(state.vxy_enu_m_s[0, 0]), float(state.vxy_enu_m_s[0, 1]))
+            cmd[0], integral = autopilot.velocity_commands(sp.velocity_enu_m_s, sp.yaw_rate_enu_rad_s,
+                                                           float(state.lin[0, PSI]), ground, integral, model_step_s)
             state = model.step(state, cmd)
     log = np.asarray(rows)
     return SimResult(traj, params, log, metrics(log, traj.start_delay_s))

@@ -66,6 +66,12 @@ class TargetLost(ApfError):
     exit_code = 6
 
 
+class SimulatorExited(ApfError):
+    """The bundled apf-sim stopped: there is no vehicle any more."""
+
+    exit_code = 3
+
+
 @dataclass(frozen=True)
 class FlightConfig:
     law: LawParams = LawParams()
@@ -113,6 +119,7 @@ class Session:
         self.stats: Counter[str] = Counter()
         self.stop_requested = False
         self.taken_over: str | None = None  # why someone else has the vehicle now
+        self.peer_gone = lambda: None  # a bundled simulator's exit, as a reason, or None
         self.tracking = False
         self.airborne = False
         self.end_reason = "not started"
@@ -186,6 +193,8 @@ class Session:
 
     # --- waiting, always with a timeout -------------------------------------------------
     def check(self) -> None:
+        if (reason := self.peer_gone()) is not None:
+            raise SimulatorExited(reason)
         if self.taken_over is not None:
             raise PilotTookOver(f"{self.taken_over}: apf-gcs stopped commanding")
         if self.stop_requested:
@@ -240,7 +249,8 @@ class Session:
             while True:
                 self.check()
                 r = await sub.get(self._wall(self.cfg.link_timeout_s) + 1.0, "LOCAL_POSITION_NED during take-off")
-                if -r.msg.z >= alt - 0.05:
+                p_ned, _, _ = L.local_position(r.msg)
+                if frames.ned_to_enu(p_ned)[2] >= alt - 0.05:
                     return
                 deadline_ms = deadline_ms or r.msg.time_boot_ms + allowed_s * 1000.0
                 if r.msg.time_boot_ms > deadline_ms:
@@ -359,7 +369,7 @@ class Session:
         except PilotTookOver:
             self.end_reason = "pilot took over"
             raise
-        except LinkTimeout:
+        except (LinkTimeout, SimulatorExited):
             self.end_reason = "link lost" if self.airborne else "no vehicle"
             await self.end(self.end_reason)
             raise

@@ -15,8 +15,6 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import os
-import socket
 import statistics
 import subprocess
 import sys
@@ -26,28 +24,14 @@ from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _proc import cpu_s, free_udp_port  # noqa: E402
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def cpu_s(pid: int) -> float | None:
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            fields = f.read().rsplit(")", 1)[1].split()
-    except OSError:
-        return None
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
-def free_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
-
-
 def one_run(rate: float, seconds: float, output: str) -> dict:
-    port = free_port()
+    port = free_udp_port()
     logs = Path(tempfile.mkdtemp(prefix="bench-gcs-"))
     simp = subprocess.Popen([sys.executable, "-m", "sim", "--mavlink", f"udpout:127.0.0.1:{port}", "--start-yaw", "90"],
                             stderr=subprocess.DEVNULL)

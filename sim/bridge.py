@@ -420,12 +420,13 @@ class Bridge:
 
     def send_global_position_int(self) -> None:
         v = self.vehicle
-        ned = frames.enu_to_ned(v.noisy_position_enu_m())
-        lat, lon, alt = frames.ned_to_geodetic(ned, self.home.lat_deg, self.home.lon_deg, self.home.alt_m)
+        pos = v.noisy_position_enu_m()
+        lat, lon, alt = frames.ned_to_geodetic(frames.enu_to_ned(pos), self.home.lat_deg, self.home.lon_deg,
+                                               self.home.alt_m)
         vn, ve, vd = frames.enu_to_ned(v.velocity_enu_m_s)
         hdg = int(round(math.degrees(frames.yaw_enu_to_ned(v.yaw_enu_rad)) * 100)) % 36000
         self.mav.global_position_int_send(self.time_boot_ms, int(round(lat * 1e7)), int(round(lon * 1e7)),
-                                          int(round(alt * 1000)), int(round(-ned[2] * 1000)),
+                                          int(round(alt * 1000)), int(round(pos[2] * 1000)),
                                           _cm_s(vn), _cm_s(ve), _cm_s(vd), hdg)
 
     def send_sys_status(self) -> None:

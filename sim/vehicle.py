@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import autopilot
-from .model import PSI, U, V, ArDroneModel, ModelParams
+from .model import PSI, ArDroneModel, ModelParams
 
 
 class Mode(enum.IntEnum):
@@ -107,8 +107,19 @@ class Vehicle:
         self._yaw_rate = 0.0
         self._att = (0.0, 0.0, 0.0)  # roll_cmd, pitch_cmd, vertical_cmd
         self._ground_since_s = 0.0
+        self._integral = autopilot.NO_INTEGRAL  # the velocity loop's integral (east, north), m
         self.counters = {"setpoints": 0, "setpoint_timeouts": 0, "ignored_not_guided": 0}
         self.trajectory = None  # a mission the vehicle flies by itself (a moving-target stand-in)
+        mp = self.model.params
+        self._roll_gain_rad = mp.roll_num[1] / mp.roll_den[1]  # DC gains: rad of tilt per unit command
+        self._pitch_gain_rad = mp.pitch_num[1] / mp.pitch_den[1]
+        self._gains = autopilot.GAINS
+
+    def gains(self) -> autopilot.Gains:
+        """The autopilot's gains, rebuilt only when WPNAV_SPEED changes."""
+        if self._gains.max_speed_m_s != self.p("WPNAV_SPEED"):
+            self._gains = autopilot.Gains(max_speed_m_s=self.p("WPNAV_SPEED"))
+        return self._gains
 
     def fly_trajectory(self, trajectory) -> None:
         """Fly ``trajectory`` (an apf_gcs.mission.Trajectory) on sim time, armed and
@@ -242,11 +253,8 @@ class Vehicle:
         and the climb command in [-1, 1] (ArduPilot's thrust-as-climb-rate)."""
         if not self._guided_setpoint():
             return False
-        mp = self.model.params
-        roll_gain = (mp.roll_num[1] / mp.roll_den[1])  # DC gain, rad per unit command
-        pitch_gain = (mp.pitch_num[1] / mp.pitch_den[1])
         self._sp_kind = "attitude"
-        self._att = (roll_left_rad / roll_gain, pitch_fwd_rad / pitch_gain, climb_cmd)
+        self._att = (roll_left_rad / self._roll_gain_rad, pitch_fwd_rad / self._pitch_gain_rad, climb_cmd)
         self._yaw_target = yaw_enu_rad
         self._yaw_rate = yaw_rate_enu_rad_s or 0.0
         return True
@@ -260,14 +268,13 @@ class Vehicle:
     def _controller(self) -> tuple[float, float, float, float]:
         """The four commands for this step, from the mode and the setpoint."""
         yaw = self.yaw_enu_rad
-        body = (float(self.state.lin[0, U]), float(self.state.lin[0, V]))
-        g = autopilot.Gains(max_speed_m_s=self.p("WPNAV_SPEED"))
+        g = self.gains()
         if self.trajectory is not None:
             # feed-forward of the path's velocity plus a pull toward its point
             pos, vel = self.trajectory.at(self.t_s)
             pull = autopilot.toward_position(pos, self.position_enu_m, g)
             v = (vel[0] + pull[0], vel[1] + pull[1], vel[2] + pull[2])
-            return autopilot.velocity_commands(v, 0.0, yaw, body, g)
+            return self._fly_velocity(v, 0.0, yaw, g)
         if self.mode == Mode.GUIDED and self._sp_kind in ("velocity", "attitude", "position"):
             if self.t_s - self._sp_time_s > self.p("GUID_TIMEOUT"):
                 self.counters["setpoint_timeouts"] += 1
@@ -275,7 +282,7 @@ class Vehicle:
         kind = self._sp_kind if self.mode in (Mode.GUIDED, Mode.LAND) else "hold"
         if kind == "velocity":
             rate = self._yaw_rate if self._yaw_target is None else autopilot.yaw_rate_toward(self._yaw_target, yaw, g)
-            return autopilot.velocity_commands(self._vel_enu, rate, yaw, body, g)
+            return self._fly_velocity(self._vel_enu, rate, yaw, g)
         if kind == "attitude":
             rate = self._yaw_rate
             if self._yaw_target is not None:
@@ -286,10 +293,15 @@ class Vehicle:
         if kind == "land":
             x, y, _ = self._hold_enu_m
             v = autopilot.toward_position((x, y, 0.0), self.position_enu_m, g)
-            return autopilot.velocity_commands((v[0], v[1], -self.p("LAND_SPEED")), 0.0, yaw, body, g)
+            return self._fly_velocity((v[0], v[1], -self.p("LAND_SPEED")), 0.0, yaw, g)
         # hold, position and take-off: fly to the point and keep the heading
         v = autopilot.toward_position(self._hold_enu_m, self.position_enu_m, g)
-        return autopilot.velocity_commands(v, autopilot.yaw_rate_toward(self._hold_yaw_rad, yaw, g), yaw, body, g)
+        return self._fly_velocity(v, autopilot.yaw_rate_toward(self._hold_yaw_rad, yaw, g), yaw, g)
+
+    def _fly_velocity(self, v_enu, yaw_rate: float, yaw: float, g) -> tuple[float, float, float, float]:
+        ground = (float(self.state.vxy_enu_m_s[0, 0]), float(self.state.vxy_enu_m_s[0, 1]))
+        cmd, self._integral = autopilot.velocity_commands(v_enu, yaw_rate, yaw, ground, self._integral, self.dt_s, g)
+        return cmd
 
     def _wind(self) -> np.ndarray | None:
         spd, gust = self.p("SIM_WIND_SPD"), self.p("SIM_WIND_GUST")
@@ -346,5 +358,6 @@ class Vehicle:
         lin[0, 7] = 0.0
         self.state = type(st)(lin, st.xy_enu_m.copy(), np.zeros((1, 2)), np.zeros(1))
         self._hold_here()
+        self._integral = autopilot.NO_INTEGRAL
         if self.mode == Mode.LAND:
             self._sp_kind = "land"
