@@ -369,10 +369,13 @@ class Session:
         except PilotTookOver:
             self.end_reason = "pilot took over"
             raise
-        except (LinkTimeout, SimulatorExited):
+        except (LinkTimeout, SimulatorExited) as exc:
             self.end_reason = "link lost" if self.airborne else "no vehicle"
+            gone = self.peer_gone()
+            if gone is not None:  # no vehicle left to command: say why, try nothing
+                raise SimulatorExited(gone) from None
             await self.end(self.end_reason)
-            raise
+            raise exc
         except CommandRejected as exc:
             self.end_reason = f"refused: {exc.command} {exc.result}"
             await asyncio.sleep(0.05)  # the STATUSTEXT that explains it follows the ACK

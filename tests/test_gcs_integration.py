@@ -322,3 +322,18 @@ def test_soak_a_long_flight_keeps_its_schedule_and_its_memory(tmp_path):
     budget_mb = 2 * SOAK_S * 20 * len(LIVE_COLUMNS) * 8 / 2**20 + 10
     tracking = rss[len(rss) // 5: len(rss) * 9 // 10]
     assert max(tracking) - min(tracking) < budget_mb
+
+
+def test_the_bundled_simulator_dying_ends_the_flight_at_once(tmp_path):
+    flight = gcs("--mission", str(MISSIONS / "circle.yaml"), "--speedup", "10", log_dir=tmp_path)
+    deadline = time.monotonic() + 30
+    while not (tmp_path / "circle.csv").exists() or (tmp_path / "circle.csv").read_text().count("\n") < 50:
+        assert time.monotonic() < deadline and flight.poll() is None
+        time.sleep(0.2)
+    with open(f"/proc/{flight.pid}/task/{flight.pid}/children") as f:
+        (child,) = [int(p) for p in f.read().split()]
+    __import__("os").kill(child, signal.SIGKILL)
+    t0 = time.monotonic()
+    rc, summary, err = finish(flight, timeout_s=30)
+    assert rc == 3 and time.monotonic() - t0 < 5
+    assert "the bundled apf-sim exited with code -9" in err and summary["end_reason"] == "link lost"
