@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import gc
 import json
 import math
 import subprocess
@@ -169,6 +170,7 @@ async def fly(args, law, scales) -> int:
         if args.connect is None:
             sim = start_bundled_sim(link.local_port, cfg, traj, speedup, args.sim_param or [], log_dir)
             session.peer_gone = lambda: sim_exit_reason(sim, log_dir / "apf-sim.log")
+        gc.freeze()  # the imported modules are permanent: spare the control loop full GC passes (~26 ms)
         try:
             await session.run()
             if session.end_reason == "interrupted":

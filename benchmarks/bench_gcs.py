@@ -1,6 +1,6 @@
 """Benchmark of apf-gcs against apf-sim on loopback (issue 4's targets).
 
-    python benchmarks/bench_gcs.py [--rate 50] [--seconds 30] [--repeats 3] [--output velocity]
+    python benchmarks/bench_gcs.py [--rate 50] [--seconds 30] [--repeats 5] [--output velocity]
 
 Each repeat starts apf-sim (real time) and apf-gcs (--connect, so apf-gcs has
 no child process) and tracks the circle for --seconds at --rate Hz. From the
@@ -71,7 +71,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--rate", type=float, default=50.0)
     ap.add_argument("--seconds", type=float, default=30.0)
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--output", choices=("velocity", "attitude"), default="velocity")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()

@@ -11,6 +11,7 @@ JSON line of counters to stderr; a bad flag is one line and exit code 2.
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import math
 import os
@@ -112,6 +113,10 @@ def main(argv: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
+    # Everything imported so far (pymavlink's dialect, numpy, scipy: ~100k objects) is
+    # permanent: keep it out of the collector, whose full passes over it took ~26 ms
+    # and showed as telemetry jitter.
+    gc.freeze()
     if args.exit_with_parent:
         parent = os.getppid()
         bridge.watchdog = lambda: os.getppid() == parent  # re-parented: our parent died
