@@ -331,7 +331,7 @@ class Session:
                 if len(ticks_ms) > 1 and ticks_ms[-1] > ticks_ms[0]:
                     self._loop_hz = (len(ticks_ms) - 1) / ((ticks_ms[-1] - ticks_ms[0]) / 1000.0)  # vehicle time
 
-    async def end(self, reason: str) -> None:
+    async def end(self) -> None:
         """Stop, then hold or land. Best effort: errors are reported, not raised."""
         self.tracking = False
         sysid, t = self.cfg.vehicle_sysid, self.cmd_timeout()
@@ -374,16 +374,16 @@ class Session:
             gone = self.peer_gone()
             if gone is not None:  # no vehicle left to command: say why, try nothing
                 raise SimulatorExited(gone) from None
-            await self.end(self.end_reason)
+            await self.end()
             raise exc
         except CommandRejected as exc:
             self.end_reason = f"refused: {exc.command} {exc.result}"
             await asyncio.sleep(0.05)  # the STATUSTEXT that explains it follows the ACK
             detail = exc.detail or self.view.recent_text()
-            await self.end(self.end_reason)
+            await self.end()
             raise CommandRejected(exc.command, exc.result, detail) from None
         self.end_reason = reason
-        await self.end(reason)
+        await self.end()
         return reason
 
     async def run(self) -> str:
