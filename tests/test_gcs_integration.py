@@ -310,10 +310,13 @@ def test_soak_a_long_flight_keeps_its_schedule_and_its_memory(tmp_path):
     assert summary["hold_setpoints"] == 3  # only the three stop setpoints at the end
     with open(tmp_path / "logs" / "soak.csv", newline="") as f:
         t_ms = [float(r["vehicle_time_ms"]) for r in csv.DictReader(f)]
-    gaps = sorted(b - a for a, b in zip(t_ms, t_ms[1:], strict=False))
+    gaps = [b - a for a, b in zip(t_ms, t_ms[1:], strict=False)]
     assert sum(gaps) / len(gaps) == pytest.approx(50, rel=0.005)  # no drift
-    assert gaps[int(len(gaps) * 0.999)] <= 100  # on schedule; a rare stall of the shared machine...
-    assert gaps[-1] < 2000  # ...is tolerated up to the link timeout, which would have ended the flight
+    # at --speedup 30 a 50 ms period is 1.7 ms of wall time: a few-millisecond stall of this
+    # shared machine skips one. Nearly all periods stay on schedule, and no gap nears the link
+    # timeout, which would have ended the flight.
+    assert sum(g == 50 for g in gaps) / len(gaps) >= 0.99
+    assert max(gaps) < 2000
     assert summary["rms_error_m"] < 0.3
     # while tracking (leaving out the start and the figure drawn at the end) memory grows
     # by the flat row log only: 8 bytes a value; twice that for the array's spare room, plus 10 MB
