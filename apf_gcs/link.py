@@ -40,7 +40,6 @@ mavlink = mavutil.mavlink
 
 GUIDED, LOITER, LAND, BRAKE = 4, 5, 9, 17  # ArduCopter custom modes
 TYPE_MASK_VELOCITY_YAW_RATE = 0x05C7  # 1479: use vx, vy, vz and yaw_rate
-TYPE_MASK_POSITION = 0x0DF8  # 3576: use x, y, z only
 ARMED_FLAG = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
 PREARM_CHECK = 0x10000000  # MAV_SYS_STATUS_PREARM_CHECK in onboard_control_sensors_health
 RESULT_NAMES = {k: v.name for k, v in mavlink.enums["MAV_RESULT"].items()}
@@ -94,12 +93,6 @@ class Subscription:
             return await asyncio.wait_for(self.queue.get(), timeout_s)
         except TimeoutError:
             raise LinkTimeout(what or f"{'/'.join(sorted(self.types or ['any message']))}", timeout_s) from None
-
-    def get_nowait(self) -> Received | None:
-        try:
-            return self.queue.get_nowait()
-        except asyncio.QueueEmpty:
-            return None
 
     def close(self) -> None:
         self._link.unsubscribe(self)
@@ -296,12 +289,6 @@ class Link:
         self.mav.set_position_target_local_ned_send(
             time_boot_ms & 0xFFFFFFFF, target, 1, mavlink.MAV_FRAME_LOCAL_NED, TYPE_MASK_VELOCITY_YAW_RATE,
             0.0, 0.0, 0.0, *v_ned_m_s, 0.0, 0.0, 0.0, 0.0, yaw_rate_ned_rad_s)
-
-    def position_ned(self, target: int, time_boot_ms: int, p_ned_m) -> None:
-        """SET_POSITION_TARGET_LOCAL_NED: hold a point (type_mask 3576)."""
-        self.mav.set_position_target_local_ned_send(
-            time_boot_ms & 0xFFFFFFFF, target, 1, mavlink.MAV_FRAME_LOCAL_NED, TYPE_MASK_POSITION,
-            *p_ned_m, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
     def attitude(self, target: int, time_boot_ms: int, q_wxyz, body_yaw_rate_rad_s: float, thrust: float) -> None:
         """SET_ATTITUDE_TARGET, type_mask 0: the quaternion, roll and pitch rates 0,

@@ -29,7 +29,6 @@ faster than 30 m/s) samples are rejected and counted in ``stats``.
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import json
 import math
 import time
@@ -183,11 +182,6 @@ class LpsTarget(_FeedTarget):
         finally:
             self.transport.close()
 
-    @property
-    def bound_port(self) -> int | None:
-        with contextlib.suppress(Exception):
-            return self.transport.get_extra_info("sockname")[1]
-        return None
 
 
 def parse_lps_line(line: str) -> tuple[float, Vec3, Vec3 | None] | None:

@@ -137,10 +137,6 @@ class ModelState:
     def yaw_enu_rad(self) -> np.ndarray:
         return self.lin[:, PSI]
 
-    @property
-    def body_speed_flu_m_s(self) -> np.ndarray:
-        """(N, 2): forward and leftward speed."""
-        return self.lin[:, [U, V]]
 
 
 def _clamp_to_ground(state: ModelState) -> ModelState:
