@@ -324,9 +324,9 @@ class Session:
                 out = track(pos, yaw, sample.position_enu_m, sample.velocity_enu_m_s, cfg.law, cfg.scales)
                 self.send_command(out, t_ms)
                 tx = time.monotonic()
-                self.rows.append(log_row(mission_t, sample.position_enu_m, sample.velocity_enu_m_s, pos, vel, yaw, out)
-                                 + [t_ms, (tx - r.rx_mono_s) * 1000.0, tx])
-                self._last_err = self.rows.value(-1, "error_m")
+                row = log_row(mission_t, sample.position_enu_m, sample.velocity_enu_m_s, pos, vel, yaw, out)
+                self.rows.append(row + [t_ms, (tx - r.rx_mono_s) * 1000.0, tx])
+                self._last_err = row[-1]  # log_row ends with the tracking error
                 ticks_ms.append(t_ms)
                 if len(ticks_ms) > 1 and ticks_ms[-1] > ticks_ms[0]:
                     self._loop_hz = (len(ticks_ms) - 1) / ((ticks_ms[-1] - ticks_ms[0]) / 1000.0)  # vehicle time

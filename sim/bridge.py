@@ -87,6 +87,9 @@ class Bridge:
         self.next_due: dict[str, float] = {name: 0.0 for name in self.intervals}
         self.conn = None
         self.stopping = False
+        # method tables, built once: on_<type> for what comes in, send_<name> for what goes out
+        self._handlers = {name[3:].upper(): getattr(self, name) for name in dir(self) if name.startswith("on_")}
+        self._senders = {name: getattr(self, f"send_{name.lower()}") for name in ON_REQUEST}
         self.watchdog = None  # a callable checked once a wall second; False stops the loop
 
     # --- connection ---------------------------------------------------------------
@@ -165,7 +168,7 @@ class Bridge:
             self.stats["unknown_msgid"] += 1
             return
         self.stats["rx"] += 1
-        handler = getattr(self, f"on_{kind.lower()}", None)
+        handler = self._handlers.get(kind)
         if handler is None:
             self.stats["ignored_msgs"] += 1
             return
@@ -391,7 +394,7 @@ class Bridge:
 
     def send(self, name: str) -> None:
         self.stats["tx"] += 1
-        getattr(self, f"send_{name.lower()}")()
+        self._senders[name]()
 
     def send_heartbeat(self) -> None:
         v = self.vehicle
