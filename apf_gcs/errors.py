@@ -50,3 +50,28 @@ class PilotTookOver(ApfError):
     """Someone else changed the vehicle's mode: apf-gcs stops commanding."""
 
     exit_code = 5
+
+
+class VehicleNotReady(ApfError):
+    """The vehicle answered but did not become ready to fly in time (pre-arm,
+    estimator, system status), or is in a state apf-gcs does not start from."""
+
+    exit_code = 4
+
+
+class TargetLost(ApfError):
+    """No fresh target sample for ``--target-lost-end``: the flight was ended."""
+
+    exit_code = 6
+
+
+class Interrupted(ApfError):
+    """Ctrl-C or SIGTERM."""
+
+    exit_code = 130
+
+
+class SimulatorExited(ApfError):
+    """The bundled apf-sim stopped: there is no vehicle any more."""
+
+    exit_code = 3

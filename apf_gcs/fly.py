@@ -102,6 +102,13 @@ def build_parser() -> OneLineParser:
                    help="take-off altitude, m (default: the mission target's start altitude, at least 0.3)")
     p.add_argument("--end", dest="end_action", choices=("hold", "land"), default=None,
                    help="at the end: hold (LOITER, default) or land")
+    p.add_argument("--autopilot", choices=("auto", "ardupilot", "px4"), default=None,
+                   help="the vehicle's autopilot (auto: from its HEARTBEAT; another autopilot is an error)")
+    p.add_argument("--alt-offset", dest="alt_offset_m", type=number(minimum=None), default=None,
+                   help="lift the mission target (and the take-off) by this many m (PX4's height estimate "
+                        "wanders: fly its missions about 2.5 m up)")
+    p.add_argument("--ready-timeout", type=number(minimum=1.0), default=None,
+                   help="s of vehicle time for the vehicle to become ready to arm (boot, EKF, pre-arm; 120)")
     p.add_argument("--sysid", dest="vehicle_sysid", type=_wrap(_sysid), default=None, help="vehicle system id (1)")
     p.add_argument("--target-sysid", type=_wrap(_sysid), default=None, help="the MAVLink target's system id")
     p.add_argument("--duration", dest="duration_s", type=number(), default=None,
@@ -133,7 +140,7 @@ async def fly(args, law, scales) -> int:
     from .link import Link
     from .mission import load_mission
     from .session import FlightConfig, Session, wall_timeout_s, write_logs
-    from .targets import LpsTarget, MavlinkTarget, MissionTarget
+    from .targets import LpsTarget, MavlinkTarget, MissionTarget, Offset
 
     target_spec = args.target or ("mission",)
     if target_spec[0] == "mavlink" and args.target_sysid:
@@ -146,24 +153,26 @@ async def fly(args, law, scales) -> int:
     name = traj.name if traj else target_spec[0]
     log_dir = args.log_dir or Path("runs") / f"{name}-{time.strftime('%Y%m%d-%H%M%S')}"
     speedup = args.speedup or 1.0
-    takeoff = args.takeoff_alt_m or max(0.3, traj.start_m[2] if traj else 1.0)
+    alt_offset = args.alt_offset_m or 0.0
+    takeoff = args.takeoff_alt_m or max(0.3, (traj.start_m[2] if traj else 1.0) + alt_offset)
     cfg = FlightConfig(
         law=law, scales=scales, output=args.output or "velocity", rate_hz=args.rate_hz or 20.0,
         takeoff_alt_m=takeoff, end_action=args.end_action or "hold", vehicle_sysid=args.vehicle_sysid or 1,
-        duration_s=args.duration_s, speedup=speedup,
-        heartbeat_timeout_s=args.heartbeat_timeout or 10.0, target_timeout_s=args.target_timeout or 1.0,
-        target_lost_end_s=args.target_lost_end or 10.0, status_line=not args.quiet,
+        autopilot=args.autopilot or "auto", duration_s=args.duration_s, speedup=speedup,
+        heartbeat_timeout_s=args.heartbeat_timeout or 10.0, ready_timeout_s=args.ready_timeout or 120.0,
+        target_timeout_s=args.target_timeout or 1.0, target_lost_end_s=args.target_lost_end or 10.0,
     )
     url = args.connect or "udpin:127.0.0.1:0"
     link = await Link.open(url, tlog_path=log_dir / "flight.tlog")
     if target_spec[0] == "mission":
-        target = MissionTarget(traj)
+        target = MissionTarget(traj) if not alt_offset else Offset(MissionTarget(traj), (0.0, 0.0, alt_offset))
     elif target_spec[0] == "lps":
         target = LpsTarget(target_spec[1], target_spec[2], wall_timeout_s(cfg.target_timeout_s, speedup))
     else:
         target = MavlinkTarget(link, target_spec[1], wall_timeout_s(cfg.target_timeout_s, speedup),
                                prefer=args.target_message or "auto")
-    session = Session(link, cfg, target, traj, csv_path=log_dir / f"{name}.csv")
+    session = Session(link, cfg, target, traj.duration_s if traj is not None else None,
+                      csv_path=log_dir / f"{name}.csv", quiet=args.quiet)
     sim = None
     code = 0
     try:
@@ -172,14 +181,12 @@ async def fly(args, law, scales) -> int:
             session.peer_gone = lambda: sim_exit_reason(sim, log_dir / "apf-sim.log")
         gc.freeze()  # the imported modules are permanent: spare the control loop full GC passes (~26 ms)
         try:
-            await session.run()
-            if session.end_reason == "interrupted":
-                code = 130
-            elif session.end_reason == "target lost":
-                code = 6
-        except PilotTookOver as exc:
-            print(f"apf-gcs: {exc}", file=sys.stderr)
-            code = exc.exit_code
+            outcome = await session.run()
+            code = outcome.exit_code
+            if isinstance(outcome.error, PilotTookOver):
+                print(f"apf-gcs: {outcome.error}", file=sys.stderr)
+            elif outcome.error is not None and code not in (6, 130):
+                print(f"apf-gcs: error: {outcome.error}", file=sys.stderr)
         except ApfError as exc:
             print(f"apf-gcs: error: {exc}", file=sys.stderr)
             code = exc.exit_code

@@ -34,19 +34,23 @@ from pathlib import Path
 os.environ["MAVLINK20"] = "1"
 from pymavlink import mavutil  # noqa: E402
 
-from .errors import CommandRejected, LinkTimeout  # noqa: E402
+from . import telemetry as tm  # noqa: E402
+from .errors import ConfigError, LinkTimeout  # noqa: E402
 
 mavlink = mavutil.mavlink
 
-GUIDED, LOITER, LAND, BRAKE = 4, 5, 9, 17  # ArduCopter custom modes
-TYPE_MASK_VELOCITY_YAW_RATE = 0x05C7  # 1479: use vx, vy, vz and yaw_rate
+# use vx, vy, vz and yaw_rate: ignore position, acceleration and yaw (1479)
+TYPE_MASK_VELOCITY_YAW_RATE = (mavlink.POSITION_TARGET_TYPEMASK_X_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_Y_IGNORE
+                               | mavlink.POSITION_TARGET_TYPEMASK_Z_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_AX_IGNORE
+                               | mavlink.POSITION_TARGET_TYPEMASK_AY_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_AZ_IGNORE
+                               | mavlink.POSITION_TARGET_TYPEMASK_YAW_IGNORE)
 ARMED_FLAG = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
-PREARM_CHECK = 0x10000000  # MAV_SYS_STATUS_PREARM_CHECK in onboard_control_sensors_health
-RESULT_NAMES = {k: v.name for k, v in mavlink.enums["MAV_RESULT"].items()}
-
-
-def result_name(result: int) -> str:
-    return RESULT_NAMES.get(result, str(result))
+PREARM_CHECK = mavlink.MAV_SYS_STATUS_PREARM_CHECK
+# EKF_STATUS_REPORT: a usable absolute horizontal position, and not the constant-position fallback
+EKF_POSITION_OK = mavlink.EKF_POS_HORIZ_ABS
+EKF_NO_POSITION = mavlink.EKF_CONST_POS_MODE
+# ESTIMATOR_STATUS (PX4)
+ESTIMATOR_POSITION_OK = mavlink.ESTIMATOR_POS_HORIZ_ABS
 
 
 def message_id(name: str) -> int:
@@ -67,6 +71,10 @@ class Received:
     @property
     def sysid(self) -> int:
         return self.msg.get_srcSystem()
+
+    @property
+    def compid(self) -> int:
+        return self.msg.get_srcComponent()
 
 
 class Subscription:
@@ -152,8 +160,6 @@ class Link:
         except TimeoutError:
             raise LinkTimeout(f"the connection {url}", timeout_s) from None
         except (OSError, ValueError, OverflowError) as exc:
-            from .errors import ConfigError
-
             raise ConfigError(f"cannot open {url}: {getattr(exc, 'strerror', None) or exc}") from None
         conn.mav.robust_parsing = True
         conn.first_byte = False
@@ -239,61 +245,23 @@ class Link:
     def heartbeat(self) -> None:
         self.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE)
 
-    async def command(self, target: int, command: int, *params: float, timeout_s: float = 1.0, retries: int = 3,
-                      name: str | None = None) -> None:
-        """COMMAND_LONG and its COMMAND_ACK; raise CommandRejected unless ACCEPTED."""
-        p = [float(x) for x in params] + [0.0] * (7 - len(params))
-        if name is None:
-            known = mavlink.enums["MAV_CMD"].get(command)
-            name = known.name if known is not None else str(command)
-        with self.subscribe(["COMMAND_ACK"], target) as acks:
-            for attempt in range(retries):
-                self.mav.command_long_send(target, 1, command, attempt, *p)
-                deadline = time.monotonic() + timeout_s
-                while (left := deadline - time.monotonic()) > 0:
-                    try:
-                        ack = (await acks.get(left)).msg
-                    except LinkTimeout:
-                        break
-                    if ack.command != command:
-                        continue
-                    if ack.result == mavlink.MAV_RESULT_IN_PROGRESS:
-                        deadline = time.monotonic() + timeout_s
-                        continue
-                    if ack.result != mavlink.MAV_RESULT_ACCEPTED:
-                        raise CommandRejected(name, result_name(ack.result))
-                    return
-        raise LinkTimeout(f"COMMAND_ACK of {name}", timeout_s * retries)
+    def command_long(self, target_system: int, target_component: int, command: int, params, confirmation: int = 0
+                     ) -> None:
+        """COMMAND_LONG; its COMMAND_ACK comes back through the reader like any message."""
+        self.mav.command_long_send(target_system, target_component, command, confirmation, *params)
 
-    async def set_message_interval(self, target: int, name: str, hz: float, timeout_s: float = 1.0) -> None:
-        await self.command(target, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, message_id(name), 1e6 / hz,
-                           timeout_s=timeout_s, name=f"SET_MESSAGE_INTERVAL({name})")
-
-    async def request_message(self, target: int, name: str, timeout_s: float = 1.0) -> None:
-        await self.command(target, mavlink.MAV_CMD_REQUEST_MESSAGE, message_id(name), timeout_s=timeout_s,
-                           name=f"REQUEST_MESSAGE({name})")
-
-    async def set_mode(self, target: int, custom_mode: int, timeout_s: float = 1.0) -> None:
-        await self.command(target, mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
-                           custom_mode, timeout_s=timeout_s, name=f"DO_SET_MODE({custom_mode})")
-
-    async def arm(self, target: int, timeout_s: float = 1.0) -> None:
-        await self.command(target, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, timeout_s=timeout_s, name="ARM")
-
-    async def takeoff(self, target: int, alt_m: float, timeout_s: float = 1.0) -> None:
-        await self.command(target, mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, alt_m, timeout_s=timeout_s,
-                           name="NAV_TAKEOFF")
-
-    def velocity_ned(self, target: int, time_boot_ms: int, v_ned_m_s, yaw_rate_ned_rad_s: float) -> None:
+    def velocity_ned(self, target: int, time_boot_ms: int, v_ned_m_s, yaw_rate_ned_rad_s: float,
+                     target_component: int = 1) -> None:
         """SET_POSITION_TARGET_LOCAL_NED: velocity plus yaw rate (type_mask 1479)."""
         self.mav.set_position_target_local_ned_send(
-            time_boot_ms & 0xFFFFFFFF, target, 1, mavlink.MAV_FRAME_LOCAL_NED, TYPE_MASK_VELOCITY_YAW_RATE,
+            time_boot_ms & 0xFFFFFFFF, target, target_component, mavlink.MAV_FRAME_LOCAL_NED, TYPE_MASK_VELOCITY_YAW_RATE,
             0.0, 0.0, 0.0, *v_ned_m_s, 0.0, 0.0, 0.0, 0.0, yaw_rate_ned_rad_s)
 
-    def attitude(self, target: int, time_boot_ms: int, q_wxyz, body_yaw_rate_rad_s: float, thrust: float) -> None:
+    def attitude(self, target: int, time_boot_ms: int, q_wxyz, body_yaw_rate_rad_s: float, thrust: float,
+                 target_component: int = 1) -> None:
         """SET_ATTITUDE_TARGET, type_mask 0: the quaternion, roll and pitch rates 0,
         the yaw rate as feed-forward, and thrust (0.5 holds altitude on ArduPilot)."""
-        self.mav.set_attitude_target_send(time_boot_ms & 0xFFFFFFFF, target, 1, 0, list(q_wxyz), 0.0, 0.0,
+        self.mav.set_attitude_target_send(time_boot_ms & 0xFFFFFFFF, target, target_component, 0, list(q_wxyz), 0.0, 0.0,
                                           body_yaw_rate_rad_s, thrust)
 
 
@@ -319,3 +287,36 @@ def follow_target(msg) -> tuple[float, float, float, tuple[float, float, float] 
 def home_position(msg) -> tuple[float, float, float]:
     """HOME_POSITION: (lat_deg, lon_deg, alt_m MSL)."""
     return msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0
+
+
+def decode(msg) -> tm.Event | None:
+    """A pymavlink message as a telemetry event (SI units, NED kept), or None for a
+    message the flight does not read."""
+    kind = msg.get_type()
+    if kind == "LOCAL_POSITION_NED":
+        p, v, _ = local_position(msg)
+        return tm.LocalPosition(msg.time_boot_ms, p, v)
+    if kind == "ATTITUDE":
+        return tm.Attitude(msg.time_boot_ms, msg.yaw)
+    if kind == "HEARTBEAT":
+        return tm.Heartbeat(msg.type, msg.autopilot, msg.custom_mode, bool(msg.base_mode & ARMED_FLAG),
+                            msg.system_status)
+    if kind == "SYS_STATUS":
+        return tm.SysStatus(bool(msg.onboard_control_sensors_health & PREARM_CHECK))
+    if kind == "EKF_STATUS_REPORT":
+        return tm.EstimatorStatus(bool(msg.flags & EKF_POSITION_OK) and not msg.flags & EKF_NO_POSITION)
+    if kind == "ESTIMATOR_STATUS":
+        return tm.EstimatorStatus(bool(msg.flags & ESTIMATOR_POSITION_OK))
+    if kind == "EXTENDED_SYS_STATE":
+        return tm.LandedState(msg.landed_state)
+    if kind == "STATUSTEXT":
+        text = msg.text if isinstance(msg.text, str) else bytes(msg.text).decode("ascii", "replace")
+        return tm.StatusText(msg.severity, text.rstrip("\x00").strip())
+    if kind == "COMMAND_ACK":
+        return tm.CommandAck(msg.command, msg.result)
+    if kind == "HOME_POSITION":
+        return tm.HomePosition(*home_position(msg))
+    if kind == "PARAM_VALUE":
+        name = msg.param_id if isinstance(msg.param_id, str) else bytes(msg.param_id).decode("ascii", "replace")
+        return tm.ParamValue(name.rstrip("\x00"), msg.param_value)
+    return None

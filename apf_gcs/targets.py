@@ -72,6 +72,28 @@ class MissionTarget:
         return None
 
 
+class Offset:
+    """Another target source, shifted by a constant ENU offset (``--alt-offset``)."""
+
+    def __init__(self, inner, offset_enu_m: Vec3) -> None:
+        self.inner, self.offset_enu_m = inner, offset_enu_m
+        self.name, self.stats = inner.name, inner.stats
+
+    def start(self, vehicle_time_s: float) -> None:
+        if hasattr(self.inner, "start"):
+            self.inner.start(vehicle_time_s)
+
+    def sample(self, vehicle_time_s: float, now_mono_s: float) -> TargetSample | None:
+        s = self.inner.sample(vehicle_time_s, now_mono_s)
+        if s is None:
+            return None
+        p, o = s.position_enu_m, self.offset_enu_m
+        return TargetSample((p[0] + o[0], p[1] + o[1], p[2] + o[2]), s.velocity_enu_m_s)
+
+    async def run(self) -> None:
+        await self.inner.run()
+
+
 class VelocityEstimator:
     """Accepts timestamped positions, rejects bad ones, estimates velocity."""
 

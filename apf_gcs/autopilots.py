@@ -1,0 +1,109 @@
+"""Autopilot profiles: what differs between ArduPilot Copter and PX4 when a
+companion computer flies them with setpoints.
+
+A profile is data plus a few pure functions; the flight state machine
+(``flight.py``) asks it which mode takes setpoints, how to ask for a mode,
+how to take off and how to read the HEARTBEAT's ``custom_mode``. Mode numbers
+come from pymavlink's own tables (``mode_mapping_acm``, ``px4_map``), never
+from numbers written here.
+
+============  =========================  ===========================================
+              ArduPilot Copter           PX4 multicopter
+============  =========================  ===========================================
+autopilot     MAV_AUTOPILOT_ARDUPILOTMEGA  MAV_AUTOPILOT_PX4
+tracking      GUIDED (custom_mode 4)      OFFBOARD (main mode 6: custom_mode 6 << 16)
+take-off      MAV_CMD_NAV_TAKEOFF         an offboard climb (no NAV_TAKEOFF in OFFBOARD)
+hold, land    LOITER, LAND                AUTO.LOITER, AUTO.LAND
+before mode   nothing                     setpoints already streaming (> 2 Hz)
+setpoint loss GUID_TIMEOUT: it stops      COM_OF_LOSS_T: failsafe, mode POSCTL
+============  =========================  ===========================================
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .link import mavlink, mavutil
+
+ARDUPILOT_MODES: dict[str, int] = {name: number for number, name in mavutil.mode_mapping_acm.items()}
+
+
+def px4_custom_mode(name: str) -> int:
+    """PX4's HEARTBEAT custom_mode of a mode name of pymavlink's ``px4_map``:
+    the main mode in bits 16-23, the sub-mode in bits 24-31."""
+    _, main, sub = mavutil.px4_map[name]
+    return (main << 16) | (sub << 24)
+
+
+@dataclass(frozen=True)
+class Profile:
+    """How one autopilot family is flown with setpoints."""
+
+    name: str
+    autopilot_id: int  # HEARTBEAT.autopilot
+    tracking_mode: str  # the mode that takes setpoints
+    hold_mode: str
+    land_mode: str
+    takeoff_by_command: bool  # MAV_CMD_NAV_TAKEOFF, or else an offboard climb
+    stream_before_mode: bool  # setpoints must already flow when the mode is asked for
+    attitude_thrust: str  # what SET_ATTITUDE_TARGET.thrust means: "climb-rate" or "collective"
+    setpoint_timeout_param: str  # the parameter that bounds a setpoint gap
+    failsafe_params: tuple[str, ...]  # parameters a pre-flight check shows
+
+    def mode_number(self, name: str) -> int:
+        """custom_mode of a mode name."""
+        if self.autopilot_id == mavlink.MAV_AUTOPILOT_PX4:
+            return px4_custom_mode(name)
+        return ARDUPILOT_MODES[name]
+
+    def mode_name(self, custom_mode: int | None) -> str:
+        """A HEARTBEAT custom_mode as a mode name (the number itself when unknown)."""
+        if custom_mode is None:
+            return "-"
+        if self.autopilot_id == mavlink.MAV_AUTOPILOT_PX4:
+            name = mavutil.interpret_px4_mode(0, custom_mode)
+            return name if name and not name.startswith("Unknown") else str(custom_mode)
+        return mavutil.mode_mapping_acm.get(custom_mode, str(custom_mode))
+
+    def set_mode_params(self, name: str) -> tuple[float, ...]:
+        """MAV_CMD_DO_SET_MODE's params 1-3 for a mode name."""
+        flag = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if self.autopilot_id == mavlink.MAV_AUTOPILOT_PX4:
+            _, main, sub = mavutil.px4_map[name]
+            return (flag, main, sub)
+        return (flag, ARDUPILOT_MODES[name], 0)
+
+
+ARDUPILOT = Profile(
+    name="ArduPilot", autopilot_id=mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, tracking_mode="GUIDED", hold_mode="LOITER",
+    land_mode="LAND", takeoff_by_command=True, stream_before_mode=False, attitude_thrust="climb-rate",
+    setpoint_timeout_param="GUID_TIMEOUT", failsafe_params=("GUID_TIMEOUT", "FS_GCS_ENABLE", "DISARM_DELAY"),
+)
+PX4 = Profile(
+    name="PX4", autopilot_id=mavlink.MAV_AUTOPILOT_PX4, tracking_mode="OFFBOARD", hold_mode="LOITER",
+    land_mode="LAND", takeoff_by_command=False, stream_before_mode=True, attitude_thrust="collective",
+    setpoint_timeout_param="COM_OF_LOSS_T", failsafe_params=("COM_OF_LOSS_T", "COM_OBL_RC_ACT", "NAV_DLL_ACT"),
+)
+PROFILES = {"ardupilot": ARDUPILOT, "px4": PX4}
+
+
+def profile_for(autopilot_id: int) -> Profile | None:
+    """The profile of a HEARTBEAT.autopilot value, or None for an autopilot we do not fly."""
+    return next((p for p in PROFILES.values() if p.autopilot_id == autopilot_id), None)
+
+
+def autopilot_name(autopilot_id: int) -> str:
+    entry = mavlink.enums["MAV_AUTOPILOT"].get(autopilot_id)
+    return entry.name if entry is not None else str(autopilot_id)
+
+
+# STATUSTEXTs after which an ARM refusal is worth retrying: the vehicle is still getting ready
+TEMPORARY_REFUSALS = ("need position estimate", "waiting for", "initialising", "initializing", "not healthy",
+                      "ekf", "gps", "ahrs", "prearm", "pre-arm", "resolve system health", "not ready",
+                      "home position", "calibrating", "compass")
+
+
+def is_temporary(text: str) -> bool:
+    """True if a vehicle's explanation of a refusal says it is not ready yet."""
+    low = text.lower()
+    return any(word in low for word in TEMPORARY_REFUSALS)

@@ -1,0 +1,82 @@
+"""What the vehicle tells us, as plain frozen dataclasses in SI units.
+
+``link.decode`` turns pymavlink messages into these; the flight state machine
+(``flight.py``) reads nothing else, so it can be driven in tests without a
+socket or pymavlink message objects. Positions and velocities stay in NED as
+the message has them; ``frames`` converts them to the world frame (ENU).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .frames import Vec3
+
+
+@dataclass(frozen=True, slots=True)
+class Heartbeat:
+    mav_type: int
+    autopilot: int
+    custom_mode: int
+    armed: bool
+    system_status: int  # MAV_STATE
+
+
+@dataclass(frozen=True, slots=True)
+class SysStatus:
+    prearm_ok: bool  # MAV_SYS_STATUS_PREARM_CHECK set in onboard_control_sensors_health
+
+
+@dataclass(frozen=True, slots=True)
+class EstimatorStatus:
+    """EKF_STATUS_REPORT (ArduPilot) or ESTIMATOR_STATUS (PX4), reduced to:
+    does the estimator have an absolute horizontal position?"""
+
+    position_ok: bool
+
+
+@dataclass(frozen=True, slots=True)
+class LocalPosition:
+    time_boot_ms: int
+    position_ned_m: Vec3
+    velocity_ned_m_s: Vec3
+
+
+@dataclass(frozen=True, slots=True)
+class Attitude:
+    time_boot_ms: int
+    yaw_ned_rad: float
+
+
+@dataclass(frozen=True, slots=True)
+class LandedState:
+    landed_state: int  # MAV_LANDED_STATE
+
+
+@dataclass(frozen=True, slots=True)
+class StatusText:
+    severity: int
+    text: str
+
+
+@dataclass(frozen=True, slots=True)
+class CommandAck:
+    command: int
+    result: int  # MAV_RESULT
+
+
+@dataclass(frozen=True, slots=True)
+class HomePosition:
+    lat_deg: float
+    lon_deg: float
+    alt_m: float  # MSL
+
+
+@dataclass(frozen=True, slots=True)
+class ParamValue:
+    name: str
+    value: float
+
+
+Event = Heartbeat | SysStatus | EstimatorStatus | LocalPosition | Attitude | LandedState | StatusText | CommandAck \
+    | HomePosition | ParamValue
