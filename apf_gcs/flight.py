@@ -282,7 +282,8 @@ class Flight:
     # --- inputs ------------------------------------------------------------------------
     def start(self, now: float) -> None:
         self._start_s = now
-        self._enter(Phase.CONNECTING, now, self.cfg.heartbeat_timeout_s)
+        self._enter(Phase.CONNECTING, now)
+        self._deadline_s = now + self.cfg.heartbeat_timeout_s  # wall: there is no vehicle clock yet
         self.detail = f"a heartbeat from system {self.cfg.vehicle_sysid}"
         self.tick(now)
 
@@ -750,7 +751,7 @@ class Flight:
     def abort(self, error: ApfError) -> None:
         """The vehicle is gone (a bundled simulator exited): end at once, send nothing."""
         if self.phase is not Phase.DONE:
-            self._end = (error.args[0] if error.args else type(error).__name__, error)
+            self._end = ("link lost" if self.airborne else "no vehicle", error)
             self.outbox = [a for a in self.outbox if isinstance(a, (LogRow, Say))]
             self._done()
 

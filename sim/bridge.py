@@ -24,6 +24,12 @@ from apf_gcs import frames  # noqa: E402
 
 from .vehicle import Landed, Mode, Result, Vehicle  # noqa: E402
 
+# the vehicle's modes as PX4 names them (pymavlink's px4_map); HEARTBEAT custom_mode = main << 16 | sub << 24
+PX4_NAMES = {Mode.GUIDED: "OFFBOARD", Mode.LOITER: "LOITER", Mode.LAND: "LAND", Mode.POSHOLD: "POSCTL",
+             Mode.STABILIZE: "STABILIZED", Mode.ALT_HOLD: "ALTCTL"}
+PX4_MAIN_SUB = {mode: tuple(mavutil.px4_map[name][1:]) for mode, name in PX4_NAMES.items()}
+PX4_BY_MAIN_SUB = {v: k for k, v in PX4_MAIN_SUB.items()}
+
 mavlink = mavutil.mavlink
 FORCE_MAGIC = 21196  # MAV_CMD_COMPONENT_ARM_DISARM param2 that forces a disarm
 PREARM_OK = 0x10000000  # MAV_SYS_STATUS_PREARM_CHECK
@@ -42,7 +48,12 @@ DEFAULT_INTERVALS = {
     "VFR_HUD": 0.25,
     "SYSTEM_TIME": 1.0,
     "HOME_POSITION": 5.0,
+    "EKF_STATUS_REPORT": 1.0,  # ArduPilot's
+    "ESTIMATOR_STATUS": 1.0,  # PX4's
 }
+# EKF_STATUS_REPORT flags as ArduCopter SITL sent them: before the EKF uses GPS, then after
+EKF_FLAGS_NO_POSITION = 0xA7
+EKF_FLAGS_POSITION = 0x33F
 # REQUEST_DATA_STREAM's stream ids -> the messages they carry here
 STREAMS = {
     mavlink.MAV_DATA_STREAM_EXTENDED_STATUS: ("SYS_STATUS", "EXTENDED_SYS_STATE"),
@@ -78,12 +89,14 @@ class Bridge:
     def __init__(self, vehicle: Vehicle, url: str, sysid: int = 1, compid: int = 1, speedup: float = 1.0,
                  home: Home = Home()) -> None:
         self.vehicle = vehicle
+        self.px4 = vehicle.px4
         self.url = url
         self.sysid, self.compid = sysid, compid
         self.speedup = speedup
         self.home = home
         self.stats: Counter[str] = Counter()
         self.intervals: dict[str, float | None] = dict(DEFAULT_INTERVALS)
+        del self.intervals["ESTIMATOR_STATUS" if not self.px4 else "EKF_STATUS_REPORT"]  # the other autopilot's
         self.next_due: dict[str, float] = {name: 0.0 for name in self.intervals}
         self.conn = None
         self.stopping = False
@@ -124,7 +137,8 @@ class Bridge:
                 wall0 += (due - 1) * wall_step
                 due = 1
             for _ in range(due):
-                self.vehicle.step()
+                if (text := self.vehicle.step()) is not None:
+                    self.statustext(text, mavlink.MAV_SEVERITY_INFO)
                 k += 1
                 self.send_due_telemetry()
             self.drain()
@@ -216,7 +230,7 @@ class Bridge:
         elif cmd == mavlink.MAV_CMD_DO_SET_MODE:
             if not all(math.isfinite(x) for x in p[:2]) or not int(p[0]) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
                 return self.ack(cmd, Result.DENIED, "Mode: needs the custom-mode flag and a custom mode", msg)
-            res, text = v.set_mode(int(p[1]))
+            res, text = v.set_mode(self.decode_mode(p[1], p[2]))
         elif cmd == mavlink.MAV_CMD_NAV_TAKEOFF:
             res, text = v.takeoff(p[6])
         elif cmd == mavlink.MAV_CMD_NAV_LAND:
@@ -236,8 +250,24 @@ class Bridge:
     def on_set_mode(self, msg) -> None:
         if not msg.base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             return self.ack(mavlink.MAVLINK_MSG_ID_SET_MODE, Result.DENIED, "Mode: custom-mode flag not set", msg)
-        res, text = self.vehicle.set_mode(msg.custom_mode)
+        cm = msg.custom_mode
+        res, text = self.vehicle.set_mode(self.decode_mode((cm >> 16) & 0xFF, (cm >> 24) & 0xFF) if self.px4 else cm)
         self.ack(mavlink.MAVLINK_MSG_ID_SET_MODE, res, text if res != Result.ACCEPTED else "", msg)
+
+    def decode_mode(self, p2: float, p3: float) -> int | None:
+        """DO_SET_MODE's custom mode (ArduPilot: param2) or main and sub mode (PX4: params 2, 3)."""
+        if not self.px4:
+            return int(p2)
+        mode = PX4_BY_MAIN_SUB.get((int(p2), int(p3)))
+        return int(mode) if mode is not None else None
+
+    def custom_mode(self) -> int:
+        """HEARTBEAT.custom_mode of the vehicle's mode, in this autopilot's encoding."""
+        mode = self.vehicle.mode
+        if not self.px4:
+            return int(mode)
+        main, sub = PX4_MAIN_SUB[mode]
+        return (main << 16) | (sub << 24)
 
     def _msg_name(self, msgid: float) -> str | None:
         if not math.isfinite(msgid) or msgid != int(msgid):
@@ -247,8 +277,10 @@ class Bridge:
 
     def set_interval(self, msgid: float, interval_us: float) -> tuple[Result, str]:
         name = self._msg_name(msgid)
-        if name not in DEFAULT_INTERVALS or not math.isfinite(interval_us):
+        if name not in self.intervals or not math.isfinite(interval_us):
             return Result.DENIED, f"Interval: message {msgid} not streamed"
+        if self.px4 and name == "HEARTBEAT":
+            return Result.FAILED, ""  # PX4's heartbeat rate is fixed
         if interval_us == -1:
             self.intervals[name] = None
         elif interval_us == 0:
@@ -367,16 +399,20 @@ class Bridge:
             return self.refuse_setpoint("value")
         if not 0.0 <= msg.thrust <= 1.0 or abs(msg.body_yaw_rate) > MAX_RATE_RAD_S:
             return self.refuse_setpoint("value")
-        climb = 2.0 * msg.thrust - 1.0  # thrust as climb rate: 0.5 holds
+        climb = 2.0 * msg.thrust - 1.0  # ArduPilot: thrust as climb rate, 0.5 holds
         yaw_rate = None if rates else frames.yaw_rate_ned_to_enu(msg.body_yaw_rate)
+        setpoint = self.vehicle.attitude_setpoint
+        if self.px4:  # PX4: normalised collective thrust
+            def setpoint(roll, pitch, yaw, rate, _climb):
+                return self.vehicle.collective_thrust_setpoint(roll, pitch, yaw, rate, msg.thrust)
         if att_ign:  # pure rate control: level tilt, integrate nothing but the yaw rate
-            self.vehicle.attitude_setpoint(0.0, 0.0, None, yaw_rate, climb)
+            setpoint(0.0, 0.0, None, yaw_rate, climb)
             return
         if abs(math.sqrt(sum(c * c for c in msg.q)) - 1.0) > 1e-3:
             return self.refuse_setpoint("quaternion")
         roll, pitch, yaw = frames.quaternion_to_euler(tuple(msg.q))
         roll_left, pitch_fwd = frames.tilt_mavlink_to_flu(roll, pitch)
-        self.vehicle.attitude_setpoint(roll_left, pitch_fwd, frames.yaw_ned_to_enu(yaw), yaw_rate, climb)
+        setpoint(roll_left, pitch_fwd, frames.yaw_ned_to_enu(yaw), yaw_rate, climb)
 
     # --- outgoing ---------------------------------------------------------------------
     def send_due_telemetry(self) -> None:
@@ -403,9 +439,8 @@ class Bridge:
             base |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
         if v.armed:
             base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
-        status = mavlink.MAV_STATE_ACTIVE if v.armed else mavlink.MAV_STATE_STANDBY
-        self.mav.heartbeat_send(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, base, int(v.mode),
-                                status)
+        autopilot = mavlink.MAV_AUTOPILOT_PX4 if self.px4 else mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+        self.mav.heartbeat_send(mavlink.MAV_TYPE_QUADROTOR, autopilot, base, self.custom_mode(), int(v.system_status))
 
     def send_attitude(self) -> None:
         v = self.vehicle
@@ -417,6 +452,8 @@ class Bridge:
 
     def send_local_position_ned(self) -> None:
         v = self.vehicle
+        if not v.ekf_ok:
+            return  # as ArduPilot: no local position before the EKF has one
         n, e, d = frames.enu_to_ned(v.noisy_position_enu_m())
         vn, ve, vd = frames.enu_to_ned(v.velocity_enu_m_s)
         self.mav.local_position_ned_send(self.time_boot_ms, n, e, d, vn, ve, vd)
@@ -433,7 +470,19 @@ class Bridge:
                                           _cm_s(vn), _cm_s(ve), _cm_s(vd), hdg)
 
     def send_sys_status(self) -> None:
-        self.mav.sys_status_send(SENSORS, SENSORS, SENSORS, 100, 12400, 500, 90, 0, 0, 0, 0, 0, 0)
+        health = SENSORS if self.vehicle.prearm_ok else SENSORS & ~PREARM_OK
+        self.mav.sys_status_send(SENSORS, SENSORS, health, 100, 12400, 500, 90, 0, 0, 0, 0, 0, 0)
+
+    def send_estimator_status(self) -> None:
+        ok = self.vehicle.ekf_ok
+        flags = (mavlink.ESTIMATOR_ATTITUDE | mavlink.ESTIMATOR_VELOCITY_HORIZ | mavlink.ESTIMATOR_VELOCITY_VERT
+                 | mavlink.ESTIMATOR_POS_VERT_ABS | (mavlink.ESTIMATOR_POS_HORIZ_REL | mavlink.ESTIMATOR_POS_HORIZ_ABS
+                                                     if ok else mavlink.ESTIMATOR_CONST_POS_MODE))
+        self.mav.estimator_status_send(int(self.vehicle.t_s * 1e6), flags, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.0, 0.0)
+
+    def send_ekf_status_report(self) -> None:
+        flags = EKF_FLAGS_POSITION if self.vehicle.ekf_ok else EKF_FLAGS_NO_POSITION
+        self.mav.ekf_status_report_send(flags, 0.1, 0.1, 0.1, 0.1, 0.0)
 
     def send_extended_sys_state(self) -> None:
         self.mav.extended_sys_state_send(mavlink.MAV_VTOL_STATE_UNDEFINED, int(self.vehicle.landed))

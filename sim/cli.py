@@ -49,6 +49,8 @@ def parse_args(argv):
     p.add_argument("--sysid", type=int, default=1, choices=range(1, 256), metavar="1..255")
     p.add_argument("--compid", type=int, default=1, choices=range(1, 256), metavar="1..255")
     p.add_argument("--speedup", type=number(), default=1.0, help="sim time runs this many times faster")
+    p.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot",
+                   help="which autopilot to behave as (modes, boot, arming, failsafes, thrust)")
     p.add_argument("--seed", type=int, default=0, help="seed of the wind and noise generators")
     p.add_argument("--home", type=_floats(3, "--home"), default=None, help="home LAT,LON,ALT (deg, deg, m MSL)")
     p.add_argument("--physics-hz", type=number(), default=100.0, help="fixed physics rate (100)")
@@ -76,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
     from .vehicle import Landed, Vehicle
 
     p, args = parse_args(sys.argv[1:] if argv is None else argv)
-    vehicle = Vehicle(dt_s=1.0 / args.physics_hz, seed=args.seed)
+    vehicle = Vehicle(dt_s=1.0 / args.physics_hz, seed=args.seed, autopilot=args.autopilot)
     for name, value in args.param:
         param = vehicle.params.get(name)
         if param is None:

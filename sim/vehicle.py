@@ -12,26 +12,42 @@ from __future__ import annotations
 
 import enum
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 
-from . import autopilot
+from . import autopilot as onboard
 from .model import PSI, ArDroneModel, ModelParams
 
 
 class Mode(enum.IntEnum):
-    """ArduCopter custom_mode numbers."""
+    """The vehicle's modes, by ArduCopter's custom_mode numbers. As PX4 (the
+    bridge encodes them on the wire): GUIDED is OFFBOARD, LOITER AUTO.LOITER,
+    LAND AUTO.LAND, POSHOLD POSCTL, STABILIZE STABILIZED, ALT_HOLD ALTCTL."""
 
     STABILIZE = 0
     ALT_HOLD = 2
     GUIDED = 4
     LOITER = 5
     LAND = 9
+    POSHOLD = 16
     BRAKE = 17
 
 
-ARMABLE = {Mode.STABILIZE, Mode.ALT_HOLD, Mode.GUIDED, Mode.LOITER}
+ARMABLE = {Mode.STABILIZE, Mode.ALT_HOLD, Mode.GUIDED, Mode.LOITER, Mode.POSHOLD}
+NEEDS_POSITION = {Mode.GUIDED, Mode.LOITER, Mode.POSHOLD, Mode.BRAKE}  # ArduCopter: no arming without an EKF position
+AUTOPILOTS = ("ardupilot", "px4")
+
+
+class Status(enum.IntEnum):
+    """MAV_STATE values, for HEARTBEAT.system_status."""
+
+    UNINIT = 0
+    BOOT = 1
+    STANDBY = 3
+    ACTIVE = 4
+    CRITICAL = 5
 
 
 class Result(enum.IntEnum):
@@ -74,7 +90,18 @@ def default_params() -> dict[str, Param]:
         "SIM_WIND_GUST": Param(0.0, 0.0, 5.0, "gust strength (std of a 2 s Gauss-Markov process), m/s"),
         "SIM_POS_NOISE": Param(0.0, 0.0, 1.0, "position noise std, m"),
         "SIM_ATT_NOISE": Param(0.0, 0.0, 0.2, "attitude noise std, rad"),
+        # start-up, as observed on the real autopilots (ArduCopter SITL 4.7, PX4 1.16 SIH)
+        "SIM_BOOT_S": Param(1.5, 0.0, 60.0, "s in MAV_STATE_BOOT (ArduPilot; a mode set then reverts) or UNINIT"),
+        "SIM_PREARM_S": Param(23.5, 0.0, 300.0, "s after boot until the pre-arm bit is set"),
+        "SIM_EKF_S": Param(41.5, 0.0, 300.0, "s after boot until the EKF has a position (LOCAL_POSITION_NED flows)"),
+        "COM_OF_LOSS_T": Param(1.0, 0.1, 60.0, "PX4: s without offboard setpoints before the failsafe (POSCTL)"),
+        "SIM_SPOOLUP_S": Param(1.0, 0.0, 10.0, "PX4: s after arming before the motors climb (COM_SPOOLUP_TIME)"),
+        "SIM_TKO_RAMP_S": Param(3.0, 0.0, 10.0, "PX4: s over which a take-off climb ramps up (MPC_TKO_RAMP_T)"),
     }
+
+
+HOVER_THRUST = 0.5  # PX4 SIH's hover thrust, as observed
+PX4_TIMINGS = {"SIM_BOOT_S": 1.3, "SIM_PREARM_S": 4.4, "SIM_EKF_S": 0.4}
 
 
 def _finite(*xs: float) -> bool:
@@ -85,14 +112,24 @@ class Vehicle:
     """One simulated copter. Commands return (Result, reason)."""
 
     def __init__(self, dt_s: float = 0.01, seed: int = 0, params: dict[str, Param] | None = None,
-                 model_params: ModelParams = ModelParams()) -> None:
+                 model_params: ModelParams = ModelParams(), autopilot: str = "ardupilot") -> None:
+        if autopilot not in AUTOPILOTS:
+            raise ValueError(f"autopilot must be one of {', '.join(AUTOPILOTS)}, got {autopilot!r}")
+        self.autopilot = autopilot
         self.dt_s = dt_s
         self.model = ArDroneModel(dt_s, model_params)
         self.state = self.model.initial(1)
         self.params = params or default_params()
+        if autopilot == "px4" and params is None:
+            for name, value in PX4_TIMINGS.items():
+                self.params[name].value = value
         self.rng = np.random.default_rng(seed)
         self.t_s = 0.0
-        self.mode = Mode.STABILIZE
+        self.mode = Mode.LOITER if autopilot == "px4" else Mode.STABILIZE
+        self.failsafe = False  # PX4's offboard-loss failsafe is active
+        self._booted = False
+        self._armed_at_s = 0.0
+        self._vz_thrust = 0.0  # PX4 collective thrust: the climb rate it has built up, m/s
         self.armed = False
         self.landed = Landed.ON_GROUND
         self._cmd = np.zeros((1, 4))
@@ -106,19 +143,22 @@ class Vehicle:
         self._yaw_target: float | None = None
         self._yaw_rate = 0.0
         self._att = (0.0, 0.0, 0.0)  # roll_cmd, pitch_cmd, vertical_cmd
+        self._thrust: float | None = None  # PX4's collective thrust, when that is what came
         self._ground_since_s = 0.0
-        self._integral = autopilot.NO_INTEGRAL  # the velocity loop's integral (east, north), m
-        self.counters = {"setpoints": 0, "setpoint_timeouts": 0, "ignored_not_guided": 0}
+        self._integral = onboard.NO_INTEGRAL  # the velocity loop's integral (east, north), m
+        self.counters = {"setpoints": 0, "setpoint_timeouts": 0, "ignored_not_guided": 0, "arm_refusals": 0,
+                         "offboard_failsafes": 0, "mode_reverts": 0}
+        self._stream_rx_s: deque[float] = deque(maxlen=3)  # when the newest setpoints came (PX4's stream check)
         self.trajectory = None  # a mission the vehicle flies by itself (a moving-target stand-in)
         mp = self.model.params
         self._roll_gain_rad = mp.roll_num[1] / mp.roll_den[1]  # DC gains: rad of tilt per unit command
         self._pitch_gain_rad = mp.pitch_num[1] / mp.pitch_den[1]
-        self._gains = autopilot.GAINS
+        self._gains = onboard.GAINS
 
-    def gains(self) -> autopilot.Gains:
+    def gains(self) -> onboard.Gains:
         """The autopilot's gains, rebuilt only when WPNAV_SPEED changes."""
         if self._gains.max_speed_m_s != self.p("WPNAV_SPEED"):
-            self._gains = autopilot.Gains(max_speed_m_s=self.p("WPNAV_SPEED"))
+            self._gains = onboard.Gains(max_speed_m_s=self.p("WPNAV_SPEED"))
         return self._gains
 
     def fly_trajectory(self, trajectory) -> None:
@@ -133,6 +173,35 @@ class Vehicle:
     # --- what the vehicle reports --------------------------------------------
     def p(self, name: str) -> float:
         return self.params[name].value
+
+    @property
+    def px4(self) -> bool:
+        return self.autopilot == "px4"
+
+    @property
+    def booting(self) -> bool:
+        return self.t_s < self.p("SIM_BOOT_S") and self.trajectory is None
+
+    @property
+    def prearm_ok(self) -> bool:
+        return self.t_s >= self.p("SIM_BOOT_S") + self.p("SIM_PREARM_S") or self.trajectory is not None
+
+    @property
+    def ekf_ok(self) -> bool:
+        """The estimator has a position: LOCAL_POSITION_NED flows, position modes arm."""
+        return self.t_s >= self.p("SIM_BOOT_S") + self.p("SIM_EKF_S") or self.trajectory is not None
+
+    @property
+    def system_status(self) -> Status:
+        if self.booting:
+            return Status.UNINIT if self.px4 else Status.BOOT
+        if self.failsafe:
+            return Status.CRITICAL
+        return Status.ACTIVE if self.armed else Status.STANDBY
+
+    def streaming(self) -> bool:
+        """PX4: are offboard setpoints arriving faster than 2 Hz?"""
+        return len(self._stream_rx_s) == self._stream_rx_s.maxlen and self.t_s - self._stream_rx_s[0] <= 1.0
 
     @property
     def position_enu_m(self) -> tuple[float, float, float]:
@@ -174,10 +243,13 @@ class Vehicle:
         if arm:
             if self.armed:
                 return Result.ACCEPTED, "already armed"
-            if self.mode not in ARMABLE:
-                return Result.DENIED, f"Arm: mode {self.mode.name} not armable"
+            refusal = self._arm_refusal()
+            if refusal:
+                self.counters["arm_refusals"] += 1
+                return refusal
             self.armed = True
-            self._ground_since_s = self.t_s
+            self._ground_since_s = self._armed_at_s = self.t_s
+            self._vz_thrust = 0.0
             self._hold_here()
             return Result.ACCEPTED, "armed"
         if not self.armed:
@@ -187,12 +259,36 @@ class Vehicle:
         self.armed = False
         return Result.ACCEPTED, "disarmed"
 
-    def set_mode(self, custom_mode: int) -> tuple[Result, str]:
+    def _arm_refusal(self) -> tuple[Result, str] | None:
+        if self.px4:
+            if not self.prearm_ok or self.booting:
+                return Result.DENIED, "Arming denied: Resolve system health failures first"
+            if self.mode == Mode.GUIDED and not self.streaming():
+                return Result.DENIED, "Arming denied: offboard signal lost"
+            return None
+        if self.mode not in ARMABLE:
+            return Result.DENIED, f"Arm: Mode not armable ({self.mode.name})"
+        if self.booting or not self.prearm_ok:
+            return Result.FAILED, "PreArm: waiting for the checks to pass"
+        if self.mode in NEEDS_POSITION and not self.ekf_ok:
+            return Result.FAILED, "Arm: Need Position Estimate"
+        return None
+
+    def set_mode(self, custom_mode: int | None) -> tuple[Result, str]:
+        """An ArduCopter custom mode (the bridge decodes PX4's); None: a mode this
+        autopilot does not have, which PX4 ACKs and ignores."""
         try:
             mode = Mode(custom_mode)
         except ValueError:
+            mode = None
+        if mode is None:
+            if self.px4:
+                return Result.ACCEPTED, "unknown mode: ignored"  # as PX4 1.16 does
             return Result.DENIED, f"Mode {custom_mode} not supported"
+        if self.px4 and mode == Mode.GUIDED and not self.streaming():
+            return Result.ACCEPTED, "offboard: no setpoints, mode unchanged"  # ACKed, no effect
         if mode != self.mode:
+            self.failsafe = False
             self.mode = mode
             self._hold_here()
             if mode == Mode.LAND:
@@ -200,14 +296,20 @@ class Vehicle:
         return Result.ACCEPTED, f"mode {mode.name}"
 
     def takeoff(self, alt_m: float) -> tuple[Result, str]:
+        """ArduCopter's MAV_CMD_NAV_TAKEOFF: FAILED (not DENIED) outside GUIDED, disarmed,
+        in the air, or to an altitude not above the current one, as observed."""
+        if self.px4:
+            return Result.UNSUPPORTED, "Takeoff: climb with offboard setpoints"
         if not _finite(alt_m) or not 0.1 <= alt_m <= 100.0:
             return Result.DENIED, f"Takeoff: altitude {alt_m!r} out of range 0.1..100 m"
         if self.mode != Mode.GUIDED:
-            return Result.DENIED, "Takeoff: not in GUIDED"
+            return Result.FAILED, f"Takeoff: mode {self.mode.name} has no user takeoff"
         if not self.armed:
-            return Result.DENIED, "Takeoff: not armed"
+            return Result.FAILED, "Takeoff: not armed"
         if self.landed != Landed.ON_GROUND:
             return Result.FAILED, "Takeoff: already flying"
+        if alt_m <= self.position_enu_m[2]:
+            return Result.FAILED, "Takeoff: altitude not above the current one"
         x, y, _ = self.position_enu_m
         self._hold_enu_m = (x, y, alt_m)
         self._sp_kind = "takeoff"
@@ -221,7 +323,10 @@ class Vehicle:
         if self.trajectory is not None:
             self.counters["ignored_not_guided"] += 1
             return False
-        if self.mode != Mode.GUIDED or not self.armed or self.landed == Landed.ON_GROUND:
+        if self.px4:
+            self._stream_rx_s.append(self.t_s)  # PX4 counts the stream in any mode
+        on_ground_ok = self.px4 and self.armed  # PX4 takes off on offboard setpoints
+        if self.mode != Mode.GUIDED or not self.armed or (self.landed == Landed.ON_GROUND and not on_ground_ok):
             self.counters["ignored_not_guided"] += 1
             return False
         self.counters["setpoints"] += 1
@@ -255,8 +360,18 @@ class Vehicle:
             return False
         self._sp_kind = "attitude"
         self._att = (roll_left_rad / self._roll_gain_rad, pitch_fwd_rad / self._pitch_gain_rad, climb_cmd)
+        self._thrust = None
         self._yaw_target = yaw_enu_rad
         self._yaw_rate = yaw_rate_enu_rad_s or 0.0
+        return True
+
+    def collective_thrust_setpoint(self, roll_left_rad: float, pitch_fwd_rad: float, yaw_enu_rad: float | None,
+                                   yaw_rate_enu_rad_s: float | None, thrust: float) -> bool:
+        """PX4's SET_ATTITUDE_TARGET: thrust is normalised collective thrust (HOVER_THRUST
+        hovers); more accelerates the climb, less the descent."""
+        if not self.attitude_setpoint(roll_left_rad, pitch_fwd_rad, yaw_enu_rad, yaw_rate_enu_rad_s, 0.0):
+            return False
+        self._thrust = thrust
         return True
 
     def _hold_here(self) -> None:
@@ -272,35 +387,40 @@ class Vehicle:
         if self.trajectory is not None:
             # feed-forward of the path's velocity plus a pull toward its point
             pos, vel = self.trajectory.at(self.t_s)
-            pull = autopilot.toward_position(pos, self.position_enu_m, g)
+            pull = onboard.toward_position(pos, self.position_enu_m, g)
             v = (vel[0] + pull[0], vel[1] + pull[1], vel[2] + pull[2])
             return self._fly_velocity(v, 0.0, yaw, g)
-        if self.mode == Mode.GUIDED and self._sp_kind in ("velocity", "attitude", "position"):
+        if self.mode == Mode.GUIDED and self._sp_kind in ("velocity", "attitude", "position") and not self.px4:
             if self.t_s - self._sp_time_s > self.p("GUID_TIMEOUT"):
                 self.counters["setpoint_timeouts"] += 1
                 self._hold_here()  # stop and hover, as ArduPilot does after GUID_TIMEOUT
         kind = self._sp_kind if self.mode in (Mode.GUIDED, Mode.LAND) else "hold"
         if kind == "velocity":
-            rate = self._yaw_rate if self._yaw_target is None else autopilot.yaw_rate_toward(self._yaw_target, yaw, g)
+            rate = self._yaw_rate if self._yaw_target is None else onboard.yaw_rate_toward(self._yaw_target, yaw, g)
             return self._fly_velocity(self._vel_enu, rate, yaw, g)
         if kind == "attitude":
             rate = self._yaw_rate
             if self._yaw_target is not None:
-                rate += autopilot.yaw_rate_toward(self._yaw_target, yaw, g)
+                rate += onboard.yaw_rate_toward(self._yaw_target, yaw, g)
             roll, pitch, climb = self._att
+            if self._thrust is not None:  # PX4: collective thrust about a hover of HOVER_THRUST
+                accel = 9.81 * (self._thrust / HOVER_THRUST - 1.0) - 0.5 * self._vz_thrust
+                climb_max = g.climb_per_vertical_m_s
+                self._vz_thrust = max(-climb_max, min(climb_max, self._vz_thrust + accel * self.dt_s))
+                climb = self._vz_thrust / climb_max
             yaw_cmd = rate / g.yaw_rate_per_cmd_rad_s
             return tuple(max(-1.0, min(1.0, c)) for c in (roll, pitch, yaw_cmd, climb))
         if kind == "land":
             x, y, _ = self._hold_enu_m
-            v = autopilot.toward_position((x, y, 0.0), self.position_enu_m, g)
+            v = onboard.toward_position((x, y, 0.0), self.position_enu_m, g)
             return self._fly_velocity((v[0], v[1], -self.p("LAND_SPEED")), 0.0, yaw, g)
         # hold, position and take-off: fly to the point and keep the heading
-        v = autopilot.toward_position(self._hold_enu_m, self.position_enu_m, g)
-        return self._fly_velocity(v, autopilot.yaw_rate_toward(self._hold_yaw_rad, yaw, g), yaw, g)
+        v = onboard.toward_position(self._hold_enu_m, self.position_enu_m, g)
+        return self._fly_velocity(v, onboard.yaw_rate_toward(self._hold_yaw_rad, yaw, g), yaw, g)
 
     def _fly_velocity(self, v_enu, yaw_rate: float, yaw: float, g) -> tuple[float, float, float, float]:
         ground = (float(self.state.vxy_enu_m_s[0, 0]), float(self.state.vxy_enu_m_s[0, 1]))
-        cmd, self._integral = autopilot.velocity_commands(v_enu, yaw_rate, yaw, ground, self._integral, self.dt_s, g)
+        cmd, self._integral = onboard.velocity_commands(v_enu, yaw_rate, yaw, ground, self._integral, self.dt_s, g)
         return cmd
 
     def _wind(self) -> np.ndarray | None:
@@ -314,9 +434,33 @@ class Vehicle:
             self._gust = a * self._gust + math.sqrt(1 - a * a) * gust * self.rng.normal(size=3) * (1, 1, 0.3)
         return steady + self._gust
 
-    def step(self) -> None:
-        """Advance sim time by dt_s."""
+    def _autopilot_events(self) -> str | None:
+        """Boot's end and PX4's offboard-loss failsafe; returns a STATUSTEXT to send, if any."""
+        if not self._booted and not self.booting:
+            self._booted = True
+            if not self.px4 and self.mode != Mode.STABILIZE:
+                self.counters["mode_reverts"] += 1  # a mode set during BOOT does not survive it
+                self.mode = Mode.STABILIZE
+                self._hold_here()
+            return "ArduPilot Ready" if not self.px4 else "Ready for takeoff!"
+        if self.px4 and self.mode == Mode.GUIDED and not self.failsafe:
+            last = self._stream_rx_s[-1] if self._stream_rx_s else -math.inf
+            if self.t_s - last > self.p("COM_OF_LOSS_T"):
+                self.counters["offboard_failsafes"] += 1
+                self.mode = Mode.POSHOLD
+                self._hold_here()
+                self.failsafe = True
+                return "Failsafe activated: offboard signal lost"
+        return None
+
+    def step(self) -> str | None:
+        """Advance sim time by dt_s; returns a STATUSTEXT the vehicle announces, if any."""
         self.t_s += self.dt_s
+        text = self._autopilot_events()
+        self._physics()
+        return text
+
+    def _physics(self) -> None:
         if not self.armed:
             self._cmd[:] = 0.0
             if self.landed != Landed.ON_GROUND:
@@ -327,6 +471,10 @@ class Vehicle:
             return
         on_ground = self.landed == Landed.ON_GROUND
         self._cmd[0] = self._controller()
+        if self.px4 and on_ground and self._cmd[0, 3] > 0.0:  # PX4: spool-up, then a take-off ramp
+            since = self.t_s - self._armed_at_s - self.p("SIM_SPOOLUP_S")
+            ramp = self.p("SIM_TKO_RAMP_S")
+            self._cmd[0, 3] *= 0.0 if since < 0 else (min(1.0, since / ramp) if ramp > 0 else 1.0)
         if on_ground and self._cmd[0, 3] <= 0.0 and self.trajectory is None:
             # armed and idle on the ground: nothing moves
             self._cmd[:] = 0.0
@@ -358,6 +506,6 @@ class Vehicle:
         lin[0, 7] = 0.0
         self.state = type(st)(lin, st.xy_enu_m.copy(), np.zeros((1, 2)), np.zeros(1))
         self._hold_here()
-        self._integral = autopilot.NO_INTEGRAL
+        self._integral = onboard.NO_INTEGRAL
         if self.mode == Mode.LAND:
             self._sp_kind = "land"

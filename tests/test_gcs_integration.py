@@ -54,13 +54,14 @@ def test_lps_feed_is_tracked(tmp_path):
     port = free_udp_port()
     flight = gcs("--target", f"lps:127.0.0.1:{port}", "--speedup", "10", "--duration", "60", "--metrics-from", "20",
                  log_dir=tmp_path)
-    time.sleep(1.0)
     sender = subprocess.Popen([sys.executable, str(ROOT / "examples" / "lps_sender.py"), "--port", str(port),
                                "--speedup", "10", "--start-delay", "20", "--duration", "200"])
     try:
-        # garbage on the same port is rejected and counted, never fatal
+        # garbage on the same port is rejected and counted, never fatal; sent once tracking
+        # has begun (the CSV has rows), so the feed's socket is surely bound
         import socket
 
+        wait_for_rows(tmp_path / "lps.csv", 5, flight)
         s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         for junk in (b"\xff\xfe", b"{not json", b'{"t": 1, "x": "nan"}', b"1,2,3",
                      b'{"t": NaN, "x": 1, "y": 2, "z": 3}', b"5,1e999,0,0", b"[1,2,3,4]"):
@@ -73,6 +74,14 @@ def test_lps_feed_is_tracked(tmp_path):
     assert summary["rms_error_m"] < 0.5
     rejected = sum(v for k, v in summary["target_stats"].items() if k.startswith("rejected"))
     assert rejected >= 6 and summary["target_stats"]["accepted"] > 300
+
+
+def wait_for_rows(csv_path, n: int, proc, timeout_s: float = 60.0) -> None:
+    """Until the flight's CSV has n rows (a readiness signal: tracking is under way)."""
+    deadline = time.monotonic() + timeout_s
+    while not csv_path.exists() or csv_path.read_text().count("\n") < n + 1:
+        assert time.monotonic() < deadline and proc.poll() is None, "the flight did not start tracking"
+        time.sleep(0.05)
 
 
 def test_a_second_vehicle_is_tracked_over_mavlink(tmp_path):
@@ -131,13 +140,7 @@ def test_a_pilot_taking_over_stops_apf_gcs_commanding(tmp_path, takeover):
         flight = gcs("--connect", f"udpout:127.0.0.1:{port}", "--mission", str(MISSIONS / "circle.yaml"),
                      "--speedup", "10", log_dir=tmp_path)
         pilot.mav.heartbeat_send(6, 8, 0, 0, 0)
-        deadline = time.monotonic() + 30
-        while True:  # wait until tracking is under way
-            m = pilot.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=1)
-            pilot.mav.heartbeat_send(6, 8, 0, 0, 0)
-            if m is not None and m.time_boot_ms > 25_000:
-                break
-            assert time.monotonic() < deadline
+        wait_for_rows(tmp_path / "circle.csv", 20, flight)  # tracking is under way
         if takeover == "mode":
             pilot.mav.command_long_send(1, 1, 176, 0, 1, 5, 0, 0, 0, 0, 0)  # DO_SET_MODE LOITER
         else:
@@ -154,7 +157,7 @@ def test_a_pilot_taking_over_stops_apf_gcs_commanding(tmp_path, takeover):
                     and m.get_srcSystem() == 1 and cond(m))
 
     if takeover == "mode":
-        assert "the vehicle left GUIDED (mode 5): apf-gcs stopped commanding" in err
+        assert "the vehicle left GUIDED for LOITER: apf-gcs stopped commanding" in err
         assert vstats["mode"] == "LOITER" and vstats["armed"]  # the pilot's mode stands
         i = first_heartbeat(lambda m: m.custom_mode == 5)
     else:
