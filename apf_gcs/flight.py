@@ -110,6 +110,9 @@ class Phase(enum.Enum):
     DONE = "done"
 
 
+LINK_WATCHED = (Phase.PRESTREAMING, Phase.SWITCHING, Phase.ARMING, Phase.TAKING_OFF, Phase.TRACKING)
+
+
 # --- actions: what the adapter carries out -------------------------------------------
 
 @dataclass(frozen=True, slots=True)
@@ -333,6 +336,13 @@ class Flight:
         if vt >= self._next_hb_vehicle_s or vt < self._next_hb_vehicle_s - 2.0:  # (a vehicle clock reset)
             self.outbox.append(SendHeartbeat())
             self._next_hb_vehicle_s = vt + 1.0
+        if self.phase in LINK_WATCHED and self._end is None:
+            # judged here, not per message: the adapter drains the socket before each tick,
+            # so after a stall of our own the newest data is in before the verdict
+            try:
+                self._check_link(now)
+            except LinkTimeout as exc:
+                self._finish_with(str(exc), exc, now)
         self._step(now)
 
     def take_outbox(self) -> list[Action]:
@@ -454,7 +464,6 @@ class Flight:
             return self._run_configure(now)
         if ph is Phase.READYING:
             return self._run_ready(now)
-        self._check_link(now)
         if ph is Phase.PRESTREAMING:
             if self._prestream_from_ms is None and self.v.time_boot_ms is not None:
                 self._prestream_from_ms = self.v.time_boot_ms

@@ -95,6 +95,9 @@ class Session:
             if (reason := self.peer_gone()) is not None:
                 f.abort(SimulatorExited(reason))
             else:
+                # judge timeouts on the newest data: after a stall of this process the
+                # socket holds what the vehicle sent meanwhile (the reader may not have run yet)
+                self.link.drain()
                 f.tick(time.monotonic())
             self.execute()
             try:

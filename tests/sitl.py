@@ -1,0 +1,164 @@
+"""Real autopilots as test peers: ArduCopter SITL and PX4 SITL (SIH).
+
+They are not part of the project. Found through an environment variable,
+falling back to ``../shared`` beside the repository:
+
+* ``APF_ARDUPILOT_SITL``: the ``arducopter`` binary (its folder's ``start.sh``
+  is used when there is one, as in ../shared/ardupilot-sitl/);
+* ``APF_PX4_SITL``: PX4's ``start.sh``, or the folder holding it.
+
+Each start is a cold boot in a fresh working directory.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import subprocess
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+os.environ["MAVLINK20"] = "1"
+from pymavlink import mavutil  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+SHARED = ROOT.parent / "shared"
+
+
+def ardupilot_binary() -> Path | None:
+    env = os.environ.get("APF_ARDUPILOT_SITL")
+    path = Path(env) if env else SHARED / "ardupilot-sitl" / "arducopter"
+    return path if path.is_file() and os.access(path, os.X_OK) else None
+
+
+def px4_start() -> Path | None:
+    env = os.environ.get("APF_PX4_SITL")
+    path = Path(env) if env else SHARED / "px4-sitl"
+    if path.is_dir():
+        path = path / "start.sh"
+    return path if path.is_file() else None
+
+
+def why_missing(kind: str) -> str:
+    if kind == "ardupilot":
+        where = os.environ.get("APF_ARDUPILOT_SITL") or SHARED / "ardupilot-sitl" / "arducopter"
+        return f"no ArduCopter SITL at {where} (set APF_ARDUPILOT_SITL to an arducopter binary)"
+    where = os.environ.get("APF_PX4_SITL") or SHARED / "px4-sitl"
+    return f"no PX4 SITL at {where} (set APF_PX4_SITL to its start.sh)"
+
+
+class Sitl:
+    """A running SITL: its process, where apf-gcs connects, and where an observer can."""
+
+    def __init__(self, kind: str, proc: subprocess.Popen, connect: str, observer: str, log: Path, sysid: int) -> None:
+        self.kind, self.proc, self.connect, self.observer_url, self.log = kind, proc, connect, observer, log
+        self.sysid = sysid  # PX4's instance N is system N + 1
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(10)
+
+
+@contextlib.contextmanager
+def start(kind: str, speedup: int, instance: int, observer: bool = False):
+    """Start a SITL. ArduPilot does not run until a client connects to SERIAL0:
+    apf-gcs does (``connect``), or with ``observer`` the test does, and apf-gcs
+    takes SERIAL1. PX4's offboard link is apf-gcs's; its GCS link (UDP 14550)
+    is the observer's."""
+    logdir = Path(tempfile.mkdtemp(prefix=f"apf-{kind}-"))
+    log = logdir / "sitl.log"
+    out = log.open("w")
+    if kind == "ardupilot":
+        binary = ardupilot_binary()
+        script = binary.parent / "start.sh"
+        cmd = [str(script), str(speedup), str(instance)] if script.exists() else [
+            str(binary), "--model", "+", "--speedup", str(speedup), "-I", str(instance), "-w",
+            "--home", "-35.363261,149.165230,584,353"]
+        base = 5760 + 10 * instance
+        connect = f"tcp:127.0.0.1:{base + 2}" if observer else f"tcp:127.0.0.1:{base}"
+        obs = f"tcp:127.0.0.1:{base}"
+    else:
+        cmd = [str(px4_start()), str(speedup), str(instance)]
+        connect, obs = f"udpin:127.0.0.1:{14540 + instance}", "udpin:127.0.0.1:14550"
+    proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, cwd=logdir,
+                            start_new_session=True)
+    sitl = Sitl(kind, proc, connect, obs, log, 1 if kind == "ardupilot" else instance + 1)
+    try:
+        if kind == "ardupilot":
+            wait_listening(5760 + 10 * instance, proc)
+        yield sitl
+    finally:
+        sitl.stop()
+        out.close()
+
+
+def wait_listening(port: int, proc: subprocess.Popen, timeout_s: float = 30.0) -> None:
+    """Until the SITL's TCP port accepts (its readiness signal), or it died."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        assert proc.poll() is None, "the SITL exited at start"
+        for line in Path(f"/proc/net/tcp").read_text().splitlines()[1:]:
+            local, state = line.split()[1], line.split()[3]
+            if state == "0A" and int(local.split(":")[1], 16) == port:
+                return
+        time.sleep(0.02)
+    raise AssertionError(f"nothing listened on TCP {port} within {timeout_s} s")
+
+
+class Observer:
+    """A second MAVLink client (a pilot's ground station): it keeps reading in a
+    thread, remembers the newest message of each type, and can send."""
+
+    def __init__(self, url: str, sysid: int = 1) -> None:
+        self.conn = mavutil.mavlink_connection(url, source_system=250, source_component=190, dialect="ardupilotmega")
+        self.sysid = sysid
+        self.last: dict[str, object] = {}
+        self.modes: list[int] = []  # the autopilot's custom_mode, each change
+        self.armed_ever = False
+        self._stop = False
+        self._thread = threading.Thread(target=self._read, daemon=True)
+        self._thread.start()
+
+    def _read(self) -> None:
+        last_hb = 0.0
+        while not self._stop:
+            if time.monotonic() - last_hb > 0.1:
+                last_hb = time.monotonic()
+                with contextlib.suppress(OSError):
+                    self.conn.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS, mavutil.mavlink.MAV_AUTOPILOT_INVALID,
+                                                 0, 0, 0)
+            try:
+                m = self.conn.recv_match(blocking=True, timeout=0.05)
+            except OSError:
+                continue
+            if m is None or m.get_srcSystem() != self.sysid:
+                continue
+            self.last[m.get_type()] = m
+            if m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1:
+                self.armed_ever |= bool(m.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+                if not self.modes or self.modes[-1] != m.custom_mode:
+                    self.modes.append(m.custom_mode)
+
+    def request(self, name: str, hz: float) -> None:
+        """Ask for a message on this link (ArduPilot keeps rates per link)."""
+        msgid = getattr(mavutil.mavlink, f"MAVLINK_MSG_ID_{name}")
+        self.conn.mav.command_long_send(self.sysid, 1, mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msgid,
+                                        1e6 / hz, 0, 0, 0, 0, 0)
+
+    def wait(self, cond, timeout_s: float, what: str) -> None:
+        deadline = time.monotonic() + timeout_s
+        while not cond(self):
+            assert time.monotonic() < deadline, f"the observer did not see {what} within {timeout_s} s"
+            time.sleep(0.02)
+
+    def close(self) -> None:
+        self._stop = True
+        self._thread.join(2)
+        self.conn.close()

@@ -1,0 +1,132 @@
+"""The real-autopilot tier: apf-gcs against ArduCopter SITL and PX4 SITL, from
+a cold boot. Skipped, with the reason, where the SITLs are not found
+(tests/sitl.py says where it looks)."""
+
+import os
+import signal
+import time
+
+import pytest
+
+from apf_gcs.autopilots import ARDUPILOT, PX4
+from apf_gcs.mission import load_mission
+from apf_gcs.offline import simulate
+from gcsproc import MISSIONS, finish, gcs
+from sitl import Observer, ardupilot_binary, px4_start, start, why_missing
+
+pytestmark = [pytest.mark.sitl, pytest.mark.integration]
+SPEEDUP = {"ardupilot": 10, "px4": 10}
+ALT_OFFSET = {"ardupilot": 0.0, "px4": 2.5}  # PX4's height estimate wanders (its README)
+HAVE = {"ardupilot": ardupilot_binary() is not None, "px4": px4_start() is not None}
+MISSION_NAMES = ["rectangle", "triangle", "circle", "figure_eight"]
+
+
+def need(kind: str) -> None:
+    if not HAVE[kind]:
+        pytest.skip(why_missing(kind))
+
+
+def fly_on(sitl, kind, tmp_path, *extra, mission="circle", timeout_s=180):
+    return gcs("--connect", sitl.connect, "--sysid", str(sitl.sysid), "--mission", str(MISSIONS / f"{mission}.yaml"),
+               "--speedup", str(SPEEDUP[kind]), "--alt-offset", str(ALT_OFFSET[kind]), *extra, log_dir=tmp_path)
+
+
+@pytest.mark.parametrize("mission", MISSION_NAMES)
+@pytest.mark.parametrize("kind", ["ardupilot", "px4"])
+def test_every_mission_flies_end_to_end_from_a_cold_boot(tmp_path, kind, mission):
+    need(kind)
+    end = "land" if mission in ("rectangle", "triangle") else "hold"
+    with start(kind, SPEEDUP[kind], instance=1) as sitl:
+        rc, summary, err = finish(fly_on(sitl, kind, tmp_path, "--end", end, mission=mission), timeout_s=240)
+    assert rc == 0, err + sitl.log.read_text()[-2000:]
+    assert summary["end_reason"] == "mission complete"
+    assert summary["autopilot"] == ("ArduPilot" if kind == "ardupilot" else "PX4")
+    assert summary["setpoints"] > 3900  # 20 Hz for 200 s of vehicle time
+    profile = ARDUPILOT if kind == "ardupilot" else PX4
+    assert summary["final_mode"] == (profile.land_mode if end == "land" else profile.hold_mode)
+    if kind == "ardupilot":
+        offline = simulate(load_mission(MISSIONS / f"{mission}.yaml"), output="velocity").metrics.rms_error_m
+        assert summary["rms_error_m"] <= 1.6 * offline, (summary["rms_error_m"], offline)
+    else:
+        assert summary["rms_error_m"] <= 1.2
+
+
+def test_ardupilot_stops_on_guid_timeout_when_the_stream_stalls_and_apf_gcs_resumes(tmp_path):
+    need("ardupilot")
+    with start("ardupilot", 10, instance=2, observer=True) as sitl:
+        obs = Observer(sitl.observer_url)
+        try:
+            obs.wait(lambda o: "HEARTBEAT" in o.last, 30, "a heartbeat")
+            obs.request("LOCAL_POSITION_NED", 10)
+            flight = fly_on(sitl, "ardupilot", tmp_path, "--duration", "120")
+            obs.wait(lambda o: "LOCAL_POSITION_NED" in o.last and (tmp_path / "circle.csv").exists() and
+                     (tmp_path / "circle.csv").read_text().count("\n") > 400, 120, "tracking under way")
+            os.kill(flight.pid, signal.SIGSTOP)  # the stream stops; the vehicle's GUID_TIMEOUT is 3 s
+            t0 = obs.last["LOCAL_POSITION_NED"].time_boot_ms
+            obs.wait(lambda o: o.last["LOCAL_POSITION_NED"].time_boot_ms > t0 + 8000, 30, "8 s of vehicle time")
+            p = obs.last["LOCAL_POSITION_NED"]
+            speed = (p.vx ** 2 + p.vy ** 2) ** 0.5
+            os.kill(flight.pid, signal.SIGCONT)
+            rc, summary, err = finish(flight, timeout_s=120)
+        finally:
+            obs.close()
+    assert speed < 0.15, speed  # it stopped by itself, in GUIDED
+    assert rc == 0, err  # and tracked again once the stream came back
+    assert summary["end_reason"] == "mission complete"
+
+
+def test_px4s_offboard_failsafe_ends_the_flight_as_a_takeover(tmp_path):
+    need("px4")
+    with start("px4", 10, instance=2) as sitl:
+        flight = fly_on(sitl, "px4", tmp_path, "--duration", "120")
+        deadline = time.monotonic() + 120
+        while not (tmp_path / "circle.csv").exists() or (tmp_path / "circle.csv").read_text().count("\n") < 200:
+            assert time.monotonic() < deadline and flight.poll() is None
+            time.sleep(0.05)
+        os.kill(flight.pid, signal.SIGSTOP)
+        time.sleep(3.0)  # the condition itself: no setpoints for ~30 s of vehicle time (COM_OF_LOSS_T, scaled)
+        os.kill(flight.pid, signal.SIGCONT)
+        rc, summary, err = finish(flight, timeout_s=60)
+    assert rc == 5, err
+    # PX4's failsafe took the vehicle: out of OFFBOARD, or (once it has landed by itself,
+    # when its HEARTBEAT may read OFFBOARD again) disarmed
+    assert "the vehicle left OFFBOARD for " in err or "the vehicle was disarmed" in err, err
+    assert summary["end_reason"] == "pilot took over"
+
+
+@pytest.mark.parametrize("kind", ["ardupilot", "px4"])
+def test_a_mode_changed_by_someone_else_is_a_takeover(tmp_path, kind):
+    need(kind)
+    with start(kind, SPEEDUP[kind], instance=3, observer=True) as sitl:
+        obs = Observer(sitl.observer_url, sysid=sitl.sysid)
+        try:
+            flight = fly_on(sitl, kind, tmp_path, "--duration", "120")
+            deadline = time.monotonic() + 120
+            while not (tmp_path / "circle.csv").exists() or (tmp_path / "circle.csv").read_text().count("\n") < 200:
+                assert time.monotonic() < deadline and flight.poll() is None
+                time.sleep(0.05)
+            profile = ARDUPILOT if kind == "ardupilot" else PX4
+            params = profile.set_mode_params(profile.hold_mode)
+            obs.conn.mav.command_long_send(obs.sysid, 1, 176, 0, *params, 0, 0, 0, 0)  # the pilot: hold
+            rc, summary, err = finish(flight, timeout_s=60)
+        finally:
+            obs.close()
+    assert rc == 5, err
+    assert f"left {profile.tracking_mode} for {profile.hold_mode}" in err
+
+
+def test_an_ardupilot_that_never_gets_a_position_is_never_armed(tmp_path):
+    need("ardupilot")
+    with start("ardupilot", 10, instance=4, observer=True) as sitl:
+        obs = Observer(sitl.observer_url)
+        try:
+            obs.wait(lambda o: "HEARTBEAT" in o.last, 30, "a heartbeat")
+            obs.conn.mav.param_set_send(1, 1, b"SIM_GPS1_ENABLE", 0, 2)  # no GPS: the EKF never has a position
+            obs.wait(lambda o: "PARAM_VALUE" in o.last, 30, "the parameter's answer")
+            rc, summary, err = finish(fly_on(sitl, "ardupilot", tmp_path, "--ready-timeout", "90"), timeout_s=120)
+            armed_seen = obs.armed_ever
+        finally:
+            obs.close()
+    assert rc == 4, err
+    assert "not ready after 90 s: waiting for a position estimate (LOCAL_POSITION_NED)" in err
+    assert summary["end_reason"] == "VehicleNotReady" and not armed_seen
