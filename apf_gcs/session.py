@@ -180,7 +180,8 @@ def write_logs(session: Session, log_dir: Path, name: str, tracking_from_s: floa
     log = session.log_array()
     f = session.flight
     summary = {"mission": name, "end_reason": session.end_reason,
-               "autopilot": f.profile.name if f.profile is not None else None, "final_mode": f.mode_name}
+               "autopilot": f.profile.name if f.profile is not None else None, "final_mode": f.mode_name,
+               "final_armed": f.v.armed}
     if session.csv is not None:
         session.flush_logs()
         session.csv.close()

@@ -43,7 +43,10 @@ def test_every_mission_flies_end_to_end_from_a_cold_boot(tmp_path, kind, mission
     assert summary["autopilot"] == ("ArduPilot" if kind == "ardupilot" else "PX4")
     assert summary["setpoints"] > 3900  # 20 Hz for 200 s of vehicle time
     profile = ARDUPILOT if kind == "ardupilot" else PX4
-    assert summary["final_mode"] == (profile.land_mode if end == "land" else profile.hold_mode)
+    if end == "land":  # landed and disarmed (PX4's HEARTBEAT may then read OFFBOARD again)
+        assert summary["final_armed"] is False
+    else:
+        assert (summary["final_mode"], summary["final_armed"]) == (profile.hold_mode, True)
     if kind == "ardupilot":
         offline = simulate(load_mission(MISSIONS / f"{mission}.yaml"), output="velocity").metrics.rms_error_m
         assert summary["rms_error_m"] <= 1.6 * offline, (summary["rms_error_m"], offline)

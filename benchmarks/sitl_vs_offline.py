@@ -1,0 +1,69 @@
+"""Tracking on the real autopilots (ArduCopter SITL, PX4 SITL) against the
+offline simulation of the same mission, velocity output.
+
+    python benchmarks/sitl_vs_offline.py [--speedup 10] [--only ardupilot|px4]
+
+Each flight is a cold boot of a fresh SITL (found as tests/sitl.py says) and
+a whole mission: ready, mode, arm, take off, track, hold. PX4 flies each
+mission lifted by 2.5 m (its height estimate wanders). Prints one row per
+autopilot and mission: RMS, p95 and max error, tracking duration, setpoints,
+wall time of the flight, and the RMS over the offline RMS.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tests"))
+
+from apf_gcs.mission import load_mission  # noqa: E402
+from apf_gcs.offline import simulate  # noqa: E402
+from sitl import ardupilot_binary, px4_start, start, why_missing  # noqa: E402
+
+MISSIONS = ("rectangle", "triangle", "circle", "figure_eight")
+ALT_OFFSET = {"ardupilot": 0.0, "px4": 2.5}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--speedup", type=int, default=10)
+    ap.add_argument("--only", choices=("ardupilot", "px4"), default=None)
+    a = ap.parse_args()
+    kinds = [k for k in ("ardupilot", "px4") if a.only in (None, k)]
+    print("| autopilot | mission | offline RMS [m] | RMS [m] | p95 [m] | max [m] | tracked [s] | setpoints "
+          "| wall [s] | RMS / offline |")
+    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for kind in kinds:
+        if (ardupilot_binary() if kind == "ardupilot" else px4_start()) is None:
+            print(f"| {kind} | | {why_missing(kind)} | | | | | | | |")
+            continue
+        for mission in MISSIONS:
+            path = ROOT / "missions" / f"{mission}.yaml"
+            offline = simulate(load_mission(path), output="velocity").metrics.rms_error_m
+            with start(kind, a.speedup, instance=5) as sitl, tempfile.TemporaryDirectory() as logs:
+                t0 = time.monotonic()
+                r = subprocess.run([sys.executable, "-m", "apf_gcs", "--connect", sitl.connect, "--sysid",
+                                    str(sitl.sysid), "--mission", str(path), "--speedup", str(a.speedup),
+                                    "--alt-offset", str(ALT_OFFSET[kind]), "--log-dir", logs, "--quiet", "--json"],
+                                   capture_output=True, text=True, timeout=600)
+                wall = time.monotonic() - t0
+            if r.returncode != 0:
+                print(f"| {kind} | {mission} | {offline:.3f} | exit {r.returncode}: {r.stderr.strip()[:80]} "
+                      "| | | | | | |")
+                continue
+            s = json.loads(r.stdout.strip().splitlines()[-1])
+            print(f"| {kind} | {mission} | {offline:.3f} | {s['rms_error_m']:.3f} | {s['p95_error_m']:.3f} "
+                  f"| {s['max_error_m']:.3f} | {s['duration_s']:.0f} | {s['setpoints']} | {wall:.1f} "
+                  f"| {s['rms_error_m'] / offline:.2f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
