@@ -103,9 +103,15 @@ class Sim:
         return rc
 
 
+READY_AT_ONCE = ("--param", "SIM_BOOT_S=0", "--param", "SIM_PREARM_S=0", "--param", "SIM_EKF_S=0")
+
+
 @contextlib.contextmanager
-def running_sim(*args: str, sysid: int = 1):
-    """A GCS socket bound to a free loopback port, and apf-sim sending to it."""
+def running_sim(*args: str, sysid: int = 1, ready_at_once: bool = True):
+    """A GCS socket bound to a free loopback port, and apf-sim sending to it.
+    ``ready_at_once``: no boot, pre-arm or EKF wait (the tests of those turn it off)."""
+    if ready_at_once:
+        args = READY_AT_ONCE + args
     conn = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=255, source_component=190,
                                       dialect="ardupilotmega")
     port = conn.port.getsockname()[1]

@@ -10,8 +10,17 @@ from sim import autopilot
 from sim.vehicle import Landed, Mode, Result, Vehicle
 
 
-def airborne(wind_m_s: float = 0.0, direction_deg: float = 0.0) -> Vehicle:
+def ready_vehicle() -> Vehicle:
+    """A vehicle past its boot, pre-arm and EKF start-up (those are tested in test_sim_autopilots)."""
     v = Vehicle()
+    for name in ("SIM_BOOT_S", "SIM_PREARM_S", "SIM_EKF_S"):
+        v.params[name].value = 0.0
+    v.step()
+    return v
+
+
+def airborne(wind_m_s: float = 0.0, direction_deg: float = 0.0) -> Vehicle:
+    v = ready_vehicle()
     v.params["SIM_WIND_SPD"].value = wind_m_s
     v.params["SIM_WIND_DIR"].value = direction_deg
     assert v.set_mode(Mode.GUIDED)[0] == Result.ACCEPTED
@@ -69,7 +78,7 @@ def test_the_integral_does_not_wind_up_against_saturation():
 
 
 def test_ground_idle_disarms_after_the_delay_and_land_disarms_after_touchdown():
-    v = Vehicle()
+    v = ready_vehicle()
     v.params["DISARM_DELAY"].value = 2.0
     v.set_mode(Mode.GUIDED)
     v.arm(True)
@@ -87,13 +96,13 @@ def test_ground_idle_disarms_after_the_delay_and_land_disarms_after_touchdown():
 
 
 def test_arming_is_refused_where_copter_refuses_it():
-    v = Vehicle()
+    v = ready_vehicle()
     v.set_mode(Mode.LAND)
     assert v.arm(True)[0] == Result.DENIED
     v.set_mode(Mode.STABILIZE)
-    assert v.takeoff(1.0)[0] == Result.DENIED  # not GUIDED
+    assert v.takeoff(1.0)[0] == Result.FAILED  # not GUIDED (ArduCopter answers FAILED, not DENIED)
     v.set_mode(Mode.GUIDED)
-    assert v.takeoff(1.0)[0] == Result.DENIED  # not armed
+    assert v.takeoff(1.0)[0] == Result.FAILED  # not armed
     v.arm(True)
     assert v.takeoff(float("nan"))[0] == Result.DENIED and v.takeoff(500.0)[0] == Result.DENIED
 

@@ -42,8 +42,7 @@ def test_heartbeat_presents_an_arducopter_quadrotor():
         assert hb.custom_mode == 0 and hb.base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
         assert not hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
         assert hb.system_status == mavlink.MAV_STATE_STANDBY
-        assert hb.get_header().mlen if hasattr(hb.get_header(), "mlen") else True
-        assert sim.conn.mavlink20()
+        assert hb.get_msgbuf()[0] == 0xFD  # a MAVLink 2 frame
         for mode in (4, 5, 17, 0):
             assert sim.set_mode(mode) == ACCEPTED
             assert sim.recv("HEARTBEAT", cond=lambda m, mode=mode: m.custom_mode == mode).custom_mode == mode
