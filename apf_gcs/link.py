@@ -254,15 +254,15 @@ class Link:
                      target_component: int = 1) -> None:
         """SET_POSITION_TARGET_LOCAL_NED: velocity plus yaw rate (type_mask 1479)."""
         self.mav.set_position_target_local_ned_send(
-            time_boot_ms & 0xFFFFFFFF, target, target_component, mavlink.MAV_FRAME_LOCAL_NED, TYPE_MASK_VELOCITY_YAW_RATE,
-            0.0, 0.0, 0.0, *v_ned_m_s, 0.0, 0.0, 0.0, 0.0, yaw_rate_ned_rad_s)
+            time_boot_ms & 0xFFFFFFFF, target, target_component, mavlink.MAV_FRAME_LOCAL_NED,
+            TYPE_MASK_VELOCITY_YAW_RATE, 0.0, 0.0, 0.0, *v_ned_m_s, 0.0, 0.0, 0.0, 0.0, yaw_rate_ned_rad_s)
 
     def attitude(self, target: int, time_boot_ms: int, q_wxyz, body_yaw_rate_rad_s: float, thrust: float,
                  target_component: int = 1) -> None:
         """SET_ATTITUDE_TARGET, type_mask 0: the quaternion, roll and pitch rates 0,
         the yaw rate as feed-forward, and thrust (0.5 holds altitude on ArduPilot)."""
-        self.mav.set_attitude_target_send(time_boot_ms & 0xFFFFFFFF, target, target_component, 0, list(q_wxyz), 0.0, 0.0,
-                                          body_yaw_rate_rad_s, thrust)
+        self.mav.set_attitude_target_send(time_boot_ms & 0xFFFFFFFF, target, target_component, 0, list(q_wxyz),
+                                          0.0, 0.0, body_yaw_rate_rad_s, thrust)
 
 
 # --- decoding: MAVLink's integer units into SI, NED kept ---------------------------

@@ -31,6 +31,7 @@ __all__ = ["LIVE_COLUMNS", "Session", "write_logs", "FlightConfig", "wall_timeou
 
 LIVE_COLUMNS = LOG_COLUMNS + ("vehicle_time_ms", "rx_to_tx_ms", "tx_mono_s")
 TICK_S = 0.02  # wall seconds between the machine's ticks
+DRAIN_BEFORE_TICK = 20_000  # messages read before a tick judges timeouts: a full UDP buffer, and bounded
 
 
 class Session:
@@ -97,7 +98,7 @@ class Session:
             else:
                 # judge timeouts on the newest data: after a stall of this process the
                 # socket holds what the vehicle sent meanwhile (the reader may not have run yet)
-                self.link.drain()
+                self.link.drain(limit=DRAIN_BEFORE_TICK)
                 f.tick(time.monotonic())
             self.execute()
             try:

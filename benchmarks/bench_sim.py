@@ -32,7 +32,8 @@ def one_run(speedup: float, hz: float, seconds: float) -> dict:
     conn = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=255, dialect="ardupilotmega")
     port = conn.port.getsockname()[1]
     proc = subprocess.Popen([sys.executable, "-m", "sim", "--mavlink", f"udpout:127.0.0.1:{port}",
-                             "--speedup", str(speedup)], stderr=subprocess.DEVNULL)
+                             "--speedup", str(speedup), "--param", "SIM_EKF_S=0"],  # positions from the start
+                            stderr=subprocess.DEVNULL)
     try:
         if conn.recv_match(type="HEARTBEAT", blocking=True, timeout=10) is None:
             raise SystemExit("apf-sim sent no heartbeat")

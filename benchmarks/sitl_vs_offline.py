@@ -30,6 +30,8 @@ from sitl import ardupilot_binary, px4_start, start, why_missing  # noqa: E402
 
 MISSIONS = ("rectangle", "triangle", "circle", "figure_eight")
 ALT_OFFSET = {"ardupilot": 0.0, "px4": 2.5}
+# (autopilot, law flags): PX4 twice, with the paper's 1 m/s cap on |V_Cr| and with 1.5 m/s (see README)
+RUNS = (("ardupilot", ()), ("px4", ()), ("px4", ("--vcr-limit", "1.5")))
 
 
 def main() -> None:
@@ -37,13 +39,15 @@ def main() -> None:
     ap.add_argument("--speedup", type=int, default=10)
     ap.add_argument("--only", choices=("ardupilot", "px4"), default=None)
     a = ap.parse_args()
-    kinds = [k for k in ("ardupilot", "px4") if a.only in (None, k)]
-    print("| autopilot | mission | offline RMS [m] | RMS [m] | p95 [m] | max [m] | tracked [s] | setpoints "
+    print("| autopilot | law | mission | offline RMS [m] | RMS [m] | p95 [m] | max [m] | tracked [s] | setpoints "
           "| wall [s] | RMS / offline |")
-    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
-    for kind in kinds:
+    print("|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for kind, law in RUNS:
+        if a.only not in (None, kind):
+            continue
+        law_name = " ".join(law) or "paper defaults"
         if (ardupilot_binary() if kind == "ardupilot" else px4_start()) is None:
-            print(f"| {kind} | | {why_missing(kind)} | | | | | | | |")
+            print(f"| {kind} | | | {why_missing(kind)} | | | | | | | |")
             continue
         for mission in MISSIONS:
             path = ROOT / "missions" / f"{mission}.yaml"
@@ -52,15 +56,16 @@ def main() -> None:
                 t0 = time.monotonic()
                 r = subprocess.run([sys.executable, "-m", "apf_gcs", "--connect", sitl.connect, "--sysid",
                                     str(sitl.sysid), "--mission", str(path), "--speedup", str(a.speedup),
-                                    "--alt-offset", str(ALT_OFFSET[kind]), "--log-dir", logs, "--quiet", "--json"],
+                                    "--alt-offset", str(ALT_OFFSET[kind]), *law, "--log-dir", logs, "--quiet",
+                                    "--json"],
                                    capture_output=True, text=True, timeout=600)
                 wall = time.monotonic() - t0
             if r.returncode != 0:
-                print(f"| {kind} | {mission} | {offline:.3f} | exit {r.returncode}: {r.stderr.strip()[:80]} "
-                      "| | | | | | |")
+                print(f"| {kind} | {law_name} | {mission} | {offline:.3f} | exit {r.returncode}: "
+                      f"{r.stderr.strip()[:80]} | | | | | | |")
                 continue
             s = json.loads(r.stdout.strip().splitlines()[-1])
-            print(f"| {kind} | {mission} | {offline:.3f} | {s['rms_error_m']:.3f} | {s['p95_error_m']:.3f} "
+            print(f"| {kind} | {law_name} | {mission} | {offline:.3f} | {s['rms_error_m']:.3f} | {s['p95_error_m']:.3f} "
                   f"| {s['max_error_m']:.3f} | {s['duration_s']:.0f} | {s['setpoints']} | {wall:.1f} "
                   f"| {s['rms_error_m'] / offline:.2f} |", flush=True)
 

@@ -104,7 +104,7 @@ def wait_listening(port: int, proc: subprocess.Popen, timeout_s: float = 30.0) -
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         assert proc.poll() is None, "the SITL exited at start"
-        for line in Path(f"/proc/net/tcp").read_text().splitlines()[1:]:
+        for line in Path("/proc/net/tcp").read_text().splitlines()[1:]:
             local, state = line.split()[1], line.split()[3]
             if state == "0A" and int(local.split(":")[1], 16) == port:
                 return

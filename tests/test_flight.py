@@ -212,7 +212,13 @@ def test_that_a_lost_target_holds_then_ends_with_exit_6():
 def test_that_ctrl_c_in_flight_holds_and_before_take_off_disarms():
     v = FakeVehicle("ardupilot")
     f = Flight(config(duration_s=100.0), StillTarget())
-    fly(f, v, speedup=10, until=lambda fl, _: fl.stats["setpoints"] >= 10 and not fl.stop_requested and (fl.request_stop() or False))
+
+    def ctrl_c(flight, vehicle):
+        if flight.stats["setpoints"] >= 10 and not flight.stop_requested:
+            flight.request_stop()
+        return False
+
+    fly(f, v, speedup=10, until=ctrl_c)
     assert f.outcome.reason == "interrupted" and f.outcome.exit_code == 130
     assert v.mode == ARDUPILOT.mode_number("LOITER") and v.pos[2] > 0.5
     v2 = FakeVehicle("ardupilot")

@@ -17,6 +17,10 @@ from sitl import Observer, ardupilot_binary, px4_start, start, why_missing
 pytestmark = [pytest.mark.sitl, pytest.mark.integration]
 SPEEDUP = {"ardupilot": 10, "px4": 10}
 ALT_OFFSET = {"ardupilot": 0.0, "px4": 2.5}  # PX4's height estimate wanders (its README)
+# PX4's velocity loop on the SIH airframe flies 0.66-0.76 of the command: with the paper's 1 m/s
+# cap on |V_Cr(x,y)| it barely keeps up with a 0.7 m/s target (RMS 1.1-1.6 m), so PX4 flies with
+# the cap the paper says to set "relative to the maximum horizontal speed of the tracked point"
+LAW = {"ardupilot": (), "px4": ("--vcr-limit", "1.5")}
 HAVE = {"ardupilot": ardupilot_binary() is not None, "px4": px4_start() is not None}
 MISSION_NAMES = ["rectangle", "triangle", "circle", "figure_eight"]
 
@@ -28,7 +32,8 @@ def need(kind: str) -> None:
 
 def fly_on(sitl, kind, tmp_path, *extra, mission="circle", timeout_s=180):
     return gcs("--connect", sitl.connect, "--sysid", str(sitl.sysid), "--mission", str(MISSIONS / f"{mission}.yaml"),
-               "--speedup", str(SPEEDUP[kind]), "--alt-offset", str(ALT_OFFSET[kind]), *extra, log_dir=tmp_path)
+               "--speedup", str(SPEEDUP[kind]), "--alt-offset", str(ALT_OFFSET[kind]), *LAW[kind], *extra,
+               log_dir=tmp_path)
 
 
 @pytest.mark.parametrize("mission", MISSION_NAMES)
