@@ -65,8 +65,9 @@ def main() -> None:
                       f"{r.stderr.strip()[:80]} | | | | | | |")
                 continue
             s = json.loads(r.stdout.strip().splitlines()[-1])
-            print(f"| {kind} | {law_name} | {mission} | {offline:.3f} | {s['rms_error_m']:.3f} | {s['p95_error_m']:.3f} "
-                  f"| {s['max_error_m']:.3f} | {s['duration_s']:.0f} | {s['setpoints']} | {wall:.1f} "
+            print(f"| {kind} | {law_name} | {mission} | {offline:.3f} | {s['rms_error_m']:.3f} "
+                  f"| {s['p95_error_m']:.3f} | {s['max_error_m']:.3f} | {s['duration_s']:.0f} | {s['setpoints']} "
+                  f"| {wall:.1f} "
                   f"| {s['rms_error_m'] / offline:.2f} |", flush=True)
 
 
