@@ -59,6 +59,12 @@ class VehicleNotReady(ApfError):
     exit_code = 4
 
 
+class TakeoffFailed(ApfError):
+    """The vehicle accepted the take-off but did not climb to the altitude in time."""
+
+    exit_code = 4
+
+
 class TargetLost(ApfError):
     """No fresh target sample for ``--target-lost-end``: the flight was ended."""
 

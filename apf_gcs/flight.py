@@ -47,8 +47,8 @@ from dataclasses import dataclass, field
 from . import frames
 from . import telemetry as tm
 from .autopilots import ARDUPILOT, PROFILES, Profile, autopilot_name, is_temporary, profile_for
-from .errors import (ApfError, CommandRejected, ConfigError, Interrupted, LinkTimeout, PilotTookOver, TargetLost,
-                     VehicleNotReady)
+from .errors import (ApfError, CommandRejected, ConfigError, Interrupted, LinkTimeout, PilotTookOver, TakeoffFailed,
+                     TargetLost, VehicleNotReady)
 from .frames import Vec3
 from .law import LawParams, VehicleScales, track
 from .link import mavlink
@@ -656,9 +656,9 @@ class Flight:
         if self.v.position_enu_m[2] >= alt - (0.05 if self.profile.takeoff_by_command else 0.15):
             self._enter(Phase.TRACKING, now)
             self._stream_due_ms = None
-        elif self.v.time_boot_ms > self._takeoff_deadline_ms:
-            raise LinkTimeout(f"the vehicle to climb to {alt:g} m (now {self.v.position_enu_m[2]:.2f} m)",
-                              alt / 0.3 + 20.0)
+        elif self.v.time_boot_ms > self._takeoff_deadline_ms:  # a slow climb is not a lost link
+            raise TakeoffFailed(f"the vehicle did not climb to {alt:g} m within {alt / 0.3 + 20.0:g} s "
+                                f"(it is at {self.v.position_enu_m[2]:.2f} m)")
 
     def _check_link(self, now: float) -> None:
         lim = self.wall(self.cfg.link_timeout_s)
@@ -779,6 +779,8 @@ class Flight:
             reason = f"refused: {error.command} {error.result}"
         elif isinstance(error, Interrupted):
             reason = "interrupted"
+        elif isinstance(error, TakeoffFailed):
+            reason = "take-off failed"
         elif error is not None and not isinstance(error, TargetLost):
             reason = type(error).__name__
         self._end = (reason, error)

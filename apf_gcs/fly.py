@@ -27,6 +27,13 @@ def _rate(text: str) -> float:
     return value
 
 
+def _speedup(text: str) -> float:
+    value = number()(text)
+    if not 0.01 <= value <= 1000.0:
+        raise ValueError(f"must be in 0.01..1000, got {text!r}")
+    return value
+
+
 def _sysid(text: str) -> int:
     try:
         value = int(text)
@@ -92,7 +99,7 @@ def build_parser() -> OneLineParser:
     p.add_argument("--target-message", default=None,
                    choices=("auto", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "FOLLOW_TARGET"),
                    help="what a MAVLink target is followed from (auto: local position if it has one)")
-    p.add_argument("--speedup", type=number(), default=None,
+    p.add_argument("--speedup", type=_wrap(_speedup), default=None,
                    help="bundled sim: run this many times faster; --connect: the vehicle's speed-up, for timeouts")
     add_law_options(p)
     p.add_argument("--output", choices=("velocity", "attitude"), default=None,
@@ -152,7 +159,7 @@ async def fly(args, law, scales) -> int:
         raise ConfigError("--mission FILE is needed to fly a virtual target (or give --target lps:... / mavlink:...)")
     name = traj.name if traj else target_spec[0]
     log_dir = args.log_dir or Path("runs") / f"{name}-{time.strftime('%Y%m%d-%H%M%S')}"
-    speedup = args.speedup or 1.0
+    speedup = args.speedup if args.speedup is not None else 1.0
     alt_offset = args.alt_offset_m or 0.0
     takeoff = args.takeoff_alt_m or max(0.3, (traj.start_m[2] if traj else 1.0) + alt_offset)
     cfg = FlightConfig(

@@ -99,6 +99,27 @@ def start(kind: str, speedup: int, instance: int, observer: bool = False):
         out.close()
 
 
+STARVED = ("No valid data from",)  # PX4 SIH's sensors missed their deadlines: the machine was too busy
+
+
+def starved(sitl: Sitl) -> bool:
+    """Did the SITL itself break down (its simulator starved of CPU), whatever apf-gcs did?"""
+    return sitl.kind == "px4" and any(s in sitl.log.read_text(errors="replace") for s in STARVED)
+
+
+def flown(kind: str, speedup: int, instance: int, fly, observer: bool = False):
+    """``fly(sitl)`` against a fresh SITL; once more on a fresh one if the SITL itself
+    starved (PX4 SIH on a loaded machine), saying so. Returns what ``fly`` returned."""
+    for attempt in (1, 2):
+        with start(kind, speedup, instance, observer) as sitl:
+            result = fly(sitl)
+        if attempt == 1 and starved(sitl):
+            print(f"{kind} SITL starved of CPU (its log: {STARVED[0]!r}): flying again on a fresh one")
+            continue
+        return result
+    raise AssertionError("unreachable")
+
+
 def wait_listening(port: int, proc: subprocess.Popen, timeout_s: float = 30.0) -> None:
     """Until the SITL's TCP port accepts (its readiness signal), or it died."""
     deadline = time.monotonic() + timeout_s

@@ -119,3 +119,9 @@ def test_a_vehicle_flying_a_trajectory_ignores_setpoints():
     assert v.counters["ignored_not_guided"] == 500
     assert v.position_enu_m[0] > 1.5 and abs(v.position_enu_m[1]) < 0.1
     assert np.isfinite(v.position_enu_m).all()
+
+
+def test_that_the_simulators_mode_numbers_are_pymavlinks_arducopter_modes():
+    from pymavlink import mavutil
+
+    assert {int(m): m.name for m in Mode} == {int(m): mavutil.mode_mapping_acm[int(m)] for m in Mode}

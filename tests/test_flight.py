@@ -228,6 +228,21 @@ def test_that_ctrl_c_in_flight_holds_and_before_take_off_disarms():
     assert f2.outcome.exit_code == 4 and not v2.armed and commands(v2, "DISARM")
 
 
+def test_that_a_slow_climb_is_a_failed_take_off_not_a_lost_link():
+    v = FakeVehicle("ardupilot")
+    real = v.physics
+
+    def sluggish(dt):  # climbs at 1 cm/s
+        real(dt)
+        if v.climbing_to is not None:
+            v.pos[2] -= 0.99 * dt
+    v.physics = sluggish
+    f = fly(Flight(config(), StillTarget()), v, speedup=10)
+    assert f.outcome.reason == "take-off failed" and f.outcome.exit_code == 4
+    assert "did not climb to 1 m" in str(f.outcome.error)
+    assert commands(v, "DO_SET_MODE(LOITER)")  # airborne: it is left holding
+
+
 def test_that_land_waits_for_the_disarm():
     v = FakeVehicle("ardupilot")
     f = fly(Flight(config(end_action="land"), StillTarget()), v, speedup=10)

@@ -214,6 +214,7 @@ def test_no_vehicle_is_a_clear_error_and_exit_3(tmp_path):
 @pytest.mark.parametrize(("args", "message"), [
     (["--rate", "5"], "must be in 10..100 Hz"),
     (["--rate", "nan"], "must be finite"),
+    (["--speedup", "0"], "must be in 0.01..1000"),
     (["--target", "lps:nowhere"], "expected lps:HOST:PORT"),
     (["--sysid", "300"], "must be in 1..255"),
     (["--output", "thrust"], "invalid choice"),

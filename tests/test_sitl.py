@@ -12,7 +12,7 @@ from apf_gcs.autopilots import ARDUPILOT, PX4
 from apf_gcs.mission import load_mission
 from apf_gcs.offline import simulate
 from gcsproc import MISSIONS, finish, gcs
-from sitl import Observer, ardupilot_binary, px4_start, start, why_missing
+from sitl import Observer, ardupilot_binary, flown, px4_start, start, why_missing
 
 pytestmark = [pytest.mark.sitl, pytest.mark.integration]
 SPEEDUP = {"ardupilot": 10, "px4": 10}
@@ -41,9 +41,9 @@ def fly_on(sitl, kind, tmp_path, *extra, mission="circle", timeout_s=180):
 def test_every_mission_flies_end_to_end_from_a_cold_boot(tmp_path, kind, mission):
     need(kind)
     end = "land" if mission in ("rectangle", "triangle") else "hold"
-    with start(kind, SPEEDUP[kind], instance=1) as sitl:
-        rc, summary, err = finish(fly_on(sitl, kind, tmp_path, "--end", end, mission=mission), timeout_s=240)
-    assert rc == 0, err + sitl.log.read_text()[-2000:]
+    rc, summary, err = flown(kind, SPEEDUP[kind], 1, lambda sitl: finish(
+        fly_on(sitl, kind, tmp_path, "--end", end, mission=mission), timeout_s=240))
+    assert rc == 0, err
     assert summary["end_reason"] == "mission complete"
     assert summary["autopilot"] == ("ArduPilot" if kind == "ardupilot" else "PX4")
     assert summary["setpoints"] > 3900  # 20 Hz for 200 s of vehicle time
@@ -85,7 +85,8 @@ def test_ardupilot_stops_on_guid_timeout_when_the_stream_stalls_and_apf_gcs_resu
 
 def test_px4s_offboard_failsafe_ends_the_flight_as_a_takeover(tmp_path):
     need("px4")
-    with start("px4", 10, instance=2) as sitl:
+
+    def stall(sitl):
         flight = fly_on(sitl, "px4", tmp_path, "--duration", "120")
         deadline = time.monotonic() + 120
         while not (tmp_path / "circle.csv").exists() or (tmp_path / "circle.csv").read_text().count("\n") < 200:
@@ -94,7 +95,9 @@ def test_px4s_offboard_failsafe_ends_the_flight_as_a_takeover(tmp_path):
         os.kill(flight.pid, signal.SIGSTOP)
         time.sleep(3.0)  # the condition itself: no setpoints for ~30 s of vehicle time (COM_OF_LOSS_T, scaled)
         os.kill(flight.pid, signal.SIGCONT)
-        rc, summary, err = finish(flight, timeout_s=60)
+        return finish(flight, timeout_s=60)
+
+    rc, summary, err = flown("px4", 10, 2, stall)
     assert rc == 5, err
     # PX4's failsafe took the vehicle: out of OFFBOARD, or (once it has landed by itself,
     # when its HEARTBEAT may read OFFBOARD again) disarmed
