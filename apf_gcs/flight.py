@@ -97,9 +97,9 @@ class FlightConfig:
 
 
 class Phase(enum.Enum):
-    CONNECTING = "waiting for the vehicle"
+    CONNECTING = "connecting"
     CONFIGURING = "asking for telemetry"
-    READYING = "waiting for the vehicle to be ready"
+    READYING = "getting ready"
     PRESTREAMING = "streaming setpoints"
     SWITCHING = "switching mode"
     ARMING = "arming"
@@ -231,7 +231,6 @@ class Flight:
         self.stop_requested = False
         self.last_error_m = math.nan
         self.loop_hz = 0.0
-        self._start_s: float | None = None
         self._phase_s = 0.0  # when the phase began (wall)
         self._deadline_s = math.inf  # of the phase's wait (wall)
         self._call: _Call | None = None
@@ -275,6 +274,13 @@ class Flight:
         return self.v.position_enu_m[2] if self.v.position_enu_m is not None else None
 
     @property
+    def tracking_time_s(self) -> float | None:
+        """Seconds of vehicle time since tracking began (None before)."""
+        if self._track_t0_ms is None or self.v.time_boot_ms is None:
+            return None
+        return (self.v.time_boot_ms - self._track_t0_ms) / 1000.0
+
+    @property
     def last_text(self) -> str:
         return self.v.statustext[-1][1] if self.v.statustext else ""
 
@@ -284,7 +290,6 @@ class Flight:
 
     # --- inputs ------------------------------------------------------------------------
     def start(self, now: float) -> None:
-        self._start_s = now
         self._enter(Phase.CONNECTING, now)
         self._deadline_s = now + self.cfg.heartbeat_timeout_s  # wall: there is no vehicle clock yet
         self.detail = f"a heartbeat from system {self.cfg.vehicle_sysid}"
@@ -408,8 +413,8 @@ class Flight:
         if call is None or ack.command != call.command or call.result is not None:
             self.stats["stray_acks"] += 1
             return
-        if ack.result == mavlink.MAV_RESULT_IN_PROGRESS:
-            call.deadline = math.inf if call.deadline == math.inf else call.deadline + call.timeout_s
+        if ack.result == mavlink.MAV_RESULT_IN_PROGRESS:  # the vehicle is on it: give it another timeout
+            call.deadline += call.timeout_s
             return
         call.result = ack.result
 
@@ -611,8 +616,8 @@ class Flight:
             raise LinkTimeout("COMMAND_ACK of ARM", self._call.timeout_s * self._call.attempts)
         if state == "refused":
             text = self.recent_text(now)
-            if not text and now - self._call.deadline < 0:
-                return  # the STATUSTEXT that explains a refusal follows its ACK: give it a moment
+            if not text and now < self._call.deadline:
+                return  # the STATUSTEXT that explains a refusal may follow its ACK: give it a moment
             if is_temporary(text) and now < self._ready_deadline_s:
                 self.stats["arm_retries"] += 1
                 self.detail = f"retrying: {text}"
@@ -622,7 +627,7 @@ class Flight:
             raise self._refused(now)
         if state == "accepted":
             if self._deadline_s == math.inf:
-                self._deadline_s = now + self.wall(3.0)
+                self._deadline_s = now + self.wall(self.cfg.mode_timeout_s)
             elif now >= self._deadline_s:
                 raise LinkTimeout("the vehicle to report armed", self.cfg.mode_timeout_s)
 
@@ -715,9 +720,9 @@ class Flight:
 
     def _track(self, t_ms: int, now: float) -> None:
         cfg, v = self.cfg, self.v
-        if now - v.attitude_rx_s > self.wall(cfg.link_timeout_s):
-            raise_later = LinkTimeout("ATTITUDE (link lost)", self.wall(cfg.link_timeout_s))
-            return self._finish_with(str(raise_later), raise_later, now)
+        if now - v.attitude_rx_s > self.wall(cfg.link_timeout_s):  # no yaw to rotate V_C with (eq. 15)
+            exc = LinkTimeout("ATTITUDE (link lost)", self.wall(cfg.link_timeout_s))
+            return self._finish_with(str(exc), exc, now)
         if self._track_t0_ms is None:
             self._track_t0_ms = t_ms
             if hasattr(self.target, "start"):

@@ -125,15 +125,16 @@ class Session:
     def status_text(self) -> str:
         f = self.flight
         phase = f.phase.value
-        if f.phase is Phase.TRACKING and math.isfinite(f.duration_s) and f._track_t0_ms is not None:
-            t = ((f.v.time_boot_ms or 0) - f._track_t0_ms) / 1000.0
-            phase = f"tracking {t:5.1f}/{f.duration_s:g} s"
+        if f.phase is Phase.TRACKING and f.tracking_time_s is not None:
+            phase = f"tracking {f.tracking_time_s:5.1f}/{f.duration_s:g} s"
+        elif f.phase in (Phase.CONNECTING, Phase.READYING) and f.detail:
+            phase = f"waiting for {f.detail}"
         elif f.detail:
             phase = f"{phase}: {f.detail}"
         alt = f"{f.altitude_m:5.2f} m" if f.altitude_m is not None else "  -  "
         err = f"err {f.last_error_m:4.2f} m " if math.isfinite(f.last_error_m) else ""
         text = f.last_text[:40]
-        return (f"{f.mode_name:9} {'ARMED' if f.v.armed else 'disarmed':8} alt {alt} {err}{phase[:48]}"
+        return (f"{f.mode_name:9} {'ARMED' if f.v.armed else 'disarmed':8} alt {alt} {err}{phase}"
                 + (f" | {text}" if text else ""))
 
     def _print_line(self, line: str) -> None:

@@ -268,3 +268,27 @@ def test_that_bad_positions_are_rejected_counted_and_end_as_a_lost_link(fault):
     assert f.stats[key] > 10
     sent = [a.velocity_ned_m_s for _, a in v.sent if isinstance(a, SendVelocity)]
     assert all(math.isfinite(x) for s in sent for x in s)
+
+
+def test_that_the_status_line_shows_phase_mode_altitude_and_the_vehicles_words():
+    from apf_gcs.session import Session
+
+    v = FakeVehicle("ardupilot", prearm_s=3.0)
+    f = Flight(config(), StillTarget())
+    lines = []
+    s = Session(None, config(), StillTarget())
+    s.flight = f
+
+    def watch(flight, vehicle):
+        lines.append(s.status_text())
+        if flight.phase is Phase.TRACKING and vehicle.t > 30 and not vehicle.statustext:
+            vehicle.statustext.append("EKF3 lane switch 1")
+        return False
+
+    fly(f, v, speedup=10, until=watch)
+    assert any("waiting for the pre-arm checks (SYS_STATUS)" in ln for ln in lines)
+    assert any("waiting for a position estimate (LOCAL_POSITION_NED)" in ln for ln in lines)
+    assert any(ln.startswith("GUIDED    ARMED") and "tracking " in ln and "/20 s" in ln for ln in lines)
+    assert any("alt  1.00 m" in ln for ln in lines)
+    assert any(ln.endswith("| EKF3 lane switch 1") for ln in lines)
+    assert s.status_text().startswith("LOITER")  # the mode in force, to the end
