@@ -127,6 +127,8 @@ class Vehicle:
         self.t_s = 0.0
         self.mode = Mode.LOITER if autopilot == "px4" else Mode.STABILIZE
         self.failsafe = False  # PX4's offboard-loss failsafe is active
+        self._mode_before = self.mode  # the mode before the last change
+        self._relanded = False  # PX4 after a landing's auto-disarm
         self._booted = False
         self._armed_at_s = 0.0
         self._vz_thrust = 0.0  # PX4 collective thrust: the climb rate it has built up, m/s
@@ -197,6 +199,8 @@ class Vehicle:
             return Status.UNINIT if self.px4 else Status.BOOT
         if self.failsafe:
             return Status.CRITICAL
+        if self._relanded and not self.armed:
+            return Status.UNINIT
         return Status.ACTIVE if self.armed else Status.STANDBY
 
     def streaming(self) -> bool:
@@ -289,6 +293,7 @@ class Vehicle:
             return Result.ACCEPTED, "offboard: no setpoints, mode unchanged"  # ACKed, no effect
         if mode != self.mode:
             self.failsafe = False
+            self._mode_before = self.mode
             self.mode = mode
             self._hold_here()
             if mode == Mode.LAND:
@@ -481,6 +486,8 @@ class Vehicle:
             delay = self.p("LAND_DISARM_S") if self.mode == Mode.LAND else self.p("DISARM_DELAY")
             if self.t_s - self._ground_since_s >= delay:
                 self.armed = False
+                if self.px4 and self.mode == Mode.LAND:  # as PX4 1.16: OFFBOARD again, UNINIT
+                    self.mode, self._relanded = self._mode_before, True
             return
         self._advance(self._wind())
 

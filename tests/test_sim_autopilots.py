@@ -164,5 +164,8 @@ def test_apf_gcs_flies_the_px4_emulation_end_to_end(tmp_path):
         stats = sim_stats(stop(vehicle))
     assert rc == 0, err
     assert summary["autopilot"] == "PX4" and summary["end_reason"] == "mission complete"
+    assert summary["final_armed"] is False
+    # landed and auto-disarmed, PX4 reads OFFBOARD again (its README): apf-gcs was done by then
+    assert stats["mode"] == "GUIDED"
     assert summary["rms_error_m"] < 0.5 and summary["flight_stats"]["climb_setpoints"] > 20
     assert (stats["armed"], stats["landed"], stats["offboard_failsafes"]) == (False, "ON_GROUND", 0)
