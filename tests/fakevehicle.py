@@ -1,5 +1,9 @@
 """A scripted vehicle for in-process tests of the flight state machine.
 
+Its NED <-> ENU mapping is written out here by hand, not taken from
+apf_gcs.frames, so that a sign slip in the frames module shows as a vehicle
+flying the wrong way.
+
 It answers the machine's actions the way ArduPilot Copter or PX4 do (the
 behaviours listed in ../shared/*-sitl/README.md), with point-mass kinematics,
 on a virtual clock: ``run()`` advances wall time in fixed steps and vehicle
@@ -25,7 +29,7 @@ class StillTarget:
 
     name = "still"
 
-    def __init__(self, p=(0.5, 0.5, 1.0)) -> None:
+    def __init__(self, p=(1.0, 0.4, 1.2)) -> None:  # east 1 m, north 0.4 m, up 1.2 m: asymmetric
         self.p, self.lost, self.stats = p, False, {}
 
     def sample(self, vehicle_time_s, now_mono_s):

@@ -32,7 +32,7 @@ def test_that_an_ardupilot_flight_runs_every_phase_in_order():
     assert first_time(v, "DO_SET_MODE") >= v.boot_s + v.ekf_s
     assert f.stats["setpoints"] == pytest.approx(20 * 20, abs=2)
     assert v.mode == ARDUPILOT.mode_number("LOITER") and v.armed
-    assert math.dist(v.pos, (0.5, 0.5, 1.0)) < 0.1  # it went to the target
+    assert math.dist(v.pos, (1.0, 0.4, 1.2)) < 0.1  # it went to the (asymmetric) target, in ENU
 
 
 def test_that_the_gcs_heartbeat_runs_at_1_hz_of_vehicle_time_at_any_speedup():
