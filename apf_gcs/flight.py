@@ -52,7 +52,7 @@ from .errors import (ApfError, CommandRejected, ConfigError, Interrupted, LinkTi
 from .frames import Vec3
 from .law import LawParams, VehicleScales, track
 from .link import mavlink
-from .offline import log_row
+from .metrics import log_row
 
 WALL_FLOOR_S = 0.5  # no wall-clock timeout is shorter: a loaded machine stalls that long
 MAX_SPEED_M_S = 30.0  # a vehicle position implying more than this is a bad sample
@@ -667,10 +667,9 @@ class Flight:
 
     def _check_link(self, now: float) -> None:
         lim = self.wall(self.cfg.link_timeout_s)
-        if now - self.v.position_rx_s > lim:
-            raise LinkTimeout("LOCAL_POSITION_NED (link lost)", lim)
-        if now - self.v.attitude_rx_s > lim:
-            raise LinkTimeout("ATTITUDE (link lost)", lim)
+        ages = (("LOCAL_POSITION_NED", now - self.v.position_rx_s), ("ATTITUDE", now - self.v.attitude_rx_s))
+        if any(age > lim for _, age in ages):  # name every stream that went quiet, not just the first
+            raise LinkTimeout(" and ".join(name for name, age in ages if age > 0.5 * lim) + " (link lost)", lim)
 
     # --- the setpoint stream ---------------------------------------------------------
     def _streaming(self) -> bool:

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from .figures import plot_runs
-from .offline import COL, LOG_COLUMNS
+from .metrics import COL, LOG_COLUMNS
 
 
 def write_csv(path: Path, log: np.ndarray, columns: tuple[str, ...] = LOG_COLUMNS) -> Path:

@@ -24,7 +24,7 @@ from . import link as L
 from .errors import ApfError, SimulatorExited
 from .flight import (WALL_FLOOR_S, Flight, FlightConfig, LogRow, Outcome, Phase, Say, SendAttitude, SendCommand,
                      SendHeartbeat, SendVelocity, wall_timeout_s)
-from .offline import LOG_COLUMNS
+from .metrics import LOG_COLUMNS
 from .runlog import CsvStream, RowLog
 
 __all__ = ["LIVE_COLUMNS", "Session", "write_logs", "FlightConfig", "wall_timeout_s", "WALL_FLOOR_S"]
@@ -176,7 +176,7 @@ class Session:
 
 def write_logs(session: Session, log_dir: Path, name: str, tracking_from_s: float) -> dict:
     """The CSV, the figure and the summary of a flight; returns the summary."""
-    from .offline import metrics
+    from .metrics import metrics
     from .runlog import write_figure
 
     log = session.log_array()

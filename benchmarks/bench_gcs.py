@@ -34,8 +34,9 @@ def one_run(rate: float, seconds: float, output: str) -> dict:
     port = free_udp_port()
     logs = Path(tempfile.mkdtemp(prefix="bench-gcs-"))
     # ready at once: the boot, pre-arm and EKF start-up would add 43 s of real time to each repeat
-    simp = subprocess.Popen([sys.executable, "-m", "sim", "--mavlink", f"udpout:127.0.0.1:{port}", "--start-yaw", "90",
-                             "--param", "SIM_BOOT_S=0", "--param", "SIM_PREARM_S=0", "--param", "SIM_EKF_S=0"],
+    simp = subprocess.Popen([sys.executable, "-m", "apf_sim", "--mavlink", f"udpout:127.0.0.1:{port}",
+                             "--start-yaw", "90", "--param", "SIM_BOOT_S=0", "--param", "SIM_PREARM_S=0",
+                             "--param", "SIM_EKF_S=0"],
                             stderr=subprocess.DEVNULL)
     gcs = subprocess.Popen([sys.executable, "-m", "apf_gcs", "--connect", f"udpin:127.0.0.1:{port}", "--mission",
                             str(ROOT / "missions" / "circle.yaml"), "--rate", str(rate), "--duration", str(seconds),

@@ -31,7 +31,7 @@ mavlink = mavutil.mavlink
 def one_run(speedup: float, hz: float, seconds: float) -> dict:
     conn = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=255, dialect="ardupilotmega")
     port = conn.port.getsockname()[1]
-    proc = subprocess.Popen([sys.executable, "-m", "sim", "--mavlink", f"udpout:127.0.0.1:{port}",
+    proc = subprocess.Popen([sys.executable, "-m", "apf_sim", "--mavlink", f"udpout:127.0.0.1:{port}",
                              "--speedup", str(speedup), "--param", "SIM_EKF_S=0"],  # positions from the start
                             stderr=subprocess.DEVNULL)
     try:

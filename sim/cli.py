@@ -18,7 +18,7 @@ import os
 import signal
 import sys
 
-from apf_gcs.cli import OneLineParser, number
+from apf_gcs.argtypes import OneLineParser, number
 
 
 def _floats(n: int, what: str):

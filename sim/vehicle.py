@@ -448,7 +448,7 @@ class Vehicle:
                 self.mode = Mode.STABILIZE
                 self._hold_here()
             return "ArduPilot Ready" if not self.px4 else "Ready for takeoff!"
-        if self.px4 and self.mode == Mode.GUIDED and not self.failsafe:
+        if self.px4 and self.mode == Mode.GUIDED and self.armed and not self.failsafe:
             last = self._stream_rx_s[-1] if self._stream_rx_s else -math.inf
             if self.t_s - last > self.p("COM_OF_LOSS_T"):
                 self.counters["offboard_failsafes"] += 1

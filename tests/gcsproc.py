@@ -36,7 +36,7 @@ def finish(proc: subprocess.Popen, timeout_s: float = 120.0) -> tuple[int, dict,
 
 
 def sim(*args: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "sim", *args], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+    return subprocess.Popen([sys.executable, "-m", "apf_sim", *args], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             text=True)
 
 

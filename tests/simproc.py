@@ -115,7 +115,7 @@ def running_sim(*args: str, sysid: int = 1, ready_at_once: bool = True):
     conn = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=255, source_component=190,
                                       dialect="ardupilotmega")
     port = conn.port.getsockname()[1]
-    proc = subprocess.Popen([sys.executable, "-m", "sim", "--mavlink", f"udpout:127.0.0.1:{port}",
+    proc = subprocess.Popen([sys.executable, "-m", "apf_sim", "--mavlink", f"udpout:127.0.0.1:{port}",
                              "--sysid", str(sysid), *args], stderr=subprocess.PIPE, stdout=subprocess.DEVNULL,
                             text=True)
     sim = Sim(proc, conn, sysid)

@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from sim import autopilot
-from sim.vehicle import Landed, Mode, Result, Vehicle
+from apf_sim import autopilot
+from apf_sim.vehicle import Landed, Mode, Result, Vehicle
 
 
 def ready_vehicle() -> Vehicle:

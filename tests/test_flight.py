@@ -190,7 +190,7 @@ def test_that_a_lost_link_in_flight_is_exit_3_and_asks_for_the_hold():
 
     f = fly(Flight(config(), StillTarget()), v, speedup=10, until=cut)
     assert isinstance(f.outcome.error, LinkTimeout) and f.outcome.reason == "link lost"
-    assert "LOCAL_POSITION_NED (link lost)" in str(f.outcome.error)
+    assert "LOCAL_POSITION_NED and ATTITUDE (link lost)" in str(f.outcome.error)
     assert commands(v, "DO_SET_MODE(LOITER)")
 
 

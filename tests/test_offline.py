@@ -13,7 +13,8 @@ import pytest
 
 from apf_gcs.law import LawParams
 from apf_gcs.mission import load_mission
-from apf_gcs.offline import COL, LOG_COLUMNS, simulate, simulate_batch
+from apf_gcs.metrics import COL, LOG_COLUMNS
+from apf_gcs.offline import simulate, simulate_batch
 
 MISSIONS = Path(__file__).resolve().parent.parent / "missions"
 
@@ -106,30 +107,3 @@ def test_bad_flags_give_one_line_and_exit_2(tmp_path, flags):
                         "--out", str(tmp_path), *flags], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2
     assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
-
-
-def test_parameter_file_sets_any_option_and_flags_win(tmp_path):
-    from apf_gcs.cli import OneLineParser, add_law_options, apply_params_file, law_from_args
-    from apf_gcs.errors import ConfigError
-
-    p = OneLineParser()
-    add_law_options(p)
-    p.add_argument("--output", choices=("attitude", "velocity"), default=None)
-
-    def parse(*argv):
-        args = p.parse_args(list(argv))
-        apply_params_file(p, args)
-        return args
-
-    (tmp_path / "p.yaml").write_text("k_yaw: 0.5\ndead_zone_m: .inf\nv_max_m_s: 2.0\noutput: velocity\n")
-    args = parse("--params", str(tmp_path / "p.yaml"), "--v-max", "1.4")
-    law, _ = law_from_args(args)
-    assert (law.k_yaw, law.dead_zone_m, law.v_max_m_s, args.output) == (0.5, math.inf, 1.4, "velocity")
-    for text, message in [("k_yaw: lots\n", "k_yaw: not a number"), ("kyaw: 1\n", "kyaw: unknown parameter"),
-                          ("output: sideways\n", "output: must be one of"), ("k_vh: .nan\n", "k_vh: must be finite"),
-                          ("[1, 2]\n", "must be a mapping"), ("k_yaw: [1]\n", "k_yaw: must be a single value")]:
-        (tmp_path / "bad.yaml").write_text(text)
-        with pytest.raises(ConfigError, match=message.replace("[", "\\[")):
-            parse("--params", str(tmp_path / "bad.yaml"))
-    with pytest.raises(ConfigError, match="no such parameter file"):
-        parse("--params", str(tmp_path / "none.yaml"))

@@ -342,7 +342,7 @@ def test_sigint_and_sigterm_end_it_cleanly():
                                   ["--mavlink", "udpin:0.0.0.0:14551"], ["--param", "NOPE=1"],
                                   ["--param", "GUID_TIMEOUT=-5"], ["--home", "1,2"], ["--mavlink", "bogus:thing"]])
 def test_bad_flags_are_one_line_and_exit_2(args):
-    r = subprocess.run([sys.executable, "-m", "sim", *args, "--duration", "0.1"], capture_output=True, text=True,
+    r = subprocess.run([sys.executable, "-m", "apf_sim", *args, "--duration", "0.1"], capture_output=True, text=True,
                        timeout=30)
     assert r.returncode == 2, r.stderr
     assert r.stderr.strip().count("\n") == 0 and "Traceback" not in r.stderr
@@ -357,7 +357,7 @@ def test_tcp_server_connection_string_works():
     with _s.socket() as probe:
         probe.bind(("127.0.0.1", 0))
         port = probe.getsockname()[1]
-    proc = subprocess.Popen([sys.executable, "-m", "sim", "--mavlink", f"tcpin:127.0.0.1:{port}", "--speedup", "5"],
+    proc = subprocess.Popen([sys.executable, "-m", "apf_sim", "--mavlink", f"tcpin:127.0.0.1:{port}", "--speedup", "5"],
                             stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 10

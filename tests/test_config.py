@@ -1,0 +1,74 @@
+"""One typed configuration (apf_gcs/config.py): the command line, --params
+files, summary.json and the README table come from one table."""
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from apf_gcs import config
+from apf_gcs.errors import ConfigError
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def resolve(scope, *argv, notes=None):
+    p = config.parser("apf-gcs", "", scope)
+    return config.resolve(p.parse_args(list(argv)), scope, notes)
+
+
+def test_that_the_readme_table_is_the_one_made_from_the_options():
+    assert config.markdown_table() in (ROOT / "README.md").read_text(encoding="utf-8")
+
+
+def test_that_a_params_file_takes_keys_or_flag_names_and_the_command_line_wins(tmp_path):
+    (tmp_path / "p.yaml").write_text("k_yaw: 0.5\ndead-zone: .inf\nv-max: 2.0\nend: land\nrate: 50\noutput: velocity\n")
+    v = resolve(config.FLY, "--params", str(tmp_path / "p.yaml"), "--v-max", "1.4")
+    law, _ = config.law_of(v)
+    assert (law.k_yaw, law.dead_zone_m, law.v_max_m_s) == (0.5, math.inf, 1.4)
+    assert (v["end_action"], v["rate_hz"], v["output"], v["speedup"]) == ("land", 50.0, "velocity", 1.0)
+
+
+def test_that_simulate_ignores_flight_keys_with_a_note(tmp_path):
+    (tmp_path / "p.yaml").write_text("rate_hz: 50\nend: land\nk_vh: 0.5\n")
+    notes = []
+    v = resolve(config.SIMULATE, "--params", str(tmp_path / "p.yaml"), notes=notes)
+    assert v["k_vh"] == 0.5 and "rate_hz" not in v
+    assert notes == [f"{tmp_path / 'p.yaml'}: rate_hz: not an option of simulate: ignored",
+                     f"{tmp_path / 'p.yaml'}: end: not an option of simulate: ignored"]
+
+
+@pytest.mark.parametrize(("text", "message"), [
+    ("k_yaw: lots\n", "k_yaw: not a number"), ("kyaw: 1\n", "kyaw: unknown parameter"),
+    ("output: sideways\n", "output: must be one of"), ("k_vh: .nan\n", "k_vh: must be finite"),
+    ("[1, 2]\n", "must be a mapping"), ("k_yaw: [1]\n", "k_yaw: must be a single value"),
+    ("speedup: 0\n", "speedup: must be in 0.01..1000"), ("rate: 5\n", "rate: must be in 10..100 Hz"),
+    ("json: yes please\n", "json: must be true or false"), ("sysid: 1e400\n", "sysid: not a whole number"),
+    ("v_max_m_s: " + "9" * 400 + "\n", "v_max_m_s: must be finite"),
+    ("v_max_m_s: " + "9" * 5000 + "\n", "cannot read parameter file: .*4300 digits"),
+    ("a: " + "[" * 5000 + "\n", "cannot read parameter file"),
+])
+def test_that_a_bad_params_file_is_one_clear_error(tmp_path, text, message):
+    (tmp_path / "bad.yaml").write_text(text)
+    with pytest.raises(ConfigError, match=message.replace("[", "\\[")) as exc:
+        resolve(config.FLY, "--params", str(tmp_path / "bad.yaml"))
+    assert "\n" not in str(exc.value)
+
+
+def test_that_a_missing_or_odd_params_file_is_one_clear_error(tmp_path):
+    with pytest.raises(ConfigError, match="no such parameter file"):
+        resolve(config.FLY, "--params", str(tmp_path / "none.yaml"))
+    with pytest.raises(ConfigError, match="not a regular file"):
+        resolve(config.FLY, "--params", str(tmp_path))
+
+
+def test_that_the_summarys_config_reads_back_as_a_params_file(tmp_path):
+    v = resolve(config.FLY, "--mission", "missions/circle.yaml", "--v-max", "1.4", "--dead-zone", "inf",
+                "--target", "lps:127.0.0.1:15000", "--sim-param", "SIM_WIND_SPD=1")
+    summary = {"mission": "circle", "exit_code": 0, "config": config.for_summary(v)}
+    (tmp_path / "summary.json").write_text(json.dumps(summary))
+    again = resolve(config.FLY, "--params", str(tmp_path / "summary.json"))
+    for key in v:
+        if key not in config.NOT_FROM_SUMMARY:
+            assert again[key] == (v[key].resolve() if isinstance(v[key], Path) else v[key]), key
