@@ -25,8 +25,9 @@ def test_flight_tracks_like_the_offline_simulation(tmp_path, mission, output):
     assert rc == 0, err
     assert summary["end_reason"] == "mission complete"
     offline = simulate(load_mission(path), output=output).metrics.rms_error_m
-    assert summary["rms_error_m"] == pytest.approx(offline, rel=0.25), (summary["rms_error_m"], offline)
-    assert summary["steps"] > 3900  # 20 Hz for 200 s of vehicle time
+    # the README's live-vs-offline table shows at most 1.10; a busy machine adds a little
+    assert summary["rms_error_m"] == pytest.approx(offline, rel=0.15), (summary["rms_error_m"], offline)
+    assert summary["duration_s"] >= 199.9  # the whole mission, on the vehicle's clock (counts are benchmark figures)
     # complete logs: the CSV, the figure, a .tlog that pymavlink's log reader reads in both directions
     assert (tmp_path / f"{mission}.png").stat().st_size > 10_000
     kinds = {m.get_type() for m in tlog_messages(tmp_path / "flight.tlog")}

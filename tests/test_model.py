@@ -52,6 +52,17 @@ def test_kit_yaw_pole_is_available_and_decays():
     assert s.lin[0, PSI] == pytest.approx(math.exp(-0.05879), rel=1e-9)
 
 
+@pytest.mark.parametrize("dt", [0.001, 0.01, 0.065])
+def test_zero_order_hold_equals_scipys_cont2discrete(dt):
+    from scipy.signal import cont2discrete
+
+    a, b, c_w, d_w = continuous_matrices(ModelParams())
+    ad, bd = zoh(a, b, dt)
+    ad_ref, bd_ref, *_ = cont2discrete((a, b, c_w.reshape(1, -1), d_w.reshape(1, -1)), dt, method="zoh")
+    assert_allclose(ad, ad_ref, rtol=1e-12, atol=1e-14)
+    assert_allclose(bd, bd_ref, rtol=1e-12, atol=1e-14)
+
+
 def test_zero_order_hold_is_exact_whatever_the_step():
     a, b, _, _ = continuous_matrices(ModelParams())
     u = np.array([0.3, -0.7, 0.2, 0.5])

@@ -74,6 +74,35 @@ def test_batch_runs_equal_single_runs():
         assert batch.metrics(i).rms_error_m == pytest.approx(single.metrics.rms_error_m, rel=1e-9)
 
 
+# The offline loop's metrics, pinned: (RMS, p95, max, max horizontal, vertical RMS) in m, with
+# the paper's defaults. A change of the law, the model or the missions must update them knowingly.
+GOLDEN = {
+    ("rectangle", "attitude"): (0.4185826884173229, 0.6587322196727379, 0.6941847996699352, 0.6829059254931126,
+                                0.022536609298651342),
+    ("rectangle", "velocity"): (0.19495074066554743, 0.3916168811183, 0.5213816592233391, 0.43677608788438443,
+                                0.02253660929865137),
+    ("triangle", "attitude"): (0.5323417785527057, 0.850244908745808, 0.9030961026324537, 0.9030961026324537,
+                               0.022536609298651342),
+    ("triangle", "velocity"): (0.2381281562645415, 0.5321194758021134, 0.5653622815299207, 0.5653622815282994,
+                               0.02253660929865137),
+    ("circle", "attitude"): (0.07481543664737265, 0.11692035942962967, 0.5000001299589277, 0.4674672179409888,
+                             0.022536609298651342),
+    ("circle", "velocity"): (0.05028422847765016, 0.050681987739566885, 0.5000026735115752, 0.3738447238818311,
+                             0.02253660929865137),
+    ("figure_eight", "attitude"): (0.14458324132130718, 0.3017141677506066, 0.5997155267224288, 0.5997155267224288,
+                                   0.022536609298651342),
+    ("figure_eight", "velocity"): (0.06070291238064202, 0.14352674391213285, 0.5013831597289962,
+                                   0.3378297183175723, 0.02253660929865137),
+}
+
+
+@pytest.mark.parametrize(("mission", "output"), sorted(GOLDEN))
+def test_the_offline_metrics_are_the_golden_ones(mission, output):
+    m = simulate(load_mission(MISSIONS / f"{mission}.yaml"), output=output).metrics
+    got = (m.rms_error_m, m.p95_error_m, m.max_error_m, m.max_horizontal_error_m, m.rms_vertical_error_m)
+    assert got == pytest.approx(GOLDEN[(mission, output)], rel=1e-9)
+
+
 def test_the_loop_is_deterministic():
     traj = load_mission(MISSIONS / "figure_eight.yaml")
     assert np.array_equal(simulate(traj).log, simulate(traj).log)
