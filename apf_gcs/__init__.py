@@ -25,7 +25,7 @@ _EXPORTS = {
     "track": "law", "track_batch": "law", "LawParams": "law", "VehicleScales": "law", "LawOutput": "law",
     "simulate": "offline", "simulate_batch": "offline", "Metrics": "metrics",
     "load_mission": "mission", "compile_mission": "mission", "Trajectory": "mission",
-    "fly": "fly", "FlightConfig": "flight", "Flight": "flight", "ApfError": "errors",
+    "fly": "live", "FlightConfig": "flight", "Flight": "flight", "ApfError": "errors",
 }
 __all__ = ["__version__", *_EXPORTS]
 

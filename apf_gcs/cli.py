@@ -69,7 +69,7 @@ def main(argv: list[str] | None = None) -> int:
             return commands[argv[0]](argv[1:])
         import asyncio
 
-        from .fly import fly_command
+        from .live import fly_command
 
         return asyncio.run(fly_command(argv))  # the one asyncio.run of the project
     except ApfError as exc:

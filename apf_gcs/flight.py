@@ -68,8 +68,8 @@ def wall_timeout_s(vehicle_s: float, speedup: float) -> float:
     return max(vehicle_s / max(speedup, 1e-3), min(vehicle_s, WALL_FLOOR_S))
 
 
-def result_name(result: int) -> str:
-    return MAV_RESULT_NAMES.get(result, str(result))
+def result_name(result: int | None) -> str:
+    return MAV_RESULT_NAMES.get(result, str(result)) if result is not None else "no result"
 
 
 @dataclass(frozen=True)
@@ -264,6 +264,20 @@ class Flight:
     def command_timeout_s(self) -> float:
         return max(0.3, min(1.5, self.wall(1.0) + 0.2))
 
+    @property
+    def ap(self) -> Profile:
+        """The autopilot profile, known from the first heartbeat on."""
+        if self.profile is None:
+            raise RuntimeError("no autopilot profile before the vehicle's first heartbeat")
+        return self.profile
+
+    @property
+    def call(self) -> _Call:
+        """The command in flight (phases that use this have started one)."""
+        if self._call is None:
+            raise RuntimeError("no command in flight")
+        return self._call
+
     # --- what the status line shows -------------------------------------------------
     @property
     def mode_name(self) -> str:
@@ -374,7 +388,7 @@ class Flight:
         if self._watch_mode is None or self._end is not None:
             return
         if hb.custom_mode != self._watch_mode:
-            p = self.profile
+            p = self.ap
             why = f"the vehicle left {p.mode_name(self._watch_mode)} for {p.mode_name(hb.custom_mode)}"
             if hb.system_status == mavlink.MAV_STATE_CRITICAL:
                 why += " (its failsafe: MAV_STATE_CRITICAL)"
@@ -439,7 +453,7 @@ class Flight:
         return "timeout" if call.timed_out(now) else "pending"
 
     def _refused(self, now: float) -> CommandRejected:
-        call = self._call
+        call = self.call
         return CommandRejected(call.name, result_name(call.result), self.recent_text(now))
 
     def _step(self, now: float) -> None:
@@ -470,10 +484,12 @@ class Flight:
         if ph is Phase.READYING:
             return self._run_ready(now)
         if ph is Phase.PRESTREAMING:
-            if self._prestream_from_ms is None and self.v.time_boot_ms is not None:
-                self._prestream_from_ms = self.v.time_boot_ms
-            if self._prestream_from_ms is not None and \
-                    self.v.time_boot_ms - self._prestream_from_ms >= self.cfg.prestream_s * 1000:
+            t_ms = self.v.time_boot_ms
+            if t_ms is None:
+                return None
+            if self._prestream_from_ms is None:
+                self._prestream_from_ms = t_ms
+            if t_ms - self._prestream_from_ms >= self.cfg.prestream_s * 1000:
                 self._ask_mode(now)
             return
         if ph is Phase.SWITCHING:
@@ -486,17 +502,18 @@ class Flight:
             return None  # driven by positions (_stream)
 
     def _identify(self, now: float) -> None:
-        found = profile_for(self.v.autopilot)
+        autopilot = self.v.autopilot if self.v.autopilot is not None else mavlink.MAV_AUTOPILOT_INVALID
+        found = profile_for(autopilot)
         if self.profile is None:
             if found is None:
-                raise ConfigError(f"system {self.cfg.vehicle_sysid} runs {autopilot_name(self.v.autopilot)}; "
+                raise ConfigError(f"system {self.cfg.vehicle_sysid} runs {autopilot_name(autopilot)}; "
                                   "apf-gcs flies ArduPilot and PX4 (force one with --autopilot)")
             self.profile = found
-        if self.cfg.output == "attitude" and self.profile.attitude_thrust == "collective":
-            raise ConfigError(f"--output attitude needs a climb-rate thrust; {self.profile.name} reads thrust as "
+        if self.cfg.output == "attitude" and self.ap.attitude_thrust == "collective":
+            raise ConfigError(f"--output attitude needs a climb-rate thrust; {self.ap.name} reads thrust as "
                               "collective thrust: fly it with --output velocity")
-        self.outbox.append(Say(f"vehicle {self.cfg.vehicle_sysid}:{self.v.compid} is {self.profile.name} "
-                               f"({autopilot_name(self.v.autopilot)}), mode {self.mode_name}"))
+        self.outbox.append(Say(f"vehicle {self.cfg.vehicle_sysid}:{self.v.compid} is {self.ap.name} "
+                               f"({autopilot_name(autopilot)}), mode {self.mode_name}"))
         if self.v.armed:
             raise VehicleNotReady("the vehicle is armed already: apf-gcs arms it itself, on the ground")
         rate = self.cfg.rate_hz
@@ -526,9 +543,9 @@ class Flight:
             if state == "pending":
                 return
             if state != "accepted":
-                what = result_name(self._call.result) if state == "refused" else "no answer"
+                what = result_name(self.call.result) if state == "refused" else "no answer"
                 self.stats["optional_requests_failed"] += 1
-                self.outbox.append(Say(f"warning: {self._call.name}: {what}; going on", True))
+                self.outbox.append(Say(f"warning: {self.call.name}: {what}; going on", True))
             self._call = None
 
     def not_ready(self, now: float) -> list[str]:
@@ -549,7 +566,7 @@ class Flight:
     def _run_ready(self, now: float) -> None:
         missing = self.not_ready(now)
         if not missing:
-            if self.profile.stream_before_mode:
+            if self.ap.stream_before_mode:
                 self._prestream_from_ms = None
                 self._enter(Phase.PRESTREAMING, now)
                 self.detail = "before OFFBOARD"
@@ -564,24 +581,24 @@ class Flight:
     def _ask_mode(self, now: float) -> None:
         self._mode_asks = 0
         self._enter(Phase.SWITCHING, now)
-        self._request_mode(self.profile.tracking_mode, now)
+        self._request_mode(self.ap.tracking_mode, now)
 
     def _request_mode(self, name: str, now: float) -> None:
         self._mode_asks += 1
-        self._command(f"DO_SET_MODE({name})", mavlink.MAV_CMD_DO_SET_MODE, *self.profile.set_mode_params(name))
+        self._command(f"DO_SET_MODE({name})", mavlink.MAV_CMD_DO_SET_MODE, *self.ap.set_mode_params(name))
         self._deadline_s = math.inf
         self.detail = name
 
     def _confirm_mode(self, name: str, now: float) -> str:
         """'pending', 'confirmed', or raises: ask, get the ACK, then see it in the HEARTBEAT."""
-        wanted = self.profile.mode_number(name)
-        if self.v.mode == wanted and self._call is not None and self._call.result == mavlink.MAV_RESULT_ACCEPTED:
+        wanted = self.ap.mode_number(name)
+        if self.v.mode == wanted and self._call is not None and self.call.result == mavlink.MAV_RESULT_ACCEPTED:
             return "confirmed"
         state = self._poll_call(now)
         if state == "refused":
             raise self._refused(now)
         if state == "timeout":
-            raise LinkTimeout(f"COMMAND_ACK of {self._call.name}", self._call.timeout_s * self._call.attempts)
+            raise LinkTimeout(f"COMMAND_ACK of {self.call.name}", self.call.timeout_s * self.call.attempts)
         if state == "accepted":
             if self._deadline_s == math.inf:
                 self._deadline_s = now + self.wall(self.cfg.mode_timeout_s)
@@ -589,14 +606,14 @@ class Flight:
                 return "confirmed"
             if now >= self._deadline_s:  # ACKed, yet the HEARTBEAT does not show it: ask again
                 if self._mode_asks >= 3:
-                    raise CommandRejected(self._call.name, "not shown in the HEARTBEAT",
+                    raise CommandRejected(self.call.name, "not shown in the HEARTBEAT",
                                           f"still {self.mode_name} after {self._mode_asks} accepted requests")
                 self.stats["mode_requests_repeated"] += 1
                 self._request_mode(name, now)
         return "pending"
 
     def _run_switch(self, now: float) -> None:
-        if self._confirm_mode(self.profile.tracking_mode, now) == "confirmed":
+        if self._confirm_mode(self.ap.tracking_mode, now) == "confirmed":
             self._watch_mode = self.v.mode
             self._call = None
             self._enter(Phase.ARMING, now)
@@ -613,10 +630,10 @@ class Flight:
             self._deadline_s = math.inf
         state = self._poll_call(now)
         if state == "timeout":
-            raise LinkTimeout("COMMAND_ACK of ARM", self._call.timeout_s * self._call.attempts)
+            raise LinkTimeout("COMMAND_ACK of ARM", self.call.timeout_s * self.call.attempts)
         if state == "refused":
             text = self.recent_text(now)
-            if not text and now < self._call.deadline:
+            if not text and now < self.call.deadline:
                 return  # the STATUSTEXT that explains a refusal may follow its ACK: give it a moment
             if is_temporary(text) and now < self._ready_deadline_s:
                 self.stats["arm_retries"] += 1
@@ -637,19 +654,19 @@ class Flight:
         self._takeoff_deadline_ms = None
         p = self.v.position_enu_m or (0.0, 0.0, 0.0)
         self._takeoff_xy = (p[0], p[1])
-        if self.profile.takeoff_by_command:
+        if self.ap.takeoff_by_command:
             self._command("NAV_TAKEOFF", mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, self.cfg.takeoff_alt_m)
         else:
             self._call = None
             self.airborne = True  # PX4 spools up and climbs on our setpoints from now on
 
     def _run_takeoff(self, now: float) -> None:
-        if self.profile.takeoff_by_command and not self.airborne:
+        if self.ap.takeoff_by_command and not self.airborne:
             state = self._poll_call(now)
             if state == "refused":
                 raise self._refused(now)
             if state == "timeout":
-                raise LinkTimeout("COMMAND_ACK of NAV_TAKEOFF", self._call.timeout_s * self._call.attempts)
+                raise LinkTimeout("COMMAND_ACK of NAV_TAKEOFF", self.call.timeout_s * self.call.attempts)
             if state != "accepted":
                 return
             self.airborne = True
@@ -658,7 +675,7 @@ class Flight:
             return
         if self._takeoff_deadline_ms is None:
             self._takeoff_deadline_ms = self.v.time_boot_ms + (alt / 0.3 + 20.0) * 1000.0
-        if self.v.position_enu_m[2] >= alt - (0.05 if self.profile.takeoff_by_command else 0.15):
+        if self.v.position_enu_m[2] >= alt - (0.05 if self.ap.takeoff_by_command else 0.15):
             self._enter(Phase.TRACKING, now)
             self._stream_due_ms = None
         elif self.v.time_boot_ms > self._takeoff_deadline_ms:  # a slow climb is not a lost link
@@ -677,7 +694,7 @@ class Flight:
             return False
         if self.phase is Phase.TRACKING:
             return True
-        return self.profile is not None and self.profile.stream_before_mode and self.phase in (
+        return self.profile is not None and self.ap.stream_before_mode and self.phase in (
             Phase.PRESTREAMING, Phase.SWITCHING, Phase.ARMING, Phase.TAKING_OFF)
 
     def _stream(self, now: float) -> None:
@@ -685,6 +702,8 @@ class Flight:
         if not self._streaming():
             return
         t_ms = self.v.time_boot_ms
+        if t_ms is None:
+            return
         period_ms = 1000.0 / self.cfg.rate_hz
         due = self._stream_due_ms
         if due is not None and t_ms + 0.25 * period_ms < due:
@@ -709,19 +728,22 @@ class Flight:
 
     def _climb(self, t_ms: int) -> None:
         """PX4's take-off: a capped proportional climb to the take-off altitude, holding x, y."""
-        p = self.v.position_enu_m
+        p, xy = self.v.position_enu_m, self._takeoff_xy
+        if p is None or xy is None:
+            return
         k = 1.0
         up = max(-0.5, min(1.0, k * (self.cfg.takeoff_alt_m - p[2])))
-        e = max(-0.5, min(0.5, 0.5 * (self._takeoff_xy[0] - p[0])))
-        n = max(-0.5, min(0.5, 0.5 * (self._takeoff_xy[1] - p[1])))
+        e = max(-0.5, min(0.5, 0.5 * (xy[0] - p[0])))
+        n = max(-0.5, min(0.5, 0.5 * (xy[1] - p[1])))
         self.outbox.append(SendVelocity(t_ms, frames.enu_to_ned((e, n, up)), 0.0))
         self.stats["climb_setpoints"] += 1
 
     def _track(self, t_ms: int, now: float) -> None:
         cfg, v = self.cfg, self.v
-        if now - v.attitude_rx_s > self.wall(cfg.link_timeout_s):  # no yaw to rotate V_C with (eq. 15)
-            exc = LinkTimeout("ATTITUDE (link lost)", self.wall(cfg.link_timeout_s))
-            return self._finish_with(str(exc), exc, now)
+        pos, yaw = v.position_enu_m, v.yaw_enu_rad
+        if now - v.attitude_rx_s > self.wall(cfg.link_timeout_s) or pos is None or yaw is None:
+            stale = LinkTimeout("ATTITUDE (link lost)", self.wall(cfg.link_timeout_s))  # no yaw for eq. 15
+            return self._finish_with(str(stale), stale, now)
         if self._track_t0_ms is None:
             self._track_t0_ms = t_ms
             if hasattr(self.target, "start"):
@@ -739,7 +761,7 @@ class Flight:
                 self._finish_with("target lost", exc, now)
             return
         self._lost_since_ms = None
-        out = track(v.position_enu_m, v.yaw_enu_rad, sample.position_enu_m, sample.velocity_enu_m_s, cfg.law,
+        out = track(pos, yaw, sample.position_enu_m, sample.velocity_enu_m_s, cfg.law,
                     cfg.scales)
         if cfg.output == "velocity":
             sp = out.velocity
@@ -748,12 +770,11 @@ class Flight:
         else:
             c, s = out.commands, cfg.scales
             roll, pitch = frames.tilt_flu_to_mavlink(c.roll * s.roll_angle_rad, c.pitch * s.pitch_angle_rad)
-            q = frames.euler_to_quaternion(roll, pitch, frames.yaw_enu_to_ned(v.yaw_enu_rad))
+            q = frames.euler_to_quaternion(roll, pitch, frames.yaw_enu_to_ned(yaw))
             self.outbox.append(SendAttitude(t_ms, q, frames.yaw_rate_enu_to_ned(c.yaw_rate * s.yaw_rate_rad_s),
                                             0.5 + 0.5 * c.vertical))
         self.stats["setpoints"] += 1
-        row = log_row(mission_t, sample.position_enu_m, sample.velocity_enu_m_s, v.position_enu_m,
-                      v.velocity_enu_m_s, v.yaw_enu_rad, out)
+        row = log_row(mission_t, sample.position_enu_m, sample.velocity_enu_m_s, pos, v.velocity_enu_m_s, yaw, out)
         self.outbox.append(LogRow(row + [t_ms], v.position_rx_s))
         self.last_error_m = row[-1]
         self._ticks_ms.append(t_ms)
@@ -802,7 +823,7 @@ class Flight:
             return self._done()
         for _ in range(3):
             self._hold_setpoint(t_ms)
-        mode = self.profile.land_mode if self.cfg.end_action == "land" else self.profile.hold_mode
+        mode = self.ap.land_mode if self.cfg.end_action == "land" else self.ap.hold_mode
         self._mode_asks = 0
         self._enter(Phase.LANDING if self.cfg.end_action == "land" else Phase.HOLDING, now)
         self._request_mode(mode, now)
@@ -821,7 +842,7 @@ class Flight:
                 return self._end_failed(LinkTimeout("the vehicle to land and disarm", self.cfg.takeoff_alt_m / 0.4
                                                     + 30.0))
             return None
-        mode = self.profile.land_mode if self.phase is Phase.LANDING else self.profile.hold_mode
+        mode = self.ap.land_mode if self.phase is Phase.LANDING else self.ap.hold_mode
         try:
             state = self._confirm_mode(mode, now)
         except ApfError as exc:

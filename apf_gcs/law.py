@@ -187,7 +187,7 @@ def track(
     )
     return LawOutput(
         v_grad_enu_m_s=v,
-        v_target_enu_m_s=tuple(target_vel_enu_m_s),
+        v_target_enu_m_s=(target_vel_enu_m_s[0], target_vel_enu_m_s[1], target_vel_enu_m_s[2]),
         v_cmd_enu_m_s=vc,
         v_cr_flu_m_s=vcr,
         bearing_rad=bearing,

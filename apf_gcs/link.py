@@ -29,6 +29,7 @@ import time
 from collections import Counter
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from typing import Any
 from pathlib import Path
 
 os.environ["MAVLINK20"] = "1"
@@ -61,7 +62,7 @@ def message_id(name: str) -> int:
 class Received:
     """A message and when it arrived (time.monotonic(), s)."""
 
-    msg: object
+    msg: Any  # a pymavlink MAVLink_message
     rx_mono_s: float
 
     @property
@@ -169,7 +170,7 @@ class Link:
     def local_port(self) -> int | None:
         port = getattr(self.conn, "port", None)
         with contextlib.suppress(OSError, AttributeError):
-            return port.getsockname()[1]
+            return int(port.getsockname()[1]) if port is not None else None
         return None
 
     def close(self) -> None:

@@ -116,8 +116,9 @@ class Recorded:
         t0, t1 = self.t[i], self.t[i + 1]
         p0, p1 = self.p[i], self.p[i + 1]
         a = (tau - t0) / (t1 - t0)
-        v = tuple((p1[k] - p0[k]) / (t1 - t0) for k in range(3))
-        return tuple(p0[k] + a * (p1[k] - p0[k]) for k in range(3)), v
+        dt = t1 - t0
+        v = ((p1[0] - p0[0]) / dt, (p1[1] - p0[1]) / dt, (p1[2] - p0[2]) / dt)
+        return (p0[0] + a * (p1[0] - p0[0]), p0[1] + a * (p1[1] - p0[1]), p0[2] + a * (p1[2] - p0[2])), v
 
     @property
     def end(self) -> Vec3:
@@ -212,7 +213,9 @@ class _Checker:
             want = "[x, y] or [x, y, z]" if z_default is not None else "[x, y, z]"
             raise self.fail(key, f"must be a list {want}, got {_kind(value)}")
         xs = [self.number(v, f"{key}[{i}]") for i, v in enumerate(value)]
-        return (xs[0], xs[1], xs[2] if len(xs) == 3 else z_default)
+        z = xs[2] if len(xs) == 3 else z_default
+        assert z is not None  # a missing z was refused above unless there is a default
+        return (xs[0], xs[1], z)
 
     def text(self, value, key: str) -> str:
         if not isinstance(value, str):
@@ -321,7 +324,8 @@ class _Builder:
         d = tuple(target[k] - self.pos[k] for k in range(3))
         length = math.sqrt(sum(x * x for x in d))
         if length > 0:
-            self.add(Linear(length / speed, self.pos, tuple(x / length * speed for x in d)))
+            k = speed / length
+            self.add(Linear(length / speed, self.pos, (d[0] * k, d[1] * k, d[2] * k)))
 
     def arc(self, cx: float, cy: float, angle_rad: float, speed: float, key: str) -> None:
         r = math.hypot(self.pos[0] - cx, self.pos[1] - cy)

@@ -16,7 +16,9 @@ import math
 import signal
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -45,7 +47,7 @@ class Session:
         self.rows = RowLog(LIVE_COLUMNS)
         self.status_line = status_line and not quiet and sys.stderr.isatty()
         self.quiet = quiet
-        self.peer_gone = lambda: None  # a bundled simulator's exit, as a reason, or None
+        self.peer_gone: Callable[[], str | None] = lambda: None  # a bundled simulator's exit, as a reason
         self._done = asyncio.Event()
 
     @property
@@ -168,6 +170,8 @@ class Session:
                 loop.remove_signal_handler(sig)
             if self.status_line:
                 print("\r\x1b[K" + self.status_text(), file=sys.stderr)
+        if self.flight.outcome is None:
+            raise RuntimeError("the flight's tasks ended before the flight did")
         return self.flight.outcome
 
     def log_array(self) -> np.ndarray:
@@ -181,7 +185,7 @@ def write_logs(session: Session, log_dir: Path, name: str, tracking_from_s: floa
 
     log = session.log_array()
     f = session.flight
-    summary = {"mission": name, "end_reason": session.end_reason,
+    summary: dict[str, Any] = {"mission": name, "end_reason": session.end_reason,
                "autopilot": f.profile.name if f.profile is not None else None, "final_mode": f.mode_name,
                "final_armed": f.v.armed}
     if session.csv is not None:

@@ -34,6 +34,7 @@ import math
 import time
 from collections import Counter
 from dataclasses import dataclass
+from typing import Protocol
 
 from . import frames
 from .frames import Vec3
@@ -70,6 +71,17 @@ class MissionTarget:
 
     async def run(self) -> None:  # nothing to receive
         return None
+
+
+class TargetSource(Protocol):
+    """What the flight asks of a target source."""
+
+    name: str
+    stats: Counter
+
+    def sample(self, vehicle_time_s: float, now_mono_s: float) -> TargetSample | None: ...
+
+    async def run(self) -> None: ...
 
 
 class Offset:
@@ -118,13 +130,15 @@ class VelocityEstimator:
                 self.stats["rejected_out_of_order"] += 1
                 return False
             dt = t_s - self.t_s
-            raw = tuple((p[k] - self.p[k]) / dt for k in range(3))
+            last = self.p if self.p is not None else p
+            raw = ((p[0] - last[0]) / dt, (p[1] - last[1]) / dt, (p[2] - last[2]) / dt)
             if math.hypot(*raw) > MAX_SPEED_M_S:
                 self.stats["rejected_jump"] += 1
                 return False
             a = 1.0 - math.exp(-dt / self.tau_s)
-            self.v = tuple(self.v[k] + a * (raw[k] - self.v[k]) for k in range(3))
-        self.t_s, self.p, self.given_v = t_s, tuple(p), (tuple(v) if v is not None else None)
+            self.v = (self.v[0] + a * (raw[0] - self.v[0]), self.v[1] + a * (raw[1] - self.v[1]),
+                      self.v[2] + a * (raw[2] - self.v[2]))
+        self.t_s, self.p, self.given_v = t_s, (p[0], p[1], p[2]), ((v[0], v[1], v[2]) if v is not None else None)
         self.stats["accepted"] += 1
         return True
 
@@ -164,7 +178,7 @@ class LpsTarget(_FeedTarget):
     def __init__(self, host: str, port: int, timeout_s: float) -> None:
         super().__init__(timeout_s)
         self.host, self.port = host, port
-        self.transport = None
+        self.transport: asyncio.DatagramTransport | None = None
 
     def feed(self, data: bytes) -> None:
         """Parse one datagram (any number of lines)."""
@@ -193,16 +207,17 @@ class LpsTarget(_FeedTarget):
                 feed(data)
 
         try:
-            self.transport, _ = await loop.create_datagram_endpoint(Proto, local_addr=(self.host, self.port))
+            transport, _ = await loop.create_datagram_endpoint(Proto, local_addr=(self.host, self.port))
         except (OSError, OverflowError) as exc:
             from .errors import ConfigError
 
             raise ConfigError(f"cannot listen for the LPS feed on {self.host}:{self.port}: "
                               f"{getattr(exc, 'strerror', None) or exc}") from None
+        self.transport = transport
         try:
             await asyncio.Future()  # until cancelled
         finally:
-            self.transport.close()
+            transport.close()
 
 
 
@@ -226,7 +241,7 @@ def parse_lps_line(line: str) -> tuple[float, Vec3, Vec3 | None] | None:
     except (ValueError, KeyError, TypeError, json.JSONDecodeError, RecursionError):
         return None
     t, x, y, z = nums[:4]
-    return t, (x, y, z), (tuple(nums[4:]) if vel else None)
+    return t, (x, y, z), ((nums[4], nums[5], nums[6]) if vel else None)
 
 
 class MavlinkTarget(_FeedTarget):
@@ -258,14 +273,15 @@ class MavlinkTarget(_FeedTarget):
             return
         if kind == "LOCAL_POSITION_NED":
             self._have_local = True
-            p, v, t = L.local_position(msg)
-            self.accept(t, frames.ned_to_enu(p), frames.ned_to_enu(v))
+            p, v_ned, t = L.local_position(msg)
+            self.accept(t, frames.ned_to_enu(p), frames.ned_to_enu(v_ned))
             return
         if self._have_local and self.prefer == "auto":
             return  # the local frame, when it is there, wins
         if self.home is None:
             self.stats["waiting_for_home"] += 1
             return
+        v: Vec3 | None
         if kind == "GLOBAL_POSITION_INT":
             lat, lon, alt, v, t = L.global_position(msg)
         else:

@@ -43,7 +43,8 @@ def main() -> None:
         print(f"{name:13} best k_psi {best[name]:.2f}: RMS {min(rms):.3f} m (paper's 1.0: "
               f"{np.interp(1.0, K_YAW, rms):.3f} m)")
     ax.axvline(1.0, color="0.5", linestyle=":", label="the paper's k_psi = 1")
-    ax.set(xlabel="k_psi (eq. 20)", ylabel="RMS tracking error [m]", title="Offline sweep, AR Drone model, attitude output")
+    ax.set(xlabel="k_psi (eq. 20)", ylabel="RMS tracking error [m]",
+           title="Offline sweep, AR Drone model, attitude output")
     ax.legend(loc="upper right", fontsize="small")
     fig.savefig(a.out, dpi=120)
     print(f"figure: {a.out}")

@@ -15,7 +15,9 @@ import os
 import select
 import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 os.environ["MAVLINK20"] = "1"  # MAVLink 2, chosen before pymavlink is imported
 from pymavlink import mavutil  # noqa: E402
@@ -98,12 +100,12 @@ class Bridge:
         self.intervals: dict[str, float | None] = dict(DEFAULT_INTERVALS)
         del self.intervals["ESTIMATOR_STATUS" if not self.px4 else "EKF_STATUS_REPORT"]  # the other autopilot's
         self.next_due: dict[str, float] = {name: 0.0 for name in self.intervals}
-        self.conn = None
+        self.conn: Any = None  # the pymavlink connection, from open()
         self.stopping = False
         # method tables, built once: on_<type> for what comes in, send_<name> for what goes out
         self._handlers = {name[3:].upper(): getattr(self, name) for name in dir(self) if name.startswith("on_")}
         self._senders = {name: getattr(self, f"send_{name.lower()}") for name in ON_REQUEST}
-        self.watchdog = None  # a callable checked once a wall second; False stops the loop
+        self.watchdog: Callable[[], bool] | None = None  # checked once a wall second; False stops the loop
 
     # --- connection ---------------------------------------------------------------
     def open(self) -> None:

@@ -82,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
     for name, value in args.param:
         param = vehicle.params.get(name)
         if param is None:
-            p.error(f"argument --param: unknown parameter {name!r} (known: {', '.join(vehicle.params)})")
+            return p.error(f"argument --param: unknown parameter {name!r} (known: {', '.join(vehicle.params)})")
         if not param.lo <= value <= param.hi:
             p.error(f"argument --param: {name} must be in {param.lo:g}..{param.hi:g}, got {value:g}")
         param.value = value

@@ -281,8 +281,9 @@ class Vehicle:
     def set_mode(self, custom_mode: int | None) -> tuple[Result, str]:
         """An ArduCopter custom mode (the bridge decodes PX4's); None: a mode this
         autopilot does not have, which PX4 ACKs and ignores."""
+        mode: Mode | None
         try:
-            mode = Mode(custom_mode)
+            mode = Mode(custom_mode) if custom_mode is not None else None
         except ValueError:
             mode = None
         if mode is None:
@@ -414,7 +415,8 @@ class Vehicle:
                 self._vz_thrust = max(-climb_max, min(climb_max, self._vz_thrust + accel * self.dt_s))
                 climb = self._vz_thrust / climb_max
             yaw_cmd = rate / g.yaw_rate_per_cmd_rad_s
-            return tuple(max(-1.0, min(1.0, c)) for c in (roll, pitch, yaw_cmd, climb))
+            roll, pitch, yaw_cmd, climb = (max(-1.0, min(1.0, c)) for c in (roll, pitch, yaw_cmd, climb))
+            return roll, pitch, yaw_cmd, climb
         if kind == "land":
             x, y, _ = self._hold_enu_m
             v = onboard.toward_position((x, y, 0.0), self.position_enu_m, g)

@@ -52,7 +52,7 @@ async def fly(mission: str | Path | None = None, **options: Any) -> dict:
     ``speedup``, ``v_max_m_s``, ``end_action``, ...; see ``apf_gcs.config.OPTIONS``);
     without ``connect`` the bundled apf-sim is flown. A bad option raises
     :class:`ConfigError`; whatever happens in flight is in the summary."""
-    values = {o.key: None for o in config.options(config.FLY)}
+    values: dict[str, Any] = {o.key: None for o in config.options(config.FLY)}
     for key, value in options.items():
         o = config.BY_KEY.get(key)
         if o is None or config.FLY not in o.scopes:
@@ -74,7 +74,7 @@ async def run_flight(values: dict[str, Any]) -> tuple[int, dict]:
     from .link import Link
     from .mission import load_mission
     from .session import FlightConfig, Session, wall_timeout_s, write_logs
-    from .targets import LpsTarget, MavlinkTarget, MissionTarget, Offset
+    from .targets import LpsTarget, MavlinkTarget, MissionTarget, Offset, TargetSource
 
     v = values
     law, scales = config.law_of(v)
@@ -101,7 +101,8 @@ async def run_flight(values: dict[str, Any]) -> tuple[int, dict]:
     )
     url = v["connect"] or "udpin:127.0.0.1:0"
     link = await Link.open(url, tlog_path=log_dir / "flight.tlog")
-    if target_spec[0] == "mission":
+    target: TargetSource
+    if target_spec[0] == "mission" and traj is not None:
         target = MissionTarget(traj) if not alt_offset else Offset(MissionTarget(traj), (0.0, 0.0, alt_offset))
     elif target_spec[0] == "lps":
         target = LpsTarget(target_spec[1], target_spec[2], wall_timeout_s(cfg.target_timeout_s, speedup))
@@ -114,7 +115,10 @@ async def run_flight(values: dict[str, Any]) -> tuple[int, dict]:
     code = 0
     try:
         if v["connect"] is None:
-            sim = start_bundled_sim(link.local_port, cfg, traj, speedup, v["sim_param"] or [], log_dir)
+            port = link.local_port
+            if port is None:
+                raise ConfigError(f"cannot tell which port {url} bound for the bundled simulator")
+            sim = start_bundled_sim(port, cfg, traj, speedup, v["sim_param"] or [], log_dir)
             session.peer_gone = lambda: sim_exit_reason(sim, log_dir / "apf-sim.log")
         gc.freeze()  # the imported modules are permanent: spare the control loop full GC passes (~26 ms)
         try:

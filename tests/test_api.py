@@ -1,0 +1,53 @@
+"""The public Python API: the law, simulate, load_mission and an awaitable fly()."""
+
+import ast
+import asyncio
+from pathlib import Path
+
+import pytest
+
+import apf_gcs
+from apf_gcs.errors import ConfigError
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_that_the_package_exports_the_api():
+    for name in ("track", "LawParams", "simulate", "simulate_batch", "load_mission", "fly", "FlightConfig"):
+        assert callable(getattr(apf_gcs, name)), name
+    assert asyncio.iscoroutinefunction(apf_gcs.fly)
+    with pytest.raises(AttributeError):
+        apf_gcs.nothing_of_ours  # noqa: B018
+
+
+def test_that_simulate_and_the_law_work_from_the_package():
+    traj = apf_gcs.load_mission(ROOT / "missions" / "circle.yaml")
+    m = apf_gcs.simulate(traj, apf_gcs.LawParams(k_yaw=1.5)).metrics
+    assert 0.0 < m.rms_error_m < 0.2
+
+
+def test_that_main_is_the_only_caller_of_asyncio_run():
+    callers = []
+    for path in list((ROOT / "apf_gcs").glob("*.py")) + list((ROOT / "sim").glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr == "run" \
+                    and isinstance(node.func.value, ast.Name) and node.func.value.id == "asyncio":
+                callers.append(path.name)
+    assert callers == ["cli.py"]
+
+
+def test_that_a_bad_option_to_fly_is_a_config_error():
+    with pytest.raises(ConfigError, match="warp_factor: not an option"):
+        asyncio.run(apf_gcs.fly(ROOT / "missions" / "circle.yaml", warp_factor=9))
+    with pytest.raises(ConfigError, match="speedup: must be in 0.01..1000"):
+        asyncio.run(apf_gcs.fly(ROOT / "missions" / "circle.yaml", speedup=0))
+
+
+@pytest.mark.integration
+def test_that_fly_runs_inside_an_event_loop_that_is_already_running(tmp_path):
+    async def notebook_cell():  # a Jupyter cell: the loop runs already, the flight is awaited in it
+        return await apf_gcs.fly(ROOT / "missions" / "circle.yaml", speedup=20, duration_s=10, log_dir=tmp_path)
+
+    summary = asyncio.run(notebook_cell())
+    assert summary["exit_code"] == 0 and summary["end_reason"] == "mission complete"
+    assert summary["config"]["duration_s"] == 10 and (tmp_path / "summary.json").exists()
