@@ -52,8 +52,10 @@ def why_missing(kind: str) -> str:
 class Sitl:
     """A running SITL: its process, where apf-gcs connects, and where an observer can."""
 
-    def __init__(self, kind: str, proc: subprocess.Popen, connect: str, observer: str, log: Path, sysid: int) -> None:
+    def __init__(self, kind: str, proc: subprocess.Popen, connect: str, observer: str, log: Path, sysid: int,
+                 speedup: int) -> None:
         self.kind, self.proc, self.connect, self.observer_url, self.log = kind, proc, connect, observer, log
+        self.speedup = speedup
         self.sysid = sysid  # PX4's instance N is system N + 1
 
     def stop(self) -> None:
@@ -89,7 +91,7 @@ def start(kind: str, speedup: int, instance: int, observer: bool = False):
         connect, obs = f"udpin:127.0.0.1:{14540 + instance}", "udpin:127.0.0.1:14550"
     proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, cwd=logdir,
                             start_new_session=True)
-    sitl = Sitl(kind, proc, connect, obs, log, 1 if kind == "ardupilot" else instance + 1)
+    sitl = Sitl(kind, proc, connect, obs, log, 1 if kind == "ardupilot" else instance + 1, speedup)
     try:
         if kind == "ardupilot":
             wait_listening(5760 + 10 * instance, proc)
@@ -108,13 +110,16 @@ def starved(sitl: Sitl) -> bool:
 
 
 def flown(kind: str, speedup: int, instance: int, fly, observer: bool = False):
-    """``fly(sitl)`` against a fresh SITL; once more on a fresh one if the SITL itself
-    starved (PX4 SIH on a loaded machine), saying so. Returns what ``fly`` returned."""
+    """``fly(sitl)`` against a fresh SITL; if the SITL itself starved (PX4 SIH on a
+    loaded machine), once more on a fresh one at half the speed-up, saying so.
+    Returns what ``fly`` returned."""
     for attempt in (1, 2):
         with start(kind, speedup, instance, observer) as sitl:
             result = fly(sitl)
         if attempt == 1 and starved(sitl):
-            print(f"{kind} SITL starved of CPU (its log: {STARVED[0]!r}): flying again on a fresh one")
+            print(f"{kind} SITL starved of CPU at speed-up {speedup} (its log: {STARVED[0]!r}): "
+                  f"flying again on a fresh one at {max(1, speedup // 2)}")
+            speedup = max(1, speedup // 2)
             continue
         return result
     raise AssertionError("unreachable")

@@ -3,6 +3,7 @@ drone facing east."""
 
 import math
 
+import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
@@ -65,3 +66,20 @@ def test_round_trips(v, yaw):
     assert_allclose(frames.body_flu_to_world_enu(frames.world_enu_to_body_flu(v, yaw), yaw), v, atol=1e-9)
     assert frames.yaw_ned_to_enu(frames.yaw_enu_to_ned(yaw)) == pytest.approx(frames.wrap_pi(yaw), abs=1e-9) or \
         abs(abs(frames.yaw_ned_to_enu(frames.yaw_enu_to_ned(yaw)) - frames.wrap_pi(yaw)) - 2 * math.pi) < 1e-9
+
+
+@pytest.mark.parametrize(("roll", "pitch", "yaw"), [(0.1, -0.2, 2.5), (-0.3, 0.25, -1.0), (0.0, 0.4, 3.0)])
+def test_quaternions_agree_with_scipy_and_pymavlink(roll, pitch, yaw):
+    """Independent checks of the attitude convention (body FRD in NED, Z-Y-X, scalar first)."""
+    from pymavlink.quaternion import Quaternion
+    from scipy.spatial.transform import Rotation
+
+    q = np.array(frames.euler_to_quaternion(roll, pitch, yaw))
+    ref = Rotation.from_euler("ZYX", [yaw, pitch, roll]).as_quat(scalar_first=True)
+    assert np.allclose(q, ref) or np.allclose(q, -ref)
+    pm = np.array(Quaternion([roll, pitch, yaw]).q)
+    assert np.allclose(q, pm) or np.allclose(q, -pm)
+    assert np.allclose(frames.quaternion_to_euler(tuple(ref)), (roll, pitch, yaw))
+    # a nose-up pitch in FRD/NED points the body's x axis up (negative down): MAVLink's sign
+    x_axis_ned = Rotation.from_quat(q, scalar_first=True).apply([1.0, 0.0, 0.0])
+    assert np.sign(x_axis_ned[2]) == -np.sign(pitch) or pitch == 0.0

@@ -32,7 +32,7 @@ def need(kind: str) -> None:
 
 def fly_on(sitl, kind, tmp_path, *extra, mission="circle", timeout_s=180):
     return gcs("--connect", sitl.connect, "--sysid", str(sitl.sysid), "--mission", str(MISSIONS / f"{mission}.yaml"),
-               "--speedup", str(SPEEDUP[kind]), "--alt-offset", str(ALT_OFFSET[kind]), *LAW[kind], *extra,
+               "--speedup", str(sitl.speedup), "--alt-offset", str(ALT_OFFSET[kind]), *LAW[kind], *extra,
                log_dir=tmp_path)
 
 
