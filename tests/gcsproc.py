@@ -51,6 +51,16 @@ def stop(proc: subprocess.Popen) -> str:
     return err or ""
 
 
+def wait_for_rows(csv_path: Path, n: int, proc: subprocess.Popen, timeout_s: float = 120.0) -> None:
+    """Until a flight's CSV has n rows: the readiness signal that tracking is under way."""
+    import time
+
+    deadline = time.monotonic() + timeout_s
+    while not csv_path.exists() or csv_path.read_text().count("\n") < n + 1:
+        assert time.monotonic() < deadline and proc.poll() is None, "the flight did not start tracking"
+        time.sleep(0.05)
+
+
 def sim_stats(text: str) -> dict:
     for line in text.splitlines():
         if line.startswith("apf-sim: stats "):

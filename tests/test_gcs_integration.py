@@ -10,7 +10,7 @@ import pytest
 
 from apf_gcs.mission import load_mission
 from apf_gcs.offline import simulate
-from gcsproc import MISSIONS, ROOT, finish, free_udp_port, gcs, sim, sim_stats, stop, tlog_messages
+from gcsproc import MISSIONS, ROOT, finish, free_udp_port, gcs, sim, sim_stats, stop, tlog_messages, wait_for_rows
 
 pytestmark = pytest.mark.integration
 SPEEDUP = "20"
@@ -75,14 +75,6 @@ def test_lps_feed_is_tracked(tmp_path):
     assert summary["rms_error_m"] < 0.5
     rejected = sum(v for k, v in summary["target_stats"].items() if k.startswith("rejected"))
     assert rejected >= 6 and summary["target_stats"]["accepted"] > 300
-
-
-def wait_for_rows(csv_path, n: int, proc, timeout_s: float = 60.0) -> None:
-    """Until the flight's CSV has n rows (a readiness signal: tracking is under way)."""
-    deadline = time.monotonic() + timeout_s
-    while not csv_path.exists() or csv_path.read_text().count("\n") < n + 1:
-        assert time.monotonic() < deadline and proc.poll() is None, "the flight did not start tracking"
-        time.sleep(0.05)
 
 
 def test_a_second_vehicle_is_tracked_over_mavlink(tmp_path):
@@ -251,10 +243,7 @@ def test_an_lps_port_in_use_is_a_one_line_error_with_logs(tmp_path):
 def test_a_killed_controller_leaves_readable_logs(tmp_path):
     flight = gcs("--mission", str(MISSIONS / "circle.yaml"), "--speedup", "10", log_dir=tmp_path)
     csv_path = tmp_path / "circle.csv"
-    deadline = time.monotonic() + 30
-    while not csv_path.exists() or csv_path.read_text().count("\n") < 100:
-        assert time.monotonic() < deadline and flight.poll() is None
-        time.sleep(0.2)
+    wait_for_rows(csv_path, 100, flight)
     flight.kill()  # SIGKILL: no cleanup at all
     flight.communicate(timeout=10)
     lines = csv_path.read_text().splitlines()
@@ -334,10 +323,7 @@ def test_soak_a_long_flight_keeps_its_schedule_and_its_memory(tmp_path):
 
 def test_the_bundled_simulator_dying_ends_the_flight_at_once(tmp_path):
     flight = gcs("--mission", str(MISSIONS / "circle.yaml"), "--speedup", "10", log_dir=tmp_path)
-    deadline = time.monotonic() + 30
-    while not (tmp_path / "circle.csv").exists() or (tmp_path / "circle.csv").read_text().count("\n") < 50:
-        assert time.monotonic() < deadline and flight.poll() is None
-        time.sleep(0.2)
+    wait_for_rows(tmp_path / "circle.csv", 50, flight)
     with open(f"/proc/{flight.pid}/task/{flight.pid}/children") as f:
         (child,) = [int(p) for p in f.read().split()]
     __import__("os").kill(child, signal.SIGKILL)

@@ -11,7 +11,7 @@ import pytest
 from apf_gcs.autopilots import ARDUPILOT, PX4
 from apf_gcs.mission import load_mission
 from apf_gcs.offline import simulate
-from gcsproc import MISSIONS, finish, gcs
+from gcsproc import MISSIONS, finish, gcs, wait_for_rows
 from sitl import Observer, ardupilot_binary, flown, px4_start, start, why_missing
 
 pytestmark = [pytest.mark.sitl, pytest.mark.integration]
@@ -67,8 +67,8 @@ def test_ardupilot_stops_on_guid_timeout_when_the_stream_stalls_and_apf_gcs_resu
             obs.wait(lambda o: "HEARTBEAT" in o.last, 30, "a heartbeat")
             obs.request("LOCAL_POSITION_NED", 10)
             flight = fly_on(sitl, "ardupilot", tmp_path, "--duration", "120")
-            obs.wait(lambda o: "LOCAL_POSITION_NED" in o.last and (tmp_path / "circle.csv").exists() and
-                     (tmp_path / "circle.csv").read_text().count("\n") > 400, 120, "tracking under way")
+            wait_for_rows(tmp_path / "circle.csv", 400, flight)
+            obs.wait(lambda o: "LOCAL_POSITION_NED" in o.last, 30, "the vehicle's position")
             os.kill(flight.pid, signal.SIGSTOP)  # the stream stops; the vehicle's GUID_TIMEOUT is 3 s
             t0 = obs.last["LOCAL_POSITION_NED"].time_boot_ms
             obs.wait(lambda o: o.last["LOCAL_POSITION_NED"].time_boot_ms > t0 + 8000, 30, "8 s of vehicle time")
@@ -88,10 +88,7 @@ def test_px4s_offboard_failsafe_ends_the_flight_as_a_takeover(tmp_path):
 
     def stall(sitl):
         flight = fly_on(sitl, "px4", tmp_path, "--duration", "120")
-        deadline = time.monotonic() + 120
-        while not (tmp_path / "circle.csv").exists() or (tmp_path / "circle.csv").read_text().count("\n") < 200:
-            assert time.monotonic() < deadline and flight.poll() is None
-            time.sleep(0.05)
+        wait_for_rows(tmp_path / "circle.csv", 200, flight)
         os.kill(flight.pid, signal.SIGSTOP)
         time.sleep(3.0)  # the condition itself: no setpoints for ~30 s of vehicle time (COM_OF_LOSS_T, scaled)
         os.kill(flight.pid, signal.SIGCONT)
@@ -112,10 +109,7 @@ def test_a_mode_changed_by_someone_else_is_a_takeover(tmp_path, kind):
         obs = Observer(sitl.observer_url, sysid=sitl.sysid)
         try:
             flight = fly_on(sitl, kind, tmp_path, "--duration", "120")
-            deadline = time.monotonic() + 120
-            while not (tmp_path / "circle.csv").exists() or (tmp_path / "circle.csv").read_text().count("\n") < 200:
-                assert time.monotonic() < deadline and flight.poll() is None
-                time.sleep(0.05)
+            wait_for_rows(tmp_path / "circle.csv", 200, flight)
             profile = ARDUPILOT if kind == "ardupilot" else PX4
             params = profile.set_mode_params(profile.hold_mode)
             obs.conn.mav.command_long_send(obs.sysid, 1, 176, 0, *params, 0, 0, 0, 0)  # the pilot: hold
