@@ -318,7 +318,10 @@ def markdown_table() -> str:
 
 
 def parser(prog: str, description: str, scope: str) -> OneLineParser:
+    from . import __version__
+
     p = OneLineParser(prog=prog, description=description)
+    p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     add_options(p, scope)
     return p
 

@@ -43,7 +43,11 @@ def _param(text: str) -> tuple[str, float]:
 
 
 def parse_args(argv):
-    p = OneLineParser(prog="apf-sim", description="AR Drone 2.0 simulator that speaks MAVLink 2 like ArduCopter.")
+    from apf_gcs import __version__
+
+    p = OneLineParser(prog="apf-sim", description="AR Drone 2.0 simulator that speaks MAVLink 2 like ArduCopter "
+                      "or PX4.")
+    p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     p.add_argument("--mavlink", default="udpout:127.0.0.1:14550",
                    help="pymavlink connection string (udpout:, udpin:, udp:, tcpin:, tcp:)")
     p.add_argument("--sysid", type=int, default=1, choices=range(1, 256), metavar="1..255")

@@ -20,6 +20,15 @@ def test_that_the_package_exports_the_api():
         apf_gcs.nothing_of_ours  # noqa: B018
 
 
+@pytest.mark.parametrize("command", [["apf_gcs"], ["apf_gcs", "simulate"], ["apf_sim"]])
+def test_that_both_commands_tell_their_version(command):
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", *command, "--version"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and r.stdout.strip().endswith(apf_gcs.__version__), r
+
+
 def test_that_simulate_and_the_law_work_from_the_package():
     traj = apf_gcs.load_mission(ROOT / "missions" / "circle.yaml")
     m = apf_gcs.simulate(traj, apf_gcs.LawParams(k_yaw=1.5)).metrics

@@ -8,7 +8,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = {"apf_gcs": ROOT / "apf_gcs", "apf_sim": ROOT / "sim"}
-CORE = {f"apf_gcs.{m}" for m in ("frames", "law", "mission", "metrics", "errors", "argtypes")}
+# the package's __init__ belongs to the core: it imports no module until a name is used
+CORE = {"apf_gcs"} | {f"apf_gcs.{m}" for m in ("frames", "law", "mission", "metrics", "errors", "argtypes")}
 
 
 def module_imports() -> dict[str, set[str]]:
@@ -25,8 +26,10 @@ def module_imports() -> dict[str, set[str]]:
                     if node.level:  # relative: within the package
                         base = pkg if not node.module else f"{pkg}.{node.module}"
                         targets = [base] if node.module else [f"{pkg}.{a.name}" for a in node.names]
-                    elif node.module in PACKAGES:  # from apf_gcs import frames
-                        targets = [f"{node.module}.{a.name}" for a in node.names]
+                    elif node.module in PACKAGES:  # from apf_gcs import frames (a module) or __version__
+                        folder_of = PACKAGES[node.module]
+                        targets = [f"{node.module}.{a.name}" if (folder_of / f"{a.name}.py").exists()
+                                   else node.module for a in node.names]
                     else:
                         targets = [node.module or ""]
                 else:
@@ -36,6 +39,8 @@ def module_imports() -> dict[str, set[str]]:
                     assert top != "sim", f"{name} imports 'sim': the simulator installs as apf_sim"
                     if top in PACKAGES and t != name:
                         deps.add(".".join(t.split(".")[:2]))
+            if path.stem == "__init__":
+                deps = set()  # apf_gcs's lazy exports import on first use, not at import time
             graph[name] = deps
     return graph
 
