@@ -20,7 +20,10 @@ SPEEDUP = "20"
 @pytest.mark.parametrize("mission", ["rectangle", "triangle", "circle", "figure_eight"])
 def test_flight_tracks_like_the_offline_simulation(tmp_path, mission, output):
     path = MISSIONS / f"{mission}.yaml"
-    rc, summary, err = finish(gcs("--mission", str(path), "--speedup", SPEEDUP, "--output", output,
+    # attitude output is open loop on the tilt: every millisecond of wall latency is speed-up times
+    # as much vehicle time, so on a loaded machine it flies at half the speed-up of velocity output
+    speedup = SPEEDUP if output == "velocity" else "10"
+    rc, summary, err = finish(gcs("--mission", str(path), "--speedup", speedup, "--output", output,
                                   log_dir=tmp_path))
     assert rc == 0, err
     assert summary["end_reason"] == "mission complete"

@@ -322,8 +322,16 @@ def test_fuzz_datagrams_never_hurt_it():
         raw.close()
         assert sim.proc.poll() is None
         sim.flush()  # the acks of the fuzzed commands that parsed
-        assert sim.command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
-                           timeout_s=10) == ACCEPTED
+        # a fuzzed datagram that ends inside a frame can swallow the next datagram (one parser per
+        # socket: a known limit, issue 9), so the probe is sent until it is answered, a few times
+        for attempt in range(5):
+            try:
+                result = sim.command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+                                     timeout_s=3)
+                break
+            except AssertionError:
+                assert attempt < 4, "apf-sim stopped answering after the fuzz"
+        assert result == ACCEPTED
         sim.recv("AUTOPILOT_VERSION")
         assert sim.stop() == 0
     s = sim.stats
