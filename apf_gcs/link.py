@@ -24,6 +24,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import os
+import socket
 import struct
 import time
 from collections import Counter
@@ -46,6 +47,7 @@ TYPE_MASK_VELOCITY_YAW_RATE = (mavlink.POSITION_TARGET_TYPEMASK_X_IGNORE | mavli
                                | mavlink.POSITION_TARGET_TYPEMASK_AY_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_AZ_IGNORE
                                | mavlink.POSITION_TARGET_TYPEMASK_YAW_IGNORE)
 ARMED_FLAG = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+UDP_RECEIVE_BUFFER_BYTES = 4 << 20
 PREARM_CHECK = mavlink.MAV_SYS_STATUS_PREARM_CHECK
 # EKF_STATUS_REPORT: a usable absolute horizontal position, and not the constant-position fallback
 EKF_POSITION_OK = mavlink.EKF_POS_HORIZ_ABS
@@ -164,6 +166,12 @@ class Link:
             raise ConfigError(f"cannot open {url}: {getattr(exc, 'strerror', None) or exc}") from None
         conn.mav.robust_parsing = True
         conn.first_byte = False
+        sock = getattr(conn, "port", None)
+        if isinstance(sock, socket.socket) and sock.type == socket.SOCK_DGRAM:
+            # room for seconds of a chatty autopilot (PX4 SITL: ~150 kB/s at speed-up 10), so that a
+            # stall of this process loses nothing, its failsafe's HEARTBEAT included (the OS may cap it)
+            with contextlib.suppress(OSError):
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, UDP_RECEIVE_BUFFER_BYTES)
         return cls(conn, Tlog(tlog_path) if tlog_path else None)
 
     @property

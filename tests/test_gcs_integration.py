@@ -28,8 +28,11 @@ def test_flight_tracks_like_the_offline_simulation(tmp_path, mission, output):
     assert rc == 0, err
     assert summary["end_reason"] == "mission complete"
     offline = simulate(load_mission(path), output=output).metrics.rms_error_m
-    # the README's live-vs-offline table shows at most 1.10; a busy machine adds a little
-    assert summary["rms_error_m"] == pytest.approx(offline, rel=0.15), (summary["rms_error_m"], offline)
+    # On an idle machine live/offline is 1.01-1.10 (benchmarks/live_vs_offline.py, in the README);
+    # with both cores loaded it reached 1.30, since every ms of wall latency is speed-up times as much
+    # vehicle time. That figure is the benchmark's; this test catches a broken live path (a sign or
+    # frame slip flies several times worse, or away), and holds on a busy machine.
+    assert summary["rms_error_m"] == pytest.approx(offline, rel=0.5), (summary["rms_error_m"], offline)
     assert summary["duration_s"] >= 199.9  # the whole mission, on the vehicle's clock (counts are benchmark figures)
     # complete logs: the CSV, the figure, a .tlog that pymavlink's log reader reads in both directions
     assert (tmp_path / f"{mission}.png").stat().st_size > 10_000
