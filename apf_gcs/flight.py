@@ -249,6 +249,7 @@ class Flight:
         self._lost_since_ms: int | None = None
         self._end: tuple[str, ApfError | None] | None = None
         self._end_deadline_s = math.inf
+        self._end_stage = "mode"  # of the end: "mode" (asking for hold/land), "until disarmed", "disarming"
         self._ticks_ms: deque[int] = deque(maxlen=21)
 
     # --- time --------------------------------------------------------------------------
@@ -818,7 +819,7 @@ class Flight:
             if self.v.armed:  # armed on the ground and going nowhere: disarm
                 self._command("DISARM", mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, attempts=3)
                 self._enter(Phase.LANDING, now)
-                self.detail = "disarming"
+                self._end_stage = self.detail = "disarming"
                 return
             return self._done()
         for _ in range(3):
@@ -827,15 +828,16 @@ class Flight:
         self._mode_asks = 0
         self._enter(Phase.LANDING if self.cfg.end_action == "land" else Phase.HOLDING, now)
         self._request_mode(mode, now)
+        self._end_stage = "mode"
         self._end_deadline_s = now + self.wall(self.cfg.mode_timeout_s * 3 + 2.0)
 
     def _run_end(self, now: float) -> None:
-        if self.detail == "disarming":
+        if self._end_stage == "disarming":
             state = self._poll_call(now)
             if state != "pending" or not self.v.armed:
                 return self._done()
             return None
-        if self.detail == "until disarmed":
+        if self._end_stage == "until disarmed":
             if not self.v.armed:
                 return self._done()
             if now >= self._deadline_s:
@@ -852,7 +854,7 @@ class Flight:
                 return self._end_failed(LinkTimeout(f"the vehicle to show {mode}", self.cfg.mode_timeout_s * 3))
             return None
         if self.phase is Phase.LANDING:
-            self.detail = "until disarmed"
+            self._end_stage = self.detail = "until disarmed"
             self._deadline_s = now + self.wall(self.cfg.takeoff_alt_m / 0.4 + 30.0)
             return None
         self._done()
