@@ -208,6 +208,7 @@ class VehicleState:
     position_rx_s: float = -math.inf
     yaw_enu_rad: float | None = None
     attitude_rx_s: float = -math.inf
+    attitude_time_boot_ms: int | None = None  # the vehicle's time of the yaw in hand
     home: tuple[float, float, float] | None = None
     statustext: deque = field(default_factory=lambda: deque(maxlen=10))  # (rx_s, text), newest last
     params: dict = field(default_factory=dict)
@@ -328,6 +329,7 @@ class Flight:
             if math.isfinite(ev.yaw_ned_rad):
                 self.v.yaw_enu_rad = frames.yaw_ned_to_enu(ev.yaw_ned_rad)
                 self.v.attitude_rx_s = now
+                self.v.attitude_time_boot_ms = ev.time_boot_ms
             else:
                 self.stats["rejected_attitude"] += 1
         elif isinstance(ev, tm.SysStatus):
@@ -742,9 +744,13 @@ class Flight:
     def _track(self, t_ms: int, now: float) -> None:
         cfg, v = self.cfg, self.v
         pos, yaw = v.position_enu_m, v.yaw_enu_rad
-        if now - v.attitude_rx_s > self.wall(cfg.link_timeout_s) or pos is None or yaw is None:
-            stale = LinkTimeout("ATTITUDE (link lost)", self.wall(cfg.link_timeout_s))  # no yaw for eq. 15
-            return self._finish_with(str(stale), stale, now)
+        if pos is None or yaw is None or v.attitude_time_boot_ms is None or (
+                abs(t_ms - v.attitude_time_boot_ms) > 1000.0 * cfg.link_timeout_s):
+            # no yaw of this moment for eq. 15: hold. Staleness is judged on the vehicle's clock, since
+            # a backlog read after a stall of ours interleaves the two streams; a stream that really
+            # went quiet is the link check's verdict (tick), on the wall clock
+            self.stats["stale_attitude_holds"] += 1
+            return self._hold_setpoint(t_ms)
         if self._track_t0_ms is None:
             self._track_t0_ms = t_ms
             if hasattr(self.target, "start"):

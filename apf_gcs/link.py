@@ -148,6 +148,7 @@ class Link:
         self.stats: Counter[str] = Counter()
         self._subs: list[Subscription] = []
         self._listeners: list[Callable[[Received], None]] = []
+        self._batch_listeners: list[Callable[[], None]] = []
         self.mav.set_send_callback(self._on_send)
 
     @classmethod
@@ -199,9 +200,15 @@ class Link:
         with contextlib.suppress(ValueError):
             self._subs.remove(sub)
 
-    def add_listener(self, fn: Callable[[Received], None]) -> None:
-        """A plain callback for every message, called from the reader (keep it short)."""
+    def add_listener(self, fn: Callable[[Received], None], on_batch_end: Callable[[], None] | None = None) -> None:
+        """A plain callback for every message, called from the reader (keep it short).
+
+        ``on_batch_end`` is called once the messages waiting at a wake-up have all been read:
+        the moment to act on the newest of them (after a stall, the older ones are a backlog).
+        """
         self._listeners.append(fn)
+        if on_batch_end is not None:
+            self._batch_listeners.append(on_batch_end)
 
     async def run_reader(self) -> None:
         """The reader task: wake on readable, drain, fan out. Runs until cancelled."""
@@ -222,6 +229,17 @@ class Link:
             loop.remove_reader(fd)
 
     def drain(self, limit: int = 1000) -> None:
+        """Read what is waiting (at most ``limit`` messages), then tell the batch listeners."""
+        got = 0
+        try:
+            got = self._read(limit)
+        finally:
+            if got:
+                for end in self._batch_listeners:
+                    end()
+
+    def _read(self, limit: int) -> int:
+        got = 0
         for _ in range(limit):
             try:
                 msg = self.conn.recv_msg()
@@ -229,7 +247,7 @@ class Link:
                 self.stats["bad_data"] += 1
                 continue
             if msg is None:
-                return
+                return got
             now = time.monotonic()
             kind = msg.get_type()
             if kind == "BAD_DATA" or kind.startswith("UNKNOWN_"):
@@ -239,11 +257,13 @@ class Link:
             if self.tlog:
                 self.tlog.write(msg.get_msgbuf())
             r = Received(msg, now)
+            got += 1
             for fn in self._listeners:
                 fn(r)
             for sub in self._subs:
                 if sub.wants(r):
                     sub.offer(r)
+        return got
 
     # --- sending --------------------------------------------------------------------
     def _on_send(self, msg, *args, **kwargs) -> None:

@@ -33,6 +33,7 @@ __all__ = ["LIVE_COLUMNS", "Session", "write_logs", "FlightConfig", "wall_timeou
 
 LIVE_COLUMNS = LOG_COLUMNS + ("vehicle_time_ms", "rx_to_tx_ms", "tx_mono_s")
 TICK_S = 0.02  # wall seconds between the machine's ticks
+SETPOINTS = (SendVelocity, SendAttitude)
 DRAIN_BEFORE_TICK = 20_000  # messages read before a tick judges timeouts: a full UDP buffer, and bounded
 
 
@@ -66,14 +67,25 @@ class Session:
         ev = L.decode(r.msg)
         if ev is not None:
             self.flight.handle(ev, r.sysid, r.compid, r.rx_mono_s)
-            self.execute()
 
-    def execute(self) -> None:
-        """Carry out what the machine asked for, in order."""
+    def on_batch_end(self) -> None:
+        """The messages of one wake-up are in: act, with one setpoint, the newest."""
+        self.execute(newest_setpoint_only=True)
+
+    def execute(self, newest_setpoint_only: bool = False) -> None:
+        """Carry out what the machine asked for, in order.
+
+        With ``newest_setpoint_only`` the setpoints but the last are dropped: each replaces the
+        one before, so after a stall of this process the backlog's stale setpoints never go out.
+        """
         f = self.flight
         sysid, compid = self.cfg.vehicle_sysid, f.v.compid or 1
-        for a in f.take_outbox():
-            if isinstance(a, SendVelocity):
+        actions = f.take_outbox()
+        last_sp = max((i for i, a in enumerate(actions) if isinstance(a, SETPOINTS)), default=-1)
+        for i, a in enumerate(actions):
+            if newest_setpoint_only and isinstance(a, SETPOINTS) and i != last_sp:
+                f.stats["setpoints_superseded"] += 1
+            elif isinstance(a, SendVelocity):
                 self.link.velocity_ned(sysid, a.time_boot_ms, a.velocity_ned_m_s, a.yaw_rate_ned_rad_s, compid)
             elif isinstance(a, SendAttitude):
                 self.link.attitude(sysid, a.time_boot_ms, a.q_wxyz, a.body_yaw_rate_rad_s, a.thrust, compid)
@@ -156,7 +168,7 @@ class Session:
         loop = asyncio.get_running_loop()
         for sig in (signal.SIGINT, signal.SIGTERM):
             loop.add_signal_handler(sig, self.flight.request_stop)
-        self.link.add_listener(self.on_message)
+        self.link.add_listener(self.on_message, self.on_batch_end)
         try:
             async with asyncio.TaskGroup() as tg:
                 background = [tg.create_task(c) for c in (self.link.run_reader(), self.target.run(),

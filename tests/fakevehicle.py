@@ -163,15 +163,30 @@ class FakeVehicle:
 
 
 def fly(flight: Flight, vehicle: FakeVehicle, speedup: float, max_wall_s: float = 600.0,
-        until=None, wall_step_s: float = 0.01) -> Flight:
+        until=None, wall_step_s: float = 0.01, stall=None) -> Flight:
     """Drive a machine against the fake vehicle on a virtual clock until it is done
-    (or ``until(flight, vehicle)`` is true)."""
+    (or ``until(flight, vehicle)`` is true).
+
+    ``stall(flight, vehicle)`` may return a number of wall seconds for which the controller's
+    process stops: the vehicle flies on, and what it sent meanwhile is then read as one backlog,
+    acted on at its end (as the adapter does), before the next tick.
+    """
     now = 1000.0
     flight.start(now)
     k = 0
     vehicle_dt = 0.01
     steps = max(1, int(round(wall_step_s * speedup / vehicle_dt)))
     while flight.phase is not Phase.DONE and now < 1000.0 + max_wall_s:
+        if stall is not None and (stall_s := stall(flight, vehicle)):
+            backlog = []
+            for _ in range(int(round(stall_s * speedup / vehicle_dt))):
+                vehicle.physics(vehicle_dt)
+                k += 1
+                backlog += vehicle.events(k)
+            now += stall_s
+            for ev, compid in backlog:
+                flight.handle(ev, vehicle.sysid, compid, now)
+            pump(flight, vehicle, now)
         for _ in range(steps):
             vehicle.physics(vehicle_dt)
             k += 1

@@ -180,6 +180,34 @@ def test_that_px4s_offboard_failsafe_is_a_takeover():
     assert "left OFFBOARD for POSCTL (its failsafe: MAV_STATE_CRITICAL)" in str(f.outcome.error)
 
 
+def stall_once(wall_s, after_setpoints=50):
+    """A stall of the controller's own process, once, mid-track (SIGSTOP, a swap storm)."""
+    done = []
+
+    def stall(flight, vehicle):
+        if not done and flight.phase is Phase.TRACKING and flight.stats["setpoints"] >= after_setpoints:
+            done.append(True)
+            return wall_s
+        return 0.0
+    return stall
+
+
+def test_that_after_a_stall_of_its_own_the_backlog_is_read_before_any_verdict():
+    # PX4's failsafe fires during the stall's 30 s of vehicle time, and the backlog shows it in
+    # order: the verdict is that takeover (exit 5), not a stale ATTITUDE (exit 3)
+    v = FakeVehicle("px4")
+    f = fly(Flight(config(takeoff_alt_m=3.0, duration_s=60.0), StillTarget((0.5, 0.5, 3.0))), v, speedup=10,
+            stall=stall_once(3.0))
+    assert isinstance(f.outcome.error, PilotTookOver) and f.outcome.exit_code == 5, f.outcome
+    assert "(its failsafe: MAV_STATE_CRITICAL)" in str(f.outcome.error)
+    # ArduPilot's GUIDED has no such failsafe: the flight goes on to the end, and the yaw, read from
+    # the backlog just after each position, was never taken for stale
+    v = FakeVehicle("ardupilot")
+    f = fly(Flight(config(), StillTarget()), v, speedup=10, stall=stall_once(1.0))
+    assert f.outcome.reason == "mission complete" and f.outcome.exit_code == 0, f.outcome
+    assert f.stats["stale_attitude_holds"] == 0
+
+
 def test_that_a_lost_link_in_flight_is_exit_3_and_asks_for_the_hold():
     v = FakeVehicle("ardupilot")
 
