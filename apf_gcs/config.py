@@ -69,6 +69,24 @@ def _target(text: str) -> tuple:
     raise argparse.ArgumentTypeError(f"expected mission, lps:HOST:PORT or mavlink:SYSID, got {text!r}")
 
 
+def _sender(text: str) -> tuple[str, int | None]:
+    """IP[:PORT]: the only sender a feed accepts."""
+    import ipaddress
+
+    host, port = text, None
+    if text.count(":") == 1 or (text.startswith("[") and "]:" in text):
+        host, _, p = text.rpartition(":")
+        if not p.isdigit() or not 0 < int(p) <= 65535:
+            raise argparse.ArgumentTypeError(f"expected IP or IP:PORT, got {text!r}")
+        port = int(p)
+    try:
+        host = str(ipaddress.ip_address(host.strip("[]")))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an IP address (as datagrams show it), IP or IP:PORT, "
+                                         f"got {text!r}") from None
+    return host, port
+
+
 def _sim_param(text: str) -> str:
     """NAME=VALUE for the bundled apf-sim, checked against its own table."""
     from apf_sim.vehicle import default_params  # the controller launches the bundled simulator
@@ -126,6 +144,11 @@ OPTIONS: tuple[Option, ...] = (
            scopes=frozenset({FLY})),
     Option("target", "--target", _target, ("mission",), "mission, lps:HOST:PORT (a UDP position feed) or "
            "mavlink:SYSID", scopes=frozenset({FLY}), default_doc="mission"),
+    Option("signing_key", "--signing-key", _text, None, "MAVLink 2 signing key: FILE (32 raw bytes or 64 hex "
+           "digits) or passphrase:TEXT; unsigned and badly signed frames are then dropped",
+           scopes=frozenset({FLY}), default_doc="none (the bundled sim: a fresh key for each flight)"),
+    Option("lps_from", "--lps-from", _sender, None, "accept the LPS feed only from this sender, IP or IP:PORT",
+           scopes=frozenset({FLY}), default_doc="the first sender heard, until it is silent for --target-timeout"),
     Option("target_message", "--target-message", _text, "auto", "what a MAVLink target is followed from",
            scopes=frozenset({FLY}), choices=("auto", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "FOLLOW_TARGET")),
     Option("speedup", "--speedup", _in_range(0.01, 1000.0), 1.0, "bundled sim: run this many times faster; with "
@@ -299,6 +322,9 @@ def for_summary(values: dict[str, Any]) -> dict[str, Any]:
             v = str(v.resolve())
         elif key == "target" and isinstance(v, tuple):
             v = ":".join(map(str, v))
+        elif key == "lps_from" and isinstance(v, tuple):
+            host = f"[{v[0]}]" if ":" in v[0] and v[1] is not None else v[0]
+            v = host if v[1] is None else f"{host}:{v[1]}"
         elif isinstance(v, float) and not math.isfinite(v):
             v = str(v)  # 'inf' (a dead zone): JSON has no infinity, the parser takes the text
         out[key] = v

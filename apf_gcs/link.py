@@ -1,4 +1,5 @@
-"""The MAVLink link: the only module of apf_gcs that imports pymavlink.
+"""The MAVLink link: with ``peers`` (shared with apf-sim), the only module of
+apf_gcs that imports pymavlink.
 
 It hides pymavlink's rough edges (style.md, point 7):
 
@@ -9,6 +10,9 @@ It hides pymavlink's rough edges (style.md, point 7):
   nothing is silently dropped except by a full subscriber queue, and that is
   counted.
 * ``Link.open`` is an async factory with a timeout; constructors do no I/O.
+* A UDP socket is read datagram by datagram through ``peers.DatagramPeers``:
+  one parser per sender, pinned to the vehicle's peer; MAVLink 2 signing
+  with ``signing_key``.
 * Every command waits for its COMMAND_ACK with a timeout and retries, and a
   refusal raises :class:`CommandRejected` with ``.command`` and ``.result``.
 * Both directions are written to a .tlog (8-byte big-endian microseconds,
@@ -37,6 +41,7 @@ os.environ["MAVLINK20"] = "1"
 from pymavlink import mavutil  # noqa: E402
 
 from . import telemetry as tm  # noqa: E402
+from .peers import DatagramPeers, enable_signing, refusal_reason  # noqa: E402
 from .errors import ConfigError, LinkTimeout  # noqa: E402
 
 mavlink = mavutil.mavlink
@@ -149,11 +154,13 @@ class Link:
         self._subs: list[Subscription] = []
         self._listeners: list[Callable[[Received], None]] = []
         self._batch_listeners: list[Callable[[], None]] = []
+        self.peers: DatagramPeers | None = None
         self.mav.set_send_callback(self._on_send)
 
     @classmethod
     async def open(cls, url: str, *, timeout_s: float = 5.0, source_system: int = 255, source_component: int = 190,
-                   tlog_path: Path | None = None) -> Link:
+                   tlog_path: Path | None = None, wanted_sysids: set[int] | None = None,
+                   signing_key: bytes | None = None) -> Link:
         """Open a pymavlink connection string (udpin:, udpout:, udp:, tcp:, tcpin:, serial)."""
         def connect():
             return mavutil.mavlink_connection(url, source_system=source_system, source_component=source_component,
@@ -173,7 +180,13 @@ class Link:
             # stall of this process loses nothing, its failsafe's HEARTBEAT included (the OS may cap it)
             with contextlib.suppress(OSError):
                 sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, UDP_RECEIVE_BUFFER_BYTES)
-        return cls(conn, Tlog(tlog_path) if tlog_path else None)
+        if signing_key is not None:
+            enable_signing(conn.mav, signing_key)
+        link = cls(conn, Tlog(tlog_path) if tlog_path else None)
+        if isinstance(conn, mavutil.mavudp):
+            link.peers = DatagramPeers(conn, wanted_sysids)
+            link.stats = link.peers.stats  # one set of counts for the socket
+        return link
 
     @property
     def local_port(self) -> int | None:
@@ -239,6 +252,11 @@ class Link:
                     end()
 
     def _read(self, limit: int) -> int:
+        if self.peers is not None:  # datagrams: each parsed alone, strangers filtered
+            msgs = self.peers.read(limit)
+            for msg in msgs:
+                self._deliver(msg)
+            return len(msgs)
         got = 0
         for _ in range(limit):
             try:
@@ -248,22 +266,24 @@ class Link:
                 continue
             if msg is None:
                 return got
-            now = time.monotonic()
             kind = msg.get_type()
             if kind == "BAD_DATA" or kind.startswith("UNKNOWN_"):
-                self.stats["bad_data"] += 1
+                self.stats[refusal_reason(msg)] += 1
                 continue
-            self.stats["rx"] += 1
-            if self.tlog:
-                self.tlog.write(msg.get_msgbuf())
-            r = Received(msg, now)
+            self._deliver(msg)
             got += 1
-            for fn in self._listeners:
-                fn(r)
-            for sub in self._subs:
-                if sub.wants(r):
-                    sub.offer(r)
         return got
+
+    def _deliver(self, msg) -> None:
+        self.stats["rx"] += 1
+        if self.tlog:
+            self.tlog.write(msg.get_msgbuf())
+        r = Received(msg, time.monotonic())
+        for fn in self._listeners:
+            fn(r)
+        for sub in self._subs:
+            if sub.wants(r):
+                sub.offer(r)
 
     # --- sending --------------------------------------------------------------------
     def _on_send(self, msg, *args, **kwargs) -> None:

@@ -11,6 +11,8 @@ from __future__ import annotations
 import contextlib
 import gc
 import json
+import os
+import secrets
 import subprocess
 import sys
 import time
@@ -19,6 +21,7 @@ from typing import Any
 
 from . import __version__, config
 from .errors import ApfError, ConfigError, PilotTookOver
+from .peers import signing_key
 
 
 def build_parser():
@@ -100,12 +103,16 @@ async def run_flight(values: dict[str, Any]) -> tuple[int, dict]:
         target_lost_end_s=v["target_lost_end_s"],
     )
     url = v["connect"] or "udpin:127.0.0.1:0"
-    link = await Link.open(url, tlog_path=log_dir / "flight.tlog")
+    wanted = {cfg.vehicle_sysid} | ({target_spec[1]} if target_spec[0] == "mavlink" else set())
+    # the bundled sim's link is signed with a key of this flight only: no other local process gets in
+    key = signing_key(v["signing_key"]) if v["signing_key"] else (secrets.token_bytes(32) if not v["connect"] else None)
+    link = await Link.open(url, tlog_path=log_dir / "flight.tlog", wanted_sysids=wanted, signing_key=key)
     target: TargetSource
     if target_spec[0] == "mission" and traj is not None:
         target = MissionTarget(traj) if not alt_offset else Offset(MissionTarget(traj), (0.0, 0.0, alt_offset))
     elif target_spec[0] == "lps":
-        target = LpsTarget(target_spec[1], target_spec[2], wall_timeout_s(cfg.target_timeout_s, speedup))
+        target = LpsTarget(target_spec[1], target_spec[2], wall_timeout_s(cfg.target_timeout_s, speedup),
+                           allow_from=v["lps_from"], clock_rate=speedup)
     else:
         target = MavlinkTarget(link, target_spec[1], wall_timeout_s(cfg.target_timeout_s, speedup),
                                prefer=v["target_message"])
@@ -118,7 +125,7 @@ async def run_flight(values: dict[str, Any]) -> tuple[int, dict]:
             port = link.local_port
             if port is None:
                 raise ConfigError(f"cannot tell which port {url} bound for the bundled simulator")
-            sim = start_bundled_sim(port, cfg, traj, speedup, v["sim_param"] or [], log_dir)
+            sim = start_bundled_sim(port, cfg, traj, speedup, v["sim_param"] or [], log_dir, key)
             session.peer_gone = lambda: sim_exit_reason(sim, log_dir / "apf-sim.log")
         gc.freeze()  # the imported modules are permanent: spare the control loop full GC passes (~26 ms)
         try:
@@ -146,8 +153,9 @@ async def run_flight(values: dict[str, Any]) -> tuple[int, dict]:
     return code, summary
 
 
-def start_bundled_sim(port: int, cfg, traj, speedup: float, sim_params: list[str], log_dir: Path):
-    """apf-sim sending to our port, its drone where the mission's drone starts."""
+def start_bundled_sim(port: int, cfg, traj, speedup: float, sim_params: list[str], log_dir: Path,
+                      key: bytes | None = None):
+    """apf-sim sending to our port, its drone where the mission's drone starts, signing with ``key``."""
     start = traj.drone_start_m if traj else (0.0, 0.0, 0.0)
     cmd = [sys.executable, "-m", "apf_sim", "--mavlink", f"udpout:127.0.0.1:{port}", "--speedup", f"{speedup:g}",
            "--sysid", str(cfg.vehicle_sysid), "--start-at", ",".join(f"{x:g}" for x in start),
@@ -156,6 +164,12 @@ def start_bundled_sim(port: int, cfg, traj, speedup: float, sim_params: list[str
     for item in sim_params:
         cmd += ["--param", item]
     log_dir.mkdir(parents=True, exist_ok=True)
+    if key is not None:
+        key_path = log_dir / "bundled-sim.key"
+        fd = os.open(key_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)  # ours alone to read
+        with os.fdopen(fd, "wb") as f:
+            f.write(key)
+        cmd += ["--signing-key", str(key_path)]
     err = (log_dir / "apf-sim.log").open("w")
     # its own session: a Ctrl-C in the terminal reaches apf-gcs only, which then
     # ends the flight properly and stops the simulator itself

@@ -75,16 +75,17 @@ class Session:
     def execute(self, newest_setpoint_only: bool = False) -> None:
         """Carry out what the machine asked for, in order.
 
-        With ``newest_setpoint_only`` the setpoints but the last are dropped: each replaces the
-        one before, so after a stall of this process the backlog's stale setpoints never go out.
+        With ``newest_setpoint_only`` only the setpoints of the newest vehicle time go out: each
+        replaces the one before, so after a stall of this process the backlog's stale setpoints
+        are dropped (a burst for one moment, such as the stop at the end, is kept whole).
         """
         f = self.flight
         sysid, compid = self.cfg.vehicle_sysid, f.v.compid or 1
         actions = f.take_outbox()
-        last_sp = max((i for i, a in enumerate(actions) if isinstance(a, SETPOINTS)), default=-1)
-        for i, a in enumerate(actions):
-            if newest_setpoint_only and isinstance(a, SETPOINTS) and i != last_sp:
-                f.stats["setpoints_superseded"] += 1
+        newest_ms = max((a.time_boot_ms for a in actions if isinstance(a, SETPOINTS)), default=0)
+        for a in actions:
+            if newest_setpoint_only and isinstance(a, SETPOINTS) and a.time_boot_ms < newest_ms:
+                f.stats["setpoints_superseded"] += 1  # computed from an older position of the same read
             elif isinstance(a, SendVelocity):
                 self.link.velocity_ned(sysid, a.time_boot_ms, a.velocity_ned_m_s, a.yaw_rate_ned_rad_s, compid)
             elif isinstance(a, SendAttitude):

@@ -31,6 +31,7 @@ from __future__ import annotations
 import asyncio
 import json
 import math
+import re
 import time
 from collections import Counter
 from dataclasses import dataclass
@@ -117,6 +118,10 @@ class VelocityEstimator:
         self.v: Vec3 = (0.0, 0.0, 0.0)
         self.given_v: Vec3 | None = None
 
+    def reset(self) -> None:
+        """Forget the past samples (the sender's clock restarted)."""
+        self.t_s, self.p, self.v, self.given_v = None, None, (0.0, 0.0, 0.0), None
+
     def add(self, t_s: float, p: Vec3, v: Vec3 | None = None) -> bool:
         """One sample in the sender's clock; True if accepted."""
         if not all(math.isfinite(x) for x in (t_s, *p, *(v or ()))):
@@ -171,18 +176,56 @@ class _FeedTarget:
 
 
 class LpsTarget(_FeedTarget):
-    """An external local positioning feed: JSON-line or CSV datagrams over UDP."""
+    """An external local positioning feed: JSON-line or CSV datagrams over UDP.
+
+    One sender at a time: the ``allow_from`` host (and port, if given), or else the first
+    sender whose sample is accepted, until it has been silent for the feed's timeout.
+    A sample older than the last accepted one is rejected, and so is one from the future:
+    the sender's clock advanced more than FUTURE_S (times ``clock_rate``, a simulated
+    sender's speed-up) beyond what our clock allows since the last accepted sample.
+    RESYNC_AFTER consecutive such samples that make a timeline of their own are a
+    restart (or a jump) of the sender's clock: the feed starts again from them. So one
+    bad timestamp costs one sample, and a restarted sender costs RESYNC_AFTER - 1.
+    """
 
     name = "lps"
+    FUTURE_S = 1.0
+    RESYNC_AFTER = 3
 
-    def __init__(self, host: str, port: int, timeout_s: float) -> None:
+    def __init__(self, host: str, port: int, timeout_s: float,
+                 allow_from: tuple[str, int | None] | None = None, clock_rate: float = 1.0) -> None:
         super().__init__(timeout_s)
         self.host, self.port = host, port
+        self.allow_from = allow_from
+        self.sender: tuple | None = None
         self.transport: asyncio.DatagramTransport | None = None
+        self.clock_rate = clock_rate  # sender seconds per wall second (the speed-up of a simulated sender)
+        self.future_s = self.FUTURE_S * max(1.0, clock_rate)
+        self._off_timeline: list[float] = []  # consecutive samples off the accepted timeline, in their own order
+        self._off_rx_s = -math.inf
 
-    def feed(self, data: bytes) -> None:
-        """Parse one datagram (any number of lines)."""
+    def _from_allowed(self, addr: tuple | None, now_mono_s: float) -> bool:
+        if addr is None:
+            return True
+        if self.allow_from is not None:
+            host, port = self.allow_from
+            return addr[0] == host and (port is None or addr[1] == port)
+        if self.sender is None or addr[:2] == self.sender[:2]:
+            return True
+        if now_mono_s - self.last_rx_mono_s > self.timeout_s:
+            return True  # the pinned sender went quiet: the next one may take its place
+        return False
+
+    def feed(self, data: bytes, addr: tuple | None = None, now_mono_s: float | None = None) -> None:
+        """Parse one datagram (any number of lines) from ``addr``."""
+        now = time.monotonic() if now_mono_s is None else now_mono_s
         self.stats["datagrams"] += 1
+        if not self._from_allowed(addr, now):
+            self.stats["rejected_other_sender"] += 1
+            return
+        if len(data) > MAX_LPS_DATAGRAM_BYTES:
+            self.stats["rejected_oversize"] += 1
+            return
         try:
             text = data.decode("utf-8")
         except UnicodeDecodeError:
@@ -196,7 +239,36 @@ class LpsTarget(_FeedTarget):
             if parsed is None:
                 self.stats["rejected_malformed"] += 1
                 continue
-            self.accept(*parsed)
+            if self._take(*parsed, now) and addr is not None and addr[:2] != (self.sender or ())[:2]:
+                if self.sender is not None:
+                    self.stats["sender_changes"] += 1
+                self.sender = addr[:2]
+
+    def _take(self, t_s: float, p: Vec3, v: Vec3 | None, now: float) -> bool:
+        est = self.est
+        verdict = None
+        if est.t_s is not None and t_s < est.t_s:
+            verdict = "rejected_out_of_order"
+        elif est.t_s is not None and t_s - est.t_s > (now - self.last_rx_mono_s) * self.clock_rate + self.future_s:
+            verdict = "rejected_future"
+        if verdict is None:
+            self._off_timeline = []
+        else:
+            run = self._off_timeline
+            if run and not run[-1] < t_s <= run[-1] + (now - self._off_rx_s) * self.clock_rate + self.future_s:
+                run.clear()  # not a timeline of its own either
+            run.append(t_s)
+            self._off_rx_s = now
+            if len(run) < self.RESYNC_AFTER:
+                self.stats[verdict] += 1
+                return False
+            self.stats["resyncs"] += 1  # a sender's clock restarted or jumped: start again from here
+            est.reset()
+            self._off_timeline = []
+        ok = est.add(t_s, p, v)
+        if ok:
+            self.last_rx_mono_s = now
+        return ok
 
     async def run(self) -> None:
         loop = asyncio.get_running_loop()
@@ -204,7 +276,7 @@ class LpsTarget(_FeedTarget):
 
         class Proto(asyncio.DatagramProtocol):
             def datagram_received(self, data, addr):
-                feed(data)
+                feed(data, addr)
 
         try:
             transport, _ = await loop.create_datagram_endpoint(Proto, local_addr=(self.host, self.port))
@@ -220,28 +292,59 @@ class LpsTarget(_FeedTarget):
             transport.close()
 
 
+MAX_LPS_DATAGRAM_BYTES = 8192
+MAX_LPS_LINE_CHARS = 512
+MAX_NUMBER_CHARS = 40
+MAX_ABS_POSITION_M = 1.0e5  # a local frame: 100 km is already absurd
+MAX_ABS_VELOCITY_M_S = 1.0e3
+MAX_ABS_TIME_S = 1.0e10  # about 300 years of any clock's origin
+_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")  # no '_', no 'nan', no 'inf'
+
+
+def strict_number(text: str) -> float:
+    """A decimal number as a sender writes one, as a finite float; ValueError otherwise."""
+    text = text.strip()
+    if len(text) > MAX_NUMBER_CHARS or not _NUMBER.fullmatch(text):
+        raise ValueError(f"not a plain number: {text[:MAX_NUMBER_CHARS]!r}")
+    x = float(text)
+    if not math.isfinite(x):
+        raise ValueError(f"out of range: {text!r}")
+    return x
+
+
+def _reject_constant(name: str) -> float:
+    raise ValueError(f"{name} is not a number here")
+
 
 def parse_lps_line(line: str) -> tuple[float, Vec3, Vec3 | None] | None:
-    """One LPS sample: (t_s, position ENU, velocity ENU or None), or None if malformed."""
+    """One LPS sample: (t_s, position ENU, velocity ENU or None), or None if malformed or out of bounds."""
+    if len(line) > MAX_LPS_LINE_CHARS:
+        return None
     try:
         if line.startswith("{"):
-            d = json.loads(line)
+            d = json.loads(line, parse_int=strict_number, parse_float=strict_number,
+                           parse_constant=_reject_constant)
             if not isinstance(d, dict):
                 return None
-            vals = [d["t"], d["x"], d["y"], d["z"]]
-            vel = [d["vx"], d["vy"], d["vz"]] if "vx" in d else None
+            raw = [d["t"], d["x"], d["y"], d["z"]]
+            raw += [d["vx"], d["vy"], d["vz"]] if "vx" in d else []
+            if not all(type(x) is float for x in raw):  # a bool, a string, a list: not a number
+                return None
+            nums = raw
         else:
             parts = line.split(",")
             if len(parts) not in (4, 7):
                 return None
-            vals, vel = parts[:4], (parts[4:] if len(parts) == 7 else None)
-        nums = [float(x) for x in vals + (vel or [])]
-        if any(isinstance(x, bool) for x in vals + (vel or [])):
-            return None
-    except (ValueError, KeyError, TypeError, json.JSONDecodeError, RecursionError):
+            nums = [strict_number(x) for x in parts]
+    except (ValueError, KeyError, TypeError, RecursionError):  # json.JSONDecodeError is a ValueError
         return None
     t, x, y, z = nums[:4]
-    return t, (x, y, z), ((nums[4], nums[5], nums[6]) if vel else None)
+    if abs(t) > MAX_ABS_TIME_S or max(abs(x), abs(y), abs(z)) > MAX_ABS_POSITION_M:
+        return None
+    vel = (nums[4], nums[5], nums[6]) if len(nums) == 7 else None
+    if vel is not None and max(abs(c) for c in vel) > MAX_ABS_VELOCITY_M_S:
+        return None
+    return t, (x, y, z), vel
 
 
 class MavlinkTarget(_FeedTarget):

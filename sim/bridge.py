@@ -2,7 +2,10 @@
 fixed physics step against the wall clock (times ``speedup``), streams
 telemetry on sim time, and turns messages into calls on the Vehicle.
 
-This is the only module of ``sim`` that imports pymavlink. It presents itself
+This is the only module of ``sim`` that imports pymavlink (besides the core's
+``apf_gcs.peers``, which reads its UDP sockets: one parser per sender, the
+first peer pinned, signing). With ``sysid_enforce`` (ArduPilot's
+SYSID_ENFORCE) only the GCS system id (``gcs_sysid``, SYSID_MYGCS) is obeyed. It presents itself
 as an ArduPilot copter (MAV_AUTOPILOT_ARDUPILOTMEGA, MAV_TYPE_QUADROTOR,
 Copter's custom modes) so that code which flies it flies ArduCopter unchanged.
 Every bad input is counted in ``Bridge.stats`` and otherwise ignored.
@@ -23,6 +26,7 @@ os.environ["MAVLINK20"] = "1"  # MAVLink 2, chosen before pymavlink is imported
 from pymavlink import mavutil  # noqa: E402
 
 from apf_gcs import frames  # noqa: E402
+from apf_gcs.peers import DatagramPeers, enable_signing, refusal_reason  # noqa: E402
 
 from .vehicle import Landed, Mode, Result, Vehicle  # noqa: E402
 
@@ -89,7 +93,8 @@ class Bridge:
     """One vehicle behind one MAVLink connection."""
 
     def __init__(self, vehicle: Vehicle, url: str, sysid: int = 1, compid: int = 1, speedup: float = 1.0,
-                 home: Home = Home()) -> None:
+                 home: Home = Home(), signing_key: bytes | None = None, sysid_enforce: bool = False,
+                 gcs_sysid: int = 255) -> None:
         self.vehicle = vehicle
         self.px4 = vehicle.px4
         self.url = url
@@ -101,6 +106,9 @@ class Bridge:
         del self.intervals["ESTIMATOR_STATUS" if not self.px4 else "EKF_STATUS_REPORT"]  # the other autopilot's
         self.next_due: dict[str, float] = {name: 0.0 for name in self.intervals}
         self.conn: Any = None  # the pymavlink connection, from open()
+        self.peers: DatagramPeers | None = None
+        self.signing_key = signing_key
+        self.sysid_enforce, self.gcs_sysid = sysid_enforce, gcs_sysid
         self.stopping = False
         # method tables, built once: on_<type> for what comes in, send_<name> for what goes out
         self._handlers = {name[3:].upper(): getattr(self, name) for name in dir(self) if name.startswith("on_")}
@@ -114,6 +122,10 @@ class Bridge:
         self.conn.mav.robust_parsing = True  # bad bytes become BAD_DATA, never an exception
         self.conn.first_byte = False  # never switch protocol on a stranger's first byte
         self.mav = self.conn.mav
+        if self.signing_key is not None:
+            enable_signing(self.mav, self.signing_key)
+        if isinstance(self.conn, mavutil.mavudp):
+            self.peers = DatagramPeers(self.conn, {self.gcs_sysid} if self.sysid_enforce else None)
 
     def close(self) -> None:
         if self.conn is not None:
@@ -162,6 +174,10 @@ class Bridge:
 
     def drain(self, limit: int = 2000) -> None:
         """Handle every message waiting, at most ``limit`` per call."""
+        if self.peers is not None:
+            for msg in self.peers.read(limit):
+                self.handle(msg)
+            return
         for _ in range(limit):
             try:
                 msg = self.conn.recv_msg()
@@ -176,12 +192,11 @@ class Bridge:
     # --- incoming -------------------------------------------------------------------
     def handle(self, msg) -> None:
         kind = msg.get_type()
-        if kind == "BAD_DATA":
-            reason = getattr(msg, "reason", "")
-            self.stats["unknown_msgid" if "unknown MAVLink message ID" in reason else "bad_data"] += 1
+        if kind == "BAD_DATA" or kind.startswith("UNKNOWN_"):  # UNKNOWN_: an id no dialect defines
+            self.stats[refusal_reason(msg)] += 1
             return
-        if kind.startswith("UNKNOWN_"):  # pymavlink's MAVLink_unknown: an id no dialect defines
-            self.stats["unknown_msgid"] += 1
+        if self.sysid_enforce and msg.get_srcSystem() != self.gcs_sysid:
+            self.stats["ignored_not_gcs_sysid"] += 1  # SYSID_ENFORCE: only our GCS is obeyed
             return
         self.stats["rx"] += 1
         handler = self._handlers.get(kind)
@@ -521,5 +536,6 @@ def _cm_s(v_m_s: float) -> int:
 
 def summary(bridge: Bridge) -> dict:
     v = bridge.vehicle
-    return {"sim_time_s": round(v.t_s, 3), **dict(bridge.stats), **v.counters,
+    link = dict(bridge.peers.stats) if bridge.peers is not None else {}
+    return {"sim_time_s": round(v.t_s, 3), **link, **dict(bridge.stats), **v.counters,
             "mode": v.mode.name, "armed": v.armed, "landed": Landed(v.landed).name}

@@ -3,6 +3,7 @@
     apf-sim [--mavlink URL] [--sysid N] [--compid N] [--speedup N] [--seed N]
             [--home LAT,LON,ALT] [--physics-hz HZ] [--param NAME=VALUE ...]
             [--duration S] [--allow-remote] [--start-at E,N,U]
+            [--signing-key FILE|passphrase:TEXT] [--sysid-enforce] [--gcs-sysid N]
 
 It exits 0 on SIGINT or SIGTERM (or after --duration sim seconds), printing one
 JSON line of counters to stderr; a bad flag is one line and exit code 2.
@@ -69,6 +70,13 @@ def parse_args(argv):
     p.add_argument("--exit-with-parent", action="store_true",
                    help="stop when the process that started it is gone (apf-gcs uses this for its bundled sim)")
     p.add_argument("--allow-remote", action="store_true", help="allow binding to a non-loopback address")
+    p.add_argument("--signing-key", default=None, metavar="FILE|passphrase:TEXT",
+                   help="MAVLink 2 signing: sign what is sent, drop unsigned or badly signed frames "
+                        "(FILE: 32 raw bytes or 64 hex digits)")
+    p.add_argument("--sysid-enforce", action="store_true",
+                   help="obey only the GCS system id (--gcs-sysid), as ArduPilot's SYSID_ENFORCE")
+    p.add_argument("--gcs-sysid", type=int, default=255, choices=range(1, 256), metavar="1..255",
+                   help="the GCS's system id (ArduPilot's SYSID_MYGCS; 255)")
     args = p.parse_args(argv)
     if not 0.01 <= args.speedup <= 1000:
         p.error(f"argument --speedup: must be in 0.01..1000, got {args.speedup:g}")
@@ -104,13 +112,21 @@ def main(argv: list[str] | None = None) -> int:
         except MissionError as exc:
             print(f"apf-sim: error: {exc}", file=sys.stderr)
             return 2
+    from apf_gcs.errors import ConfigError
+    from apf_gcs.peers import signing_key
+
     try:
         if not args.allow_remote:
             check_loopback(args.mavlink)
+        key = signing_key(args.signing_key) if args.signing_key else None
         bridge = Bridge(vehicle, args.mavlink, args.sysid, args.compid, args.speedup,
-                        Home(*args.home) if args.home else Home())
+                        Home(*args.home) if args.home else Home(), signing_key=key,
+                        sysid_enforce=args.sysid_enforce, gcs_sysid=args.gcs_sysid)
         bridge.open()
-    except (ValueError, OSError) as exc:
+    except OSError as exc:  # the address in use, or not ours to bind: name it
+        print(f"apf-sim: error: cannot open {args.mavlink}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
+    except (ValueError, ConfigError) as exc:
         print(f"apf-sim: error: {exc}", file=sys.stderr)
         return 2
 

@@ -107,13 +107,16 @@ READY_AT_ONCE = ("--param", "SIM_BOOT_S=0", "--param", "SIM_PREARM_S=0", "--para
 
 
 @contextlib.contextmanager
-def running_sim(*args: str, sysid: int = 1, ready_at_once: bool = True):
+def running_sim(*args: str, sysid: int = 1, ready_at_once: bool = True, signing_key: bytes | None = None):
     """A GCS socket bound to a free loopback port, and apf-sim sending to it.
-    ``ready_at_once``: no boot, pre-arm or EKF wait (the tests of those turn it off)."""
+    ``ready_at_once``: no boot, pre-arm or EKF wait (the tests of those turn it off).
+    ``signing_key``: the GCS signs what it sends (apf-sim then needs ``--signing-key`` too)."""
     if ready_at_once:
         args = READY_AT_ONCE + args
     conn = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=255, source_component=190,
                                       dialect="ardupilotmega")
+    if signing_key is not None:
+        conn.setup_signing(signing_key, sign_outgoing=True)
     port = conn.port.getsockname()[1]
     proc = subprocess.Popen([sys.executable, "-m", "apf_sim", "--mavlink", f"udpout:127.0.0.1:{port}",
                              "--sysid", str(sysid), *args], stderr=subprocess.PIPE, stdout=subprocess.DEVNULL,

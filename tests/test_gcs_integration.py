@@ -54,7 +54,9 @@ def test_mavlogdump_reads_the_tlog(tmp_path):
                                str(tmp_path / "flight.tlog")], capture_output=True, text=True, timeout=60)
     assert dump.returncode == 0, dump.stderr
     lines = [ln for ln in dump.stdout.splitlines() if "SET_POSITION_TARGET_LOCAL_NED" in ln]
-    assert len(lines) > 90 and "type_mask : 1479" in lines[-1]
+    # MAVProxy's reader sees every setpoint the log holds (how many were sent is a benchmark figure)
+    written = [m for m in tlog_messages(tmp_path / "flight.tlog") if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED"]
+    assert len(lines) == len(written) > 10 and "type_mask : 1479" in lines[-1]
 
 
 def test_lps_feed_is_tracked(tmp_path):
@@ -173,7 +175,7 @@ def test_link_loss_ends_the_flight_with_exit_3_and_logs(tmp_path):
     vehicle = sim("--mavlink", f"udpout:127.0.0.1:{port}", "--speedup", "10")
     flight = gcs("--connect", f"udpin:127.0.0.1:{port}", "--mission", str(MISSIONS / "circle.yaml"), "--speedup", "10",
                  log_dir=tmp_path)
-    time.sleep(6.0)
+    wait_for_rows(tmp_path / "circle.csv", 20, flight)  # tracking, in the air
     vehicle.kill()
     vehicle.wait()
     t0 = time.monotonic()

@@ -37,6 +37,10 @@ def test_that_a_backlog_sends_only_its_newest_setpoint_and_every_command():
     s.on_batch_end()
     assert s.link.sent == [("command", 176), ("heartbeat",), ("velocity", 200)]
     assert s.stats["setpoints_superseded"] == 2
+    # the stop's repeated setpoints are of one moment: all go out
+    s.flight.outbox = [SendVelocity(300, (1.0, 0.0, 0.0), 0.0)] + [SendVelocity(350, (0.0, 0.0, 0.0), 0.0)] * 3
+    s.on_batch_end()
+    assert s.link.sent[-3:] == [("velocity", 350)] * 3 and ("velocity", 300) not in s.link.sent
     # a tick's actions (no backlog) all go out
     s.flight.outbox = [SendVelocity(250, (0.0, 0.0, 0.0), 0.0), SendVelocity(260, (0.0, 0.0, 0.0), 0.0)]
     s.execute()

@@ -1,5 +1,6 @@
 """apf-sim as a separate process, driven over loopback with pymavlink alone."""
 
+import hashlib
 import math
 import os
 import random
@@ -312,31 +313,69 @@ def test_fuzz_datagrams_never_hurt_it():
         # find the sim's source address from a message it sent us
         sim.conn.recv_match(type="HEARTBEAT", blocking=True, timeout=3)
         peer = next(iter(sim.conn.clients))
-        raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        own = sim.conn.port  # the pinned peer's own socket: a stranger's datagrams never reach the parser
         sent = 0
         for dgram in fuzz_datagrams(FUZZ_N):
-            raw.sendto(dgram, peer)
+            own.sendto(dgram, peer)
             sent += 1
             if sent % 500 == 0:
                 time.sleep(0.005)  # let the receive buffer drain
-        raw.close()
         assert sim.proc.poll() is None
         sim.flush()  # the acks of the fuzzed commands that parsed
-        # a fuzzed datagram that ends inside a frame can swallow the next datagram (one parser per
-        # socket: a known limit, issue 9), so the probe is sent until it is answered, a few times
-        for attempt in range(5):
-            try:
-                result = sim.command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
-                                     timeout_s=3)
-                break
-            except AssertionError:
-                assert attempt < 4, "apf-sim stopped answering after the fuzz"
+        # each datagram is parsed alone: a truncated frame just before costs the probe nothing
+        own.sendto(b"\xfd\x09", peer)
+        result = sim.command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, timeout_s=5)
         assert result == ACCEPTED
         sim.recv("AUTOPILOT_VERSION")
         assert sim.stop() == 0
     s = sim.stats
-    assert s["bad_data"] > FUZZ_N / 10 and s["unknown_msgid"] > 0
+    assert s["bad_data"] > FUZZ_N / 10 and s["unknown_msgid"] > 0 and s["truncated_frames"] > FUZZ_N / 10
     assert "Traceback" not in sim.stderr
+
+
+def send_as(sim, sysid: int, msg_of, key: bytes | None = None, sock=None) -> None:
+    """A frame from system ``sysid`` (signed with ``key``), sent from our socket (or ``sock``)."""
+    enc = mavlink.MAVLink(None, sysid, 190)
+    if key is not None:
+        enc.signing.secret_key, enc.signing.sign_outgoing, enc.signing.timestamp = key, True, 1 << 40
+    peer = next(iter(sim.conn.clients))
+    (sock or sim.conn.port).sendto(msg_of(enc).pack(enc), peer)
+
+
+def arm_of(enc):
+    return enc.command_long_encode(1, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
+
+
+def guided_of(enc):
+    return enc.command_long_encode(1, 1, mavlink.MAV_CMD_DO_SET_MODE, 0, 1, 4, 0, 0, 0, 0, 0)
+
+
+def test_strangers_and_other_system_ids_are_not_obeyed():
+    with running_sim("--speedup", "5", "--sysid-enforce") as sim:
+        stranger = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        send_as(sim, 255, guided_of, sock=stranger)  # another local port: the link is pinned to ours
+        send_as(sim, 77, guided_of)  # our socket, but not the GCS's sysid
+        # the probe that follows, from the GCS, is answered: the two before it were not obeyed
+        assert sim.command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION) == ACCEPTED
+        sim.pump(0.3)
+        assert sim.latest("HEARTBEAT").custom_mode == 0  # still STABILIZE
+        stranger.close()
+        assert sim.stop() == 0
+    assert sim.stats["ignored_not_gcs_sysid"] == 1 and sim.stats["commands"] == 1
+
+
+def test_with_signing_only_well_signed_frames_are_obeyed():
+    key = hashlib.sha256(b"apf test").digest()
+    with running_sim("--speedup", "5", "--signing-key", "passphrase:apf test", signing_key=key) as sim:
+        hb = sim.recv("HEARTBEAT")
+        assert hb.get_msgbuf()[2] & mavlink.MAVLINK_IFLAG_SIGNED  # it signs what it sends
+        send_as(sim, 255, guided_of)  # unsigned
+        send_as(sim, 255, guided_of, key=hashlib.sha256(b"wrong").digest())
+        sim.pump(0.3)
+        assert sim.latest("HEARTBEAT").custom_mode == 0
+        assert sim.set_mode(4) == ACCEPTED  # signed with the key: obeyed
+        assert sim.stop() == 0
+    assert sim.stats["rejected_signature"] >= 2 and "Traceback" not in sim.stderr
 
 
 def test_sigint_and_sigterm_end_it_cleanly():

@@ -171,3 +171,67 @@ def test_row_log_keeps_rows_flat_and_streams_only_new_ones(tmp_path):
     out.close()
     assert (tmp_path / "x.csv").read_text().splitlines() == ["a,b", "1.0,2.0", "3.0,4.5", "5.0,6.0"]
     assert log.array(1).tolist() == [[3.0, 4.5], [5.0, 6.0]]
+
+
+def lps_feed(**kw):
+    return LpsTarget("127.0.0.1", 0, timeout_s=1.0, **kw)
+
+
+def sample_line(t, x=1.0):
+    return f'{{"t": {t}, "x": {x}, "y": 2, "z": 3}}'.encode()
+
+
+SENDER = ("10.0.0.5", 40000)
+
+
+def stream(feed, t0, n, now0, sender=SENDER, dt=0.05):
+    """n real samples at 20 Hz of both clocks; how many were accepted."""
+    before = feed.stats["accepted"]
+    for k in range(n):
+        feed.feed(sample_line(round(t0 + k * dt, 4)), sender, now0 + k * dt)
+    return feed.stats["accepted"] - before
+
+
+@pytest.mark.parametrize("bad", [b'{"t": 1e308, "x": 1, "y": 2, "z": 3}', sample_line(60 + 10.0),
+                                 b"1_000,1,2,3", b"1e3,1,2,3"])
+def test_one_future_sample_costs_itself_and_never_locks_the_feed_out(bad):
+    f = lps_feed()
+    assert stream(f, 10.0, 20, 100.0) == 20
+    f.feed(bad, SENDER, 101.0)
+    assert stream(f, 11.0, 20, 101.0) == 20  # every real sample after it is taken
+    assert f.stats["accepted"] == 40 and sum(v for k, v in f.stats.items() if k.startswith("rejected")) == 1
+
+
+def test_a_restarted_sender_clock_is_followed_after_a_few_samples():
+    f = lps_feed()
+    assert stream(f, 5000.0, 20, 100.0) == 20
+    got = stream(f, 0.0, 20, 101.0)  # the sender rebooted: its clock starts again at 0
+    assert got == 20 - (LpsTarget.RESYNC_AFTER - 1) and f.stats["resyncs"] == 1
+    assert f.est.t_s == pytest.approx(0.95)
+
+
+@pytest.mark.parametrize("line", ['{"t": ' + "9" * 400 + ', "x": 1, "y": 2, "z": 3}', "9" * 4300 + ",1,2,3",
+                                  '{"t": 1, "x": NaN, "y": 2, "z": 3}', '{"t": 1, "x": Infinity, "y": 2, "z": 3}',
+                                  "1,nan,2,3", "1,inf,2,3", "1,1e999,2,3", "1, 2 ,3,0x10", "[" * 10000,
+                                  '{"t": 1, "x": 1e6, "y": 2, "z": 3}'])
+def test_huge_and_non_finite_numbers_are_refused_not_raised(line):
+    assert parse_lps_line(line) is None
+    f = lps_feed()
+    f.feed(line.encode())
+    assert sum(v for k, v in f.stats.items() if k.startswith("rejected")) == 1 and f.stats["accepted"] == 0
+
+
+def test_only_the_allowed_sender_is_heard():
+    f = lps_feed(allow_from=("10.0.0.5", None))
+    assert stream(f, 1.0, 5, 100.0, sender=("10.0.0.6", 40000)) == 0
+    assert f.stats["rejected_other_sender"] == 5
+    assert stream(f, 1.0, 5, 100.0, sender=("10.0.0.5", 41234)) == 5  # any port of that host
+
+
+def test_without_a_filter_the_first_sender_is_pinned_until_it_falls_silent():
+    f = lps_feed()
+    assert stream(f, 1.0, 5, 100.0) == 5
+    assert stream(f, 50.0, 5, 100.3, sender=("10.0.0.9", 1)) == 0  # a stranger, while ours speaks
+    assert f.stats["rejected_other_sender"] == 5
+    assert stream(f, 2.0, 5, 102.0, sender=("10.0.0.9", 1)) == 5  # ours was silent > 1 s: the next one holds
+    assert f.stats["sender_changes"] == 1 and f.stats["resyncs"] == 0
