@@ -41,7 +41,7 @@ os.environ["MAVLINK20"] = "1"
 from pymavlink import mavutil  # noqa: E402
 
 from . import telemetry as tm  # noqa: E402
-from .peers import DatagramPeers, enable_signing, refusal_reason  # noqa: E402
+from .peers import DatagramPeers, enable_signing, count_refusal  # noqa: E402
 from .errors import ConfigError, LinkTimeout  # noqa: E402
 
 mavlink = mavutil.mavlink
@@ -268,7 +268,7 @@ class Link:
                 return got
             kind = msg.get_type()
             if kind == "BAD_DATA" or kind.startswith("UNKNOWN_"):
-                self.stats[refusal_reason(msg)] += 1
+                count_refusal(self.stats, msg)
                 continue
             self._deliver(msg)
             got += 1

@@ -87,17 +87,24 @@ def enable_signing(mav, key: bytes, link_id: int = 0, signing=None) -> None:
     s.timestamp = max(s.timestamp, signing_timestamp_now())
 
 
-def refusal_reason(msg) -> str:
-    """The stats key of a frame that pymavlink gave up on (BAD_DATA), or of an unknown id."""
+def count_refusal(stats: Counter, msg) -> None:
+    """Count a frame that pymavlink gave up on (BAD_DATA), or one of an unknown id.
+
+    A refused signature is also counted by the system id its header claims
+    (``rejected_signature_from_<sysid>``): a router forwarding another ground
+    station's unsigned frames is then told apart from a vehicle with another key.
+    """
     kind = msg.get_type()
-    if kind.startswith("UNKNOWN_"):
-        return "unknown_msgid"
     reason = str(getattr(msg, "reason", ""))
-    if "signature" in reason:
-        return "rejected_signature"
-    if "unknown MAVLink message ID" in reason:
-        return "unknown_msgid"
-    return "bad_data"
+    if kind.startswith("UNKNOWN_") or "unknown MAVLink message ID" in reason:
+        stats["unknown_msgid"] += 1
+    elif "signature" in reason:
+        stats["rejected_signature"] += 1
+        raw = bytes(getattr(msg, "data", b"")[:6])
+        if len(raw) == 6:
+            stats[f"rejected_signature_from_{raw[5] if raw[0] == 0xFD else raw[3]}"] += 1
+    else:
+        stats["bad_data"] += 1
 
 
 class DatagramPeers:
@@ -185,7 +192,7 @@ class DatagramPeers:
         for m in msgs:
             kind = m.get_type()
             if kind == "BAD_DATA" or kind.startswith("UNKNOWN_"):
-                self.stats[refusal_reason(m)] += 1
+                count_refusal(self.stats, m)
                 continue
             if m.get_msgbuf()[:1] == b"\xfe":
                 self.stats["mavlink1_frames"] += 1

@@ -26,7 +26,7 @@ os.environ["MAVLINK20"] = "1"  # MAVLink 2, chosen before pymavlink is imported
 from pymavlink import mavutil  # noqa: E402
 
 from apf_gcs import frames  # noqa: E402
-from apf_gcs.peers import DatagramPeers, enable_signing, refusal_reason  # noqa: E402
+from apf_gcs.peers import DatagramPeers, enable_signing, count_refusal  # noqa: E402
 
 from .vehicle import Landed, Mode, Result, Vehicle  # noqa: E402
 
@@ -193,7 +193,7 @@ class Bridge:
     def handle(self, msg) -> None:
         kind = msg.get_type()
         if kind == "BAD_DATA" or kind.startswith("UNKNOWN_"):  # UNKNOWN_: an id no dialect defines
-            self.stats[refusal_reason(msg)] += 1
+            count_refusal(self.stats, msg)
             return
         if self.sysid_enforce and msg.get_srcSystem() != self.gcs_sysid:
             self.stats["ignored_not_gcs_sysid"] += 1  # SYSID_ENFORCE: only our GCS is obeyed

@@ -2,6 +2,7 @@
 a cold boot. Skipped, with the reason, where the SITLs are not found
 (tests/sitl.py says where it looks)."""
 
+import hashlib
 import os
 import signal
 import time
@@ -11,6 +12,7 @@ import pytest
 from apf_gcs.autopilots import ARDUPILOT, PX4
 from apf_gcs.mission import load_mission
 from apf_gcs.offline import simulate
+from apf_gcs.peers import mavutil, signing_timestamp_now
 from gcsproc import MISSIONS, finish, gcs, wait_for_rows
 from sitl import Observer, ardupilot_binary, flown, px4_start, start, why_missing
 
@@ -135,3 +137,32 @@ def test_an_ardupilot_that_never_gets_a_position_is_never_armed(tmp_path):
     assert rc == 4, err
     assert "not ready after 90 s: waiting for a position estimate (LOCAL_POSITION_NED)" in err
     assert summary["end_reason"] == "VehicleNotReady" and not armed_seen
+
+
+def test_mavlink2_signing_interoperates_with_ardupilot(tmp_path):
+    """Set up ArduPilot's signing with SETUP_SIGNING (over SERIAL0, which it trusts), then:
+    unsigned, apf-gcs is obeyed in nothing (SERIAL2); with the key, it flies (SERIAL1)."""
+    need("ardupilot")
+    key = hashlib.sha256(b"apf-gcs signing test").digest()
+    (tmp_path / "signing.key").write_bytes(key)
+    with start("ardupilot", 10, instance=5, observer=True) as sitl:
+        obs = Observer(sitl.observer_url)
+        try:
+            obs.wait(lambda o: "HEARTBEAT" in o.last, 30, "a heartbeat")
+            obs.conn.mav.setup_signing_send(1, 1, list(key), signing_timestamp_now())
+            obs.wait(lambda o: o.last["HEARTBEAT"].get_msgbuf()[2] & mavutil.mavlink.MAVLINK_IFLAG_SIGNED, 30,
+                     "a signed heartbeat")
+            serial2 = sitl.connect.rsplit(":", 1)[0] + f":{int(sitl.connect.rsplit(':', 1)[1]) + 1}"
+            rc, summary, err = finish(gcs("--connect", serial2, "--mission", str(MISSIONS / "circle.yaml"),
+                                          "--speedup", "10", "--ready-timeout", "20", "--duration", "5",
+                                          log_dir=tmp_path / "unsigned"), timeout_s=120)
+            assert rc == 4 and not obs.armed_ever and ARDUPILOT.mode_number("GUIDED") not in obs.modes, err
+            rc, summary, err = finish(fly_on(sitl, "ardupilot", tmp_path / "signed", "--duration", "10",
+                                             "--signing-key", str(tmp_path / "signing.key")), timeout_s=120)
+        finally:
+            obs.close()
+    assert rc == 0 and summary["end_reason"] == "mission complete", err
+    # every frame of ArduPilot's own was well signed; what was refused came from the observer (system
+    # 250, unsigned on SERIAL0), which ArduPilot forwards to its other links as it received them
+    refused = {k: n for k, n in summary["link_stats"].items() if k.startswith("rejected_signature_from_")}
+    assert set(refused) <= {"rejected_signature_from_250"}, refused
