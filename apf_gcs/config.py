@@ -19,11 +19,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import yaml
 
 from .argtypes import OneLineParser, number
 from .errors import ConfigError
 from .law import LawParams, VehicleScales
+from .mission import parse_yaml, read_bounded
 
 FLY, SIMULATE = "fly", "simulate"
 BOTH = frozenset({FLY, SIMULATE})
@@ -234,15 +234,11 @@ def add_options(p: argparse.ArgumentParser, scope: str) -> None:
 
 def _params_doc(path: Path) -> dict:
     try:
-        if not path.is_file():
-            raise ConfigError(f"{path}: no such parameter file" if not path.exists()
-                              else f"{path}: not a regular file")
-        if path.stat().st_size > MAX_PARAMS_BYTES:
-            raise ConfigError(f"{path}: a parameter file over {MAX_PARAMS_BYTES} bytes")
-        doc = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, yaml.YAMLError, RecursionError, ValueError) as exc:
-        raise ConfigError(f"{path}: cannot read parameter file: {str(exc).splitlines()[0] if str(exc) else exc!r}") \
-            from None
+        doc = parse_yaml(read_bounded(path, MAX_PARAMS_BYTES).decode("utf-8"))
+    except UnicodeDecodeError:
+        raise ConfigError(f"{path}: cannot read parameter file: not UTF-8 text") from None
+    except ValueError as exc:
+        raise ConfigError(f"{path}: parameter file: {exc}") from None
     if doc is None:
         return {}
     if not isinstance(doc, dict):

@@ -30,20 +30,42 @@ the current distance from it. ``figure_eight`` goes to ``center_m`` and flies
 two tangent circles of ``radius_m`` east and west of it, crossing there.
 ``recorded`` plays a CSV relative to its own start; its positions are absolute.
 A bad file raises :class:`MissionError` naming the file, the key and why.
+
+Bounds, so that no file can make a run slow or large: a mission file is a
+regular file of at most 1 MB, a recorded CSV one of at most 50 MB and 10^6
+rows; every number is finite and at most 10^6 in size (10^5 m for a
+coordinate); a speed is in 0.001..100 m/s; ``repeat`` and ``turns`` are at
+most 1000; the compiled path has at most 10^5 pieces and lasts at most
+10^6 s.
 """
 
 from __future__ import annotations
 
 import csv
+import io
 import math
+import os
+import stat
 from bisect import bisect_right
 from dataclasses import dataclass
 from pathlib import Path
 
 import yaml
 
+from .argtypes import strict_float
 from .errors import MissionError
 from .frames import Vec3
+
+MAX_MISSION_BYTES = 1 << 20
+MAX_RECORDED_BYTES = 50 << 20
+MAX_RECORDED_ROWS = 1_000_000
+MAX_NUMBER = 1e6
+MAX_COORDINATE_M = 1e5
+SPEED_RANGE_M_S = (1e-3, 100.0)
+MAX_REPEAT = 1000
+MAX_PIECES = 100_000
+MAX_PATH_S = 1e6
+MIN_RADIUS_M = 1e-3
 
 TOP_KEYS = {"name", "description", "start_m", "drone_start_m", "start_delay_s", "speed_m_s",
             "repeat", "duration_s", "altitude_steps", "path"}
@@ -189,30 +211,45 @@ class _Checker:
                 raise self.fail(f"{key}.{k}" if key else k, "missing")
         return value
 
-    def number(self, value, key: str, *, positive: bool = False, non_negative: bool = False) -> float:
+    def number(self, value, key: str, *, positive: bool = False, non_negative: bool = False,
+               limit: float = MAX_NUMBER) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.fail(key, f"must be a number, got {_kind(value)}")
-        value = float(value)
+        try:
+            value = float(value)
+        except OverflowError:
+            raise self.fail(key, f"must be at most {limit:g} in size, got a number of "
+                                 f"{_digits(value)} digits") from None
         if not math.isfinite(value):
             raise self.fail(key, f"must be finite, got {value}")
+        if abs(value) > limit:
+            raise self.fail(key, f"must be at most {limit:g} in size, got {value:g}")
         if positive and value <= 0:
             raise self.fail(key, f"must be > 0, got {value:g}")
         if non_negative and value < 0:
             raise self.fail(key, f"must be >= 0, got {value:g}")
         return value
 
-    def integer(self, value, key: str, minimum: int) -> int:
+    def integer(self, value, key: str, minimum: int, maximum: int = MAX_REPEAT) -> int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise self.fail(key, f"must be a whole number, got {_kind(value)}")
-        if value < minimum:
-            raise self.fail(key, f"must be >= {minimum}, got {value}")
+        if not minimum <= value <= maximum:
+            shown = value if abs(value) < 10**15 else f"a number of {_digits(value)} digits"
+            raise self.fail(key, f"must be in {minimum}..{maximum}, got {shown}")
         return value
+
+    def speed(self, value, key: str) -> float:
+        lo, hi = SPEED_RANGE_M_S
+        v = self.number(value, key, positive=True)
+        if not lo <= v <= hi:
+            raise self.fail(key, f"must be in {lo:g}..{hi:g} m/s, got {v:g}")
+        return v
 
     def point(self, value, key: str, z_default: float | None) -> Vec3:
         if not isinstance(value, list) or len(value) not in ((2, 3) if z_default is not None else (3,)):
             want = "[x, y] or [x, y, z]" if z_default is not None else "[x, y, z]"
             raise self.fail(key, f"must be a list {want}, got {_kind(value)}")
-        xs = [self.number(v, f"{key}[{i}]") for i, v in enumerate(value)]
+        xs = [self.number(v, f"{key}[{i}]", limit=MAX_COORDINATE_M) for i, v in enumerate(value)]
         z = xs[2] if len(xs) == 3 else z_default
         assert z is not None  # a missing z was refused above unless there is a default
         return (xs[0], xs[1], z)
@@ -221,6 +258,14 @@ class _Checker:
         if not isinstance(value, str):
             raise self.fail(key, f"must be text, got {_kind(value)}")
         return value
+
+
+def _digits(n: int) -> str:
+    """The decimal digits of a whole number (str() refuses past 4,300 of them: then an estimate)."""
+    try:
+        return str(len(str(abs(n))))
+    except ValueError:
+        return f"about {int(abs(n).bit_length() * math.log10(2)) + 1}"
 
 
 def _kind(value) -> str:
@@ -239,22 +284,53 @@ def _kind(value) -> str:
     return type(value).__name__
 
 
+def read_bounded(path: Path, max_bytes: int) -> bytes:
+    """A regular file's bytes, at most ``max_bytes`` of them; ValueError saying why not."""
+    try:
+        # non-blocking: a FIFO opens at once (and is refused below) instead of waiting for a writer
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+        with os.fdopen(fd, "rb") as f:
+            st = os.fstat(f.fileno())
+            if not stat.S_ISREG(st.st_mode):
+                raise ValueError("not a regular file")
+            if st.st_size > max_bytes:
+                raise ValueError(f"larger than {max_bytes >> 20} MB")
+            data = f.read(max_bytes + 1)
+    except FileNotFoundError:
+        raise ValueError("no such file") from None
+    except IsADirectoryError:
+        raise ValueError("not a regular file") from None
+    except OSError as exc:
+        raise ValueError(f"cannot read: {exc.strerror or exc}") from None
+    if len(data) > max_bytes:
+        raise ValueError(f"larger than {max_bytes >> 20} MB")
+    return data
+
+
+def parse_yaml(text: str):
+    """YAML's safe loader; ValueError naming the problem (and its line) for any bad document."""
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}: " if mark else ""
+        raise ValueError(f"{where}invalid YAML: {getattr(exc, 'problem', None) or 'invalid YAML'}") from None
+    except RecursionError:
+        raise ValueError("invalid YAML: nested too deeply") from None
+    except (ValueError, OverflowError) as exc:  # an integer past Python's digit limit, and the like
+        raise ValueError(f"invalid YAML: {str(exc).splitlines()[0][:80]}") from None
+
+
 def load_mission(path: str | Path) -> Trajectory:
     """Read, validate and compile a mission file."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise MissionError(str(path), "", "no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise MissionError(str(path), "", f"cannot read: {exc}") from None
-    try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"line {mark.line + 1}" if mark else ""
-        problem = getattr(exc, "problem", None) or "invalid YAML"
-        raise MissionError(str(path), where, f"invalid YAML: {problem}") from None
+        text = read_bounded(path, MAX_MISSION_BYTES).decode("utf-8")
+        doc = parse_yaml(text)
+    except UnicodeDecodeError:
+        raise MissionError(str(path), "", "cannot read: not UTF-8 text") from None
+    except ValueError as exc:
+        raise MissionError(str(path), "", str(exc)) from None
     return compile_mission(doc, str(path), base_dir=path.parent)
 
 
@@ -267,7 +343,7 @@ def compile_mission(doc, file: str = "<mission>", base_dir: Path = Path(".")) ->
     start = ck.point(doc["start_m"], "start_m", None)
     drone_start = ck.point(doc.get("drone_start_m", [0.0, 0.0, 0.0]), "drone_start_m", None)
     delay = ck.number(doc.get("start_delay_s", 0.0), "start_delay_s", non_negative=True)
-    speed = ck.number(doc.get("speed_m_s", 0.7), "speed_m_s", positive=True)
+    speed = ck.speed(doc.get("speed_m_s", 0.7), "speed_m_s")
     repeat = ck.integer(doc.get("repeat", 1), "repeat", 1)
     segments = doc.get("path", [])
     if not isinstance(segments, list):
@@ -315,6 +391,9 @@ class _Builder:
     def add(self, piece: Piece) -> None:
         if piece.duration_s <= 0.0:
             return
+        if len(self.pieces) >= MAX_PIECES or self.t + piece.duration_s > MAX_PATH_S:
+            raise self.ck.fail("path", f"the path is too long (at most {MAX_PIECES} pieces and {MAX_PATH_S:g} s; "
+                                       "lower repeat or turns)")
         self.pieces.append(piece)
         self.starts.append(self.t)
         self.t += piece.duration_s
@@ -329,8 +408,9 @@ class _Builder:
 
     def arc(self, cx: float, cy: float, angle_rad: float, speed: float, key: str) -> None:
         r = math.hypot(self.pos[0] - cx, self.pos[1] - cy)
-        if r <= 1e-9:
-            raise self.ck.fail(f"{key}.center_m", "the arc's centre is where the target already is")
+        if r < MIN_RADIUS_M:
+            raise self.ck.fail(f"{key}.center_m", f"the arc's centre is where the target already is "
+                                                  f"(radius {r:g} m < {MIN_RADIUS_M:g} m)")
         theta0 = math.atan2(self.pos[1] - cy, self.pos[0] - cx)
         omega = math.copysign(speed / r, angle_rad)
         self.add(Arc(abs(angle_rad) / abs(omega), cx, cy, r, theta0, omega, self.pos[2]))
@@ -345,7 +425,7 @@ class _Builder:
         key = f"{key}.{kind}"
         required, optional = SEGMENT_KEYS[kind]
         ck.mapping(body, key, required, optional)
-        speed = ck.number(body["speed_m_s"], f"{key}.speed_m_s", positive=True) if "speed_m_s" in body else self.speed
+        speed = ck.speed(body["speed_m_s"], f"{key}.speed_m_s") if "speed_m_s" in body else self.speed
         z = self.pos[2]
         if kind == "line":
             self.line_to(ck.point(body["to_m"], f"{key}.to_m", z), speed)
@@ -364,14 +444,16 @@ class _Builder:
             self.arc(cx, cy, math.radians(angle), speed, key)
         elif kind == "circle":
             cx, cy, _ = ck.point(body["center_m"], f"{key}.center_m", z)
-            turns = ck.number(body.get("turns", 1), f"{key}.turns", positive=True)
+            turns = ck.number(body.get("turns", 1), f"{key}.turns", positive=True, limit=MAX_REPEAT)
             cw = body.get("clockwise", False)
             if not isinstance(cw, bool):
                 raise ck.fail(f"{key}.clockwise", f"must be true or false, got {_kind(cw)}")
             self.arc(cx, cy, (-1 if cw else 1) * 2 * math.pi * turns, speed, key)
         elif kind == "figure_eight":
             cx, cy, _ = ck.point(body["center_m"], f"{key}.center_m", z)
-            r = ck.number(body["radius_m"], f"{key}.radius_m", positive=True)
+            r = ck.number(body["radius_m"], f"{key}.radius_m", positive=True, limit=MAX_COORDINATE_M)
+            if r < MIN_RADIUS_M:
+                raise ck.fail(f"{key}.radius_m", f"must be at least {MIN_RADIUS_M:g} m, got {r:g}")
             turns = ck.integer(body.get("turns", 1), f"{key}.turns", 1)
             self.line_to((cx, cy, z), speed)
             for _ in range(turns):
@@ -396,10 +478,14 @@ class _Builder:
         if path in self._csv_cache:
             return self._csv_cache[path]
         try:
-            with path.open(newline="", encoding="utf-8") as f:
-                rows = list(csv.reader(f))
-        except (OSError, UnicodeDecodeError) as exc:
-            raise self.ck.fail(key, f"cannot read {name}: {getattr(exc, 'strerror', None) or exc}") from None
+            text = read_bounded(path, MAX_RECORDED_BYTES).decode("utf-8")
+            rows = list(csv.reader(io.StringIO(text, newline="")))
+        except UnicodeDecodeError:
+            raise self.ck.fail(key, f"cannot read {name}: not UTF-8 text") from None
+        except (ValueError, csv.Error) as exc:
+            raise self.ck.fail(key, f"cannot read {name}: {exc}") from None
+        if len(rows) > MAX_RECORDED_ROWS + 1:
+            raise self.ck.fail(key, f"{name}: more than {MAX_RECORDED_ROWS} rows")
         ts: list[float] = []
         ps: list[Vec3] = []
         for lineno, row in enumerate(rows, 1):
@@ -408,9 +494,9 @@ class _Builder:
             try:
                 if len(row) != 4:
                     raise ValueError(f"expected 4 columns t,x,y,z, got {len(row)}")
-                t, x, y, z = (float(c) for c in row)
-                if not all(math.isfinite(v) for v in (t, x, y, z)):
-                    raise ValueError("non-finite value")
+                t, x, y, z = (strict_float(c) for c in row)
+                if max(abs(x), abs(y), abs(z)) > MAX_COORDINATE_M or abs(t) > MAX_PATH_S:
+                    raise ValueError("a value out of range")
                 if ts and t <= ts[-1]:
                     raise ValueError(f"time {t:g} does not increase")
             except ValueError as exc:

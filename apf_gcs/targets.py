@@ -31,13 +31,13 @@ from __future__ import annotations
 import asyncio
 import json
 import math
-import re
 import time
 from collections import Counter
 from dataclasses import dataclass
 from typing import Protocol
 
 from . import frames
+from .argtypes import strict_float
 from .frames import Vec3
 from .mission import Trajectory
 
@@ -294,24 +294,9 @@ class LpsTarget(_FeedTarget):
 
 MAX_LPS_DATAGRAM_BYTES = 8192
 MAX_LPS_LINE_CHARS = 512
-MAX_NUMBER_CHARS = 40
 MAX_ABS_POSITION_M = 1.0e5  # a local frame: 100 km is already absurd
 MAX_ABS_VELOCITY_M_S = 1.0e3
 MAX_ABS_TIME_S = 1.0e10  # about 300 years of any clock's origin
-_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")  # no '_', no 'nan', no 'inf'
-
-
-def strict_number(text: str) -> float:
-    """A decimal number as a sender writes one, as a finite float; ValueError otherwise."""
-    text = text.strip()
-    if len(text) > MAX_NUMBER_CHARS or not _NUMBER.fullmatch(text):
-        raise ValueError(f"not a plain number: {text[:MAX_NUMBER_CHARS]!r}")
-    x = float(text)
-    if not math.isfinite(x):
-        raise ValueError(f"out of range: {text!r}")
-    return x
-
-
 def _reject_constant(name: str) -> float:
     raise ValueError(f"{name} is not a number here")
 
@@ -322,7 +307,7 @@ def parse_lps_line(line: str) -> tuple[float, Vec3, Vec3 | None] | None:
         return None
     try:
         if line.startswith("{"):
-            d = json.loads(line, parse_int=strict_number, parse_float=strict_number,
+            d = json.loads(line, parse_int=strict_float, parse_float=strict_float,
                            parse_constant=_reject_constant)
             if not isinstance(d, dict):
                 return None
@@ -335,7 +320,7 @@ def parse_lps_line(line: str) -> tuple[float, Vec3, Vec3 | None] | None:
             parts = line.split(",")
             if len(parts) not in (4, 7):
                 return None
-            nums = [strict_number(x) for x in parts]
+            nums = [strict_float(x) for x in parts]
     except (ValueError, KeyError, TypeError, RecursionError):  # json.JSONDecodeError is a ValueError
         return None
     t, x, y, z = nums[:4]

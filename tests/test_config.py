@@ -46,8 +46,8 @@ def test_that_simulate_ignores_flight_keys_with_a_note(tmp_path):
     ("speedup: 0\n", "speedup: must be in 0.01..1000"), ("rate: 5\n", "rate: must be in 10..100 Hz"),
     ("json: yes please\n", "json: must be true or false"), ("sysid: 1e400\n", "sysid: not a whole number"),
     ("v_max_m_s: " + "9" * 400 + "\n", "v_max_m_s: must be finite"),
-    ("v_max_m_s: " + "9" * 5000 + "\n", "cannot read parameter file: .*4300 digits"),
-    ("a: " + "[" * 5000 + "\n", "cannot read parameter file"),
+    ("v_max_m_s: " + "9" * 5000 + "\n", "parameter file: invalid YAML: .*4300 digits"),
+    ("a: " + "[" * 5000 + "\n", "parameter file: invalid YAML"),
 ])
 def test_that_a_bad_params_file_is_one_clear_error(tmp_path, text, message):
     (tmp_path / "bad.yaml").write_text(text)
@@ -57,10 +57,11 @@ def test_that_a_bad_params_file_is_one_clear_error(tmp_path, text, message):
 
 
 def test_that_a_missing_or_odd_params_file_is_one_clear_error(tmp_path):
-    with pytest.raises(ConfigError, match="no such parameter file"):
+    with pytest.raises(ConfigError, match="parameter file: no such file"):
         resolve(config.FLY, "--params", str(tmp_path / "none.yaml"))
-    with pytest.raises(ConfigError, match="not a regular file"):
-        resolve(config.FLY, "--params", str(tmp_path))
+    for odd in (tmp_path, "/dev/zero"):
+        with pytest.raises(ConfigError, match="not a regular file"):
+            resolve(config.FLY, "--params", str(odd))
 
 
 def test_that_the_summarys_config_reads_back_as_a_params_file(tmp_path):

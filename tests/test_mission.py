@@ -1,6 +1,7 @@
 """Mission files: the paper's timeline, every segment kind, and bad files."""
 
 import math
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -124,9 +125,11 @@ def test_bad_missions_name_the_key_and_the_reason(mission, message):
 @pytest.mark.parametrize(("rows", "message"), [
     ("t,x,y,z\n0,0,0,1\n", "needs at least two samples, got 1"),
     ("0,0,0,1\n1,0,0\n", "line 2: expected 4 columns"),
-    ("0,0,0,1\n1,0,nan,1\n", "line 2: non-finite value"),
+    ("0,0,0,1\n1,0,nan,1\n", "line 2: not a plain number: 'nan'"),
+    ("0,0,0,1\n1_000,0,0,1\n", "line 2: not a plain number: '1_000'"),
+    ("0,0,0,1\n1,1e6,0,1\n", "line 2: a value out of range"),
     ("0,0,0,1\n0,1,0,1\n", "line 2: time 0 does not increase"),
-    ("0,0,0,1\n1,a,0,1\n", "line 2: could not convert"),
+    ("0,0,0,1\n1,a,0,1\n", "line 2: not a plain number: 'a'"),
 ])
 def test_bad_recorded_csv_names_the_file_and_line(tmp_path, rows, message):
     (tmp_path / "t.csv").write_text(rows)
@@ -155,3 +158,39 @@ def test_cli_reports_a_bad_file_in_one_line_with_exit_code_2(tmp_path, text, mes
     assert r.returncode == 2
     assert r.stderr.count("\n") == 1 and str(path) in r.stderr and message in r.stderr
     assert "Traceback" not in r.stderr
+
+
+@pytest.mark.parametrize(("text", "message"), [
+    ("start_m: [0, 0, 1]\nrepeat: 1000000\npath: [{hold: {duration_s: 1}}]", "repeat: must be in 1..1000"),
+    ("start_m: [0, 0, 1]\nrepeat: 1e9\n", "repeat: must be a whole number"),
+    ("start_m: [0, 0, 1]\nspeed_m_s: 5.0e-324\n", "speed_m_s: must be in 0.001..100 m/s"),
+    ("start_m: [0, 0, 1]\npath: [{circle: {center_m: [1.0e-320, 0]}}]", "the arc's centre is where the target"),
+    ("start_m: [" + "9" * 400 + ", 0, 1]\n", "start_m[0]: must be at most 100000 in size, got a number of 400 digits"),
+    ("start_m: [" + "9" * 4301 + ", 0, 1]\n", "invalid YAML"),
+    ("start_m: " + "[" * 5000 + "\n", "invalid YAML"),
+    ("start_m: [0, 0, 1]\npath: [{circle: {center_m: [1, 0], turns: 999}}, {circle: {center_m: [1, 0], turns: 999}}]"
+     "\nrepeat: 1000", "the path is too long"),
+    ("start_m: [0, 0, 1]\nduration_s: .inf\n", "duration_s: must be finite"),
+])
+def test_every_numeric_edge_is_a_one_line_mission_error(tmp_path, text, message):
+    path = tmp_path / "m.yaml"
+    path.write_text(text)
+    with pytest.raises(MissionError) as exc:
+        load_mission(path)
+    assert message in str(exc.value) and "\n" not in str(exc.value)
+
+
+def test_only_bounded_regular_files_are_read(tmp_path):
+    fifo = tmp_path / "fifo.yaml"
+    os.mkfifo(fifo)
+    for path, message in ((fifo, "not a regular file"), (Path("/dev/zero"), "not a regular file"),
+                          (tmp_path, "not a regular file")):
+        with pytest.raises(MissionError, match=message):
+            load_mission(path)
+    big = tmp_path / "big.yaml"
+    big.write_bytes(b"# " + b"x" * (1 << 20) + b"\nstart_m: [0, 0, 1]\n")
+    with pytest.raises(MissionError, match="larger than 1 MB"):
+        load_mission(big)
+    with pytest.raises(MissionError, match="recorded.file: cannot read zero: not a regular file"):
+        os.symlink("/dev/zero", tmp_path / "zero")
+        compile_mission(doc(path=[{"recorded": {"file": "zero"}}]), "m.yaml", tmp_path)
