@@ -93,7 +93,8 @@ class FlightConfig:
     target_timeout_s: float = 1.0
     target_lost_end_s: float = 10.0
     prestream_s: float = 1.0  # PX4: setpoints streamed before OFFBOARD is asked for
-    command_attempts: int = 6  # sends of one command before giving up (timeouts grow 1.5x)
+    command_attempts: int = 6  # sends of one command before giving up (timeouts grow 1.5x); before
+    # take-off: until ready_timeout_s
 
 
 class Phase(enum.Enum):
@@ -111,6 +112,7 @@ class Phase(enum.Enum):
 
 
 LINK_WATCHED = (Phase.PRESTREAMING, Phase.SWITCHING, Phase.ARMING, Phase.TAKING_OFF, Phase.TRACKING)
+SETUP_PHASES = (Phase.PRESTREAMING, Phase.SWITCHING, Phase.ARMING, Phase.TAKING_OFF)  # commands retried to the deadline
 
 
 # --- actions: what the adapter carries out -------------------------------------------
@@ -169,25 +171,41 @@ class Outcome:
 
 
 class _Call:
-    """One command in flight: sent, waiting for its COMMAND_ACK, re-sent on a timeout."""
+    """One command in flight: sent, waiting for its COMMAND_ACK, re-sent on a timeout.
 
-    def __init__(self, name: str, command: int, params: tuple[float, ...], timeout_s: float, attempts: int) -> None:
+    Each wait is 1.5 times the one before (at most MAX_BACKOFF times the first). It gives
+    up after ``attempts`` sends, and, with ``give_up_s`` (wall), not before that moment
+    either: the commands before take-off are retried until the readiness deadline, so
+    that a lossy link delays the start but does not end it.
+    """
+
+    MAX_BACKOFF = 4.0
+
+    def __init__(self, name: str, command: int, params: tuple[float, ...], timeout_s: float, attempts: int,
+                 give_up_s: float | None = None) -> None:
         self.name, self.command, self.params = name, command, params
-        self.timeout_s, self.attempts = timeout_s, attempts
+        self.timeout_s, self.attempts, self.give_up_s = timeout_s, attempts, give_up_s
         self.sent = 0
         self.deadline = -math.inf
         self.result: int | None = None
 
+    def _exhausted(self, now: float) -> bool:
+        return self.sent >= self.attempts and (self.give_up_s is None or now >= self.give_up_s)
+
     def next_send(self, now: float) -> SendCommand | None:
         """The (re)send that is due now, if any."""
-        if self.result is not None or now < self.deadline or self.sent >= self.attempts:
+        if self.result is not None or now < self.deadline or self._exhausted(now):
             return None
-        self.deadline = now + self.timeout_s * 1.5 ** self.sent
+        self.deadline = now + self.timeout_s * min(self.MAX_BACKOFF, 1.5 ** self.sent)
         self.sent += 1
-        return SendCommand(self.name, self.command, self.params, self.sent - 1)
+        return SendCommand(self.name, self.command, self.params, min(self.sent - 1, 255))
 
     def timed_out(self, now: float) -> bool:
-        return self.result is None and self.sent >= self.attempts and now >= self.deadline
+        return self.result is None and now >= self.deadline and self._exhausted(now)
+
+    @property
+    def waited_s(self) -> float:
+        return sum(self.timeout_s * min(self.MAX_BACKOFF, 1.5 ** k) for k in range(self.sent))
 
 
 @dataclass
@@ -442,7 +460,10 @@ class Flight:
 
     def _command(self, name: str, command: int, *params: float, attempts: int | None = None) -> None:
         p = tuple(float(x) for x in params) + (0.0,) * (7 - len(params))
-        self._call = _Call(name, command, p, self.command_timeout_s(), attempts or self.cfg.command_attempts)
+        # before take-off, the setup's commands are retried until the readiness deadline
+        setup = attempts is None and self.phase in SETUP_PHASES and self._ready_deadline_s < math.inf
+        self._call = _Call(name, command, p, self.command_timeout_s(), attempts or self.cfg.command_attempts,
+                           give_up_s=self._ready_deadline_s if setup else None)
 
     def _poll_call(self, now: float) -> str:
         """'pending', 'accepted', 'refused' or 'timeout' for the command in flight."""
@@ -601,7 +622,7 @@ class Flight:
         if state == "refused":
             raise self._refused(now)
         if state == "timeout":
-            raise LinkTimeout(f"COMMAND_ACK of {self.call.name}", self.call.timeout_s * self.call.attempts)
+            raise LinkTimeout(f"COMMAND_ACK of {self.call.name}", self.call.waited_s)
         if state == "accepted":
             if self._deadline_s == math.inf:
                 self._deadline_s = now + self.wall(self.cfg.mode_timeout_s)
@@ -633,7 +654,7 @@ class Flight:
             self._deadline_s = math.inf
         state = self._poll_call(now)
         if state == "timeout":
-            raise LinkTimeout("COMMAND_ACK of ARM", self.call.timeout_s * self.call.attempts)
+            raise LinkTimeout("COMMAND_ACK of ARM", self.call.waited_s)
         if state == "refused":
             text = self.recent_text(now)
             if not text and now < self.call.deadline:
@@ -669,7 +690,7 @@ class Flight:
             if state == "refused":
                 raise self._refused(now)
             if state == "timeout":
-                raise LinkTimeout("COMMAND_ACK of NAV_TAKEOFF", self.call.timeout_s * self.call.attempts)
+                raise LinkTimeout("COMMAND_ACK of NAV_TAKEOFF", self.call.waited_s)
             if state != "accepted":
                 return
             self.airborne = True

@@ -14,6 +14,7 @@ times, ``mode_sticks``) let a test make it misbehave.
 from __future__ import annotations
 
 import math
+import random
 
 from apf_gcs import telemetry as tm
 from apf_gcs.autopilots import ARDUPILOT, PX4
@@ -163,14 +164,17 @@ class FakeVehicle:
 
 
 def fly(flight: Flight, vehicle: FakeVehicle, speedup: float, max_wall_s: float = 600.0,
-        until=None, wall_step_s: float = 0.01, stall=None) -> Flight:
+        until=None, wall_step_s: float = 0.01, stall=None, loss: float = 0.0, seed: int = 0) -> Flight:
     """Drive a machine against the fake vehicle on a virtual clock until it is done
     (or ``until(flight, vehicle)`` is true).
 
     ``stall(flight, vehicle)`` may return a number of wall seconds for which the controller's
     process stops: the vehicle flies on, and what it sent meanwhile is then read as one backlog,
     acted on at its end (as the adapter does), before the next tick.
+    ``loss``: each message, either way, is lost with this probability.
     """
+    rng = random.Random(seed)
+    kept = (lambda: rng.random() >= loss) if loss else (lambda: True)
     now = 1000.0
     flight.start(now)
     k = 0
@@ -191,20 +195,23 @@ def fly(flight: Flight, vehicle: FakeVehicle, speedup: float, max_wall_s: float 
             vehicle.physics(vehicle_dt)
             k += 1
             for ev, compid in vehicle.events(k):
-                flight.handle(ev, vehicle.sysid, compid, now)
-                pump(flight, vehicle, now)
+                if kept():
+                    flight.handle(ev, vehicle.sysid, compid, now)
+                pump(flight, vehicle, now, kept)
         now += wall_step_s
         flight.tick(now)
-        pump(flight, vehicle, now)
+        pump(flight, vehicle, now, kept)
         if until is not None and until(flight, vehicle):
             break
     return flight
 
 
-def pump(flight: Flight, vehicle: FakeVehicle, now: float) -> None:
+def pump(flight: Flight, vehicle: FakeVehicle, now: float, kept=lambda: True) -> None:
     for a in flight.take_outbox():
+        if not kept():
+            continue  # lost on the way to the vehicle
         res = vehicle.act(a)
-        if res is not None:
+        if res is not None and kept():
             flight.handle(tm.CommandAck(a.command, res), vehicle.sysid, vehicle.compid, now)
 
 

@@ -180,6 +180,22 @@ def test_that_px4s_offboard_failsafe_is_a_takeover():
     assert "left OFFBOARD for POSCTL (its failsafe: MAV_STATE_CRITICAL)" in str(f.outcome.error)
 
 
+@pytest.mark.parametrize("loss", [0.2, 0.4])
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+def test_that_ten_of_ten_flights_start_and_finish_on_a_lossy_link(autopilot, loss):
+    # every command, ACK, HEARTBEAT, position and setpoint is lost with this probability (the bar
+    # is 0.2; at 0.4 six sends per command were not always enough): the setup's commands are
+    # retried with backoff until the readiness deadline, so none fails
+    outcomes, resends = [], 0
+    for seed in range(10):
+        v = FakeVehicle(autopilot)
+        f = fly(Flight(config(takeoff_alt_m=2.0), StillTarget((1.0, 0.4, 2.0))), v, speedup=10, loss=loss, seed=seed)
+        outcomes.append((f.outcome.reason, f.outcome.exit_code))
+        resends += sum(1 for _, a in commands(v) if a.confirmation > 0)
+    assert outcomes == [("mission complete", 0)] * 10
+    assert resends > 0  # the loss was real: commands were sent again
+
+
 def stall_once(wall_s, after_setpoints=50):
     """A stall of the controller's own process, once, mid-track (SIGSTOP, a swap storm)."""
     done = []
