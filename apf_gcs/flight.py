@@ -472,6 +472,8 @@ class Flight:
             return "none"
         if (send := call.next_send(now)) is not None:
             self.outbox.append(send)
+            if send.confirmation:
+                self.stats["commands_resent"] += 1
         if call.result is not None:
             return "accepted" if call.result == mavlink.MAV_RESULT_ACCEPTED else "refused"
         return "timeout" if call.timed_out(now) else "pending"

@@ -75,3 +75,19 @@ def tlog_messages(path: Path) -> list:
     while (m := log.recv_match()) is not None:
         msgs.append(m)
     return msgs
+
+
+def fault_proxy(listen_port: int, forward_port: int, *faults: str) -> subprocess.Popen:
+    """apf_sim.faultproxy between a client on ``listen_port`` and a server on ``forward_port``,
+    returned once it says it is ready."""
+    proc = subprocess.Popen([sys.executable, "-m", "apf_sim.faultproxy", "--listen", f"127.0.0.1:{listen_port}",
+                             "--forward", f"127.0.0.1:{forward_port}", *faults], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    line = proc.stdout.readline()  # blocks until the ready line, or EOF if it failed to start
+    assert line.startswith("faultproxy: ready"), (line, proc.stderr.read() if proc.poll() is not None else "")
+    return proc
+
+
+def proxy_stats(stderr: str) -> dict:
+    line = next(ln for ln in stderr.splitlines() if ln.startswith("apf-faultproxy: stats "))
+    return json.loads(line[len("apf-faultproxy: stats "):])

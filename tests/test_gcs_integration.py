@@ -10,7 +10,8 @@ import pytest
 
 from apf_gcs.mission import load_mission
 from apf_gcs.offline import simulate
-from gcsproc import MISSIONS, ROOT, finish, free_udp_port, gcs, sim, sim_stats, stop, tlog_messages, wait_for_rows
+from gcsproc import (MISSIONS, ROOT, fault_proxy, finish, free_udp_port, gcs, proxy_stats, sim, sim_stats, stop,
+                     tlog_messages, wait_for_rows)
 
 pytestmark = pytest.mark.integration
 SPEEDUP = "20"
@@ -339,3 +340,22 @@ def test_the_bundled_simulator_dying_ends_the_flight_at_once(tmp_path):
     rc, summary, err = finish(flight, timeout_s=30)
     assert rc == 3 and time.monotonic() - t0 < 5
     assert "the bundled apf-sim exited with code -9" in err and summary["end_reason"] == "link lost"
+
+
+def test_a_flight_starts_and_finishes_through_a_lossy_delayed_link(tmp_path):
+    """20 % loss each way, 100 +- 50 ms of delay (so reordered), through apf_sim.faultproxy.
+    Ten such flights are benchmarks/lossy_link.py's; this is one."""
+    sim_port, proxy_port = free_udp_port(), free_udp_port()
+    vehicle = sim("--mavlink", f"udpin:127.0.0.1:{sim_port}", "--speedup", "2")
+    proxy = fault_proxy(proxy_port, sim_port, "--loss", "0.2", "--delay-ms", "100", "--jitter-ms", "50",
+                        "--seed", "1")
+    try:
+        rc, summary, err = finish(gcs("--connect", f"udpout:127.0.0.1:{proxy_port}", "--mission",
+                                      str(MISSIONS / "circle.yaml"), "--speedup", "2", "--duration", "30",
+                                      log_dir=tmp_path), timeout_s=240)
+    finally:
+        pstats = proxy_stats(stop(proxy))
+        stop(vehicle)
+    assert rc == 0 and summary["end_reason"] == "mission complete", err
+    assert pstats["up_lost"] > 0 and pstats["down_lost"] > 0  # the loss was real
+    assert summary["rms_error_m"] < 0.5
