@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import gc
 import json
+import math
 import os
 import secrets
 import subprocess
@@ -39,7 +40,7 @@ async def fly_command(argv: list[str]) -> int:
     code, summary = await run_flight(values)
     name, log_dir = summary["mission"], summary["log_dir"]
     if values["json"]:
-        print(json.dumps(summary))
+        print(json.dumps(json_safe(summary), allow_nan=False))
     elif "rms_error_m" in summary:
         print(f"{name}: {summary['end_reason']}; RMS {summary['rms_error_m']:.3f} m, p95 "
               f"{summary['p95_error_m']:.3f} m, max {summary['max_error_m']:.3f} m over "
@@ -76,7 +77,7 @@ async def run_flight(values: dict[str, Any]) -> tuple[int, dict]:
     logs and summary.json whatever the outcome."""
     from .link import Link
     from .mission import load_mission
-    from .session import FlightConfig, Session, wall_timeout_s, write_logs
+    from .session import FlightConfig, Session, progress_summary, wall_timeout_s, write_logs
     from .targets import LpsTarget, MavlinkTarget, MissionTarget, Offset, TargetSource
 
     v = values
@@ -106,7 +107,17 @@ async def run_flight(values: dict[str, Any]) -> tuple[int, dict]:
     wanted = {cfg.vehicle_sysid} | ({target_spec[1]} if target_spec[0] == "mavlink" else set())
     # the bundled sim's link is signed with a key of this flight only: no other local process gets in
     key = signing_key(v["signing_key"]) if v["signing_key"] else (secrets.token_bytes(32) if not v["connect"] else None)
-    link = await Link.open(url, tlog_path=log_dir / "flight.tlog", wanted_sysids=wanted, signing_key=key)
+    base = {"mission": name, "log_dir": str(log_dir), "version": __version__, "started": started,
+            "config": config.for_summary(v)}
+    summary_path = log_dir / "summary.json"
+    write_json(summary_path, {**base, "end_reason": "connecting", "exit_code": None})
+    try:
+        link = await Link.open(url, tlog_path=log_dir / "flight.tlog", wanted_sysids=wanted, signing_key=key)
+    except ApfError as exc:  # no link, no flight: the summary says why
+        print(f"apf-gcs: error: {exc}", file=sys.stderr)
+        summary = {**base, "end_reason": "no vehicle", "error": str(exc), "exit_code": exc.exit_code}
+        write_json(summary_path, summary)
+        return exc.exit_code, summary
     target: TargetSource
     if target_spec[0] == "mission" and traj is not None:
         target = MissionTarget(traj) if not alt_offset else Offset(MissionTarget(traj), (0.0, 0.0, alt_offset))
@@ -118,6 +129,7 @@ async def run_flight(values: dict[str, Any]) -> tuple[int, dict]:
                                prefer=v["target_message"])
     session = Session(link, cfg, target, traj.duration_s if traj is not None else None,
                       csv_path=log_dir / f"{name}.csv", quiet=v["quiet"])
+    session.progress = lambda: write_json(summary_path, {**base, **progress_summary(session, name), "exit_code": None})
     sim = None
     code = 0
     try:
@@ -147,10 +159,28 @@ async def run_flight(values: dict[str, Any]) -> tuple[int, dict]:
     else:
         metrics_from = traj.start_delay_s if traj is not None and target_spec[0] == "mission" else 0.0
     summary = write_logs(session, log_dir, name, metrics_from)
-    summary.update(exit_code=code, log_dir=str(log_dir), version=__version__, started=started,
-                   config=config.for_summary(v))
-    (log_dir / "summary.json").write_text(json.dumps(summary, indent=1) + "\n", encoding="utf-8")
+    summary.update(exit_code=code, **base)
+    write_json(summary_path, summary)
     return code, summary
+
+
+def write_json(path: Path, doc: dict) -> None:
+    """Write a JSON file whole or not at all (a kill mid-write leaves the previous one)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(json_safe(doc), indent=1, allow_nan=False) + "\n", encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def json_safe(value):
+    """The value with every non-finite float as null: JSON has no NaN or infinity."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    return value
 
 
 def start_bundled_sim(port: int, cfg, traj, speedup: float, sim_params: list[str], log_dir: Path,

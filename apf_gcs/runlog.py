@@ -46,11 +46,16 @@ class RowLog:
         n = len(self.columns)
         return np.frombuffer(self._data, dtype=float)[start * n:].reshape(-1, n).copy()
 
+    def clear(self) -> None:
+        del self._data[:]
+
 
 class CsvStream:
-    """A CSV written as it grows: the header at once, rows appended and flushed
-    by the session's logger task, so a killed process loses at most the last
-    half second."""
+    """A CSV written as it grows: the header at once, then rows appended and
+    flushed by the session (every second of vehicle time and half second of
+    wall time), so a killed process loses at most that. The rows written are
+    dropped from memory: a flight of hours keeps a flat footprint, and its
+    metrics and figure are made from the file at the end (:meth:`read`)."""
 
     def __init__(self, path: Path, columns: tuple[str, ...]) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -61,15 +66,23 @@ class CsvStream:
         self.written = 0
 
     def append(self, rows: RowLog) -> None:
-        """Write the rows not yet written, and flush."""
-        new = rows.array(self.written)
+        """Write the rows held, flush, and let them go."""
+        new = rows.array()
         self._w.writerows([repr(v) for v in row] for row in new.tolist())
         self.written += len(new)
+        rows.clear()
         self._f.flush()
 
     def close(self) -> None:
         if not self._f.closed:
             self._f.close()
+
+    def read(self, n_columns: int) -> np.ndarray:
+        """Every row written, back from the file, as an (n, columns) array."""
+        self._f.flush()
+        if self.written == 0:
+            return np.empty((0, n_columns))
+        return np.loadtxt(self.path, delimiter=",", skiprows=1, ndmin=2)
 
 
 def write_figure(outdir: Path, name: str, log: np.ndarray, tracking_from_s: float, title: str | None = None) -> Path:

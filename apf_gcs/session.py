@@ -34,6 +34,9 @@ __all__ = ["LIVE_COLUMNS", "Session", "write_logs", "FlightConfig", "wall_timeou
 LIVE_COLUMNS = LOG_COLUMNS + ("vehicle_time_ms", "rx_to_tx_ms", "tx_mono_s")
 TICK_S = 0.02  # wall seconds between the machine's ticks
 SETPOINTS = (SendVelocity, SendAttitude)
+FLUSH_VEHICLE_MS = 1000.0  # the CSV and .tlog are flushed every vehicle second (and every LOG_WALL_S)
+LOG_WALL_S = 0.5
+SUMMARY_WALL_S = 2.0  # the summary so far is rewritten this often (a kill -9 leaves it)
 DRAIN_BEFORE_TICK = 20_000  # messages read before a tick judges timeouts: a full UDP buffer, and bounded
 
 
@@ -49,7 +52,9 @@ class Session:
         self.status_line = status_line and not quiet and sys.stderr.isatty()
         self.quiet = quiet
         self.peer_gone: Callable[[], str | None] = lambda: None  # a bundled simulator's exit, as a reason
+        self.progress: Callable[[], None] = lambda: None  # writes the summary so far (set by the caller)
         self._done = asyncio.Event()
+        self._flushed_vehicle_ms = -math.inf
 
     @property
     def stats(self):
@@ -93,6 +98,10 @@ class Session:
             elif isinstance(a, LogRow):
                 tx = time.monotonic()
                 self.rows.append(a.values + [(tx - a.rx_mono_s) * 1000.0, tx])
+                vehicle_ms = a.values[-1]
+                if vehicle_ms - self._flushed_vehicle_ms >= FLUSH_VEHICLE_MS:  # at any speed-up
+                    self._flushed_vehicle_ms = vehicle_ms
+                    self.flush_logs()
             elif isinstance(a, SendCommand):
                 self.link.command_long(sysid, compid, a.command, a.params, a.confirmation)
             elif isinstance(a, SendHeartbeat):
@@ -123,11 +132,16 @@ class Session:
 
     # --- background tasks ------------------------------------------------------------
     async def logger_loop(self) -> None:
-        """Stream the control-loop CSV and flush the .tlog twice a second."""
+        """Stream the control-loop CSV and flush the .tlog (twice a wall second, besides every
+        vehicle second); rewrite the summary so far every SUMMARY_WALL_S."""
+        next_summary = time.monotonic() + SUMMARY_WALL_S
         try:
             while True:
-                await asyncio.sleep(0.5)
+                await asyncio.sleep(LOG_WALL_S)
                 self.flush_logs()
+                if time.monotonic() >= next_summary:
+                    next_summary += SUMMARY_WALL_S
+                    self.progress()
         finally:
             self.flush_logs()
 
@@ -188,7 +202,22 @@ class Session:
         return self.flight.outcome
 
     def log_array(self) -> np.ndarray:
+        """The whole control-loop log: from the CSV when streaming to one, else from memory."""
+        if self.csv is not None:
+            self.flush_logs()
+            return self.csv.read(len(LIVE_COLUMNS))
         return self.rows.array()
+
+
+def progress_summary(session: Session, name: str) -> dict[str, Any]:
+    """What a summary says before the metrics: the end so far ("in flight" until there is one)."""
+    f = session.flight
+    return {"mission": name, "end_reason": session.end_reason if f.outcome is not None else "in flight",
+            "phase": f.phase.value, "autopilot": f.profile.name if f.profile is not None else None,
+            "final_mode": f.mode_name, "final_armed": f.v.armed, "rows": (session.csv.written if session.csv
+                                                                          else len(session.rows)),
+            "flight_stats": dict(f.stats), "target_stats": dict(session.target.stats),
+            "link_stats": dict(session.link.stats)}
 
 
 def write_logs(session: Session, log_dir: Path, name: str, tracking_from_s: float) -> dict:
@@ -198,11 +227,8 @@ def write_logs(session: Session, log_dir: Path, name: str, tracking_from_s: floa
 
     log = session.log_array()
     f = session.flight
-    summary: dict[str, Any] = {"mission": name, "end_reason": session.end_reason,
-               "autopilot": f.profile.name if f.profile is not None else None, "final_mode": f.mode_name,
-               "final_armed": f.v.armed}
+    summary = progress_summary(session, name)
     if session.csv is not None:
-        session.flush_logs()
         session.csv.close()
         summary["csv"] = str(session.csv.path)
     if len(log):

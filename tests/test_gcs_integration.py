@@ -250,13 +250,25 @@ def test_an_lps_port_in_use_is_a_one_line_error_with_logs(tmp_path):
 
 
 def test_a_killed_controller_leaves_readable_logs(tmp_path):
-    flight = gcs("--mission", str(MISSIONS / "circle.yaml"), "--speedup", "10", log_dir=tmp_path)
+    flight = gcs("--mission", str(MISSIONS / "circle.yaml"), "--speedup", "20", log_dir=tmp_path)
     csv_path = tmp_path / "circle.csv"
     wait_for_rows(csv_path, 100, flight)
+    time.sleep(0.3)  # not a readiness wait: the kill lands at some moment past a flush
     flight.kill()  # SIGKILL: no cleanup at all
     flight.communicate(timeout=10)
     lines = csv_path.read_text().splitlines()
     assert len(lines) > 100 and all(len(ln.split(",")) == len(lines[0].split(",")) for ln in lines[:-1])
+    # the CSV is flushed every vehicle second: at speed-up 20, the .tlog's newest position (flushed
+    # on wall time and by its own buffer) is at most about a second of vehicle time past it
+    header = lines[0].split(",")
+    last_row_ms = float(lines[-2 if len(lines[-1].split(",")) != len(header) else -1].split(",")[
+        header.index("vehicle_time_ms")])
+    newest_ms = max(m.time_boot_ms for m in tlog_messages(tmp_path / "flight.tlog")
+                    if m.get_type() == "LOCAL_POSITION_NED")
+    assert newest_ms - last_row_ms <= 1000 + 100, (newest_ms, last_row_ms)
+    # and the summary so far is there, valid JSON, saying the flight did not end
+    progress = json.loads((tmp_path / "summary.json").read_text())
+    assert progress["exit_code"] is None and progress["end_reason"] == "in flight"
     kinds = {m.get_type() for m in tlog_messages(tmp_path / "flight.tlog")}
     assert {"SET_POSITION_TARGET_LOCAL_NED", "LOCAL_POSITION_NED"} <= kinds
     # the bundled simulator (in a session of its own) notices it was orphaned and stops
@@ -280,7 +292,8 @@ def test_a_refused_command_is_exit_4_and_leaves_the_vehicle_disarmed(tmp_path):
     assert (stats["armed"], stats["landed"]) == (False, "ON_GROUND")
 
 
-SOAK_S = 3600 if __import__("os").environ.get("APF_LONG") else 300
+# CI: 300 s of vehicle time at speed-up 30; APF_LONG=1: the 30-minute soak, 36,000 s at speed-up 20
+SOAK_S, SOAK_SPEEDUP = (36000, 20) if __import__("os").environ.get("APF_LONG") else (300, 30)
 
 
 def rss_mb(pid: int) -> float | None:
@@ -301,13 +314,13 @@ def test_soak_a_long_flight_keeps_its_schedule_and_its_memory(tmp_path):
     mission = tmp_path / "soak.yaml"
     mission.write_text(f"start_m: [0.5, 0.5, 1.0]\nstart_delay_s: 5\nduration_s: {SOAK_S}\n"
                        f"path:\n  - figure_eight: {{center_m: [0.5, 0.5], radius_m: 2.0, turns: {SOAK_S // 30}}}\n")
-    flight = gcs("--mission", str(mission), "--speedup", "30", log_dir=tmp_path / "logs")
+    flight = gcs("--mission", str(mission), "--speedup", str(SOAK_SPEEDUP), log_dir=tmp_path / "logs")
     rss = []
     while flight.poll() is None:
         if (r := rss_mb(flight.pid)) is not None:
             rss.append(r)
         time.sleep(0.5)
-    rc, summary, err = finish(flight, timeout_s=SOAK_S / 30 * 3 + 60)
+    rc, summary, err = finish(flight, timeout_s=SOAK_S / SOAK_SPEEDUP * 3 + 60)
     assert rc == 0, err
     assert summary["steps"] == pytest.approx(SOAK_S * 20, rel=0.005)  # 20 Hz of vehicle time, no drift
     assert summary["hold_setpoints"] == 3  # only the three stop setpoints at the end
@@ -321,13 +334,11 @@ def test_soak_a_long_flight_keeps_its_schedule_and_its_memory(tmp_path):
     assert sum(g == 50 for g in gaps) / len(gaps) >= 0.99
     assert max(gaps) < 2000
     assert summary["rms_error_m"] < 0.3
-    # while tracking (leaving out the start and the figure drawn at the end) memory grows
-    # by the flat row log only: 8 bytes a value; twice that for the array's spare room, plus 10 MB
-    from apf_gcs.session import LIVE_COLUMNS
-
-    budget_mb = 2 * SOAK_S * 20 * len(LIVE_COLUMNS) * 8 / 2**20 + 10
+    # while tracking (leaving out the start, and the end, when the log is read back for the metrics
+    # and the figure) memory is flat: the rows stream to the CSV and leave memory every vehicle second
     tracking = rss[len(rss) // 5: len(rss) * 9 // 10]
-    assert max(tracking) - min(tracking) < budget_mb
+    print(f"soak: RSS {min(tracking):.1f}..{max(tracking):.1f} MB over {len(tracking) / 2:.0f} s of tracking")
+    assert max(tracking) - min(tracking) < 8.0
 
 
 def test_the_bundled_simulator_dying_ends_the_flight_at_once(tmp_path):
