@@ -253,6 +253,8 @@ class Flight:
         self._phase_s = 0.0  # when the phase began (wall)
         self._deadline_s = math.inf  # of the phase's wait (wall)
         self._call: _Call | None = None
+        self._takeoff_z0_m: float | None = None
+        self._refusal_wait_s: float | None = None
         self._config_queue: list[tuple[str, int, tuple[float, ...]]] = []
         self._watch_mode: int | None = None  # the mode we confirmed; any other is a takeover
         self._armed_seen = False
@@ -680,15 +682,33 @@ class Flight:
         self._takeoff_deadline_ms = None
         p = self.v.position_enu_m or (0.0, 0.0, 0.0)
         self._takeoff_xy = (p[0], p[1])
+        self._takeoff_z0_m = p[2]
+        self._refusal_wait_s = None
         if self.ap.takeoff_by_command:
             self._command("NAV_TAKEOFF", mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, self.cfg.takeoff_alt_m)
         else:
             self._call = None
             self.airborne = True  # PX4 spools up and climbs on our setpoints from now on
 
+    def _leaving_ground(self) -> bool:
+        p, xy0 = self.v.position_enu_m, self._takeoff_z0_m
+        climbing = p is not None and xy0 is not None and p[2] > xy0 + 0.1
+        return climbing or self.v.landed_state in (mavlink.MAV_LANDED_STATE_TAKEOFF, mavlink.MAV_LANDED_STATE_IN_AIR)
+
     def _run_takeoff(self, now: float) -> None:
         if self.ap.takeoff_by_command and not self.airborne:
             state = self._poll_call(now)
+            if state == "refused" and self.call.sent > 1:
+                # a resend whose first copy was obeyed (its ACK lost) is refused as "already
+                # flying", on ArduCopter as here: the vehicle leaving the ground says so
+                if self._leaving_ground():
+                    state = "accepted"
+                    self.stats["takeoff_resend_refused_while_climbing"] += 1
+                else:
+                    if self._refusal_wait_s is None:
+                        self._refusal_wait_s = now + self.wall(self.cfg.mode_timeout_s)
+                    if now < self._refusal_wait_s:
+                        return
             if state == "refused":
                 raise self._refused(now)
             if state == "timeout":

@@ -122,6 +122,9 @@ class FakeVehicle:
         if cmd == mavlink.MAV_CMD_NAV_TAKEOFF:
             if self.px4 or self.mode != ARDUPILOT.mode_number("GUIDED") or not self.armed:
                 return FAILED
+            if self.climbing_to is not None or self.pos[2] > 0.05:
+                self.statustext.append("Takeoff: already flying")  # ArduCopter: land_complete is false
+                return FAILED
             self.climbing_to = p[6]
             return ACCEPTED
         return ACCEPTED  # stream rates, REQUEST_MESSAGE
