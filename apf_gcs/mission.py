@@ -56,6 +56,7 @@ from .argtypes import strict_float
 from .errors import MissionError
 from .frames import Vec3
 
+SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 MAX_MISSION_BYTES = 1 << 20
 MAX_RECORDED_BYTES = 50 << 20
 MAX_RECORDED_ROWS = 1_000_000
@@ -308,9 +309,10 @@ def read_bounded(path: Path, max_bytes: int) -> bytes:
 
 
 def parse_yaml(text: str):
-    """YAML's safe loader; ValueError naming the problem (and its line) for any bad document."""
+    """YAML's safe loader (libyaml's, where PyYAML has it: fast, and bounded in nesting);
+    ValueError naming the problem (and its line) for any bad document."""
     try:
-        return yaml.safe_load(text)
+        return yaml.load(text, Loader=SAFE_LOADER)  # noqa: S506 - a safe loader
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}: " if mark else ""

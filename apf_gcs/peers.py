@@ -167,12 +167,13 @@ class DatagramPeers:
             except OSError:  # ECONNREFUSED after a send to a closed port, and the like
                 self.stats["socket_errors"] += 1
                 break
-            self.stats["datagrams"] += 1
             out += self.datagram(data, addr)
         return out
 
     def datagram(self, data: bytes, addr: tuple) -> list:
-        """One datagram's accepted messages; what is refused is counted."""
+        """One datagram's accepted messages; what is refused is counted (every datagram adds to
+        ``frames``, a refusal's count, or ``datagrams_without_frames``)."""
+        self.stats["datagrams"] += 1
         parser = self.parsers.get(addr)
         if parser is None and self.complete:
             self.stats["ignored_stranger_datagrams"] += 1
@@ -188,7 +189,9 @@ class DatagramPeers:
         if leftover:
             self.stats["truncated_frames"] += 1
         self._empty(p)
-        out = []
+        out: list = []
+        if not msgs and not leftover:
+            self.stats["datagrams_without_frames"] += 1
         for m in msgs:
             kind = m.get_type()
             if kind == "BAD_DATA" or kind.startswith("UNKNOWN_"):
@@ -198,6 +201,7 @@ class DatagramPeers:
                 self.stats["mavlink1_frames"] += 1
             if self._admit(m.get_srcSystem(), addr):
                 out.append(m)
+                self.stats["frames"] += 1
             else:
                 self.stats["ignored_foreign_frames"] += 1
         return out

@@ -47,7 +47,7 @@ def test_that_simulate_ignores_flight_keys_with_a_note(tmp_path):
     ("json: yes please\n", "json: must be true or false"), ("sysid: 1e400\n", "sysid: not a whole number"),
     ("v_max_m_s: " + "9" * 400 + "\n", "v_max_m_s: must be finite"),
     ("v_max_m_s: " + "9" * 5000 + "\n", "parameter file: invalid YAML: .*4300 digits"),
-    ("a: " + "[" * 5000 + "\n", "parameter file: invalid YAML"),
+    ("a: " + "[" * 5000 + "\n", "parameter file: line 1: invalid YAML: exceeded maximum nesting depth"),
 ])
 def test_that_a_bad_params_file_is_one_clear_error(tmp_path, text, message):
     (tmp_path / "bad.yaml").write_text(text)

@@ -3,10 +3,8 @@
 import hashlib
 import math
 import os
-import random
 import signal
 import socket
-import struct
 import subprocess
 import sys
 import time
@@ -262,48 +260,11 @@ def test_speedup_puts_sim_time_in_every_timestamp():
 FUZZ_N = 100_000 if os.environ.get("APF_LONG") else 10_000
 
 
-def fuzz_datagrams(n: int, seed: int = 1):
-    """Random bytes, truncated and corrupted real frames, unknown ids, bad CRCs."""
-    from pymavlink.dialects.v20 import ardupilotmega as m2
+def fuzz_datagrams(n: int):
+    """Random bytes, truncated and corrupted real frames, unknown ids, bad CRCs, garbage values."""
+    from fuzzing import gcs_frames, mavlink_inputs
 
-    rng = random.Random(seed)
-    enc = m2.MAVLink(None, srcSystem=255, srcComponent=190)
-    real = [
-        enc.set_position_target_local_ned_encode(0, 1, 1, 1, 1479, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0),
-        enc.set_attitude_target_encode(0, 1, 1, 0, [1, 0, 0, 0], 0, 0, 0, 0.5),
-        enc.command_long_encode(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0),
-        enc.param_set_encode(1, 1, b"GUID_TIMEOUT", 2.0, 9),
-    ]
-    frames = [msg.pack(enc) for msg in real]
-    for i in range(n):
-        kind = i % 6
-        f = bytearray(rng.choice(frames))
-        if kind == 0:
-            yield bytes(rng.getrandbits(8) for _ in range(rng.randint(0, 300)))
-        elif kind == 1:
-            yield bytes(f[: rng.randint(1, len(f) - 1)])  # truncated
-        elif kind == 2:
-            f[rng.randrange(10, len(f) - 2)] ^= 1 + rng.getrandbits(7)  # payload flip: bad CRC
-            yield bytes(f)
-        elif kind == 3:
-            f[7:10] = struct.pack("<I", rng.randint(20000, 0xFFFFFF))[:3]  # unknown message id
-            yield bytes(f)
-        elif kind == 4:
-            yield bytes([0xFD, rng.getrandbits(8)]) + bytes(rng.getrandbits(8) for _ in range(rng.randint(0, 40)))
-        else:
-            # a valid frame with garbage floats (NaN, inf, huge) re-signed with a correct CRC
-            vals = [rng.choice([float("nan"), float("inf"), -1e30, 1e30, rng.uniform(-1e3, 1e3)]) for _ in range(7)]
-            msg = rng.choice([
-                enc.set_position_target_local_ned_encode(0, 1, 1, rng.randint(0, 20), rng.getrandbits(16), *vals[:3],
-                                                         *vals[3:6], 0, 0, 0, vals[6], vals[0]),
-                enc.set_attitude_target_encode(0, 1, 1, rng.getrandbits(8), vals[:4], *vals[4:7], vals[0]),
-                enc.command_long_encode(1, 1, rng.choice([400, 176, 22, 21, 511, 512, 520, 0]), 0, *vals),
-                enc.command_int_encode(1, 1, 0, rng.choice([400, 176, 22, 511]), 0, 0, *vals[:4], 0, 0, vals[6]),
-                enc.request_data_stream_encode(1, 1, rng.getrandbits(8), rng.getrandbits(16), rng.getrandbits(8)),
-                enc.param_request_read_encode(1, 1, bytes(rng.getrandbits(7) | 1 for _ in range(16)),
-                                              rng.randint(-32768, 32767)),
-            ])
-            yield msg.pack(enc)
+    return mavlink_inputs(n, *gcs_frames())
 
 
 @pytest.mark.slow
