@@ -85,6 +85,32 @@ def enable_signing(mav, key: bytes, link_id: int = 0, signing=None) -> None:
     s.secret_key, s.sign_outgoing, s.link_id = key, True, link_id
     s.allow_unsigned_callback = None  # unsigned (and MAVLink 1) frames raise "Invalid signature"
     s.timestamp = max(s.timestamp, signing_timestamp_now())
+    guard_replay_window(mav)
+
+
+def guard_replay_window(parser) -> None:
+    """Only a good signature moves a stream's timestamp.
+
+    pymavlink records a frame's timestamp for its stream before it checks the
+    signature, so one forged frame with a far-future timestamp would make every
+    real frame of that stream "too old" from then on. Here a failed check puts the
+    stream's timestamp back.
+    """
+    check = parser.check_signature
+
+    def checked(msgbuf, src_system: int, src_component: int) -> bool:
+        streams = parser.signing.stream_timestamps
+        key = (msgbuf[-13], src_system, src_component)
+        before = streams.get(key)
+        ok = check(msgbuf, src_system, src_component)
+        if not ok:
+            if before is None:
+                streams.pop(key, None)
+            else:
+                streams[key] = before
+        return ok
+
+    parser.check_signature = checked
 
 
 def count_refusal(stats: Counter, msg) -> None:
@@ -133,6 +159,7 @@ class DatagramPeers:
         p = mavlink.MAVLink(None, self.conn.mav.srcSystem, self.conn.mav.srcComponent)
         p.robust_parsing = True
         p.signing = self.conn.mav.signing  # one signing state: keys, streams, and the send timestamp follow
+        guard_replay_window(p)
         return p
 
     @staticmethod
