@@ -112,6 +112,7 @@ class Phase(enum.Enum):
 
 
 LINK_WATCHED = (Phase.PRESTREAMING, Phase.SWITCHING, Phase.ARMING, Phase.TAKING_OFF, Phase.TRACKING)
+MAX_PARAMS = 2000  # PARAM_VALUEs kept (ArduCopter has about 1,300 parameters)
 SETUP_PHASES = (Phase.PRESTREAMING, Phase.SWITCHING, Phase.ARMING, Phase.TAKING_OFF)  # commands retried to the deadline
 
 
@@ -367,7 +368,10 @@ class Flight:
             if hasattr(self.target, "set_home"):
                 self.target.set_home(*self.v.home)
         elif isinstance(ev, tm.ParamValue):
-            self.v.params[ev.name] = ev.value
+            if ev.name in self.v.params or len(self.v.params) < MAX_PARAMS:  # bounded: names come off the wire
+                self.v.params[ev.name] = ev.value
+            else:
+                self.stats["params_not_kept"] += 1
         self._step(now)
 
     def tick(self, now: float) -> None:
