@@ -50,3 +50,45 @@ def strict_float(text: str) -> float:
     if not math.isfinite(x):
         raise ValueError(f"out of range: {text!r}")
     return x
+
+
+ACCEPTED_FORMS = ("udpin:HOST:PORT", "udp:HOST:PORT (both listen)", "udpout:HOST:PORT", "tcp:HOST:PORT",
+                  "tcpin:HOST:PORT", "/dev/ttyACM0[,BAUD]", "MAVSDK's udp://[HOST]:PORT, udpin://, udpout://, "
+                  "tcp://HOST:PORT, serial:///dev/ttyACM0[:BAUD]")
+
+
+def connection_string(text: str) -> str:
+    """A vehicle connection as pymavlink spells it, from its own form or MAVSDK's; ValueError
+    naming the string and the accepted forms otherwise."""
+    def bad(why: str) -> ValueError:
+        return ValueError(f"{text!r}: {why} (accepted: {'; '.join(ACCEPTED_FORMS)})")
+
+    t = text.strip()
+    if "://" in t:  # MAVSDK: udp:// and udpin:// listen, udpout:// and tcp:// connect
+        scheme, _, rest = t.partition("://")
+        if scheme == "serial":
+            dev, _, baud = rest.rpartition(":") if rest.count(":") == 1 else (rest, "", "")
+            if not dev.startswith("/"):
+                raise bad("a serial device is an absolute path")
+            if baud and not baud.isdigit():
+                raise bad(f"the baud rate {baud!r} is not a number")
+            return f"{dev},{baud}" if baud else dev
+        kinds = {"udp": "udpin", "udpin": "udpin", "udpout": "udpout", "tcp": "tcp", "tcpin": "tcpin"}
+        if scheme not in kinds:
+            raise bad(f"unknown scheme {scheme}://")
+        host, _, port = rest.rpartition(":")
+        t = f"{kinds[scheme]}:{host or ('0.0.0.0' if kinds[scheme] in ('udpin', 'tcpin') else '127.0.0.1')}:{port}"
+    if t.startswith("/") or t.upper().startswith("COM"):  # a serial device, optionally ",BAUD"
+        dev, _, baud = t.partition(",")
+        if baud and not baud.isdigit():
+            raise bad(f"the baud rate {baud!r} is not a number")
+        return t
+    kind, sep, rest = t.partition(":")
+    if not sep or kind not in ("udpin", "udpout", "udp", "tcp", "tcpin", "udpbcast"):
+        raise bad("unknown form")
+    host, sep, port = rest.rpartition(":")
+    if not sep or not host:
+        raise bad("expected KIND:HOST:PORT")
+    if not port.isdigit() or not 0 <= int(port) <= 65535:
+        raise bad(f"the port {port!r} is not in 0..65535")
+    return f"{kind}:{host}:{int(port)}"

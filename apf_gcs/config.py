@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 
-from .argtypes import OneLineParser, number
+from .argtypes import OneLineParser, connection_string, number
 from .errors import ConfigError
 from .law import LawParams, VehicleScales
 from .mission import parse_yaml, read_bounded
@@ -101,6 +101,13 @@ def _sim_param(text: str) -> str:
     return f"{name}={v!r}"
 
 
+def _connection(text: str) -> str:
+    try:
+        return connection_string(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def _text(text: str) -> str:
     return text
 
@@ -137,7 +144,7 @@ class Option:
 
 LAW = "tracking law (Kownacki 2024)"
 OPTIONS: tuple[Option, ...] = (
-    Option("connect", "--connect", _text, None, "pymavlink connection string of the vehicle (udp:127.0.0.1:14550, "
+    Option("connect", "--connect", _connection, None, "pymavlink connection string of the vehicle (udp:127.0.0.1:14550, "
            "tcp:HOST:PORT, /dev/ttyACM0,115200)", scopes=frozenset({FLY}),
            default_doc="the bundled apf-sim, started on a free loopback port"),
     Option("mission", "--mission", Path, None, "mission YAML: the virtual target and its timeline",

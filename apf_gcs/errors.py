@@ -81,3 +81,9 @@ class SimulatorExited(ApfError):
     """The bundled apf-sim stopped: there is no vehicle any more."""
 
     exit_code = 3
+
+
+class VehicleUnreachable(ApfError):
+    """The connection to the vehicle cannot be made: refused, no route, no such serial device."""
+
+    exit_code = 3

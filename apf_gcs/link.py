@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import errno
 import os
 import socket
 import struct
@@ -41,8 +42,9 @@ os.environ["MAVLINK20"] = "1"
 from pymavlink import mavutil  # noqa: E402
 
 from . import telemetry as tm  # noqa: E402
+from .argtypes import connection_string  # noqa: E402
 from .peers import DatagramPeers, enable_signing, count_refusal  # noqa: E402
-from .errors import ConfigError, LinkTimeout  # noqa: E402
+from .errors import ConfigError, LinkTimeout, VehicleUnreachable  # noqa: E402
 
 mavlink = mavutil.mavlink
 
@@ -167,11 +169,24 @@ class Link:
                                               dialect="ardupilotmega", autoreconnect=True, retries=1)
 
         try:
+            url = connection_string(url)
+        except ValueError as exc:
+            raise ConfigError(f"--connect {exc}") from None
+        try:
             conn = await asyncio.wait_for(asyncio.to_thread(connect), timeout_s)
         except TimeoutError:
             raise LinkTimeout(f"the connection {url}", timeout_s) from None
-        except (OSError, ValueError, OverflowError) as exc:
-            raise ConfigError(f"cannot open {url}: {getattr(exc, 'strerror', None) or exc}") from None
+        except OSError as exc:
+            why = exc.strerror or str(exc)
+            if exc.errno in (errno.EADDRINUSE, errno.EADDRNOTAVAIL, errno.EACCES):  # ours to fix: a bind
+                raise ConfigError(f"cannot open {url}: {why} (the address {url.split(':', 1)[-1]})") from None
+            raise VehicleUnreachable(f"cannot reach the vehicle at {url}: {why}") from None
+        except ModuleNotFoundError as exc:
+            raise ConfigError(f"cannot open {url}: {exc} (pip install pyserial)") from None
+        except (ValueError, OverflowError) as exc:
+            raise ConfigError(f"cannot open {url}: {exc}") from None
+        except Exception as exc:  # noqa: BLE001 - pyserial's SerialException and kin: one line, exit 3
+            raise VehicleUnreachable(f"cannot reach the vehicle at {url}: {exc}") from None
         conn.mav.robust_parsing = True
         conn.first_byte = False
         sock = getattr(conn, "port", None)

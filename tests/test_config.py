@@ -73,3 +73,24 @@ def test_that_the_summarys_config_reads_back_as_a_params_file(tmp_path):
     for key in v:
         if key not in config.NOT_FROM_SUMMARY:
             assert again[key] == (v[key].resolve() if isinstance(v[key], Path) else v[key]), key
+
+
+@pytest.mark.parametrize(("given", "pymavlink_form"), [
+    ("udpin:127.0.0.1:14540", "udpin:127.0.0.1:14540"), ("tcp:localhost:5760", "tcp:localhost:5760"),
+    ("udp://:14540", "udpin:0.0.0.0:14540"), ("udpin://127.0.0.1:14550", "udpin:127.0.0.1:14550"),
+    ("udpout://10.0.0.2:14550", "udpout:10.0.0.2:14550"), ("tcp://127.0.0.1:5760", "tcp:127.0.0.1:5760"),
+    ("serial:///dev/ttyACM0:57600", "/dev/ttyACM0,57600"), ("/dev/ttyUSB0,115200", "/dev/ttyUSB0,115200"),
+])
+def test_that_connection_strings_are_read_in_pymavlinks_and_mavsdks_forms(given, pymavlink_form):
+    assert resolve(config.FLY, "--connect", given)["connect"] == pymavlink_form
+
+
+@pytest.mark.parametrize(("given", "why"), [("foo:bar", "unknown form"), ("udp:14550", "expected KIND:HOST:PORT"),
+                                             ("tcp:host:99999", "not in 0..65535"), ("ftp://x:1", "unknown scheme"),
+                                             ("serial://ttyS0", "absolute path"), ("/dev/ttyS0,fast", "baud rate")])
+def test_that_a_bad_connection_string_is_one_line_naming_it_and_the_accepted_forms(given, why, capsys):
+    with pytest.raises(SystemExit) as exc:
+        resolve(config.FLY, "--connect", given)
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and why in err and repr(given) in err and "accepted: udpin:HOST:PORT" in err
+    assert err.count("\n") == 1

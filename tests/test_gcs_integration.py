@@ -2,6 +2,7 @@
 
 import json
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -17,8 +18,11 @@ pytestmark = pytest.mark.integration
 SPEEDUP = "20"
 
 
-@pytest.mark.parametrize("output", ["velocity", "attitude"])
-@pytest.mark.parametrize("mission", ["rectangle", "triangle", "circle", "figure_eight"])
+# every mission in velocity output (the default); attitude output, which flies at speed-up 10 and so
+# takes twice as long, on a mission with corners and one without (all eight: benchmarks/live_vs_offline.py)
+@pytest.mark.parametrize(("mission", "output"), [(m, "velocity") for m in ("rectangle", "triangle", "circle",
+                                                                            "figure_eight")]
+                         + [("rectangle", "attitude"), ("figure_eight", "attitude")])
 def test_flight_tracks_like_the_offline_simulation(tmp_path, mission, output):
     path = MISSIONS / f"{mission}.yaml"
     # attitude output is open loop on the tilt: every millisecond of wall latency is speed-up times
@@ -213,6 +217,19 @@ def test_no_vehicle_is_a_clear_error_and_exit_3(tmp_path):
     assert r.stderr.strip() == "apf-gcs: error: timed out after 1 s waiting for a heartbeat from system 1"
 
 
+def test_a_refused_connection_is_exit_3_with_a_summary(tmp_path):
+    with socket.socket() as s:  # a port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    r = subprocess.run([sys.executable, "-m", "apf_gcs", "--connect", f"tcp://127.0.0.1:{port}", "--mission",
+                        str(MISSIONS / "circle.yaml"), "--log-dir", str(tmp_path), "--quiet"],
+                       capture_output=True, text=True, timeout=30)
+    assert r.returncode == 3
+    assert r.stderr.strip() == f"apf-gcs: error: cannot reach the vehicle at tcp:127.0.0.1:{port}: Connection refused"
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert (summary["exit_code"], summary["end_reason"]) == (3, "no vehicle")
+
+
 @pytest.mark.parametrize(("args", "message"), [
     (["--rate", "5"], "must be in 10..100 Hz"),
     (["--rate", "nan"], "must be finite"),
@@ -223,8 +240,8 @@ def test_no_vehicle_is_a_clear_error_and_exit_3(tmp_path):
     (["--v-max", "inf"], "must be finite"),
     ([], "--mission FILE is needed"),
     (["--mission", "missing.yaml"], "missing.yaml: no such file"),
-    (["--connect", "bogus:x", "--mission", "missions/circle.yaml"], "cannot open bogus:x"),
-    (["--connect", "udpin:127.0.0.1:99999", "--mission", "missions/circle.yaml"], "cannot open udpin:127.0.0.1:99999"),
+    (["--connect", "bogus:x", "--mission", "missions/circle.yaml"], "'bogus:x': unknown form (accepted: "),
+    (["--connect", "udpin:127.0.0.1:99999", "--mission", "missions/circle.yaml"], "the port '99999' is not in"),
 ])
 def test_bad_flags_are_one_line_errors(tmp_path, args, message):
     r = subprocess.run([sys.executable, "-m", "apf_gcs", *args, "--log-dir", str(tmp_path), "--quiet"],
@@ -357,12 +374,12 @@ def test_a_flight_starts_and_finishes_through_a_lossy_delayed_link(tmp_path):
     """20 % loss each way, 100 +- 50 ms of delay (so reordered), through apf_sim.faultproxy.
     Ten such flights are benchmarks/lossy_link.py's; this is one."""
     sim_port, proxy_port = free_udp_port(), free_udp_port()
-    vehicle = sim("--mavlink", f"udpin:127.0.0.1:{sim_port}", "--speedup", "2")
+    vehicle = sim("--mavlink", f"udpin:127.0.0.1:{sim_port}", "--speedup", "3")
     proxy = fault_proxy(proxy_port, sim_port, "--loss", "0.2", "--delay-ms", "100", "--jitter-ms", "50",
                         "--seed", "1")
     try:
         rc, summary, err = finish(gcs("--connect", f"udpout:127.0.0.1:{proxy_port}", "--mission",
-                                      str(MISSIONS / "circle.yaml"), "--speedup", "2", "--duration", "30",
+                                      str(MISSIONS / "circle.yaml"), "--speedup", "3", "--duration", "20",
                                       log_dir=tmp_path), timeout_s=240)
     finally:
         pstats = proxy_stats(stop(proxy))
