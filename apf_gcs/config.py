@@ -144,8 +144,8 @@ class Option:
 
 LAW = "tracking law (Kownacki 2024)"
 OPTIONS: tuple[Option, ...] = (
-    Option("connect", "--connect", _connection, None, "pymavlink connection string of the vehicle (udp:127.0.0.1:14550, "
-           "tcp:HOST:PORT, /dev/ttyACM0,115200)", scopes=frozenset({FLY}),
+    Option("connect", "--connect", _connection, None, "the vehicle's connection string, pymavlink's (udpin:HOST:PORT, "
+           "tcp:HOST:PORT, /dev/ttyACM0,115200) or MAVSDK's (udp://:14540)", scopes=frozenset({FLY}),
            default_doc="the bundled apf-sim, started on a free loopback port"),
     Option("mission", "--mission", Path, None, "mission YAML: the virtual target and its timeline",
            scopes=frozenset({FLY})),

@@ -92,7 +92,7 @@ def main() -> None:
     for strangers in (False, True):
         s = flight(a, strangers)
         seen = s["link_stats"].get("ignored_stranger_datagrams", 0) + s["link_stats"].get("ignored_foreign_frames", 0)
-        print(f"| {'%d ports' % a.ports if strangers else 'none'} | {s['exit_code']} | {s['end_reason']} | "
+        print(f"| {f'{a.ports} ports' if strangers else 'none'} | {s['exit_code']} | {s['end_reason']} | "
               f"{s['cpu_percent']:.1f} | {s['latency_ms_median']:.3f} / {s['latency_ms_p99']:.3f} | "
               f"{s['stranger_datagrams_sent']} | {seen} |", flush=True)
 
