@@ -1,4 +1,4 @@
-"""The command line: ``apf-gcs`` (fly), ``apf-gcs simulate``, ``apf-gcs paper``.
+"""The command line: ``apf-gcs`` (fly), ``apf-gcs simulate``, ``apf-gcs paper``, ``apf-gcs missions``.
 
 Every user error ends in one line on stderr and a documented exit code:
 2 bad flag, parameter file or mission; 3 no vehicle; 4 vehicle refused a
@@ -25,7 +25,7 @@ def cmd_simulate(argv: list[str]) -> int:
     from .runlog import write_run
 
     p = config.parser("apf-gcs simulate", "Fly a mission offline against the AR Drone model.", config.SIMULATE)
-    p.add_argument("mission", type=Path, help="mission YAML file")
+    p.add_argument("mission", type=Path, help="mission YAML file, or a packaged mission's name (apf-gcs missions)")
     args = p.parse_args(argv)
     notes: list[str] = []
     values = config.resolve(args, config.SIMULATE, notes)
@@ -50,6 +50,18 @@ def cmd_simulate(argv: list[str]) -> int:
     return 0
 
 
+def cmd_missions(argv: list[str]) -> int:
+    from .mission import load_mission, packaged_missions
+
+    p = OneLineParser(prog="apf-gcs missions", description="List the packaged missions (fly one with --mission NAME).")
+    p.parse_args(argv)
+    for name, path in packaged_missions().items():
+        traj = load_mission(path)
+        about = traj.description.strip().splitlines()[0] if traj.description.strip() else ""
+        print(f"{name:14} {traj.duration_s:6.0f} s  {about}")
+    return 0
+
+
 def cmd_paper(argv: list[str]) -> int:
     from .paper import reproduce
 
@@ -63,7 +75,7 @@ def cmd_paper(argv: list[str]) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    commands = {"simulate": cmd_simulate, "paper": cmd_paper}
+    commands = {"simulate": cmd_simulate, "paper": cmd_paper, "missions": cmd_missions}
     try:
         if argv and argv[0] in commands:
             return commands[argv[0]](argv[1:])

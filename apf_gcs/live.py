@@ -27,7 +27,8 @@ from .peers import signing_key
 
 def build_parser():
     return config.parser("apf-gcs", "Make a copter follow a moving target with the APF law of Kownacki (2024). "
-                         "Subcommands: 'simulate MISSION' (offline), 'paper OUTDIR'.", config.FLY)
+                         "Subcommands: 'simulate MISSION' (offline), 'paper OUTDIR', 'missions' (the packaged "
+                         "ones).", config.FLY)
 
 
 async def fly_command(argv: list[str]) -> int:

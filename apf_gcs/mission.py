@@ -323,9 +323,28 @@ def parse_yaml(text: str):
         raise ValueError(f"invalid YAML: {str(exc).splitlines()[0][:80]}") from None
 
 
+def packaged_missions() -> dict[str, Path]:
+    """The missions shipped in the package, by name."""
+    from importlib.resources import files
+
+    folder = Path(str(files("apf_gcs.missions")))
+    return {p.stem: p for p in sorted(folder.glob("*.yaml"))}
+
+
+def find_mission(spec: str | Path) -> Path:
+    """A mission file: the path given, or else the packaged mission of that name."""
+    path = Path(spec)
+    if path.exists() or path.suffix or len(path.parts) > 1:
+        return path
+    packaged = packaged_missions()
+    if str(spec) in packaged:
+        return packaged[str(spec)]
+    raise MissionError(str(spec), "", f"no such file, nor a packaged mission (packaged: {', '.join(packaged)})")
+
+
 def load_mission(path: str | Path) -> Trajectory:
-    """Read, validate and compile a mission file."""
-    path = Path(path)
+    """Read, validate and compile a mission file (or a packaged mission, by name)."""
+    path = find_mission(path)
     try:
         text = read_bounded(path, MAX_MISSION_BYTES).decode("utf-8")
         doc = parse_yaml(text)

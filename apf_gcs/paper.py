@@ -8,10 +8,10 @@ from pathlib import Path
 
 from .figures import plot_runs
 from .law import LawParams
-from .mission import Trajectory, load_mission
+from .mission import Trajectory, load_mission, packaged_missions
 from .offline import simulate_batch
 
-MISSIONS_DIR = Path(__file__).resolve().parent.parent / "missions"
+MISSIONS_DIR = packaged_missions()["rectangle"].parent  # the packaged missions: works from a wheel
 BASE = LawParams()  # V_max 3.78, k_psi 1, k_Vh 1, |V_Cr| limit 1, R 0: the paper's defaults
 
 

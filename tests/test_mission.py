@@ -194,3 +194,16 @@ def test_only_bounded_regular_files_are_read(tmp_path):
     with pytest.raises(MissionError, match="recorded.file: cannot read zero: not a regular file"):
         os.symlink("/dev/zero", tmp_path / "zero")
         compile_mission(doc(path=[{"recorded": {"file": "zero"}}]), "m.yaml", tmp_path)
+
+
+def test_that_a_packaged_mission_is_found_by_name_from_anywhere(tmp_path, monkeypatch):
+    from apf_gcs.mission import find_mission, packaged_missions
+
+    monkeypatch.chdir(tmp_path)
+    assert set(packaged_missions()) >= {"rectangle", "triangle", "circle", "figure_eight", "circle_target"}
+    assert load_mission("circle").name == "circle"
+    assert find_mission("circle") == packaged_missions()["circle"]
+    with pytest.raises(MissionError, match="nope: no such file, nor a packaged mission \\(packaged: circle"):
+        load_mission("nope")
+    with pytest.raises(MissionError, match="no such file"):
+        load_mission("nope.yaml")
