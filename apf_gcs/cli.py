@@ -35,9 +35,12 @@ def cmd_simulate(argv: list[str]) -> int:
     traj = load_mission(args.mission)
     try:
         res = simulate(traj, law, scales, values["control_period_s"], values["model_step_s"],
-                       output=values["output"] or "attitude")
+                       output=values["output"] or "attitude", fence=config.fence_of(values))
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
+    if values["output"] is None:
+        print("apf-gcs: note: output attitude, the paper's (a flight's default is velocity: --output)",
+              file=sys.stderr)
     out = values["out"] or Path("runs") / f"simulate-{traj.name}"
     csv_path, png_path = write_run(out, traj.name, res.log, traj.start_delay_s)
     summary = {"mission": traj.name, **res.metrics.as_dict(), "csv": str(csv_path), "png": str(png_path)}

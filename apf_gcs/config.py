@@ -22,6 +22,7 @@ from typing import Any
 
 from .argtypes import OneLineParser, connection_string, number
 from .errors import ConfigError
+from .fence import Fence
 from .law import LawParams, VehicleScales
 from .mission import parse_yaml, read_bounded
 
@@ -191,6 +192,10 @@ OPTIONS: tuple[Option, ...] = (
            default_doc="runs/<name>-<time>"),
     Option("sim_param", "--sim-param", _sim_param, None, "a bundled-sim parameter NAME=VALUE (wind, noise, start-up "
            "timings), repeatable", scopes=frozenset({FLY}), repeatable=True),
+    Option("fence_radius_m", "--fence-radius", number(minimum=0.1), 50.0, "the fence: a cylinder of this radius "
+           "about home (the take-off point); the target is tracked at its edge when outside", "m"),
+    Option("fence_alt_min_m", "--fence-alt-min", number(minimum=None), 0.2, "the fence's floor", "m"),
+    Option("fence_alt_max_m", "--fence-alt-max", number(minimum=None), 30.0, "the fence's ceiling", "m"),
     Option("control_period_s", "--control-period", number(minimum=0.001), 0.05, "control period", "s",
            scopes=frozenset({SIMULATE})),
     Option("model_step_s", "--model-step", number(minimum=0.0001), 0.01, "model step", "s",
@@ -307,6 +312,14 @@ def resolve(args: argparse.Namespace, scope: str, notes: list[str] | None = None
         if values[o.key] is None:
             values[o.key] = o.default
     return values
+
+
+def fence_of(values: dict[str, Any]) -> Fence:
+    try:
+        return Fence(radius_m=values["fence_radius_m"], alt_min_m=values["fence_alt_min_m"],
+                     alt_max_m=values["fence_alt_max_m"])
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
 
 
 def law_of(values: dict[str, Any]) -> tuple[LawParams, VehicleScales]:

@@ -49,6 +49,7 @@ from . import telemetry as tm
 from .autopilots import ARDUPILOT, PROFILES, Profile, autopilot_name, is_temporary, profile_for
 from .errors import (ApfError, CommandRejected, ConfigError, Interrupted, LinkTimeout, PilotTookOver, TakeoffFailed,
                      TargetLost, VehicleNotReady)
+from .fence import Fence
 from .frames import Vec3
 from .law import LawParams, VehicleScales, track
 from .link import mavlink
@@ -95,6 +96,7 @@ class FlightConfig:
     prestream_s: float = 1.0  # PX4: setpoints streamed before OFFBOARD is asked for
     command_attempts: int = 6  # sends of one command before giving up (timeouts grow 1.5x); before
     # take-off: until ready_timeout_s
+    fence: Fence | None = None  # about the take-off point; the target is kept inside it
 
 
 class Phase(enum.Enum):
@@ -255,6 +257,7 @@ class Flight:
         self._deadline_s = math.inf  # of the phase's wait (wall)
         self._call: _Call | None = None
         self._takeoff_z0_m: float | None = None
+        self.fence: Fence | None = None
         self._refusal_wait_s: float | None = None
         self._config_queue: list[tuple[str, int, tuple[float, ...]]] = []
         self._watch_mode: int | None = None  # the mode we confirmed; any other is a takeover
@@ -688,6 +691,7 @@ class Flight:
         self._takeoff_xy = (p[0], p[1])
         self._takeoff_z0_m = p[2]
         self._refusal_wait_s = None
+        self.fence = self.cfg.fence.at(p[0], p[1]) if self.cfg.fence is not None else None  # home: here
         if self.ap.takeoff_by_command:
             self._command("NAV_TAKEOFF", mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, self.cfg.takeoff_alt_m)
         else:
@@ -815,8 +819,11 @@ class Flight:
                 self._finish_with("target lost", exc, now)
             return
         self._lost_since_ms = None
-        out = track(pos, yaw, sample.position_enu_m, sample.velocity_enu_m_s, cfg.law,
-                    cfg.scales)
+        tracked_p, tracked_v = sample.position_enu_m, sample.velocity_enu_m_s
+        if self.fence is not None:
+            tracked_p, tracked_v, outside = self.fence.clamp(tracked_p, tracked_v)
+            self.stats["target_outside_fence"] += outside  # tracked at the fence's edge
+        out = track(pos, yaw, tracked_p, tracked_v, cfg.law, cfg.scales, self.fence)
         if cfg.output == "velocity":
             sp = out.velocity
             self.outbox.append(SendVelocity(t_ms, frames.enu_to_ned(sp.velocity_enu_m_s),

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .fence import Fence
 from .frames import Vec3, world_enu_to_body_flu, wrap_pi
 
 
@@ -150,16 +151,20 @@ def track(
     target_vel_enu_m_s: Vec3,
     params: LawParams,
     scales: VehicleScales,
+    fence: Fence | None = None,
 ) -> LawOutput:
     """One evaluation of eqs. 11-20.
 
     drone_enu_m, target_enu_m: positions p_R, p_T in ENU metres.
     yaw_enu_rad: the drone's heading psi, counter-clockwise from east.
     target_vel_enu_m_s: V_T, the target's velocity in ENU m/s.
+    fence: beyond the paper, V_C limited so that the drone stays inside it.
     """
     v, saturated, in_dead_zone = attraction(drone_enu_m, target_enu_m, params)
     # eq. 14: V_C = V_T + V
     vc = (target_vel_enu_m_s[0] + v[0], target_vel_enu_m_s[1] + v[1], target_vel_enu_m_s[2] + v[2])
+    if fence is not None:
+        vc = fence.limit(drone_enu_m, vc)
     # eq. 15: rotate V_C by the heading into the body frame
     vcr = world_enu_to_body_flu(vc, yaw_enu_rad)
     # eq. 16: the bearing of V_Cr in the body frame

@@ -15,6 +15,7 @@ import numpy as np
 from apf_sim import autopilot
 from apf_sim.model import PSI, ArDroneModel, ModelParams
 
+from .fence import Fence
 from .law import BatchParams, LawParams, VehicleScales, track, track_batch
 from .metrics import Metrics, log_row, metrics
 from .mission import Trajectory
@@ -46,8 +47,10 @@ def simulate(
     model_step_s: float = 0.01,
     model_params: ModelParams = ModelParams(),
     output: str = "attitude",
+    fence: Fence | None = None,
 ) -> SimResult:
-    """Fly one mission offline with the scalar law.
+    """Fly one mission offline with the scalar law (``fence``: about the drone's start, the
+    target kept inside it, as in flight).
 
     output: "attitude" sends the law's four commands straight to the model (the
     paper); "velocity" sends its velocity setpoint through the simulator's
@@ -60,6 +63,7 @@ def simulate(
     state = model.initial(1, traj.drone_start_m)
     steps = int(math.floor(traj.duration_s / control_period_s + 1e-9)) + 1
     rows = []
+    home_fence = fence.at(traj.drone_start_m[0], traj.drone_start_m[1]) if fence is not None else None
     cmd = np.zeros((1, 4))
     integral = autopilot.NO_INTEGRAL  # of the onboard velocity loop (velocity output)
     for k in range(steps):
@@ -68,7 +72,8 @@ def simulate(
         vel = tuple(state.velocity_enu_m_s[0].tolist())
         yaw = float(state.lin[0, 6])
         tgt, tgt_v = traj.at(t)
-        out = track(pos, yaw, tgt, tgt_v, params, scales)
+        tracked, tracked_v = (tgt, tgt_v) if home_fence is None else home_fence.clamp(tgt, tgt_v)[:2]
+        out = track(pos, yaw, tracked, tracked_v, params, scales, home_fence)
         rows.append(log_row(t, tgt, tgt_v, pos, vel, yaw, out))
         if output == "attitude":
             cmd[0] = out.commands.as_tuple()

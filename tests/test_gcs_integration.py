@@ -387,3 +387,19 @@ def test_a_flight_starts_and_finishes_through_a_lossy_delayed_link(tmp_path):
     assert rc == 0 and summary["end_reason"] == "mission complete", err
     assert pstats["up_lost"] > 0 and pstats["down_lost"] > 0  # the loss was real
     assert summary["rms_error_m"] < 0.5
+
+
+def test_a_flight_keeps_inside_its_fence_when_the_target_leaves_it(tmp_path):
+    import csv
+    import math
+
+    # the circle (radius 3 m about (0, 3)) leaves a 2 m fence about the take-off point (0, 0)
+    rc, summary, err = finish(gcs("--mission", "circle", "--speedup", SPEEDUP, "--duration", "80",
+                                  "--fence-radius", "2", "--fence-alt-max", "1.2", log_dir=tmp_path), timeout_s=180)
+    assert rc == 0, err
+    assert summary["flight_stats"]["target_outside_fence"] > 100
+    with open(tmp_path / "circle.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    r = [math.hypot(float(x["drone_e_m"]), float(x["drone_n_m"])) for x in rows]
+    assert max(r) < 2.0 + 0.3 and max(float(x["drone_u_m"]) for x in rows) < 1.2 + 0.3
+    assert summary["config"]["fence_radius_m"] == 2.0

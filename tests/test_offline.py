@@ -136,3 +136,36 @@ def test_bad_flags_give_one_line_and_exit_2(tmp_path, flags):
                         "--out", str(tmp_path), *flags], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2
     assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
+
+
+def test_a_target_leaving_the_fence_is_tracked_at_its_edge_and_the_drone_stays_inside():
+    from apf_gcs.fence import Fence
+    from apf_gcs.mission import compile_mission
+
+    # the target flies 200 m east and climbs to 60 m: far out of a 20 m, 0.2..10 m fence
+    traj = compile_mission({"start_m": [1.0, 0.0, 1.0], "start_delay_s": 2.0, "speed_m_s": 1.5,
+                            "path": [{"line": {"to_m": [200.0, 0.0, 60.0]}}], "duration_s": 160.0})
+    fence = Fence(radius_m=20.0, alt_min_m=0.2, alt_max_m=10.0)
+    free = simulate(traj, output="velocity").log
+    fenced = simulate(traj, output="velocity", fence=fence).log
+    e, n, u = (COL[c] for c in ("drone_e_m", "drone_n_m", "drone_u_m"))
+    assert free[:, e].max() > 150  # without a fence it follows the target away
+    r = np.hypot(fenced[:, e], fenced[:, n])
+    assert r.max() < 20.0 + 0.3 and fenced[:, u].max() < 10.0 + 0.3  # inside, up to the overshoot
+    assert r[-200:].min() > 19.0  # and waiting at the edge nearest the target
+    # the same offline in the paper's attitude output
+    att = simulate(traj, output="attitude", fence=fence).log
+    assert np.hypot(att[:, e], att[:, n]).max() < 20.0 + 0.6 and att[:, u].max() < 10.0 + 0.3
+
+
+def test_the_fence_moves_a_target_to_its_nearest_point_and_keeps_only_the_velocity_along_it():
+    from apf_gcs.fence import Fence
+
+    f = Fence(center_e_m=1.0, center_n_m=2.0, radius_m=10.0, alt_min_m=0.5, alt_max_m=5.0)
+    p, v, moved = f.clamp((31.0, 2.0, 9.0), (1.0, 0.5, 2.0))  # 30 m east of the centre, above the ceiling
+    assert moved and p == pytest.approx((11.0, 2.0, 5.0)) and v == pytest.approx((0.0, 0.5, 0.0))
+    p, v, moved = f.clamp((1.0, -20.0, 0.0), (0.0, 1.0, -1.0))  # south, below the floor, coming back in
+    assert moved and p == pytest.approx((1.0, -8.0, 0.5)) and v == pytest.approx((0.0, 1.0, 0.0))
+    assert f.clamp((2.0, 3.0, 1.0), (1.0, 1.0, 1.0)) == ((2.0, 3.0, 1.0), (1.0, 1.0, 1.0), False)
+    with pytest.raises(ValueError, match="min < max"):
+        Fence(alt_min_m=5.0, alt_max_m=1.0)
