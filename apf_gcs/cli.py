@@ -21,6 +21,7 @@ from .errors import ApfError, ConfigError
 def cmd_simulate(argv: list[str]) -> int:
     from . import config
     from .mission import load_mission
+    from .metrics import window_warning
     from .offline import simulate
     from .runlog import write_run
 
@@ -43,13 +44,17 @@ def cmd_simulate(argv: list[str]) -> int:
               file=sys.stderr)
     out = values["out"] or Path("runs") / f"simulate-{traj.name}"
     csv_path, png_path = write_run(out, traj.name, res.log, traj.start_delay_s)
-    summary = {"mission": traj.name, **res.metrics.as_dict(), "csv": str(csv_path), "png": str(png_path)}
+    summary = {"mission": traj.name, **res.metrics.as_dict(), "csv": str(csv_path.resolve()),
+               "png": str(png_path.resolve())}
+    if (warning := window_warning(res.metrics, traj.start_delay_s)) is not None:
+        print(f"apf-gcs: warning: {warning}", file=sys.stderr)
     if values["json"]:
         print(json.dumps(summary))
     else:
         m = res.metrics
         print(f"{traj.name}: RMS {m.rms_error_m:.3f} m, p95 {m.p95_error_m:.3f} m, max {m.max_error_m:.3f} m "
-              f"over {m.duration_s:.0f} s ({m.steps} steps)\n  log  {csv_path}\n  plot {png_path}")
+              f"over {m.duration_s:.0f} s (from {m.window_from_s:g} s; {m.steps} steps)\n  log  {csv_path}\n"
+              f"  plot {png_path}")
     return 0
 
 

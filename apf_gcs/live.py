@@ -45,7 +45,8 @@ async def fly_command(argv: list[str]) -> int:
     elif "rms_error_m" in summary:
         print(f"{name}: {summary['end_reason']}; RMS {summary['rms_error_m']:.3f} m, p95 "
               f"{summary['p95_error_m']:.3f} m, max {summary['max_error_m']:.3f} m over "
-              f"{summary['duration_s']:.0f} s; {summary['setpoints']} setpoints\n  logs in {log_dir}")
+              f"{summary['duration_s']:.0f} s (from {summary['window_from_s']:g} s of tracking); "
+              f"{summary['setpoints']} setpoints\n  logs in {log_dir}")
     else:
         print(f"{name}: {summary['end_reason']}; logs in {log_dir}")
     return code

@@ -42,11 +42,14 @@ class Metrics:
     max_horizontal_error_m: float
     rms_vertical_error_m: float
     mean_error_m: float
-    duration_s: float
-    steps: int
+    duration_s: float  # of the metrics window
+    steps: int  # rows of the whole log
+    window_from_s: float = 0.0  # the metrics window, in run time
+    window_to_s: float = 0.0
 
     @classmethod
-    def of(cls, err: np.ndarray, dh: np.ndarray, dv: np.ndarray, duration_s: float, steps: int) -> Metrics:
+    def of(cls, err: np.ndarray, dh: np.ndarray, dv: np.ndarray, duration_s: float, steps: int,
+           window: tuple[float, float] = (0.0, 0.0)) -> Metrics:
         """From the 3-D, horizontal and vertical errors of the tracking phase."""
         return cls(
             rms_error_m=float(np.sqrt(np.mean(err ** 2))),
@@ -57,6 +60,8 @@ class Metrics:
             mean_error_m=float(err.mean()),
             duration_s=duration_s,
             steps=int(steps),
+            window_from_s=float(window[0]),
+            window_to_s=float(window[1]),
         )
 
     def as_dict(self) -> dict:
@@ -64,7 +69,9 @@ class Metrics:
 
 
 def metrics(log: np.ndarray, tracking_from_s: float) -> Metrics:
-    """Metrics of a log (rows of LOG_COLUMNS) from ``tracking_from_s`` on."""
+    """Metrics of a log (rows of LOG_COLUMNS) from ``tracking_from_s`` on: the metrics window,
+    which ``window_from_s``/``window_to_s`` and ``duration_s`` give. A window past the log's end
+    (a run shorter than the start delay) falls back to the whole log: see :func:`window_warning`."""
     t = log[:, COL["t_s"]]
     phase = log[t >= tracking_from_s]
     if len(phase) == 0:
@@ -73,4 +80,14 @@ def metrics(log: np.ndarray, tracking_from_s: float) -> Metrics:
     dh = np.hypot(phase[:, COL["drone_e_m"]] - phase[:, COL["target_e_m"]],
                   phase[:, COL["drone_n_m"]] - phase[:, COL["target_n_m"]])
     dv = phase[:, COL["drone_u_m"]] - phase[:, COL["target_u_m"]]
-    return Metrics.of(err, dh, dv, float(t[-1] - t[0]) if len(t) > 1 else 0.0, len(log))
+    tw = phase[:, COL["t_s"]]
+    return Metrics.of(err, dh, dv, float(tw[-1] - tw[0]) if len(tw) > 1 else 0.0, len(log),
+                      (float(tw[0]), float(tw[-1])))
+
+
+def window_warning(m: Metrics, tracking_from_s: float) -> str | None:
+    """What to say when the metrics window asked for did not fit the run."""
+    if m.window_from_s + 1e-9 < tracking_from_s:
+        return (f"the metrics window from {tracking_from_s:g} s is past the run's end ({m.window_to_s:g} s): "
+                f"the metrics are over the whole run (--metrics-from, or a longer --duration)")
+    return None

@@ -222,7 +222,7 @@ def progress_summary(session: Session, name: str) -> dict[str, Any]:
 
 def write_logs(session: Session, log_dir: Path, name: str, tracking_from_s: float) -> dict:
     """The CSV, the figure and the summary of a flight; returns the summary."""
-    from .metrics import metrics
+    from .metrics import metrics, window_warning
     from .runlog import write_figure
 
     log = session.log_array()
@@ -234,6 +234,9 @@ def write_logs(session: Session, log_dir: Path, name: str, tracking_from_s: floa
     if len(log):
         png_path = write_figure(log_dir, name, log, tracking_from_s)
         m = metrics(log[:, : len(LOG_COLUMNS)], tracking_from_s)
+        if (warning := window_warning(m, tracking_from_s)) is not None:
+            print(f"apf-gcs: warning: {warning}", file=sys.stderr)
+            summary["metrics_warning"] = warning
         lat = log[:, LIVE_COLUMNS.index("rx_to_tx_ms")]
         summary.update(m.as_dict())
         summary.update(png=str(png_path), latency_ms_median=float(np.median(lat)),

@@ -38,7 +38,7 @@ def test_flight_tracks_like_the_offline_simulation(tmp_path, mission, output):
     # vehicle time. That figure is the benchmark's; this test catches a broken live path (a sign or
     # frame slip flies several times worse, or away), and holds on a busy machine.
     assert summary["rms_error_m"] == pytest.approx(offline, rel=0.5), (summary["rms_error_m"], offline)
-    assert summary["duration_s"] >= 199.9  # the whole mission, on the vehicle's clock (counts are benchmark figures)
+    assert summary["window_to_s"] >= 199.9  # the whole mission, on the vehicle's clock (counts are benchmark figures)
     # complete logs: the CSV, the figure, a .tlog that pymavlink's log reader reads in both directions
     assert (tmp_path / f"{mission}.png").stat().st_size > 10_000
     kinds = {m.get_type() for m in tlog_messages(tmp_path / "flight.tlog")}

@@ -122,7 +122,9 @@ def test_simulate_command_writes_csv_png_and_json(tmp_path):
     summary = json.loads(r.stdout)
     for key in ("rms_error_m", "p95_error_m", "max_error_m", "max_horizontal_error_m", "duration_s", "steps"):
         assert isinstance(summary[key], (int, float))
-    assert summary["steps"] == 4001 and summary["duration_s"] == 200.0
+    # the metrics window: from the start delay (20 s) to the end; the log: all of it
+    assert summary["steps"] == 4001 and (summary["window_from_s"], summary["window_to_s"]) == (20.0, 200.0)
+    assert summary["duration_s"] == 180.0
     with open(summary["csv"], newline="") as f:
         rows = list(csv.reader(f))
     assert tuple(rows[0]) == LOG_COLUMNS and len(rows) == 4002
@@ -169,3 +171,14 @@ def test_the_fence_moves_a_target_to_its_nearest_point_and_keeps_only_the_veloci
     assert f.clamp((2.0, 3.0, 1.0), (1.0, 1.0, 1.0)) == ((2.0, 3.0, 1.0), (1.0, 1.0, 1.0), False)
     with pytest.raises(ValueError, match="min < max"):
         Fence(alt_min_m=5.0, alt_max_m=1.0)
+
+
+def test_a_metrics_window_past_the_runs_end_is_said_and_the_whole_run_measured():
+    from apf_gcs.metrics import metrics, window_warning
+
+    log = simulate(load_mission(MISSIONS / "circle.yaml"), output="velocity").log
+    short = log[log[:, COL["t_s"]] <= 5.0]  # a 5 s run of a mission whose target starts at 20 s
+    m = metrics(short, 20.0)
+    assert (m.window_from_s, m.window_to_s, m.duration_s) == (0.0, 5.0, 5.0)
+    assert "the metrics window from 20 s is past the run's end (5 s)" in window_warning(m, 20.0)
+    assert window_warning(metrics(log, 20.0), 20.0) is None

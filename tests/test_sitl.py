@@ -48,7 +48,7 @@ def test_every_mission_flies_end_to_end_from_a_cold_boot(tmp_path, kind, mission
     assert rc == 0, err
     assert summary["end_reason"] == "mission complete"
     assert summary["autopilot"] == ("ArduPilot" if kind == "ardupilot" else "PX4")
-    assert summary["duration_s"] >= 199.9  # the whole mission, on the vehicle's clock
+    assert summary["window_to_s"] >= 199.9  # the whole mission, on the vehicle's clock
     profile = ARDUPILOT if kind == "ardupilot" else PX4
     if end == "land":  # landed and disarmed (PX4's HEARTBEAT may then read OFFBOARD again)
         assert summary["final_armed"] is False
