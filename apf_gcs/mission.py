@@ -35,7 +35,7 @@ Bounds, so that no file can make a run slow or large: a mission file is a
 regular file of at most 1 MB, a recorded CSV one of at most 50 MB and 10^6
 rows; every number is finite and at most 10^6 in size (10^5 m for a
 coordinate); a speed is in 0.001..100 m/s; ``repeat`` and ``turns`` are at
-most 1000; the compiled path has at most 10^5 pieces and lasts at most
+most 1000; the compiled path has at most 20,000 pieces and lasts at most
 10^6 s.
 """
 
@@ -64,7 +64,7 @@ MAX_NUMBER = 1e6
 MAX_COORDINATE_M = 1e5
 SPEED_RANGE_M_S = (1e-3, 100.0)
 MAX_REPEAT = 1000
-MAX_PIECES = 100_000
+MAX_PIECES = 20_000
 MAX_PATH_S = 1e6
 MIN_RADIUS_M = 1e-3
 
@@ -380,9 +380,12 @@ def compile_mission(doc, file: str = "<mission>", base_dir: Path = Path(".")) ->
         steps.append((ck.number(s["at_s"], f"{key}.at_s", non_negative=True), ck.number(s["dz_m"], f"{key}.dz_m")))
 
     builder = _Builder(ck, start, delay, speed, base_dir)
-    for _ in range(repeat):
+    for k in range(repeat):
         for i, seg in enumerate(segments):
             builder.segment(seg, f"path[{i}]")
+        if k == 0 and len(builder.pieces) * repeat > MAX_PIECES:  # known after one pass: refuse at once
+            raise ck.fail("repeat", f"{repeat} passes of {len(builder.pieces)} pieces: the path is too long (at "
+                                    f"most {MAX_PIECES} pieces; lower repeat or turns)")
 
     path_end = builder.t
     duration = ck.number(doc.get("duration_s", path_end + 10.0), "duration_s", positive=True)
