@@ -348,14 +348,15 @@ def test_soak_a_long_flight_keeps_its_schedule_and_its_memory(tmp_path):
     # at --speedup 30 a 50 ms period is 1.7 ms of wall time: a few-millisecond stall of this
     # shared machine skips one. Nearly all periods stay on schedule, and no gap nears the link
     # timeout, which would have ended the flight.
-    assert sum(g == 50 for g in gaps) / len(gaps) >= 0.99
-    assert max(gaps) < 2000
-    assert summary["rms_error_m"] < 0.3
     # while tracking (leaving out the start, and the end, when the log is read back for the metrics
     # and the figure) memory is flat: the rows stream to the CSV and leave memory every vehicle second
     tracking = rss[len(rss) // 5: len(rss) * 9 // 10]
-    print(f"soak: RSS {min(tracking):.1f}..{max(tracking):.1f} MB over {len(tracking) / 2:.0f} s of tracking")
+    print(f"soak: RSS {min(tracking):.1f}..{max(tracking):.1f} MB over {len(tracking) / 2:.0f} s of tracking; "
+          f"RMS {summary['rms_error_m']:.3f} m")
     assert max(tracking) - min(tracking) < 8.0
+    assert sum(g == 50 for g in gaps) / len(gaps) >= 0.99
+    assert max(gaps) < 2000
+    assert summary["rms_error_m"] < 0.3
 
 
 def test_the_bundled_simulator_dying_ends_the_flight_at_once(tmp_path):

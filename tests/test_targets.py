@@ -164,13 +164,15 @@ def test_row_log_keeps_rows_flat_and_streams_only_new_ones(tmp_path):
     assert len(log) == 2 and log.value(-1, "b") == 4.5 and log.value(0, "a") == 1.0
     with pytest.raises(ValueError, match="a row has 2 values, got 3"):
         log.append([1.0, 2.0, 3.0])
+    assert log.array(1).tolist() == [[3.0, 4.5]]
     out = CsvStream(tmp_path / "x.csv", log.columns)
     out.append(log)
+    assert len(log) == 0  # written rows leave memory
     log.append([5.0, 6.0])
     out.append(log)
+    assert out.written == 3 and out.read(2).tolist() == [[1.0, 2.0], [3.0, 4.5], [5.0, 6.0]]
     out.close()
     assert (tmp_path / "x.csv").read_text().splitlines() == ["a,b", "1.0,2.0", "3.0,4.5", "5.0,6.0"]
-    assert log.array(1).tolist() == [[3.0, 4.5], [5.0, 6.0]]
 
 
 def lps_feed(**kw):
