@@ -105,11 +105,18 @@ def test_px4_identity_modes_and_offboard_rules():
 
 
 def stream(sim, vn, ve, vd, seconds_sim, speedup=10):
-    t_end = time.monotonic() + seconds_sim / speedup
-    while time.monotonic() < t_end:
+    """Setpoints for ``seconds_sim`` of the simulator's own clock (its LOCAL_POSITION_NED time), so
+    that a loaded machine changes the wall time it takes, not what the vehicle does in it."""
+    newest_ms = sim.position().time_boot_ms
+    t_end_ms = newest_ms + seconds_sim * 1000.0
+    give_up = time.monotonic() + 20 * seconds_sim / speedup + 10.0
+    while newest_ms < t_end_ms:
+        assert time.monotonic() < give_up, "the simulator's clock stopped"
         sim.conn.mav.set_position_target_local_ned_send(0, sim.sysid, 1, mavlink.MAV_FRAME_LOCAL_NED, 0x0DC7, 0, 0, 0,
                                                         vn, ve, vd, 0, 0, 0, 0, 0)
         sim.pump(0.05 / speedup)
+        if (m := sim.last.get("LOCAL_POSITION_NED")) is not None:
+            newest_ms = max(newest_ms, m.time_boot_ms)
 
 
 def offboard_and_arm(sim) -> None:
@@ -128,7 +135,7 @@ def test_px4_takes_off_on_offboard_setpoints_and_fails_safe_when_they_stop():
         low = -sim.position().z
         stream(sim, 0, 0, -1.0, 5.0)
         high = -sim.position().z
-        assert 0.0 < low < 1.2 and high > low + 2.0, (low, high)
+        assert 0.0 < low < 2.0 and high > low + 2.0, (low, high)  # without spool-up and ramp: 3 m at 3 s
         # the stream stops: COM_OF_LOSS_T (1 s) later, the failsafe takes it to POSCTL
         statustext(sim, "Failsafe activated")
         hb = sim.recv("HEARTBEAT", cond=lambda m: m.custom_mode == PX4_POSCTL)
