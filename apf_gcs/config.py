@@ -174,6 +174,8 @@ OPTIONS: tuple[Option, ...] = (
     Option("end_action", "--end", _text, "hold", "at the end: hold (LOITER) or land (until disarmed)",
            scopes=frozenset({FLY}), choices=("hold", "land")),
     Option("vehicle_sysid", "--sysid", _sysid, 1, "the vehicle's system id", scopes=frozenset({FLY})),
+    Option("vehicle_compid", "--target-compid", _sysid, None, "the autopilot's component id",
+           scopes=frozenset({FLY}), default_doc="the first component whose HEARTBEAT is an autopilot's"),
     Option("target_sysid", "--target-sysid", _sysid, None, "a MAVLink target's system id (as --target mavlink:N)",
            scopes=frozenset({FLY})),
     Option("duration_s", "--duration", number(), None, "tracking time, in vehicle seconds", "s",

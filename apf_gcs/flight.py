@@ -84,6 +84,7 @@ class FlightConfig:
     takeoff_alt_m: float = 0.5
     end_action: str = "hold"  # hold | land
     vehicle_sysid: int = 1
+    vehicle_compid: int | None = None  # the autopilot's component; None: the first autopilot heartbeat's
     autopilot: str = "auto"  # auto | ardupilot | px4
     duration_s: float | None = None  # of tracking; None: the target's own, or until stopped
     speedup: float = 1.0  # the vehicle's time over wall time
@@ -404,6 +405,9 @@ class Flight:
             self.stats["ignored_heartbeats"] += 1
             return  # a ground station, a gimbal, a camera: not the autopilot
         if self.v.compid is None:
+            if self.cfg.vehicle_compid is not None and compid != self.cfg.vehicle_compid:
+                self.stats["ignored_heartbeats"] += 1
+                return
             self.v.compid, self.v.autopilot = compid, hb.autopilot
         elif compid != self.v.compid:
             self.stats["ignored_heartbeats"] += 1

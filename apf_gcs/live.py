@@ -100,7 +100,8 @@ async def run_flight(values: dict[str, Any]) -> tuple[int, dict]:
     takeoff = v["takeoff_alt_m"] or max(0.3, (traj.start_m[2] if traj else 1.0) + alt_offset)
     cfg = FlightConfig(
         law=law, scales=scales, output=v["output"] or "velocity", rate_hz=v["rate_hz"], takeoff_alt_m=takeoff,
-        end_action=v["end_action"], vehicle_sysid=v["vehicle_sysid"], autopilot=v["autopilot"],
+        end_action=v["end_action"], vehicle_sysid=v["vehicle_sysid"], vehicle_compid=v["vehicle_compid"],
+        autopilot=v["autopilot"],
         duration_s=v["duration_s"], speedup=speedup, heartbeat_timeout_s=v["heartbeat_timeout_s"],
         ready_timeout_s=v["ready_timeout_s"], target_timeout_s=v["target_timeout_s"],
         target_lost_end_s=v["target_lost_end_s"], fence=config.fence_of(v),

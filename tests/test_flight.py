@@ -151,6 +151,20 @@ def test_that_other_components_heartbeats_are_not_the_vehicles():
     assert f.stats["ignored_heartbeats"] > 20
 
 
+def test_that_target_compid_names_the_autopilot_when_another_component_speaks_first():
+    import apf_gcs.telemetry as tm
+
+    stranger = tm.Heartbeat(mavlink.MAV_TYPE_QUADROTOR, ARDUPILOT.autopilot_id, 0, False, mavlink.MAV_STATE_STANDBY)
+    outcomes = {}
+    for compid in (None, 1):
+        f = Flight(config(vehicle_compid=compid), StillTarget())
+        f.start(999.0)
+        f.handle(stranger, 1, 42, 999.0)  # a companion claiming to be the autopilot, before it speaks
+        outcomes[compid] = (fly(f, FakeVehicle("ardupilot"), speedup=10).outcome.exit_code, f.v.compid)
+    assert outcomes[1] == (0, 1)  # --target-compid 1: the stranger was never the vehicle
+    assert outcomes[None][1] == 42 and outcomes[None][0] != 0  # without it, the first one is taken
+
+
 def test_that_a_px4_flight_streams_before_offboard_and_climbs_on_setpoints():
     v = FakeVehicle("px4")
     f = fly(Flight(config(takeoff_alt_m=3.0), StillTarget((0.5, 0.5, 3.0))), v, speedup=10)
