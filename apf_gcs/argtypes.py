@@ -27,6 +27,19 @@ def number(allow_inf: bool = False, minimum: float | None = 0.0):
     return parse
 
 
+def in_range(lo: float, hi: float, unit: str = "", minimum: float | None = 0.0):
+    """An argparse type: a finite number in lo..hi (``unit`` named in the error)."""
+    base = number(minimum=minimum)
+
+    def parse(text: str) -> float:
+        value = base(text)
+        if not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"must be in {lo:g}..{hi:g}{(' ' + unit) if unit else ''}, got {text!r}")
+        return value
+
+    return parse
+
+
 class OneLineParser(argparse.ArgumentParser):
     """argparse that reports a bad flag in one line and exits 2."""
 

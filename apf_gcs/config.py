@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 
-from .argtypes import OneLineParser, connection_string, number
+from .argtypes import OneLineParser, connection_string, in_range, number
 from .errors import ConfigError
 from .fence import Fence
 from .law import LawParams, VehicleScales
@@ -31,18 +31,6 @@ BOTH = frozenset({FLY, SIMULATE})
 MAX_PARAMS_BYTES = 1 << 20
 # a summary.json given as --params reproduces the flight, not where it wrote or how it printed
 NOT_FROM_SUMMARY = frozenset({"log_dir", "json", "quiet"})
-
-
-def _in_range(lo: float, hi: float, unit: str = "", minimum: float | None = 0.0):
-    base = number(minimum=minimum)
-
-    def parse(text: str) -> float:
-        value = base(text)
-        if not lo <= value <= hi:
-            raise argparse.ArgumentTypeError(f"must be in {lo:g}..{hi:g}{(' ' + unit) if unit else ''}, got {text!r}")
-        return value
-
-    return parse
 
 
 def _sysid(text: str) -> int:
@@ -159,14 +147,14 @@ OPTIONS: tuple[Option, ...] = (
            scopes=frozenset({FLY}), default_doc="the first sender heard, until it is silent for --target-timeout"),
     Option("target_message", "--target-message", _text, "auto", "what a MAVLink target is followed from",
            scopes=frozenset({FLY}), choices=("auto", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "FOLLOW_TARGET")),
-    Option("speedup", "--speedup", _in_range(0.01, 1000.0), 1.0, "bundled sim: run this many times faster; with "
+    Option("speedup", "--speedup", in_range(0.01, 1000.0), 1.0, "bundled sim: run this many times faster; with "
            "--connect: the vehicle's own speed-up (SITL), for timeouts", scopes=frozenset({FLY})),
     Option("autopilot", "--autopilot", _text, "auto", "the vehicle's autopilot (auto: from its HEARTBEAT; another "
            "autopilot is an error)", scopes=frozenset({FLY}), choices=("auto", "ardupilot", "px4")),
     Option("output", "--output", _text, None, "velocity: SET_POSITION_TARGET_LOCAL_NED; attitude: "
            "SET_ATTITUDE_TARGET (offline: the law's four commands drive the model)",
            choices=("velocity", "attitude"), default_doc="velocity (flying), attitude (simulate, the paper)"),
-    Option("rate_hz", "--rate", _in_range(10.0, 100.0, "Hz"), 20.0, "control rate", "Hz", scopes=frozenset({FLY})),
+    Option("rate_hz", "--rate", in_range(10.0, 100.0, "Hz"), 20.0, "control rate", "Hz", scopes=frozenset({FLY})),
     Option("takeoff_alt_m", "--takeoff-alt", number(minimum=0.2), None, "take-off altitude", "m",
            scopes=frozenset({FLY}), default_doc="the target's start altitude (+ --alt-offset), at least 0.3"),
     Option("alt_offset_m", "--alt-offset", number(minimum=None), 0.0, "lift the mission target and the take-off "

@@ -32,7 +32,7 @@ import sys
 from collections import Counter
 from dataclasses import dataclass
 
-from apf_gcs.argtypes import OneLineParser
+from apf_gcs.argtypes import OneLineParser, in_range
 
 
 @dataclass(frozen=True)
@@ -96,24 +96,11 @@ def _address(text: str) -> tuple[str, int]:
     return host, int(port)
 
 
-def _probability(text: str) -> float:
-    try:
-        p = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not 0.0 <= p <= 1.0:
-        raise argparse.ArgumentTypeError(f"must be in 0..1, got {text!r}")
-    return p
+_probability = in_range(0.0, 1.0)
 
 
 def _milliseconds(text: str) -> float:
-    try:
-        ms = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not 0.0 <= ms <= 60_000.0:
-        raise argparse.ArgumentTypeError(f"must be in 0..60000 ms, got {text!r}")
-    return ms / 1000.0
+    return in_range(0.0, 60_000.0, "ms")(text) / 1000.0
 
 
 def parse_args(argv: list[str]) -> argparse.Namespace:
