@@ -97,6 +97,14 @@ def autopilot_name(autopilot_id: int) -> str:
     return entry.name if entry is not None else str(autopilot_id)
 
 
+def version_text(flight_sw_version: int) -> str:
+    """AUTOPILOT_VERSION.flight_sw_version (major<<24 | minor<<16 | patch<<8 | type) as text."""
+    major, minor, patch, kind = (flight_sw_version >> 24) & 0xFF, (flight_sw_version >> 16) & 0xFF, \
+        (flight_sw_version >> 8) & 0xFF, flight_sw_version & 0xFF
+    suffix = {0: "-dev", 64: "-alpha", 128: "-beta", 192: "-rc", 255: ""}.get(kind, f"-type{kind}")
+    return f"{major}.{minor}.{patch}{suffix}"
+
+
 # STATUSTEXTs after which an ARM refusal is worth retrying: the vehicle is still getting ready
 TEMPORARY_REFUSALS = ("need position estimate", "waiting for", "initialising", "initializing", "not healthy",
                       "ekf", "gps", "ahrs", "prearm", "pre-arm", "resolve system health", "not ready",

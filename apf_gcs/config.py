@@ -143,6 +143,10 @@ OPTIONS: tuple[Option, ...] = (
     Option("signing_key", "--signing-key", _text, None, "MAVLink 2 signing key: FILE (32 raw bytes or 64 hex "
            "digits) or passphrase:TEXT; unsigned and badly signed frames are then dropped",
            scopes=frozenset({FLY}), default_doc="none (the bundled sim: a fresh key for each flight)"),
+    Option("forward_to", "--out", _connection, None, "a ground station to forward the flight to, repeatable: "
+           "everything the vehicle sends is copied to it, and what it sends goes to the vehicle "
+           "(udpout:127.0.0.1:14550 for QGroundControl)", scopes=frozenset({FLY}), repeatable=True,
+           default_doc="none"),
     Option("lps_from", "--lps-from", _sender, None, "accept the LPS feed only from this sender, IP or IP:PORT",
            scopes=frozenset({FLY}), default_doc="the first sender heard, until it is silent for --target-timeout"),
     Option("target_message", "--target-message", _text, "auto", "what a MAVLink target is followed from",

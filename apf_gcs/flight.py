@@ -46,7 +46,7 @@ from dataclasses import dataclass, field
 
 from . import frames
 from . import telemetry as tm
-from .autopilots import ARDUPILOT, PROFILES, Profile, autopilot_name, is_temporary, profile_for
+from .autopilots import ARDUPILOT, PROFILES, Profile, autopilot_name, is_temporary, profile_for, version_text
 from .errors import (ApfError, CommandRejected, ConfigError, Interrupted, LinkTimeout, PilotTookOver, TakeoffFailed,
                      TargetLost, VehicleNotReady)
 from .fence import Fence
@@ -183,7 +183,7 @@ class _Call:
     that a lossy link delays the start but does not end it.
     """
 
-    MAX_BACKOFF = 4.0
+    MAX_BACKOFF = 2.0  # a resend at least every two timeouts: enough sends before the deadline at 40 % loss
 
     def __init__(self, name: str, command: int, params: tuple[float, ...], timeout_s: float, attempts: int,
                  give_up_s: float | None = None) -> None:
@@ -232,6 +232,7 @@ class VehicleState:
     attitude_rx_s: float = -math.inf
     attitude_time_boot_ms: int | None = None  # the vehicle's time of the yaw in hand
     home: tuple[float, float, float] | None = None
+    version: str | None = None  # the autopilot's, from AUTOPILOT_VERSION
     statustext: deque = field(default_factory=lambda: deque(maxlen=10))  # (rx_s, text), newest last
     params: dict = field(default_factory=dict)
 
@@ -371,6 +372,8 @@ class Flight:
             self.v.home = (ev.lat_deg, ev.lon_deg, ev.alt_m)
             if hasattr(self.target, "set_home"):
                 self.target.set_home(*self.v.home)
+        elif isinstance(ev, tm.AutopilotVersion):
+            self.v.version = version_text(ev.flight_sw_version)
         elif isinstance(ev, tm.ParamValue):
             if ev.name in self.v.params or len(self.v.params) < MAX_PARAMS:  # bounded: names come off the wire
                 self.v.params[ev.name] = ev.value
@@ -565,14 +568,22 @@ class Flight:
                                                 "ESTIMATOR_STATUS", 1.0))]
         self._config_queue.append(("REQUEST_MESSAGE(HOME_POSITION)", mavlink.MAV_CMD_REQUEST_MESSAGE,
                                    (mavlink.MAVLINK_MSG_ID_HOME_POSITION,)))
+        self._ask_version()
         self._call = None
         self._enter(Phase.CONFIGURING, now)
+
+    def _ask_version(self) -> None:
+        """AUTOPILOT_VERSION, for the summary: asked without waiting for its ACK (nothing depends on it)."""
+        if self.v.version is None:
+            p = (float(mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION),) + (0.0,) * 6
+            self.outbox.append(SendCommand("REQUEST_MESSAGE(AUTOPILOT_VERSION)", mavlink.MAV_CMD_REQUEST_MESSAGE, p, 0))
 
     def _run_configure(self, now: float) -> None:
         """Each request in turn; a refusal or a silence costs a warning, never the flight."""
         while True:
             if self._call is None:
                 if not self._config_queue:
+                    self._ask_version()  # once more, in case the first was lost
                     self._ready_deadline_s = now + self.wall(self.cfg.ready_timeout_s)
                     self._enter(Phase.READYING, now)
                     return
@@ -631,7 +642,10 @@ class Flight:
     def _confirm_mode(self, name: str, now: float) -> str:
         """'pending', 'confirmed', or raises: ask, get the ACK, then see it in the HEARTBEAT."""
         wanted = self.ap.mode_number(name)
-        if self.v.mode == wanted and self._call is not None and self.call.result == mavlink.MAV_RESULT_ACCEPTED:
+        if self.v.mode == wanted and self._call is not None and self.call.sent > 0:
+            # the HEARTBEAT is the confirmation: with the request sent, its ACK may have been lost
+            if self.call.result is None:
+                self.stats["mode_confirmed_before_ack"] += 1
             return "confirmed"
         state = self._poll_call(now)
         if state == "refused":
@@ -710,6 +724,9 @@ class Flight:
     def _run_takeoff(self, now: float) -> None:
         if self.ap.takeoff_by_command and not self.airborne:
             state = self._poll_call(now)
+            if state in ("pending", "timeout") and self.call.sent > 0 and self._leaving_ground():
+                state = "accepted"  # the vehicle's climb answers the command: its ACK was lost
+                self.stats["takeoff_seen_before_ack"] += 1
             if state == "refused" and self.call.sent > 1:
                 # a resend whose first copy was obeyed (its ACK lost) is refused as "already
                 # flying", on ArduCopter as here: the vehicle leaving the ground says so

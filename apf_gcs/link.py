@@ -44,6 +44,7 @@ from pymavlink import mavutil  # noqa: E402
 from . import telemetry as tm  # noqa: E402
 from .argtypes import connection_string  # noqa: E402
 from .peers import DatagramPeers, enable_signing, count_refusal  # noqa: E402
+from .stations import Stations  # noqa: E402
 from .errors import ConfigError, LinkTimeout, VehicleUnreachable  # noqa: E402
 
 mavlink = mavutil.mavlink
@@ -157,6 +158,7 @@ class Link:
         self._listeners: list[Callable[[Received], None]] = []
         self._batch_listeners: list[Callable[[], None]] = []
         self.peers: DatagramPeers | None = None
+        self.stations: Stations | None = None
         self.mav.set_send_callback(self._on_send)
 
     @classmethod
@@ -210,10 +212,18 @@ class Link:
             return int(port.getsockname()[1]) if port is not None else None
         return None
 
+    def forward(self, stations: Stations, signing_key: bytes | None = None) -> None:
+        """Copy every frame the vehicle sends to ``stations``, and route what they send
+        to the vehicle (signed on with ``signing_key`` if the link is signed)."""
+        stations.sign_like(signing_key)
+        self.stations = stations
+
     def close(self) -> None:
         with contextlib.suppress(Exception):
             asyncio.get_running_loop().remove_reader(self.conn.fd)
         self.conn.close()
+        if self.stations is not None:
+            self.stations.close()
         if self.tlog:
             self.tlog.close()
 
@@ -244,6 +254,9 @@ class Link:
         readable = asyncio.Event()
         fd = self.conn.fd
         loop.add_reader(fd, readable.set)
+        station_fds = self.stations.fds if self.stations is not None else []
+        for sfd in station_fds:
+            loop.add_reader(sfd, self.from_stations)
         try:
             while True:
                 await readable.wait()
@@ -255,6 +268,23 @@ class Link:
                     loop.add_reader(fd, readable.set)
         finally:
             loop.remove_reader(fd)
+            for sfd in station_fds:
+                loop.remove_reader(sfd)
+
+    def from_stations(self) -> None:
+        """Route what the ground stations sent to the vehicle (and into the .tlog)."""
+        if self.stations is None:
+            return
+        for msg in self.stations.read():
+            frame = self.stations.to_vehicle(msg)
+            try:
+                self.conn.write(frame)
+            except OSError:
+                self.stats["station_frames_unsent"] += 1
+                continue
+            self.stats["station_frames_to_vehicle"] += 1
+            if self.tlog:
+                self.tlog.write(frame)
 
     def drain(self, limit: int = 1000) -> None:
         """Read what is waiting (at most ``limit`` messages), then tell the batch listeners."""
@@ -293,6 +323,8 @@ class Link:
         self.stats["rx"] += 1
         if self.tlog:
             self.tlog.write(msg.get_msgbuf())
+        if self.stations is not None:
+            self.stations.copy(msg.get_msgbuf())
         r = Received(msg, time.monotonic())
         for fn in self._listeners:
             fn(r)
@@ -383,4 +415,6 @@ def decode(msg) -> tm.Event | None:
     if kind == "PARAM_VALUE":
         name = msg.param_id if isinstance(msg.param_id, str) else bytes(msg.param_id).decode("ascii", "replace")
         return tm.ParamValue(name.rstrip("\x00"), msg.param_value)
+    if kind == "AUTOPILOT_VERSION":
+        return tm.AutopilotVersion(msg.flight_sw_version)
     return None

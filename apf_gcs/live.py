@@ -80,6 +80,7 @@ async def run_flight(values: dict[str, Any]) -> tuple[int, dict]:
     from .link import Link
     from .mission import load_mission
     from .session import FlightConfig, Session, progress_summary, wall_timeout_s, write_logs
+    from .stations import Stations
     from .targets import LpsTarget, MavlinkTarget, MissionTarget, Offset, TargetSource
 
     v = values
@@ -110,6 +111,7 @@ async def run_flight(values: dict[str, Any]) -> tuple[int, dict]:
     wanted = {cfg.vehicle_sysid} | ({target_spec[1]} if target_spec[0] == "mavlink" else set())
     # the bundled sim's link is signed with a key of this flight only: no other local process gets in
     key = signing_key(v["signing_key"]) if v["signing_key"] else (secrets.token_bytes(32) if not v["connect"] else None)
+    stations = Stations.open(v["forward_to"]) if v["forward_to"] else None
     base = {"mission": name, "log_dir": str(log_dir), "version": __version__, "started": started,
             "config": config.for_summary(v)}
     summary_path = log_dir / "summary.json"
@@ -117,10 +119,14 @@ async def run_flight(values: dict[str, Any]) -> tuple[int, dict]:
     try:
         link = await Link.open(url, tlog_path=log_dir / "flight.tlog", wanted_sysids=wanted, signing_key=key)
     except ApfError as exc:  # no link, no flight: the summary says why
+        if stations is not None:
+            stations.close()
         print(f"apf-gcs: error: {exc}", file=sys.stderr)
         summary = {**base, "end_reason": "no vehicle", "error": str(exc), "exit_code": exc.exit_code}
         write_json(summary_path, summary)
         return exc.exit_code, summary
+    if stations is not None:
+        link.forward(stations, key)
     target: TargetSource
     if target_spec[0] == "mission" and traj is not None:
         target = MissionTarget(traj) if not alt_offset else Offset(MissionTarget(traj), (0.0, 0.0, alt_offset))

@@ -214,10 +214,11 @@ def progress_summary(session: Session, name: str) -> dict[str, Any]:
     f = session.flight
     return {"mission": name, "end_reason": session.end_reason if f.outcome is not None else "in flight",
             "phase": f.phase.value, "autopilot": f.profile.name if f.profile is not None else None,
+            "autopilot_version": f.v.version,
             "final_mode": f.mode_name, "final_armed": f.v.armed, "rows": (session.csv.written if session.csv
                                                                           else len(session.rows)),
             "flight_stats": dict(f.stats), "target_stats": dict(session.target.stats),
-            "link_stats": dict(session.link.stats)}
+            "link_stats": dict(session.link.stats), **station_stats(session.link)}
 
 
 def write_logs(session: Session, log_dir: Path, name: str, tracking_from_s: float) -> dict:
@@ -241,9 +242,13 @@ def write_logs(session: Session, log_dir: Path, name: str, tracking_from_s: floa
         summary.update(m.as_dict())
         summary.update(png=str(png_path), latency_ms_median=float(np.median(lat)),
                        latency_ms_p99=float(np.percentile(lat, 99)))
-    summary.update(setpoints=f.stats["setpoints"], hold_setpoints=f.stats["hold_setpoints"],
-                   flight_stats=dict(f.stats), target_stats=dict(session.target.stats),
-                   link_stats=dict(session.link.stats))
+    summary.update(setpoints=f.stats["setpoints"], hold_setpoints=f.stats["hold_setpoints"])
     if session.link.tlog:
         summary["tlog"] = str(session.link.tlog.path)
     return summary
+
+
+def station_stats(link) -> dict:
+    """The ``--out`` stations' counters, when there are stations."""
+    stations = getattr(link, "stations", None)
+    return {"station_stats": {"urls": stations.urls, **stations.stats}} if stations is not None else {}

@@ -78,5 +78,10 @@ class ParamValue:
     value: float
 
 
+@dataclass(frozen=True, slots=True)
+class AutopilotVersion:
+    flight_sw_version: int  # major<<24 | minor<<16 | patch<<8 | FIRMWARE_VERSION_TYPE
+
+
 Event = Heartbeat | SysStatus | EstimatorStatus | LocalPosition | Attitude | LandedState | StatusText | CommandAck \
-    | HomePosition | ParamValue
+    | HomePosition | ParamValue | AutopilotVersion

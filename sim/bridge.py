@@ -27,6 +27,7 @@ from pymavlink import mavutil  # noqa: E402
 
 from apf_gcs import frames  # noqa: E402
 from apf_gcs.peers import DatagramPeers, enable_signing, count_refusal  # noqa: E402
+from apf_gcs.stations import Stations  # noqa: E402
 
 from .vehicle import Landed, Mode, Result, Vehicle  # noqa: E402
 
@@ -94,7 +95,7 @@ class Bridge:
 
     def __init__(self, vehicle: Vehicle, url: str, sysid: int = 1, compid: int = 1, speedup: float = 1.0,
                  home: Home = Home(), signing_key: bytes | None = None, sysid_enforce: bool = False,
-                 gcs_sysid: int = 255) -> None:
+                 gcs_sysid: int = 255, stations: Stations | None = None) -> None:
         self.vehicle = vehicle
         self.px4 = vehicle.px4
         self.url = url
@@ -109,6 +110,7 @@ class Bridge:
         self.peers: DatagramPeers | None = None
         self.signing_key = signing_key
         self.sysid_enforce, self.gcs_sysid = sysid_enforce, gcs_sysid
+        self.stations = stations  # --out: ground stations that get a copy of everything sent, and are obeyed
         self.stopping = False
         # method tables, built once: on_<type> for what comes in, send_<name> for what goes out
         self._handlers = {name[3:].upper(): getattr(self, name) for name in dir(self) if name.startswith("on_")}
@@ -126,10 +128,15 @@ class Bridge:
             enable_signing(self.mav, self.signing_key)
         if isinstance(self.conn, mavutil.mavudp):
             self.peers = DatagramPeers(self.conn, {self.gcs_sysid} if self.sysid_enforce else None)
+        if self.stations is not None:
+            stations = self.stations
+            self.mav.set_send_callback(lambda msg, *_args, **_kw: stations.copy(msg.get_msgbuf()))
 
     def close(self) -> None:
         if self.conn is not None:
             self.conn.close()
+        if self.stations is not None:
+            self.stations.close()
 
     # --- the loop -----------------------------------------------------------------
     def run(self, duration_s: float | None = None) -> None:
@@ -173,7 +180,10 @@ class Bridge:
             time.sleep(min(timeout_s, 0.001))
 
     def drain(self, limit: int = 2000) -> None:
-        """Handle every message waiting, at most ``limit`` per call."""
+        """Handle every message waiting, at most ``limit`` per call (the stations' too)."""
+        if self.stations is not None:
+            for msg in self.stations.read(limit):
+                self.handle(msg)
         if self.peers is not None:
             for msg in self.peers.read(limit):
                 self.handle(msg)
@@ -537,5 +547,6 @@ def _cm_s(v_m_s: float) -> int:
 def summary(bridge: Bridge) -> dict:
     v = bridge.vehicle
     link = dict(bridge.peers.stats) if bridge.peers is not None else {}
-    return {"sim_time_s": round(v.t_s, 3), **link, **dict(bridge.stats), **v.counters,
+    stations = {f"stations_{k}": n for k, n in bridge.stations.stats.items()} if bridge.stations else {}
+    return {"sim_time_s": round(v.t_s, 3), **link, **stations, **dict(bridge.stats), **v.counters,
             "mode": v.mode.name, "armed": v.armed, "landed": Landed(v.landed).name}

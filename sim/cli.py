@@ -4,6 +4,7 @@
             [--home LAT,LON,ALT] [--physics-hz HZ] [--param NAME=VALUE ...]
             [--duration S] [--allow-remote] [--start-at E,N,U]
             [--signing-key FILE|passphrase:TEXT] [--sysid-enforce] [--gcs-sysid N]
+            [--out URL ...]
 
 It exits 0 on SIGINT or SIGTERM (or after --duration sim seconds), printing one
 JSON line of counters to stderr; a bad flag is one line and exit code 2.
@@ -77,6 +78,9 @@ def parse_args(argv):
                    help="obey only the GCS system id (--gcs-sysid), as ArduPilot's SYSID_ENFORCE")
     p.add_argument("--gcs-sysid", type=int, default=255, choices=range(1, 256), metavar="1..255",
                    help="the GCS's system id (ArduPilot's SYSID_MYGCS; 255)")
+    p.add_argument("--out", action="append", default=[], metavar="URL",
+                   help="a ground station to copy everything sent to, and to obey, repeatable "
+                        "(udpout:127.0.0.1:14550 for QGroundControl)")
     args = p.parse_args(argv)
     if not 0.01 <= args.speedup <= 1000:
         p.error(f"argument --speedup: must be in 0.01..1000, got {args.speedup:g}")
@@ -114,14 +118,17 @@ def main(argv: list[str] | None = None) -> int:
             return 2
     from apf_gcs.errors import ConfigError
     from apf_gcs.peers import signing_key
+    from apf_gcs.stations import Stations
 
     try:
         if not args.allow_remote:
-            check_loopback(args.mavlink)
+            for url in [args.mavlink, *args.out]:
+                check_loopback(url)
         key = signing_key(args.signing_key) if args.signing_key else None
+        stations = Stations.open(args.out) if args.out else None
         bridge = Bridge(vehicle, args.mavlink, args.sysid, args.compid, args.speedup,
                         Home(*args.home) if args.home else Home(), signing_key=key,
-                        sysid_enforce=args.sysid_enforce, gcs_sysid=args.gcs_sysid)
+                        sysid_enforce=args.sysid_enforce, gcs_sysid=args.gcs_sysid, stations=stations)
         bridge.open()
     except OSError as exc:  # the address in use, or not ours to bind: name it
         print(f"apf-sim: error: cannot open {args.mavlink}: {exc.strerror or exc}", file=sys.stderr)

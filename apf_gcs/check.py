@@ -1,0 +1,233 @@
+"""``apf-gcs --check``: a pre-flight readiness report, without arming or
+changing anything on the vehicle.
+
+It listens to the vehicle for a few seconds, asks for its version and for the
+parameters that decide what happens when setpoints or the ground link stop,
+and prints one row per item: ``ok``, ``NOT READY`` or ``info``. The exit code
+is 0 when every item the flight needs is ok, else 4 (the vehicle is not
+ready), as a flight would end. Nothing is sent but a GCS HEARTBEAT, message
+interval requests, a version request and parameter reads.
+
+:class:`Readiness` is pure: it is fed telemetry events and judged at a given
+time, so its verdicts are tested in-process; :func:`check` drives it over a
+link.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import time
+from dataclasses import dataclass
+
+from . import telemetry as tm
+from .autopilots import Profile, autopilot_name, profile_for, version_text
+from .link import Link, decode, mavlink, message_id
+
+OK, NOT_READY, INFO = "ok", "NOT READY", "info"
+MULTICOPTERS = {mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_TYPE_HEXAROTOR, mavlink.MAV_TYPE_OCTOROTOR,
+                mavlink.MAV_TYPE_TRICOPTER, mavlink.MAV_TYPE_COAXIAL, mavlink.MAV_TYPE_DODECAROTOR,
+                mavlink.MAV_TYPE_DECAROTOR}
+MAV_TYPE_NAMES = {k: v.name.removeprefix("MAV_TYPE_") for k, v in mavlink.enums["MAV_TYPE"].items()}
+MAV_STATE_NAMES = {k: v.name.removeprefix("MAV_STATE_") for k, v in mavlink.enums["MAV_STATE"].items()}
+POSITION_FRESH_S = 1.0  # vehicle-independent: a stream at >= 2 Hz has sent within this
+# what a failsafe parameter's value means, where a number alone says little
+MEANINGS = {
+    "FS_GCS_ENABLE": {0: "off: losing the ground link triggers nothing", 1: "RTL", 2: "continue a mission, else RTL",
+                      3: "SmartRTL, else RTL", 4: "SmartRTL, else land", 5: "land", 6: "auto-DO_LAND_START, else RTL",
+                      7: "brake, else land"},
+    "NAV_DLL_ACT": {0: "off: losing the ground link triggers nothing", 1: "hold", 2: "return", 3: "land",
+                    5: "terminate", 6: "lockdown"},
+    "COM_OBL_RC_ACT": {0: "position mode", 1: "altitude mode", 2: "manual", 3: "return", 4: "land", 5: "hold",
+                       6: "terminate", 7: "lockdown"},
+}
+UNITS = {"GUID_TIMEOUT": "s", "COM_OF_LOSS_T": "s", "DISARM_DELAY": "s"}
+
+
+@dataclass(frozen=True)
+class Row:
+    item: str
+    state: str  # OK, NOT_READY or INFO
+    detail: str
+
+
+class Readiness:
+    """What the vehicle has shown, and the verdict on it at a time ``now`` (monotonic s)."""
+
+    def __init__(self, sysid: int) -> None:
+        self.sysid = sysid
+        self.compid: int | None = None
+        self.heartbeat: tm.Heartbeat | None = None
+        self.prearm_ok: bool | None = None
+        self.estimator_ok: bool | None = None
+        self.position_rx_s = -1e9
+        self.home: tm.HomePosition | None = None
+        self.version: str | None = None
+        self.params: dict[str, float] = {}
+        self.last_text = ""
+
+    @property
+    def profile(self) -> Profile | None:
+        return profile_for(self.heartbeat.autopilot) if self.heartbeat is not None else None
+
+    def wanted_params(self) -> tuple[str, ...]:
+        p = self.profile
+        return (p.setpoint_timeout_param, *(n for n in p.failsafe_params if n != p.setpoint_timeout_param)) \
+            if p is not None else ()
+
+    def handle(self, ev: tm.Event, compid: int, now: float) -> None:
+        if isinstance(ev, tm.Heartbeat):
+            if ev.mav_type in (mavlink.MAV_TYPE_GCS, mavlink.MAV_TYPE_ONBOARD_CONTROLLER) or \
+                    ev.autopilot == mavlink.MAV_AUTOPILOT_INVALID:
+                return  # not the autopilot (a camera, a companion, another GCS)
+            if self.compid is None:
+                self.compid = compid
+            if compid == self.compid:
+                self.heartbeat = ev
+        elif isinstance(ev, tm.SysStatus):
+            self.prearm_ok = ev.prearm_ok
+        elif isinstance(ev, tm.EstimatorStatus):
+            self.estimator_ok = ev.position_ok
+        elif isinstance(ev, tm.LocalPosition):
+            self.position_rx_s = now
+        elif isinstance(ev, tm.HomePosition):
+            self.home = ev
+        elif isinstance(ev, tm.AutopilotVersion):
+            self.version = version_text(ev.flight_sw_version)
+        elif isinstance(ev, tm.ParamValue):
+            if ev.name in self.wanted_params():
+                self.params[ev.name] = ev.value
+        elif isinstance(ev, tm.StatusText):
+            self.last_text = ev.text
+
+    def complete(self) -> bool:
+        """Everything asked for has been answered (the check can stop listening early)."""
+        return (self.heartbeat is not None and self.prearm_ok is not None and self.version is not None
+                and all(n in self.params for n in self.wanted_params()))
+
+    def rows(self, now: float, rate_hz: float) -> list[Row]:
+        hb = self.heartbeat
+        if hb is None:
+            return [Row("vehicle", NOT_READY, f"no HEARTBEAT from system {self.sysid}")]
+        p = self.profile
+        kind = MAV_TYPE_NAMES.get(hb.mav_type, str(hb.mav_type))
+        rows = [Row("vehicle", OK if hb.mav_type in MULTICOPTERS else NOT_READY,
+                    f"system {self.sysid}:{self.compid}, {kind}"
+                    + ("" if hb.mav_type in MULTICOPTERS else ": apf-gcs flies multicopters"))]
+        version = f" {self.version}" if self.version else " (version not reported)"
+        if p is None:
+            rows.append(Row("autopilot", NOT_READY, f"{autopilot_name(hb.autopilot)}{version}: apf-gcs flies "
+                                                    "ArduPilot and PX4"))
+            return rows
+        rows.append(Row("autopilot", OK, f"{p.name}{version}"))
+        status = MAV_STATE_NAMES.get(hb.system_status, str(hb.system_status))
+        rows.append(Row("system status", OK if hb.system_status == mavlink.MAV_STATE_STANDBY else NOT_READY,
+                        status + ("" if hb.system_status == mavlink.MAV_STATE_STANDBY else " (STANDBY needed)")))
+        rows.append(Row("disarmed", NOT_READY if hb.armed else OK,
+                        "armed: apf-gcs arms the vehicle itself, on the ground" if hb.armed else "yes"))
+        rows.append(Row("mode", INFO, f"{p.mode_name(hb.custom_mode)} now; the flight uses {p.tracking_mode}, "
+                                      f"{p.hold_mode} and {p.land_mode}"))
+        rows.append(Row("pre-arm checks", {True: OK, False: NOT_READY, None: NOT_READY}[self.prearm_ok],
+                        {True: "passed (SYS_STATUS)", False: "failing (SYS_STATUS)" + self._why(),
+                         None: "no SYS_STATUS"}[self.prearm_ok]))
+        fresh = now - self.position_rx_s <= POSITION_FRESH_S
+        rows.append(Row("position estimate", OK if fresh else NOT_READY,
+                        "LOCAL_POSITION_NED flowing" if fresh else "no LOCAL_POSITION_NED"))
+        est = "EKF_STATUS_REPORT" if p.name == "ArduPilot" else "ESTIMATOR_STATUS"
+        rows.append(Row("estimator", {True: OK, False: NOT_READY, None: INFO}[self.estimator_ok],
+                        {True: f"absolute horizontal position ({est})", False: f"no absolute position ({est})",
+                         None: f"{est} not sent"}[self.estimator_ok]))
+        rows.append(Row("home", INFO, f"{self.home.lat_deg:.6f}, {self.home.lon_deg:.6f}, {self.home.alt_m:.1f} m"
+                        if self.home else "not reported yet"))
+        for name in self.wanted_params():
+            rows.append(self._param_row(name, p, rate_hz))
+        if self.last_text:
+            rows.append(Row("vehicle says", INFO, self.last_text))
+        return rows
+
+    def _why(self) -> str:
+        return f": {self.last_text}" if self.last_text else ""
+
+    def _param_row(self, name: str, p: Profile, rate_hz: float) -> Row:
+        value = self.params.get(name)
+        needed = name == p.setpoint_timeout_param
+        if value is None:
+            return Row(name, NOT_READY if needed else INFO, "no answer to PARAM_REQUEST_READ")
+        unit = UNITS.get(name, "")
+        text = f"{value:g}{' ' + unit if unit else ''}"
+        if needed:
+            period = 1.0 / rate_hz
+            ok = value >= 4 * period  # at least four setpoints within it
+            how = "the vehicle stops" if p.name == "ArduPilot" else "failsafe"
+            return Row(name, OK if ok else NOT_READY, f"{text}: without setpoints that long, {how} "
+                                                      f"(apf-gcs sends every {period:g} s)")
+        meaning = MEANINGS.get(name, {}).get(int(value)) if value == int(value) else None
+        return Row(name, INFO, text + (f" ({meaning})" if meaning else ""))
+
+    def ready(self, now: float, rate_hz: float) -> bool:
+        return all(r.state != NOT_READY for r in self.rows(now, rate_hz))
+
+
+def table(rows: list[Row]) -> str:
+    width = max(len(r.item) for r in rows)
+    return "\n".join(f"  {r.item:<{width}}  {r.state:<9}  {r.detail}" for r in rows)
+
+
+async def check(link: Link, sysid: int, compid: int | None, rate_hz: float, listen_s: float,
+                heartbeat_timeout_s: float) -> Readiness:
+    """Listen to the vehicle and ask what the report needs; returns the evidence.
+
+    Waits at most ``heartbeat_timeout_s`` (wall) for the first HEARTBEAT (a
+    LinkTimeout after it), then listens until everything is answered, at least
+    a second and at most ``listen_s`` (wall).
+    """
+    from .errors import LinkTimeout
+
+    r = Readiness(sysid)
+    if compid is not None:
+        r.compid = compid
+
+    def on_message(rx) -> None:
+        if rx.sysid != sysid:
+            return
+        ev = decode(rx.msg)
+        if ev is not None:
+            r.handle(ev, rx.compid, time.monotonic())
+
+    link.add_listener(on_message)
+    reader = asyncio.create_task(link.run_reader())
+    try:
+        start = time.monotonic()
+        while r.heartbeat is None:
+            if time.monotonic() - start > heartbeat_timeout_s:
+                raise LinkTimeout(f"the HEARTBEAT of system {sysid}", heartbeat_timeout_s)
+            link.heartbeat()
+            await asyncio.sleep(0.1)
+        heard = time.monotonic()
+        target = r.compid or 1
+        for name, hz in (("SYS_STATUS", 2.0), ("LOCAL_POSITION_NED", rate_hz),
+                         ("EKF_STATUS_REPORT" if r.profile is not None and r.profile.name == "ArduPilot"
+                          else "ESTIMATOR_STATUS", 1.0)):
+            link.command_long(sysid, target, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (message_id(name), 1e6 / hz))
+        next_ask = 0.0
+        while True:
+            now = time.monotonic()
+            if now - heard >= listen_s or (r.complete() and now - heard >= 1.0
+                                           and now - r.position_rx_s <= POSITION_FRESH_S):
+                return r
+            if now >= next_ask:  # ask again each second for what is still unanswered
+                next_ask = now + 1.0
+                link.heartbeat()
+                if r.version is None:
+                    link.command_long(sysid, target, mavlink.MAV_CMD_REQUEST_MESSAGE,
+                                      (message_id("AUTOPILOT_VERSION"),))
+                if r.home is None:
+                    link.command_long(sysid, target, mavlink.MAV_CMD_REQUEST_MESSAGE, (message_id("HOME_POSITION"),))
+                for name in r.wanted_params():
+                    if name not in r.params:
+                        link.mav.param_request_read_send(sysid, target, name.encode("ascii"), -1)
+            await asyncio.sleep(0.05)
+    finally:
+        reader.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await reader
