@@ -9,8 +9,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = {"apf_gcs": ROOT / "apf_gcs", "apf_sim": ROOT / "sim"}
 # the package's __init__ belongs to the core: it imports no module until a name is used
-CORE = {"apf_gcs"} | {f"apf_gcs.{m}" for m in ("frames", "law", "mission", "metrics", "errors", "argtypes", "peers", "stations",
-                                                  "fence")}
+CORE = {"apf_gcs"} | {f"apf_gcs.{m}" for m in ("frames", "law", "mission", "metrics", "errors", "argtypes", "peers",
+                                                  "stations", "fence")}
 
 
 def module_imports() -> dict[str, set[str]]:
