@@ -30,6 +30,8 @@ MULTICOPTERS = {mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_TYPE_HEXAROTOR, mavlink.
                 mavlink.MAV_TYPE_DECAROTOR}
 MAV_TYPE_NAMES = {k: v.name.removeprefix("MAV_TYPE_") for k, v in mavlink.enums["MAV_TYPE"].items()}
 MAV_STATE_NAMES = {k: v.name.removeprefix("MAV_STATE_") for k, v in mavlink.enums["MAV_STATE"].items()}
+CHECK_LISTEN_S = 8.0  # wall seconds of listening, at most (it stops once everything is answered)
+OPTIONAL_WAIT_S = 3.0  # a parameter that is only shown is asked for this long (three times)
 POSITION_FRESH_S = 1.0  # vehicle-independent: a stream at >= 2 Hz has sent within this
 # what a failsafe parameter's value means, where a number alone says little
 MEANINGS = {
@@ -65,6 +67,7 @@ class Readiness:
         self.version: str | None = None
         self.params: dict[str, float] = {}
         self.last_text = ""
+        self.prearm_text = ""  # the newest STATUSTEXT about a pre-arm check
 
     @property
     def profile(self) -> Profile | None:
@@ -99,11 +102,16 @@ class Readiness:
                 self.params[ev.name] = ev.value
         elif isinstance(ev, tm.StatusText):
             self.last_text = ev.text
+            if "prearm" in ev.text.lower().replace("-", ""):
+                self.prearm_text = ev.text
 
-    def complete(self) -> bool:
-        """Everything asked for has been answered (the check can stop listening early)."""
+    def complete(self, optional_too: bool) -> bool:
+        """What the verdict needs has been answered (the check can stop listening early);
+        ``optional_too``: the other parameters as well."""
+        p = self.profile
+        needed = self.wanted_params() if optional_too else (p.setpoint_timeout_param,) if p is not None else ()
         return (self.heartbeat is not None and self.prearm_ok is not None and self.version is not None
-                and all(n in self.params for n in self.wanted_params()))
+                and all(n in self.params for n in needed))
 
     def rows(self, now: float, rate_hz: float) -> list[Row]:
         hb = self.heartbeat
@@ -146,7 +154,7 @@ class Readiness:
         return rows
 
     def _why(self) -> str:
-        return f": {self.last_text}" if self.last_text else ""
+        return f": {self.prearm_text}" if self.prearm_text else ""
 
     def _param_row(self, name: str, p: Profile, rate_hz: float) -> Row:
         value = self.params.get(name)
@@ -205,24 +213,28 @@ async def check(link: Link, sysid: int, compid: int | None, rate_hz: float, list
             await asyncio.sleep(0.1)
         heard = time.monotonic()
         target = r.compid or 1
+
+        def ask(command: int, *params: float) -> None:  # no ACK awaited: a lost one is asked again
+            link.command_long(sysid, target, command, tuple(params) + (0.0,) * (7 - len(params)))
+
         for name, hz in (("SYS_STATUS", 2.0), ("LOCAL_POSITION_NED", rate_hz),
                          ("EKF_STATUS_REPORT" if r.profile is not None and r.profile.name == "ArduPilot"
                           else "ESTIMATOR_STATUS", 1.0)):
-            link.command_long(sysid, target, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (message_id(name), 1e6 / hz))
+            ask(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, message_id(name), 1e6 / hz)
         next_ask = 0.0
         while True:
             now = time.monotonic()
-            if now - heard >= listen_s or (r.complete() and now - heard >= 1.0
-                                           and now - r.position_rx_s <= POSITION_FRESH_S):
+            listened = now - heard
+            answered = r.complete(optional_too=True) or (listened >= OPTIONAL_WAIT_S and r.complete(optional_too=False))
+            if listened >= listen_s or (answered and listened >= 1.0 and now - r.position_rx_s <= POSITION_FRESH_S):
                 return r
             if now >= next_ask:  # ask again each second for what is still unanswered
                 next_ask = now + 1.0
                 link.heartbeat()
                 if r.version is None:
-                    link.command_long(sysid, target, mavlink.MAV_CMD_REQUEST_MESSAGE,
-                                      (message_id("AUTOPILOT_VERSION"),))
+                    ask(mavlink.MAV_CMD_REQUEST_MESSAGE, message_id("AUTOPILOT_VERSION"))
                 if r.home is None:
-                    link.command_long(sysid, target, mavlink.MAV_CMD_REQUEST_MESSAGE, (message_id("HOME_POSITION"),))
+                    ask(mavlink.MAV_CMD_REQUEST_MESSAGE, message_id("HOME_POSITION"))
                 for name in r.wanted_params():
                     if name not in r.params:
                         link.mav.param_request_read_send(sysid, target, name.encode("ascii"), -1)

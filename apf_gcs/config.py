@@ -196,6 +196,9 @@ OPTIONS: tuple[Option, ...] = (
            scopes=frozenset({SIMULATE})),
     Option("out", "--out", Path, None, "output folder", scopes=frozenset({SIMULATE}),
            default_doc="runs/simulate-<mission>"),
+    Option("check", "--check", _flag, False, "connect, print what is ready and what is not (pre-arm, estimator, "
+           "mode, failsafe parameters) and exit 0 if ready, else 4; never arms or changes a mode",
+           scopes=frozenset({FLY})),
     Option("json", "--json", _flag, False, "print the summary as one JSON object at the end"),
     Option("quiet", "--quiet", _flag, False, "no live status line, no notes (warnings still show)",
            scopes=frozenset({FLY})),

@@ -38,6 +38,8 @@ async def fly_command(argv: list[str]) -> int:
     values = config.resolve(args, config.FLY, notes)
     for note in notes:
         print(f"apf-gcs: note: {note}", file=sys.stderr)
+    if values["check"]:
+        return await check_command(values)
     code, summary = await run_flight(values)
     name, log_dir = summary["mission"], summary["log_dir"]
     if values["json"]:
@@ -146,7 +148,7 @@ async def run_flight(values: dict[str, Any]) -> tuple[int, dict]:
             port = link.local_port
             if port is None:
                 raise ConfigError(f"cannot tell which port {url} bound for the bundled simulator")
-            sim = start_bundled_sim(port, cfg, traj, speedup, v["sim_param"] or [], log_dir, key)
+            sim = start_bundled_sim(port, cfg.vehicle_sysid, traj, speedup, v["sim_param"] or [], log_dir, key)
             session.peer_gone = lambda: sim_exit_reason(sim, log_dir / "apf-sim.log")
         gc.freeze()  # the imported modules are permanent: spare the control loop full GC passes (~26 ms)
         try:
@@ -173,6 +175,46 @@ async def run_flight(values: dict[str, Any]) -> tuple[int, dict]:
     return code, summary
 
 
+async def check_command(values: dict[str, Any]) -> int:
+    """``apf-gcs --check``: the readiness table; 0 if ready, 4 if not, 3 with no vehicle."""
+    from .check import CHECK_LISTEN_S, check, table
+    from .link import Link
+
+    v = values
+    url = v["connect"] or "udpin:127.0.0.1:0"
+    key = signing_key(v["signing_key"]) if v["signing_key"] else (secrets.token_bytes(32) if not v["connect"] else None)
+    log_dir = (v["log_dir"] or Path("runs") / f"check-{time.strftime('%Y%m%d-%H%M%S')}").resolve()
+    sim = None
+    try:
+        link = await Link.open(url, tlog_path=log_dir / "check.tlog", wanted_sysids={v["vehicle_sysid"]},
+                               signing_key=key)
+    except ApfError as exc:
+        print(f"apf-gcs: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    try:
+        if v["connect"] is None:
+            sim = start_bundled_sim(link.local_port or 0, v["vehicle_sysid"], None, v["speedup"],
+                                    v["sim_param"] or [], log_dir, key)
+        readiness = await check(link, v["vehicle_sysid"], v["vehicle_compid"], v["rate_hz"], CHECK_LISTEN_S,
+                                v["heartbeat_timeout_s"])
+    except ApfError as exc:
+        print(f"apf-gcs: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    finally:
+        link.close()
+        if sim is not None:
+            stop_process(sim)
+    rows = readiness.rows(time.monotonic(), v["rate_hz"])
+    ready = readiness.ready(time.monotonic(), v["rate_hz"])
+    if v["json"]:
+        print(json.dumps(json_safe({"connect": url, "ready": ready, "rows": [r.__dict__ for r in rows]}),
+                         allow_nan=False))
+    else:
+        print(f"apf-gcs --check {v['connect'] or '(the bundled apf-sim)'}:\n{table(rows)}\n"
+              + ("ready to fly" if ready else "NOT READY: apf-gcs would wait for the items above, or stop"))
+    return 0 if ready else 4
+
+
 def write_json(path: Path, doc: dict) -> None:
     """Write a JSON file whole or not at all (a kill mid-write leaves the previous one)."""
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -192,12 +234,12 @@ def json_safe(value):
     return value
 
 
-def start_bundled_sim(port: int, cfg, traj, speedup: float, sim_params: list[str], log_dir: Path,
+def start_bundled_sim(port: int, sysid: int, traj, speedup: float, sim_params: list[str], log_dir: Path,
                       key: bytes | None = None):
     """apf-sim sending to our port, its drone where the mission's drone starts, signing with ``key``."""
     start = traj.drone_start_m if traj else (0.0, 0.0, 0.0)
     cmd = [sys.executable, "-m", "apf_sim", "--mavlink", f"udpout:127.0.0.1:{port}", "--speedup", f"{speedup:g}",
-           "--sysid", str(cfg.vehicle_sysid), "--start-at", ",".join(f"{x:g}" for x in start),
+           "--sysid", str(sysid), "--start-at", ",".join(f"{x:g}" for x in start),
            "--start-yaw", "90",  # facing east: ENU yaw 0, as the offline loop starts
            "--exit-with-parent"]
     for item in sim_params:

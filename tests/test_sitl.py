@@ -166,3 +166,52 @@ def test_mavlink2_signing_interoperates_with_ardupilot(tmp_path):
     # 250, unsigned on SERIAL0), which ArduPilot forwards to its other links as it received them
     refused = {k: n for k, n in summary["link_stats"].items() if k.startswith("rejected_signature_from_")}
     assert set(refused) <= {"rejected_signature_from_250"}, refused
+
+
+@pytest.mark.parametrize("kind", ["ardupilot", "px4"])
+def test_check_reads_a_real_autopilots_readiness_until_ready_and_never_arms_it(tmp_path, kind):
+    import json
+    import subprocess
+    import sys
+
+    from gcsproc import tlog_messages
+
+    need(kind)
+
+    def checks(sitl):
+        reports = []
+        deadline = time.monotonic() + 120  # a cold boot: ArduCopter's EKF takes ~40 s of its time
+        while time.monotonic() < deadline:
+            r = subprocess.run([sys.executable, "-m", "apf_gcs", "--check", "--connect", sitl.connect, "--sysid",
+                                str(sitl.sysid), "--json", "--log-dir", str(tmp_path / f"check{len(reports)}")],
+                               capture_output=True, text=True, timeout=60)
+            assert r.returncode in (0, 4), r.stderr  # ready, or not yet: never an error
+            reports.append((r.returncode, json.loads(r.stdout)))
+            if r.returncode == 0:
+                break
+        return reports
+
+    reports = flown(kind, SPEEDUP[kind], 6, checks)
+    code, report = reports[-1]
+    assert code == 0 and report["ready"], reports
+    rows = {row["item"]: row for row in report["rows"]}
+    profile = ARDUPILOT if kind == "ardupilot" else PX4
+    assert rows["autopilot"]["detail"].startswith(profile.name + " ")
+    assert rows["autopilot"]["detail"] != profile.name + " (version not reported)"
+    assert rows[profile.setpoint_timeout_param]["state"] == "ok"
+    for name in profile.failsafe_params:  # every failsafe parameter read back with its value
+        assert rows[name]["detail"][0].isdigit(), rows[name]
+    for k in range(len(reports)):  # no check armed it, changed its mode or took off
+        msgs = tlog_messages(tmp_path / f"check{k}" / "check.tlog")
+        sent = {m.command for m in msgs if m.get_type() == "COMMAND_LONG" and m.get_srcSystem() == 255}
+        assert sent <= {mavlink_cmd("SET_MESSAGE_INTERVAL"), mavlink_cmd("REQUEST_MESSAGE")}, sent
+        assert not any(m.get_type() == "HEARTBEAT" and m.get_srcSystem() == sitl_sysid(kind)
+                       and m.base_mode & 128 for m in msgs)
+
+
+def mavlink_cmd(name: str) -> int:
+    return getattr(mavutil.mavlink, f"MAV_CMD_{name}")
+
+
+def sitl_sysid(kind: str, instance: int = 6) -> int:
+    return 1 if kind == "ardupilot" else instance + 1
