@@ -55,6 +55,10 @@ from .law import LawParams, VehicleScales, track
 from .link import mavlink
 from .metrics import log_row
 
+# the setpoint sent, as the message carries it (MAVLink's frames: NED, FRD): velocity output
+# fills the first four, attitude output the last five (NaN where a mode has no such field)
+SETPOINT_COLUMNS = ("sp_vn_m_s", "sp_ve_m_s", "sp_vd_m_s", "sp_yaw_rate_frd_rad_s",
+                    "sp_roll_frd_rad", "sp_pitch_frd_rad", "sp_yaw_ned_rad", "sp_thrust")
 WALL_FLOOR_S = 0.5  # no wall-clock timeout is shorter: a loaded machine stalls that long
 MAX_SPEED_M_S = 30.0  # a vehicle position implying more than this is a bad sample
 MAX_RATE_RAD_S = 10.0
@@ -151,7 +155,7 @@ class SendHeartbeat:
 
 @dataclass(frozen=True, slots=True)
 class LogRow:
-    values: list[float]  # LOG_COLUMNS, then vehicle_time_ms
+    values: list[float]  # LOG_COLUMNS, vehicle_time_ms, then SETPOINT_COLUMNS
     rx_mono_s: float  # when the position that made it arrived
 
 
@@ -845,19 +849,23 @@ class Flight:
             tracked_p, tracked_v, outside = self.fence.clamp(tracked_p, tracked_v)
             self.stats["target_outside_fence"] += outside  # tracked at the fence's edge
         out = track(pos, yaw, tracked_p, tracked_v, cfg.law, cfg.scales, self.fence)
+        nan = math.nan
         if cfg.output == "velocity":
             sp = out.velocity
-            self.outbox.append(SendVelocity(t_ms, frames.enu_to_ned(sp.velocity_enu_m_s),
-                                            frames.yaw_rate_enu_to_ned(sp.yaw_rate_enu_rad_s)))
+            v_ned, rate = frames.enu_to_ned(sp.velocity_enu_m_s), frames.yaw_rate_enu_to_ned(sp.yaw_rate_enu_rad_s)
+            self.outbox.append(SendVelocity(t_ms, v_ned, rate))
+            sent = [*v_ned, rate, nan, nan, nan, nan]  # SETPOINT_COLUMNS
         else:
             c, s = out.commands, cfg.scales
             roll, pitch = frames.tilt_flu_to_mavlink(c.roll * s.roll_angle_rad, c.pitch * s.pitch_angle_rad)
-            q = frames.euler_to_quaternion(roll, pitch, frames.yaw_enu_to_ned(yaw))
-            self.outbox.append(SendAttitude(t_ms, q, frames.yaw_rate_enu_to_ned(c.yaw_rate * s.yaw_rate_rad_s),
-                                            0.5 + 0.5 * c.vertical))
+            yaw_ned = frames.yaw_enu_to_ned(yaw)
+            q = frames.euler_to_quaternion(roll, pitch, yaw_ned)
+            rate, thrust = frames.yaw_rate_enu_to_ned(c.yaw_rate * s.yaw_rate_rad_s), 0.5 + 0.5 * c.vertical
+            self.outbox.append(SendAttitude(t_ms, q, rate, thrust))
+            sent = [nan, nan, nan, rate, roll, pitch, yaw_ned, thrust]
         self.stats["setpoints"] += 1
         row = log_row(mission_t, sample.position_enu_m, sample.velocity_enu_m_s, pos, v.velocity_enu_m_s, yaw, out)
-        self.outbox.append(LogRow(row + [t_ms], v.position_rx_s))
+        self.outbox.append(LogRow(row + [t_ms] + sent, v.position_rx_s))
         self.last_error_m = row[-1]
         self._ticks_ms.append(t_ms)
         if len(self._ticks_ms) > 1 and self._ticks_ms[-1] > self._ticks_ms[0]:

@@ -24,14 +24,15 @@ import numpy as np
 
 from . import link as L
 from .errors import ApfError, SimulatorExited
-from .flight import (WALL_FLOOR_S, Flight, FlightConfig, LogRow, Outcome, Phase, Say, SendAttitude, SendCommand,
+from .flight import (SETPOINT_COLUMNS, WALL_FLOOR_S, Flight, FlightConfig, LogRow, Outcome, Phase, Say, SendAttitude, SendCommand,
                      SendHeartbeat, SendVelocity, wall_timeout_s)
 from .metrics import LOG_COLUMNS
 from .runlog import CsvStream, RowLog
 
 __all__ = ["LIVE_COLUMNS", "Session", "write_logs", "FlightConfig", "wall_timeout_s", "WALL_FLOOR_S"]
 
-LIVE_COLUMNS = LOG_COLUMNS + ("vehicle_time_ms", "rx_to_tx_ms", "tx_mono_s")
+# sp_sent: 1 if the setpoint went out, 0 if a newer one of the same read replaced it
+LIVE_COLUMNS = LOG_COLUMNS + ("vehicle_time_ms", *SETPOINT_COLUMNS, "sp_sent", "rx_to_tx_ms", "tx_mono_s")
 TICK_S = 0.02  # wall seconds between the machine's ticks
 SETPOINTS = (SendVelocity, SendAttitude)
 FLUSH_VEHICLE_MS = 1000.0  # the CSV and .tlog are flushed every vehicle second (and every LOG_WALL_S)
@@ -88,17 +89,21 @@ class Session:
         sysid, compid = self.cfg.vehicle_sysid, f.v.compid or 1
         actions = f.take_outbox()
         newest_ms = max((a.time_boot_ms for a in actions if isinstance(a, SETPOINTS)), default=0)
+        sent = 1.0  # of the newest setpoint: its log row follows it
         for a in actions:
             if newest_setpoint_only and isinstance(a, SETPOINTS) and a.time_boot_ms < newest_ms:
                 f.stats["setpoints_superseded"] += 1  # computed from an older position of the same read
+                sent = 0.0
             elif isinstance(a, SendVelocity):
                 self.link.velocity_ned(sysid, a.time_boot_ms, a.velocity_ned_m_s, a.yaw_rate_ned_rad_s, compid)
+                sent = 1.0
             elif isinstance(a, SendAttitude):
                 self.link.attitude(sysid, a.time_boot_ms, a.q_wxyz, a.body_yaw_rate_rad_s, a.thrust, compid)
+                sent = 1.0
             elif isinstance(a, LogRow):
                 tx = time.monotonic()
-                self.rows.append(a.values + [(tx - a.rx_mono_s) * 1000.0, tx])
-                vehicle_ms = a.values[-1]
+                self.rows.append(a.values + [sent, (tx - a.rx_mono_s) * 1000.0, tx])
+                vehicle_ms = a.values[len(LOG_COLUMNS)]
                 if vehicle_ms - self._flushed_vehicle_ms >= FLUSH_VEHICLE_MS:  # at any speed-up
                     self._flushed_vehicle_ms = vehicle_ms
                     self.flush_logs()
@@ -242,7 +247,10 @@ def write_logs(session: Session, log_dir: Path, name: str, tracking_from_s: floa
         summary.update(m.as_dict())
         summary.update(png=str(png_path), latency_ms_median=float(np.median(lat)),
                        latency_ms_p99=float(np.percentile(lat, 99)))
-    summary.update(setpoints=f.stats["setpoints"], hold_setpoints=f.stats["hold_setpoints"])
+    # steps: the log's control steps (as offline); setpoints: the tracking setpoints computed, of which
+    # setpoints_sent went out (a newer one of the same read replaces the rest: the CSV's sp_sent)
+    summary.update(setpoints=f.stats["setpoints"], setpoints_sent=f.stats["setpoints"] - f.stats["setpoints_superseded"],
+                   hold_setpoints=f.stats["hold_setpoints"])
     if session.link.tlog:
         summary["tlog"] = str(session.link.tlog.path)
     return summary

@@ -45,6 +45,32 @@ def test_flight_tracks_like_the_offline_simulation(tmp_path, mission, output):
     sent = "SET_POSITION_TARGET_LOCAL_NED" if output == "velocity" else "SET_ATTITUDE_TARGET"
     assert {sent, "LOCAL_POSITION_NED", "ATTITUDE", "HEARTBEAT", "COMMAND_LONG", "COMMAND_ACK"} <= kinds
     assert sim_stats((tmp_path / "apf-sim.log").read_text())["mode"] == "LOITER"  # holding at the end
+    assert_the_csv_shows_the_setpoints_sent(tmp_path, mission, output)
+
+
+def assert_the_csv_shows_the_setpoints_sent(tmp_path, mission, output):
+    """Each CSV row marked sent is the setpoint of the same vehicle time in the .tlog, field for field."""
+    import csv
+    import math
+
+    from apf_gcs.frames import euler_to_quaternion
+
+    with (tmp_path / f"{mission}.csv").open() as f:
+        rows = [r for r in csv.DictReader(f) if r["sp_sent"] == "1.0"]
+    kind = "SET_POSITION_TARGET_LOCAL_NED" if output == "velocity" else "SET_ATTITUDE_TARGET"
+    by_time = {m.time_boot_ms: m for m in tlog_messages(tmp_path / "flight.tlog") if m.get_type() == kind}
+    assert len(rows) > 1000
+    for r in rows:
+        m = by_time[int(float(r["vehicle_time_ms"]))]
+        if output == "velocity":
+            want = (m.vx, m.vy, m.vz, m.yaw_rate)
+            got = tuple(float(r[c]) for c in ("sp_vn_m_s", "sp_ve_m_s", "sp_vd_m_s", "sp_yaw_rate_frd_rad_s"))
+            assert math.isnan(float(r["sp_thrust"]))
+        else:
+            want = (*m.q, m.body_yaw_rate, m.thrust)
+            q = euler_to_quaternion(*(float(r[c]) for c in ("sp_roll_frd_rad", "sp_pitch_frd_rad", "sp_yaw_ned_rad")))
+            got = (*q, float(r["sp_yaw_rate_frd_rad_s"]), float(r["sp_thrust"]))
+        assert got == pytest.approx(want, abs=1e-5), (r["vehicle_time_ms"], got, want)
 
 
 def test_mavlogdump_reads_the_tlog(tmp_path):
