@@ -43,7 +43,11 @@ def cmd_simulate(argv: list[str]) -> int:
         print("apf-gcs: note: output attitude, the paper's (a flight's default is velocity: --output)",
               file=sys.stderr)
     out = values["out"] or Path("runs") / f"simulate-{traj.name}"
-    csv_path, png_path = write_run(out, traj.name, res.log, traj.start_delay_s)
+    output = values["output"] or "attitude"
+    title = (f"{traj.name}: offline, AR Drone 2.0 model, {output} output, paper law "
+             f"(V_max {law.v_max_m_s:g} m/s, k_psi {law.k_yaw:g}, k_Vh {law.k_vh:g}, R {law.dead_zone_m:g} m)")
+    csv_path, png_path = write_run(out, traj.name, res.log, traj.start_delay_s, title,
+                                   fmt=values["figure_format"])
     summary = {"mission": traj.name, **res.metrics.as_dict(), "csv": str(csv_path.resolve()),
                "png": str(png_path.resolve())}
     if (warning := window_warning(res.metrics, traj.start_delay_s)) is not None:
@@ -75,8 +79,9 @@ def cmd_paper(argv: list[str]) -> int:
 
     p = OneLineParser(prog="apf-gcs paper", description="Regenerate the analogues of the paper's Figures 6-25.")
     p.add_argument("outdir", type=Path)
+    p.add_argument("--format", choices=("png", "svg", "pdf"), default="png", help="the figures' file format (png)")
     args = p.parse_args(argv)
-    rows = reproduce(args.outdir)
+    rows = reproduce(args.outdir, fmt=args.format)
     print(f"{len(rows)} runs, {len({r['png'] for r in rows})} figures and metrics.md in {args.outdir}")
     return 0
 

@@ -196,6 +196,7 @@ OPTIONS: tuple[Option, ...] = (
            scopes=frozenset({SIMULATE})),
     Option("out", "--out", Path, None, "output folder", scopes=frozenset({SIMULATE}),
            default_doc="runs/simulate-<mission>"),
+    Option("figure_format", "--format", _text, "png", "the figure's file format", choices=("png", "svg", "pdf")),
     Option("check", "--check", _flag, False, "connect, print what is ready and what is not (pre-arm, estimator, "
            "mode, failsafe parameters) and exit 0 if ready, else 4; never arms or changes a mode",
            scopes=frozenset({FLY})),

@@ -1,5 +1,17 @@
-"""Figures in the paper's style: trajectories in 3-D and in plan, and the
-tracking error against time. Written with matplotlib's Agg backend (no screen)."""
+"""Figures in the paper's style: trajectories in 3-D and in plan, the height
+and the tracking error against time. Written with matplotlib's Agg backend
+(no screen), as PNG, SVG or PDF.
+
+Made to be read as a paper's figures are:
+
+* one legend for the whole figure, below the panels, never over the data;
+* runs told apart by colour *and* line style, and a run that is the same
+  as an earlier one to plotting precision says so in its label (the
+  paper's R = inf and V_max = 0 runs of its Fig. 24 coincide exactly: with
+  either, the law adds nothing to the target's velocity);
+* the reference drawn last, dashed, so a drone on it does not hide it;
+* a labelled line where tracking starts.
+"""
 
 from __future__ import annotations
 
@@ -11,19 +23,39 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+FORMATS = ("png", "svg", "pdf")
+STYLES = ("-", "--", "-.", ":")
+SAME_WITHIN_M = 1e-3  # two runs closer than this everywhere draw as one line
+
 
 def _axes():
-    fig = plt.figure(figsize=(13, 4.6), layout="constrained")
-    ax3 = fig.add_subplot(1, 3, 1, projection="3d")
-    ax3.set_box_aspect(None, zoom=0.82)
-    axp = fig.add_subplot(1, 3, 2)
-    axe = fig.add_subplot(1, 3, 3)
+    fig = plt.figure(figsize=(13, 8.4), layout="constrained")
+    ax3 = fig.add_subplot(2, 2, 1, projection="3d")
+    ax3.set_box_aspect(None, zoom=0.85)
+    axp = fig.add_subplot(2, 2, 2)
+    axz = fig.add_subplot(2, 2, 3)
+    axe = fig.add_subplot(2, 2, 4, sharex=axz)
     ax3.set(xlabel="x east [m]", ylabel="y north [m]", zlabel="z up [m]")
-    axp.set(xlabel="x east [m]", ylabel="y north [m]", aspect="equal", title="plan")
-    axe.set(xlabel="t [s]", ylabel="tracking error [m]", title="tracking error")
-    axp.grid(True, alpha=0.3)
-    axe.grid(True, alpha=0.3)
-    return fig, ax3, axp, axe
+    ax3.set_title("3-D", fontsize=10)
+    axp.set(xlabel="x east [m]", ylabel="y north [m]", aspect="equal")
+    axp.set_title("plan", fontsize=10)
+    axz.set(xlabel="t [s]", ylabel="z up [m]")
+    axz.set_title("height", fontsize=10)
+    axe.set(xlabel="t [s]", ylabel="tracking error [m]")
+    axe.set_title("tracking error |p_R - p_T|", fontsize=10)
+    for ax in (axp, axz, axe):
+        ax.grid(True, alpha=0.3)
+    return fig, ax3, axp, axz, axe
+
+
+def _labels(drones: list[np.ndarray], labels: list[str]) -> list[str]:
+    """Each label, with "(same as ...)" where the run repeats an earlier one."""
+    out = []
+    for i, (drone, label) in enumerate(zip(drones, labels, strict=True)):
+        twin = next((labels[j] for j in range(i) if drones[j].shape == drone.shape
+                     and np.max(np.abs(drones[j] - drone), initial=0.0) < SAME_WITHIN_M), None)
+        out.append(f"{label} (same as {twin})" if twin is not None else label)
+    return out
 
 
 def plot_runs(
@@ -36,21 +68,31 @@ def plot_runs(
     labels: list[str],
     tracking_from_s: float | None = None,
 ) -> Path:
-    """One figure: the reference (target) and any number of drone runs."""
-    fig, ax3, axp, axe = _axes()
-    fig.suptitle(title)
-    ax3.plot(*target_enu_m.T, "k--", lw=1.2, label="Ref.")
-    axp.plot(target_enu_m[:, 0], target_enu_m[:, 1], "k--", lw=1.2, label="Ref.")
-    for drone, err, label in zip(drones_enu_m, errors_m, labels, strict=True):
-        (line,) = ax3.plot(*drone.T, lw=1.0, label=label)
-        axp.plot(drone[:, 0], drone[:, 1], lw=1.0, color=line.get_color(), label=label)
-        axe.plot(t_s, err, lw=0.9, color=line.get_color(), label=label)
-    if tracking_from_s is not None:
-        axe.axvline(tracking_from_s, color="grey", lw=0.8, ls=":")
-    axp.legend(fontsize=8, loc="best")
-    if len(labels) > 1:
-        axe.legend(fontsize=8, loc="upper right")
+    """One figure: the reference (target) and any number of drone runs; the format
+    is the path's suffix (.png, .svg or .pdf)."""
     path = Path(path)
+    if path.suffix.lstrip(".") not in FORMATS:
+        raise ValueError(f"{path}: a figure is one of {', '.join(FORMATS)}")
+    fig, ax3, axp, axz, axe = _axes()
+    fig.suptitle(title)
+    shown = _labels(drones_enu_m, labels)
+    for k, (drone, err, label) in enumerate(zip(drones_enu_m, errors_m, shown, strict=True)):
+        style = dict(ls=STYLES[k % len(STYLES)], lw=1.4 if k == 0 else 1.1, color=f"C{k % 10}", label=label)
+        ax3.plot(*drone.T, **style)
+        axp.plot(drone[:, 0], drone[:, 1], **style)
+        axz.plot(t_s, drone[:, 2], **style)
+        axe.plot(t_s, err, **style)
+    ref = dict(color="k", ls=(0, (5, 3)), lw=1.0, alpha=0.85, zorder=5, label="target (reference)")
+    ax3.plot(*target_enu_m.T, **ref)
+    axp.plot(target_enu_m[:, 0], target_enu_m[:, 1], **ref)
+    axz.plot(t_s, target_enu_m[:, 2], **ref)
+    if tracking_from_s is not None and tracking_from_s > 0:
+        for ax in (axz, axe):
+            ax.axvline(tracking_from_s, color="grey", lw=0.8, ls=":", zorder=1)
+        axe.annotate("target starts moving", xy=(tracking_from_s, 1.0), xycoords=("data", "axes fraction"),
+                     xytext=(3, -3), textcoords="offset points", ha="left", va="top", fontsize=8, color="grey")
+    handles, names = axp.get_legend_handles_labels()
+    fig.legend(handles, names, loc="outside lower center", ncols=min(len(names), 4), fontsize=9, frameon=False)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)

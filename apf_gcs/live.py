@@ -140,6 +140,7 @@ async def run_flight(values: dict[str, Any]) -> tuple[int, dict]:
                                prefer=v["target_message"])
     session = Session(link, cfg, target, traj.duration_s if traj is not None else None,
                       csv_path=log_dir / f"{name}.csv", quiet=v["quiet"])
+    session.figure_format = v["figure_format"]
     session.progress = lambda: write_json(summary_path, {**base, **progress_summary(session, name), "exit_code": None})
     sim = None
     code = 0

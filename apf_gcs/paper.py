@@ -57,17 +57,23 @@ SWEEPS = (
 )
 
 
-def reproduce(outdir: str | Path, missions_dir: Path = MISSIONS_DIR) -> list[dict]:
-    """Run every sweep, write one PNG per sweep and ``metrics.md``; return the rows."""
+def reproduce(outdir: str | Path, missions_dir: Path = MISSIONS_DIR, fmt: str = "png",
+              progress: bool | None = None) -> list[dict]:
+    """Run every sweep, write one figure per sweep (``fmt``: png, svg or pdf) and
+    ``metrics.md``; return the rows. ``progress``: a bar on stderr (None: if it is a terminal)."""
+    from tqdm import tqdm
+
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     missions: dict[str, Trajectory] = {}
     rows = []
-    for s in SWEEPS:
+    bar = tqdm(SWEEPS, desc="apf-gcs paper", unit="figure", disable=None if progress is None else not progress)
+    for s in bar:
+        bar.set_postfix_str(s.figure)
         traj = missions.setdefault(s.mission, load_mission(missions_dir / f"{s.mission}.yaml"))
         runs = _runs(s)
         batch = simulate_batch(traj, [p for _, p in runs])
-        png = outdir / f"{s.figure}-{s.mission}.png"
+        png = outdir / f"{s.figure}-{s.mission}.{fmt}"
         plot_runs(png, f"{s.figure}: {s.title}", batch.t_s, batch.target_enu_m,
                   list(batch.drone_enu_m), list(batch.error_m), [label for label, _ in runs], traj.start_delay_s)
         for i, (label, _) in enumerate(runs):

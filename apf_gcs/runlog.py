@@ -85,16 +85,17 @@ class CsvStream:
         return np.loadtxt(self.path, delimiter=",", skiprows=1, ndmin=2)
 
 
-def write_figure(outdir: Path, name: str, log: np.ndarray, tracking_from_s: float, title: str | None = None) -> Path:
-    """``<outdir>/<name>.png`` from a log whose first columns are LOG_COLUMNS."""
+def write_figure(outdir: Path, name: str, log: np.ndarray, tracking_from_s: float, title: str | None = None,
+                 fmt: str = "png") -> Path:
+    """``<outdir>/<name>.<fmt>`` from a log whose first columns are LOG_COLUMNS."""
     target = log[:, [COL["target_e_m"], COL["target_n_m"], COL["target_u_m"]]]
     drone = log[:, [COL["drone_e_m"], COL["drone_n_m"], COL["drone_u_m"]]]
-    return plot_runs(Path(outdir) / f"{name}.png", title or f"{name}: target and drone", log[:, COL["t_s"]], target,
-                     [drone], [log[:, COL["error_m"]]], ["drone"], tracking_from_s)
+    return plot_runs(Path(outdir) / f"{name}.{fmt}", title or f"{name}: target and drone", log[:, COL["t_s"]],
+                     target, [drone], [log[:, COL["error_m"]]], ["drone"], tracking_from_s)
 
 
 def write_run(outdir: Path, name: str, log: np.ndarray, tracking_from_s: float, title: str | None = None,
-              columns: tuple[str, ...] = LOG_COLUMNS) -> tuple[Path, Path]:
-    """``<outdir>/<name>.csv`` and ``<outdir>/<name>.png``."""
+              columns: tuple[str, ...] = LOG_COLUMNS, fmt: str = "png") -> tuple[Path, Path]:
+    """``<outdir>/<name>.csv`` and the figure ``<outdir>/<name>.<fmt>``."""
     csv_path = write_csv(Path(outdir) / f"{name}.csv", log, columns)
-    return csv_path, write_figure(outdir, name, log, tracking_from_s, title)
+    return csv_path, write_figure(outdir, name, log, tracking_from_s, title, fmt)

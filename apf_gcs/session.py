@@ -24,8 +24,8 @@ import numpy as np
 
 from . import link as L
 from .errors import ApfError, SimulatorExited
-from .flight import (SETPOINT_COLUMNS, WALL_FLOOR_S, Flight, FlightConfig, LogRow, Outcome, Phase, Say, SendAttitude, SendCommand,
-                     SendHeartbeat, SendVelocity, wall_timeout_s)
+from .flight import (SETPOINT_COLUMNS, WALL_FLOOR_S, Flight, FlightConfig, LogRow, Outcome, Phase, Say, SendAttitude,
+                     SendCommand, SendHeartbeat, SendVelocity, wall_timeout_s)
 from .metrics import LOG_COLUMNS
 from .runlog import CsvStream, RowLog
 
@@ -54,6 +54,7 @@ class Session:
         self.quiet = quiet
         self.peer_gone: Callable[[], str | None] = lambda: None  # a bundled simulator's exit, as a reason
         self.progress: Callable[[], None] = lambda: None  # writes the summary so far (set by the caller)
+        self.figure_format = "png"
         self._done = asyncio.Event()
         self._flushed_vehicle_ms = -math.inf
 
@@ -238,7 +239,12 @@ def write_logs(session: Session, log_dir: Path, name: str, tracking_from_s: floa
         session.csv.close()
         summary["csv"] = str(session.csv.path)
     if len(log):
-        png_path = write_figure(log_dir, name, log, tracking_from_s)
+        cfg, law = session.cfg, session.cfg.law
+        flown = f"{f.profile.name} in {f.profile.tracking_mode}" if f.profile is not None else "the vehicle"
+        title = (f"{name}: {flown}, {cfg.output} output, "
+                 f"paper law (V_max {law.v_max_m_s:g} m/s, k_psi {law.k_yaw:g}, k_Vh {law.k_vh:g}), "
+                 f"speed-up {cfg.speedup:g}")
+        png_path = write_figure(log_dir, name, log, tracking_from_s, title, session.figure_format)
         m = metrics(log[:, : len(LOG_COLUMNS)], tracking_from_s)
         if (warning := window_warning(m, tracking_from_s)) is not None:
             print(f"apf-gcs: warning: {warning}", file=sys.stderr)
@@ -249,7 +255,8 @@ def write_logs(session: Session, log_dir: Path, name: str, tracking_from_s: floa
                        latency_ms_p99=float(np.percentile(lat, 99)))
     # steps: the log's control steps (as offline); setpoints: the tracking setpoints computed, of which
     # setpoints_sent went out (a newer one of the same read replaces the rest: the CSV's sp_sent)
-    summary.update(setpoints=f.stats["setpoints"], setpoints_sent=f.stats["setpoints"] - f.stats["setpoints_superseded"],
+    summary.update(setpoints=f.stats["setpoints"],
+                   setpoints_sent=f.stats["setpoints"] - f.stats["setpoints_superseded"],
                    hold_setpoints=f.stats["hold_setpoints"])
     if session.link.tlog:
         summary["tlog"] = str(session.link.tlog.path)
