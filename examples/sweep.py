@@ -20,6 +20,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from tqdm import tqdm  # noqa: E402
 
 from apf_gcs import LawParams, fly, load_mission, simulate_batch  # noqa: E402
 
@@ -34,13 +35,13 @@ def main() -> None:
     a = ap.parse_args()
     fig, ax = plt.subplots(figsize=(7, 4), constrained_layout=True)
     best = {}
-    for name in ("rectangle", "triangle", "circle", "figure_eight"):
+    for name in tqdm(("rectangle", "triangle", "circle", "figure_eight"), desc="sweep", unit="mission"):
         traj = load_mission(MISSIONS / f"{name}.yaml")
         batch = simulate_batch(traj, [replace(LawParams(), k_yaw=float(k)) for k in K_YAW])
         rms = [batch.metrics(i).rms_error_m for i in range(len(K_YAW))]
         ax.plot(K_YAW, rms, marker="o", label=name)
         best[name] = float(K_YAW[int(np.argmin(rms))])
-        print(f"{name:13} best k_psi {best[name]:.2f}: RMS {min(rms):.3f} m (paper's 1.0: "
+        tqdm.write(f"{name:13} best k_psi {best[name]:.2f}: RMS {min(rms):.3f} m (paper's 1.0: "
               f"{np.interp(1.0, K_YAW, rms):.3f} m)")
     ax.axvline(1.0, color="0.5", linestyle=":", label="the paper's k_psi = 1")
     ax.set(xlabel="k_psi (eq. 20)", ylabel="RMS tracking error [m]",
