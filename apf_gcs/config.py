@@ -132,6 +132,7 @@ class Option:
 
 
 LAW = "tracking law (Kownacki 2024)"
+STAGE = "attitude output stage (--airframe multirotor)"
 OPTIONS: tuple[Option, ...] = (
     Option("connect", "--connect", _connection, None, "the vehicle's connection string, pymavlink's (udpin:HOST:PORT, "
            "tcp:HOST:PORT, /dev/ttyACM0,115200) or MAVSDK's (udp://:14540)", scopes=frozenset({FLY}),
@@ -158,6 +159,10 @@ OPTIONS: tuple[Option, ...] = (
     Option("output", "--output", _text, None, "velocity: SET_POSITION_TARGET_LOCAL_NED; attitude: "
            "SET_ATTITUDE_TARGET (offline: the law's four commands drive the model)",
            choices=("velocity", "attitude"), default_doc="velocity (flying), attitude (simulate, the paper)"),
+    Option("airframe", "--airframe", _text, "auto", "what turns the law's V_C into attitude setpoints: ardrone "
+           "(the paper's eqs. 17-20: a tilt is a speed) or multirotor (a velocity loop on the measured velocity)",
+           scopes=frozenset({FLY}), choices=("auto", "ardrone", "multirotor"),
+           default_doc="auto: ardrone for the bundled AR Drone, multirotor for any other vehicle"),
     Option("rate_hz", "--rate", in_range(10.0, 100.0, "Hz"), 20.0, "control rate", "Hz", scopes=frozenset({FLY})),
     Option("takeoff_alt_m", "--takeoff-alt", number(minimum=0.2), None, "take-off altitude", "m",
            scopes=frozenset({FLY}), default_doc="the target's start altitude (+ --alt-offset), at least 0.3"),
@@ -203,6 +208,10 @@ OPTIONS: tuple[Option, ...] = (
     Option("json", "--json", _flag, False, "print the summary as one JSON object at the end"),
     Option("quiet", "--quiet", _flag, False, "no live status line, no notes (warnings still show)",
            scopes=frozenset({FLY})),
+    Option("k_v_1_s", "--k-v", number(), 3.0, "multirotor: gain of the velocity loop", "1/s",
+           scopes=frozenset({FLY}), group=STAGE),
+    Option("tilt_max_deg", "--tilt-max", in_range(1.0, 45.0, "deg"), 20.0, "multirotor: the tilt limit", "deg",
+           scopes=frozenset({FLY}), group=STAGE),
     # the law, eqs. 11-20
     Option("v_max_m_s", "--v-max", number(), 3.78, "saturation of the gradient's length, eq. 13", "m/s", group=LAW),
     Option("dead_zone_m", "--dead-zone", number(allow_inf=True), 0.0, "dead-zone radius R ('inf' allowed)", "m",
@@ -316,6 +325,15 @@ def fence_of(values: dict[str, Any]) -> Fence:
     try:
         return Fence(radius_m=values["fence_radius_m"], alt_min_m=values["fence_alt_min_m"],
                      alt_max_m=values["fence_alt_max_m"])
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+
+
+def multirotor_of(values: dict[str, Any]):
+    from .airframe import MultirotorParams
+
+    try:
+        return MultirotorParams(k_v_1_s=values["k_v_1_s"], tilt_max_deg=values["tilt_max_deg"])
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
 

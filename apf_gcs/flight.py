@@ -49,6 +49,7 @@ from . import telemetry as tm
 from .autopilots import ARDUPILOT, PROFILES, Profile, autopilot_name, is_temporary, profile_for, version_text
 from .errors import (ApfError, CommandRejected, ConfigError, Interrupted, LinkTimeout, PilotTookOver, TakeoffFailed,
                      TargetLost, VehicleNotReady)
+from .airframe import MultirotorParams, MultirotorStage
 from .fence import Fence
 from .frames import Vec3
 from .law import LawParams, VehicleScales, track
@@ -84,6 +85,9 @@ class FlightConfig:
     law: LawParams = LawParams()
     scales: VehicleScales = VehicleScales()
     output: str = "velocity"  # velocity | attitude
+    airframe: str = "auto"  # ardrone | multirotor | auto: see Flight.airframe
+    multirotor: MultirotorParams = MultirotorParams()
+    bundled_sim: bool = False  # the vehicle is the bundled apf-sim AR Drone (auto airframe: ardrone)
     rate_hz: float = 20.0
     takeoff_alt_m: float = 0.5
     end_action: str = "hold"  # hold | land
@@ -154,6 +158,11 @@ class SendHeartbeat:
 
 
 @dataclass(frozen=True, slots=True)
+class SendParamRead:
+    name: str  # PARAM_REQUEST_READ by name; the answer is a PARAM_VALUE
+
+
+@dataclass(frozen=True, slots=True)
 class LogRow:
     values: list[float]  # LOG_COLUMNS, vehicle_time_ms, then SETPOINT_COLUMNS
     rx_mono_s: float  # when the position that made it arrived
@@ -165,7 +174,7 @@ class Say:
     warning: bool = False  # warnings are shown even with --quiet
 
 
-Action = SendCommand | SendVelocity | SendAttitude | SendHeartbeat | LogRow | Say
+Action = SendCommand | SendVelocity | SendAttitude | SendHeartbeat | SendParamRead | LogRow | Say
 
 
 @dataclass(frozen=True)
@@ -277,6 +286,7 @@ class Flight:
         self._takeoff_deadline_ms: float | None = None
         self._takeoff_xy: tuple[float, float] | None = None
         self._track_t0_ms: int | None = None
+        self._stage: MultirotorStage | None = None  # attitude output on a multirotor, from tracking on
         self._lost_since_ms: int | None = None
         self._end: tuple[str, ApfError | None] | None = None
         self._end_deadline_s = math.inf
@@ -555,11 +565,18 @@ class Flight:
                 raise ConfigError(f"system {self.cfg.vehicle_sysid} runs {autopilot_name(autopilot)}; "
                                   "apf-gcs flies ArduPilot and PX4 (force one with --autopilot)")
             self.profile = found
-        if self.cfg.output == "attitude" and self.ap.attitude_thrust == "collective":
-            raise ConfigError(f"--output attitude needs a climb-rate thrust; {self.ap.name} reads thrust as "
-                              "collective thrust: fly it with --output velocity")
         self.outbox.append(Say(f"vehicle {self.cfg.vehicle_sysid}:{self.v.compid} is {self.ap.name} "
                                f"({autopilot_name(autopilot)}), mode {self.mode_name}"))
+        if self.cfg.output == "attitude":
+            if self.airframe == "ardrone" and self.ap.attitude_thrust == "collective":
+                raise ConfigError(f"--airframe ardrone needs a climb-rate thrust; {self.ap.name} reads thrust as "
+                                  "collective thrust: fly it with --airframe multirotor or --output velocity")
+            how = ("the paper's eqs. 17-20 (a tilt is a speed)" if self.airframe == "ardrone" else
+                   f"a velocity loop on the measured velocity, tilt <= {self.cfg.multirotor.tilt_max_deg:g} deg, "
+                   f"{self.ap.attitude_thrust} thrust")
+            self.outbox.append(Say(f"attitude output for airframe {self.airframe}: {how}"))
+            if self.airframe == "multirotor" and self.ap.attitude_thrust == "climb-rate":
+                self._ask_params()
         if self.v.armed:
             raise VehicleNotReady("the vehicle is armed already: apf-gcs arms it itself, on the ground")
         rate = self.cfg.rate_hz
@@ -576,6 +593,31 @@ class Flight:
         self._call = None
         self._enter(Phase.CONFIGURING, now)
 
+    CLIMB_PARAMS = ("WPNAV_SPEED_UP", "WPNAV_SPEED_DN")  # ArduPilot, cm/s: what thrust 1 and 0 climb at
+
+    def _ask_params(self) -> None:
+        for name in self.CLIMB_PARAMS:
+            if name not in self.v.params:
+                self.outbox.append(SendParamRead(name))
+
+    @property
+    def airframe(self) -> str:
+        """The output stage of attitude output: as configured, or for "auto" the paper's for the
+        bundled AR Drone and the multirotor's for anything else."""
+        if self.cfg.airframe != "auto":
+            return self.cfg.airframe
+        return "ardrone" if self.cfg.bundled_sim else "multirotor"
+
+    def _multirotor_stage(self) -> MultirotorStage:
+        mp = self.cfg.multirotor
+        up, down = (self.v.params.get(n) for n in self.CLIMB_PARAMS)
+        if self.ap.attitude_thrust == "climb-rate":
+            from dataclasses import replace
+
+            mp = replace(mp, climb_up_m_s=up / 100.0 if up and up > 0 else mp.climb_up_m_s,
+                         climb_down_m_s=down / 100.0 if down and down > 0 else mp.climb_down_m_s)
+        return MultirotorStage(mp, self.ap.attitude_thrust, 1.0 / self.cfg.rate_hz)
+
     def _ask_version(self) -> None:
         """AUTOPILOT_VERSION, for the summary: asked without waiting for its ACK (nothing depends on it)."""
         if self.v.version is None:
@@ -588,6 +630,9 @@ class Flight:
             if self._call is None:
                 if not self._config_queue:
                     self._ask_version()  # once more, in case the first was lost
+                    if self.cfg.output == "attitude" and self.airframe == "multirotor" and \
+                            self.ap.attitude_thrust == "climb-rate":
+                        self._ask_params()
                     self._ready_deadline_s = now + self.wall(self.cfg.ready_timeout_s)
                     self._enter(Phase.READYING, now)
                     return
@@ -800,6 +845,9 @@ class Flight:
         """A stop: zero velocity, or a level attitude holding altitude."""
         if self.cfg.output == "velocity":
             self.outbox.append(SendVelocity(t_ms, (0.0, 0.0, 0.0), 0.0))
+        elif self._stage is not None and self.v.yaw_enu_rad is not None:  # a multirotor brakes to a stop
+            sp = self._stage.step(t_ms / 1000.0, (0.0, 0.0, 0.0), self.v.velocity_enu_m_s, self.v.yaw_enu_rad, 0.0)
+            self.outbox.append(SendAttitude(t_ms, sp.q_wxyz, 0.0, sp.thrust))
         else:
             q = frames.euler_to_quaternion(0.0, 0.0, frames.yaw_enu_to_ned(self.v.yaw_enu_rad or 0.0))
             self.outbox.append(SendAttitude(t_ms, q, 0.0, 0.5))
@@ -829,6 +877,8 @@ class Flight:
             return self._hold_setpoint(t_ms)
         if self._track_t0_ms is None:
             self._track_t0_ms = t_ms
+            if cfg.output == "attitude" and self.airframe == "multirotor":
+                self._stage = self._multirotor_stage()
             if hasattr(self.target, "start"):
                 self.target.start(t_ms / 1000.0)
         mission_t = (t_ms - self._track_t0_ms) / 1000.0
@@ -855,6 +905,12 @@ class Flight:
             v_ned, rate = frames.enu_to_ned(sp.velocity_enu_m_s), frames.yaw_rate_enu_to_ned(sp.yaw_rate_enu_rad_s)
             self.outbox.append(SendVelocity(t_ms, v_ned, rate))
             sent = [*v_ned, rate, nan, nan, nan, nan]  # SETPOINT_COLUMNS
+        elif self._stage is not None:
+            c = out.commands
+            a = self._stage.step(t_ms / 1000.0, out.v_cmd_enu_m_s, v.velocity_enu_m_s, yaw,
+                                 c.yaw_rate * cfg.scales.yaw_rate_rad_s)
+            self.outbox.append(SendAttitude(t_ms, a.q_wxyz, a.yaw_rate_rad_s, a.thrust))
+            sent = [nan, nan, nan, a.yaw_rate_rad_s, a.roll_rad, a.pitch_rad, a.yaw_rad, a.thrust]
         else:
             c, s = out.commands, cfg.scales
             roll, pitch = frames.tilt_flu_to_mavlink(c.roll * s.roll_angle_rad, c.pitch * s.pitch_angle_rad)

@@ -25,7 +25,7 @@ import numpy as np
 from . import link as L
 from .errors import ApfError, SimulatorExited
 from .flight import (SETPOINT_COLUMNS, WALL_FLOOR_S, Flight, FlightConfig, LogRow, Outcome, Phase, Say, SendAttitude,
-                     SendCommand, SendHeartbeat, SendVelocity, wall_timeout_s)
+                     SendCommand, SendHeartbeat, SendParamRead, SendVelocity, wall_timeout_s)
 from .metrics import LOG_COLUMNS
 from .runlog import CsvStream, RowLog
 
@@ -112,6 +112,8 @@ class Session:
                 self.link.command_long(sysid, compid, a.command, a.params, a.confirmation)
             elif isinstance(a, SendHeartbeat):
                 self.link.heartbeat()
+            elif isinstance(a, SendParamRead):
+                self.link.mav.param_request_read_send(sysid, compid, a.name.encode("ascii"), -1)
             elif isinstance(a, Say):
                 if a.warning or not self.quiet:
                     self._print_line(f"apf-gcs: {a.text}")
@@ -220,7 +222,8 @@ def progress_summary(session: Session, name: str) -> dict[str, Any]:
     f = session.flight
     return {"mission": name, "end_reason": session.end_reason if f.outcome is not None else "in flight",
             "phase": f.phase.value, "autopilot": f.profile.name if f.profile is not None else None,
-            "autopilot_version": f.v.version,
+            "autopilot_version": f.v.version, "output": f.cfg.output,
+            "airframe": f.airframe if f.cfg.output == "attitude" else None,
             "final_mode": f.mode_name, "final_armed": f.v.armed, "rows": (session.csv.written if session.csv
                                                                           else len(session.rows)),
             "flight_stats": dict(f.stats), "target_stats": dict(session.target.stats),
@@ -241,7 +244,8 @@ def write_logs(session: Session, log_dir: Path, name: str, tracking_from_s: floa
     if len(log):
         cfg, law = session.cfg, session.cfg.law
         flown = f"{f.profile.name} in {f.profile.tracking_mode}" if f.profile is not None else "the vehicle"
-        title = (f"{name}: {flown}, {cfg.output} output, "
+        output = f"{cfg.output} output" + (f" ({f.airframe})" if cfg.output == "attitude" else "")
+        title = (f"{name}: {flown}, {output}, "
                  f"paper law (V_max {law.v_max_m_s:g} m/s, k_psi {law.k_yaw:g}, k_Vh {law.k_vh:g}), "
                  f"speed-up {cfg.speedup:g}")
         png_path = write_figure(log_dir, name, log, tracking_from_s, title, session.figure_format)

@@ -1,9 +1,18 @@
-"""What the benchmarks share: a process's CPU time and a free loopback port."""
+"""What the benchmarks share: a process's CPU time, a free loopback port, and a
+flight of apf-gcs on a fresh SITL."""
 
 from __future__ import annotations
 
+import json
 import os
 import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def cpu_s(pid: int) -> float | None:
@@ -22,3 +31,22 @@ def free_udp_port() -> int:
     port = s.getsockname()[1]
     s.close()
     return port
+
+
+def fly_sitl(kind: str, mission: Path, speedup: int, flags: tuple[str, ...], alt_offset_m: float,
+             instance: int = 5) -> tuple[dict | None, str, float]:
+    """One whole flight of ``mission`` on a cold-booted SITL (tests/sitl.py finds it):
+    (summary or None, stderr, wall seconds)."""
+    sys.path.insert(0, str(ROOT / "tests"))
+    from sitl import start
+
+    with start(kind, speedup, instance=instance) as sitl, tempfile.TemporaryDirectory() as logs:
+        t0 = time.monotonic()
+        r = subprocess.run([sys.executable, "-m", "apf_gcs", "--connect", sitl.connect, "--sysid", str(sitl.sysid),
+                            "--mission", str(mission), "--speedup", str(speedup), "--alt-offset", str(alt_offset_m),
+                            *flags, "--log-dir", logs, "--quiet", "--json"], capture_output=True, text=True,
+                           timeout=600)
+        wall = time.monotonic() - t0
+    if r.returncode != 0:
+        return None, f"exit {r.returncode}: {r.stderr.strip()[:80]}", wall
+    return json.loads(r.stdout.strip().splitlines()[-1]), r.stderr, wall

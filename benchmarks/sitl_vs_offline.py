@@ -13,20 +13,18 @@ wall time of the flight, and the RMS over the offline RMS.
 from __future__ import annotations
 
 import argparse
-import json
-import subprocess
 import sys
-import tempfile
-import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
+sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from apf_gcs.mission import load_mission  # noqa: E402
 from apf_gcs.offline import simulate  # noqa: E402
-from sitl import ardupilot_binary, px4_start, start, why_missing  # noqa: E402
+from sitl import ardupilot_binary, px4_start, why_missing  # noqa: E402
+from _proc import fly_sitl  # noqa: E402
 
 MISSIONS = ("rectangle", "triangle", "circle", "figure_eight")
 ALT_OFFSET = {"ardupilot": 0.0, "px4": 2.5}
@@ -52,19 +50,10 @@ def main() -> None:
         for mission in MISSIONS:
             path = ROOT / "missions" / f"{mission}.yaml"
             offline = simulate(load_mission(path), output="velocity").metrics.rms_error_m
-            with start(kind, a.speedup, instance=5) as sitl, tempfile.TemporaryDirectory() as logs:
-                t0 = time.monotonic()
-                r = subprocess.run([sys.executable, "-m", "apf_gcs", "--connect", sitl.connect, "--sysid",
-                                    str(sitl.sysid), "--mission", str(path), "--speedup", str(a.speedup),
-                                    "--alt-offset", str(ALT_OFFSET[kind]), *law, "--log-dir", logs, "--quiet",
-                                    "--json"],
-                                   capture_output=True, text=True, timeout=600)
-                wall = time.monotonic() - t0
-            if r.returncode != 0:
-                print(f"| {kind} | {law_name} | {mission} | {offline:.3f} | exit {r.returncode}: "
-                      f"{r.stderr.strip()[:80]} | | | | | | |")
+            s, err, wall = fly_sitl(kind, path, a.speedup, law, ALT_OFFSET[kind])
+            if s is None:
+                print(f"| {kind} | {law_name} | {mission} | {offline:.3f} | {err} | | | | | | |")
                 continue
-            s = json.loads(r.stdout.strip().splitlines()[-1])
             print(f"| {kind} | {law_name} | {mission} | {offline:.3f} | {s['rms_error_m']:.3f} "
                   f"| {s['p95_error_m']:.3f} | {s['max_error_m']:.3f} | {s['duration_s']:.0f} | {s['setpoints']} "
                   f"| {wall:.1f} "

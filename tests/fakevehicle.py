@@ -18,7 +18,7 @@ import random
 
 from apf_gcs import telemetry as tm
 from apf_gcs.autopilots import ARDUPILOT, PX4
-from apf_gcs.flight import Flight, FlightConfig, Phase, SendCommand, SendHeartbeat, SendVelocity
+from apf_gcs.flight import Flight, FlightConfig, Phase, SendAttitude, SendCommand, SendHeartbeat, SendVelocity
 from apf_gcs.link import mavlink
 from apf_gcs.targets import TargetSample
 
@@ -53,6 +53,7 @@ class FakeVehicle:
         self.critical = False
         self.climbing_to: float | None = None
         self.last_setpoint_t = -math.inf
+        self.attitude_accel: tuple[float, float, float] | None = None  # ENU, from the newest attitude setpoint
         self.setpoints_before_offboard = 0
         self.sent: list = []  # every action the machine asked for, with the vehicle time
         self.heartbeats_heard: list[float] = []
@@ -142,6 +143,25 @@ class FakeVehicle:
                 n, e, d = a.velocity_ned_m_s
                 self.vel = [e, n, -d]
                 self.climbing_to = None
+                self.attitude_accel = None
+        elif isinstance(a, SendAttitude):  # a drag-free multirotor: the tilt is an acceleration
+            self.last_setpoint_t = self.t
+            in_control = self.mode == self.profile.mode_number(self.profile.tracking_mode) and self.armed
+            if in_control and (self.pos[2] > 0.05 or self.px4):
+                w, x, y, z = a.q_wxyz  # written out here, not through apf_gcs.frames: an independent check
+                roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+                pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+                yaw_ned = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+                forward, right = -9.80665 * math.tan(pitch), 9.80665 * math.tan(roll)  # nose down flies forward
+                a_n = forward * math.cos(yaw_ned) - right * math.sin(yaw_ned)
+                a_e = forward * math.sin(yaw_ned) + right * math.cos(yaw_ned)
+                if self.px4:  # collective thrust, hover at 0.5
+                    a_up = (a.thrust / 0.5 - 1.0) * 9.80665
+                else:  # ArduPilot: a climb-rate demand, WPNAV_SPEED_UP 2.5 / WPNAV_SPEED_DN 1.5 m/s
+                    self.vel[2] = (a.thrust - 0.5) / 0.5 * (2.5 if a.thrust >= 0.5 else 1.5)
+                    a_up = 0.0
+                self.attitude_accel = (a_e, a_n, a_up)
+                self.climbing_to = None
         return None
 
     def physics(self, dt: float) -> None:
@@ -156,6 +176,9 @@ class FakeVehicle:
             self.vel = [0.0, 0.0, 0.0]
         if self.climbing_to is not None and self.armed:
             self.vel = [0.0, 0.0, 1.0 if self.pos[2] < self.climbing_to else 0.0]
+        elif self.attitude_accel is not None and self.mode == self.profile.mode_number(self.profile.tracking_mode):
+            for i in range(3):
+                self.vel[i] += self.attitude_accel[i] * dt
         if not self.armed:
             self.vel = [0.0, 0.0, min(0.0, self.vel[2])]
         for i in range(3):

@@ -10,7 +10,7 @@ ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = {"apf_gcs": ROOT / "apf_gcs", "apf_sim": ROOT / "sim"}
 # the package's __init__ belongs to the core: it imports no module until a name is used
 CORE = {"apf_gcs"} | {f"apf_gcs.{m}" for m in ("frames", "law", "mission", "metrics", "errors", "argtypes", "peers",
-                                                  "stations", "fence")}
+                                                  "stations", "fence", "airframe")}
 
 
 def module_imports() -> dict[str, set[str]]:

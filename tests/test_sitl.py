@@ -215,3 +215,19 @@ def mavlink_cmd(name: str) -> int:
 
 def sitl_sysid(kind: str, instance: int = 6) -> int:
     return 1 if kind == "ardupilot" else instance + 1
+
+
+@pytest.mark.parametrize("kind", ["ardupilot", "px4"])
+def test_attitude_output_flies_a_real_multirotor_with_a_velocity_loop(tmp_path, kind):
+    # the multirotor stage (the default for a vehicle that is not the bundled AR Drone): before it, a
+    # held tilt made ArduCopter accelerate away (RMS 1.67 m, 7 m up on the circle). Against velocity
+    # output on the same autopilot it scored 0.4-0.8x (benchmarks/sitl_attitude.py, in the README);
+    # the bounds here are about twice what it flew, and a sign slip or a tilt read as a speed exceeds them
+    need(kind)
+    rc, summary, err = flown(kind, SPEEDUP[kind], 7, lambda sitl: finish(
+        fly_on(sitl, kind, tmp_path, "--output", "attitude", mission="rectangle"), timeout_s=240))
+    assert rc == 0, err
+    assert summary["airframe"] == "multirotor" and summary["end_reason"] == "mission complete"
+    assert summary["window_to_s"] >= 199.9
+    assert summary["rms_error_m"] <= {"ardupilot": 0.2, "px4": 0.4}[kind], summary["rms_error_m"]
+    assert summary["max_horizontal_error_m"] <= 1.0
