@@ -36,7 +36,8 @@ def cmd_simulate(argv: list[str]) -> int:
     traj = load_mission(args.mission)
     try:
         res = simulate(traj, law, scales, values["control_period_s"], values["model_step_s"],
-                       output=values["output"] or "attitude", fence=config.fence_of(values))
+                       output=values["output"] or "attitude", fence=config.fence_of(values), model=values["model"],
+                       airframe=values["airframe"])
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
     if values["output"] is None:
@@ -44,7 +45,11 @@ def cmd_simulate(argv: list[str]) -> int:
               file=sys.stderr)
     out = values["out"] or Path("runs") / f"simulate-{traj.name}"
     output = values["output"] or "attitude"
-    title = (f"{traj.name}: offline, AR Drone 2.0 model, {output} output, paper law "
+    vehicle = "AR Drone 2.0 model" if values["model"] == "ardrone" else "rigid-body multirotor"
+    airframe = values["airframe"] if values["airframe"] != "auto" else (
+        "ardrone" if values["model"] == "ardrone" else "multirotor")
+    stage = "" if output == "velocity" else f" ({airframe})"
+    title = (f"{traj.name}: offline, {vehicle}, {output} output{stage}, paper law "
              f"(V_max {law.v_max_m_s:g} m/s, k_psi {law.k_yaw:g}, k_Vh {law.k_vh:g}, R {law.dead_zone_m:g} m)")
     csv_path, png_path = write_run(out, traj.name, res.log, traj.start_delay_s, title,
                                    fmt=values["figure_format"])

@@ -161,8 +161,12 @@ OPTIONS: tuple[Option, ...] = (
            choices=("velocity", "attitude"), default_doc="velocity (flying), attitude (simulate, the paper)"),
     Option("airframe", "--airframe", _text, "auto", "what turns the law's V_C into attitude setpoints: ardrone "
            "(the paper's eqs. 17-20: a tilt is a speed) or multirotor (a velocity loop on the measured velocity)",
-           scopes=frozenset({FLY}), choices=("auto", "ardrone", "multirotor"),
-           default_doc="auto: ardrone for the bundled AR Drone, multirotor for any other vehicle"),
+           choices=("auto", "ardrone", "multirotor"),
+           default_doc="auto: ardrone for the bundled AR Drone (and the AR Drone model), multirotor for any "
+                       "other vehicle (and the rigid-body model)"),
+    Option("model", "--model", _text, "ardrone", "the offline vehicle: the paper's identified AR Drone 2.0 model, "
+           "or a 1.5 kg rigid-body multirotor (the paper's eqs. 1-10)", scopes=frozenset({SIMULATE}),
+           choices=("ardrone", "rigid-body")),
     Option("rate_hz", "--rate", in_range(10.0, 100.0, "Hz"), 20.0, "control rate", "Hz", scopes=frozenset({FLY})),
     Option("takeoff_alt_m", "--takeoff-alt", number(minimum=0.2), None, "take-off altitude", "m",
            scopes=frozenset({FLY}), default_doc="the target's start altitude (+ --alt-offset), at least 0.3"),
