@@ -104,7 +104,8 @@ class RigidBodyModel:
 
     def initial(self, position_enu_m=(0.0, 0.0, 0.0), yaw_enu_rad: float = 0.0) -> RigidState:
         hover = self.p.mass_kg * G_M_S2 if position_enu_m[2] > 0 else 0.0
-        return RigidState(tuple(map(float, position_enu_m)), (0.0, 0.0, 0.0), (0.0, 0.0, yaw_enu_rad),
+        x, y, z = (float(c) for c in position_enu_m)
+        return RigidState((x, y, z), (0.0, 0.0, 0.0), (0.0, 0.0, yaw_enu_rad),
                           (0.0, 0.0, 0.0), hover, (0.0, 0.0, 0.0))
 
     def step(self, s: RigidState, d: Demand, wind_enu_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
