@@ -279,6 +279,7 @@ class Flight:
         self._armed_seen = False
         self._mode_asks = 0
         self._arm_retry_s = -math.inf
+        self._arm_asks = 0  # ARMs accepted but not shown in a HEARTBEAT
         self._ready_deadline_s = math.inf
         self._next_hb_vehicle_s = -math.inf
         self._stream_due_ms: float | None = None
@@ -748,7 +749,13 @@ class Flight:
             if self._deadline_s == math.inf:
                 self._deadline_s = now + self.wall(self.cfg.mode_timeout_s)
             elif now >= self._deadline_s:
-                raise LinkTimeout("the vehicle to report armed", self.cfg.mode_timeout_s)
+                # ACKed, yet no HEARTBEAT shows it armed (lost, late, or the vehicle changed its mind):
+                # ask again, as for a mode, up to three times and within the readiness deadline
+                self._arm_asks += 1
+                if self._arm_asks >= 3 or now >= self._ready_deadline_s:
+                    raise LinkTimeout("the vehicle to report armed", self._arm_asks * self.cfg.mode_timeout_s)
+                self.stats["arm_requests_repeated"] += 1
+                self._call = None
 
     def _start_takeoff(self, now: float) -> None:
         self._enter(Phase.TAKING_OFF, now)

@@ -350,3 +350,29 @@ def test_that_the_status_line_shows_phase_mode_altitude_and_the_vehicles_words()
     assert any("alt  1.00 m" in ln for ln in lines)
     assert any(ln.endswith("| EKF3 lane switch 1") for ln in lines)
     assert s.status_text().startswith("LOITER")  # the mode in force, to the end
+
+
+def test_that_an_arm_acked_but_not_shown_is_asked_again_and_three_unshown_end_the_flight():
+    from apf_gcs.link import mavlink
+
+    arm = mavlink.MAV_CMD_COMPONENT_ARM_DISARM
+
+    def ignoring_arms(v, times):
+        real = v.command
+
+        def command(a):
+            if a.command == arm and a.params[0] == 1 and v.ignored < times:
+                v.ignored += 1
+                return mavlink.MAV_RESULT_ACCEPTED  # ACKed, and nothing happens (a vehicle that changed its mind)
+            return real(a)
+
+        v.ignored, v.command = 0, command
+        return v
+
+    v = ignoring_arms(FakeVehicle("ardupilot"), 1)
+    f = fly(Flight(config(takeoff_alt_m=1.0), StillTarget((0.5, 0.5, 1.0))), v, speedup=10)
+    assert f.outcome.exit_code == 0 and f.stats["arm_requests_repeated"] == 1
+    v = ignoring_arms(FakeVehicle("ardupilot"), 10)
+    f = fly(Flight(config(takeoff_alt_m=1.0), StillTarget((0.5, 0.5, 1.0))), v, speedup=10)
+    assert isinstance(f.outcome.error, LinkTimeout) and "report armed" in str(f.outcome.error)
+    assert v.ignored == 3 and not v.armed
