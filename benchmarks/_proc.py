@@ -13,6 +13,9 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tests"))
+MISSIONS = ("rectangle", "triangle", "circle", "figure_eight")
+SITL_ALT_OFFSET_M = {"ardupilot": 0.0, "px4": 2.5}  # PX4's height estimate wanders (its README)
 
 
 def cpu_s(pid: int) -> float | None:
@@ -33,12 +36,20 @@ def free_udp_port() -> int:
     return port
 
 
-def fly_sitl(kind: str, mission: Path, speedup: int, flags: tuple[str, ...], alt_offset_m: float,
+def sitl_missing(kind: str) -> str | None:
+    """Why that SITL cannot be flown here (tests/sitl.py says where it looks), or None."""
+    from sitl import ardupilot_binary, px4_start, why_missing
+
+    return None if (ardupilot_binary() if kind == "ardupilot" else px4_start()) is not None else why_missing(kind)
+
+
+def fly_sitl(kind: str, mission: Path, speedup: int, flags: tuple[str, ...],
              instance: int = 5) -> tuple[dict | None, str, float]:
-    """One whole flight of ``mission`` on a cold-booted SITL (tests/sitl.py finds it):
-    (summary or None, stderr, wall seconds)."""
-    sys.path.insert(0, str(ROOT / "tests"))
+    """One whole flight of ``mission`` on a cold-booted SITL (tests/sitl.py finds it), PX4's
+    lifted by SITL_ALT_OFFSET_M: (summary or None, stderr, wall seconds)."""
     from sitl import start
+
+    alt_offset_m = SITL_ALT_OFFSET_M[kind]
 
     with start(kind, speedup, instance=instance) as sitl, tempfile.TemporaryDirectory() as logs:
         t0 = time.monotonic()

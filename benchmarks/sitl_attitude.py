@@ -19,14 +19,10 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from _proc import fly_sitl  # noqa: E402
-from sitl import ardupilot_binary, px4_start, why_missing  # noqa: E402
+from _proc import MISSIONS, fly_sitl, sitl_missing  # noqa: E402
 
-MISSIONS = ("rectangle", "triangle", "circle", "figure_eight")
-ALT_OFFSET = {"ardupilot": 0.0, "px4": 2.5}
 VELOCITY = {"ardupilot": (), "px4": ("--vcr-limit", "1.5")}
 
 
@@ -41,13 +37,13 @@ def main() -> None:
     for kind in ("ardupilot", "px4"):
         if a.only not in (None, kind):
             continue
-        if (ardupilot_binary() if kind == "ardupilot" else px4_start()) is None:
-            print(f"| {kind} | {why_missing(kind)} | | | | | | |")
+        if (missing := sitl_missing(kind)) is not None:
+            print(f"| {kind} | {missing} | | | | | | |")
             continue
         for mission in MISSIONS:
             path = ROOT / "missions" / f"{mission}.yaml"
-            vel, verr, _ = fly_sitl(kind, path, a.speedup, VELOCITY[kind], ALT_OFFSET[kind])
-            att, aerr, _ = fly_sitl(kind, path, a.speedup, ("--output", "attitude"), ALT_OFFSET[kind])
+            vel, verr, _ = fly_sitl(kind, path, a.speedup, VELOCITY[kind])
+            att, aerr, _ = fly_sitl(kind, path, a.speedup, ("--output", "attitude"))
             if vel is None or att is None:
                 print(f"| {kind} | {mission} | {verr if vel is None else ''} | {aerr if att is None else ''} "
                       "| | | | |", flush=True)

@@ -18,16 +18,12 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from apf_gcs.mission import load_mission  # noqa: E402
 from apf_gcs.offline import simulate  # noqa: E402
-from sitl import ardupilot_binary, px4_start, why_missing  # noqa: E402
-from _proc import fly_sitl  # noqa: E402
+from _proc import MISSIONS, fly_sitl, sitl_missing  # noqa: E402
 
-MISSIONS = ("rectangle", "triangle", "circle", "figure_eight")
-ALT_OFFSET = {"ardupilot": 0.0, "px4": 2.5}
 # (autopilot, law flags): PX4 twice, with the paper's 1 m/s cap on |V_Cr| and with 1.5 m/s (see README)
 RUNS = (("ardupilot", ()), ("px4", ()), ("px4", ("--vcr-limit", "1.5")))
 
@@ -44,13 +40,13 @@ def main() -> None:
         if a.only not in (None, kind):
             continue
         law_name = " ".join(law) or "paper defaults"
-        if (ardupilot_binary() if kind == "ardupilot" else px4_start()) is None:
-            print(f"| {kind} | | | {why_missing(kind)} | | | | | | | |")
+        if (missing := sitl_missing(kind)) is not None:
+            print(f"| {kind} | | | {missing} | | | | | | | |")
             continue
         for mission in MISSIONS:
             path = ROOT / "missions" / f"{mission}.yaml"
             offline = simulate(load_mission(path), output="velocity").metrics.rms_error_m
-            s, err, wall = fly_sitl(kind, path, a.speedup, law, ALT_OFFSET[kind])
+            s, err, wall = fly_sitl(kind, path, a.speedup, law)
             if s is None:
                 print(f"| {kind} | {law_name} | {mission} | {offline:.3f} | {err} | | | | | | |")
                 continue
