@@ -42,7 +42,7 @@ from __future__ import annotations
 import enum
 import math
 from collections import Counter, deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from . import frames
 from . import telemetry as tm
@@ -576,8 +576,7 @@ class Flight:
                    f"a velocity loop on the measured velocity, tilt <= {self.cfg.multirotor.tilt_max_deg:g} deg, "
                    f"{self.ap.attitude_thrust} thrust")
             self.outbox.append(Say(f"attitude output for airframe {self.airframe}: {how}"))
-            if self.airframe == "multirotor" and self.ap.attitude_thrust == "climb-rate":
-                self._ask_params()
+            self._ask_climb_params()
         if self.v.armed:
             raise VehicleNotReady("the vehicle is armed already: apf-gcs arms it itself, on the ground")
         rate = self.cfg.rate_hz
@@ -596,7 +595,10 @@ class Flight:
 
     CLIMB_PARAMS = ("WPNAV_SPEED_UP", "WPNAV_SPEED_DN")  # ArduPilot, cm/s: what thrust 1 and 0 climb at
 
-    def _ask_params(self) -> None:
+    def _ask_climb_params(self) -> None:
+        """WPNAV_SPEED_UP/DN, which scale a climb-rate thrust: needed by the multirotor stage only."""
+        if self.cfg.output != "attitude" or self.airframe != "multirotor" or self.ap.attitude_thrust != "climb-rate":
+            return
         for name in self.CLIMB_PARAMS:
             if name not in self.v.params:
                 self.outbox.append(SendParamRead(name))
@@ -613,8 +615,6 @@ class Flight:
         mp = self.cfg.multirotor
         up, down = (self.v.params.get(n) for n in self.CLIMB_PARAMS)
         if self.ap.attitude_thrust == "climb-rate":
-            from dataclasses import replace
-
             mp = replace(mp, climb_up_m_s=up / 100.0 if up and up > 0 else mp.climb_up_m_s,
                          climb_down_m_s=down / 100.0 if down and down > 0 else mp.climb_down_m_s)
         return MultirotorStage(mp, self.ap.attitude_thrust, 1.0 / self.cfg.rate_hz)
@@ -631,9 +631,7 @@ class Flight:
             if self._call is None:
                 if not self._config_queue:
                     self._ask_version()  # once more, in case the first was lost
-                    if self.cfg.output == "attitude" and self.airframe == "multirotor" and \
-                            self.ap.attitude_thrust == "climb-rate":
-                        self._ask_params()
+                    self._ask_climb_params()
                     self._ready_deadline_s = now + self.wall(self.cfg.ready_timeout_s)
                     self._enter(Phase.READYING, now)
                     return

@@ -112,8 +112,7 @@ async def run_flight(values: dict[str, Any]) -> tuple[int, dict]:
     )
     url = v["connect"] or "udpin:127.0.0.1:0"
     wanted = {cfg.vehicle_sysid} | ({target_spec[1]} if target_spec[0] == "mavlink" else set())
-    # the bundled sim's link is signed with a key of this flight only: no other local process gets in
-    key = signing_key(v["signing_key"]) if v["signing_key"] else (secrets.token_bytes(32) if not v["connect"] else None)
+    key = link_key(v)
     stations = Stations.open(v["forward_to"]) if v["forward_to"] else None
     base = {"mission": name, "log_dir": str(log_dir), "version": __version__, "started": started,
             "config": config.for_summary(v)}
@@ -177,6 +176,14 @@ async def run_flight(values: dict[str, Any]) -> tuple[int, dict]:
     return code, summary
 
 
+def link_key(v: dict[str, Any]) -> bytes | None:
+    """The link's signing key: --signing-key's, or for the bundled sim a fresh one of this run only
+    (no other local process gets in), or none."""
+    if v["signing_key"]:
+        return signing_key(v["signing_key"])
+    return secrets.token_bytes(32) if not v["connect"] else None
+
+
 async def check_command(values: dict[str, Any]) -> int:
     """``apf-gcs --check``: the readiness table; 0 if ready, 4 if not, 3 with no vehicle."""
     from .check import CHECK_LISTEN_S, check, table
@@ -184,7 +191,7 @@ async def check_command(values: dict[str, Any]) -> int:
 
     v = values
     url = v["connect"] or "udpin:127.0.0.1:0"
-    key = signing_key(v["signing_key"]) if v["signing_key"] else (secrets.token_bytes(32) if not v["connect"] else None)
+    key = link_key(v)
     log_dir = (v["log_dir"] or Path("runs") / f"check-{time.strftime('%Y%m%d-%H%M%S')}").resolve()
     sim = None
     try:

@@ -75,9 +75,8 @@ def simulate(
         raise ValueError("the multirotor stage flies the rigid-body model (--model rigid-body); the AR Drone "
                          "model takes the paper's commands")
     sub = _substeps(control_period_s, model_step_s)
-    ardrone = ArDroneModel(model_step_s, model_params)
-    model_ = ardrone
-    state = model_.initial(1, traj.drone_start_m)
+    drone = ArDroneModel(model_step_s, model_params)
+    state = drone.initial(1, traj.drone_start_m)
     steps = int(math.floor(traj.duration_s / control_period_s + 1e-9)) + 1
     rows = []
     home_fence = fence.at(traj.drone_start_m[0], traj.drone_start_m[1]) if fence is not None else None
@@ -94,14 +93,14 @@ def simulate(
         rows.append(log_row(t, tgt, tgt_v, pos, vel, yaw, out))
         if output == "attitude":
             cmd[0] = out.commands.as_tuple()
-            state = model_.advance(state, cmd, sub)
+            state = drone.advance(state, cmd, sub)
             continue
         sp = out.velocity
         for _ in range(sub):
             ground = (float(state.vxy_enu_m_s[0, 0]), float(state.vxy_enu_m_s[0, 1]))
             cmd[0], integral = autopilot.velocity_commands(sp.velocity_enu_m_s, sp.yaw_rate_enu_rad_s,
                                                            float(state.lin[0, PSI]), ground, integral, model_step_s)
-            state = model_.step(state, cmd)
+            state = drone.step(state, cmd)
     log = np.asarray(rows)
     return SimResult(traj, params, log, metrics(log, traj.start_delay_s))
 
