@@ -109,7 +109,9 @@ class MultirotorStage:
         self._integral = (0.0, 0.0)  # of the horizontal velocity error, as an acceleration (ENU)
 
     def step(self, t_s: float, vc_enu_m_s: Vec3, v_enu_m_s: Vec3, yaw_enu_rad: float,
-             yaw_rate_enu_rad_s: float) -> AttitudeSetpoint:
+             yaw_rate_enu_rad_s: float, accel_ff_enu_m_s2: Vec3 | None = None) -> AttitudeSetpoint:
+        """accel_ff_enu_m_s2: the law's own feed-forward (the preview law's reference acceleration),
+        used instead of the derivative of V_C."""
         p = self.p
         dt = t_s - self._last[0] if self._last is not None else 0.0
         if self._last is not None and dt > 0:
@@ -120,6 +122,8 @@ class MultirotorStage:
             self._accel_ff = (0.0, 0.0, 0.0)
         self._last = (t_s, vc_enu_m_s)
         ff = self._accel_ff if p.feed_forward else (0.0, 0.0, 0.0)
+        if accel_ff_enu_m_s2 is not None and p.feed_forward:
+            ff = accel_ff_enu_m_s2
         err_e, err_n = vc_enu_m_s[0] - v_enu_m_s[0], vc_enu_m_s[1] - v_enu_m_s[1]
         a_max = G_M_S2 * math.tan(math.radians(p.tilt_max_deg))
         if 0 < dt <= 1.0:

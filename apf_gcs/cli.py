@@ -23,6 +23,7 @@ def cmd_simulate(argv: list[str]) -> int:
     from .mission import load_mission
     from .metrics import window_warning
     from .offline import simulate
+    from .preview import describe
     from .runlog import write_run
 
     p = config.parser("apf-gcs simulate", "Fly a mission offline against the AR Drone model.", config.SIMULATE)
@@ -37,7 +38,8 @@ def cmd_simulate(argv: list[str]) -> int:
     try:
         res = simulate(traj, law, scales, values["control_period_s"], values["model_step_s"],
                        output=values["output"] or "attitude", fence=config.fence_of(values), model=values["model"],
-                       airframe=values["airframe"])
+                       airframe=values["airframe"], law=values["law"], preview=config.preview_of(values),
+                       multirotor=config.multirotor_of(values))
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
     if values["output"] is None:
@@ -49,8 +51,8 @@ def cmd_simulate(argv: list[str]) -> int:
     airframe = values["airframe"] if values["airframe"] != "auto" else (
         "ardrone" if values["model"] == "ardrone" else "multirotor")
     stage = "" if output == "velocity" else f" ({airframe})"
-    title = (f"{traj.name}: offline, {vehicle}, {output} output{stage}, paper law "
-             f"(V_max {law.v_max_m_s:g} m/s, k_psi {law.k_yaw:g}, k_Vh {law.k_vh:g}, R {law.dead_zone_m:g} m)")
+    title = (f"{traj.name}: offline, {vehicle}, {output} output{stage}, "
+             f"{describe(values['law'], law, config.preview_of(values))}")
     csv_path, png_path = write_run(out, traj.name, res.log, traj.start_delay_s, title,
                                    fmt=values["figure_format"])
     summary = {"mission": traj.name, **res.metrics.as_dict(), "csv": str(csv_path.resolve()),

@@ -24,6 +24,7 @@ from .argtypes import OneLineParser, connection_string, in_range, number
 from .errors import ConfigError
 from .fence import Fence
 from .law import LawParams, VehicleScales
+from .preview import LAWS, PreviewParams
 from .mission import parse_yaml, read_bounded
 
 FLY, SIMULATE = "fly", "simulate"
@@ -212,11 +213,16 @@ OPTIONS: tuple[Option, ...] = (
     Option("json", "--json", _flag, False, "print the summary as one JSON object at the end"),
     Option("quiet", "--quiet", _flag, False, "no live status line, no notes (warnings still show)",
            scopes=frozenset({FLY})),
-    Option("k_v_1_s", "--k-v", number(), 3.0, "multirotor: gain of the velocity loop", "1/s",
-           scopes=frozenset({FLY}), group=STAGE),
+    Option("k_v_1_s", "--k-v", number(), 3.0, "gain of the velocity loop: the multirotor stage's, and the "
+           "preview law's AR Drone stage's", "1/s", group=STAGE),
     Option("tilt_max_deg", "--tilt-max", in_range(1.0, 45.0, "deg"), 20.0, "multirotor: the tilt limit", "deg",
-           scopes=frozenset({FLY}), group=STAGE),
+           group=STAGE),
     # the law, eqs. 11-20
+    Option("law", "--law", _text, "paper", "the tracking law: paper (eqs. 11-20) or preview (the paper's field "
+           "closed on the measured velocity, the target's acceleration fed forward, a mission target looked "
+           "ahead: README, 'The preview law')", choices=LAWS, group=LAW),
+    Option("lookahead_s", "--lookahead", in_range(0.0, 10.0, "s"), 0.8, "preview law: half-width of the window "
+           "a mission target is seen through (0: none; a feed is never looked ahead)", "s", group=LAW),
     Option("v_max_m_s", "--v-max", number(), 3.78, "saturation of the gradient's length, eq. 13", "m/s", group=LAW),
     Option("dead_zone_m", "--dead-zone", number(allow_inf=True), 0.0, "dead-zone radius R ('inf' allowed)", "m",
            group=LAW),
@@ -338,6 +344,13 @@ def multirotor_of(values: dict[str, Any]):
 
     try:
         return MultirotorParams(k_v_1_s=values["k_v_1_s"], tilt_max_deg=values["tilt_max_deg"])
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+
+
+def preview_of(values: dict[str, Any]) -> PreviewParams:
+    try:
+        return PreviewParams(lookahead_s=values["lookahead_s"], k_v_1_s=values["k_v_1_s"])
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
 

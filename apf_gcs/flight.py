@@ -52,7 +52,8 @@ from .errors import (ApfError, CommandRejected, ConfigError, Interrupted, LinkTi
 from .airframe import MultirotorParams, MultirotorStage
 from .fence import Fence
 from .frames import Vec3
-from .law import LawParams, VehicleScales, track
+from .law import LawOutput, LawParams, VehicleScales, track
+from .preview import PreviewLaw, PreviewParams, fenced
 from .link import mavlink
 from .metrics import log_row
 
@@ -84,6 +85,8 @@ class FlightConfig:
 
     law: LawParams = LawParams()
     scales: VehicleScales = VehicleScales()
+    law_name: str = "paper"  # paper (eqs. 11-20) | preview (preview.py)
+    preview: PreviewParams = PreviewParams()
     output: str = "velocity"  # velocity | attitude
     airframe: str = "auto"  # ardrone | multirotor | auto: see Flight.airframe
     multirotor: MultirotorParams = MultirotorParams()
@@ -288,6 +291,7 @@ class Flight:
         self._takeoff_xy: tuple[float, float] | None = None
         self._track_t0_ms: int | None = None
         self._stage: MultirotorStage | None = None  # attitude output on a multirotor, from tracking on
+        self._preview: PreviewLaw | None = None  # the preview law, from tracking on
         self._lost_since_ms: int | None = None
         self._end: tuple[str, ApfError | None] | None = None
         self._end_deadline_s = math.inf
@@ -884,6 +888,8 @@ class Flight:
             self._track_t0_ms = t_ms
             if cfg.output == "attitude" and self.airframe == "multirotor":
                 self._stage = self._multirotor_stage()
+            if cfg.law_name == "preview":
+                self._preview = PreviewLaw(cfg.law, cfg.preview, cfg.scales, self.fence)
             if hasattr(self.target, "start"):
                 self.target.start(t_ms / 1000.0)
         mission_t = (t_ms - self._track_t0_ms) / 1000.0
@@ -899,11 +905,7 @@ class Flight:
                 self._finish_with("target lost", exc, now)
             return
         self._lost_since_ms = None
-        tracked_p, tracked_v = sample.position_enu_m, sample.velocity_enu_m_s
-        if self.fence is not None:
-            tracked_p, tracked_v, outside = self.fence.clamp(tracked_p, tracked_v)
-            self.stats["target_outside_fence"] += outside  # tracked at the fence's edge
-        out = track(pos, yaw, tracked_p, tracked_v, cfg.law, cfg.scales, self.fence)
+        out = self._law(t_ms / 1000.0, pos, v.velocity_enu_m_s, yaw, sample)
         nan = math.nan
         if cfg.output == "velocity":
             sp = out.velocity
@@ -913,7 +915,7 @@ class Flight:
         elif self._stage is not None:
             c = out.commands
             a = self._stage.step(t_ms / 1000.0, out.v_cmd_enu_m_s, v.velocity_enu_m_s, yaw,
-                                 c.yaw_rate * cfg.scales.yaw_rate_rad_s)
+                                 c.yaw_rate * cfg.scales.yaw_rate_rad_s, out.accel_ff_enu_m_s2)
             self.outbox.append(SendAttitude(t_ms, a.q_wxyz, a.yaw_rate_rad_s, a.thrust))
             sent = [nan, nan, nan, a.yaw_rate_rad_s, a.roll_rad, a.pitch_rad, a.yaw_rad, a.thrust]
         else:
@@ -931,6 +933,24 @@ class Flight:
         self._ticks_ms.append(t_ms)
         if len(self._ticks_ms) > 1 and self._ticks_ms[-1] > self._ticks_ms[0]:
             self.loop_hz = (len(self._ticks_ms) - 1) / ((self._ticks_ms[-1] - self._ticks_ms[0]) / 1000.0)
+
+    def _law(self, t_s: float, pos: Vec3, vel: Vec3, yaw: float, sample) -> LawOutput:
+        """The law's output for this sample: the paper's on the (fenced) target, or the preview
+        law's on the target's reference (looked ahead for a mission, estimated for a feed)."""
+        cfg, fence = self.cfg, self.fence
+        p, vt = sample.position_enu_m, sample.velocity_enu_m_s
+        if self._preview is None:
+            if fence is not None:
+                p, vt, outside = fence.clamp(p, vt)
+                self.stats["target_outside_fence"] += outside  # tracked at the fence's edge
+            return track(pos, yaw, p, vt, cfg.law, cfg.scales, fence)
+        lookahead = getattr(self.target, "lookahead", None)
+        ref = (self._preview.known(lambda dt: lookahead(t_s, dt)) if lookahead is not None
+               else self._preview.estimated(t_s, p, vt))
+        if fence is not None:
+            self.stats["target_outside_fence"] += fence.clamp(p, vt)[2]
+            ref = fenced(ref, fence)
+        return self._preview.step(t_s, pos, vel, yaw, ref)
 
     # --- the end -----------------------------------------------------------------------
     def abort(self, error: ApfError) -> None:

@@ -63,6 +63,9 @@ class VehicleScales:
     yaw_rate_rad_s: the yaw rate of a full yaw command (1.265 rad/s).
     pitch_angle_rad, roll_angle_rad: the tilt of a full pitch or roll command
         (the DC gains 0.408 and 0.278 rad), for attitude setpoints.
+    pitch_drag_1_s, roll_drag_1_s: the poles of the identified tilt->speed
+        responses (0.665 and 0.460 1/s: the drag), which the preview law's
+        inverse of the model needs besides the speed scales.
     """
 
     pitch_speed_m_s: float = 3.78
@@ -71,6 +74,8 @@ class VehicleScales:
     yaw_rate_rad_s: float = 1.265
     pitch_angle_rad: float = 0.4083
     roll_angle_rad: float = 0.2777
+    pitch_drag_1_s: float = 0.665041
+    roll_drag_1_s: float = 0.459552
 
     def __post_init__(self) -> None:
         for name in self.__slots__:
@@ -118,6 +123,8 @@ class LawOutput:
     horizontal_limited: bool  # |V_Cr(x,y)| hit vcr_limit_m_s
     commands: Commands  # eqs. 17-20
     velocity: VelocitySetpoint
+    # beyond the paper (the preview law, ``preview.py``): the acceleration fed forward, ENU m/s^2
+    accel_ff_enu_m_s2: Vec3 | None = None
 
 
 def _clip1(x: float) -> float:
@@ -165,6 +172,12 @@ def track(
     vc = (target_vel_enu_m_s[0] + v[0], target_vel_enu_m_s[1] + v[1], target_vel_enu_m_s[2] + v[2])
     if fence is not None:
         vc = fence.limit(drone_enu_m, vc)
+    return commands_of(v, target_vel_enu_m_s, vc, yaw_enu_rad, saturated, in_dead_zone, params, scales)
+
+
+def commands_of(v: Vec3, target_vel_enu_m_s: Vec3, vc: Vec3, yaw_enu_rad: float, saturated: bool,
+                in_dead_zone: bool, params: LawParams, scales: VehicleScales) -> LawOutput:
+    """Eqs. 15-20: V_C (and the parts that made it) into the four commands and the velocity setpoint."""
     # eq. 15: rotate V_C by the heading into the body frame
     vcr = world_enu_to_body_flu(vc, yaw_enu_rad)
     # eq. 16: the bearing of V_Cr in the body frame

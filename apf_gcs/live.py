@@ -102,7 +102,8 @@ async def run_flight(values: dict[str, Any]) -> tuple[int, dict]:
     alt_offset = v["alt_offset_m"]
     takeoff = v["takeoff_alt_m"] or max(0.3, (traj.start_m[2] if traj else 1.0) + alt_offset)
     cfg = FlightConfig(
-        law=law, scales=scales, output=v["output"] or "velocity", airframe=v["airframe"], bundled_sim=not v["connect"],
+        law=law, scales=scales, law_name=v["law"], preview=config.preview_of(v), output=v["output"] or "velocity",
+        airframe=v["airframe"], bundled_sim=not v["connect"],
         multirotor=config.multirotor_of(v), rate_hz=v["rate_hz"], takeoff_alt_m=takeoff,
         end_action=v["end_action"], vehicle_sysid=v["vehicle_sysid"], vehicle_compid=v["vehicle_compid"],
         autopilot=v["autopilot"],

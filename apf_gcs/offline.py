@@ -17,10 +17,14 @@ from apf_sim import autopilot
 from apf_sim.model import PSI, ArDroneModel, ModelParams
 
 from . import frames
+from .airframe import MultirotorParams
 from .fence import Fence
-from .law import BatchParams, LawParams, VehicleScales, track, track_batch
+from .frames import Vec3
+from .law import BatchParams, LawOutput, LawParams, VehicleScales, track, track_batch
 from .metrics import Metrics, log_row, metrics
 from .mission import Trajectory
+from .preview import LAWS, PreviewLaw, PreviewParams, fenced
+from .targets import VelocityEstimator
 
 
 @dataclass(frozen=True)
@@ -41,6 +45,100 @@ def _substeps(control_period_s: float, model_step_s: float) -> int:
     return n
 
 
+@dataclass(frozen=True, slots=True)
+class Disturbances:
+    """What the robustness runs add (all off by default).
+
+    wind_m_s, wind_from_deg: a steady wind, blowing from this compass direction (clockwise from north).
+    gust_m_s: gusts, the std of a first-order Gauss-Markov process of time constant 2 s (as apf-sim's
+        SIM_WIND_GUST), horizontal (a third of it vertical).
+    target_noise_m: the target is measured (an LPS feed): its position carries Gaussian noise of this std
+        per axis, and its velocity is estimated from the noisy samples, as the live feeds do; the
+        preview law then has no look-ahead (past samples only).
+    telemetry_loss: the fraction of control periods whose telemetry is lost: the law is not
+        evaluated and the last command is held (as a live flight waits for the next position).
+    seed: of the noise, gust and loss generators.
+    """
+
+    wind_m_s: float = 0.0
+    wind_from_deg: float = 0.0
+    gust_m_s: float = 0.0
+    target_noise_m: float = 0.0
+    telemetry_loss: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("wind_m_s", "wind_from_deg", "gust_m_s", "target_noise_m", "telemetry_loss"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        if self.telemetry_loss >= 1.0:
+            raise ValueError(f"telemetry_loss must be below 1, got {self.telemetry_loss!r}")
+
+
+NO_DISTURBANCES = Disturbances()
+GUST_TAU_S = 2.0
+
+
+class _Wind:
+    """The wind of ``Disturbances`` at each model step, ENU m/s (None: no wind)."""
+
+    def __init__(self, d: Disturbances, dt_s: float, rng: np.random.Generator) -> None:
+        frm = math.radians(d.wind_from_deg)  # blows from there: towards the opposite compass direction
+        self.steady = np.array([-d.wind_m_s * math.sin(frm), -d.wind_m_s * math.cos(frm), 0.0])
+        self.gust_m_s, self.rng = d.gust_m_s, rng
+        self.a = math.exp(-dt_s / GUST_TAU_S)
+        self.gust = np.zeros(3)
+        self.on = d.wind_m_s > 0 or d.gust_m_s > 0
+
+    def step(self) -> np.ndarray | None:
+        if not self.on:
+            return None
+        if self.gust_m_s > 0:
+            noise = self.rng.normal(size=3) * (1.0, 1.0, 0.3)
+            self.gust = self.a * self.gust + math.sqrt(1 - self.a * self.a) * self.gust_m_s * noise
+        return self.steady + self.gust
+
+
+class _Tracker:
+    """The law of one offline run, either of them: what it sees of the target (the mission, or a
+    noisy measurement of it) and the fence, one evaluation per control period."""
+
+    def __init__(self, traj: Trajectory, params: LawParams, scales: VehicleScales, law: str,
+                 preview: PreviewParams, fence: Fence | None, d: Disturbances, rng: np.random.Generator) -> None:
+        if law not in LAWS:
+            raise ValueError(f"law must be one of {', '.join(LAWS)}, got {law!r}")
+        self.traj, self.params, self.scales, self.law, self.preview, self.d, self.rng = (
+            traj, params, scales, law, preview, d, rng)
+        self.fence = fence.at(traj.drone_start_m[0], traj.drone_start_m[1]) if fence is not None else None
+        self.measured = VelocityEstimator() if d.target_noise_m > 0 else None
+        self.preview_law = PreviewLaw(params, preview, scales, self.fence)
+
+    def _seen(self, t: float, tgt: Vec3, tgt_v: Vec3) -> tuple[Vec3, Vec3]:
+        """The target as the law sees it: exact, or measured with noise (velocity estimated)."""
+        if self.measured is None:
+            return tgt, tgt_v
+        noisy = tuple((np.asarray(tgt) + self.rng.normal(scale=self.d.target_noise_m, size=3)).tolist())
+        self.measured.add(t, noisy)
+        return self.measured.p or noisy, self.measured.velocity
+
+    def __call__(self, t: float, pos: Vec3, vel: Vec3, yaw: float) -> tuple[LawOutput, Vec3, Vec3]:
+        tgt, tgt_v = self.traj.at(t)
+        seen_p, seen_v = self._seen(t, tgt, tgt_v)
+        fence = self.fence
+        if self.law == "paper":
+            tracked = (seen_p, seen_v) if fence is None else fence.clamp(seen_p, seen_v)[:2]
+            return track(pos, yaw, tracked[0], tracked[1], self.params, self.scales, fence), tgt, tgt_v
+        law = self.preview_law
+        if self.measured is None:
+            ref = law.known(lambda dt: self.traj.at(t + dt))
+        else:
+            ref = law.estimated(t, seen_p, seen_v)
+        if fence is not None:
+            ref = fenced(ref, fence)
+        return law.step(t, pos, vel, yaw, ref), tgt, tgt_v
+
+
 def simulate(
     traj: Trajectory,
     params: LawParams = LawParams(),
@@ -52,6 +150,10 @@ def simulate(
     fence: Fence | None = None,
     model: str = "ardrone",
     airframe: str = "auto",
+    law: str = "paper",
+    preview: PreviewParams = PreviewParams(),
+    multirotor: MultirotorParams = MultirotorParams(),
+    disturbances: Disturbances = NO_DISTURBANCES,
 ) -> SimResult:
     """Fly one mission offline with the scalar law (``fence``: about the drone's start, the
     target kept inside it, as in flight).
@@ -63,12 +165,17 @@ def simulate(
     the paper's eqs. 1-10). airframe: the attitude output's stage, "auto" being the model's own
     ("ardrone" on the AR Drone model; "multirotor" on the rigid body, where "ardrone" shows what the
     paper's tilt-as-speed mapping does to a vehicle with little drag).
+    law: "paper" (eqs. 11-20) or "preview" (``preview.py``); disturbances: wind, target noise and
+    telemetry loss (robustness runs).
     """
     if output not in ("attitude", "velocity"):
         raise ValueError(f"output must be 'attitude' or 'velocity', got {output!r}")
+    rng = np.random.default_rng(disturbances.seed)
+    tracker = _Tracker(traj, params, scales, law, preview, fence, disturbances, rng)
+    wind = _Wind(disturbances, model_step_s, rng)
     if model == "rigid-body":
-        return _simulate_rigid_body(traj, params, scales, control_period_s, model_step_s, output, fence,
-                                    "multirotor" if airframe == "auto" else airframe)
+        return _simulate_rigid_body(traj, tracker, control_period_s, model_step_s, output,
+                                    "multirotor" if airframe == "auto" else airframe, multirotor, wind)
     if model != "ardrone":
         raise ValueError(f"model must be 'ardrone' or 'rigid-body', got {model!r}")
     if airframe == "multirotor":
@@ -79,83 +186,95 @@ def simulate(
     state = drone.initial(1, traj.drone_start_m)
     steps = int(math.floor(traj.duration_s / control_period_s + 1e-9)) + 1
     rows = []
-    home_fence = fence.at(traj.drone_start_m[0], traj.drone_start_m[1]) if fence is not None else None
     cmd = np.zeros((1, 4))
+    sp = None
     integral = autopilot.NO_INTEGRAL  # of the onboard velocity loop (velocity output)
     for k in range(steps):
         t = k * control_period_s
         pos = tuple(state.position_enu_m[0].tolist())
         vel = tuple(state.velocity_enu_m_s[0].tolist())
         yaw = float(state.lin[0, 6])
-        tgt, tgt_v = traj.at(t)
-        tracked, tracked_v = (tgt, tgt_v) if home_fence is None else home_fence.clamp(tgt, tgt_v)[:2]
-        out = track(pos, yaw, tracked, tracked_v, params, scales, home_fence)
-        rows.append(log_row(t, tgt, tgt_v, pos, vel, yaw, out))
-        if output == "attitude":
+        lost = k > 0 and disturbances.telemetry_loss > 0 and rng.random() < disturbances.telemetry_loss
+        if not lost:  # a lost period holds the last command
+            out, tgt, tgt_v = tracker(t, pos, vel, yaw)
+            rows.append(log_row(t, tgt, tgt_v, pos, vel, yaw, out))
             cmd[0] = out.commands.as_tuple()
-            state = drone.advance(state, cmd, sub)
+            sp = out.velocity
+        if output == "attitude":
+            if not wind.on:
+                state = drone.advance(state, cmd, sub)
+                continue
+            for _ in range(sub):
+                state = drone.step(state, cmd, wind.step())
             continue
-        sp = out.velocity
+        assert sp is not None
         for _ in range(sub):
             ground = (float(state.vxy_enu_m_s[0, 0]), float(state.vxy_enu_m_s[0, 1]))
             cmd[0], integral = autopilot.velocity_commands(sp.velocity_enu_m_s, sp.yaw_rate_enu_rad_s,
                                                            float(state.lin[0, PSI]), ground, integral, model_step_s)
-            state = drone.step(state, cmd)
+            state = drone.step(state, cmd, wind.step())
     log = np.asarray(rows)
     return SimResult(traj, params, log, metrics(log, traj.start_delay_s))
 
 
-def _simulate_rigid_body(traj: Trajectory, params: LawParams, scales: VehicleScales, control_period_s: float,
-                         model_step_s: float, output: str, fence: Fence | None, airframe: str) -> SimResult:
+def _simulate_rigid_body(traj: Trajectory, tracker: _Tracker, control_period_s: float, model_step_s: float,
+                         output: str, airframe: str, multirotor: MultirotorParams, wind: _Wind) -> SimResult:
     """The same loop against the rigid-body multirotor. Attitude output: the law's V_C through the
     multirotor stage, its thrust read as ArduPilot reads it (a climb-rate demand). Velocity output: the
     law's velocity setpoint through an autopilot's velocity loop (the same stage without feed-forward,
     at every model step)."""
+    from dataclasses import replace
+
     from apf_sim.rigidbody import Demand, RigidBodyModel
 
-    from .airframe import MultirotorParams, MultirotorStage
+    from .airframe import MultirotorStage
 
     sub = _substeps(control_period_s, model_step_s)
     rb = RigidBodyModel(model_step_s)
     climb = rb.p.climb_max_m_s
-    stage = MultirotorStage(MultirotorParams(climb_up_m_s=climb, climb_down_m_s=climb), "climb-rate",
-                            control_period_s)
-    autopilot_loop = MultirotorStage(MultirotorParams(feed_forward=False, climb_up_m_s=climb, climb_down_m_s=climb),
-                                     "climb-rate", model_step_s)
+    scales, loss, rng = tracker.scales, tracker.d.telemetry_loss, tracker.rng
+    mp = replace(multirotor, climb_up_m_s=climb, climb_down_m_s=climb)
+    stage = MultirotorStage(mp, "climb-rate", control_period_s)
+    autopilot_loop = MultirotorStage(replace(mp, feed_forward=False), "climb-rate", model_step_s)
     state = rb.initial(traj.drone_start_m)
     steps = int(math.floor(traj.duration_s / control_period_s + 1e-9)) + 1
-    home_fence = fence.at(traj.drone_start_m[0], traj.drone_start_m[1]) if fence is not None else None
     rows = []
+    no_wind = (0.0, 0.0, 0.0)
 
     def demand(sp) -> Demand:
         roll_left, pitch_fwd = frames.tilt_mavlink_to_flu(sp.roll_rad, sp.pitch_rad)
         return Demand(roll_left, pitch_fwd, frames.yaw_rate_ned_to_enu(sp.yaw_rate_rad_s),
                       (sp.thrust - 0.5) / 0.5 * climb)
 
+    def advance(state, d: Demand):
+        w = wind.step()
+        return rb.step(state, d, no_wind if w is None else tuple(w.tolist()))
+
+    d, sp = None, None
     for k in range(steps):
         t = k * control_period_s
         pos, vel, yaw = state.position_enu_m, state.velocity_enu_m_s, state.yaw_enu_rad
-        tgt, tgt_v = traj.at(t)
-        tracked, tracked_v = (tgt, tgt_v) if home_fence is None else home_fence.clamp(tgt, tgt_v)[:2]
-        out = track(pos, yaw, tracked, tracked_v, params, scales, home_fence)
-        rows.append(log_row(t, tgt, tgt_v, pos, vel, yaw, out))
-        if output == "attitude":
-            c = out.commands
+        if k == 0 or not (loss > 0 and rng.random() < loss):
+            out, tgt, tgt_v = tracker(t, pos, vel, yaw)
+            rows.append(log_row(t, tgt, tgt_v, pos, vel, yaw, out))
+            c, sp = out.commands, out.velocity
             if airframe == "ardrone":  # eqs. 17-20 as the bundled AR Drone reads them: a tilt per unit command
                 d = Demand(c.roll * scales.roll_angle_rad, c.pitch * scales.pitch_angle_rad,
                            c.yaw_rate * scales.yaw_rate_rad_s, c.vertical * scales.climb_speed_m_s)
             else:
-                d = demand(stage.step(t, out.v_cmd_enu_m_s, vel, yaw, c.yaw_rate * scales.yaw_rate_rad_s))
+                d = demand(stage.step(t, out.v_cmd_enu_m_s, vel, yaw, c.yaw_rate * scales.yaw_rate_rad_s,
+                                      out.accel_ff_enu_m_s2))
+        assert d is not None and sp is not None
+        if output == "attitude":
             for _ in range(sub):
-                state = rb.step(state, d)
+                state = advance(state, d)
             continue
-        sp = out.velocity
         for j in range(sub):
             a = autopilot_loop.step(t + j * model_step_s, sp.velocity_enu_m_s, state.velocity_enu_m_s,
                                     state.yaw_enu_rad, sp.yaw_rate_enu_rad_s)
-            state = rb.step(state, demand(a))
+            state = advance(state, demand(a))
     log = np.asarray(rows)
-    return SimResult(traj, params, log, metrics(log, traj.start_delay_s))
+    return SimResult(traj, tracker.params, log, metrics(log, traj.start_delay_s))
 
 
 @dataclass(frozen=True)

@@ -27,6 +27,7 @@ from .errors import ApfError, SimulatorExited
 from .flight import (SETPOINT_COLUMNS, WALL_FLOOR_S, Flight, FlightConfig, LogRow, Outcome, Phase, Say, SendAttitude,
                      SendCommand, SendHeartbeat, SendParamRead, SendVelocity, wall_timeout_s)
 from .metrics import LOG_COLUMNS
+from .preview import describe
 from .runlog import CsvStream, RowLog
 
 __all__ = ["LIVE_COLUMNS", "Session", "write_logs", "FlightConfig", "wall_timeout_s", "WALL_FLOOR_S"]
@@ -222,7 +223,7 @@ def progress_summary(session: Session, name: str) -> dict[str, Any]:
     f = session.flight
     return {"mission": name, "end_reason": session.end_reason if f.outcome is not None else "in flight",
             "phase": f.phase.value, "autopilot": f.profile.name if f.profile is not None else None,
-            "autopilot_version": f.v.version, "output": f.cfg.output,
+            "autopilot_version": f.v.version, "output": f.cfg.output, "law": f.cfg.law_name,
             "airframe": f.airframe if f.cfg.output == "attitude" else None,
             "final_mode": f.mode_name, "final_armed": f.v.armed, "rows": (session.csv.written if session.csv
                                                                           else len(session.rows)),
@@ -245,9 +246,7 @@ def write_logs(session: Session, log_dir: Path, name: str, tracking_from_s: floa
         cfg, law = session.cfg, session.cfg.law
         flown = f"{f.profile.name} in {f.profile.tracking_mode}" if f.profile is not None else "the vehicle"
         output = f"{cfg.output} output" + (f" ({f.airframe})" if cfg.output == "attitude" else "")
-        title = (f"{name}: {flown}, {output}, "
-                 f"paper law (V_max {law.v_max_m_s:g} m/s, k_psi {law.k_yaw:g}, k_Vh {law.k_vh:g}), "
-                 f"speed-up {cfg.speedup:g}")
+        title = f"{name}: {flown}, {output}, {describe(cfg.law_name, law, cfg.preview)}, speed-up {cfg.speedup:g}"
         png_path = write_figure(log_dir, name, log, tracking_from_s, title, session.figure_format)
         m = metrics(log[:, : len(LOG_COLUMNS)], tracking_from_s)
         if (warning := window_warning(m, tracking_from_s)) is not None:

@@ -70,6 +70,10 @@ class MissionTarget:
         pos, vel = self.traj.at(self.mission_time_s(vehicle_time_s))
         return TargetSample(pos, vel)
 
+    def lookahead(self, vehicle_time_s: float, dt_s: float) -> tuple[Vec3, Vec3]:
+        """The point dt_s from now (either way): a mission's future is known (the preview law)."""
+        return self.traj.at(self.mission_time_s(vehicle_time_s) + dt_s)
+
     async def run(self) -> None:  # nothing to receive
         return None
 
@@ -102,6 +106,16 @@ class Offset:
             return None
         p, o = s.position_enu_m, self.offset_enu_m
         return TargetSample((p[0] + o[0], p[1] + o[1], p[2] + o[2]), s.velocity_enu_m_s)
+
+    @property
+    def lookahead(self):
+        """The inner source's look-ahead, shifted (AttributeError if it has none, as a feed)."""
+        inner, o = self.inner.lookahead, self.offset_enu_m
+
+        def at(vehicle_time_s: float, dt_s: float) -> tuple[Vec3, Vec3]:
+            p, v = inner(vehicle_time_s, dt_s)
+            return (p[0] + o[0], p[1] + o[1], p[2] + o[2]), v
+        return at
 
     async def run(self) -> None:
         await self.inner.run()
