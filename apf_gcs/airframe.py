@@ -52,6 +52,9 @@ class MultirotorParams:
     hover_thrust: PX4's hover thrust, the estimate's start (SIH: about 0.5).
     k_vz_1_s: PX4's vertical velocity-loop gain, 1/s.
     k_hover_1_s: how fast the hover estimate follows a steady climb error, 1/s.
+    climb_lead_s: with a law's own feed-forward (the preview law), a climb-rate thrust asks for the
+        climb this much ahead (v_up + lead * a_up): ArduCopter shapes a climb-rate demand, and without
+        the lead the altitude step overshot by 0.35 m on its SITL (0.15-0.4 s all did better).
     """
 
     k_v_1_s: float = 3.0
@@ -64,6 +67,7 @@ class MultirotorParams:
     hover_thrust: float = 0.5
     k_vz_1_s: float = 2.0
     k_hover_1_s: float = 0.5
+    climb_lead_s: float = 0.3
 
     def __post_init__(self) -> None:
         for name in ("k_v_1_s", "k_vi_1_s2", "ff_filter_s", "climb_up_m_s", "climb_down_m_s", "k_vz_1_s",
@@ -142,11 +146,15 @@ class MultirotorStage:
         period = dt if 0 < dt <= 1.0 else self.period_s
         yaw_ned = frames.wrap_pi(frames.yaw_enu_to_ned(yaw_enu_rad + yaw_rate_enu_rad_s * period))
         return AttitudeSetpoint(roll, pitch, yaw_ned, frames.yaw_rate_enu_to_ned(yaw_rate_enu_rad_s),
-                                self._thrust(vc_enu_m_s[2], v_enu_m_s[2], ff[2], roll, pitch, dt))
+                                self._thrust(vc_enu_m_s[2], v_enu_m_s[2], ff[2], roll, pitch, dt,
+                                             accel_ff_enu_m_s2 is not None))
 
-    def _thrust(self, vc_up: float, v_up: float, ff_up: float, roll: float, pitch: float, dt: float) -> float:
+    def _thrust(self, vc_up: float, v_up: float, ff_up: float, roll: float, pitch: float, dt: float,
+                lead: bool = False) -> float:
         p = self.p
         if self.thrust_kind == "climb-rate":  # ArduPilot: 0.5 holds, the rest scales to a climb rate
+            if lead:  # the law's own acceleration: the climb asked for that much earlier (the autopilot's lag)
+                vc_up += p.climb_lead_s * ff_up
             scale = p.climb_up_m_s if vc_up >= 0 else p.climb_down_m_s
             return min(1.0, max(0.0, 0.5 + 0.5 * vc_up / scale))
         err = vc_up - v_up
