@@ -93,9 +93,15 @@ def cmd_paper(argv: list[str]) -> int:
     return 0
 
 
+def cmd_tune(argv: list[str]) -> int:
+    from .tune import main as tune_main
+
+    return tune_main(argv)
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    commands = {"simulate": cmd_simulate, "paper": cmd_paper, "missions": cmd_missions}
+    commands = {"simulate": cmd_simulate, "paper": cmd_paper, "missions": cmd_missions, "tune": cmd_tune}
     try:
         if argv and argv[0] in commands:
             return commands[argv[0]](argv[1:])

@@ -1,0 +1,315 @@
+"""``apf-gcs tune MISSION``: the law's parameters that minimise a tracking
+metric on the offline model.
+
+A search (random or grid) over the law's parameters, then a local
+refinement from its best point (scipy's Nelder-Mead, bounded); every
+evaluation is an offline run of the mission (``offline.simulate``),
+averaged over Monte Carlo seeds of wind, gusts, target noise and telemetry
+loss when those are asked for. The best parameters are written as a
+``--params`` YAML that ``apf-gcs`` and ``apf-gcs simulate`` take unchanged.
+
+The evaluations run in local processes (``--workers``, default one per
+core), or with ``--dask ADDRESS`` on a Dask distributed cluster (the
+``dask`` extra: ``pip install 'apf-gcs[dask]'``). One unit of work is one
+run: a parameter point and a seed. The search hands out all its runs at
+once; the refinement, being sequential, hands out one point's seeds at a
+time, so it gains from workers only as many times as there are seeds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import config
+from .argtypes import in_range, number
+from .errors import ConfigError
+from .mission import Trajectory, load_mission
+from .offline import Disturbances, simulate
+
+METRICS = {"rms": "rms_error_m", "p95": "p95_error_m", "peak": "max_horizontal_error_m"}
+
+
+@dataclass(frozen=True)
+class Dim:
+    """One searched parameter: an option's key and its bounds."""
+
+    key: str
+    lo: float
+    hi: float
+
+
+SPACES: dict[str, tuple[Dim, ...]] = {
+    "paper": (Dim("v_max_m_s", 0.5, 3.78), Dim("k_yaw", 0.2, 2.5), Dim("k_vh", 0.1, 2.0),
+              Dim("vcr_limit_m_s", 0.5, 3.78)),
+    "preview": (Dim("lookahead_s", 0.0, 2.0), Dim("k_v_1_s", 0.5, 6.0), Dim("v_max_m_s", 0.5, 3.78),
+                Dim("k_yaw", 0.2, 2.5)),
+}
+
+
+@dataclass(frozen=True)
+class Problem:
+    """What every run needs (picklable: it travels to the workers)."""
+
+    traj: Trajectory
+    values: dict[str, Any]  # the configuration (simulate's options), the searched keys overwritten per run
+    dims: tuple[Dim, ...]
+    metric: str  # a Metrics field
+    disturbances: Disturbances  # its seed is replaced by each run's
+
+
+def run_one(problem: Problem, x: Sequence[float], seed: int) -> float:
+    """One offline run at parameter point x (in the dims' units) and seed: the metric."""
+    v = {**problem.values, **{d.key: float(xi) for d, xi in zip(problem.dims, x, strict=True)}}
+    law, scales = config.law_of(v)
+    res = simulate(problem.traj, law, scales, v["control_period_s"], v["model_step_s"],
+                   output=v["output"] or "attitude", fence=config.fence_of(v), model=v["model"],
+                   airframe=v["airframe"], law=v["law"], preview=config.preview_of(v),
+                   multirotor=config.multirotor_of(v), disturbances=replace(problem.disturbances, seed=seed))
+    return float(getattr(res.metrics, problem.metric))
+
+
+def _run_job(job: tuple[Problem, tuple[float, ...], int]) -> float:
+    return run_one(*job)
+
+
+class LocalPool:
+    """Runs in local processes (1 worker: in this process)."""
+
+    def __init__(self, workers: int) -> None:
+        self.workers = workers
+        self._pool = ProcessPoolExecutor(workers) if workers > 1 else None
+
+    def map(self, jobs: list, progress: Callable[[], None]) -> list[float]:
+        if self._pool is None:
+            out = []
+            for job in jobs:
+                out.append(_run_job(job))
+                progress()
+            return out
+        futures = [self._pool.submit(_run_job, job) for job in jobs]
+        for f in futures:
+            f.add_done_callback(lambda _: progress())
+        return [f.result() for f in futures]
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(cancel_futures=True)
+
+
+class DaskPool:
+    """The same runs on a Dask distributed cluster."""
+
+    def __init__(self, address: str) -> None:
+        try:
+            from distributed import Client
+        except ImportError:
+            raise ConfigError("--dask needs Dask distributed: pip install 'apf-gcs[dask]'") from None
+        try:
+            self.client = Client(address, timeout="10s")
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise ConfigError(f"--dask {address}: cannot reach the scheduler: {exc}") from None
+        self.workers = max(1, len(self.client.scheduler_info().get("workers", {})))
+
+    def map(self, jobs: list, progress: Callable[[], None]) -> list[float]:
+        from distributed import as_completed
+
+        futures = self.client.map(_run_job, jobs, pure=False)
+        for _ in as_completed(futures):
+            progress()
+        return [float(r) for r in self.client.gather(futures)]
+
+    def close(self) -> None:
+        self.client.close()
+
+
+@dataclass
+class Evaluations:
+    """Every point scored, in order, and the runs they took."""
+
+    points: list[tuple[float, ...]]
+    scores: list[float]
+    runs: int = 0
+
+    def best(self) -> tuple[tuple[float, ...], float]:
+        i = int(np.argmin(self.scores))
+        return self.points[i], self.scores[i]
+
+
+def score_points(problem: Problem, points: list[tuple[float, ...]], seeds: Sequence[int], pool,
+                 progress: Callable[[], None]) -> list[float]:
+    """The mean metric over the seeds of each point."""
+    jobs = [(problem, p, s) for p in points for s in seeds]
+    flat = pool.map(jobs, progress)
+    k = len(seeds)
+    return [float(np.mean(flat[i * k:(i + 1) * k])) for i in range(len(points))]
+
+
+def candidates(dims: tuple[Dim, ...], start: tuple[float, ...], search: str, samples: int,
+               rng: np.random.Generator) -> list[tuple[float, ...]]:
+    """The search's points: the starting values first, then ``samples`` random points, or a grid of
+    about ``samples`` points (levels per parameter: samples^(1/d), at least 2)."""
+    lo, hi = np.array([d.lo for d in dims]), np.array([d.hi for d in dims])
+    if search == "random":
+        pts = lo + rng.random((samples, len(dims))) * (hi - lo)
+    else:
+        levels = max(2, int(round(samples ** (1.0 / len(dims)))))
+        axes = [np.linspace(d.lo, d.hi, levels) for d in dims]
+        pts = np.array(np.meshgrid(*axes, indexing="ij")).reshape(len(dims), -1).T
+    return [tuple(float(v) for v in start)] + [tuple(float(v) for v in p) for p in pts]
+
+
+def refine(problem: Problem, best: tuple[float, ...], seeds: Sequence[int], pool, max_evals: int,
+           ev: Evaluations, progress: Callable[[], None]) -> None:
+    """Nelder-Mead from the search's best point, in coordinates scaled to the bounds."""
+    from scipy.optimize import minimize
+
+    dims = problem.dims
+    lo, span = np.array([d.lo for d in dims]), np.array([d.hi - d.lo for d in dims])
+
+    def f(u: np.ndarray) -> float:
+        x = tuple(float(v) for v in np.clip(lo + u * span, lo, lo + span))
+        score = score_points(problem, [x], seeds, pool, progress)[0]
+        ev.points.append(x)
+        ev.scores.append(score)
+        ev.runs += len(seeds)
+        return score
+
+    u0 = (np.array(best) - lo) / span
+    simplex = [u0] + [np.clip(u0 + 0.1 * np.eye(len(dims))[i] * (1 if u0[i] < 0.9 else -1), 0, 1)
+                      for i in range(len(dims))]
+    minimize(f, u0, method="Nelder-Mead", bounds=[(0.0, 1.0)] * len(dims),
+             options={"maxfev": max_evals, "initial_simplex": np.array(simplex), "xatol": 1e-3, "fatol": 1e-5})
+
+
+def _progress_bar(total: int, enabled: bool):
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="run", disable=not enabled, file=sys.stderr, leave=False)
+
+
+def tune(problem: Problem, search: str, samples: int, refine_evals: int, seeds: Sequence[int], pool,
+         rng_seed: int = 0, show_progress: bool = False) -> tuple[Evaluations, float]:
+    """The search, then the refinement: (every evaluation, wall seconds)."""
+    start = tuple(float(problem.values[d.key]) for d in problem.dims)
+    points = candidates(problem.dims, start, search, samples, np.random.default_rng(rng_seed))
+    t0 = time.perf_counter()
+    with _progress_bar(len(points) * len(seeds) + refine_evals * len(seeds), show_progress) as bar:
+        ev = Evaluations(points, score_points(problem, points, seeds, pool, lambda: bar.update()),
+                         len(points) * len(seeds))
+        if refine_evals > 0:
+            refine(problem, ev.best()[0], seeds, pool, refine_evals, ev, lambda: bar.update())
+    return ev, time.perf_counter() - t0
+
+
+def params_yaml(problem: Problem, law: str, best: tuple[float, ...], header: list[str]) -> str:
+    """The --params file: the law and the best point, with what produced it as comments."""
+    lines = [f"# {h}" for h in header] + [f"law: {law}"]
+    lines += [f"{d.key}: {round(x, 4):g}" for d, x in zip(problem.dims, best, strict=True)]
+    return "\n".join(lines) + "\n"
+
+
+def whole(lo: int, hi: int):
+    """An argparse type: a whole number in lo..hi."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+        if not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"must be in {lo}..{hi}, got {value}")
+        return value
+    return parse
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = config.parser("apf-gcs tune", "Find the law's parameters that minimise a tracking metric offline.",
+                      config.SIMULATE)
+    p.add_argument("mission", type=Path, help="mission YAML file, or a packaged mission's name")
+    t = p.add_argument_group("tuning")
+    t.add_argument("--metric", choices=sorted(METRICS), default="rms",
+                   help="what to minimise: rms or p95 of the 3-D error, or peak horizontal error (default rms)")
+    t.add_argument("--search", choices=("random", "grid"), default="random", help="the first stage (random)")
+    t.add_argument("--samples", type=whole(1, 100_000), default=64, help="points of the search (64)")
+    t.add_argument("--refine", type=whole(0, 10_000), default=30,
+                   help="Nelder-Mead evaluations from the search's best point (30; 0: none)")
+    t.add_argument("--seeds", type=whole(1, 1000), default=1,
+                   help="Monte Carlo seeds per point, averaged (1; more is useful with --wind/--noise/--loss)")
+    t.add_argument("--wind", type=number(), default=0.0, help="steady wind, m/s (0)")
+    t.add_argument("--wind-from", type=number(), default=0.0, help="the wind's compass direction, deg (0)")
+    t.add_argument("--gust", type=number(), default=0.0, help="gusts, std m/s (0)")
+    t.add_argument("--noise", type=number(), default=0.0, help="target position noise, std m (0)")
+    t.add_argument("--loss", type=in_range(0.0, 0.9), default=0.0, help="telemetry loss, fraction (0)")
+    t.add_argument("--seed", type=whole(0, 2**32 - 1), default=0, help="of the random search (0)")
+    t.add_argument("--workers", type=whole(1, 256), default=None,
+                   help="local processes (default: one per core)")
+    t.add_argument("--dask", metavar="ADDRESS", default=None,
+                   help="run on this Dask scheduler (tcp://HOST:8786) instead of local processes")
+    return p
+
+
+def main(argv: list[str]) -> int:
+    args = build_parser().parse_args(argv)
+    notes: list[str] = []
+    values = config.resolve(args, config.SIMULATE, notes)
+    for note in notes:
+        print(f"apf-gcs: note: {note}", file=sys.stderr)
+    traj = load_mission(args.mission)
+    law = values["law"]
+    dims = SPACES[law]
+    try:
+        d = Disturbances(wind_m_s=args.wind, wind_from_deg=args.wind_from % 360.0, gust_m_s=args.gust,
+                         target_noise_m=args.noise, telemetry_loss=args.loss)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+    for dim in dims:  # a starting value outside the bounds starts at the nearest bound
+        values[dim.key] = min(dim.hi, max(dim.lo, float(values[dim.key])))
+    problem = Problem(traj, values, dims, METRICS[args.metric], d)
+    try:
+        run_one(problem, tuple(values[dim.key] for dim in dims), 0)  # a bad configuration fails here, once
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+    seeds = list(range(args.seeds))
+    workers = args.workers if args.workers else (os.cpu_count() or 1)
+    pool = DaskPool(args.dask) if args.dask else LocalPool(workers)
+    try:
+        ev, wall_s = tune(problem, args.search, args.samples, args.refine, seeds, pool, args.seed,
+                          sys.stderr.isatty() and not values["json"])
+    finally:
+        pool.close()
+    best, best_score = ev.best()
+    start_score = ev.scores[0]
+    rate = ev.runs / wall_s if wall_s > 0 else math.inf
+    where = f"Dask at {args.dask} ({pool.workers} workers)" if args.dask else f"{pool.workers} local processes"
+    header = [f"apf-gcs tune {traj.name}: law {law}, metric {args.metric} ({METRICS[args.metric]}) over "
+              f"{len(seeds)} seed(s), {values['output'] or 'attitude'} output, model {values['model']}",
+              f"best {best_score:.4f} m; the starting values {start_score:.4f} m",
+              f"{ev.runs} runs ({len(ev.points)} points) in {wall_s:.1f} s on {where}: {rate:.2f} runs/s"]
+    out = values["out"] or Path("runs") / f"tune-{traj.name}"
+    out.mkdir(parents=True, exist_ok=True)
+    yaml_path = out / "params.yaml"
+    yaml_path.write_text(params_yaml(problem, law, best, header))
+    record = {"mission": traj.name, "law": law, "metric": METRICS[args.metric], "seeds": len(seeds),
+              "best": {dm.key: x for dm, x in zip(dims, best, strict=True)}, "best_score_m": best_score,
+              "start_score_m": start_score, "runs": ev.runs, "wall_s": wall_s, "runs_per_s": rate,
+              "workers": pool.workers, "params": str(yaml_path.resolve()),
+              "evaluations": [{"x": list(p), "score_m": s} for p, s in zip(ev.points, ev.scores, strict=True)]}
+    (out / "tune.json").write_text(json.dumps(record, indent=1))
+    if values["json"]:
+        print(json.dumps({k: v for k, v in record.items() if k != "evaluations"}))
+    else:
+        print("\n".join(header[1:]))
+        print("  " + ", ".join(f"{dm.key} {x:.4g}" for dm, x in zip(dims, best, strict=True)))
+        print(f"  params {yaml_path}   (apf-gcs --params {yaml_path} ...)")
+    return 0
