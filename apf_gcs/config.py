@@ -213,8 +213,9 @@ OPTIONS: tuple[Option, ...] = (
     Option("json", "--json", _flag, False, "print the summary as one JSON object at the end"),
     Option("quiet", "--quiet", _flag, False, "no live status line, no notes (warnings still show)",
            scopes=frozenset({FLY})),
-    Option("k_v_1_s", "--k-v", number(), 3.0, "gain of the velocity loop: the multirotor stage's, and the "
-           "preview law's AR Drone stage's", "1/s", group=STAGE),
+    Option("k_v_1_s", "--k-v", number(), None, "gain of the velocity loop: the multirotor stage's, and the "
+           "preview law's AR Drone stage's", "1/s", group=STAGE,
+           default_doc="3 with the paper law (its feed-forward is the derivative of V_C), 4.5 with the preview law"),
     Option("tilt_max_deg", "--tilt-max", in_range(1.0, 45.0, "deg"), 20.0, "multirotor: the tilt limit", "deg",
            group=STAGE),
     # the law, eqs. 11-20
@@ -339,18 +340,25 @@ def fence_of(values: dict[str, Any]) -> Fence:
         raise ConfigError(str(exc)) from None
 
 
+def k_v_of(values: dict[str, Any]) -> float:
+    """The velocity loop's gain: as given, or the law's own default."""
+    if values.get("k_v_1_s") is not None:
+        return float(values["k_v_1_s"])
+    return PreviewParams().k_v_1_s if values.get("law") == "preview" else 3.0
+
+
 def multirotor_of(values: dict[str, Any]):
     from .airframe import MultirotorParams
 
     try:
-        return MultirotorParams(k_v_1_s=values["k_v_1_s"], tilt_max_deg=values["tilt_max_deg"])
+        return MultirotorParams(k_v_1_s=k_v_of(values), tilt_max_deg=values["tilt_max_deg"])
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
 
 
 def preview_of(values: dict[str, Any]) -> PreviewParams:
     try:
-        return PreviewParams(lookahead_s=values["lookahead_s"], k_v_1_s=values["k_v_1_s"])
+        return PreviewParams(lookahead_s=values["lookahead_s"], k_v_1_s=k_v_of(values))
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
 

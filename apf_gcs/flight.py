@@ -49,7 +49,7 @@ from . import telemetry as tm
 from .autopilots import ARDUPILOT, PROFILES, Profile, autopilot_name, is_temporary, profile_for, version_text
 from .errors import (ApfError, CommandRejected, ConfigError, Interrupted, LinkTimeout, PilotTookOver, TakeoffFailed,
                      TargetLost, VehicleNotReady)
-from .airframe import MultirotorParams, MultirotorStage
+from .airframe import MultirotorParams, MultirotorStage, for_law
 from .fence import Fence
 from .frames import Vec3
 from .law import LawOutput, LawParams, VehicleScales, track
@@ -89,7 +89,7 @@ class FlightConfig:
     preview: PreviewParams = PreviewParams()
     output: str = "velocity"  # velocity | attitude
     airframe: str = "auto"  # ardrone | multirotor | auto: see Flight.airframe
-    multirotor: MultirotorParams = MultirotorParams()
+    multirotor: MultirotorParams | None = None  # None: the defaults, with the law's own K_v
     bundled_sim: bool = False  # the vehicle is the bundled apf-sim AR Drone (auto airframe: ardrone)
     rate_hz: float = 20.0
     takeoff_alt_m: float = 0.5
@@ -577,8 +577,8 @@ class Flight:
                 raise ConfigError(f"--airframe ardrone needs a climb-rate thrust; {self.ap.name} reads thrust as "
                                   "collective thrust: fly it with --airframe multirotor or --output velocity")
             how = ("the paper's eqs. 17-20 (a tilt is a speed)" if self.airframe == "ardrone" else
-                   f"a velocity loop on the measured velocity, tilt <= {self.cfg.multirotor.tilt_max_deg:g} deg, "
-                   f"{self.ap.attitude_thrust} thrust")
+                   f"a velocity loop on the measured velocity (K_v {self._multirotor_params().k_v_1_s:g} 1/s), "
+                   f"tilt <= {self._multirotor_params().tilt_max_deg:g} deg, {self.ap.attitude_thrust} thrust")
             self.outbox.append(Say(f"attitude output for airframe {self.airframe}: {how}"))
             self._ask_climb_params()
         if self.v.armed:
@@ -615,8 +615,11 @@ class Flight:
             return self.cfg.airframe
         return "ardrone" if self.cfg.bundled_sim else "multirotor"
 
+    def _multirotor_params(self) -> MultirotorParams:
+        return self.cfg.multirotor or for_law(self.cfg.law_name, self.cfg.preview)
+
     def _multirotor_stage(self) -> MultirotorStage:
-        mp = self.cfg.multirotor
+        mp = self._multirotor_params()
         up, down = (self.v.params.get(n) for n in self.CLIMB_PARAMS)
         if self.ap.attitude_thrust == "climb-rate":
             mp = replace(mp, climb_up_m_s=up / 100.0 if up and up > 0 else mp.climb_up_m_s,
@@ -915,7 +918,8 @@ class Flight:
         elif self._stage is not None:
             c = out.commands
             a = self._stage.step(t_ms / 1000.0, out.v_cmd_enu_m_s, v.velocity_enu_m_s, yaw,
-                                 c.yaw_rate * cfg.scales.yaw_rate_rad_s, out.accel_ff_enu_m_s2)
+                                 c.yaw_rate * cfg.scales.yaw_rate_rad_s, out.accel_ff_enu_m_s2,
+                                 out.v_target_enu_m_s if out.accel_ff_enu_m_s2 is not None else None)
             self.outbox.append(SendAttitude(t_ms, a.q_wxyz, a.yaw_rate_rad_s, a.thrust))
             sent = [nan, nan, nan, a.yaw_rate_rad_s, a.roll_rad, a.pitch_rad, a.yaw_rad, a.thrust]
         else:

@@ -17,7 +17,7 @@ from apf_sim import autopilot
 from apf_sim.model import PSI, ArDroneModel, ModelParams
 
 from . import frames
-from .airframe import MultirotorParams
+from .airframe import MultirotorParams, for_law
 from .fence import Fence
 from .frames import Vec3
 from .law import BatchParams, LawOutput, LawParams, VehicleScales, track, track_batch
@@ -152,7 +152,7 @@ def simulate(
     airframe: str = "auto",
     law: str = "paper",
     preview: PreviewParams = PreviewParams(),
-    multirotor: MultirotorParams = MultirotorParams(),
+    multirotor: MultirotorParams | None = None,
     disturbances: Disturbances = NO_DISTURBANCES,
 ) -> SimResult:
     """Fly one mission offline with the scalar law (``fence``: about the drone's start, the
@@ -165,7 +165,8 @@ def simulate(
     the paper's eqs. 1-10). airframe: the attitude output's stage, "auto" being the model's own
     ("ardrone" on the AR Drone model; "multirotor" on the rigid body, where "ardrone" shows what the
     paper's tilt-as-speed mapping does to a vehicle with little drag).
-    law: "paper" (eqs. 11-20) or "preview" (``preview.py``); disturbances: wind, target noise and
+    law: "paper" (eqs. 11-20) or "preview" (``preview.py``); multirotor: the multirotor stage's
+    parameters (None: the defaults, with the law's own K_v); disturbances: wind, target noise and
     telemetry loss (robustness runs).
     """
     if output not in ("attitude", "velocity"):
@@ -175,7 +176,8 @@ def simulate(
     wind = _Wind(disturbances, model_step_s, rng)
     if model == "rigid-body":
         return _simulate_rigid_body(traj, tracker, control_period_s, model_step_s, output,
-                                    "multirotor" if airframe == "auto" else airframe, multirotor, wind)
+                                    "multirotor" if airframe == "auto" else airframe,
+                                    multirotor or for_law(law, preview), wind)
     if model != "ardrone":
         raise ValueError(f"model must be 'ardrone' or 'rigid-body', got {model!r}")
     if airframe == "multirotor":
@@ -263,7 +265,8 @@ def _simulate_rigid_body(traj: Trajectory, tracker: _Tracker, control_period_s: 
                            c.yaw_rate * scales.yaw_rate_rad_s, c.vertical * scales.climb_speed_m_s)
             else:
                 d = demand(stage.step(t, out.v_cmd_enu_m_s, vel, yaw, c.yaw_rate * scales.yaw_rate_rad_s,
-                                      out.accel_ff_enu_m_s2))
+                                      out.accel_ff_enu_m_s2,
+                                 out.v_target_enu_m_s if out.accel_ff_enu_m_s2 is not None else None))
         assert d is not None and sp is not None
         if output == "attitude":
             for _ in range(sub):

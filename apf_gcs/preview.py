@@ -86,7 +86,7 @@ class PreviewParams:
     """
 
     lookahead_s: float = 0.8
-    k_v_1_s: float = 3.0
+    k_v_1_s: float = 4.5
     k_i_1_s2: float = 0.5
     accel_tau_s: float = 0.3
 

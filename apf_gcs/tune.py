@@ -69,6 +69,16 @@ class Problem:
     disturbances: Disturbances  # its seed is replaced by each run's
 
 
+def problem_of(traj: Trajectory, values: dict[str, Any], metric: str, d: Disturbances) -> Problem:
+    """The problem of a configuration: its law's space, the law's own K_v made explicit, and every
+    starting value inside the bounds (one outside starts at the nearest bound)."""
+    values = {**values, "k_v_1_s": config.k_v_of(values)}
+    dims = SPACES[values["law"]]
+    for dim in dims:
+        values[dim.key] = min(dim.hi, max(dim.lo, float(values[dim.key])))
+    return Problem(traj, values, dims, metric, d)
+
+
 def run_one(problem: Problem, x: Sequence[float], seed: int) -> float:
     """One offline run at parameter point x (in the dims' units) and seed: the metric."""
     v = {**problem.values, **{d.key: float(xi) for d, xi in zip(problem.dims, x, strict=True)}}
@@ -273,11 +283,9 @@ def main(argv: list[str]) -> int:
                          target_noise_m=args.noise, telemetry_loss=args.loss)
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
-    for dim in dims:  # a starting value outside the bounds starts at the nearest bound
-        values[dim.key] = min(dim.hi, max(dim.lo, float(values[dim.key])))
-    problem = Problem(traj, values, dims, METRICS[args.metric], d)
+    problem = problem_of(traj, values, METRICS[args.metric], d)
     try:
-        run_one(problem, tuple(values[dim.key] for dim in dims), 0)  # a bad configuration fails here, once
+        run_one(problem, tuple(problem.values[dim.key] for dim in dims), 0)  # a bad configuration fails here, once
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
     seeds = list(range(args.seeds))

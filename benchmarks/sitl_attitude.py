@@ -1,5 +1,6 @@
 """Attitude output with the multirotor stage against velocity output, on the
-real autopilots (ArduCopter SITL, PX4 SITL), every mission, one run each.
+real autopilots (ArduCopter SITL, PX4 SITL), every mission, one run each, with
+the paper's law and with the preview law (`--law preview`) in attitude output.
 
     python benchmarks/sitl_attitude.py [--speedup 10] [--only ardupilot|px4]
 
@@ -32,8 +33,8 @@ def main() -> None:
     ap.add_argument("--only", choices=("ardupilot", "px4"), default=None)
     a = ap.parse_args()
     print("| autopilot | mission | velocity RMS [m] | attitude RMS [m] | attitude / velocity | velocity max horiz. [m] "
-          "| attitude max horiz. [m] | attitude p95 [m] |")
-    print("|---|---|---:|---:|---:|---:|---:|---:|")
+          "| attitude max horiz. [m] | attitude p95 [m] | preview attitude RMS [m] | preview max horiz. [m] |")
+    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
     for kind in ("ardupilot", "px4"):
         if a.only not in (None, kind):
             continue
@@ -44,13 +45,15 @@ def main() -> None:
             path = ROOT / "missions" / f"{mission}.yaml"
             vel, verr, _ = fly_sitl(kind, path, a.speedup, VELOCITY[kind])
             att, aerr, _ = fly_sitl(kind, path, a.speedup, ("--output", "attitude"))
-            if vel is None or att is None:
+            pre, perr, _ = fly_sitl(kind, path, a.speedup, ("--output", "attitude", "--law", "preview"))
+            if vel is None or att is None or pre is None:
                 print(f"| {kind} | {mission} | {verr if vel is None else ''} | {aerr if att is None else ''} "
-                      "| | | | |", flush=True)
+                      f"| | | | | {perr if pre is None else ''} | |", flush=True)
                 continue
             print(f"| {kind} | {mission} | {vel['rms_error_m']:.3f} | {att['rms_error_m']:.3f} "
                   f"| {att['rms_error_m'] / vel['rms_error_m']:.2f} | {vel['max_horizontal_error_m']:.3f} "
-                  f"| {att['max_horizontal_error_m']:.3f} | {att['p95_error_m']:.3f} |", flush=True)
+                  f"| {att['max_horizontal_error_m']:.3f} | {att['p95_error_m']:.3f} | {pre['rms_error_m']:.3f} "
+                  f"| {pre['max_horizontal_error_m']:.3f} |", flush=True)
 
 
 if __name__ == "__main__":

@@ -5,8 +5,12 @@ OptiTrack/UWB bridge or a ground robot would: one sample per datagram,
 ``{"t": s, "x": m, "y": m, "z": m}`` in the mission's local ENU frame, with t
 on the sender's clock. ``--speedup`` runs the target's clock faster, to match
 a simulator run with the same --speedup. ``--csv`` sends ``t,x,y,z`` instead.
+``--mission FILE`` streams a mission's virtual point instead of the circle
+(its own start delay applies), and ``--noise SD`` adds Gaussian noise of that
+std (m, per axis) to every sample, as a real positioning system has.
 
     python examples/lps_sender.py --port 15000 --rate 20 --radius 3 --speed 0.7
+    python examples/lps_sender.py --port 15000 --mission missions/rectangle.yaml --noise 0.02
 """
 
 from __future__ import annotations
@@ -14,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import random
 import socket
 import time
 
@@ -36,7 +41,17 @@ def main() -> None:
     ap.add_argument("--speedup", type=float, default=1.0)
     ap.add_argument("--duration", type=float, default=120.0, help="seconds of the target's clock")
     ap.add_argument("--csv", action="store_true")
+    ap.add_argument("--mission", default=None, help="stream this mission's point instead of the circle")
+    ap.add_argument("--noise", type=float, default=0.0, help="position noise, std per axis, m")
+    ap.add_argument("--seed", type=int, default=0, help="of the noise")
     a = ap.parse_args()
+    rng = random.Random(a.seed)
+    at = None
+    if a.mission:
+        from apf_gcs.mission import load_mission
+
+        traj = load_mission(a.mission)
+        at = traj.at
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     t0 = time.monotonic()
     k = 0
@@ -47,7 +62,9 @@ def main() -> None:
         wait = t0 + t / a.speedup - time.monotonic()
         if wait > 0:
             time.sleep(wait)
-        x, y, z = position(t, a.radius, a.speed, a.start_delay)
+        x, y, z = position(t, a.radius, a.speed, a.start_delay) if at is None else at(t)[0]
+        if a.noise > 0:
+            x, y, z = (c + rng.gauss(0.0, a.noise) for c in (x, y, z))
         line = f"{t:.4f},{x:.4f},{y:.4f},{z:.4f}" if a.csv else json.dumps({"t": round(t, 4), "x": x, "y": y, "z": z})
         sock.sendto((line + "\n").encode(), (a.host, a.port))
         k += 1

@@ -13,7 +13,7 @@ import yaml
 
 from apf_gcs import config, tune
 from apf_gcs.mission import compile_mission
-from apf_gcs.offline import Disturbances
+from apf_gcs.offline import NO_DISTURBANCES, Disturbances
 
 # a short mission with two corners and an altitude step: a run takes a fraction of a second
 SHORT = {"name": "short", "start_m": [0.5, 0.5, 0.5], "drone_start_m": [0, 0, 0], "start_delay_s": 5,
@@ -28,9 +28,9 @@ def mission_file(tmp_path):
     return path
 
 
-def _problem(law="preview", metric="rms_error_m", d=Disturbances()):
+def _problem(law="preview", metric="rms_error_m", d=NO_DISTURBANCES):
     values = config.resolve(config.parser("t", "", config.SIMULATE).parse_args(["--law", law]), config.SIMULATE)
-    return tune.Problem(compile_mission(SHORT), values, tune.SPACES[law], metric, d)
+    return tune.problem_of(compile_mission(SHORT), values, metric, d)
 
 
 def test_the_search_starts_from_the_current_values_and_keeps_inside_the_bounds():
