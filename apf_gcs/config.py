@@ -223,7 +223,8 @@ OPTIONS: tuple[Option, ...] = (
            "closed on the measured velocity, the target's acceleration fed forward, a mission target looked "
            "ahead: README, 'The preview law')", choices=LAWS, group=LAW),
     Option("lookahead_s", "--lookahead", in_range(0.0, 10.0, "s"), 0.8, "preview law: half-width of the window "
-           "a mission target is seen through (0: none; a feed is never looked ahead)", "s", group=LAW),
+           "a mission target is seen through horizontally (0: none; the vertical axis's is 1.5 s; a feed is never "
+           "looked ahead)", "s", group=LAW),
     Option("v_max_m_s", "--v-max", number(), 3.78, "saturation of the gradient's length, eq. 13", "m/s", group=LAW),
     Option("dead_zone_m", "--dead-zone", number(allow_inf=True), 0.0, "dead-zone radius R ('inf' allowed)", "m",
            group=LAW),

@@ -77,6 +77,9 @@ PositionAt = Callable[[float], tuple[Vec3, Vec3]]  # time offset (s) -> the targ
 class PreviewParams:
     """lookahead_s: h, the half-width of the window a mission target is seen
         through (0: no look-ahead, the target itself).
+    climb_lookahead_s: the same for the vertical axis: an altitude step spread over twice this, which
+        an autopilot's shaped climb follows closely (with 0.8 s ArduCopter SITL overshot a 0.5 m step
+        by 0.35 m; 1.5 s halved its vertical RMS).
     k_v_1_s: K_v, the gain of the velocity loop of the AR Drone stage, 1/s
         (a multirotor's is the multirotor stage's).
     k_i_1_s2: the integral gain of that loop, 1/s^2: what a steady wind needs (the AR Drone's
@@ -86,17 +89,19 @@ class PreviewParams:
     """
 
     lookahead_s: float = 0.8
+    climb_lookahead_s: float = 1.5
     k_v_1_s: float = 4.5
     k_i_1_s2: float = 0.5
     accel_tau_s: float = 0.3
 
     def __post_init__(self) -> None:
-        for name in ("lookahead_s", "k_v_1_s", "k_i_1_s2", "accel_tau_s"):
+        for name in ("lookahead_s", "climb_lookahead_s", "k_v_1_s", "k_i_1_s2", "accel_tau_s"):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-        if self.lookahead_s > 10.0:
-            raise ValueError(f"lookahead_s must be at most 10 s, got {self.lookahead_s!r}")
+        for name in ("lookahead_s", "climb_lookahead_s"):
+            if getattr(self, name) > 10.0:
+                raise ValueError(f"{name} must be at most 10 s, got {getattr(self, name)!r}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -197,7 +202,13 @@ class PreviewLaw:
 
     def known(self, at: PositionAt) -> Reference:
         """A target whose path is known (a mission): looked ahead."""
-        return lookahead_reference(at, self.preview.lookahead_s)
+        pp = self.preview
+        ref = lookahead_reference(at, pp.lookahead_s)
+        if pp.climb_lookahead_s == pp.lookahead_s:
+            return ref
+        z = lookahead_reference(at, pp.climb_lookahead_s)  # the vertical axis through its own window
+        return Reference((*ref.position_enu_m[:2], z.position_enu_m[2]), (*ref.velocity_enu_m_s[:2],
+                         z.velocity_enu_m_s[2]), (*ref.accel_enu_m_s2[:2], z.accel_enu_m_s2[2]))
 
     def estimated(self, t_s: float, position_enu_m: Vec3, velocity_enu_m_s: Vec3) -> Reference:
         """A target known from its past samples only (LPS, MAVLink)."""

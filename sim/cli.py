@@ -58,6 +58,9 @@ def parse_args(argv):
     p.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot",
                    help="which autopilot to behave as (modes, boot, arming, failsafes, thrust)")
     p.add_argument("--seed", type=int, default=0, help="seed of the wind and noise generators")
+    p.add_argument("--model", choices=("ardrone", "rigid-body"), default="ardrone",
+                   help="what flies: the paper's identified AR Drone 2.0 model (a tilt is a speed), or a 1.5 kg "
+                        "rigid-body multirotor (the paper's eqs. 1-10; a tilt is an acceleration)")
     p.add_argument("--home", type=_floats(3, "--home"), default=None, help="home LAT,LON,ALT (deg, deg, m MSL)")
     p.add_argument("--physics-hz", type=number(), default=100.0, help="fixed physics rate (100)")
     p.add_argument("--param", type=_param, action="append", default=[], help="initial parameter NAME=VALUE")
@@ -94,7 +97,7 @@ def main(argv: list[str] | None = None) -> int:
     from .vehicle import Landed, Vehicle
 
     p, args = parse_args(sys.argv[1:] if argv is None else argv)
-    vehicle = Vehicle(dt_s=1.0 / args.physics_hz, seed=args.seed, autopilot=args.autopilot)
+    vehicle = Vehicle(dt_s=1.0 / args.physics_hz, seed=args.seed, autopilot=args.autopilot, model=args.model)
     for name, value in args.param:
         param = vehicle.params.get(name)
         if param is None:
@@ -104,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
         param.value = value
     from apf_gcs.frames import yaw_ned_to_enu
 
-    vehicle.state = vehicle.model.initial(1, args.start_at, yaw_ned_to_enu(math.radians(args.start_yaw)))
+    vehicle.body.reset(args.start_at, yaw_ned_to_enu(math.radians(args.start_yaw)))
     if args.start_at[2] > 0:
         vehicle.landed = Landed.IN_AIR
     if args.mission:

@@ -18,7 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import autopilot as onboard
-from .model import PSI, ArDroneModel, ModelParams
+from .bodies import MODELS, make_body
+from .model import ModelParams
 
 
 class Mode(enum.IntEnum):
@@ -112,14 +113,20 @@ class Vehicle:
     """One simulated copter. Commands return (Result, reason)."""
 
     def __init__(self, dt_s: float = 0.01, seed: int = 0, params: dict[str, Param] | None = None,
-                 model_params: ModelParams = ModelParams(), autopilot: str = "ardupilot") -> None:
+                 model_params: ModelParams = ModelParams(), autopilot: str = "ardupilot", model: str = "ardrone"
+                 ) -> None:
         if autopilot not in AUTOPILOTS:
             raise ValueError(f"autopilot must be one of {', '.join(AUTOPILOTS)}, got {autopilot!r}")
         self.autopilot = autopilot
         self.dt_s = dt_s
-        self.model = ArDroneModel(dt_s, model_params)
-        self.state = self.model.initial(1)
+        if model not in MODELS:
+            raise ValueError(f"model must be one of {', '.join(MODELS)}, got {model!r}")
+        self.body = make_body(model, dt_s, model_params)  # what flies: the AR Drone model or a rigid body
         self.params = params or default_params()
+        if model == "rigid-body":  # ArduCopter's climb speeds, which scale its thrust-as-climb-rate (read-only)
+            up, down = self.body.climb_up_per_cmd * 100.0, self.body.climb_down_per_cmd * 100.0
+            self.params.setdefault("WPNAV_SPEED_UP", Param(up, up, up, "climb rate of a full thrust, cm/s"))
+            self.params.setdefault("WPNAV_SPEED_DN", Param(down, down, down, "descent rate of zero thrust, cm/s"))
         if autopilot == "px4" and params is None:
             for name, value in PX4_TIMINGS.items():
                 self.params[name].value = value
@@ -152,9 +159,8 @@ class Vehicle:
                          "offboard_failsafes": 0, "mode_reverts": 0}
         self._stream_rx_s: deque[float] = deque(maxlen=3)  # when the newest setpoints came (PX4's stream check)
         self.trajectory = None  # a mission the vehicle flies by itself (a moving-target stand-in)
-        mp = self.model.params
-        self._roll_gain_rad = mp.roll_num[1] / mp.roll_den[1]  # DC gains: rad of tilt per unit command
-        self._pitch_gain_rad = mp.pitch_num[1] / mp.pitch_den[1]
+        self._roll_gain_rad = self.body.roll_rad_per_cmd  # rad of tilt per unit command
+        self._pitch_gain_rad = self.body.pitch_rad_per_cmd
         self._gains = onboard.GAINS
 
     def gains(self) -> onboard.Gains:
@@ -168,7 +174,7 @@ class Vehicle:
         in the air from the start, ignoring setpoints: a stand-in for a moving
         target such as a ground robot or a mobile landing pad."""
         self.trajectory = trajectory
-        self.state = self.model.initial(1, trajectory.at(0.0)[0], self.yaw_enu_rad)
+        self.body.reset(trajectory.at(0.0)[0], self.yaw_enu_rad)
         self.mode, self.armed = Mode.GUIDED, True
         self.landed = Landed.IN_AIR if trajectory.at(0.0)[0][2] > 0 else Landed.ON_GROUND
 
@@ -209,25 +215,24 @@ class Vehicle:
 
     @property
     def position_enu_m(self) -> tuple[float, float, float]:
-        return tuple(self.state.position_enu_m[0].tolist())
+        return self.body.position_enu_m
 
     @property
     def velocity_enu_m_s(self) -> tuple[float, float, float]:
-        return tuple(self.state.velocity_enu_m_s[0].tolist())
+        return self.body.velocity_enu_m_s
 
     @property
     def yaw_enu_rad(self) -> float:
-        return float(self.state.lin[0, PSI])
+        return self.body.yaw_enu_rad
 
     @property
     def yaw_rate_enu_rad_s(self) -> float:
-        return float(self._cmd[0, 2] * self.model.params.yaw_gain)
+        return float(self._cmd[0, 2] * self.body.yaw_rate_per_cmd)
 
     @property
     def tilt_flu_rad(self) -> tuple[float, float]:
         """(roll_left, pitch_forward) in rad."""
-        th, ph = self.model.pitch_roll_flu_rad(self.state)
-        return float(ph[0]), float(th[0])
+        return self.body.tilt_flu_rad
 
     @property
     def commands(self) -> tuple[float, float, float, float]:
@@ -426,8 +431,7 @@ class Vehicle:
         return self._fly_velocity(v, onboard.yaw_rate_toward(self._hold_yaw_rad, yaw, g), yaw, g)
 
     def _fly_velocity(self, v_enu, yaw_rate: float, yaw: float, g) -> tuple[float, float, float, float]:
-        ground = (float(self.state.vxy_enu_m_s[0, 0]), float(self.state.vxy_enu_m_s[0, 1]))
-        cmd, self._integral = onboard.velocity_commands(v_enu, yaw_rate, yaw, ground, self._integral, self.dt_s, g)
+        cmd, self._integral = self.body.velocity_commands(v_enu, yaw_rate, yaw, self._integral, self.dt_s, g)
         return cmd
 
     def _wind(self) -> np.ndarray | None:
@@ -494,8 +498,8 @@ class Vehicle:
         self._advance(self._wind())
 
     def _advance(self, wind) -> None:
-        self.state = self.model.step(self.state, self._cmd, wind)
-        z = self.state.lin[0, 8]
+        self.body.step(self._cmd, wind)
+        z = self.body.z_m
         if z <= 0.0 and self.landed != Landed.ON_GROUND and self._cmd[0, 3] <= 0.0:
             self._touch_down()
         elif z > 0.05 and self.landed == Landed.ON_GROUND:
@@ -508,12 +512,7 @@ class Vehicle:
     def _touch_down(self) -> None:
         self.landed = Landed.ON_GROUND
         self._ground_since_s = self.t_s
-        # at rest on the ground: no speed, no tilt
-        st = self.state
-        lin = st.lin.copy()
-        lin[0, :6] = 0.0
-        lin[0, 7] = 0.0
-        self.state = type(st)(lin, st.xy_enu_m.copy(), np.zeros((1, 2)), np.zeros(1))
+        self.body.rest()  # at rest on the ground: no speed, no tilt
         self._hold_here()
         self._integral = onboard.NO_INTEGRAL
         if self.mode == Mode.LAND:

@@ -432,3 +432,26 @@ def test_a_flight_keeps_inside_its_fence_when_the_target_leaves_it(tmp_path):
     r = [math.hypot(float(x["drone_e_m"]), float(x["drone_n_m"])) for x in rows]
     assert max(r) < 2.0 + 0.3 and max(float(x["drone_u_m"]) for x in rows) < 1.2 + 0.3
     assert summary["config"]["fence_radius_m"] == 2.0
+
+
+@pytest.mark.parametrize(("output", "law"), [("attitude", "paper"), ("attitude", "preview"), ("velocity", "paper")])
+def test_the_rigid_body_simulator_flies_like_the_offline_rigid_body(tmp_path, output, law):
+    # apf-sim --model rigid-body: a held tilt accelerates it, so attitude output needs the multirotor
+    # stage (the default for a vehicle apf-gcs did not start itself), and its own velocity loop is one
+    # made for it. The offline loop (simulate --model rigid-body) flies the same body: a frame or
+    # scaling slip between the two (thrust read as a climb rate, the tilt per command) shows here
+    port = free_udp_port()
+    vehicle = sim("--mavlink", f"udpin:127.0.0.1:{port}", "--speedup", "10", "--model", "rigid-body")
+    try:
+        rc, summary, err = finish(gcs("--connect", f"udpout:127.0.0.1:{port}", "--mission",
+                                      str(MISSIONS / "rectangle.yaml"), "--speedup", "10", "--output", output,
+                                      "--law", law, log_dir=tmp_path), timeout_s=180)
+    finally:
+        stop(vehicle)
+    assert rc == 0, err
+    assert summary["end_reason"] == "mission complete"
+    assert summary["airframe"] == ("multirotor" if output == "attitude" else None)
+    offline = simulate(load_mission(MISSIONS / "rectangle.yaml"), output=output, model="rigid-body", law=law).metrics
+    # live/offline flew 1.0-1.1 here; the bound leaves room for a loaded machine's latency
+    assert summary["rms_error_m"] == pytest.approx(offline.rms_error_m, rel=0.5), (summary["rms_error_m"],
+                                                                                  offline.rms_error_m)

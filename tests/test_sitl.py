@@ -217,17 +217,24 @@ def sitl_sysid(kind: str, instance: int = 6) -> int:
     return 1 if kind == "ardupilot" else instance + 1
 
 
-@pytest.mark.parametrize("kind", ["ardupilot", "px4"])
-def test_attitude_output_flies_a_real_multirotor_with_a_velocity_loop(tmp_path, kind):
+# what each law flew in attitude output on the rectangle (benchmarks/sitl_attitude.py, in the README):
+# paper ArduCopter 0.10, PX4 0.22 m; preview ArduCopter 0.03-0.04, PX4 0.19-0.21 m (PX4's own position
+# estimate wanders 0.26-0.31 m RMS off the truth). The bounds are about twice that: a sign slip, a
+# tilt read as a speed or a lost feed-forward exceeds them
+ATTITUDE_BOUNDS_M = {("ardupilot", "paper"): (0.2, 1.0), ("px4", "paper"): (0.4, 1.0),
+                     ("ardupilot", "preview"): (0.09, 0.3), ("px4", "preview"): (0.4, 1.0)}
+
+
+@pytest.mark.parametrize(("kind", "law"), sorted(ATTITUDE_BOUNDS_M))
+def test_attitude_output_flies_a_real_multirotor_with_a_velocity_loop(tmp_path, kind, law):
     # the multirotor stage (the default for a vehicle that is not the bundled AR Drone): before it, a
-    # held tilt made ArduCopter accelerate away (RMS 1.67 m, 7 m up on the circle). Against velocity
-    # output on the same autopilot it scored 0.4-0.8x (benchmarks/sitl_attitude.py, in the README);
-    # the bounds here are about twice what it flew, and a sign slip or a tilt read as a speed exceeds them
+    # held tilt made ArduCopter accelerate away (RMS 1.67 m, 7 m up on the circle)
     need(kind)
     rc, summary, err = flown(kind, SPEEDUP[kind], 7, lambda sitl: finish(
-        fly_on(sitl, kind, tmp_path, "--output", "attitude", mission="rectangle"), timeout_s=240))
+        fly_on(sitl, kind, tmp_path, "--output", "attitude", "--law", law, mission="rectangle"), timeout_s=240))
     assert rc == 0, err
     assert summary["airframe"] == "multirotor" and summary["end_reason"] == "mission complete"
-    assert summary["window_to_s"] >= 199.9
-    assert summary["rms_error_m"] <= {"ardupilot": 0.2, "px4": 0.4}[kind], summary["rms_error_m"]
-    assert summary["max_horizontal_error_m"] <= 1.0
+    assert summary["law"] == law and summary["window_to_s"] >= 199.9
+    rms_bound, peak_bound = ATTITUDE_BOUNDS_M[(kind, law)]
+    assert summary["rms_error_m"] <= rms_bound, summary["rms_error_m"]
+    assert summary["max_horizontal_error_m"] <= peak_bound
