@@ -10,6 +10,14 @@ import math
 import re
 
 
+def require_non_negative(obj, names) -> None:
+    """A parameter object's fields ``names``: each a finite number >= 0, else ValueError naming it."""
+    for name in names:
+        value = getattr(obj, name)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value >= 0):
+            raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+
+
 def number(allow_inf: bool = False, minimum: float | None = 0.0):
     """An argparse type: a finite (or, if allowed, infinite) number >= minimum."""
 

@@ -39,7 +39,7 @@ def cmd_simulate(argv: list[str]) -> int:
         res = simulate(traj, law, scales, values["control_period_s"], values["model_step_s"],
                        output=values["output"] or "attitude", fence=config.fence_of(values), model=values["model"],
                        airframe=values["airframe"], law=values["law"], preview=config.preview_of(values),
-                       multirotor=config.multirotor_of(values))
+                       multirotor=config.multirotor_of(values), disturbances=config.disturbances_of(values))
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
     if values["output"] is None:

@@ -133,6 +133,7 @@ class Option:
 
 
 LAW = "tracking law (Kownacki 2024)"
+DIST = "disturbances (offline)"
 STAGE = "attitude output stage (--airframe multirotor)"
 OPTIONS: tuple[Option, ...] = (
     Option("connect", "--connect", _connection, None, "the vehicle's connection string, pymavlink's (udpin:HOST:PORT, "
@@ -207,6 +208,18 @@ OPTIONS: tuple[Option, ...] = (
     Option("out", "--out", Path, None, "output folder", scopes=frozenset({SIMULATE}),
            default_doc="runs/simulate-<mission>"),
     Option("figure_format", "--format", _text, "png", "the figure's file format", choices=("png", "svg", "pdf")),
+    Option("wind_m_s", "--wind", number(), 0.0, "a steady wind", "m/s", scopes=frozenset({SIMULATE}), group=DIST),
+    Option("wind_from_deg", "--wind-from", in_range(0.0, 360.0, "deg"), 0.0, "where the wind blows from, clockwise "
+           "from north", "deg", scopes=frozenset({SIMULATE}), group=DIST),
+    Option("gust_m_s", "--gust", number(), 0.0, "gusts: the std of a 2 s Gauss-Markov process (a third of it "
+           "vertical)", "m/s", scopes=frozenset({SIMULATE}), group=DIST),
+    Option("target_noise_m", "--target-noise", number(), 0.0, "the target is a measured feed: this std of noise "
+           "per axis on its position, its velocity estimated (the preview law then looks nowhere ahead)", "m",
+           scopes=frozenset({SIMULATE}), group=DIST),
+    Option("telemetry_loss", "--telemetry-loss", in_range(0.0, 0.9), 0.0, "the fraction of control periods "
+           "without telemetry (the last command held)", scopes=frozenset({SIMULATE}), group=DIST),
+    Option("disturbance_seed", "--disturbance-seed", in_range(0, 2 ** 32 - 1), 0.0, "seed of the gusts, noise "
+           "and loss", scopes=frozenset({SIMULATE}), group=DIST),
     Option("check", "--check", _flag, False, "connect, print what is ready and what is not (pre-arm, estimator, "
            "mode, failsafe parameters) and exit 0 if ready, else 4; never arms or changes a mode",
            scopes=frozenset({FLY})),
@@ -360,6 +373,17 @@ def multirotor_of(values: dict[str, Any]):
 def preview_of(values: dict[str, Any]) -> PreviewParams:
     try:
         return PreviewParams(lookahead_s=values["lookahead_s"], k_v_1_s=k_v_of(values))
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+
+
+def disturbances_of(values: dict[str, Any]):
+    from .offline import Disturbances
+
+    try:
+        return Disturbances(wind_m_s=values["wind_m_s"], wind_from_deg=values["wind_from_deg"],
+                            gust_m_s=values["gust_m_s"], target_noise_m=values["target_noise_m"],
+                            telemetry_loss=values["telemetry_loss"], seed=int(values["disturbance_seed"]))
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
 

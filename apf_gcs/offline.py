@@ -17,6 +17,7 @@ from apf_sim import autopilot
 from apf_sim.model import PSI, ArDroneModel, ModelParams
 
 from . import frames
+from .argtypes import require_non_negative
 from .airframe import MultirotorParams, for_law
 from .fence import Fence
 from .frames import Vec3
@@ -68,10 +69,7 @@ class Disturbances:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        for name in ("wind_m_s", "wind_from_deg", "gust_m_s", "target_noise_m", "telemetry_loss"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        require_non_negative(self, ("wind_m_s", "wind_from_deg", "gust_m_s", "target_noise_m", "telemetry_loss"))
         if self.telemetry_loss >= 1.0:
             raise ValueError(f"telemetry_loss must be below 1, got {self.telemetry_loss!r}")
 

@@ -62,13 +62,13 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
+from .argtypes import require_non_negative
 from .fence import Fence
 from .frames import Vec3, world_enu_to_body_flu
 from .law import Commands, LawOutput, LawParams, VehicleScales, _clip1, attraction, commands_of
 
 LAWS = ("paper", "preview")
 WINDOW_POINTS = 8  # midpoint-rule points per half window (the integrals above)
-INTEGRAL_SHARE = 1.0  # the integral is held within this share of a full command
 
 PositionAt = Callable[[float], tuple[Vec3, Vec3]]  # time offset (s) -> the target's (position, velocity)
 
@@ -83,7 +83,8 @@ class PreviewParams:
     k_v_1_s: K_v, the gain of the velocity loop of the AR Drone stage, 1/s
         (a multirotor's is the multirotor stage's).
     k_i_1_s2: the integral gain of that loop, 1/s^2: what a steady wind needs (the AR Drone's
-        commands set its speed through the air); held within a third of the full command.
+        commands set its speed through the air); held within the acceleration of a full pitch
+        command (D S).
     accel_tau_s: the time constant of an external target's acceleration
         estimate, s.
     """
@@ -95,10 +96,7 @@ class PreviewParams:
     accel_tau_s: float = 0.3
 
     def __post_init__(self) -> None:
-        for name in ("lookahead_s", "climb_lookahead_s", "k_v_1_s", "k_i_1_s2", "accel_tau_s"):
-            value = getattr(self, name)
-            if not isinstance(value, (int, float)) or not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        require_non_negative(self, ("lookahead_s", "climb_lookahead_s", "k_v_1_s", "k_i_1_s2", "accel_tau_s"))
         for name in ("lookahead_s", "climb_lookahead_s"):
             if getattr(self, name) > 10.0:
                 raise ValueError(f"{name} must be at most 10 s, got {getattr(self, name)!r}")
@@ -230,7 +228,7 @@ class PreviewLaw:
         self._last_t = t_s
         if 0.0 < dt <= 1.0:
             self._integral = _limit(_add(self._integral, err, self.preview.k_i_1_s2 * dt),
-                                    scales.pitch_drag_1_s * scales.pitch_speed_m_s * INTEGRAL_SHARE)
+                                    scales.pitch_drag_1_s * scales.pitch_speed_m_s)
         k = self.preview.k_v_1_s
         accel = _add(_add(ref.accel_enu_m_s2, err, k), self._integral)
         c = out.commands

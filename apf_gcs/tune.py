@@ -33,7 +33,6 @@ from typing import Any
 import numpy as np
 
 from . import config
-from .argtypes import in_range, number
 from .errors import ConfigError
 from .mission import Trajectory, load_mission
 from .offline import Disturbances, simulate
@@ -255,12 +254,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--refine", type=whole(0, 10_000), default=30,
                    help="Nelder-Mead evaluations from the search's best point (30; 0: none)")
     t.add_argument("--seeds", type=whole(1, 1000), default=1,
-                   help="Monte Carlo seeds per point, averaged (1; more is useful with --wind/--noise/--loss)")
-    t.add_argument("--wind", type=number(), default=0.0, help="steady wind, m/s (0)")
-    t.add_argument("--wind-from", type=number(), default=0.0, help="the wind's compass direction, deg (0)")
-    t.add_argument("--gust", type=number(), default=0.0, help="gusts, std m/s (0)")
-    t.add_argument("--noise", type=number(), default=0.0, help="target position noise, std m (0)")
-    t.add_argument("--loss", type=in_range(0.0, 0.9), default=0.0, help="telemetry loss, fraction (0)")
+                   help="Monte Carlo seeds per point, averaged: N disturbance seeds from --disturbance-seed "
+                        "(1; more is useful with --gust, --target-noise or --telemetry-loss)")
     t.add_argument("--seed", type=whole(0, 2**32 - 1), default=0, help="of the random search (0)")
     t.add_argument("--workers", type=whole(1, 256), default=None,
                    help="local processes (default: one per core)")
@@ -278,17 +273,14 @@ def main(argv: list[str]) -> int:
     traj = load_mission(args.mission)
     law = values["law"]
     dims = SPACES[law]
-    try:
-        d = Disturbances(wind_m_s=args.wind, wind_from_deg=args.wind_from % 360.0, gust_m_s=args.gust,
-                         target_noise_m=args.noise, telemetry_loss=args.loss)
-    except ValueError as exc:
-        raise ConfigError(str(exc)) from None
+    d = config.disturbances_of(values)
     problem = problem_of(traj, values, METRICS[args.metric], d)
     try:
         run_one(problem, tuple(problem.values[dim.key] for dim in dims), 0)  # a bad configuration fails here, once
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
-    seeds = list(range(args.seeds))
+    base = int(values["disturbance_seed"])
+    seeds = list(range(base, base + args.seeds))
     workers = args.workers if args.workers else (os.cpu_count() or 1)
     pool = DaskPool(args.dask) if args.dask else LocalPool(workers)
     try:

@@ -110,7 +110,7 @@ def live(law: str, scenario: str, speedup: int) -> dict | str:
     slow = max(1, speedup // 2)  # telemetry loss: a standalone apf-sim behind the fault proxy
     sim_port, proxy_port = free_udp_port(), free_udp_port()
     sim = subprocess.Popen([sys.executable, "-m", "apf_sim", "--mavlink", f"udpin:127.0.0.1:{sim_port}",
-                            "--speedup", str(slow), "--mission", mission],
+                            "--speedup", str(slow)],  # it starts where the rectangle's drone does, at 0, 0, 0
                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     proxy = subprocess.Popen([sys.executable, "-m", "apf_sim.faultproxy", "--listen", f"127.0.0.1:{proxy_port}",
                               "--forward", f"127.0.0.1:{sim_port}", "--loss", "0.2", "--seed", "1"],

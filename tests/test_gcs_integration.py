@@ -10,6 +10,7 @@ import time
 import pytest
 
 from apf_gcs.mission import load_mission
+from apf_gcs.metrics import metrics
 from apf_gcs.offline import simulate
 from gcsproc import (MISSIONS, ROOT, fault_proxy, finish, free_udp_port, gcs, proxy_stats, sim, sim_stats, stop,
                      tlog_messages, wait_for_rows)
@@ -443,15 +444,17 @@ def test_the_rigid_body_simulator_flies_like_the_offline_rigid_body(tmp_path, ou
     port = free_udp_port()
     vehicle = sim("--mavlink", f"udpin:127.0.0.1:{port}", "--speedup", "10", "--model", "rigid-body")
     try:
+        # 80 s: two of the rectangle's corners and the altitude step at 60 s
         rc, summary, err = finish(gcs("--connect", f"udpout:127.0.0.1:{port}", "--mission",
                                       str(MISSIONS / "rectangle.yaml"), "--speedup", "10", "--output", output,
-                                      "--law", law, log_dir=tmp_path), timeout_s=180)
+                                      "--law", law, "--duration", "80", log_dir=tmp_path), timeout_s=180)
     finally:
         stop(vehicle)
     assert rc == 0, err
     assert summary["end_reason"] == "mission complete"
     assert summary["airframe"] == ("multirotor" if output == "attitude" else None)
-    offline = simulate(load_mission(MISSIONS / "rectangle.yaml"), output=output, model="rigid-body", law=law).metrics
+    log = simulate(load_mission(MISSIONS / "rectangle.yaml"), output=output, model="rigid-body", law=law).log
+    offline = metrics(log[log[:, 0] <= summary["window_to_s"] + 1e-9], 20.0)
     # live/offline flew 1.0-1.1 here; the bound leaves room for a loaded machine's latency
     assert summary["rms_error_m"] == pytest.approx(offline.rms_error_m, rel=0.5), (summary["rms_error_m"],
                                                                                   offline.rms_error_m)

@@ -132,7 +132,9 @@ def test_simulate_command_writes_csv_png_and_json(tmp_path):
 
 
 @pytest.mark.parametrize("flags", [["--v-max", "nan"], ["--k-yaw", "-1"], ["--dead-zone", "-inf"],
-                                   ["--control-period", "0.033"], ["--bogus"]])
+                                   ["--control-period", "0.033"], ["--bogus"], ["--law", "magic"],
+                                   ["--lookahead", "11"], ["--telemetry-loss", "1"], ["--wind", "inf"],
+                                   ["--wind-from", "400"], ["--target-noise", "-0.1"]])
 def test_bad_flags_give_one_line_and_exit_2(tmp_path, flags):
     r = subprocess.run([sys.executable, "-m", "apf_gcs", "simulate", str(MISSIONS / "circle.yaml"),
                         "--out", str(tmp_path), *flags], capture_output=True, text=True, timeout=60)
@@ -182,3 +184,17 @@ def test_a_metrics_window_past_the_runs_end_is_said_and_the_whole_run_measured()
     assert (m.window_from_s, m.window_to_s, m.duration_s) == (0.0, 5.0, 5.0)
     assert "the metrics window from 20 s is past the run's end (5 s)" in window_warning(m, 20.0)
     assert window_warning(metrics(log, 20.0), 20.0) is None
+
+
+def test_simulate_takes_the_law_and_the_disturbances_from_flags(tmp_path):
+    base = [sys.executable, "-m", "apf_gcs", "simulate", str(MISSIONS / "circle.yaml"), "--json", "--law", "preview"]
+    calm = subprocess.run([*base, "--out", str(tmp_path / "a")], capture_output=True, text=True, timeout=120)
+    windy = subprocess.run([*base, "--out", str(tmp_path / "b"), "--wind", "1", "--wind-from", "90", "--gust", "0.3",
+                            "--target-noise", "0.02", "--telemetry-loss", "0.1", "--disturbance-seed", "3"],
+                           capture_output=True, text=True, timeout=120)
+    assert calm.returncode == windy.returncode == 0, windy.stderr
+    a, b = json.loads(calm.stdout), json.loads(windy.stdout)
+    ref = simulate(load_mission(MISSIONS / "circle.yaml"), law="preview").metrics
+    assert a["rms_error_m"] == pytest.approx(ref.rms_error_m, rel=1e-12)
+    assert b["rms_error_m"] > a["rms_error_m"]
+    assert b["steps"] < a["steps"]  # a tenth of the periods lost: not logged

@@ -89,7 +89,7 @@ def test_the_command_writes_a_params_file_that_simulate_takes_unchanged(tmp_path
 @pytest.mark.parametrize(("flags", "message"), [
     (["--samples", "0"], "--samples: must be in 1..100000"),
     (["--seeds", "two"], "--seeds: not a whole number"),
-    (["--loss", "1.5"], "--loss: must be in 0..0.9"),
+    (["--telemetry-loss", "1.5"], "--telemetry-loss: must be in 0..0.9"),
     (["--metric", "mean"], "--metric: invalid choice"),
     (["--dask", "tcp://127.0.0.1:9"], "--dask tcp://127.0.0.1:9: cannot reach the scheduler"),
 ])
