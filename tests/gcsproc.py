@@ -91,3 +91,19 @@ def fault_proxy(listen_port: int, forward_port: int, *faults: str) -> subprocess
 def proxy_stats(stderr: str) -> dict:
     line = next(ln for ln in stderr.splitlines() if ln.startswith("apf-faultproxy: stats "))
     return json.loads(line[len("apf-faultproxy: stats "):])
+
+
+# CI flies 100 s of a mission (the rectangle's first five corners, the altitude step at 60 s); APF_LONG=1
+# the whole 200 s. Whole missions, one run each, are the benchmarks' (benchmarks/sitl_vs_offline.py ...)
+TRACK_S = 200.0 if os.environ.get("APF_LONG") else 100.0
+
+
+def offline_metrics(mission: Path, until_s: float, **simulate_kw):
+    """The offline loop's metrics over the same window as a flight of ``until_s`` of tracking."""
+    from apf_gcs.metrics import metrics
+    from apf_gcs.mission import load_mission
+    from apf_gcs.offline import simulate
+
+    traj = load_mission(mission)
+    log = simulate(traj, **simulate_kw).log
+    return metrics(log[log[:, 0] <= until_s + 1e-9], traj.start_delay_s)

@@ -9,11 +9,8 @@ import time
 
 import pytest
 
-from apf_gcs.mission import load_mission
-from apf_gcs.metrics import metrics
-from apf_gcs.offline import simulate
-from gcsproc import (MISSIONS, ROOT, fault_proxy, finish, free_udp_port, gcs, proxy_stats, sim, sim_stats, stop,
-                     tlog_messages, wait_for_rows)
+from gcsproc import (MISSIONS, ROOT, TRACK_S, fault_proxy, finish, free_udp_port, gcs, offline_metrics, proxy_stats,
+                     sim, sim_stats, stop, tlog_messages, wait_for_rows)
 
 pytestmark = pytest.mark.integration
 SPEEDUP = "20"
@@ -30,16 +27,16 @@ def test_flight_tracks_like_the_offline_simulation(tmp_path, mission, output):
     # as much vehicle time, so on a loaded machine it flies at half the speed-up of velocity output
     speedup = SPEEDUP if output == "velocity" else "10"
     rc, summary, err = finish(gcs("--mission", str(path), "--speedup", speedup, "--output", output,
-                                  log_dir=tmp_path))
+                                  "--duration", f"{TRACK_S:g}", log_dir=tmp_path))
     assert rc == 0, err
     assert summary["end_reason"] == "mission complete"
-    offline = simulate(load_mission(path), output=output).metrics.rms_error_m
+    offline = offline_metrics(path, TRACK_S, output=output).rms_error_m
     # On an idle machine live/offline is 1.01-1.10 (benchmarks/live_vs_offline.py, in the README);
     # with both cores loaded it reached 1.30, since every ms of wall latency is speed-up times as much
     # vehicle time. That figure is the benchmark's; this test catches a broken live path (a sign or
     # frame slip flies several times worse, or away), and holds on a busy machine.
     assert summary["rms_error_m"] == pytest.approx(offline, rel=0.5), (summary["rms_error_m"], offline)
-    assert summary["window_to_s"] >= 199.9  # the whole mission, on the vehicle's clock (counts are benchmark figures)
+    assert summary["window_to_s"] >= TRACK_S - 0.1  # all of it, on the vehicle's clock (counts are benchmark figures)
     # complete logs: the CSV, the figure, a .tlog that pymavlink's log reader reads in both directions
     assert (tmp_path / f"{mission}.png").stat().st_size > 10_000
     kinds = {m.get_type() for m in tlog_messages(tmp_path / "flight.tlog")}
@@ -453,8 +450,8 @@ def test_the_rigid_body_simulator_flies_like_the_offline_rigid_body(tmp_path, ou
     assert rc == 0, err
     assert summary["end_reason"] == "mission complete"
     assert summary["airframe"] == ("multirotor" if output == "attitude" else None)
-    log = simulate(load_mission(MISSIONS / "rectangle.yaml"), output=output, model="rigid-body", law=law).log
-    offline = metrics(log[log[:, 0] <= summary["window_to_s"] + 1e-9], 20.0)
+    offline = offline_metrics(MISSIONS / "rectangle.yaml", summary["window_to_s"], output=output, model="rigid-body",
+                              law=law)
     # live/offline flew 1.0-1.1 here; the bound leaves room for a loaded machine's latency
     assert summary["rms_error_m"] == pytest.approx(offline.rms_error_m, rel=0.5), (summary["rms_error_m"],
                                                                                   offline.rms_error_m)

@@ -10,10 +10,8 @@ import time
 import pytest
 
 from apf_gcs.autopilots import ARDUPILOT, PX4
-from apf_gcs.mission import load_mission
-from apf_gcs.offline import simulate
 from apf_gcs.peers import mavutil, signing_timestamp_now
-from gcsproc import MISSIONS, finish, gcs, wait_for_rows
+from gcsproc import MISSIONS, TRACK_S, finish, gcs, offline_metrics, wait_for_rows
 from sitl import Observer, ardupilot_binary, flown, px4_start, start, why_missing
 
 pytestmark = [pytest.mark.sitl, pytest.mark.integration]
@@ -44,18 +42,18 @@ def test_every_mission_flies_end_to_end_from_a_cold_boot(tmp_path, kind, mission
     need(kind)
     end = "land" if mission in ("rectangle", "triangle") else "hold"
     rc, summary, err = flown(kind, SPEEDUP[kind], 1, lambda sitl: finish(
-        fly_on(sitl, kind, tmp_path, "--end", end, mission=mission), timeout_s=240))
+        fly_on(sitl, kind, tmp_path, "--end", end, "--duration", f"{TRACK_S:g}", mission=mission), timeout_s=240))
     assert rc == 0, err
     assert summary["end_reason"] == "mission complete"
     assert summary["autopilot"] == ("ArduPilot" if kind == "ardupilot" else "PX4")
-    assert summary["window_to_s"] >= 199.9  # the whole mission, on the vehicle's clock
+    assert summary["window_to_s"] >= TRACK_S - 0.1  # all of it, on the vehicle's clock
     profile = ARDUPILOT if kind == "ardupilot" else PX4
     if end == "land":  # landed and disarmed (PX4's HEARTBEAT may then read OFFBOARD again)
         assert summary["final_armed"] is False
     else:
         assert (summary["final_mode"], summary["final_armed"]) == (profile.hold_mode, True)
     if kind == "ardupilot":
-        offline = simulate(load_mission(MISSIONS / f"{mission}.yaml"), output="velocity").metrics.rms_error_m
+        offline = offline_metrics(MISSIONS / f"{mission}.yaml", TRACK_S, output="velocity").rms_error_m
         assert summary["rms_error_m"] <= 1.6 * offline, (summary["rms_error_m"], offline)
     else:
         assert summary["rms_error_m"] <= 1.2
@@ -231,10 +229,11 @@ def test_attitude_output_flies_a_real_multirotor_with_a_velocity_loop(tmp_path, 
     # held tilt made ArduCopter accelerate away (RMS 1.67 m, 7 m up on the circle)
     need(kind)
     rc, summary, err = flown(kind, SPEEDUP[kind], 7, lambda sitl: finish(
-        fly_on(sitl, kind, tmp_path, "--output", "attitude", "--law", law, mission="rectangle"), timeout_s=240))
+        fly_on(sitl, kind, tmp_path, "--output", "attitude", "--law", law, "--duration", f"{TRACK_S:g}",
+               mission="rectangle"), timeout_s=240))
     assert rc == 0, err
     assert summary["airframe"] == "multirotor" and summary["end_reason"] == "mission complete"
-    assert summary["law"] == law and summary["window_to_s"] >= 199.9
+    assert summary["law"] == law and summary["window_to_s"] >= TRACK_S - 0.1
     rms_bound, peak_bound = ATTITUDE_BOUNDS_M[(kind, law)]
     assert summary["rms_error_m"] <= rms_bound, summary["rms_error_m"]
     assert summary["max_horizontal_error_m"] <= peak_bound
