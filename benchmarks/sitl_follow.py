@@ -46,7 +46,6 @@ from apf_gcs.mission import load_mission  # noqa: E402
 FOLLOW_MODE = 23
 GUIDED_MODE = 4
 LEAD_SYSID = 42  # the FOLLOW_TARGET sender: this script
-M_PER_E7 = 0.011131884502145034  # metres per 1e-7 degree of latitude (ArduPilot's Location scaling)
 FOLLOW_PARAMS = {"FOLL_ENABLE": 1, "FOLL_SYSID": LEAD_SYSID, "FOLL_OFS_X": 0.001, "FOLL_OFS_Y": 0.0,
                  "FOLL_OFS_Z": 0.0, "FOLL_OFS_TYPE": 0, "FOLL_ALT_TYPE": 0, "FOLL_ACCEL_D": 0.1,
                  "FOLL_YAW_BEHAVE": 0}
@@ -114,11 +113,11 @@ class FollowFlight:
 def _global(home, local_enu):
     """The ENU point about home (HOME_POSITION: its global fix and its local x, y, z, NED) as
     FOLLOW_TARGET carries it: lat, lon (1e-7 deg) and altitude above sea level (m)."""
-    dn, de = local_enu[1] - home.x, local_enu[0] - home.y
-    lat = home.latitude + dn / M_PER_E7
-    lon = home.longitude + de / (M_PER_E7 * math.cos(math.radians(home.latitude * 1e-7)))
-    alt = home.altitude / 1000.0 + (local_enu[2] + home.z)
-    return int(round(lat)), int(round(lon)), alt
+    offset_ned = frames.enu_to_ned(tuple(p - h for p, h in zip(local_enu, frames.ned_to_enu((home.x, home.y, home.z)),
+                                                                strict=True)))
+    lat, lon, alt = frames.ned_to_geodetic(offset_ned, home.latitude * 1e-7, home.longitude * 1e-7,
+                                           home.altitude / 1000.0)
+    return int(round(lat * 1e7)), int(round(lon * 1e7)), alt
 
 
 def fly_follow(url: str, sysid: int, mission: Path, takeoff_alt_m: float) -> dict:
