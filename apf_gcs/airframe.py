@@ -119,8 +119,7 @@ class MultirotorStage:
         self._integral = (0.0, 0.0)  # of the horizontal velocity error, as an acceleration (ENU)
 
     def step(self, t_s: float, vc_enu_m_s: Vec3, v_enu_m_s: Vec3, yaw_enu_rad: float,
-             yaw_rate_enu_rad_s: float, accel_ff_enu_m_s2: Vec3 | None = None,
-             ref_velocity_enu_m_s: Vec3 | None = None) -> AttitudeSetpoint:
+             yaw_rate_enu_rad_s: float, accel_ff_enu_m_s2: Vec3 | None = None) -> AttitudeSetpoint:
         """accel_ff_enu_m_s2: the law's own feed-forward (the preview law's reference acceleration),
         used instead of the derivative of V_C."""
         p = self.p
@@ -154,15 +153,14 @@ class MultirotorStage:
         yaw_ned = frames.wrap_pi(frames.yaw_enu_to_ned(yaw_enu_rad + yaw_rate_enu_rad_s * period))
         return AttitudeSetpoint(roll, pitch, yaw_ned, frames.yaw_rate_enu_to_ned(yaw_rate_enu_rad_s),
                                 self._thrust(vc_enu_m_s[2], v_enu_m_s[2], ff[2], roll, pitch, dt,
-                                             None if ref_velocity_enu_m_s is None else ref_velocity_enu_m_s[2]))
+                                             lead=accel_ff_enu_m_s2 is not None))
 
     def _thrust(self, vc_up: float, v_up: float, ff_up: float, roll: float, pitch: float, dt: float,
-                ref_up: float | None = None) -> float:
+                lead: bool = False) -> float:
         p = self.p
         if self.thrust_kind == "climb-rate":  # ArduPilot: 0.5 holds, the rest scales to a climb rate
-            if ref_up is not None:
-                tau = p.climb_lead_s
-                vc_up += tau * ff_up
+            if lead:  # the law's own feed-forward: the climb asked for climb_lead_s ahead
+                vc_up += p.climb_lead_s * ff_up
             scale = p.climb_up_m_s if vc_up >= 0 else p.climb_down_m_s
             return min(1.0, max(0.0, 0.5 + 0.5 * vc_up / scale))
         err = vc_up - v_up

@@ -356,9 +356,11 @@ def fence_of(values: dict[str, Any]) -> Fence:
 
 def k_v_of(values: dict[str, Any]) -> float:
     """The velocity loop's gain: as given, or the law's own default."""
+    from .airframe import for_law
+
     if values.get("k_v_1_s") is not None:
         return float(values["k_v_1_s"])
-    return PreviewParams().k_v_1_s if values.get("law") == "preview" else 3.0
+    return for_law(values.get("law", "paper"), PreviewParams()).k_v_1_s
 
 
 def multirotor_of(values: dict[str, Any]):

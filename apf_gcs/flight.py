@@ -52,8 +52,8 @@ from .errors import (ApfError, CommandRejected, ConfigError, Interrupted, LinkTi
 from .airframe import MultirotorParams, MultirotorStage, for_law
 from .fence import Fence
 from .frames import Vec3
-from .law import LawOutput, LawParams, VehicleScales, track
-from .preview import PreviewLaw, PreviewParams, fenced
+from .law import LawOutput, LawParams, VehicleScales
+from .preview import PreviewParams, TrackingLaw
 from .link import mavlink
 from .metrics import log_row
 
@@ -291,7 +291,7 @@ class Flight:
         self._takeoff_xy: tuple[float, float] | None = None
         self._track_t0_ms: int | None = None
         self._stage: MultirotorStage | None = None  # attitude output on a multirotor, from tracking on
-        self._preview: PreviewLaw | None = None  # the preview law, from tracking on
+        self._tracking_law: TrackingLaw | None = None  # from tracking on
         self._lost_since_ms: int | None = None
         self._end: tuple[str, ApfError | None] | None = None
         self._end_deadline_s = math.inf
@@ -891,8 +891,7 @@ class Flight:
             self._track_t0_ms = t_ms
             if cfg.output == "attitude" and self.airframe == "multirotor":
                 self._stage = self._multirotor_stage()
-            if cfg.law_name == "preview":
-                self._preview = PreviewLaw(cfg.law, cfg.preview, cfg.scales, self.fence)
+            self._tracking_law = TrackingLaw(cfg.law_name, cfg.law, cfg.preview, cfg.scales, self.fence)
             if hasattr(self.target, "start"):
                 self.target.start(t_ms / 1000.0)
         mission_t = (t_ms - self._track_t0_ms) / 1000.0
@@ -918,8 +917,7 @@ class Flight:
         elif self._stage is not None:
             c = out.commands
             a = self._stage.step(t_ms / 1000.0, out.v_cmd_enu_m_s, v.velocity_enu_m_s, yaw,
-                                 c.yaw_rate * cfg.scales.yaw_rate_rad_s, out.accel_ff_enu_m_s2,
-                                 out.v_target_enu_m_s if out.accel_ff_enu_m_s2 is not None else None)
+                                 c.yaw_rate * cfg.scales.yaw_rate_rad_s, out.accel_ff_enu_m_s2)
             self.outbox.append(SendAttitude(t_ms, a.q_wxyz, a.yaw_rate_rad_s, a.thrust))
             sent = [nan, nan, nan, a.yaw_rate_rad_s, a.roll_rad, a.pitch_rad, a.yaw_rad, a.thrust]
         else:
@@ -939,22 +937,14 @@ class Flight:
             self.loop_hz = (len(self._ticks_ms) - 1) / ((self._ticks_ms[-1] - self._ticks_ms[0]) / 1000.0)
 
     def _law(self, t_s: float, pos: Vec3, vel: Vec3, yaw: float, sample) -> LawOutput:
-        """The law's output for this sample: the paper's on the (fenced) target, or the preview
-        law's on the target's reference (looked ahead for a mission, estimated for a feed)."""
-        cfg, fence = self.cfg, self.fence
-        p, vt = sample.position_enu_m, sample.velocity_enu_m_s
-        if self._preview is None:
-            if fence is not None:
-                p, vt, outside = fence.clamp(p, vt)
-                self.stats["target_outside_fence"] += outside  # tracked at the fence's edge
-            return track(pos, yaw, p, vt, cfg.law, cfg.scales, fence)
+        """The law's output for this sample (a mission target is looked ahead by the preview law)."""
+        assert self._tracking_law is not None
         lookahead = getattr(self.target, "lookahead", None)
-        ref = (self._preview.known(lambda dt: lookahead(t_s, dt)) if lookahead is not None
-               else self._preview.estimated(t_s, p, vt))
-        if fence is not None:
-            self.stats["target_outside_fence"] += fence.clamp(p, vt)[2]
-            ref = fenced(ref, fence)
-        return self._preview.step(t_s, pos, vel, yaw, ref)
+        out, outside = self._tracking_law(t_s, pos, vel, yaw, sample.position_enu_m, sample.velocity_enu_m_s,
+                                          (lambda dt: lookahead(t_s, dt)) if lookahead is not None else None)
+        if self.fence is not None:
+            self.stats["target_outside_fence"] += outside  # tracked at the fence's edge
+        return out
 
     # --- the end -----------------------------------------------------------------------
     def abort(self, error: ApfError) -> None:

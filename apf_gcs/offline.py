@@ -15,16 +15,17 @@ import numpy as np
 
 from apf_sim import autopilot
 from apf_sim.model import PSI, ArDroneModel, ModelParams
+from apf_sim.wind import wind_step
 
 from . import frames
 from .argtypes import require_non_negative
 from .airframe import MultirotorParams, for_law
 from .fence import Fence
 from .frames import Vec3
-from .law import BatchParams, LawOutput, LawParams, VehicleScales, track, track_batch
+from .law import BatchParams, LawOutput, LawParams, VehicleScales, track_batch
 from .metrics import Metrics, log_row, metrics
 from .mission import Trajectory
-from .preview import LAWS, PreviewLaw, PreviewParams, fenced
+from .preview import PreviewParams, TrackingLaw
 from .targets import VelocityEstimator
 
 
@@ -75,42 +76,36 @@ class Disturbances:
 
 
 NO_DISTURBANCES = Disturbances()
-GUST_TAU_S = 2.0
 
 
 class _Wind:
-    """The wind of ``Disturbances`` at each model step, ENU m/s (None: no wind)."""
+    """The wind of ``Disturbances`` at each model step, ENU m/s (None: calm), as apf-sim steps it."""
 
     def __init__(self, d: Disturbances, dt_s: float, rng: np.random.Generator) -> None:
-        frm = math.radians(d.wind_from_deg)  # blows from there: towards the opposite compass direction
-        self.steady = np.array([-d.wind_m_s * math.sin(frm), -d.wind_m_s * math.cos(frm), 0.0])
-        self.gust_m_s, self.rng = d.gust_m_s, rng
-        self.a = math.exp(-dt_s / GUST_TAU_S)
+        self.d, self.dt_s, self.rng = d, dt_s, rng
         self.gust = np.zeros(3)
         self.on = d.wind_m_s > 0 or d.gust_m_s > 0
 
     def step(self) -> np.ndarray | None:
-        if not self.on:
-            return None
-        if self.gust_m_s > 0:
-            noise = self.rng.normal(size=3) * (1.0, 1.0, 0.3)
-            self.gust = self.a * self.gust + math.sqrt(1 - self.a * self.a) * self.gust_m_s * noise
-        return self.steady + self.gust
+        wind, self.gust = wind_step(self.gust, self.d.wind_m_s, self.d.wind_from_deg, self.d.gust_m_s, self.dt_s,
+                                    self.rng)
+        return wind
 
 
 class _Tracker:
     """The law of one offline run, either of them: what it sees of the target (the mission, or a
-    noisy measurement of it) and the fence, one evaluation per control period."""
+    noisy measurement of it), one evaluation per control period, and which periods are lost."""
 
     def __init__(self, traj: Trajectory, params: LawParams, scales: VehicleScales, law: str,
                  preview: PreviewParams, fence: Fence | None, d: Disturbances, rng: np.random.Generator) -> None:
-        if law not in LAWS:
-            raise ValueError(f"law must be one of {', '.join(LAWS)}, got {law!r}")
-        self.traj, self.params, self.scales, self.law, self.preview, self.d, self.rng = (
-            traj, params, scales, law, preview, d, rng)
-        self.fence = fence.at(traj.drone_start_m[0], traj.drone_start_m[1]) if fence is not None else None
+        self.traj, self.params, self.scales, self.d, self.rng = traj, params, scales, d, rng
+        home_fence = fence.at(traj.drone_start_m[0], traj.drone_start_m[1]) if fence is not None else None
+        self.law = TrackingLaw(law, params, preview, scales, home_fence)
         self.measured = VelocityEstimator() if d.target_noise_m > 0 else None
-        self.preview_law = PreviewLaw(params, preview, scales, self.fence)
+
+    def lost(self, k: int) -> bool:
+        """Is control period k's telemetry lost (never the first)?"""
+        return k > 0 and self.d.telemetry_loss > 0 and self.rng.random() < self.d.telemetry_loss
 
     def _seen(self, t: float, tgt: Vec3, tgt_v: Vec3) -> tuple[Vec3, Vec3]:
         """The target as the law sees it: exact, or measured with noise (velocity estimated)."""
@@ -123,18 +118,9 @@ class _Tracker:
     def __call__(self, t: float, pos: Vec3, vel: Vec3, yaw: float) -> tuple[LawOutput, Vec3, Vec3]:
         tgt, tgt_v = self.traj.at(t)
         seen_p, seen_v = self._seen(t, tgt, tgt_v)
-        fence = self.fence
-        if self.law == "paper":
-            tracked = (seen_p, seen_v) if fence is None else fence.clamp(seen_p, seen_v)[:2]
-            return track(pos, yaw, tracked[0], tracked[1], self.params, self.scales, fence), tgt, tgt_v
-        law = self.preview_law
-        if self.measured is None:
-            ref = law.known(lambda dt: self.traj.at(t + dt))
-        else:
-            ref = law.estimated(t, seen_p, seen_v)
-        if fence is not None:
-            ref = fenced(ref, fence)
-        return law.step(t, pos, vel, yaw, ref), tgt, tgt_v
+        known = (lambda dt: self.traj.at(t + dt)) if self.measured is None else None  # a measured target: no future
+        out, _ = self.law(t, pos, vel, yaw, seen_p, seen_v, known)
+        return out, tgt, tgt_v
 
 
 def simulate(
@@ -194,8 +180,7 @@ def simulate(
         pos = tuple(state.position_enu_m[0].tolist())
         vel = tuple(state.velocity_enu_m_s[0].tolist())
         yaw = float(state.lin[0, 6])
-        lost = k > 0 and disturbances.telemetry_loss > 0 and rng.random() < disturbances.telemetry_loss
-        if not lost:  # a lost period holds the last command
+        if not tracker.lost(k):  # a lost period holds the last command
             out, tgt, tgt_v = tracker(t, pos, vel, yaw)
             rows.append(log_row(t, tgt, tgt_v, pos, vel, yaw, out))
             cmd[0] = out.commands.as_tuple()
@@ -232,7 +217,7 @@ def _simulate_rigid_body(traj: Trajectory, tracker: _Tracker, control_period_s: 
     sub = _substeps(control_period_s, model_step_s)
     rb = RigidBodyModel(model_step_s)
     climb = rb.p.climb_max_m_s
-    scales, loss, rng = tracker.scales, tracker.d.telemetry_loss, tracker.rng
+    scales = tracker.scales
     mp = replace(multirotor, climb_up_m_s=climb, climb_down_m_s=climb)
     stage = MultirotorStage(mp, "climb-rate", control_period_s)
     autopilot_loop = MultirotorStage(replace(mp, feed_forward=False), "climb-rate", model_step_s)
@@ -254,7 +239,7 @@ def _simulate_rigid_body(traj: Trajectory, tracker: _Tracker, control_period_s: 
     for k in range(steps):
         t = k * control_period_s
         pos, vel, yaw = state.position_enu_m, state.velocity_enu_m_s, state.yaw_enu_rad
-        if k == 0 or not (loss > 0 and rng.random() < loss):
+        if not tracker.lost(k):  # a lost period holds the last demand
             out, tgt, tgt_v = tracker(t, pos, vel, yaw)
             rows.append(log_row(t, tgt, tgt_v, pos, vel, yaw, out))
             c, sp = out.commands, out.velocity
@@ -263,8 +248,7 @@ def _simulate_rigid_body(traj: Trajectory, tracker: _Tracker, control_period_s: 
                            c.yaw_rate * scales.yaw_rate_rad_s, c.vertical * scales.climb_speed_m_s)
             else:
                 d = demand(stage.step(t, out.v_cmd_enu_m_s, vel, yaw, c.yaw_rate * scales.yaw_rate_rad_s,
-                                      out.accel_ff_enu_m_s2,
-                                 out.v_target_enu_m_s if out.accel_ff_enu_m_s2 is not None else None))
+                                      out.accel_ff_enu_m_s2))
         assert d is not None and sp is not None
         if output == "attitude":
             for _ in range(sub):

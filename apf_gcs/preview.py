@@ -65,7 +65,7 @@ from dataclasses import dataclass, replace
 from .argtypes import require_non_negative
 from .fence import Fence
 from .frames import Vec3, world_enu_to_body_flu
-from .law import Commands, LawOutput, LawParams, VehicleScales, _clip1, attraction, commands_of
+from .law import Commands, LawOutput, LawParams, VehicleScales, _clip1, attraction, commands_of, track
 
 LAWS = ("paper", "preview")
 WINDOW_POINTS = 8  # midpoint-rule points per half window (the integrals above)
@@ -241,6 +241,34 @@ class PreviewLaw:
 def _limit(a: Vec3, max_len: float) -> Vec3:
     n = math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
     return a if n <= max_len else (a[0] * max_len / n, a[1] * max_len / n, a[2] * max_len / n)
+
+
+class TrackingLaw:
+    """Either law for one flight or offline run, on one target sample: the paper's on the target
+    (kept inside the fence), or the preview law's on the target's reference, looked ahead with
+    ``lookahead`` (a mission: its position and velocity dt from now) or estimated from the samples."""
+
+    def __init__(self, name: str, params: LawParams, preview: PreviewParams, scales: VehicleScales,
+                 fence: Fence | None = None) -> None:
+        if name not in LAWS:
+            raise ValueError(f"law must be one of {', '.join(LAWS)}, got {name!r}")
+        self.name, self.params, self.scales, self.fence = name, params, scales, fence
+        self.preview = PreviewLaw(params, preview, scales, fence) if name == "preview" else None
+
+    def __call__(self, t_s: float, drone_enu_m: Vec3, drone_vel_enu_m_s: Vec3, yaw_enu_rad: float,
+                 target_enu_m: Vec3, target_vel_enu_m_s: Vec3,
+                 lookahead: PositionAt | None = None) -> tuple[LawOutput, bool]:
+        """(the output, whether the target was outside the fence)."""
+        fence, p, v, outside = self.fence, target_enu_m, target_vel_enu_m_s, False
+        if fence is not None:
+            p, v, outside = fence.clamp(p, v)  # tracked at the fence's edge
+        if self.preview is None:
+            return track(drone_enu_m, yaw_enu_rad, p, v, self.params, self.scales, fence), outside
+        ref = (self.preview.known(lookahead) if lookahead is not None
+               else self.preview.estimated(t_s, target_enu_m, target_vel_enu_m_s))
+        if fence is not None:
+            ref = fenced(ref, fence)
+        return self.preview.step(t_s, drone_enu_m, drone_vel_enu_m_s, yaw_enu_rad, ref), outside
 
 
 def fenced(ref: Reference, fence: Fence) -> Reference:

@@ -20,6 +20,7 @@ import numpy as np
 from . import autopilot as onboard
 from .bodies import MODELS, make_body
 from .model import ModelParams
+from .wind import wind_step
 
 
 class Mode(enum.IntEnum):
@@ -435,15 +436,9 @@ class Vehicle:
         return cmd
 
     def _wind(self) -> np.ndarray | None:
-        spd, gust = self.p("SIM_WIND_SPD"), self.p("SIM_WIND_GUST")
-        if spd == 0 and gust == 0:
-            return None
-        frm = math.radians(self.p("SIM_WIND_DIR"))  # blows FROM this compass direction
-        steady = np.array([-spd * math.sin(frm), -spd * math.cos(frm), 0.0])
-        if gust > 0:  # first-order Gauss-Markov, time constant 2 s, std = gust
-            a = math.exp(-self.dt_s / 2.0)
-            self._gust = a * self._gust + math.sqrt(1 - a * a) * gust * self.rng.normal(size=3) * (1, 1, 0.3)
-        return steady + self._gust
+        wind, self._gust = wind_step(self._gust, self.p("SIM_WIND_SPD"), self.p("SIM_WIND_DIR"),
+                                     self.p("SIM_WIND_GUST"), self.dt_s, self.rng)
+        return wind
 
     def _autopilot_events(self) -> str | None:
         """Boot's end and PX4's offboard-loss failsafe; returns a STATUSTEXT to send, if any."""

@@ -13,8 +13,8 @@ from apf_gcs.flight import Flight, FlightConfig
 from apf_gcs.law import LawParams, VehicleScales, track
 from apf_gcs.mission import compile_mission, load_mission
 from apf_gcs.offline import Disturbances, simulate
-from apf_gcs.preview import (AccelerationEstimator, PreviewLaw, PreviewParams, Reference, ardrone_tilt_commands,
-                             lookahead_reference)
+from apf_gcs.preview import (AccelerationEstimator, PreviewLaw, PreviewParams, Reference, TrackingLaw,
+                             ardrone_tilt_commands, lookahead_reference)
 from apf_gcs.targets import MissionTarget, Offset, TargetSample
 
 MISSIONS = Path(__file__).resolve().parent.parent / "missions"
@@ -141,7 +141,7 @@ class _Feed:
 
 def _flight_law(target):
     f = Flight(FlightConfig(law_name="preview"), target, 100.0)
-    f._preview = PreviewLaw(f.cfg.law, f.cfg.preview, f.cfg.scales)
+    f._tracking_law = TrackingLaw("preview", f.cfg.law, f.cfg.preview, f.cfg.scales)
     return f
 
 
