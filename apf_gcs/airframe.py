@@ -89,6 +89,48 @@ def for_law(law: str, preview) -> MultirotorParams:
     return MultirotorParams(k_v_1_s=preview.k_v_1_s) if law == "preview" else MultirotorParams()
 
 
+class VelocityBlend:
+    """The measured velocity, made consistent with the position estimate the law steers.
+
+    An estimator may report a velocity that drifts from the rate of its own position estimate: on
+    PX4's SIH airframe the two differ by 0.2 m/s RMS over 5 s windows, on ArduCopter SITL by 0.02.
+    A velocity loop closed on such a velocity (V_C - v) holds the position off the target by about
+    the drift over the law's gradient gain. So over each interval between two position samples the
+    difference between the position's rate and the mean reported velocity,
+
+        d_k = (p_k - p_k-1) / dt - (v_k + v_k-1) / 2,   each held within max_step_m_s,
+
+    is low-passed with time constant tau and added to the reported velocity: its high frequencies
+    are the autopilot's velocity, its low ones the position's rate. Consistent reports pass
+    through (d = 0 but for the trapezoid's error); an estimator's reset is a bounded kick, not a
+    speed. A gap longer than ``reset_after_s`` starts it again; tau = 0 passes the reports through.
+    """
+
+    def __init__(self, tau_s: float, max_step_m_s: float = 1.0, reset_after_s: float = 1.0) -> None:
+        if not (math.isfinite(tau_s) and tau_s >= 0):
+            raise ValueError(f"tau_s must be a finite number >= 0, got {tau_s!r}")
+        self.tau_s, self.max_step_m_s, self.reset_after_s = tau_s, max_step_m_s, reset_after_s
+        self._last: tuple[float, Vec3, Vec3] | None = None  # (t_s, position, reported velocity)
+        self.drift_enu_m_s: Vec3 = (0.0, 0.0, 0.0)
+
+    def add(self, t_s: float, position_enu_m: Vec3, velocity_enu_m_s: Vec3) -> Vec3:
+        """The blended velocity for this sample (times in the vehicle's seconds, increasing)."""
+        last, self._last = self._last, (t_s, position_enu_m, velocity_enu_m_s)
+        if self.tau_s == 0.0:
+            return velocity_enu_m_s
+        if last is None or not 0.0 < t_s - last[0] <= self.reset_after_s:
+            self.drift_enu_m_s = (0.0, 0.0, 0.0)
+        else:
+            dt, m = t_s - last[0], self.max_step_m_s
+            k = dt / (self.tau_s + dt)
+            self.drift_enu_m_s = tuple(  # type: ignore[assignment]
+                b + k * (min(m, max(-m, (p - p0) / dt - 0.5 * (v + v0))) - b)
+                for b, p, p0, v, v0 in zip(self.drift_enu_m_s, position_enu_m, last[1], velocity_enu_m_s, last[2],
+                                           strict=True))
+        return (velocity_enu_m_s[0] + self.drift_enu_m_s[0], velocity_enu_m_s[1] + self.drift_enu_m_s[1],
+                velocity_enu_m_s[2] + self.drift_enu_m_s[2])
+
+
 @dataclass(frozen=True, slots=True)
 class AttitudeSetpoint:
     """SET_ATTITUDE_TARGET's content: MAVLink Euler angles (body FRD in NED), the

@@ -231,6 +231,10 @@ OPTIONS: tuple[Option, ...] = (
            default_doc="3 with the paper law (its feed-forward is the derivative of V_C), 4.5 with the preview law"),
     Option("tilt_max_deg", "--tilt-max", in_range(1.0, 45.0, "deg"), 20.0, "multirotor: the tilt limit", "deg",
            group=STAGE),
+    Option("velocity_blend_s", "--velocity-blend", in_range(0.0, 10.0, "s"), 0.3, "the velocity loops close on "
+           "the reported velocity plus its drift from the position estimate's rate, low-passed over this time "
+           "(0: the reported velocity as it is; PX4's SIH velocity drifts 0.2 m/s off its position's rate)", "s",
+           scopes=frozenset({FLY}), group=STAGE),
     # the law, eqs. 11-20
     Option("law", "--law", _text, "paper", "the tracking law: paper (eqs. 11-20) or preview (the paper's field "
            "closed on the measured velocity, the target's acceleration fed forward, a mission target looked "

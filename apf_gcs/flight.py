@@ -49,7 +49,7 @@ from . import telemetry as tm
 from .autopilots import ARDUPILOT, PROFILES, Profile, autopilot_name, is_temporary, profile_for, version_text
 from .errors import (ApfError, CommandRejected, ConfigError, Interrupted, LinkTimeout, PilotTookOver, TakeoffFailed,
                      TargetLost, VehicleNotReady)
-from .airframe import MultirotorParams, MultirotorStage, for_law
+from .airframe import MultirotorParams, MultirotorStage, VelocityBlend, for_law
 from .fence import Fence
 from .frames import Vec3
 from .law import LawOutput, LawParams, VehicleScales
@@ -109,6 +109,7 @@ class FlightConfig:
     command_attempts: int = 6  # sends of one command before giving up (timeouts grow 1.5x); before
     # take-off: until ready_timeout_s
     fence: Fence | None = None  # about the take-off point; the target is kept inside it
+    velocity_blend_s: float = 0.3  # airframe.VelocityBlend's tau (0: the reported velocity as it is)
 
 
 class Phase(enum.Enum):
@@ -242,7 +243,8 @@ class VehicleState:
     landed_state: int = 0
     time_boot_ms: int | None = None  # of the newest accepted LOCAL_POSITION_NED
     position_enu_m: Vec3 | None = None
-    velocity_enu_m_s: Vec3 = (0.0, 0.0, 0.0)
+    velocity_enu_m_s: Vec3 = (0.0, 0.0, 0.0)  # as reported (logged)
+    steer_velocity_enu_m_s: Vec3 = (0.0, 0.0, 0.0)  # what the velocity loops close on: airframe.VelocityBlend
     position_rx_s: float = -math.inf
     yaw_enu_rad: float | None = None
     attitude_rx_s: float = -math.inf
@@ -291,6 +293,7 @@ class Flight:
         self._takeoff_xy: tuple[float, float] | None = None
         self._track_t0_ms: int | None = None
         self._stage: MultirotorStage | None = None  # attitude output on a multirotor, from tracking on
+        self._blend = VelocityBlend(cfg.velocity_blend_s)
         self._tracking_law: TrackingLaw | None = None  # from tracking on
         self._lost_since_ms: int | None = None
         self._end: tuple[str, ApfError | None] | None = None
@@ -474,6 +477,7 @@ class Flight:
         v.time_boot_ms = ev.time_boot_ms
         v.position_enu_m = frames.ned_to_enu(ev.position_ned_m)
         v.velocity_enu_m_s = frames.ned_to_enu(ev.velocity_ned_m_s)
+        v.steer_velocity_enu_m_s = self._blend.add(ev.time_boot_ms / 1000.0, v.position_enu_m, v.velocity_enu_m_s)
         v.position_rx_s = now
         self.stats["positions"] += 1
         self._stream(now)
@@ -577,7 +581,8 @@ class Flight:
                 raise ConfigError(f"--airframe ardrone needs a climb-rate thrust; {self.ap.name} reads thrust as "
                                   "collective thrust: fly it with --airframe multirotor or --output velocity")
             how = ("the paper's eqs. 17-20 (a tilt is a speed)" if self.airframe == "ardrone" else
-                   f"a velocity loop on the measured velocity (K_v {self._multirotor_params().k_v_1_s:g} 1/s), "
+                   f"a velocity loop on the measured velocity (K_v {self._multirotor_params().k_v_1_s:g} 1/s"
+                   f"{self._blend_note()}), "
                    f"tilt <= {self._multirotor_params().tilt_max_deg:g} deg, {self.ap.attitude_thrust} thrust")
             self.outbox.append(Say(f"attitude output for airframe {self.airframe}: {how}"))
             self._ask_climb_params()
@@ -596,6 +601,10 @@ class Flight:
         self._ask_version()
         self._call = None
         self._enter(Phase.CONFIGURING, now)
+
+    def _blend_note(self) -> str:
+        tau = self.cfg.velocity_blend_s
+        return f", its drift from the position's rate taken out over {tau:g} s" if tau > 0 else ""
 
     CLIMB_PARAMS = ("WPNAV_SPEED_UP", "WPNAV_SPEED_DN")  # ArduPilot, cm/s: what thrust 1 and 0 climb at
 
@@ -858,7 +867,8 @@ class Flight:
         if self.cfg.output == "velocity":
             self.outbox.append(SendVelocity(t_ms, (0.0, 0.0, 0.0), 0.0))
         elif self._stage is not None and self.v.yaw_enu_rad is not None:  # a multirotor brakes to a stop
-            sp = self._stage.step(t_ms / 1000.0, (0.0, 0.0, 0.0), self.v.velocity_enu_m_s, self.v.yaw_enu_rad, 0.0)
+            sp = self._stage.step(t_ms / 1000.0, (0.0, 0.0, 0.0), self.v.steer_velocity_enu_m_s, self.v.yaw_enu_rad,
+                                  0.0)
             self.outbox.append(SendAttitude(t_ms, sp.q_wxyz, 0.0, sp.thrust))
         else:
             q = frames.euler_to_quaternion(0.0, 0.0, frames.yaw_enu_to_ned(self.v.yaw_enu_rad or 0.0))
@@ -907,7 +917,7 @@ class Flight:
                 self._finish_with("target lost", exc, now)
             return
         self._lost_since_ms = None
-        out = self._law(t_ms / 1000.0, pos, v.velocity_enu_m_s, yaw, sample)
+        out = self._law(t_ms / 1000.0, pos, v.steer_velocity_enu_m_s, yaw, sample)
         nan = math.nan
         if cfg.output == "velocity":
             sp = out.velocity
@@ -916,7 +926,7 @@ class Flight:
             sent = [*v_ned, rate, nan, nan, nan, nan]  # SETPOINT_COLUMNS
         elif self._stage is not None:
             c = out.commands
-            a = self._stage.step(t_ms / 1000.0, out.v_cmd_enu_m_s, v.velocity_enu_m_s, yaw,
+            a = self._stage.step(t_ms / 1000.0, out.v_cmd_enu_m_s, v.steer_velocity_enu_m_s, yaw,
                                  c.yaw_rate * cfg.scales.yaw_rate_rad_s, out.accel_ff_enu_m_s2)
             self.outbox.append(SendAttitude(t_ms, a.q_wxyz, a.yaw_rate_rad_s, a.thrust))
             sent = [nan, nan, nan, a.yaw_rate_rad_s, a.roll_rad, a.pitch_rad, a.yaw_rad, a.thrust]

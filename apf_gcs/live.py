@@ -109,7 +109,7 @@ async def run_flight(values: dict[str, Any]) -> tuple[int, dict]:
         autopilot=v["autopilot"],
         duration_s=v["duration_s"], speedup=speedup, heartbeat_timeout_s=v["heartbeat_timeout_s"],
         ready_timeout_s=v["ready_timeout_s"], target_timeout_s=v["target_timeout_s"],
-        target_lost_end_s=v["target_lost_end_s"], fence=config.fence_of(v),
+        target_lost_end_s=v["target_lost_end_s"], fence=config.fence_of(v), velocity_blend_s=v["velocity_blend_s"],
     )
     url = v["connect"] or "udpin:127.0.0.1:0"
     wanted = {cfg.vehicle_sysid} | ({target_spec[1]} if target_spec[0] == "mavlink" else set())

@@ -63,6 +63,7 @@ class FakeVehicle:
         self.telemetry_on = True
         self.gimbal_heartbeats = False
         self.positions_nan = False
+        self.velocity_bias_enu = (0.0, 0.0, 0.0)  # the reported velocity's error (PX4's SIH drifts like this)
         self.time_jump_s = 0.0
         self.landed_at: float | None = None
 
@@ -90,7 +91,8 @@ class FakeVehicle:
                 n, e, d = self.pos[1], self.pos[0], -self.pos[2]
                 if self.positions_nan:
                     n = math.nan
-                out.append((tm.LocalPosition(ms, (n, e, d), (self.vel[1], self.vel[0], -self.vel[2])), self.compid))
+                ve, vn, vu = (x + b for x, b in zip(self.vel, self.velocity_bias_enu, strict=True))
+                out.append((tm.LocalPosition(ms, (n, e, d), (vn, ve, -vu)), self.compid))
             out.append((tm.Attitude(ms, self.yaw_ned), self.compid))
         for text in self.statustext:
             out.append((tm.StatusText(4, text), self.compid))

@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from apf_gcs.airframe import G_M_S2, MultirotorParams, MultirotorStage
+from apf_gcs.airframe import G_M_S2, MultirotorParams, MultirotorStage, VelocityBlend
 from apf_gcs.errors import ConfigError
 from apf_gcs.flight import Flight, SendAttitude
 from apf_gcs.frames import quaternion_to_euler
@@ -91,3 +91,56 @@ def test_that_px4_flies_attitude_output_as_a_multirotor_and_refuses_the_ardrone_
 def test_that_the_bundled_ar_drone_gets_the_papers_stage_and_any_other_vehicle_the_multirotors():
     assert Flight(config(output="attitude", bundled_sim=True), StillTarget((0, 0, 1))).airframe == "ardrone"
     assert Flight(config(output="attitude"), StillTarget((0, 0, 1))).airframe == "multirotor"
+
+
+def test_the_blend_takes_a_reported_velocitys_drift_from_the_position_rate_out():
+    blend = VelocityBlend(0.3)
+    true_v, drift = (0.7, -0.4, 0.1), (0.25, 0.15, -0.1)  # ENU; each axis differs
+    out = []
+    for k in range(200):  # 10 s at 20 Hz
+        t = 0.05 * k
+        out.append(blend.add(t, tuple(v * t for v in true_v), tuple(v + d for v, d in zip(true_v, drift))))
+    assert out[0] == pytest.approx(tuple(v + d for v, d in zip(true_v, drift)))  # nothing to compare yet
+    assert out[-1] == pytest.approx(true_v, abs=1e-9)  # the position's rate, at any drift
+    assert blend.drift_enu_m_s == pytest.approx(tuple(-d for d in drift), abs=1e-9)
+    # after 0.3 s (one tau) about 1 - 1/e of the drift is out; not at once
+    assert 0.5 < (out[6][0] - out[0][0]) / -drift[0] < 0.75
+
+
+def test_the_blend_passes_consistent_reports_through_and_bounds_a_position_reset():
+    blend = VelocityBlend(0.3)
+    for k in range(40):  # accelerating east at 1 m/s^2: the trapezoid is exact
+        t = 0.05 * k
+        assert blend.add(t, (0.5 * t * t, 2.0, 1.0), (t, 0.0, 0.0)) == pytest.approx((t, 0.0, 0.0), abs=1e-9)
+    t = 0.05 * 40
+    jumped = blend.add(t, (0.5 * t * t - 3.0, 2.0, 1.0), (t, 0.0, 0.0))  # an estimator reset: 3 m in 0.05 s
+    k = 0.05 / (0.3 + 0.05)
+    assert jumped[0] == pytest.approx(t - k * 1.0)  # a kick of at most max_step (1 m/s), filtered
+    assert VelocityBlend(0.0).add(1.0, (5.0, 0.0, 0.0), (0.3, 0.0, 0.0)) == (0.3, 0.0, 0.0)  # off
+
+
+def test_the_blend_starts_again_after_a_gap_and_refuses_a_bad_time_constant():
+    blend = VelocityBlend(0.3)
+    for k in range(40):
+        blend.add(0.05 * k, (0.0, 0.0, 0.0), (0.5, 0.0, 0.0))  # reports 0.5 m/s, standing still
+    assert blend.drift_enu_m_s[0] < -0.4
+    assert blend.add(5.0, (0.0, 0.0, 0.0), (0.5, 0.0, 0.0)) == (0.5, 0.0, 0.0)  # 3 s later: from zero
+    for bad in (-0.1, math.nan, math.inf):
+        with pytest.raises(ValueError):
+            VelocityBlend(bad)
+
+
+@pytest.mark.parametrize("blend_s", [0.3, 0.0])
+def test_that_a_px4_whose_velocity_drifts_off_its_position_still_reaches_the_target(blend_s):
+    # the reported velocity is 0.3 m/s east and 0.2 m/s south of the truth: a loop closed on it holds
+    # the vehicle off the target by about drift / 2 (the law's gradient gain); the blend takes it out
+    v = FakeVehicle("px4")
+    v.velocity_bias_enu = (0.3, -0.2, 0.0)
+    f = fly(Flight(config(output="attitude", takeoff_alt_m=2.0, velocity_blend_s=blend_s),
+                   StillTarget((0.5, 0.5, 2.0))), v, speedup=10)
+    assert f.outcome.exit_code == 0, f.outcome
+    off = math.dist(v.pos[:2], (0.5, 0.5))
+    if blend_s:
+        assert off < 0.05, off
+    else:
+        assert off > 0.1, off  # what the blend is for

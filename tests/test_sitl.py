@@ -216,11 +216,12 @@ def sitl_sysid(kind: str, instance: int = 6) -> int:
 
 
 # what each law flew in attitude output on the rectangle (benchmarks/sitl_attitude.py, in the README):
-# paper ArduCopter 0.10, PX4 0.22 m; preview ArduCopter 0.03-0.04, PX4 0.19-0.21 m (PX4's own position
-# estimate wanders 0.26-0.31 m RMS off the truth). The bounds are about twice that: a sign slip, a
-# tilt read as a speed or a lost feed-forward exceeds them
-ATTITUDE_BOUNDS_M = {("ardupilot", "paper"): (0.2, 1.0), ("px4", "paper"): (0.4, 1.0),
-                     ("ardupilot", "preview"): (0.09, 0.3), ("px4", "preview"): (0.4, 1.0)}
+# RMS paper ArduCopter 0.10, PX4 0.12 m; preview ArduCopter 0.03, PX4 0.08 m. The RMS bounds are about
+# twice that: a sign slip, a tilt read as a speed or a lost feed-forward exceeds them. The preview law
+# keeps the issue's bar on the horizontal error, 0.4 m (0.09-0.10 and 0.21 m measured); the paper's law
+# has no anticipation of a corner (0.38-0.44 m at the rectangle's, README "Attitude output")
+ATTITUDE_BOUNDS_M = {("ardupilot", "paper"): (0.2, 1.0), ("px4", "paper"): (0.25, 1.0),
+                     ("ardupilot", "preview"): (0.09, 0.4), ("px4", "preview"): (0.16, 0.4)}
 
 
 @pytest.mark.parametrize(("kind", "law"), sorted(ATTITUDE_BOUNDS_M))
