@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from . import config
+from .argtypes import in_range
 from .errors import ConfigError
 from .mission import Trajectory, load_mission
 from .offline import Disturbances, simulate
@@ -120,13 +121,13 @@ class LocalPool:
 class DaskPool:
     """The same runs on a Dask distributed cluster."""
 
-    def __init__(self, address: str) -> None:
+    def __init__(self, address: str, timeout_s: float = 10.0) -> None:
         try:
             from distributed import Client
         except ImportError:
             raise ConfigError("--dask needs Dask distributed: pip install 'apf-gcs[dask]'") from None
         try:
-            self.client = Client(address, timeout="10s")
+            self.client = Client(address, timeout=f"{timeout_s:g}s")
         except (OSError, TimeoutError, ValueError) as exc:
             raise ConfigError(f"--dask {address}: cannot reach the scheduler: {exc}") from None
         self.workers = max(1, len(self.client.scheduler_info().get("workers", {})))
@@ -261,6 +262,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="local processes (default: one per core)")
     t.add_argument("--dask", metavar="ADDRESS", default=None,
                    help="run on this Dask scheduler (tcp://HOST:8786) instead of local processes")
+    t.add_argument("--dask-timeout", type=in_range(0.1, 600.0, "s"), default=10.0, metavar="S",
+                   help="how long to try to reach the scheduler, s (10)")
     return p
 
 
@@ -282,7 +285,7 @@ def main(argv: list[str]) -> int:
     base = int(values["disturbance_seed"])
     seeds = list(range(base, base + args.seeds))
     workers = args.workers if args.workers else (os.cpu_count() or 1)
-    pool = DaskPool(args.dask) if args.dask else LocalPool(workers)
+    pool = DaskPool(args.dask, args.dask_timeout) if args.dask else LocalPool(workers)
     try:
         ev, wall_s = tune(problem, args.search, args.samples, args.refine, seeds, pool, args.seed,
                           sys.stderr.isatty() and not values["json"])

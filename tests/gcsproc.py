@@ -93,9 +93,10 @@ def proxy_stats(stderr: str) -> dict:
     return json.loads(line[len("apf-faultproxy: stats "):])
 
 
-# CI flies 100 s of a mission (the rectangle's first five corners, the altitude step at 60 s); APF_LONG=1
-# the whole 200 s. Whole missions, one run each, are the benchmarks' (benchmarks/sitl_vs_offline.py ...)
-TRACK_S = 200.0 if os.environ.get("APF_LONG") else 100.0
+# CI flies 70 s of a mission (20 s still, then the rectangle's first six corners and 10 s after the
+# altitude step at 60 s); APF_LONG=1 the whole 200 s. Whole missions, one run each, are the benchmarks'
+# (benchmarks/sitl_vs_offline.py ...)
+TRACK_S = 200.0 if os.environ.get("APF_LONG") else 70.0
 
 
 def offline_metrics(mission: Path, until_s: float, **simulate_kw):

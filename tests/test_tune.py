@@ -91,7 +91,8 @@ def test_the_command_writes_a_params_file_that_simulate_takes_unchanged(tmp_path
     (["--seeds", "two"], "--seeds: not a whole number"),
     (["--telemetry-loss", "1.5"], "--telemetry-loss: must be in 0..0.9"),
     (["--metric", "mean"], "--metric: invalid choice"),
-    (["--dask", "tcp://127.0.0.1:9"], "--dask tcp://127.0.0.1:9: cannot reach the scheduler"),
+    (["--dask", "tcp://127.0.0.1:9", "--dask-timeout", "1"], "--dask tcp://127.0.0.1:9: cannot reach the scheduler"),
+    (["--dask-timeout", "0"], "--dask-timeout: must be in 0.1..600 s"),
 ])
 def test_bad_tuning_flags_are_one_line_errors(mission_file, flags, message):
     r = subprocess.run([sys.executable, "-m", "apf_gcs", "tune", str(mission_file), *flags],
