@@ -44,14 +44,16 @@ def sitl_missing(kind: str) -> str | None:
 
 
 def fly_sitl(kind: str, mission: Path, speedup: int, flags: tuple[str, ...],
-             instance: int = 5) -> tuple[dict | None, str, float]:
+             instance: int = 5, log_dir: Path | None = None) -> tuple[dict | None, str, float]:
     """One whole flight of ``mission`` on a cold-booted SITL (tests/sitl.py finds it), PX4's
-    lifted by SITL_ALT_OFFSET_M: (summary or None, stderr, wall seconds)."""
+    lifted by SITL_ALT_OFFSET_M: (summary or None, stderr, wall seconds). The logs are kept in
+    ``log_dir`` if given."""
     from sitl import start
 
     alt_offset_m = SITL_ALT_OFFSET_M[kind]
 
-    with start(kind, speedup, instance=instance) as sitl, tempfile.TemporaryDirectory() as logs:
+    with start(kind, speedup, instance=instance) as sitl, tempfile.TemporaryDirectory() as tmp:
+        logs = str(log_dir) if log_dir is not None else tmp
         t0 = time.monotonic()
         r = subprocess.run([sys.executable, "-m", "apf_gcs", "--connect", sitl.connect, "--sysid", str(sitl.sysid),
                             "--mission", str(mission), "--speedup", str(speedup), "--alt-offset", str(alt_offset_m),
