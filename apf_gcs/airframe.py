@@ -31,6 +31,7 @@ import math
 from dataclasses import dataclass
 
 from . import frames
+from .argtypes import require_non_negative
 from .frames import Vec3
 
 G_M_S2 = 9.80665
@@ -107,9 +108,8 @@ class VelocityBlend:
     """
 
     def __init__(self, tau_s: float, max_step_m_s: float = 1.0, reset_after_s: float = 1.0) -> None:
-        if not (math.isfinite(tau_s) and tau_s >= 0):
-            raise ValueError(f"tau_s must be a finite number >= 0, got {tau_s!r}")
         self.tau_s, self.max_step_m_s, self.reset_after_s = tau_s, max_step_m_s, reset_after_s
+        require_non_negative(self, ("tau_s", "max_step_m_s", "reset_after_s"))
         self._last: tuple[float, Vec3, Vec3] | None = None  # (t_s, position, reported velocity)
         self.drift_enu_m_s: Vec3 = (0.0, 0.0, 0.0)
 

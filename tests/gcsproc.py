@@ -28,13 +28,13 @@ def free_udp_port() -> int:
 # at speed-up 10 in every loopback flight. These flights are about what follows, so theirs comes 2 s
 # after boot. The wait itself is tested in process (tests/test_flight.py), by --check (tests/test_check.py)
 # and against apf-sim's own timings (tests/test_sim_autopilots.py).
-QUICK_EKF = ("--sim-param", "SIM_EKF_S=2")
+QUICK_EKF = "SIM_EKF_S=2"  # apf-gcs --sim-param, apf-sim --param
 
 
 def gcs(*args: str, log_dir: Path, timeout_s: float = 120.0, **popen) -> subprocess.Popen:
     """apf-gcs with these arguments; the bundled simulator (no --connect) with QUICK_EKF unless an
     argument sets SIM_EKF_S itself."""
-    quick = () if "--connect" in args or any(a.startswith("SIM_EKF_S=") for a in args) else QUICK_EKF
+    quick = () if "--connect" in args or any(a.startswith("SIM_EKF_S=") for a in args) else ("--sim-param", QUICK_EKF)
     return subprocess.Popen([sys.executable, "-m", "apf_gcs", *args, *quick, "--log-dir", str(log_dir), "--quiet",
                              "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **popen)
 
@@ -47,7 +47,7 @@ def finish(proc: subprocess.Popen, timeout_s: float = 120.0) -> tuple[int, dict,
 
 def sim(*args: str) -> subprocess.Popen:
     """A standalone apf-sim, its EKF as QUICK_EKF's unless an argument sets SIM_EKF_S."""
-    quick = () if any(a.startswith("SIM_EKF_S=") for a in args) else ("--param", QUICK_EKF[1])
+    quick = () if any(a.startswith("SIM_EKF_S=") for a in args) else ("--param", QUICK_EKF)
     return subprocess.Popen([sys.executable, "-m", "apf_sim", *args, *quick], stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True)
 
