@@ -22,10 +22,11 @@ import importlib
 __version__ = "0.1.0"
 
 _EXPORTS = {
-    "track": "law", "track_batch": "law", "LawParams": "law", "VehicleScales": "law", "LawOutput": "law",
-    "simulate": "offline", "simulate_batch": "offline", "Metrics": "metrics",
-    "load_mission": "mission", "compile_mission": "mission", "Trajectory": "mission",
-    "fly": "live", "FlightConfig": "flight", "Flight": "flight", "ApfError": "errors",
+    "track": "core.law", "track_batch": "core.law", "LawParams": "core.law", "VehicleScales": "core.law",
+    "LawOutput": "core.law", "simulate": "tools.offline", "simulate_batch": "tools.offline",
+    "Metrics": "core.metrics", "load_mission": "core.mission", "compile_mission": "core.mission",
+    "Trajectory": "core.mission", "fly": "tools.live", "FlightConfig": "flight.machine",
+    "Flight": "flight.machine", "ApfError": "core.errors",
 }
 __all__ = ["__version__", *_EXPORTS]
 

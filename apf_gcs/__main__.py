@@ -1,5 +1,5 @@
 import sys
 
-from .cli import main
+from apf_gcs.tools.cli import main
 
 sys.exit(main())

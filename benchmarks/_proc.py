@@ -38,7 +38,7 @@ def free_udp_port() -> int:
 
 def sitl_missing(kind: str) -> str | None:
     """Why that SITL cannot be flown here (tests/sitl.py says where it looks), or None."""
-    from sitl import ardupilot_binary, px4_start, why_missing
+    from apf_gcs.testing.sitl import ardupilot_binary, px4_start, why_missing
 
     return None if (ardupilot_binary() if kind == "ardupilot" else px4_start()) is not None else why_missing(kind)
 
@@ -48,7 +48,7 @@ def fly_sitl(kind: str, mission: Path, speedup: int, flags: tuple[str, ...],
     """One whole flight of ``mission`` on a cold-booted SITL (tests/sitl.py finds it), PX4's
     lifted by SITL_ALT_OFFSET_M: (summary or None, stderr, wall seconds). The logs are kept in
     ``log_dir`` if given."""
-    from sitl import start
+    from apf_gcs.testing.sitl import start
 
     alt_offset_m = SITL_ALT_OFFSET_M[kind]
 

@@ -21,9 +21,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import numpy as np  # noqa: E402
 
-from apf_gcs.law import LawParams, VehicleScales, track  # noqa: E402
-from apf_gcs.mission import load_mission  # noqa: E402
-from apf_gcs.offline import simulate, simulate_batch  # noqa: E402
+from apf_gcs.core.law import LawParams, VehicleScales, track  # noqa: E402
+from apf_gcs.core.mission import load_mission  # noqa: E402
+from apf_gcs.tools.offline import simulate, simulate_batch  # noqa: E402
 
 MISSION = Path(__file__).resolve().parent.parent / "missions" / "rectangle.yaml"
 

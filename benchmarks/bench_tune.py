@@ -17,8 +17,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from apf_gcs import config, tune  # noqa: E402
-from apf_gcs.mission import load_mission  # noqa: E402
+from apf_gcs.tools import config, tune  # noqa: E402
+from apf_gcs.core.mission import load_mission  # noqa: E402
 
 
 def main() -> None:

@@ -39,8 +39,8 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from _proc import MISSIONS, free_udp_port  # noqa: E402
 
-from apf_gcs.mission import load_mission  # noqa: E402
-from apf_gcs.offline import Disturbances, simulate  # noqa: E402
+from apf_gcs.core.mission import load_mission  # noqa: E402
+from apf_gcs.tools.offline import Disturbances, simulate  # noqa: E402
 
 LAWS = ("paper", "preview")
 WIND = Disturbances(wind_m_s=2.0, wind_from_deg=45.0, gust_m_s=0.5)

@@ -19,8 +19,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from apf_gcs.mission import load_mission  # noqa: E402
-from apf_gcs.offline import simulate  # noqa: E402
+from apf_gcs.core.mission import load_mission  # noqa: E402
+from apf_gcs.tools.offline import simulate  # noqa: E402
 
 MISSIONS = ("rectangle", "triangle", "circle", "figure_eight")
 

@@ -40,8 +40,8 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from _proc import MISSIONS, fly_sitl, sitl_missing  # noqa: E402
 
-from apf_gcs import frames  # noqa: E402
-from apf_gcs.mission import load_mission  # noqa: E402
+from apf_gcs.core import frames  # noqa: E402
+from apf_gcs.core.mission import load_mission  # noqa: E402
 
 FOLLOW_MODE = 23
 GUIDED_MODE = 4
@@ -122,7 +122,7 @@ def _global(home, local_enu):
 
 def fly_follow(url: str, sysid: int, mission: Path, takeoff_alt_m: float) -> dict:
     """Boot to FOLLOW and fly the mission: the metrics of its window."""
-    from apf_gcs.metrics import Metrics
+    from apf_gcs.core.metrics import Metrics
 
     traj = load_mission(mission)
     f = FollowFlight(url, sysid)
@@ -180,7 +180,7 @@ def fly_follow(url: str, sysid: int, mission: Path, takeoff_alt_m: float) -> dic
 
 
 def follow_on_fresh_sitl(mission: Path, speedup: int, instance: int = 5) -> tuple[dict | None, str]:
-    from sitl import start
+    from apf_gcs.testing.sitl import start
 
     with start("ardupilot", speedup, instance=instance) as sitl:
         try:

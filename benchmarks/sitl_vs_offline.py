@@ -20,8 +20,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from apf_gcs.mission import load_mission  # noqa: E402
-from apf_gcs.offline import simulate  # noqa: E402
+from apf_gcs.core.mission import load_mission  # noqa: E402
+from apf_gcs.tools.offline import simulate  # noqa: E402
 from _proc import MISSIONS, fly_sitl, sitl_missing  # noqa: E402
 
 # (autopilot, law flags): PX4 twice, with the paper's 1 m/s cap on |V_Cr| and with 1.5 m/s (see README)

@@ -48,7 +48,7 @@ def main() -> None:
     rng = random.Random(a.seed)
     at = None
     if a.mission:
-        from apf_gcs.mission import load_mission
+        from apf_gcs.core.mission import load_mission
 
         traj = load_mission(a.mission)
         at = traj.at

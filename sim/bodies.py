@@ -22,12 +22,12 @@ import math
 
 import numpy as np
 
-from apf_gcs.airframe import MultirotorParams, MultirotorStage
-from apf_gcs.frames import tilt_mavlink_to_flu, yaw_rate_ned_to_enu
+from apf_gcs.core.airframe import MultirotorParams, MultirotorStage
+from apf_gcs.core.frames import tilt_mavlink_to_flu, yaw_rate_ned_to_enu
 
-from . import autopilot as onboard
-from .model import PSI, ArDroneModel, ModelParams
-from .rigidbody import Demand, RigidBodyModel
+from apf_gcs.core.models import onboard
+from apf_gcs.core.models.ardrone import PSI, ArDroneModel, ModelParams
+from apf_gcs.core.models.rigidbody import Demand, RigidBodyModel
 
 MODELS = ("ardrone", "rigid-body")
 

@@ -20,7 +20,7 @@ import os
 import signal
 import sys
 
-from apf_gcs.argtypes import OneLineParser, number
+from apf_gcs.core.argtypes import OneLineParser, number
 
 
 def _floats(n: int, what: str):
@@ -93,11 +93,12 @@ def parse_args(argv):
 
 
 def main(argv: list[str] | None = None) -> int:
-    from .bridge import Bridge, Home, check_loopback, summary
-    from .vehicle import Landed, Vehicle
+    from .autopilots import make_bridge, make_vehicle
+    from .bridge import Home, check_loopback, summary
+    from .vehicle import Landed
 
     p, args = parse_args(sys.argv[1:] if argv is None else argv)
-    vehicle = Vehicle(dt_s=1.0 / args.physics_hz, seed=args.seed, autopilot=args.autopilot, model=args.model)
+    vehicle = make_vehicle(args.autopilot, dt_s=1.0 / args.physics_hz, seed=args.seed, model=args.model)
     for name, value in args.param:
         param = vehicle.params.get(name)
         if param is None:
@@ -105,23 +106,23 @@ def main(argv: list[str] | None = None) -> int:
         if not param.lo <= value <= param.hi:
             p.error(f"argument --param: {name} must be in {param.lo:g}..{param.hi:g}, got {value:g}")
         param.value = value
-    from apf_gcs.frames import yaw_ned_to_enu
+    from apf_gcs.core.frames import yaw_ned_to_enu
 
     vehicle.body.reset(args.start_at, yaw_ned_to_enu(math.radians(args.start_yaw)))
     if args.start_at[2] > 0:
         vehicle.landed = Landed.IN_AIR
     if args.mission:
-        from apf_gcs.errors import MissionError
-        from apf_gcs.mission import load_mission
+        from apf_gcs.core.errors import MissionError
+        from apf_gcs.core.mission import load_mission
 
         try:
             vehicle.fly_trajectory(load_mission(args.mission))
         except MissionError as exc:
             print(f"apf-sim: error: {exc}", file=sys.stderr)
             return 2
-    from apf_gcs.errors import ConfigError
-    from apf_gcs.peers import signing_key
-    from apf_gcs.stations import Stations
+    from apf_gcs.core.errors import ConfigError
+    from apf_gcs.mavlink.peers import signing_key
+    from apf_gcs.mavlink.stations import Stations
 
     try:
         if not args.allow_remote:
@@ -129,9 +130,9 @@ def main(argv: list[str] | None = None) -> int:
                 check_loopback(url)
         key = signing_key(args.signing_key) if args.signing_key else None
         stations = Stations.open(args.out) if args.out else None
-        bridge = Bridge(vehicle, args.mavlink, args.sysid, args.compid, args.speedup,
-                        Home(*args.home) if args.home else Home(), signing_key=key,
-                        sysid_enforce=args.sysid_enforce, gcs_sysid=args.gcs_sysid, stations=stations)
+        bridge = make_bridge(vehicle, args.mavlink, sysid=args.sysid, compid=args.compid, speedup=args.speedup,
+                             home=Home(*args.home) if args.home else Home(), signing_key=key,
+                             sysid_enforce=args.sysid_enforce, gcs_sysid=args.gcs_sysid, stations=stations)
         bridge.open()
     except OSError as exc:  # the address in use, or not ours to bind: name it
         print(f"apf-sim: error: cannot open {args.mavlink}: {exc.strerror or exc}", file=sys.stderr)

@@ -32,7 +32,7 @@ import sys
 from collections import Counter
 from dataclasses import dataclass
 
-from apf_gcs.argtypes import OneLineParser, in_range
+from apf_gcs.core.argtypes import OneLineParser, in_range
 
 
 @dataclass(frozen=True)

@@ -1,11 +1,13 @@
-"""The simulated vehicle: the AR Drone model behind an ArduPilot-Copter-like
-state machine (modes, arming, take-off, landing, GUIDED setpoints, the
-setpoint timeout, ground contact, wind and sensor noise).
+"""The simulated vehicle: a body (the AR Drone model or a rigid body) behind an
+ArduPilot-Copter-like state machine (modes, arming, take-off, landing, GUIDED
+setpoints, the setpoint timeout, ground contact, wind and sensor noise).
+:class:`apf_sim.px4.PX4Vehicle` is the same vehicle behaving as PX4.
 
 No sockets and no clock: ``step()`` advances sim time by one fixed physics
 step; the MAVLink bridge (sim/bridge.py) owns the socket and the pacing.
 Everything is in the world frame ENU and FLU signs; the bridge converts from
-MAVLink's NED/FRD through apf_gcs.frames.
+MAVLink's NED/FRD through apf_gcs.core.frames. The enums are MAVLink's own
+numbers, from pymavlink's tables.
 """
 
 from __future__ import annotations
@@ -13,14 +15,16 @@ from __future__ import annotations
 import enum
 import math
 from collections import deque
-from dataclasses import dataclass
 
 import numpy as np
 
-from . import autopilot as onboard
+from apf_gcs.core.models import onboard
+from apf_gcs.core.models.ardrone import ModelParams
+from apf_gcs.core.models.simparams import Param, default_params
+from apf_gcs.core.models.wind import wind_step
+from apf_gcs.mavlink.dialect import ARDUCOPTER_MODES, mavlink
+
 from .bodies import MODELS, make_body
-from .model import ModelParams
-from .wind import wind_step
 
 
 class Mode(enum.IntEnum):
@@ -28,82 +32,46 @@ class Mode(enum.IntEnum):
     bridge encodes them on the wire): GUIDED is OFFBOARD, LOITER AUTO.LOITER,
     LAND AUTO.LAND, POSHOLD POSCTL, STABILIZE STABILIZED, ALT_HOLD ALTCTL."""
 
-    STABILIZE = 0
-    ALT_HOLD = 2
-    GUIDED = 4
-    LOITER = 5
-    LAND = 9
-    POSHOLD = 16
-    BRAKE = 17
+    STABILIZE = ARDUCOPTER_MODES["STABILIZE"]
+    ALT_HOLD = ARDUCOPTER_MODES["ALT_HOLD"]
+    GUIDED = ARDUCOPTER_MODES["GUIDED"]
+    LOITER = ARDUCOPTER_MODES["LOITER"]
+    LAND = ARDUCOPTER_MODES["LAND"]
+    POSHOLD = ARDUCOPTER_MODES["POSHOLD"]
+    BRAKE = ARDUCOPTER_MODES["BRAKE"]
 
 
 ARMABLE = {Mode.STABILIZE, Mode.ALT_HOLD, Mode.GUIDED, Mode.LOITER, Mode.POSHOLD}
 NEEDS_POSITION = {Mode.GUIDED, Mode.LOITER, Mode.POSHOLD, Mode.BRAKE}  # ArduCopter: no arming without an EKF position
-AUTOPILOTS = ("ardupilot", "px4")
 
 
 class Status(enum.IntEnum):
     """MAV_STATE values, for HEARTBEAT.system_status."""
 
-    UNINIT = 0
-    BOOT = 1
-    STANDBY = 3
-    ACTIVE = 4
-    CRITICAL = 5
+    UNINIT = mavlink.MAV_STATE_UNINIT
+    BOOT = mavlink.MAV_STATE_BOOT
+    STANDBY = mavlink.MAV_STATE_STANDBY
+    ACTIVE = mavlink.MAV_STATE_ACTIVE
+    CRITICAL = mavlink.MAV_STATE_CRITICAL
 
 
 class Result(enum.IntEnum):
     """MAV_RESULT values, for COMMAND_ACK."""
 
-    ACCEPTED = 0
-    TEMPORARILY_REJECTED = 1
-    DENIED = 2
-    UNSUPPORTED = 3
-    FAILED = 4
+    ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
+    TEMPORARILY_REJECTED = mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+    DENIED = mavlink.MAV_RESULT_DENIED
+    UNSUPPORTED = mavlink.MAV_RESULT_UNSUPPORTED
+    FAILED = mavlink.MAV_RESULT_FAILED
 
 
 class Landed(enum.IntEnum):
     """MAV_LANDED_STATE values."""
 
-    ON_GROUND = 1
-    IN_AIR = 2
-    TAKEOFF = 3
-    LANDING = 4
-
-
-@dataclass
-class Param:
-    value: float
-    lo: float
-    hi: float
-    doc: str
-
-
-def default_params() -> dict[str, Param]:
-    """The simulator's settings, as MAVLink parameters (names <= 16 chars)."""
-    return {
-        "GUID_TIMEOUT": Param(3.0, 0.1, 60.0, "s without a setpoint before the vehicle stops and hovers"),
-        "DISARM_DELAY": Param(10.0, 0.0, 127.0, "s armed on the ground before it disarms itself"),
-        "LAND_SPEED": Param(0.5, 0.1, 0.885, "descent rate in LAND, m/s"),
-        "LAND_DISARM_S": Param(2.0, 0.0, 30.0, "s after touchdown in LAND before disarming"),
-        "WPNAV_SPEED": Param(1.0, 0.1, 3.7, "horizontal speed cap of hold, brake and take-off, m/s"),
-        "SIM_WIND_SPD": Param(0.0, 0.0, 10.0, "steady wind speed, m/s"),
-        "SIM_WIND_DIR": Param(0.0, 0.0, 360.0, "direction the wind blows from, deg clockwise from north"),
-        "SIM_WIND_GUST": Param(0.0, 0.0, 5.0, "gust strength (std of a 2 s Gauss-Markov process), m/s"),
-        "SIM_POS_NOISE": Param(0.0, 0.0, 1.0, "position noise std, m"),
-        "SIM_ATT_NOISE": Param(0.0, 0.0, 0.2, "attitude noise std, rad"),
-        # start-up, as observed on the real autopilots (ArduCopter SITL 4.7, PX4 1.16 SIH)
-        "SIM_BOOT_S": Param(1.5, 0.0, 60.0, "s in MAV_STATE_BOOT (ArduPilot; a mode set then reverts) or UNINIT"),
-        "SIM_PREARM_S": Param(23.5, 0.0, 300.0, "s after boot until the pre-arm bit is set"),
-        "SIM_EKF_S": Param(41.5, 0.0, 300.0, "s after boot until the EKF has a position (LOCAL_POSITION_NED flows)"),
-        "COM_OF_LOSS_T": Param(1.0, 0.1, 60.0, "PX4: s without offboard setpoints before the failsafe (POSCTL)"),
-        "SIM_SPOOLUP_S": Param(1.0, 0.0, 10.0, "PX4: s after arming before the motors climb (COM_SPOOLUP_TIME)"),
-        "SIM_TKO_RAMP_S": Param(3.0, 0.0, 10.0, "PX4: s over which a take-off climb ramps up (MPC_TKO_RAMP_T)"),
-    }
-
-
-HOVER_THRUST = 0.5  # PX4 SIH's hover thrust, as observed
-PX4_TIMINGS = {"SIM_BOOT_S": 1.3, "SIM_PREARM_S": 4.4, "SIM_EKF_S": 0.4}
+    ON_GROUND = mavlink.MAV_LANDED_STATE_ON_GROUND
+    IN_AIR = mavlink.MAV_LANDED_STATE_IN_AIR
+    TAKEOFF = mavlink.MAV_LANDED_STATE_TAKEOFF
+    LANDING = mavlink.MAV_LANDED_STATE_LANDING
 
 
 def _finite(*xs: float) -> bool:
@@ -111,35 +79,30 @@ def _finite(*xs: float) -> bool:
 
 
 class Vehicle:
-    """One simulated copter. Commands return (Result, reason)."""
+    """One simulated copter, as ArduCopter behaves (ArduCopter SITL 4.7, observed). Commands return
+    (Result, reason)."""
+
+    autopilot = "ardupilot"
+    INITIAL_MODE = Mode.STABILIZE
+    READY_TEXT = "ArduPilot Ready"
 
     def __init__(self, dt_s: float = 0.01, seed: int = 0, params: dict[str, Param] | None = None,
-                 model_params: ModelParams = ModelParams(), autopilot: str = "ardupilot", model: str = "ardrone"
-                 ) -> None:
-        if autopilot not in AUTOPILOTS:
-            raise ValueError(f"autopilot must be one of {', '.join(AUTOPILOTS)}, got {autopilot!r}")
-        self.autopilot = autopilot
+                 model_params: ModelParams = ModelParams(), model: str = "ardrone") -> None:
         self.dt_s = dt_s
         if model not in MODELS:
             raise ValueError(f"model must be one of {', '.join(MODELS)}, got {model!r}")
         self.body = make_body(model, dt_s, model_params)  # what flies: the AR Drone model or a rigid body
-        self.params = params or default_params()
+        self.params = params or self.default_params()
         if model == "rigid-body":  # ArduCopter's climb speeds, which scale its thrust-as-climb-rate (read-only)
             up, down = self.body.climb_up_per_cmd * 100.0, self.body.climb_down_per_cmd * 100.0
             self.params.setdefault("WPNAV_SPEED_UP", Param(up, up, up, "climb rate of a full thrust, cm/s"))
             self.params.setdefault("WPNAV_SPEED_DN", Param(down, down, down, "descent rate of zero thrust, cm/s"))
-        if autopilot == "px4" and params is None:
-            for name, value in PX4_TIMINGS.items():
-                self.params[name].value = value
         self.rng = np.random.default_rng(seed)
         self.t_s = 0.0
-        self.mode = Mode.LOITER if autopilot == "px4" else Mode.STABILIZE
-        self.failsafe = False  # PX4's offboard-loss failsafe is active
+        self.mode = self.INITIAL_MODE
         self._mode_before = self.mode  # the mode before the last change
-        self._relanded = False  # PX4 after a landing's auto-disarm
         self._booted = False
         self._armed_at_s = 0.0
-        self._vz_thrust = 0.0  # PX4 collective thrust: the climb rate it has built up, m/s
         self.armed = False
         self.landed = Landed.ON_GROUND
         self._cmd = np.zeros((1, 4))
@@ -153,16 +116,19 @@ class Vehicle:
         self._yaw_target: float | None = None
         self._yaw_rate = 0.0
         self._att = (0.0, 0.0, 0.0)  # roll_cmd, pitch_cmd, vertical_cmd
-        self._thrust: float | None = None  # PX4's collective thrust, when that is what came
         self._ground_since_s = 0.0
         self._integral = onboard.NO_INTEGRAL  # the velocity loop's integral (east, north), m
         self.counters = {"setpoints": 0, "setpoint_timeouts": 0, "ignored_not_guided": 0, "arm_refusals": 0,
                          "offboard_failsafes": 0, "mode_reverts": 0}
-        self._stream_rx_s: deque[float] = deque(maxlen=3)  # when the newest setpoints came (PX4's stream check)
+        self._stream_rx_s: deque[float] = deque(maxlen=3)  # when the newest setpoints came
         self.trajectory = None  # a mission the vehicle flies by itself (a moving-target stand-in)
         self._roll_gain_rad = self.body.roll_rad_per_cmd  # rad of tilt per unit command
         self._pitch_gain_rad = self.body.pitch_rad_per_cmd
         self._gains = onboard.GAINS
+
+    @staticmethod
+    def default_params() -> dict[str, Param]:
+        return default_params()
 
     def gains(self) -> onboard.Gains:
         """The autopilot's gains, rebuilt only when WPNAV_SPEED changes."""
@@ -171,7 +137,7 @@ class Vehicle:
         return self._gains
 
     def fly_trajectory(self, trajectory) -> None:
-        """Fly ``trajectory`` (an apf_gcs.mission.Trajectory) on sim time, armed and
+        """Fly ``trajectory`` (an apf_gcs.core.mission.Trajectory) on sim time, armed and
         in the air from the start, ignoring setpoints: a stand-in for a moving
         target such as a ground robot or a mobile landing pad."""
         self.trajectory = trajectory
@@ -182,10 +148,6 @@ class Vehicle:
     # --- what the vehicle reports --------------------------------------------
     def p(self, name: str) -> float:
         return self.params[name].value
-
-    @property
-    def px4(self) -> bool:
-        return self.autopilot == "px4"
 
     @property
     def booting(self) -> bool:
@@ -203,16 +165,8 @@ class Vehicle:
     @property
     def system_status(self) -> Status:
         if self.booting:
-            return Status.UNINIT if self.px4 else Status.BOOT
-        if self.failsafe:
-            return Status.CRITICAL
-        if self._relanded and not self.armed:
-            return Status.UNINIT
+            return Status.BOOT
         return Status.ACTIVE if self.armed else Status.STANDBY
-
-    def streaming(self) -> bool:
-        """PX4: are offboard setpoints arriving faster than 2 Hz?"""
-        return len(self._stream_rx_s) == self._stream_rx_s.maxlen and self.t_s - self._stream_rx_s[0] <= 1.0
 
     @property
     def position_enu_m(self) -> tuple[float, float, float]:
@@ -259,7 +213,7 @@ class Vehicle:
                 return refusal
             self.armed = True
             self._ground_since_s = self._armed_at_s = self.t_s
-            self._vz_thrust = 0.0
+            self._on_armed()
             self._hold_here()
             return Result.ACCEPTED, "armed"
         if not self.armed:
@@ -269,13 +223,10 @@ class Vehicle:
         self.armed = False
         return Result.ACCEPTED, "disarmed"
 
+    def _on_armed(self) -> None:
+        """What arming starts besides the motors (PX4: its spool-up)."""
+
     def _arm_refusal(self) -> tuple[Result, str] | None:
-        if self.px4:
-            if not self.prearm_ok or self.booting:
-                return Result.DENIED, "Arming denied: Resolve system health failures first"
-            if self.mode == Mode.GUIDED and not self.streaming():
-                return Result.DENIED, "Arming denied: offboard signal lost"
-            return None
         if self.mode not in ARMABLE:
             return Result.DENIED, f"Arm: Mode not armable ({self.mode.name})"
         if self.booting or not self.prearm_ok:
@@ -285,21 +236,22 @@ class Vehicle:
         return None
 
     def set_mode(self, custom_mode: int | None) -> tuple[Result, str]:
-        """An ArduCopter custom mode (the bridge decodes PX4's); None: a mode this
-        autopilot does not have, which PX4 ACKs and ignores."""
-        mode: Mode | None
-        try:
-            mode = Mode(custom_mode) if custom_mode is not None else None
-        except ValueError:
-            mode = None
+        """An ArduCopter custom mode (a PX4 bridge decodes PX4's); None: a mode this
+        autopilot does not have."""
+        mode = self._mode_of(custom_mode)
         if mode is None:
-            if self.px4:
-                return Result.ACCEPTED, "unknown mode: ignored"  # as PX4 1.16 does
             return Result.DENIED, f"Mode {custom_mode} not supported"
-        if self.px4 and mode == Mode.GUIDED and not self.streaming():
-            return Result.ACCEPTED, "offboard: no setpoints, mode unchanged"  # ACKed, no effect
+        return self._enter_mode(mode)
+
+    @staticmethod
+    def _mode_of(custom_mode: int | None) -> Mode | None:
+        try:
+            return Mode(custom_mode) if custom_mode is not None else None
+        except ValueError:
+            return None
+
+    def _enter_mode(self, mode: Mode) -> tuple[Result, str]:
         if mode != self.mode:
-            self.failsafe = False
             self._mode_before = self.mode
             self.mode = mode
             self._hold_here()
@@ -310,8 +262,6 @@ class Vehicle:
     def takeoff(self, alt_m: float) -> tuple[Result, str]:
         """ArduCopter's MAV_CMD_NAV_TAKEOFF: FAILED (not DENIED) outside GUIDED, disarmed,
         in the air, or to an altitude not above the current one, as observed."""
-        if self.px4:
-            return Result.UNSUPPORTED, "Takeoff: climb with offboard setpoints"
         if not _finite(alt_m) or not 0.1 <= alt_m <= 100.0:
             return Result.DENIED, f"Takeoff: altitude {alt_m!r} out of range 0.1..100 m"
         if self.mode != Mode.GUIDED:
@@ -331,13 +281,11 @@ class Vehicle:
     def land(self) -> tuple[Result, str]:
         return self.set_mode(Mode.LAND)
 
-    def _guided_setpoint(self) -> bool:
+    def _guided_setpoint(self, on_ground_ok: bool = False) -> bool:
+        """Is a setpoint obeyed now (GUIDED, armed, in the air or ``on_ground_ok``)? Counted."""
         if self.trajectory is not None:
             self.counters["ignored_not_guided"] += 1
             return False
-        if self.px4:
-            self._stream_rx_s.append(self.t_s)  # PX4 counts the stream in any mode
-        on_ground_ok = self.px4 and self.armed  # PX4 takes off on offboard setpoints
         if self.mode != Mode.GUIDED or not self.armed or (self.landed == Landed.ON_GROUND and not on_ground_ok):
             self.counters["ignored_not_guided"] += 1
             return False
@@ -365,25 +313,15 @@ class Vehicle:
         return True
 
     def attitude_setpoint(self, roll_left_rad: float, pitch_fwd_rad: float, yaw_enu_rad: float | None,
-                          yaw_rate_enu_rad_s: float | None, climb_cmd: float) -> bool:
-        """Tilt (FLU rad), a heading to hold and/or a feed-forward yaw rate,
-        and the climb command in [-1, 1] (ArduPilot's thrust-as-climb-rate)."""
+                          yaw_rate_enu_rad_s: float | None, thrust: float) -> bool:
+        """Tilt (FLU rad), a heading to hold and/or a feed-forward yaw rate, and
+        SET_ATTITUDE_TARGET's thrust: ArduPilot reads it as a climb rate (0.5 holds)."""
         if not self._guided_setpoint():
             return False
         self._sp_kind = "attitude"
-        self._att = (roll_left_rad / self._roll_gain_rad, pitch_fwd_rad / self._pitch_gain_rad, climb_cmd)
-        self._thrust = None
+        self._att = (roll_left_rad / self._roll_gain_rad, pitch_fwd_rad / self._pitch_gain_rad, 2.0 * thrust - 1.0)
         self._yaw_target = yaw_enu_rad
         self._yaw_rate = yaw_rate_enu_rad_s or 0.0
-        return True
-
-    def collective_thrust_setpoint(self, roll_left_rad: float, pitch_fwd_rad: float, yaw_enu_rad: float | None,
-                                   yaw_rate_enu_rad_s: float | None, thrust: float) -> bool:
-        """PX4's SET_ATTITUDE_TARGET: thrust is normalised collective thrust (HOVER_THRUST
-        hovers); more accelerates the climb, less the descent."""
-        if not self.attitude_setpoint(roll_left_rad, pitch_fwd_rad, yaw_enu_rad, yaw_rate_enu_rad_s, 0.0):
-            return False
-        self._thrust = thrust
         return True
 
     def _hold_here(self) -> None:
@@ -392,6 +330,17 @@ class Vehicle:
         self._hold_yaw_rad = self.yaw_enu_rad
 
     # --- physics ---------------------------------------------------------------
+    def _setpoint_timeout(self) -> None:
+        """ArduPilot's GUID_TIMEOUT: without a setpoint that long, stop and hover."""
+        if self.mode == Mode.GUIDED and self._sp_kind in ("velocity", "attitude", "position"):
+            if self.t_s - self._sp_time_s > self.p("GUID_TIMEOUT"):
+                self.counters["setpoint_timeouts"] += 1
+                self._hold_here()
+
+    def _climb_command(self, climb: float) -> float:
+        """The vertical command of an attitude setpoint (ArduPilot: the thrust's climb rate as given)."""
+        return climb
+
     def _controller(self) -> tuple[float, float, float, float]:
         """The four commands for this step, from the mode and the setpoint."""
         yaw = self.yaw_enu_rad
@@ -402,10 +351,7 @@ class Vehicle:
             pull = onboard.toward_position(pos, self.position_enu_m, g)
             v = (vel[0] + pull[0], vel[1] + pull[1], vel[2] + pull[2])
             return self._fly_velocity(v, 0.0, yaw, g)
-        if self.mode == Mode.GUIDED and self._sp_kind in ("velocity", "attitude", "position") and not self.px4:
-            if self.t_s - self._sp_time_s > self.p("GUID_TIMEOUT"):
-                self.counters["setpoint_timeouts"] += 1
-                self._hold_here()  # stop and hover, as ArduPilot does after GUID_TIMEOUT
+        self._setpoint_timeout()
         kind = self._sp_kind if self.mode in (Mode.GUIDED, Mode.LAND) else "hold"
         if kind == "velocity":
             rate = self._yaw_rate if self._yaw_target is None else onboard.yaw_rate_toward(self._yaw_target, yaw, g)
@@ -415,11 +361,7 @@ class Vehicle:
             if self._yaw_target is not None:
                 rate += onboard.yaw_rate_toward(self._yaw_target, yaw, g)
             roll, pitch, climb = self._att
-            if self._thrust is not None:  # PX4: collective thrust about a hover of HOVER_THRUST
-                accel = 9.81 * (self._thrust / HOVER_THRUST - 1.0) - 0.5 * self._vz_thrust
-                climb_max = g.climb_per_vertical_m_s
-                self._vz_thrust = max(-climb_max, min(climb_max, self._vz_thrust + accel * self.dt_s))
-                climb = self._vz_thrust / climb_max
+            climb = self._climb_command(climb)
             yaw_cmd = rate / g.yaw_rate_per_cmd_rad_s
             roll, pitch, yaw_cmd, climb = (max(-1.0, min(1.0, c)) for c in (roll, pitch, yaw_cmd, climb))
             return roll, pitch, yaw_cmd, climb
@@ -441,22 +383,15 @@ class Vehicle:
         return wind
 
     def _autopilot_events(self) -> str | None:
-        """Boot's end and PX4's offboard-loss failsafe; returns a STATUSTEXT to send, if any."""
+        """The end of boot (ArduCopter: a mode set during BOOT does not survive it); returns a
+        STATUSTEXT to send, if any."""
         if not self._booted and not self.booting:
             self._booted = True
-            if not self.px4 and self.mode != Mode.STABILIZE:
-                self.counters["mode_reverts"] += 1  # a mode set during BOOT does not survive it
-                self.mode = Mode.STABILIZE
+            if self.mode != self.INITIAL_MODE:
+                self.counters["mode_reverts"] += 1
+                self.mode = self.INITIAL_MODE
                 self._hold_here()
-            return "ArduPilot Ready" if not self.px4 else "Ready for takeoff!"
-        if self.px4 and self.mode == Mode.GUIDED and self.armed and not self.failsafe:
-            last = self._stream_rx_s[-1] if self._stream_rx_s else -math.inf
-            if self.t_s - last > self.p("COM_OF_LOSS_T"):
-                self.counters["offboard_failsafes"] += 1
-                self.mode = Mode.POSHOLD
-                self._hold_here()
-                self.failsafe = True
-                return "Failsafe activated: offboard signal lost"
+            return self.READY_TEXT
         return None
 
     def step(self) -> str | None:
@@ -465,6 +400,13 @@ class Vehicle:
         text = self._autopilot_events()
         self._physics()
         return text
+
+    def _takeoff_gate(self, climb: float) -> float:
+        """The climb command allowed on the ground (PX4: after its spool-up, through its ramp)."""
+        return climb
+
+    def _disarmed_on_ground(self) -> None:
+        """The auto-disarm on the ground has just happened."""
 
     def _physics(self) -> None:
         if not self.armed:
@@ -477,18 +419,15 @@ class Vehicle:
             return
         on_ground = self.landed == Landed.ON_GROUND
         self._cmd[0] = self._controller()
-        if self.px4 and on_ground and self._cmd[0, 3] > 0.0:  # PX4: spool-up, then a take-off ramp
-            since = self.t_s - self._armed_at_s - self.p("SIM_SPOOLUP_S")
-            ramp = self.p("SIM_TKO_RAMP_S")
-            self._cmd[0, 3] *= 0.0 if since < 0 else (min(1.0, since / ramp) if ramp > 0 else 1.0)
+        if on_ground and self._cmd[0, 3] > 0.0:
+            self._cmd[0, 3] = self._takeoff_gate(self._cmd[0, 3])
         if on_ground and self._cmd[0, 3] <= 0.0 and self.trajectory is None:
             # armed and idle on the ground: nothing moves
             self._cmd[:] = 0.0
             delay = self.p("LAND_DISARM_S") if self.mode == Mode.LAND else self.p("DISARM_DELAY")
             if self.t_s - self._ground_since_s >= delay:
                 self.armed = False
-                if self.px4 and self.mode == Mode.LAND:  # as PX4 1.16: OFFBOARD again, UNINIT
-                    self.mode, self._relanded = self._mode_before, True
+                self._disarmed_on_ground()
             return
         self._advance(self._wind())
 
@@ -512,3 +451,4 @@ class Vehicle:
         self._integral = onboard.NO_INTEGRAL
         if self.mode == Mode.LAND:
             self._sp_kind = "land"
+

@@ -16,11 +16,11 @@ from __future__ import annotations
 import math
 import random
 
-from apf_gcs import telemetry as tm
-from apf_gcs.autopilots import ARDUPILOT, PX4
-from apf_gcs.flight import Flight, FlightConfig, Phase, SendAttitude, SendCommand, SendHeartbeat, SendVelocity
-from apf_gcs.link import mavlink
-from apf_gcs.targets import TargetSample
+from apf_gcs.mavlink import telemetry as tm
+from apf_gcs.mavlink.autopilots import ARDUPILOT, PX4
+from apf_gcs.flight.machine import Flight, FlightConfig, Phase, SendAttitude, SendCommand, SendHeartbeat, SendVelocity
+from apf_gcs.mavlink.dialect import mavlink
+from apf_gcs.flight.targets import TargetSample
 
 ACCEPTED, DENIED, FAILED = mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_DENIED, mavlink.MAV_RESULT_FAILED
 

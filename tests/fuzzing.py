@@ -106,7 +106,7 @@ def lps_inputs(n: int, seed: int = 1):
 
 
 def lps_path(n: int) -> Report:
-    from apf_gcs.targets import LpsTarget
+    from apf_gcs.flight.targets import LpsTarget
 
     feed_target = LpsTarget("127.0.0.1", 0, timeout_s=1e9)
     now = [1000.0]
@@ -180,9 +180,9 @@ def gcs_mavlink_path(n: int) -> Report:
     sys.path.insert(0, str(ROOT / "tests"))
     from fakevehicle import FakeVehicle, StillTarget, config, fly
 
-    from apf_gcs import link as L
-    from apf_gcs.flight import Flight, Phase, SendAttitude, SendVelocity
-    from apf_gcs.peers import DatagramPeers
+    from apf_gcs.mavlink import decode as L
+    from apf_gcs.flight.machine import Flight, Phase, SendAttitude, SendVelocity
+    from apf_gcs.mavlink.peers import DatagramPeers
 
     flight = Flight(config(duration_s=1e6), StillTarget())
     fly(flight, FakeVehicle("ardupilot"), speedup=10,
@@ -310,8 +310,8 @@ def _mutate_yaml(rng: random.Random, base: str) -> str:
 
 
 def mission_path(n: int) -> Report:
-    from apf_gcs.errors import MissionError
-    from apf_gcs.mission import load_mission
+    from apf_gcs.core.errors import MissionError
+    from apf_gcs.core.mission import load_mission
 
     bases = [p.read_text() for p in sorted((ROOT / "missions").glob("*.yaml"))]
     rng = random.Random(1)
@@ -335,8 +335,8 @@ def mission_path(n: int) -> Report:
 
 
 def params_path(n: int) -> Report:
-    from apf_gcs import config
-    from apf_gcs.errors import ConfigError
+    from apf_gcs.tools import config
+    from apf_gcs.core.errors import ConfigError
 
     keys = [o.key for o in config.OPTIONS] + [o.flag[2:] for o in config.OPTIONS] + ["kyaw", "", "params"]
     rng = random.Random(2)

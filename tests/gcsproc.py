@@ -113,9 +113,9 @@ TRACK_S = 200.0 if os.environ.get("APF_LONG") else 70.0
 
 def offline_metrics(mission: Path, until_s: float, **simulate_kw):
     """The offline loop's metrics over the same window as a flight of ``until_s`` of tracking."""
-    from apf_gcs.metrics import metrics
-    from apf_gcs.mission import load_mission
-    from apf_gcs.offline import simulate
+    from apf_gcs.core.metrics import metrics
+    from apf_gcs.core.mission import load_mission
+    from apf_gcs.tools.offline import simulate
 
     traj = load_mission(mission)
     log = simulate(traj, **simulate_kw).log

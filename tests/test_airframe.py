@@ -7,10 +7,10 @@ import math
 
 import pytest
 
-from apf_gcs.airframe import G_M_S2, MultirotorParams, MultirotorStage, VelocityBlend
-from apf_gcs.errors import ConfigError
-from apf_gcs.flight import Flight, SendAttitude
-from apf_gcs.frames import quaternion_to_euler
+from apf_gcs.core.airframe import G_M_S2, MultirotorParams, MultirotorStage, VelocityBlend
+from apf_gcs.core.errors import ConfigError
+from apf_gcs.flight.machine import Flight, SendAttitude
+from apf_gcs.core.frames import quaternion_to_euler
 from fakevehicle import FakeVehicle, StillTarget, config, fly
 
 NORTH = math.pi / 2  # ENU yaw of a drone facing north
@@ -99,8 +99,8 @@ def test_the_blend_takes_a_reported_velocitys_drift_from_the_position_rate_out()
     out = []
     for k in range(200):  # 10 s at 20 Hz
         t = 0.05 * k
-        out.append(blend.add(t, tuple(v * t for v in true_v), tuple(v + d for v, d in zip(true_v, drift))))
-    assert out[0] == pytest.approx(tuple(v + d for v, d in zip(true_v, drift)))  # nothing to compare yet
+        out.append(blend.add(t, tuple(v * t for v in true_v), tuple(v + d for v, d in zip(true_v, drift, strict=True))))
+    assert out[0] == pytest.approx(tuple(v + d for v, d in zip(true_v, drift, strict=True)))  # nothing to compare yet
     assert out[-1] == pytest.approx(true_v, abs=1e-9)  # the position's rate, at any drift
     assert blend.drift_enu_m_s == pytest.approx(tuple(-d for d in drift), abs=1e-9)
     # after 0.3 s (one tau) about 1 - 1/e of the drift is out; not at once

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 import apf_gcs
-from apf_gcs.errors import ConfigError
+from apf_gcs.core.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -37,7 +37,7 @@ def test_that_simulate_and_the_law_work_from_the_package():
 
 def test_that_main_is_the_only_caller_of_asyncio_run():
     callers = []
-    for path in list((ROOT / "apf_gcs").glob("*.py")) + list((ROOT / "sim").glob("*.py")):
+    for path in list((ROOT / "apf_gcs").rglob("*.py")) + list((ROOT / "sim").rglob("*.py")):
         tree = ast.parse(path.read_text(encoding="utf-8"))
         for fn in ast.walk(tree):
             if not isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
@@ -45,9 +45,9 @@ def test_that_main_is_the_only_caller_of_asyncio_run():
             for node in ast.walk(fn):
                 if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr == "run" \
                         and isinstance(node.func.value, ast.Name) and node.func.value.id == "asyncio":
-                    callers.append(f"{path.parent.name}/{path.name}:{fn.name}")
+                    callers.append(f"{path.relative_to(ROOT)}:{fn.name}")
     # apf-gcs's main, and the fault proxy's (a program of its own); the library never
-    assert sorted(callers) == ["apf_gcs/cli.py:main", "sim/faultproxy.py:main"]
+    assert sorted(callers) == ["apf_gcs/tools/cli.py:main", "sim/faultproxy.py:main"]
 
 
 def test_that_a_bad_option_to_fly_is_a_config_error():

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from apf_sim import autopilot
+from apf_gcs.core.models import onboard as autopilot
 from apf_sim.vehicle import Landed, Mode, Result, Vehicle
 
 
@@ -108,7 +108,7 @@ def test_arming_is_refused_where_copter_refuses_it():
 
 
 def test_a_vehicle_flying_a_trajectory_ignores_setpoints():
-    from apf_gcs.mission import compile_mission
+    from apf_gcs.core.mission import compile_mission
 
     traj = compile_mission({"start_m": [0, 0, 1], "speed_m_s": 0.5, "path": [{"line": {"to_m": [5, 0]}}]})
     v = Vehicle()

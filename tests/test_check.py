@@ -9,9 +9,9 @@ import sys
 
 import pytest
 
-from apf_gcs import telemetry as tm
-from apf_gcs.check import INFO, NOT_READY, OK, Readiness
-from apf_gcs.link import mavlink
+from apf_gcs.mavlink import telemetry as tm
+from apf_gcs.flight.check import INFO, NOT_READY, OK, Readiness
+from apf_gcs.mavlink.dialect import mavlink
 from gcsproc import free_udp_port, tlog_messages
 from simproc import READY_AT_ONCE
 
@@ -57,7 +57,7 @@ def test_that_a_vehicle_that_shows_everything_is_ready():
      "pre-arm checks", "failing (SYS_STATUS): PreArm: Compass not calibrated"),
     (lambda r: r.handle(tm.EstimatorStatus(False), 1, NOW), "estimator", "no absolute position"),
     (lambda r: r.handle(tm.ParamValue("GUID_TIMEOUT", 0.1), 1, NOW), "GUID_TIMEOUT", "0.1 s"),
-    (lambda r: r.params.pop("GUID_TIMEOUT"), "GUID_TIMEOUT", "no answer"),
+    (lambda r: r.v.params.pop("GUID_TIMEOUT"), "GUID_TIMEOUT", "no answer"),
     (lambda r: r.handle(tm.Heartbeat(mavlink.MAV_TYPE_FIXED_WING, ARDUPILOT, 0, False, STANDBY), 1, NOW),
      "vehicle", "FIXED_WING: apf-gcs flies multicopters"),
 ])

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from apf_gcs import config
-from apf_gcs.errors import ConfigError
+from apf_gcs.tools import config
+from apf_gcs.core.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from apf_gcs.figures import _labels, plot_runs
+from apf_gcs.tools.figures import _labels, plot_runs
 
 
 def runs():

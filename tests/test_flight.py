@@ -6,10 +6,10 @@ import math
 
 import pytest
 
-from apf_gcs.autopilots import ARDUPILOT, PX4
-from apf_gcs.errors import CommandRejected, ConfigError, LinkTimeout, PilotTookOver, TargetLost, VehicleNotReady
-from apf_gcs.flight import Flight, Phase, Say, SendCommand, SendHeartbeat, SendVelocity
-from apf_gcs.link import mavlink
+from apf_gcs.mavlink.autopilots import ARDUPILOT, PX4
+from apf_gcs.core.errors import CommandRejected, ConfigError, LinkTimeout, PilotTookOver, TargetLost, VehicleNotReady
+from apf_gcs.flight.machine import Flight, Phase, Say, SendCommand, SendHeartbeat, SendVelocity
+from apf_gcs.mavlink.dialect import mavlink
 from fakevehicle import FAILED, FakeVehicle, StillTarget, config, fly
 
 
@@ -152,7 +152,7 @@ def test_that_other_components_heartbeats_are_not_the_vehicles():
 
 
 def test_that_target_compid_names_the_autopilot_when_another_component_speaks_first():
-    import apf_gcs.telemetry as tm
+    import apf_gcs.mavlink.telemetry as tm
 
     stranger = tm.Heartbeat(mavlink.MAV_TYPE_QUADROTOR, ARDUPILOT.autopilot_id, 0, False, mavlink.MAV_STATE_STANDBY)
     outcomes = {}
@@ -329,7 +329,7 @@ def test_that_bad_positions_are_rejected_counted_and_end_as_a_lost_link(fault):
 
 
 def test_that_the_status_line_shows_phase_mode_altitude_and_the_vehicles_words():
-    from apf_gcs.session import Session
+    from apf_gcs.flight.session import Session
 
     v = FakeVehicle("ardupilot", prearm_s=3.0)
     f = Flight(config(), StillTarget())
@@ -353,7 +353,7 @@ def test_that_the_status_line_shows_phase_mode_altitude_and_the_vehicles_words()
 
 
 def test_that_an_arm_acked_but_not_shown_is_asked_again_and_three_unshown_end_the_flight():
-    from apf_gcs.link import mavlink
+    from apf_gcs.mavlink.dialect import mavlink
 
     arm = mavlink.MAV_CMD_COMPONENT_ARM_DISARM
 

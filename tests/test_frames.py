@@ -9,7 +9,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
-from apf_gcs import frames
+from apf_gcs.core import frames
 
 TARGET_ENU = (3.0, 4.0, 2.0)  # 3 m east, 4 m north, 2 m up
 

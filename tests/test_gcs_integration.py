@@ -51,7 +51,7 @@ def assert_the_csv_shows_the_setpoints_sent(tmp_path, mission, output):
     import csv
     import math
 
-    from apf_gcs.frames import euler_to_quaternion
+    from apf_gcs.core.frames import euler_to_quaternion
 
     with (tmp_path / f"{mission}.csv").open() as f:
         rows = [r for r in csv.DictReader(f) if r["sp_sent"] == "1.0"]

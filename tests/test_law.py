@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
-from apf_gcs.law import BatchParams, LawParams, VehicleScales, attraction, track, track_batch
+from apf_gcs.core.law import BatchParams, LawParams, VehicleScales, attraction, track, track_batch
 
 SCALES = VehicleScales()
 # Drone at (1, 2, 0.5), target at (1.3, 2.4, 1.5): p_R - p_T = (-0.3, -0.4, -1.0),

@@ -10,8 +10,8 @@ import pytest
 import yaml
 from numpy.testing import assert_allclose
 
-from apf_gcs.errors import MissionError
-from apf_gcs.mission import compile_mission, load_mission
+from apf_gcs.core.errors import MissionError
+from apf_gcs.core.mission import compile_mission, load_mission
 
 MISSIONS = Path(__file__).resolve().parent.parent / "missions"
 SHAPES = ["rectangle", "triangle", "circle", "figure_eight"]
@@ -197,7 +197,7 @@ def test_only_bounded_regular_files_are_read(tmp_path):
 
 
 def test_that_a_packaged_mission_is_found_by_name_from_anywhere(tmp_path, monkeypatch):
-    from apf_gcs.mission import find_mission, packaged_missions
+    from apf_gcs.core.mission import find_mission, packaged_missions
 
     monkeypatch.chdir(tmp_path)
     assert set(packaged_missions()) >= {"rectangle", "triangle", "circle", "figure_eight", "circle_target"}

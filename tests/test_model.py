@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from apf_sim.model import PSI, U, V, ArDroneModel, ModelParams, continuous_matrices, zoh
+from apf_gcs.core.models.ardrone import PSI, U, V, ArDroneModel, ModelParams, continuous_matrices, zoh
 
 
 def steady(cmd, seconds=40.0, dt=0.01):

@@ -11,10 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from apf_gcs.law import LawParams
-from apf_gcs.mission import load_mission
-from apf_gcs.metrics import COL, LOG_COLUMNS
-from apf_gcs.offline import simulate, simulate_batch
+from apf_gcs.core.law import LawParams
+from apf_gcs.core.mission import load_mission
+from apf_gcs.core.metrics import COL, LOG_COLUMNS
+from apf_gcs.tools.offline import simulate, simulate_batch
 
 MISSIONS = Path(__file__).resolve().parent.parent / "missions"
 
@@ -143,8 +143,8 @@ def test_bad_flags_give_one_line_and_exit_2(tmp_path, flags):
 
 
 def test_a_target_leaving_the_fence_is_tracked_at_its_edge_and_the_drone_stays_inside():
-    from apf_gcs.fence import Fence
-    from apf_gcs.mission import compile_mission
+    from apf_gcs.core.fence import Fence
+    from apf_gcs.core.mission import compile_mission
 
     # the target flies 200 m east and climbs to 60 m: far out of a 20 m, 0.2..10 m fence
     traj = compile_mission({"start_m": [1.0, 0.0, 1.0], "start_delay_s": 2.0, "speed_m_s": 1.5,
@@ -163,7 +163,7 @@ def test_a_target_leaving_the_fence_is_tracked_at_its_edge_and_the_drone_stays_i
 
 
 def test_the_fence_moves_a_target_to_its_nearest_point_and_keeps_only_the_velocity_along_it():
-    from apf_gcs.fence import Fence
+    from apf_gcs.core.fence import Fence
 
     f = Fence(center_e_m=1.0, center_n_m=2.0, radius_m=10.0, alt_min_m=0.5, alt_max_m=5.0)
     p, v, moved = f.clamp((31.0, 2.0, 9.0), (1.0, 0.5, 2.0))  # 30 m east of the centre, above the ceiling
@@ -176,7 +176,7 @@ def test_the_fence_moves_a_target_to_its_nearest_point_and_keeps_only_the_veloci
 
 
 def test_a_metrics_window_past_the_runs_end_is_said_and_the_whole_run_measured():
-    from apf_gcs.metrics import metrics, window_warning
+    from apf_gcs.core.metrics import metrics, window_warning
 
     log = simulate(load_mission(MISSIONS / "circle.yaml"), output="velocity").log
     short = log[log[:, COL["t_s"]] <= 5.0]  # a 5 s run of a mission whose target starts at 20 s

@@ -5,7 +5,7 @@ import socket
 
 from pymavlink.dialects.v20 import ardupilotmega as m2
 
-from apf_gcs.peers import DatagramPeers, signing_key
+from apf_gcs.mavlink.peers import DatagramPeers, signing_key
 
 VEHICLE, STRANGER = ("127.0.0.1", 14551), ("127.0.0.1", 40000)
 

@@ -8,14 +8,15 @@ from pathlib import Path
 
 import pytest
 
-from apf_gcs.fence import Fence
-from apf_gcs.flight import Flight, FlightConfig
-from apf_gcs.law import LawParams, VehicleScales, track
-from apf_gcs.mission import compile_mission, load_mission
-from apf_gcs.offline import Disturbances, simulate
-from apf_gcs.preview import (AccelerationEstimator, PreviewLaw, PreviewParams, Reference, TrackingLaw,
-                             ardrone_tilt_commands, lookahead_reference)
-from apf_gcs.targets import MissionTarget, Offset, TargetSample
+from apf_gcs.core.fence import Fence
+from apf_gcs.flight.machine import Flight, FlightConfig
+from apf_gcs.mavlink.autopilots import ARDUPILOT
+from apf_gcs.core.law import LawParams, VehicleScales, track
+from apf_gcs.core.mission import compile_mission, load_mission
+from apf_gcs.tools.offline import Disturbances, simulate
+from apf_gcs.core.preview import (AccelerationEstimator, PreviewLaw, PreviewParams, Reference, ardrone_tilt_commands,
+                                  lookahead_reference)
+from apf_gcs.flight.targets import MissionTarget, Offset, TargetSample
 
 MISSIONS = Path(__file__).resolve().parent.parent / "missions"
 PAPER_MISSIONS = ("rectangle", "triangle", "circle", "figure_eight")
@@ -120,7 +121,7 @@ def test_the_law_on_a_still_target_is_the_papers_field_and_heading_law():
 
 def test_the_reference_is_kept_inside_the_fence():
     law = PreviewLaw(LawParams(), PreviewParams(), VehicleScales(), Fence(radius_m=5.0).at(0.0, 0.0))
-    from apf_gcs.preview import fenced
+    from apf_gcs.core.preview import fenced
 
     ref = fenced(Reference((10.0, 0.0, 1.0), (1.0, 0.0, 0.0), (0.3, 0.0, 0.0)), law.fence)
     assert ref.position_enu_m == pytest.approx((5.0, 0.0, 1.0))
@@ -139,10 +140,12 @@ class _Feed:
         return TargetSample((vehicle_time_s, 0.0, 1.0), (1.0, 0.0, 0.0))
 
 
-def _flight_law(target):
+def _law_at(target, t_s, drone_enu_m, drone_vel_enu_m_s, yaw_enu_rad):
+    """The law's output in a flight's setpoint stream, tracking ``target`` from this state."""
     f = Flight(FlightConfig(law_name="preview"), target, 100.0)
-    f._tracking_law = TrackingLaw("preview", f.cfg.law, f.cfg.preview, f.cfg.scales)
-    return f
+    f.stream.start_tracking(ARDUPILOT, None)
+    f.v.position_enu_m, f.v.steer_velocity_enu_m_s, f.v.yaw_enu_rad = drone_enu_m, drone_vel_enu_m_s, yaw_enu_rad
+    return f.stream.track(int(t_s * 1000), t_s, target.sample(t_s, 0.0), getattr(target, "lookahead", None))
 
 
 def test_a_flight_looks_ahead_on_a_mission_and_not_on_a_feed():
@@ -150,13 +153,11 @@ def test_a_flight_looks_ahead_on_a_mission_and_not_on_a_feed():
                             "path": [{"polyline": {"points_m": [[10, 0], [10, 10]]}}]})
     mission = Offset(MissionTarget(traj), (0.0, 0.0, 2.5))
     mission.start(0.0)
-    f = _flight_law(mission)
-    out = f._law(9.8, (9.8, 0.0, 3.5), (1.0, 0.0, 0.0), 0.0, mission.sample(9.8, 0.0))
+    out = _law_at(mission, 9.8, (9.8, 0.0, 3.5), (1.0, 0.0, 0.0), 0.0)
     assert out.v_target_enu_m_s[1] > 0.05  # the corner at 10 s is already being turned
     feed = _Feed()
-    f = _flight_law(feed)
     assert getattr(feed, "lookahead", None) is None
-    out = f._law(9.8, (9.8, 0.0, 1.0), (1.0, 0.0, 0.0), 0.0, feed.sample(9.8, 0.0))
+    out = _law_at(feed, 9.8, (9.8, 0.0, 1.0), (1.0, 0.0, 0.0), 0.0)
     assert out.v_target_enu_m_s == (1.0, 0.0, 0.0)  # the sample's own velocity
     with pytest.raises(AttributeError):
         Offset(feed, (0.0, 0.0, 1.0)).lookahead  # noqa: B018

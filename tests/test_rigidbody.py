@@ -8,9 +8,9 @@ import math
 
 import pytest
 
-from apf_gcs.mission import find_mission, load_mission
-from apf_gcs.offline import simulate
-from apf_sim.rigidbody import Demand, RigidBodyModel
+from apf_gcs.core.mission import find_mission, load_mission
+from apf_gcs.tools.offline import simulate
+from apf_gcs.core.models.rigidbody import Demand, RigidBodyModel
 
 NORTH = math.pi / 2
 

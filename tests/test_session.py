@@ -5,24 +5,25 @@ import asyncio
 
 from pymavlink import mavutil
 
-from apf_gcs.flight import FlightConfig, SendCommand, SendHeartbeat, SendVelocity
-from apf_gcs.link import Link
-from apf_gcs.session import Session
+from apf_gcs.flight.machine import FlightConfig, SendCommand, SendHeartbeat, SendVelocity
+from apf_gcs.mavlink.link import Link
+from apf_gcs.flight.session import Session
 from fakevehicle import StillTarget
 from gcsproc import free_udp_port
 
 
 class RecordingLink:
-    """What the adapter sends, in order."""
+    """What the adapter sends, in order, through the link's parts (``setpoints``, ``commands``)."""
 
     def __init__(self) -> None:
         self.sent: list[tuple] = []
         self.tlog = None
+        self.setpoints, self.commands = self, self
 
     def velocity_ned(self, sysid, t_ms, v, yaw_rate, compid):
         self.sent.append(("velocity", t_ms))
 
-    def command_long(self, sysid, compid, command, params, confirmation):
+    def send(self, sysid, compid, command, params, confirmation):
         self.sent.append(("command", command))
 
     def heartbeat(self):

@@ -160,7 +160,7 @@ def test_velocity_setpoints_move_it_north_east_up_and_clockwise_then_it_lands_an
 
 
 def test_attitude_setpoints_move_it_forward_right_up_and_clockwise():
-    from apf_gcs.frames import euler_to_quaternion
+    from apf_gcs.core.frames import euler_to_quaternion
 
     speedup = 10
     with running_sim("--speedup", str(speedup)) as sim:

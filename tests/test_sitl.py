@@ -9,10 +9,11 @@ import time
 
 import pytest
 
-from apf_gcs.autopilots import ARDUPILOT, PX4
-from apf_gcs.peers import mavutil, signing_timestamp_now
+from apf_gcs.mavlink.autopilots import ARDUPILOT, PX4
+from apf_gcs.mavlink.dialect import mavutil
+from apf_gcs.mavlink.peers import signing_timestamp_now
 from gcsproc import MISSIONS, TRACK_S, finish, gcs, offline_metrics, wait_for_rows
-from sitl import Observer, ardupilot_binary, flown, px4_start, start, why_missing
+from apf_gcs.testing.sitl import Observer, ardupilot_binary, flown, px4_start, start, why_missing
 
 pytestmark = [pytest.mark.sitl, pytest.mark.integration]
 SPEEDUP = {"ardupilot": 10, "px4": 10}

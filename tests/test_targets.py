@@ -9,9 +9,9 @@ from hypothesis import given
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
-from apf_gcs import frames
-from apf_gcs.mission import load_mission
-from apf_gcs.targets import LpsTarget, MavlinkTarget, MissionTarget, VelocityEstimator, parse_lps_line
+from apf_gcs.core import frames
+from apf_gcs.core.mission import load_mission
+from apf_gcs.flight.targets import LpsTarget, MavlinkTarget, MissionTarget, VelocityEstimator, parse_lps_line
 
 os.environ["MAVLINK20"] = "1"
 from pymavlink.dialects.v20 import ardupilotmega as m2  # noqa: E402
@@ -147,7 +147,7 @@ def test_geodetic_round_trip_on_an_asymmetric_offset():
 
 
 def test_wall_timeouts_follow_the_speedup_but_never_drop_below_the_floor():
-    from apf_gcs.session import WALL_FLOOR_S, wall_timeout_s
+    from apf_gcs.flight.config import WALL_FLOOR_S, wall_timeout_s
 
     assert wall_timeout_s(2.0, 1.0) == 2.0
     assert wall_timeout_s(20.0, 10.0) == 2.0
@@ -156,7 +156,7 @@ def test_wall_timeouts_follow_the_speedup_but_never_drop_below_the_floor():
 
 
 def test_row_log_keeps_rows_flat_and_streams_only_new_ones(tmp_path):
-    from apf_gcs.runlog import CsvStream, RowLog
+    from apf_gcs.flight.rowlog import CsvStream, RowLog
 
     log = RowLog(("a", "b"))
     log.append([1.0, 2.0])

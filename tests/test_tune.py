@@ -11,9 +11,10 @@ import numpy as np
 import pytest
 import yaml
 
-from apf_gcs import config, tune
-from apf_gcs.mission import compile_mission
-from apf_gcs.offline import NO_DISTURBANCES, Disturbances
+from apf_gcs.tools import config
+from apf_gcs.tools import tune
+from apf_gcs.core.mission import compile_mission
+from apf_gcs.tools.offline import NO_DISTURBANCES, Disturbances
 
 # a short mission with two corners and an altitude step: a run takes a fraction of a second
 SHORT = {"name": "short", "start_m": [0.5, 0.5, 0.5], "drone_start_m": [0, 0, 0], "start_delay_s": 5,

@@ -12,18 +12,18 @@ import os
 import sys
 from pathlib import Path
 
-from .argtypes import OneLineParser
-from .errors import ApfError, ConfigError
+from apf_gcs.core.argtypes import OneLineParser
+from apf_gcs.core.errors import ApfError, ConfigError
 
 
 # --- simulate ------------------------------------------------------------------
 
 def cmd_simulate(argv: list[str]) -> int:
     from . import config
-    from .mission import load_mission
-    from .metrics import window_warning
+    from apf_gcs.core.mission import load_mission
+    from apf_gcs.core.metrics import window_warning
     from .offline import simulate
-    from .preview import describe
+    from apf_gcs.core.preview import describe
     from .runlog import write_run
 
     p = config.parser("apf-gcs simulate", "Fly a mission offline against the AR Drone model.", config.SIMULATE)
@@ -70,7 +70,7 @@ def cmd_simulate(argv: list[str]) -> int:
 
 
 def cmd_missions(argv: list[str]) -> int:
-    from .mission import load_mission, packaged_missions
+    from apf_gcs.core.mission import load_mission, packaged_missions
 
     p = OneLineParser(prog="apf-gcs missions", description="List the packaged missions (fly one with --mission NAME).")
     p.parse_args(argv)

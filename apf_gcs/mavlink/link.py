@@ -1,10 +1,11 @@
-"""The MAVLink link: with ``peers`` (shared with apf-sim), the only module of
-apf_gcs that imports pymavlink.
+"""The MAVLink link: one connection, one reader, many subscribers, and one object
+per job for what is sent (``commands``, ``params``, ``setpoints``), as cflib's
+``Crazyflie`` composes its ``commander`` and ``param``.
 
 It hides pymavlink's rough edges (style.md, point 7):
 
-* MAVLink 2 is chosen with MAVLINK20 before the import, and the link never
-  switches protocol on a stranger's first byte.
+* MAVLink 2 is chosen once, in ``dialect``, and the link never switches
+  protocol on a stranger's first byte.
 * One reader drains the socket (``loop.add_reader``, never a blocking
   ``recv_match``) and fans every message out to any number of subscribers;
   nothing is silently dropped except by a full subscriber queue, and that is
@@ -13,14 +14,14 @@ It hides pymavlink's rough edges (style.md, point 7):
 * A UDP socket is read datagram by datagram through ``peers.DatagramPeers``:
   one parser per sender, pinned to the vehicle's peer; MAVLink 2 signing
   with ``signing_key``.
-* Every command waits for its COMMAND_ACK with a timeout and retries, and a
-  refusal raises :class:`CommandRejected` with ``.command`` and ``.result``.
+* Commands are sent here; their ACKs come back through the reader, and the
+  flight's transactions (``flight.commands``) wait, retry and judge them.
 * Both directions are written to a .tlog (8-byte big-endian microseconds,
   then the raw frame), the format mavlogdump.py and MAVExplorer read.
 
-Units and frames: MAVLink's integer units stay in here; what leaves this
-module is SI (m, m/s, rad, s) and NED exactly as the message has it: the
-conversion to ENU is done by the callers through ``frames``.
+Units and frames: what is sent is SI (m, m/s, rad, s) in MAVLink's frames
+(NED, FRD), as the callers converted it through ``core.frames``; ``decode``
+turns what comes in into telemetry events the same way.
 """
 
 from __future__ import annotations
@@ -28,7 +29,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import errno
-import os
 import socket
 import struct
 import time
@@ -38,30 +38,19 @@ from dataclasses import dataclass
 from typing import Any
 from pathlib import Path
 
-os.environ["MAVLINK20"] = "1"
-from pymavlink import mavutil  # noqa: E402
+from apf_gcs.core.argtypes import connection_string
+from apf_gcs.core.errors import ConfigError, LinkTimeout, VehicleUnreachable
 
-from . import telemetry as tm  # noqa: E402
-from .argtypes import connection_string  # noqa: E402
-from .peers import DatagramPeers, enable_signing, count_refusal  # noqa: E402
-from .stations import Stations  # noqa: E402
-from .errors import ConfigError, LinkTimeout, VehicleUnreachable  # noqa: E402
-
-mavlink = mavutil.mavlink
+from .dialect import connect, mavlink, mavutil
+from .peers import DatagramPeers, count_refusal, enable_signing
+from .stations import Stations
 
 # use vx, vy, vz and yaw_rate: ignore position, acceleration and yaw (1479)
 TYPE_MASK_VELOCITY_YAW_RATE = (mavlink.POSITION_TARGET_TYPEMASK_X_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_Y_IGNORE
                                | mavlink.POSITION_TARGET_TYPEMASK_Z_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_AX_IGNORE
                                | mavlink.POSITION_TARGET_TYPEMASK_AY_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_AZ_IGNORE
                                | mavlink.POSITION_TARGET_TYPEMASK_YAW_IGNORE)
-ARMED_FLAG = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
 UDP_RECEIVE_BUFFER_BYTES = 4 << 20
-PREARM_CHECK = mavlink.MAV_SYS_STATUS_PREARM_CHECK
-# EKF_STATUS_REPORT: a usable absolute horizontal position, and not the constant-position fallback
-EKF_POSITION_OK = mavlink.EKF_POS_HORIZ_ABS
-EKF_NO_POSITION = mavlink.EKF_CONST_POS_MODE
-# ESTIMATOR_STATUS (PX4)
-ESTIMATOR_POSITION_OK = mavlink.ESTIMATOR_POS_HORIZ_ABS
 
 
 def message_id(name: str) -> int:
@@ -159,6 +148,7 @@ class Link:
         self._batch_listeners: list[Callable[[], None]] = []
         self.peers: DatagramPeers | None = None
         self.stations: Stations | None = None
+        self.commands, self.params, self.setpoints = Commands(self.mav), Params(self.mav), Setpoints(self.mav)
         self.mav.set_send_callback(self._on_send)
 
     @classmethod
@@ -166,16 +156,16 @@ class Link:
                    tlog_path: Path | None = None, wanted_sysids: set[int] | None = None,
                    signing_key: bytes | None = None) -> Link:
         """Open a pymavlink connection string (udpin:, udpout:, udp:, tcp:, tcpin:, serial)."""
-        def connect():
-            return mavutil.mavlink_connection(url, source_system=source_system, source_component=source_component,
-                                              dialect="ardupilotmega", autoreconnect=True, retries=1)
+        def open_connection():
+            return connect(url, source_system=source_system, source_component=source_component,
+                           autoreconnect=True, retries=1)
 
         try:
             url = connection_string(url)
         except ValueError as exc:
             raise ConfigError(f"--connect {exc}") from None
         try:
-            conn = await asyncio.wait_for(asyncio.to_thread(connect), timeout_s)
+            conn = await asyncio.wait_for(asyncio.to_thread(open_connection), timeout_s)
         except TimeoutError:
             raise LinkTimeout(f"the connection {url}", timeout_s) from None
         except OSError as exc:
@@ -341,15 +331,41 @@ class Link:
     def heartbeat(self) -> None:
         self.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE)
 
-    def command_long(self, target_system: int, target_component: int, command: int, params, confirmation: int = 0
-                     ) -> None:
-        """COMMAND_LONG; its COMMAND_ACK comes back through the reader like any message."""
-        self.mav.command_long_send(target_system, target_component, command, confirmation, *params)
+
+class Commands:
+    """COMMAND_LONG; its COMMAND_ACK comes back through the reader like any message."""
+
+    def __init__(self, mav) -> None:
+        self._mav = mav
+
+    def send(self, target_system: int, target_component: int, command: int, params, confirmation: int = 0) -> None:
+        self._mav.command_long_send(target_system, target_component, command, confirmation, *params)
+
+
+class Params:
+    """Parameters by name: PARAM_REQUEST_READ and PARAM_SET; the answers are PARAM_VALUEs."""
+
+    def __init__(self, mav) -> None:
+        self._mav = mav
+
+    def request(self, target_system: int, target_component: int, name: str) -> None:
+        self._mav.param_request_read_send(target_system, target_component, name.encode("ascii"), -1)
+
+    def set(self, target_system: int, target_component: int, name: str, value: float) -> None:
+        self._mav.param_set_send(target_system, target_component, name.encode("ascii"), float(value),
+                                 mavlink.MAV_PARAM_TYPE_REAL32)
+
+
+class Setpoints:
+    """The setpoint messages, in MAVLink's frames (NED, FRD) as the caller converted them."""
+
+    def __init__(self, mav) -> None:
+        self._mav = mav
 
     def velocity_ned(self, target: int, time_boot_ms: int, v_ned_m_s, yaw_rate_ned_rad_s: float,
                      target_component: int = 1) -> None:
         """SET_POSITION_TARGET_LOCAL_NED: velocity plus yaw rate (type_mask 1479)."""
-        self.mav.set_position_target_local_ned_send(
+        self._mav.set_position_target_local_ned_send(
             time_boot_ms & 0xFFFFFFFF, target, target_component, mavlink.MAV_FRAME_LOCAL_NED,
             TYPE_MASK_VELOCITY_YAW_RATE, 0.0, 0.0, 0.0, *v_ned_m_s, 0.0, 0.0, 0.0, 0.0, yaw_rate_ned_rad_s)
 
@@ -357,64 +373,5 @@ class Link:
                  target_component: int = 1) -> None:
         """SET_ATTITUDE_TARGET, type_mask 0: the quaternion, roll and pitch rates 0,
         the yaw rate as feed-forward, and thrust (0.5 holds altitude on ArduPilot)."""
-        self.mav.set_attitude_target_send(time_boot_ms & 0xFFFFFFFF, target, target_component, 0, list(q_wxyz),
-                                          0.0, 0.0, body_yaw_rate_rad_s, thrust)
-
-
-# --- decoding: MAVLink's integer units into SI, NED kept ---------------------------
-
-def local_position(msg) -> tuple[tuple[float, float, float], tuple[float, float, float], float]:
-    """LOCAL_POSITION_NED: (position NED m, velocity NED m/s, time s)."""
-    return (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz), msg.time_boot_ms / 1000.0
-
-
-def global_position(msg) -> tuple[float, float, float, tuple[float, float, float], float]:
-    """GLOBAL_POSITION_INT: (lat_deg, lon_deg, alt_m MSL, velocity NED m/s, time s)."""
-    return (msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0, (msg.vx / 100.0, msg.vy / 100.0, msg.vz / 100.0),
-            msg.time_boot_ms / 1000.0)
-
-
-def follow_target(msg) -> tuple[float, float, float, tuple[float, float, float] | None, float]:
-    """FOLLOW_TARGET: (lat_deg, lon_deg, alt_m MSL, velocity NED m/s or None, time s)."""
-    has_vel = bool(msg.est_capabilities & 0b10)
-    return (msg.lat / 1e7, msg.lon / 1e7, float(msg.alt), tuple(msg.vel) if has_vel else None, msg.timestamp / 1000.0)
-
-
-def home_position(msg) -> tuple[float, float, float]:
-    """HOME_POSITION: (lat_deg, lon_deg, alt_m MSL)."""
-    return msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0
-
-
-def decode(msg) -> tm.Event | None:
-    """A pymavlink message as a telemetry event (SI units, NED kept), or None for a
-    message the flight does not read."""
-    kind = msg.get_type()
-    if kind == "LOCAL_POSITION_NED":
-        p, v, _ = local_position(msg)
-        return tm.LocalPosition(msg.time_boot_ms, p, v)
-    if kind == "ATTITUDE":
-        return tm.Attitude(msg.time_boot_ms, msg.yaw)
-    if kind == "HEARTBEAT":
-        return tm.Heartbeat(msg.type, msg.autopilot, msg.custom_mode, bool(msg.base_mode & ARMED_FLAG),
-                            msg.system_status)
-    if kind == "SYS_STATUS":
-        return tm.SysStatus(bool(msg.onboard_control_sensors_health & PREARM_CHECK))
-    if kind == "EKF_STATUS_REPORT":
-        return tm.EstimatorStatus(bool(msg.flags & EKF_POSITION_OK) and not msg.flags & EKF_NO_POSITION)
-    if kind == "ESTIMATOR_STATUS":
-        return tm.EstimatorStatus(bool(msg.flags & ESTIMATOR_POSITION_OK))
-    if kind == "EXTENDED_SYS_STATE":
-        return tm.LandedState(msg.landed_state)
-    if kind == "STATUSTEXT":
-        text = msg.text if isinstance(msg.text, str) else bytes(msg.text).decode("ascii", "replace")
-        return tm.StatusText(msg.severity, text.rstrip("\x00").strip())
-    if kind == "COMMAND_ACK":
-        return tm.CommandAck(msg.command, msg.result)
-    if kind == "HOME_POSITION":
-        return tm.HomePosition(*home_position(msg))
-    if kind == "PARAM_VALUE":
-        name = msg.param_id if isinstance(msg.param_id, str) else bytes(msg.param_id).decode("ascii", "replace")
-        return tm.ParamValue(name.rstrip("\x00"), msg.param_value)
-    if kind == "AUTOPILOT_VERSION":
-        return tm.AutopilotVersion(msg.flight_sw_version)
-    return None
+        self._mav.set_attitude_target_send(time_boot_ms & 0xFFFFFFFF, target, target_component, 0, list(q_wxyz),
+                                           0.0, 0.0, body_yaw_rate_rad_s, thrust)

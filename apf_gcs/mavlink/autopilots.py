@@ -23,16 +23,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .link import mavlink, mavutil
-
-ARDUPILOT_MODES: dict[str, int] = {name: number for number, name in mavutil.mode_mapping_acm.items()}
-
-
-def px4_custom_mode(name: str) -> int:
-    """PX4's HEARTBEAT custom_mode of a mode name of pymavlink's ``px4_map``:
-    the main mode in bits 16-23, the sub-mode in bits 24-31."""
-    _, main, sub = mavutil.px4_map[name]
-    return (main << 16) | (sub << 24)
+from .dialect import ARDUCOPTER_MODES as ARDUPILOT_MODES
+from .dialect import mavlink, mavutil, px4_custom_mode, px4_main_sub, px4_mode_name
 
 
 @dataclass(frozen=True)
@@ -53,7 +45,7 @@ class Profile:
     def mode_number(self, name: str) -> int:
         """custom_mode of a mode name."""
         if self.autopilot_id == mavlink.MAV_AUTOPILOT_PX4:
-            return px4_custom_mode(name)
+            return px4_custom_mode(*px4_main_sub(name))
         return ARDUPILOT_MODES[name]
 
     def mode_name(self, custom_mode: int | None) -> str:
@@ -61,16 +53,14 @@ class Profile:
         if custom_mode is None:
             return "-"
         if self.autopilot_id == mavlink.MAV_AUTOPILOT_PX4:
-            name = mavutil.interpret_px4_mode(0, custom_mode)
-            return name if name and not name.startswith("Unknown") else str(custom_mode)
+            return px4_mode_name(custom_mode) or str(custom_mode)
         return mavutil.mode_mapping_acm.get(custom_mode, str(custom_mode))
 
     def set_mode_params(self, name: str) -> tuple[float, ...]:
         """MAV_CMD_DO_SET_MODE's params 1-3 for a mode name."""
         flag = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
         if self.autopilot_id == mavlink.MAV_AUTOPILOT_PX4:
-            _, main, sub = mavutil.px4_map[name]
-            return (flag, main, sub)
+            return (flag, *px4_main_sub(name))
         return (flag, ARDUPILOT_MODES[name], 0)
 
 

@@ -18,24 +18,25 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
-from . import link as L
-from .errors import ApfError, SimulatorExited
-from .flight import (SETPOINT_COLUMNS, WALL_FLOOR_S, Flight, FlightConfig, LogRow, Outcome, Phase, Say, SendAttitude,
-                     SendCommand, SendHeartbeat, SendParamRead, SendVelocity, wall_timeout_s)
-from .metrics import LOG_COLUMNS
-from .preview import describe
-from .runlog import CsvStream, RowLog
+from apf_gcs.core.errors import ApfError, SimulatorExited
+from apf_gcs.core.metrics import LOG_COLUMNS
+from apf_gcs.mavlink import link as L
+from apf_gcs.mavlink.decode import decode
 
-__all__ = ["LIVE_COLUMNS", "Session", "write_logs", "FlightConfig", "wall_timeout_s", "WALL_FLOOR_S"]
+from .actions import (SETPOINT_COLUMNS, SETPOINTS, LogRow, Outcome, Say, SendAttitude, SendCommand, SendHeartbeat,
+                      SendParamRead, SendVelocity)
+from .config import FlightConfig
+from .machine import Flight, Phase
+from .rowlog import CsvStream, RowLog
+
+__all__ = ["LIVE_COLUMNS", "Session"]
 
 # sp_sent: 1 if the setpoint went out, 0 if a newer one of the same read replaced it
 LIVE_COLUMNS = LOG_COLUMNS + ("vehicle_time_ms", *SETPOINT_COLUMNS, "sp_sent", "rx_to_tx_ms", "tx_mono_s")
 TICK_S = 0.02  # wall seconds between the machine's ticks
-SETPOINTS = (SendVelocity, SendAttitude)
 FLUSH_VEHICLE_MS = 1000.0  # the CSV and .tlog are flushed every vehicle second (and every LOG_WALL_S)
 LOG_WALL_S = 0.5
 SUMMARY_WALL_S = 2.0  # the summary so far is rewritten this often (a kill -9 leaves it)
@@ -72,7 +73,7 @@ class Session:
         """A listener on the reader: every message of the vehicle's system, decoded."""
         if r.sysid != self.cfg.vehicle_sysid:
             return
-        ev = L.decode(r.msg)
+        ev = decode(r.msg)
         if ev is not None:
             self.flight.handle(ev, r.sysid, r.compid, r.rx_mono_s)
 
@@ -97,10 +98,11 @@ class Session:
                 f.stats["setpoints_superseded"] += 1  # computed from an older position of the same read
                 sent = 0.0
             elif isinstance(a, SendVelocity):
-                self.link.velocity_ned(sysid, a.time_boot_ms, a.velocity_ned_m_s, a.yaw_rate_ned_rad_s, compid)
+                self.link.setpoints.velocity_ned(sysid, a.time_boot_ms, a.velocity_ned_m_s, a.yaw_rate_ned_rad_s,
+                                                 compid)
                 sent = 1.0
             elif isinstance(a, SendAttitude):
-                self.link.attitude(sysid, a.time_boot_ms, a.q_wxyz, a.body_yaw_rate_rad_s, a.thrust, compid)
+                self.link.setpoints.attitude(sysid, a.time_boot_ms, a.q_wxyz, a.body_yaw_rate_rad_s, a.thrust, compid)
                 sent = 1.0
             elif isinstance(a, LogRow):
                 tx = time.monotonic()
@@ -110,11 +112,11 @@ class Session:
                     self._flushed_vehicle_ms = vehicle_ms
                     self.flush_logs()
             elif isinstance(a, SendCommand):
-                self.link.command_long(sysid, compid, a.command, a.params, a.confirmation)
+                self.link.commands.send(sysid, compid, a.command, a.params, a.confirmation)
             elif isinstance(a, SendHeartbeat):
                 self.link.heartbeat()
             elif isinstance(a, SendParamRead):
-                self.link.mav.param_request_read_send(sysid, compid, a.name.encode("ascii"), -1)
+                self.link.params.request(sysid, compid, a.name)
             elif isinstance(a, Say):
                 if a.warning or not self.quiet:
                     self._print_line(f"apf-gcs: {a.text}")
@@ -216,57 +218,3 @@ class Session:
             self.flush_logs()
             return self.csv.read(len(LIVE_COLUMNS))
         return self.rows.array()
-
-
-def progress_summary(session: Session, name: str) -> dict[str, Any]:
-    """What a summary says before the metrics: the end so far ("in flight" until there is one)."""
-    f = session.flight
-    return {"mission": name, "end_reason": session.end_reason if f.outcome is not None else "in flight",
-            "phase": f.phase.value, "autopilot": f.profile.name if f.profile is not None else None,
-            "autopilot_version": f.v.version, "output": f.cfg.output, "law": f.cfg.law_name,
-            "airframe": f.airframe if f.cfg.output == "attitude" else None,
-            "final_mode": f.mode_name, "final_armed": f.v.armed, "rows": (session.csv.written if session.csv
-                                                                          else len(session.rows)),
-            "flight_stats": dict(f.stats), "target_stats": dict(session.target.stats),
-            "link_stats": dict(session.link.stats), **station_stats(session.link)}
-
-
-def write_logs(session: Session, log_dir: Path, name: str, tracking_from_s: float) -> dict:
-    """The CSV, the figure and the summary of a flight; returns the summary."""
-    from .metrics import metrics, window_warning
-    from .runlog import write_figure
-
-    log = session.log_array()
-    f = session.flight
-    summary = progress_summary(session, name)
-    if session.csv is not None:
-        session.csv.close()
-        summary["csv"] = str(session.csv.path)
-    if len(log):
-        cfg, law = session.cfg, session.cfg.law
-        flown = f"{f.profile.name} in {f.profile.tracking_mode}" if f.profile is not None else "the vehicle"
-        output = f"{cfg.output} output" + (f" ({f.airframe})" if cfg.output == "attitude" else "")
-        title = f"{name}: {flown}, {output}, {describe(cfg.law_name, law, cfg.preview)}, speed-up {cfg.speedup:g}"
-        png_path = write_figure(log_dir, name, log, tracking_from_s, title, session.figure_format)
-        m = metrics(log[:, : len(LOG_COLUMNS)], tracking_from_s)
-        if (warning := window_warning(m, tracking_from_s)) is not None:
-            print(f"apf-gcs: warning: {warning}", file=sys.stderr)
-            summary["metrics_warning"] = warning
-        lat = log[:, LIVE_COLUMNS.index("rx_to_tx_ms")]
-        summary.update(m.as_dict())
-        summary.update(png=str(png_path), latency_ms_median=float(np.median(lat)),
-                       latency_ms_p99=float(np.percentile(lat, 99)))
-    # steps: the log's control steps (as offline); setpoints: the tracking setpoints computed, of which
-    # setpoints_sent went out (a newer one of the same read replaces the rest: the CSV's sp_sent)
-    summary.update(setpoints=f.stats["setpoints"],
-                   setpoints_sent=f.stats["setpoints"] - f.stats["setpoints_superseded"],
-                   hold_setpoints=f.stats["hold_setpoints"])
-    if session.link.tlog:
-        summary["tlog"] = str(session.link.tlog.path)
-    return summary
-
-
-def station_stats(link) -> dict:
-    """The ``--out`` stations' counters, when there are stations."""
-    stations = getattr(link, "stations", None)
-    return {"station_stats": {"urls": stations.urls, **stations.stats}} if stations is not None else {}

@@ -20,12 +20,12 @@ from pathlib import Path
 from typing import Any
 
 
-from .argtypes import OneLineParser, connection_string, in_range, number
-from .errors import ConfigError
-from .fence import Fence
-from .law import LawParams, VehicleScales
-from .preview import LAWS, PreviewParams
-from .mission import parse_yaml, read_bounded
+from apf_gcs.core.argtypes import OneLineParser, connection_string, in_range, number
+from apf_gcs.core.errors import ConfigError
+from apf_gcs.core.fence import Fence
+from apf_gcs.core.law import LawParams, VehicleScales
+from apf_gcs.core.preview import LAWS, PreviewParams
+from apf_gcs.core.mission import parse_yaml, read_bounded
 
 FLY, SIMULATE = "fly", "simulate"
 BOTH = frozenset({FLY, SIMULATE})
@@ -79,7 +79,7 @@ def _sender(text: str) -> tuple[str, int | None]:
 
 def _sim_param(text: str) -> str:
     """NAME=VALUE for the bundled apf-sim, checked against its own table."""
-    from apf_sim.vehicle import default_params  # the controller launches the bundled simulator
+    from apf_gcs.core.models.simparams import default_params
 
     name, sep, value = text.partition("=")
     params = default_params()
@@ -360,7 +360,7 @@ def fence_of(values: dict[str, Any]) -> Fence:
 
 def k_v_of(values: dict[str, Any]) -> float:
     """The velocity loop's gain: as given, or the law's own default."""
-    from .airframe import for_law
+    from apf_gcs.core.airframe import for_law
 
     if values.get("k_v_1_s") is not None:
         return float(values["k_v_1_s"])
@@ -368,7 +368,7 @@ def k_v_of(values: dict[str, Any]) -> float:
 
 
 def multirotor_of(values: dict[str, Any]):
-    from .airframe import MultirotorParams
+    from apf_gcs.core.airframe import MultirotorParams
 
     try:
         return MultirotorParams(k_v_1_s=k_v_of(values), tilt_max_deg=values["tilt_max_deg"])
@@ -432,7 +432,7 @@ def markdown_table() -> str:
 
 
 def parser(prog: str, description: str, scope: str) -> OneLineParser:
-    from . import __version__
+    from apf_gcs import __version__
 
     p = OneLineParser(prog=prog, description=description)
     p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")

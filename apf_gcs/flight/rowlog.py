@@ -1,4 +1,5 @@
-"""Writing a run: the control-loop CSV and its figure."""
+"""The control loop's rows while a flight runs: held in a flat array of doubles, and
+streamed to a CSV as they come (so a killed process loses at most a second)."""
 
 from __future__ import annotations
 
@@ -7,18 +8,6 @@ from array import array
 from pathlib import Path
 
 import numpy as np
-
-from .figures import plot_runs
-from .metrics import COL, LOG_COLUMNS
-
-
-def write_csv(path: Path, log: np.ndarray, columns: tuple[str, ...] = LOG_COLUMNS) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("w", newline="", encoding="utf-8") as f:
-        w = csv.writer(f)
-        w.writerow(columns)
-        w.writerows([repr(float(v)) for v in row] for row in log)  # full precision: timestamps need it
-    return path
 
 
 class RowLog:
@@ -83,19 +72,3 @@ class CsvStream:
         if self.written == 0:
             return np.empty((0, n_columns))
         return np.loadtxt(self.path, delimiter=",", skiprows=1, ndmin=2)
-
-
-def write_figure(outdir: Path, name: str, log: np.ndarray, tracking_from_s: float, title: str | None = None,
-                 fmt: str = "png") -> Path:
-    """``<outdir>/<name>.<fmt>`` from a log whose first columns are LOG_COLUMNS."""
-    target = log[:, [COL["target_e_m"], COL["target_n_m"], COL["target_u_m"]]]
-    drone = log[:, [COL["drone_e_m"], COL["drone_n_m"], COL["drone_u_m"]]]
-    return plot_runs(Path(outdir) / f"{name}.{fmt}", title or f"{name}: target and drone", log[:, COL["t_s"]],
-                     target, [drone], [log[:, COL["error_m"]]], ["drone"], tracking_from_s)
-
-
-def write_run(outdir: Path, name: str, log: np.ndarray, tracking_from_s: float, title: str | None = None,
-              columns: tuple[str, ...] = LOG_COLUMNS, fmt: str = "png") -> tuple[Path, Path]:
-    """``<outdir>/<name>.csv`` and the figure ``<outdir>/<name>.<fmt>``."""
-    csv_path = write_csv(Path(outdir) / f"{name}.csv", log, columns)
-    return csv_path, write_figure(outdir, name, log, tracking_from_s, title, fmt)

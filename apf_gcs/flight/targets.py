@@ -36,10 +36,10 @@ from collections import Counter
 from dataclasses import dataclass
 from typing import Protocol
 
-from . import frames
-from .argtypes import strict_float
-from .frames import Vec3
-from .mission import Trajectory
+from apf_gcs.core import frames
+from apf_gcs.core.argtypes import strict_float
+from apf_gcs.core.frames import Vec3
+from apf_gcs.core.mission import Trajectory
 
 MAX_SPEED_M_S = 30.0
 
@@ -295,7 +295,7 @@ class LpsTarget(_FeedTarget):
         try:
             transport, _ = await loop.create_datagram_endpoint(Proto, local_addr=(self.host, self.port))
         except (OSError, OverflowError) as exc:
-            from .errors import ConfigError
+            from apf_gcs.core.errors import ConfigError
 
             raise ConfigError(f"cannot listen for the LPS feed on {self.host}:{self.port}: "
                               f"{getattr(exc, 'strerror', None) or exc}") from None
@@ -368,7 +368,7 @@ class MavlinkTarget(_FeedTarget):
         self.home = (lat_deg, lon_deg, alt_m)
 
     def on_message(self, msg) -> None:
-        from . import link as L
+        from apf_gcs.mavlink import decode as L
 
         kind = msg.get_type()
         if self.prefer != "auto" and kind != self.prefer:

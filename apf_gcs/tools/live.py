@@ -20,9 +20,10 @@ import time
 from pathlib import Path
 from typing import Any
 
-from . import __version__, config
-from .errors import ApfError, ConfigError, PilotTookOver
-from .peers import signing_key
+from apf_gcs import __version__
+from . import config
+from apf_gcs.core.errors import ApfError, ConfigError, PilotTookOver
+from apf_gcs.mavlink.peers import signing_key
 
 
 def build_parser():
@@ -79,11 +80,14 @@ async def fly(mission: str | Path | None = None, **options: Any) -> dict:
 async def run_flight(values: dict[str, Any]) -> tuple[int, dict]:
     """Fly with a resolved configuration; returns (exit code, summary). Writes the
     logs and summary.json whatever the outcome."""
-    from .link import Link
-    from .mission import load_mission
-    from .session import FlightConfig, Session, progress_summary, wall_timeout_s, write_logs
-    from .stations import Stations
-    from .targets import LpsTarget, MavlinkTarget, MissionTarget, Offset, TargetSource
+    from apf_gcs.mavlink.link import Link
+    from apf_gcs.core.mission import load_mission
+    from apf_gcs.flight.config import FlightConfig, wall_timeout_s
+    from apf_gcs.flight.session import Session
+
+    from .summary import progress_summary, write_logs
+    from apf_gcs.mavlink.stations import Stations
+    from apf_gcs.flight.targets import LpsTarget, MavlinkTarget, MissionTarget, Offset, TargetSource
 
     v = values
     law, scales = config.law_of(v)
@@ -187,8 +191,8 @@ def link_key(v: dict[str, Any]) -> bytes | None:
 
 async def check_command(values: dict[str, Any]) -> int:
     """``apf-gcs --check``: the readiness table; 0 if ready, 4 if not, 3 with no vehicle."""
-    from .check import CHECK_LISTEN_S, check, table
-    from .link import Link
+    from apf_gcs.flight.check import CHECK_LISTEN_S, check, table
+    from apf_gcs.mavlink.link import Link
 
     v = values
     url = v["connect"] or "udpin:127.0.0.1:0"

@@ -24,19 +24,15 @@ main link.
 from __future__ import annotations
 
 import contextlib
-import os
 from collections import Counter
 from collections.abc import Iterable
 from typing import Any
 
-os.environ.setdefault("MAVLINK20", "1")  # MAVLink 2, before pymavlink is imported
-from pymavlink import mavutil  # noqa: E402
+from apf_gcs.core.argtypes import connection_string
+from apf_gcs.core.errors import ConfigError
 
-from .argtypes import connection_string  # noqa: E402
-from .errors import ConfigError  # noqa: E402
-from .peers import enable_signing  # noqa: E402
-
-mavlink = mavutil.mavlink
+from .dialect import connect, mavlink
+from .peers import enable_signing
 FORWARD_LINK_ID = 1  # the signing link id of frames signed on for a station (the flight's own use 0)
 MAX_STATIONS = 8
 
@@ -67,7 +63,7 @@ class Stations:
                     raise ConfigError(f"{flag} {url}: a station is reached over UDP or TCP (udpout:HOST:PORT, "
                                       f"udpin:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT)")
                 try:
-                    conn = mavutil.mavlink_connection(url, dialect="ardupilotmega", autoreconnect=True, retries=0)
+                    conn = connect(url, autoreconnect=True, retries=0)
                 except OSError as exc:
                     raise ConfigError(f"{flag} {url}: cannot open: {exc.strerror or exc}") from None
                 except (ValueError, OverflowError) as exc:

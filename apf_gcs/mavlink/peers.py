@@ -25,19 +25,15 @@ each sender a client that gets everything sent. Here instead:
 from __future__ import annotations
 
 import hashlib
-import os
 import socket
 import time
 from collections import Counter
 from pathlib import Path
 from typing import Any
 
-os.environ.setdefault("MAVLINK20", "1")  # MAVLink 2, before pymavlink is imported
-from pymavlink import mavutil  # noqa: E402
+from apf_gcs.core.errors import ConfigError
 
-from .errors import ConfigError  # noqa: E402
-
-mavlink = mavutil.mavlink
+from .dialect import mavlink
 MAX_DATAGRAM_BYTES = 65535
 KEY_BYTES = 32
 EPOCH_2015_S = 1420070400  # MAVLink signing timestamps count 10 us from 2015-01-01

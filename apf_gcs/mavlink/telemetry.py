@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .frames import Vec3
+from apf_gcs.core.frames import Vec3
 
 
 @dataclass(frozen=True, slots=True)

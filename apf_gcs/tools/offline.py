@@ -13,20 +13,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from apf_sim import autopilot
-from apf_sim.model import PSI, ArDroneModel, ModelParams
-from apf_sim.wind import wind_step
+from apf_gcs.core.models import onboard as autopilot
+from apf_gcs.core.models.ardrone import PSI, ArDroneModel, ModelParams
+from apf_gcs.core.models.wind import wind_step
 
-from . import frames
-from .argtypes import require_non_negative
-from .airframe import MultirotorParams, for_law
-from .fence import Fence
-from .frames import Vec3
-from .law import BatchParams, LawOutput, LawParams, VehicleScales, track_batch
-from .metrics import Metrics, log_row, metrics
-from .mission import Trajectory
-from .preview import PreviewParams, TrackingLaw
-from .targets import VelocityEstimator
+from apf_gcs.core import frames
+from apf_gcs.core.argtypes import require_non_negative
+from apf_gcs.core.airframe import MultirotorParams, for_law
+from apf_gcs.core.fence import Fence
+from apf_gcs.core.frames import Vec3
+from apf_gcs.core.law import BatchParams, LawOutput, LawParams, VehicleScales, track_batch
+from apf_gcs.core.metrics import Metrics, log_row, metrics
+from apf_gcs.core.mission import Trajectory
+from apf_gcs.core.preview import PreviewParams, TrackingLaw
+from apf_gcs.flight.targets import VelocityEstimator
 
 
 @dataclass(frozen=True)
@@ -210,9 +210,9 @@ def _simulate_rigid_body(traj: Trajectory, tracker: _Tracker, control_period_s: 
     at every model step)."""
     from dataclasses import replace
 
-    from apf_sim.rigidbody import Demand, RigidBodyModel
+    from apf_gcs.core.models.rigidbody import Demand, RigidBodyModel
 
-    from .airframe import MultirotorStage
+    from apf_gcs.core.airframe import MultirotorStage
 
     sub = _substeps(control_period_s, model_step_s)
     rb = RigidBodyModel(model_step_s)

@@ -7,8 +7,8 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from .figures import plot_runs
-from .law import LawParams
-from .mission import Trajectory, load_mission, packaged_missions
+from apf_gcs.core.law import LawParams
+from apf_gcs.core.mission import Trajectory, load_mission, packaged_missions
 from .offline import simulate_batch
 
 MISSIONS_DIR = packaged_missions()["rectangle"].parent  # the packaged missions: works from a wheel

@@ -29,7 +29,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import expm
+from scipy.signal import cont2discrete
 
 N_LIN = 9
 TH1, TH2, U, PH1, PH2, V, PSI, W1, Z = range(N_LIN)
@@ -103,12 +103,10 @@ def angle_outputs(p: ModelParams) -> tuple[np.ndarray, np.ndarray]:
 
 
 def zoh(a: np.ndarray, b: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact zero-order-hold discretisation: expm of the augmented matrix."""
+    """The exact zero-order-hold discretisation (Ad, Bd), by scipy's ``cont2discrete``."""
     n, m = b.shape
-    aug = np.zeros((n + m, n + m))
-    aug[:n, :n], aug[:n, n:] = a, b
-    e = expm(aug * dt_s)
-    return e[:n, :n], e[:n, n:]
+    ad, bd, *_ = cont2discrete((a, b, np.zeros((1, n)), np.zeros((1, m))), dt_s, method="zoh")
+    return ad, bd
 
 
 @dataclass(frozen=True, slots=True)

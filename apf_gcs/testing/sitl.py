@@ -20,10 +20,9 @@ import threading
 import time
 from pathlib import Path
 
-os.environ["MAVLINK20"] = "1"
-from pymavlink import mavutil  # noqa: E402
+from apf_gcs.mavlink.dialect import connect, mavutil
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]  # the repository (this file is apf_gcs/testing/sitl.py)
 SHARED = ROOT.parent / "shared"
 
 
@@ -79,6 +78,8 @@ def start(kind: str, speedup: int, instance: int, observer: bool = False):
     out = log.open("w")
     if kind == "ardupilot":
         binary = ardupilot_binary()
+        if binary is None:
+            raise FileNotFoundError(why_missing("ardupilot"))
         script = binary.parent / "start.sh"
         cmd = [str(script), str(speedup), str(instance)] if script.exists() else [
             str(binary), "--model", "+", "--speedup", str(speedup), "-I", str(instance), "-w",
@@ -143,7 +144,7 @@ class Observer:
     thread, remembers the newest message of each type, and can send."""
 
     def __init__(self, url: str, sysid: int = 1) -> None:
-        self.conn = mavutil.mavlink_connection(url, source_system=250, source_component=190, dialect="ardupilotmega")
+        self.conn = connect(url, source_system=250, source_component=190)
         self.sysid = sysid
         self.last: dict[str, object] = {}
         self.modes: list[int] = []  # the autopilot's custom_mode, each change

@@ -20,9 +20,13 @@ import contextlib
 import time
 from dataclasses import dataclass
 
-from . import telemetry as tm
-from .autopilots import Profile, autopilot_name, profile_for, version_text
-from .link import Link, decode, mavlink, message_id
+from apf_gcs.mavlink import telemetry as tm
+from apf_gcs.mavlink.autopilots import Profile, autopilot_name, profile_for
+from apf_gcs.mavlink.dialect import mavlink
+from apf_gcs.mavlink.decode import decode
+from apf_gcs.mavlink.link import Link, message_id
+
+from .vehicle import VehicleState
 
 OK, NOT_READY, INFO = "ok", "NOT READY", "info"
 MULTICOPTERS = {mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_TYPE_HEXAROTOR, mavlink.MAV_TYPE_OCTOROTOR,
@@ -54,20 +58,32 @@ class Row:
 
 
 class Readiness:
-    """What the vehicle has shown, and the verdict on it at a time ``now`` (monotonic s)."""
+    """What the vehicle has shown (the flight's own ``VehicleState``), and the verdict on it
+    at a time ``now`` (monotonic s)."""
 
-    def __init__(self, sysid: int) -> None:
+    def __init__(self, sysid: int, compid: int | None = None) -> None:
         self.sysid = sysid
-        self.compid: int | None = None
-        self.heartbeat: tm.Heartbeat | None = None
-        self.prearm_ok: bool | None = None
-        self.estimator_ok: bool | None = None
-        self.position_rx_s = -1e9
-        self.home: tm.HomePosition | None = None
-        self.version: str | None = None
-        self.params: dict[str, float] = {}
-        self.last_text = ""
-        self.prearm_text = ""  # the newest STATUSTEXT about a pre-arm check
+        self.v = VehicleState(wanted_compid=compid)
+
+    @property
+    def heartbeat(self) -> tm.Heartbeat | None:
+        return self.v.heartbeat
+
+    @property
+    def compid(self) -> int | None:
+        return self.v.compid
+
+    @property
+    def prearm_ok(self) -> bool | None:
+        return self.v.prearm_ok
+
+    @property
+    def version(self) -> str | None:
+        return self.v.version
+
+    @property
+    def params(self) -> dict[str, float]:
+        return {n: self.v.params[n] for n in self.wanted_params() if n in self.v.params}
 
     @property
     def profile(self) -> Profile | None:
@@ -79,31 +95,7 @@ class Readiness:
             if p is not None else ()
 
     def handle(self, ev: tm.Event, compid: int, now: float) -> None:
-        if isinstance(ev, tm.Heartbeat):
-            if ev.mav_type in (mavlink.MAV_TYPE_GCS, mavlink.MAV_TYPE_ONBOARD_CONTROLLER) or \
-                    ev.autopilot == mavlink.MAV_AUTOPILOT_INVALID:
-                return  # not the autopilot (a camera, a companion, another GCS)
-            if self.compid is None:
-                self.compid = compid
-            if compid == self.compid:
-                self.heartbeat = ev
-        elif isinstance(ev, tm.SysStatus):
-            self.prearm_ok = ev.prearm_ok
-        elif isinstance(ev, tm.EstimatorStatus):
-            self.estimator_ok = ev.position_ok
-        elif isinstance(ev, tm.LocalPosition):
-            self.position_rx_s = now
-        elif isinstance(ev, tm.HomePosition):
-            self.home = ev
-        elif isinstance(ev, tm.AutopilotVersion):
-            self.version = version_text(ev.flight_sw_version)
-        elif isinstance(ev, tm.ParamValue):
-            if ev.name in self.wanted_params():
-                self.params[ev.name] = ev.value
-        elif isinstance(ev, tm.StatusText):
-            self.last_text = ev.text
-            if "prearm" in ev.text.lower().replace("-", ""):
-                self.prearm_text = ev.text
+        self.v.update(ev, compid, now)
 
     def complete(self, optional_too: bool) -> bool:
         """What the verdict needs has been answered (the check can stop listening early);
@@ -138,23 +130,24 @@ class Readiness:
         rows.append(Row("pre-arm checks", {True: OK, False: NOT_READY, None: NOT_READY}[self.prearm_ok],
                         {True: "passed (SYS_STATUS)", False: "failing (SYS_STATUS)" + self._why(),
                          None: "no SYS_STATUS"}[self.prearm_ok]))
-        fresh = now - self.position_rx_s <= POSITION_FRESH_S
+        fresh = now - self.v.position_rx_s <= POSITION_FRESH_S
         rows.append(Row("position estimate", OK if fresh else NOT_READY,
                         "LOCAL_POSITION_NED flowing" if fresh else "no LOCAL_POSITION_NED"))
         est = "EKF_STATUS_REPORT" if p.name == "ArduPilot" else "ESTIMATOR_STATUS"
-        rows.append(Row("estimator", {True: OK, False: NOT_READY, None: INFO}[self.estimator_ok],
+        est_ok, home = self.v.estimator_ok, self.v.home
+        rows.append(Row("estimator", {True: OK, False: NOT_READY, None: INFO}[est_ok],
                         {True: f"absolute horizontal position ({est})", False: f"no absolute position ({est})",
-                         None: f"{est} not sent"}[self.estimator_ok]))
-        rows.append(Row("home", INFO, f"{self.home.lat_deg:.6f}, {self.home.lon_deg:.6f}, {self.home.alt_m:.1f} m"
-                        if self.home else "not reported yet"))
+                         None: f"{est} not sent"}[est_ok]))
+        rows.append(Row("home", INFO, f"{home.lat_deg:.6f}, {home.lon_deg:.6f}, {home.alt_m:.1f} m"
+                        if home else "not reported yet"))
         for name in self.wanted_params():
             rows.append(self._param_row(name, p, rate_hz))
-        if self.last_text:
-            rows.append(Row("vehicle says", INFO, self.last_text))
+        if self.v.last_text:
+            rows.append(Row("vehicle says", INFO, self.v.last_text))
         return rows
 
     def _why(self) -> str:
-        return f": {self.prearm_text}" if self.prearm_text else ""
+        return f": {self.v.prearm_text}" if self.v.prearm_text else ""
 
     def _param_row(self, name: str, p: Profile, rate_hz: float) -> Row:
         value = self.params.get(name)
@@ -189,11 +182,9 @@ async def check(link: Link, sysid: int, compid: int | None, rate_hz: float, list
     LinkTimeout after it), then listens until everything is answered, at least
     a second and at most ``listen_s`` (wall).
     """
-    from .errors import LinkTimeout
+    from apf_gcs.core.errors import LinkTimeout
 
-    r = Readiness(sysid)
-    if compid is not None:
-        r.compid = compid
+    r = Readiness(sysid, compid)
 
     def on_message(rx) -> None:
         if rx.sysid != sysid:
@@ -215,7 +206,7 @@ async def check(link: Link, sysid: int, compid: int | None, rate_hz: float, list
         target = r.compid or 1
 
         def ask(command: int, *params: float) -> None:  # no ACK awaited: a lost one is asked again
-            link.command_long(sysid, target, command, tuple(params) + (0.0,) * (7 - len(params)))
+            link.commands.send(sysid, target, command, tuple(params) + (0.0,) * (7 - len(params)))
 
         for name, hz in (("SYS_STATUS", 2.0), ("LOCAL_POSITION_NED", rate_hz),
                          ("EKF_STATUS_REPORT" if r.profile is not None and r.profile.name == "ArduPilot"
@@ -226,18 +217,18 @@ async def check(link: Link, sysid: int, compid: int | None, rate_hz: float, list
             now = time.monotonic()
             listened = now - heard
             answered = r.complete(optional_too=True) or (listened >= OPTIONAL_WAIT_S and r.complete(optional_too=False))
-            if listened >= listen_s or (answered and listened >= 1.0 and now - r.position_rx_s <= POSITION_FRESH_S):
+            if listened >= listen_s or (answered and listened >= 1.0 and now - r.v.position_rx_s <= POSITION_FRESH_S):
                 return r
             if now >= next_ask:  # ask again each second for what is still unanswered
                 next_ask = now + 1.0
                 link.heartbeat()
-                if r.version is None:
+                if r.v.version is None:
                     ask(mavlink.MAV_CMD_REQUEST_MESSAGE, message_id("AUTOPILOT_VERSION"))
-                if r.home is None:
+                if r.v.home is None:
                     ask(mavlink.MAV_CMD_REQUEST_MESSAGE, message_id("HOME_POSITION"))
                 for name in r.wanted_params():
                     if name not in r.params:
-                        link.mav.param_request_read_send(sysid, target, name.encode("ascii"), -1)
+                        link.params.request(sysid, target, name)
             await asyncio.sleep(0.05)
     finally:
         reader.cancel()

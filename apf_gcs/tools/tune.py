@@ -33,9 +33,9 @@ from typing import Any
 import numpy as np
 
 from . import config
-from .argtypes import in_range
-from .errors import ConfigError
-from .mission import Trajectory, load_mission
+from apf_gcs.core.argtypes import in_range
+from apf_gcs.core.errors import ConfigError
+from apf_gcs.core.mission import Trajectory, load_mission
 from .offline import Disturbances, simulate
 
 METRICS = {"rms": "rms_error_m", "p95": "p95_error_m", "peak": "max_horizontal_error_m"}

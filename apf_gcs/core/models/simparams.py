@@ -1,0 +1,47 @@
+"""The simulated vehicle's parameters: names (at most 16 characters, as MAVLink's
+PARAM_VALUE carries them), defaults, ranges and meanings.
+
+apf-sim owns them (PARAM_REQUEST_READ, PARAM_SET, ``--param``); apf-gcs checks
+its ``--sim-param`` flags against the same table before it starts the bundled
+simulator, so a bad name or value is one line and exit 2, not a simulator that
+dies at start.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass
+class Param:
+    value: float
+    lo: float
+    hi: float
+    doc: str
+
+
+def default_params() -> dict[str, Param]:
+    """The simulator's settings, each a fresh object (a vehicle changes its own)."""
+    return {
+        "GUID_TIMEOUT": Param(3.0, 0.1, 60.0, "s without a setpoint before the vehicle stops and hovers"),
+        "DISARM_DELAY": Param(10.0, 0.0, 127.0, "s armed on the ground before it disarms itself"),
+        "LAND_SPEED": Param(0.5, 0.1, 0.885, "descent rate in LAND, m/s"),
+        "LAND_DISARM_S": Param(2.0, 0.0, 30.0, "s after touchdown in LAND before disarming"),
+        "WPNAV_SPEED": Param(1.0, 0.1, 3.7, "horizontal speed cap of hold, brake and take-off, m/s"),
+        "SIM_WIND_SPD": Param(0.0, 0.0, 10.0, "steady wind speed, m/s"),
+        "SIM_WIND_DIR": Param(0.0, 0.0, 360.0, "direction the wind blows from, deg clockwise from north"),
+        "SIM_WIND_GUST": Param(0.0, 0.0, 5.0, "gust strength (std of a 2 s Gauss-Markov process), m/s"),
+        "SIM_POS_NOISE": Param(0.0, 0.0, 1.0, "position noise std, m"),
+        "SIM_ATT_NOISE": Param(0.0, 0.0, 0.2, "attitude noise std, rad"),
+        # start-up, as observed on the real autopilots (ArduCopter SITL 4.7, PX4 1.16 SIH)
+        "SIM_BOOT_S": Param(1.5, 0.0, 60.0, "s in MAV_STATE_BOOT (ArduPilot; a mode set then reverts) or UNINIT"),
+        "SIM_PREARM_S": Param(23.5, 0.0, 300.0, "s after boot until the pre-arm bit is set"),
+        "SIM_EKF_S": Param(41.5, 0.0, 300.0, "s after boot until the EKF has a position (LOCAL_POSITION_NED flows)"),
+        "COM_OF_LOSS_T": Param(1.0, 0.1, 60.0, "PX4: s without offboard setpoints before the failsafe (POSCTL)"),
+        "SIM_SPOOLUP_S": Param(1.0, 0.0, 10.0, "PX4: s after arming before the motors climb (COM_SPOOLUP_TIME)"),
+        "SIM_TKO_RAMP_S": Param(3.0, 0.0, 10.0, "PX4: s over which a take-off climb ramps up (MPC_TKO_RAMP_T)"),
+    }
+
+
+# PX4 SIH's start-up, as observed on PX4 1.16 (its README): UNINIT 1.3 s, ready to arm 4.4 s later
+PX4_TIMINGS = {"SIM_BOOT_S": 1.3, "SIM_PREARM_S": 4.4, "SIM_EKF_S": 0.4}

@@ -1,0 +1,63 @@
+"""What a flight needs to know, and how its vehicle-time timeouts become wall time."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from apf_gcs.core.airframe import MultirotorParams
+from apf_gcs.core.fence import Fence
+from apf_gcs.core.law import LawParams, VehicleScales
+from apf_gcs.core.preview import PreviewParams
+
+WALL_FLOOR_S = 0.5  # no wall-clock timeout is shorter: a loaded machine stalls that long
+
+
+def wall_timeout_s(vehicle_s: float, speedup: float) -> float:
+    """A timeout given in vehicle seconds, as wall seconds at ``speedup``, never
+    below WALL_FLOOR_S (or the vehicle time itself, if that is shorter)."""
+    return max(vehicle_s / max(speedup, 1e-3), min(vehicle_s, WALL_FLOOR_S))
+
+
+@dataclass(frozen=True)
+class FlightConfig:
+    """Everything the flight needs to know; times in vehicle seconds unless named _wall."""
+
+    law: LawParams = LawParams()
+    scales: VehicleScales = VehicleScales()
+    law_name: str = "paper"  # paper (eqs. 11-20) | preview (core.preview)
+    preview: PreviewParams = PreviewParams()
+    output: str = "velocity"  # velocity | attitude
+    airframe: str = "auto"  # ardrone | multirotor | auto: see FlightConfig.airframe_for
+    multirotor: MultirotorParams | None = None  # None: the defaults, with the law's own K_v
+    bundled_sim: bool = False  # the vehicle is the bundled apf-sim AR Drone (auto airframe: ardrone)
+    rate_hz: float = 20.0
+    takeoff_alt_m: float = 0.5
+    end_action: str = "hold"  # hold | land
+    vehicle_sysid: int = 1
+    vehicle_compid: int | None = None  # the autopilot's component; None: the first autopilot heartbeat's
+    autopilot: str = "auto"  # auto | ardupilot | px4
+    duration_s: float | None = None  # of tracking; None: the target's own, or until stopped
+    speedup: float = 1.0  # the vehicle's time over wall time
+    heartbeat_timeout_s: float = 10.0  # wall: no vehicle at all
+    ready_timeout_s: float = 120.0  # boot, EKF, pre-arm, arming retries
+    mode_timeout_s: float = 3.0  # a mode change to show in the HEARTBEAT
+    link_timeout_s: float = 2.0  # no LOCAL_POSITION_NED or ATTITUDE for this long: link lost
+    target_timeout_s: float = 1.0
+    target_lost_end_s: float = 10.0
+    prestream_s: float = 1.0  # PX4: setpoints streamed before OFFBOARD is asked for
+    command_attempts: int = 6  # sends of one command before giving up (timeouts grow 1.5x); before
+    # take-off: until ready_timeout_s
+    fence: Fence | None = None  # about the take-off point; the target is kept inside it
+    velocity_blend_s: float = 0.3  # core.airframe.VelocityBlend's tau (0: the reported velocity as it is)
+
+    def wall(self, vehicle_s: float) -> float:
+        """A vehicle-time span as a wall timeout at this flight's speed-up."""
+        return wall_timeout_s(vehicle_s, self.speedup)
+
+    @property
+    def airframe_for(self) -> str:
+        """The output stage of attitude output: as configured, or for "auto" the paper's for the
+        bundled AR Drone and the multirotor's for anything else."""
+        if self.airframe != "auto":
+            return self.airframe
+        return "ardrone" if self.bundled_sim else "multirotor"

@@ -1,0 +1,334 @@
+"""The tracking flight as a pure state machine: a small coordinator chaining phases.
+
+No sockets, no asyncio, no clock reads: the adapter (``session.py``) feeds it
+what the vehicle says (``telemetry`` events) with the monotonic time they
+arrived, calls :meth:`Flight.tick` a few dozen times a second, and carries out
+the actions it leaves in :attr:`Flight.outbox` (commands, setpoints, GCS
+heartbeats, log rows, messages for the user). The same machine flies the live
+flight and the in-process tests, where a fake vehicle and a fake clock drive
+it at any speed.
+
+The coordinator owns what the phases share, one object per job: the
+vehicle's state (``v``: ``vehicle.VehicleState``), the one command in flight
+(``commands.Transaction``), the setpoint stream (``stream``), the outbox and
+the counters. The phases (``phases/``, one file each) run in the order of
+:attr:`Flight.PLAN`, each with its own timeout and exit reason; a phase that
+does not apply to this flight (``applies``) is skipped, so a new phase is a new
+file and one entry in the plan. Whatever ends the flight (an error, a stop, the
+end of the plan) goes through :meth:`Flight.finish`, which picks the end's
+phase: hold, land, or disarm on the ground.
+
+Time: vehicle time is LOCAL_POSITION_NED's ``time_boot_ms``; timeouts are
+given in vehicle seconds and run on the wall clock divided by ``speedup``
+(never shorter than WALL_FLOOR_S of wall time, so a loaded machine that
+stalls for a moment is not a lost link). The GCS HEARTBEAT goes out once a
+second of vehicle time.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+
+from apf_gcs.core.errors import (ApfError, CommandRejected, Interrupted, LinkTimeout, PilotTookOver, TakeoffFailed,
+                                 TargetLost)
+from apf_gcs.core.fence import Fence
+from apf_gcs.mavlink import telemetry as tm
+from apf_gcs.mavlink.autopilots import ARDUPILOT, PROFILES, Profile
+from apf_gcs.mavlink.dialect import mavlink
+
+from .actions import (SETPOINT_COLUMNS, Action, LogRow, Outcome, Say, SendAttitude, SendCommand, SendHeartbeat,
+                      SendParamRead, SendVelocity)
+from .commands import Transaction, TxState
+from .config import WALL_FLOOR_S, FlightConfig, wall_timeout_s
+from .phases.arm import Arm
+from .phases.base import Phase, Step
+from .phases.configure import Configure
+from .phases.connect import Identify
+from .phases.end import Disarm, EndHold, EndLand
+from .phases.mode import SwitchMode
+from .phases.prestream import Prestream
+from .phases.ready import Ready
+from .phases.takeoff import TakeOff
+from .phases.track import Track
+from .stream import SetpointStream
+from .vehicle import Seen, VehicleState
+
+__all__ = ["Flight", "FlightConfig", "Phase", "Outcome", "SETPOINT_COLUMNS", "WALL_FLOOR_S", "wall_timeout_s",
+           "SendCommand", "SendVelocity", "SendAttitude", "SendHeartbeat", "SendParamRead", "LogRow", "Say"]
+
+
+class Flight:
+    """One flight, from the first heartbeat to the end action."""
+
+    PLAN: tuple[type[Step], ...] = (Identify, Configure, Ready, Prestream, SwitchMode, Arm, TakeOff, Track)
+
+    def __init__(self, cfg: FlightConfig, target, trajectory_duration_s: float | None = None) -> None:
+        self.cfg, self.target = cfg, target
+        self.duration_s = cfg.duration_s if cfg.duration_s is not None else (
+            trajectory_duration_s if trajectory_duration_s is not None else math.inf)
+        self.stats: Counter[str] = Counter()
+        self.v = VehicleState(speedup=cfg.speedup, wanted_compid=cfg.vehicle_compid,
+                              velocity_blend_s=cfg.velocity_blend_s, stats=self.stats)
+        self.profile: Profile | None = PROFILES.get(cfg.autopilot)
+        self.outbox: list[Action] = []
+        self.stream = SetpointStream(cfg, self.v, self.outbox_append, self.stats)
+        self.outcome: Outcome | None = None
+        self.current: Step = Identify(self)
+        self.pending: Transaction | None = None  # the one command in flight: ACKs go to it
+        self.airborne = False
+        self.stop_requested = False
+        self.fence: Fence | None = None  # about the take-off point, once it is known
+        self.ready_deadline_s = math.inf  # wall: boot, EKF, pre-arm and the setup's retries
+        self.watch_mode: int | None = None  # the mode we confirmed; any other is a takeover
+        self.armed_seen = False
+        self.track_t0_ms: int | None = None  # the vehicle time tracking began (the mission's time 0)
+        self.ending: tuple[str, ApfError | None] | None = None
+        self._next_hb_vehicle_s = -math.inf
+
+    # --- the parts' services -------------------------------------------------------------
+    def outbox_append(self, action: Action) -> None:
+        self.outbox.append(action)
+
+    def wall(self, vehicle_s: float) -> float:
+        return self.cfg.wall(vehicle_s)
+
+    def vehicle_time_s(self, now: float) -> float:
+        """The vehicle's clock now, extrapolated from its newest timestamp."""
+        if self.v.time_boot_ms is None:
+            return now * self.cfg.speedup
+        return self.v.time_boot_ms / 1000.0 + max(0.0, now - self.v.position_rx_s) * self.cfg.speedup
+
+    @property
+    def ap(self) -> Profile:
+        """The autopilot profile, known from the first heartbeat on."""
+        if self.profile is None:
+            raise RuntimeError("no autopilot profile before the vehicle's first heartbeat")
+        return self.profile
+
+    def ask(self, name: str, command: int, *params: float, attempts: int | None = None) -> Transaction:
+        """A command, put in flight (the one ACKs go to). A setup phase's are retried until the
+        readiness deadline unless ``attempts`` is given."""
+        p = tuple(float(x) for x in params) + (0.0,) * (7 - len(params))
+        setup = attempts is None and self.current.setup and self.ready_deadline_s < math.inf
+        timeout = max(0.3, min(1.5, self.wall(1.0) + 0.2))
+        self.pending = Transaction(name, command, p, timeout, attempts or self.cfg.command_attempts,
+                                   give_up_s=self.ready_deadline_s if setup else None)
+        return self.pending
+
+    def transact(self, tx: Transaction, now: float) -> TxState:
+        """Send what is due of ``tx``; its state."""
+        if (send := tx.next_send(now)) is not None:
+            self.outbox.append(send)
+            if send.confirmation:
+                self.stats["commands_resent"] += 1
+        return tx.state(now)
+
+    def recent_text(self, now: float) -> str:
+        """What the vehicle said in the last 2 s of vehicle time, to explain a refusal."""
+        return self.v.recent_text(now, self.wall(2.0) + 0.5)
+
+    def refused(self, tx: Transaction, now: float) -> CommandRejected:
+        return tx.rejected(self.recent_text(now))
+
+    # --- what the status line shows ----------------------------------------------------
+    @property
+    def phase(self) -> Phase:
+        return Phase.DONE if self.outcome is not None else self.current.phase
+
+    @property
+    def detail(self) -> str:
+        return "" if self.outcome is not None else self.current.detail
+
+    @property
+    def mode_name(self) -> str:
+        return (self.profile or ARDUPILOT).mode_name(self.v.mode)
+
+    @property
+    def altitude_m(self) -> float | None:
+        return self.v.position_enu_m[2] if self.v.position_enu_m is not None else None
+
+    @property
+    def tracking_time_s(self) -> float | None:
+        """Seconds of vehicle time since tracking began (None before)."""
+        if self.track_t0_ms is None or self.v.time_boot_ms is None:
+            return None
+        return (self.v.time_boot_ms - self.track_t0_ms) / 1000.0
+
+    @property
+    def last_text(self) -> str:
+        return self.v.last_text
+
+    @property
+    def last_error_m(self) -> float:
+        return self.stream.last_error_m
+
+    @property
+    def loop_hz(self) -> float:
+        return self.stream.loop_hz
+
+    @property
+    def airframe(self) -> str:
+        return self.cfg.airframe_for
+
+    # --- inputs ------------------------------------------------------------------------
+    def start(self, now: float) -> None:
+        self.current.enter(now)
+        self.tick(now)
+
+    def request_stop(self) -> None:
+        """Ctrl-C or SIGTERM: end as soon as it is safe, with the end action."""
+        self.stop_requested = True
+
+    def handle(self, ev: tm.Event, sysid: int, compid: int, now: float) -> None:
+        """One decoded message of the vehicle's system, and when it arrived."""
+        if self.outcome is not None or sysid != self.cfg.vehicle_sysid:
+            return
+        seen = self.v.update(ev, compid, now)
+        if seen is Seen.HEARTBEAT:
+            assert isinstance(ev, tm.Heartbeat)
+            if ev.armed and self.current.armed_matters:
+                self.armed_seen = True
+            self._watch(ev)
+        elif seen is Seen.POSITION:
+            self._stream(now)
+        elif seen is Seen.ACK:
+            assert isinstance(ev, tm.CommandAck)
+            tx = self.pending
+            if tx is None or ev.command != tx.command or tx.result is not None:
+                self.stats["stray_acks"] += 1
+            else:
+                tx.acked(ev.result)
+        elif seen is Seen.HOME and hasattr(self.target, "set_home") and self.v.home is not None:
+            h = self.v.home
+            self.target.set_home(h.lat_deg, h.lon_deg, h.alt_m)
+        self._step(now)
+
+    def tick(self, now: float) -> None:
+        """Time passes: timeouts, retries, the GCS heartbeat."""
+        if self.outcome is not None:
+            return
+        vt = self.vehicle_time_s(now)
+        if vt >= self._next_hb_vehicle_s or vt < self._next_hb_vehicle_s - 2.0:  # (a vehicle clock reset)
+            self.outbox.append(SendHeartbeat())
+            self._next_hb_vehicle_s = vt + 1.0
+        if self.current.watches_link and self.ending is None:
+            # judged here, not per message: the adapter drains the socket before each tick,
+            # so after a stall of our own the newest data is in before the verdict
+            try:
+                self._check_link(now)
+            except LinkTimeout as exc:
+                self.finish(str(exc), exc, now)
+        self._step(now)
+
+    def take_outbox(self) -> list[Action]:
+        out, self.outbox = self.outbox, []
+        return out
+
+    # --- watching ------------------------------------------------------------------------
+    def _watch(self, hb: tm.Heartbeat) -> None:
+        """From the confirmed mode on, any other mode (or a disarm) is someone else's doing."""
+        if self.watch_mode is None or self.ending is not None:
+            return
+        if hb.custom_mode != self.watch_mode:
+            p = self.ap
+            why = f"the vehicle left {p.mode_name(self.watch_mode)} for {p.mode_name(hb.custom_mode)}"
+            if hb.system_status == mavlink.MAV_STATE_CRITICAL:
+                why += " (its failsafe: MAV_STATE_CRITICAL)"
+            self._taken_over(why)
+        elif self.armed_seen and not hb.armed:
+            self._taken_over("the vehicle was disarmed")
+
+    def _check_link(self, now: float) -> None:
+        lim = self.wall(self.cfg.link_timeout_s)
+        ages = (("LOCAL_POSITION_NED", now - self.v.position_rx_s), ("ATTITUDE", now - self.v.attitude_rx_s))
+        if any(age > lim for _, age in ages):  # name every stream that went quiet, not just the first
+            raise LinkTimeout(" and ".join(name for name, age in ages if age > 0.5 * lim) + " (link lost)", lim)
+
+    def _stream(self, now: float) -> None:
+        """A new position: the setpoint it calls for, if the phase streams and one is due."""
+        if self.ending is not None or not self.current.streams:
+            return
+        t_ms = self.stream.due()
+        if t_ms is not None:
+            self.current.setpoint(t_ms, now)
+
+    # --- the plan ------------------------------------------------------------------------
+    def _step(self, now: float) -> None:
+        """Advance the phases as far as what has been seen allows."""
+        for _ in range(8):  # a phase may finish at once; bounded
+            before = self.current
+            try:
+                if not before.ending and self.stop_requested and self.ending is None:
+                    raise Interrupted("interrupted")
+                before.step(now)
+            except ApfError as exc:
+                self.finish(str(exc), exc, now)
+            if self.current is before or self.outcome is not None:
+                return
+
+    def goto(self, step: Step, now: float) -> None:
+        self.current = step
+        step.enter(now)
+
+    def advance(self, now: float) -> None:
+        """On to the next phase of the plan that applies; past the last, the mission is complete."""
+        kind = type(self.current)
+        rest = self.PLAN[self.PLAN.index(kind) + 1:] if kind in self.PLAN else ()
+        nxt = next((k for k in rest if k.applies(self)), None)
+        if nxt is None:
+            return self.finish("mission complete", None, now)
+        self.goto(nxt(self), now)
+
+    # --- the end -----------------------------------------------------------------------
+    def abort(self, error: ApfError) -> None:
+        """The vehicle is gone (a bundled simulator exited): end at once, send nothing."""
+        if self.outcome is None:
+            self.ending = ("link lost" if self.airborne else "no vehicle", error)
+            self.outbox[:] = [a for a in self.outbox if isinstance(a, (LogRow, Say))]
+            self.done()
+
+    def _taken_over(self, why: str) -> None:
+        self.ending = ("pilot took over", PilotTookOver(f"{why}: apf-gcs stopped commanding"))
+        self.outbox[:] = [a for a in self.outbox if isinstance(a, (LogRow, Say))]  # nothing more is sent
+        self.done()
+
+    def finish(self, reason: str, error: ApfError | None, now: float) -> None:
+        """End the flight: stop, then hold or land (airborne) or disarm (on the ground)."""
+        if self.ending is not None:
+            return
+        self.ending = (end_reason(reason, error, self.airborne), error)
+        self.watch_mode = None
+        if self.profile is None or self.v.compid is None:
+            return self.done()
+        if not self.airborne:
+            self.pending = None
+            return self.goto(Disarm(self), now) if self.v.armed else self.done()
+        for _ in range(3):
+            self.stream.hold(self.v.time_boot_ms or 0)
+        self.goto(EndLand(self) if self.cfg.end_action == "land" else EndHold(self), now)
+
+    def end_failed(self, exc: ApfError) -> None:
+        self.stats["end_action_failed"] += 1
+        self.outbox.append(Say(f"warning: end action {self.cfg.end_action} failed: {exc}", True))
+        self.done()
+
+    def done(self) -> None:
+        reason, error = self.ending if self.ending is not None else ("stopped", None)
+        self.outcome = Outcome(reason, error)
+        self.pending = None
+
+
+def end_reason(reason: str, error: ApfError | None, airborne: bool) -> str:
+    """The summary's end_reason for what ended a flight."""
+    if isinstance(error, LinkTimeout):
+        return "link lost" if airborne else "no vehicle"
+    if isinstance(error, CommandRejected):
+        return f"refused: {error.command} {error.result}"
+    if isinstance(error, Interrupted):
+        return "interrupted"
+    if isinstance(error, TakeoffFailed):
+        return "take-off failed"
+    if error is not None and not isinstance(error, TargetLost):
+        return type(error).__name__
+    return reason

@@ -1,0 +1,59 @@
+"""Configure: telemetry rates (MAV_CMD_SET_MESSAGE_INTERVAL), the home position and
+the autopilot's version. All optional: a refusal or a silence is a warning."""
+
+from __future__ import annotations
+
+from apf_gcs.mavlink.autopilots import ARDUPILOT
+from apf_gcs.mavlink.dialect import mavlink
+
+from ..actions import Say, SendCommand
+from ..commands import Transaction, TxState, result_name
+from .base import Phase, Step
+from .connect import ask_climb_params
+
+
+class Configure(Step):
+    """Each request in turn, three sends each; then on to readiness."""
+
+    phase = Phase.CONFIGURING
+
+    def enter(self, now: float) -> None:
+        f = self.f
+        rate = f.cfg.rate_hz
+        estimator = "EKF_STATUS_REPORT" if f.profile is ARDUPILOT else "ESTIMATOR_STATUS"
+        self.queue: list[tuple[str, int, tuple[float, ...]]] = [
+            (f"SET_MESSAGE_INTERVAL({name})", mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+             (getattr(mavlink, f"MAVLINK_MSG_ID_{name}"), 1e6 / hz))
+            for name, hz in (("LOCAL_POSITION_NED", rate), ("ATTITUDE", rate), ("EXTENDED_SYS_STATE", 2.0),
+                             ("SYS_STATUS", 2.0), ("HEARTBEAT", 1.0), (estimator, 1.0))]
+        self.queue.append(("REQUEST_MESSAGE(HOME_POSITION)", mavlink.MAV_CMD_REQUEST_MESSAGE,
+                           (mavlink.MAVLINK_MSG_ID_HOME_POSITION,)))
+        ask_version(f)
+        f.pending = None
+        self.tx: Transaction | None = None
+
+    def step(self, now: float) -> None:
+        f = self.f
+        while True:
+            if self.tx is None:
+                if not self.queue:
+                    ask_version(f)  # once more, in case the first was lost
+                    ask_climb_params(f)
+                    return f.advance(now)
+                name, cmd, params = self.queue.pop(0)
+                self.tx = f.ask(name, cmd, *params, attempts=3)
+            state = f.transact(self.tx, now)
+            if state is TxState.PENDING:
+                return
+            if state is not TxState.ACCEPTED:
+                what = result_name(self.tx.result) if state is TxState.REFUSED else "no answer"
+                f.stats["optional_requests_failed"] += 1
+                f.outbox.append(Say(f"warning: {self.tx.name}: {what}; going on", True))
+            self.tx = None
+
+
+def ask_version(f) -> None:
+    """AUTOPILOT_VERSION, for the summary: asked without waiting for its ACK (nothing depends on it)."""
+    if f.v.version is None:
+        p = (float(mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION),) + (0.0,) * 6
+        f.outbox.append(SendCommand("REQUEST_MESSAGE(AUTOPILOT_VERSION)", mavlink.MAV_CMD_REQUEST_MESSAGE, p, 0))

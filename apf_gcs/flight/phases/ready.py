@@ -1,0 +1,46 @@
+"""Ready: system_status STANDBY, the pre-arm bit of SYS_STATUS, a position estimate
+(LOCAL_POSITION_NED flowing; the estimator's flags where it sends them) and an
+ATTITUDE, within ``ready_timeout_s`` (exit 4 naming what is missing). Only then
+is a mode asked for, so ArduCopter's revert to STABILIZE at the end of its boot
+can never catch it."""
+
+from __future__ import annotations
+
+from apf_gcs.core.errors import VehicleNotReady
+from apf_gcs.mavlink.dialect import mavlink
+
+from .base import Phase, Step
+
+MAV_STATE_NAMES = {k: v.name for k, v in mavlink.enums["MAV_STATE"].items()}
+
+
+class Ready(Step):
+    phase = Phase.READYING
+
+    def enter(self, now: float) -> None:
+        self.f.ready_deadline_s = now + self.f.wall(self.f.cfg.ready_timeout_s)
+
+    def step(self, now: float) -> None:
+        f = self.f
+        missing = self.not_ready(now)
+        if not missing:
+            return f.advance(now)
+        self.detail = missing[0]
+        if now >= f.ready_deadline_s:
+            raise VehicleNotReady(f"not ready after {f.cfg.ready_timeout_s:g} s: waiting for {', '.join(missing)}"
+                                  + (f" (vehicle: {f.last_text})" if f.last_text else ""))
+
+    def not_ready(self, now: float) -> list[str]:
+        """What the vehicle still lacks before apf-gcs may ask for a mode."""
+        v, missing = self.f.v, []
+        if v.system_status != mavlink.MAV_STATE_STANDBY:
+            missing.append(f"system status STANDBY (now {MAV_STATE_NAMES.get(v.system_status, v.system_status)})")
+        if not v.prearm_ok:
+            missing.append("the pre-arm checks (SYS_STATUS)")
+        if now - v.position_rx_s > self.f.wall(1.0):
+            missing.append("a position estimate (LOCAL_POSITION_NED)")
+        elif v.estimator_ok is False:
+            missing.append("the estimator's position (EKF)")
+        if now - v.attitude_rx_s > self.f.wall(1.0):
+            missing.append("ATTITUDE")
+        return missing

@@ -1,0 +1,93 @@
+"""Take off: ArduPilot's MAV_CMD_NAV_TAKEOFF (the climb confirms it when its ACK is
+lost), or PX4's offboard climb on setpoints (no NAV_TAKEOFF in OFFBOARD). The
+take-off point is home: the fence is centred on it. A climb too slow to reach
+the altitude in alt / 0.3 m/s + 20 s of vehicle time is a failed take-off
+(exit 4), not a lost link."""
+
+from __future__ import annotations
+
+from apf_gcs.core.errors import LinkTimeout, TakeoffFailed
+from apf_gcs.mavlink.dialect import mavlink
+
+from ..commands import Transaction, TxState
+from .base import Phase, Step
+
+
+class TakeOff(Step):
+    phase = Phase.TAKING_OFF
+    watches_link = True
+    setup = True
+    armed_matters = True
+
+    def enter(self, now: float) -> None:
+        f = self.f
+        self.detail = f"to {f.cfg.takeoff_alt_m:g} m"
+        self.deadline_ms: float | None = None
+        p = f.v.position_enu_m or (0.0, 0.0, 0.0)
+        self.xy = (p[0], p[1])
+        self.z0_m = p[2]
+        self.refusal_wait_s: float | None = None
+        f.fence = f.cfg.fence.at(p[0], p[1]) if f.cfg.fence is not None else None  # home: here
+        self.tx: Transaction | None = None
+        if f.ap.takeoff_by_command:
+            self.tx = f.ask("NAV_TAKEOFF", mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, f.cfg.takeoff_alt_m)
+        else:
+            f.pending = None
+            f.airborne = True  # PX4 spools up and climbs on our setpoints from now on
+
+    @property
+    def streams(self) -> bool:
+        return self.streams_before_mode()
+
+    def setpoint(self, t_ms: int, now: float) -> None:
+        if self.f.airborne:
+            self.f.stream.climb(t_ms, self.f.cfg.takeoff_alt_m, self.xy)
+        else:
+            self.f.stream.hold(t_ms)
+
+    def leaving_ground(self) -> bool:
+        p = self.f.v.position_enu_m
+        climbing = p is not None and p[2] > self.z0_m + 0.1
+        return climbing or self.f.v.landed_state in (mavlink.MAV_LANDED_STATE_TAKEOFF, mavlink.MAV_LANDED_STATE_IN_AIR)
+
+    def step(self, now: float) -> None:
+        f = self.f
+        if self.tx is not None and not f.airborne:
+            if not self._commanded(now):
+                return
+            f.airborne = True
+        alt = f.cfg.takeoff_alt_m
+        if f.v.position_enu_m is None or f.v.time_boot_ms is None:
+            return
+        if self.deadline_ms is None:
+            self.deadline_ms = f.v.time_boot_ms + (alt / 0.3 + 20.0) * 1000.0
+        if f.v.position_enu_m[2] >= alt - (0.05 if f.ap.takeoff_by_command else 0.15):
+            f.advance(now)
+        elif f.v.time_boot_ms > self.deadline_ms:  # a slow climb is not a lost link
+            raise TakeoffFailed(f"the vehicle did not climb to {alt:g} m within {alt / 0.3 + 20.0:g} s "
+                                f"(it is at {f.v.position_enu_m[2]:.2f} m)")
+
+    def _commanded(self, now: float) -> bool:
+        """Has the vehicle taken NAV_TAKEOFF (by its ACK, or by climbing)? Raises for a refusal or a silence."""
+        f, tx = self.f, self.tx
+        assert tx is not None
+        state = f.transact(tx, now)
+        if state in (TxState.PENDING, TxState.TIMEOUT) and tx.sent > 0 and self.leaving_ground():
+            state = TxState.ACCEPTED  # the vehicle's climb answers the command: its ACK was lost
+            f.stats["takeoff_seen_before_ack"] += 1
+        if state is TxState.REFUSED and tx.sent > 1:
+            # a resend whose first copy was obeyed (its ACK lost) is refused as "already
+            # flying", on ArduCopter as here: the vehicle leaving the ground says so
+            if self.leaving_ground():
+                state = TxState.ACCEPTED
+                f.stats["takeoff_resend_refused_while_climbing"] += 1
+            else:
+                if self.refusal_wait_s is None:
+                    self.refusal_wait_s = now + f.wall(f.cfg.mode_timeout_s)
+                if now < self.refusal_wait_s:
+                    return False
+        if state is TxState.REFUSED:
+            raise f.refused(tx, now)
+        if state is TxState.TIMEOUT:
+            raise LinkTimeout("COMMAND_ACK of NAV_TAKEOFF", tx.waited_s)
+        return state is TxState.ACCEPTED

@@ -1,0 +1,51 @@
+"""Track: every position becomes a setpoint at once (``Flight._stream``), from the
+law on the target's sample. Without a yaw of this moment the vehicle holds;
+without a fresh target sample it holds, and a target lost for
+``target_lost_end_s`` ends the flight (exit 6). The mission's time 0 is the
+first setpoint's; at its duration the plan moves on (the end, or a landing)."""
+
+from __future__ import annotations
+
+from apf_gcs.core.errors import TargetLost
+
+from ..stream import attitude_fresh
+from .base import Phase, Step
+
+
+class Track(Step):
+    phase = Phase.TRACKING
+    watches_link = True
+    armed_matters = True
+
+    def enter(self, now: float) -> None:
+        self.f.stream.restart()
+        self.lost_since_ms: int | None = None
+
+    @property
+    def streams(self) -> bool:
+        return True
+
+    def setpoint(self, t_ms: int, now: float) -> None:
+        f = self.f
+        if not attitude_fresh(f.v, t_ms, f.cfg.link_timeout_s):
+            f.stats["stale_attitude_holds"] += 1
+            return f.stream.hold(t_ms)
+        if f.track_t0_ms is None:
+            f.track_t0_ms = t_ms
+            f.stream.start_tracking(f.ap, f.fence)
+            if hasattr(f.target, "start"):
+                f.target.start(t_ms / 1000.0)
+        mission_t = (t_ms - f.track_t0_ms) / 1000.0
+        if mission_t >= f.duration_s:
+            return f.advance(now)
+        sample = f.target.sample(t_ms / 1000.0, now)
+        if sample is None:
+            f.stream.hold(t_ms)
+            self.lost_since_ms = self.lost_since_ms if self.lost_since_ms is not None else t_ms
+            f.stats["target_lost_ticks"] += 1
+            if (t_ms - self.lost_since_ms) / 1000.0 > f.cfg.target_lost_end_s:
+                exc = TargetLost(f"no fresh target sample for {f.cfg.target_lost_end_s:g} s")
+                f.finish("target lost", exc, now)
+            return
+        self.lost_since_ms = None
+        f.stream.track(t_ms, mission_t, sample, getattr(f.target, "lookahead", None))

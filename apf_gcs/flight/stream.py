@@ -1,0 +1,203 @@
+"""The setpoint stream: when a setpoint is due, what the law asks for, how the
+output stage turns it into a message, and the log row that records it.
+
+Every accepted LOCAL_POSITION_NED may make a setpoint, on a drift-free
+schedule in vehicle time at the control rate (``next_due += period``; after a
+gap, from now). What it is depends on the phase: a hold (zero velocity, or a
+level attitude), PX4's take-off climb, or the law's command while tracking.
+
+Output stages (``--output``, ``--airframe``), each a small class:
+
+* :class:`VelocityOutput`: SET_POSITION_TARGET_LOCAL_NED's velocity and yaw rate;
+* :class:`PaperAttitudeOutput`: the paper's eqs. 17-20 as an attitude (a tilt is a speed);
+* :class:`MultirotorAttitudeOutput`: core.airframe's velocity loop on the measured velocity.
+
+All in ENU inside; MAVLink's frames (NED, FRD) through ``core.frames`` on the way out.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter, deque
+from collections.abc import Callable
+from dataclasses import replace
+
+from apf_gcs.core import frames
+from apf_gcs.core.airframe import MultirotorParams, MultirotorStage, for_law
+from apf_gcs.core.fence import Fence
+from apf_gcs.core.law import LawOutput
+from apf_gcs.core.metrics import log_row
+from apf_gcs.core.preview import TrackingLaw
+from apf_gcs.mavlink.autopilots import Profile
+
+from .actions import Action, LogRow, SendAttitude, SendVelocity
+from .config import FlightConfig
+from .vehicle import VehicleState
+
+NAN = math.nan
+CLIMB_PARAMS = ("WPNAV_SPEED_UP", "WPNAV_SPEED_DN")  # ArduPilot, cm/s: what thrust 1 and 0 climb at
+
+
+def multirotor_params(cfg: FlightConfig) -> MultirotorParams:
+    """The multirotor stage's parameters: as configured, or the law's own defaults."""
+    return cfg.multirotor or for_law(cfg.law_name, cfg.preview)
+
+
+def level_attitude(t_ms: int, yaw_enu_rad: float | None) -> SendAttitude:
+    """A level attitude at the current heading, thrust 0.5 (ArduPilot: hold the altitude)."""
+    q = frames.euler_to_quaternion(0.0, 0.0, frames.yaw_enu_to_ned(yaw_enu_rad or 0.0))
+    return SendAttitude(t_ms, q, 0.0, 0.5)
+
+
+class VelocityOutput:
+    """V_C as a velocity setpoint (the law's velocity form: eqs. 17-19's limits)."""
+
+    def hold(self, t_ms: int, v: VehicleState) -> Action:
+        return SendVelocity(t_ms, (0.0, 0.0, 0.0), 0.0)
+
+    def send(self, t_ms: int, out: LawOutput, v: VehicleState, yaw: float) -> tuple[Action, list[float]]:
+        sp = out.velocity
+        v_ned, rate = frames.enu_to_ned(sp.velocity_enu_m_s), frames.yaw_rate_enu_to_ned(sp.yaw_rate_enu_rad_s)
+        return SendVelocity(t_ms, v_ned, rate), [*v_ned, rate, NAN, NAN, NAN, NAN]
+
+
+class PaperAttitudeOutput:
+    """The paper's four commands as an attitude setpoint: a tilt per unit command, the yaw rate,
+    and the vertical command as ArduPilot's climb-rate thrust (0.5 + 0.5 V_h)."""
+
+    def __init__(self, cfg: FlightConfig) -> None:
+        self.scales = cfg.scales
+
+    def hold(self, t_ms: int, v: VehicleState) -> Action:
+        return level_attitude(t_ms, v.yaw_enu_rad)
+
+    def send(self, t_ms: int, out: LawOutput, v: VehicleState, yaw: float) -> tuple[Action, list[float]]:
+        c, s = out.commands, self.scales
+        roll, pitch = frames.tilt_flu_to_mavlink(c.roll * s.roll_angle_rad, c.pitch * s.pitch_angle_rad)
+        yaw_ned = frames.yaw_enu_to_ned(yaw)
+        q = frames.euler_to_quaternion(roll, pitch, yaw_ned)
+        rate, thrust = frames.yaw_rate_enu_to_ned(c.yaw_rate * s.yaw_rate_rad_s), 0.5 + 0.5 * c.vertical
+        return SendAttitude(t_ms, q, rate, thrust), [NAN, NAN, NAN, rate, roll, pitch, yaw_ned, thrust]
+
+
+class MultirotorAttitudeOutput:
+    """V_C through the multirotor stage's velocity loop; a hold brakes to V_C = 0 with it."""
+
+    def __init__(self, cfg: FlightConfig, profile: Profile, params: dict) -> None:
+        mp = multirotor_params(cfg)
+        up, down = (params.get(n) for n in CLIMB_PARAMS)
+        if profile.attitude_thrust == "climb-rate":
+            mp = replace(mp, climb_up_m_s=up / 100.0 if up and up > 0 else mp.climb_up_m_s,
+                         climb_down_m_s=down / 100.0 if down and down > 0 else mp.climb_down_m_s)
+        self.stage = MultirotorStage(mp, profile.attitude_thrust, 1.0 / cfg.rate_hz)
+        self.scales = cfg.scales
+
+    def hold(self, t_ms: int, v: VehicleState) -> Action:
+        if v.yaw_enu_rad is None:
+            return level_attitude(t_ms, None)
+        sp = self.stage.step(t_ms / 1000.0, (0.0, 0.0, 0.0), v.steer_velocity_enu_m_s, v.yaw_enu_rad, 0.0)
+        return SendAttitude(t_ms, sp.q_wxyz, 0.0, sp.thrust)
+
+    def send(self, t_ms: int, out: LawOutput, v: VehicleState, yaw: float) -> tuple[Action, list[float]]:
+        c = out.commands
+        a = self.stage.step(t_ms / 1000.0, out.v_cmd_enu_m_s, v.steer_velocity_enu_m_s, yaw,
+                            c.yaw_rate * self.scales.yaw_rate_rad_s, out.accel_ff_enu_m_s2)
+        return SendAttitude(t_ms, a.q_wxyz, a.yaw_rate_rad_s, a.thrust), [
+            NAN, NAN, NAN, a.yaw_rate_rad_s, a.roll_rad, a.pitch_rad, a.yaw_rad, a.thrust]
+
+
+Output = VelocityOutput | PaperAttitudeOutput | MultirotorAttitudeOutput
+
+
+def output_for(cfg: FlightConfig, profile: Profile, params: dict) -> Output:
+    if cfg.output == "velocity":
+        return VelocityOutput()
+    if cfg.airframe_for == "multirotor":
+        return MultirotorAttitudeOutput(cfg, profile, params)
+    return PaperAttitudeOutput(cfg)
+
+
+class SetpointStream:
+    """The schedule, the law and the output stage of one flight; what it makes goes to ``emit``."""
+
+    def __init__(self, cfg: FlightConfig, v: VehicleState, emit: Callable[[Action], None], stats: Counter) -> None:
+        self.cfg, self.v, self.emit, self.stats = cfg, v, emit, stats
+        self._due_ms: float | None = None
+        self.output: Output | None = None  # from tracking on
+        self.law: TrackingLaw | None = None
+        self.last_error_m = math.nan
+        self.loop_hz = 0.0
+        self._ticks_ms: deque[int] = deque(maxlen=21)
+
+    def due(self) -> int | None:
+        """The vehicle time of a position that calls for a setpoint now, or None (too soon, or none)."""
+        t_ms = self.v.time_boot_ms
+        if t_ms is None:
+            return None
+        period_ms = 1000.0 / self.cfg.rate_hz
+        due = self._due_ms
+        if due is not None and t_ms + 0.25 * period_ms < due:
+            return None  # faster than our rate
+        due = (due if due is not None else t_ms) + period_ms
+        self._due_ms = due if due >= t_ms else t_ms + period_ms  # after a gap: from now
+        return t_ms
+
+    def restart(self) -> None:
+        """The schedule starts again from the next position."""
+        self._due_ms = None
+
+    def start_tracking(self, profile: Profile, fence: Fence | None) -> None:
+        self.output = output_for(self.cfg, profile, self.v.params)
+        self.law = TrackingLaw(self.cfg.law_name, self.cfg.law, self.cfg.preview, self.cfg.scales, fence)
+
+    # --- what goes out -----------------------------------------------------------------
+    def hold(self, t_ms: int) -> None:
+        """A stop: zero velocity, or a level attitude holding altitude (a multirotor brakes)."""
+        if self.output is not None:
+            self.emit(self.output.hold(t_ms, self.v))
+        elif self.cfg.output == "velocity":
+            self.emit(SendVelocity(t_ms, (0.0, 0.0, 0.0), 0.0))
+        else:
+            self.emit(level_attitude(t_ms, self.v.yaw_enu_rad))
+        self.stats["hold_setpoints"] += 1
+
+    def climb(self, t_ms: int, alt_m: float, xy: tuple[float, float]) -> None:
+        """PX4's take-off: a capped proportional climb to ``alt_m``, holding x, y."""
+        p = self.v.position_enu_m
+        if p is None:
+            return
+        up = max(-0.5, min(1.0, 1.0 * (alt_m - p[2])))
+        e = max(-0.5, min(0.5, 0.5 * (xy[0] - p[0])))
+        n = max(-0.5, min(0.5, 0.5 * (xy[1] - p[1])))
+        self.emit(SendVelocity(t_ms, frames.enu_to_ned((e, n, up)), 0.0))
+        self.stats["climb_setpoints"] += 1
+
+    def track(self, t_ms: int, mission_t_s: float, sample, lookahead) -> LawOutput:
+        """The law on this target sample, its setpoint and its log row."""
+        assert self.law is not None and self.output is not None
+        v = self.v
+        pos, yaw = v.position_enu_m, v.yaw_enu_rad
+        assert pos is not None and yaw is not None
+        t_s = t_ms / 1000.0
+        out, outside = self.law(t_s, pos, v.steer_velocity_enu_m_s, yaw, sample.position_enu_m,
+                                sample.velocity_enu_m_s, (lambda dt: lookahead(t_s, dt)) if lookahead else None)
+        if self.law.fence is not None:
+            self.stats["target_outside_fence"] += outside  # tracked at the fence's edge
+        action, sent = self.output.send(t_ms, out, v, yaw)
+        self.emit(action)
+        self.stats["setpoints"] += 1
+        row = log_row(mission_t_s, sample.position_enu_m, sample.velocity_enu_m_s, pos, v.velocity_enu_m_s, yaw, out)
+        self.emit(LogRow(row + [t_ms] + sent, v.position_rx_s))
+        self.last_error_m = row[-1]
+        self._ticks_ms.append(t_ms)
+        if len(self._ticks_ms) > 1 and self._ticks_ms[-1] > self._ticks_ms[0]:
+            self.loop_hz = (len(self._ticks_ms) - 1) / ((self._ticks_ms[-1] - self._ticks_ms[0]) / 1000.0)
+        return out
+
+
+def attitude_fresh(v: VehicleState, t_ms: int, link_timeout_s: float) -> bool:
+    """A yaw of this moment for eq. 15. Staleness is judged on the vehicle's clock, since a backlog
+    read after a stall of ours interleaves the two streams; a stream that really went quiet is the
+    link check's verdict, on the wall clock."""
+    return (v.position_enu_m is not None and v.yaw_enu_rad is not None and v.attitude_time_boot_ms is not None
+            and abs(t_ms - v.attitude_time_boot_ms) <= 1000.0 * link_timeout_s)

@@ -1,0 +1,166 @@
+"""What the vehicle has shown: one state, fed by the telemetry events of its
+system, that the flight and ``--check`` both read.
+
+It pins the autopilot's component (the first HEARTBEAT of an autopilot, or the
+one ``--target-compid`` names; a ground station's, a companion computer's, a
+gimbal's or a camera's never count), and keeps the newest of everything, in
+the world frame ENU. Positions pass the outlier filters first: a sample that
+is not finite, older than the last, from a clock that jumped, or implying more
+than MAX_SPEED_M_S is rejected and counted.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections import Counter, deque
+from dataclasses import dataclass, field
+
+from apf_gcs.core import frames
+from apf_gcs.core.airframe import VelocityBlend
+from apf_gcs.core.frames import Vec3
+from apf_gcs.mavlink import telemetry as tm
+from apf_gcs.mavlink.autopilots import version_text
+from apf_gcs.mavlink.dialect import mavlink
+
+MAX_SPEED_M_S = 30.0  # a vehicle position implying more than this is a bad sample
+MAX_PARAMS = 2000  # PARAM_VALUEs kept (ArduCopter has about 1,300 parameters)
+NOT_AUTOPILOTS = {mavlink.MAV_TYPE_GCS, mavlink.MAV_TYPE_ONBOARD_CONTROLLER}
+
+
+class Seen(enum.Enum):
+    """What an event changed, for whoever reacts to it."""
+
+    NOTHING = "nothing"
+    HEARTBEAT = "heartbeat"  # the autopilot's, accepted
+    POSITION = "position"  # a LOCAL_POSITION_NED, accepted
+    ACK = "ack"
+    HOME = "home"
+    STATUSTEXT = "statustext"
+    OTHER = "other"
+
+
+@dataclass
+class VehicleState:
+    """What the vehicle has shown us, newest first (ENU, SI)."""
+
+    speedup: float = 1.0  # the vehicle's clock over the wall's (the time-jump filter)
+    wanted_compid: int | None = None  # --target-compid
+    velocity_blend_s: float = 0.3
+    stats: Counter = field(default_factory=Counter)
+    compid: int | None = None
+    autopilot: int | None = None
+    heartbeat: tm.Heartbeat | None = None
+    mode: int | None = None
+    armed: bool = False
+    system_status: int | None = None
+    prearm_ok: bool | None = None  # None: no SYS_STATUS yet
+    estimator_ok: bool | None = None  # None: the vehicle sends no estimator status
+    landed_state: int = 0
+    time_boot_ms: int | None = None  # of the newest accepted LOCAL_POSITION_NED
+    position_enu_m: Vec3 | None = None
+    velocity_enu_m_s: Vec3 = (0.0, 0.0, 0.0)  # as reported (logged)
+    steer_velocity_enu_m_s: Vec3 = (0.0, 0.0, 0.0)  # what the velocity loops close on: VelocityBlend
+    position_rx_s: float = -math.inf
+    yaw_enu_rad: float | None = None
+    attitude_rx_s: float = -math.inf
+    attitude_time_boot_ms: int | None = None  # the vehicle's time of the yaw in hand
+    home: tm.HomePosition | None = None
+    version: str | None = None  # the autopilot's, from AUTOPILOT_VERSION
+    statustext: deque = field(default_factory=lambda: deque(maxlen=10))  # (rx_s, text), newest last
+    prearm_text: str = ""  # the newest STATUSTEXT about a pre-arm check
+    params: dict = field(default_factory=dict)
+    last_ack: tm.CommandAck | None = None
+
+    def __post_init__(self) -> None:
+        self._blend = VelocityBlend(self.velocity_blend_s)
+
+    @property
+    def last_text(self) -> str:
+        return self.statustext[-1][1] if self.statustext else ""
+
+    def update(self, ev: tm.Event, compid: int, now: float) -> Seen:
+        """One decoded message of the vehicle's system, and when it arrived."""
+        if isinstance(ev, tm.Heartbeat):
+            return self._heartbeat(ev, compid)
+        if compid != self.compid:
+            self.stats["ignored_other_component"] += 1
+            return Seen.NOTHING
+        if isinstance(ev, tm.LocalPosition):
+            return self._position(ev, now)
+        if isinstance(ev, tm.Attitude):
+            if not math.isfinite(ev.yaw_ned_rad):
+                self.stats["rejected_attitude"] += 1
+                return Seen.NOTHING
+            self.yaw_enu_rad = frames.yaw_ned_to_enu(ev.yaw_ned_rad)
+            self.attitude_rx_s, self.attitude_time_boot_ms = now, ev.time_boot_ms
+        elif isinstance(ev, tm.SysStatus):
+            self.prearm_ok = ev.prearm_ok
+        elif isinstance(ev, tm.EstimatorStatus):
+            self.estimator_ok = ev.position_ok
+        elif isinstance(ev, tm.LandedState):
+            self.landed_state = ev.landed_state
+        elif isinstance(ev, tm.StatusText):
+            self.statustext.append((now, ev.text))
+            if "prearm" in ev.text.lower().replace("-", ""):
+                self.prearm_text = ev.text
+            return Seen.STATUSTEXT
+        elif isinstance(ev, tm.CommandAck):
+            self.last_ack = ev
+            return Seen.ACK
+        elif isinstance(ev, tm.HomePosition):
+            self.home = ev
+            return Seen.HOME
+        elif isinstance(ev, tm.AutopilotVersion):
+            self.version = version_text(ev.flight_sw_version)
+        elif isinstance(ev, tm.ParamValue):
+            if ev.name in self.params or len(self.params) < MAX_PARAMS:  # bounded: names come off the wire
+                self.params[ev.name] = ev.value
+            else:
+                self.stats["params_not_kept"] += 1
+        return Seen.OTHER
+
+    def _heartbeat(self, hb: tm.Heartbeat, compid: int) -> Seen:
+        if hb.mav_type in NOT_AUTOPILOTS or hb.autopilot == mavlink.MAV_AUTOPILOT_INVALID:
+            self.stats["ignored_heartbeats"] += 1
+            return Seen.NOTHING  # a ground station, a companion, a gimbal, a camera: not the autopilot
+        if self.compid is None:
+            if self.wanted_compid is not None and compid != self.wanted_compid:
+                self.stats["ignored_heartbeats"] += 1
+                return Seen.NOTHING
+            self.compid, self.autopilot = compid, hb.autopilot
+        elif compid != self.compid:
+            self.stats["ignored_heartbeats"] += 1
+            return Seen.NOTHING
+        self.heartbeat = hb
+        self.mode, self.armed, self.system_status = hb.custom_mode, hb.armed, hb.system_status
+        return Seen.HEARTBEAT
+
+    def _position(self, ev: tm.LocalPosition, now: float) -> Seen:
+        if not all(math.isfinite(x) for x in (*ev.position_ned_m, *ev.velocity_ned_m_s)):
+            self.stats["rejected_position_non_finite"] += 1
+            return Seen.NOTHING
+        pos = frames.ned_to_enu(ev.position_ned_m)
+        if self.time_boot_ms is not None:
+            dt_s = (ev.time_boot_ms - self.time_boot_ms) / 1000.0
+            if dt_s <= 0:
+                self.stats["rejected_position_old"] += 1
+                return Seen.NOTHING
+            # a jump of the vehicle's clock far beyond what the wall clock allows
+            if dt_s > (now - self.position_rx_s) * self.speedup * 3.0 + 1.0:
+                self.stats["rejected_position_time_jump"] += 1
+                return Seen.NOTHING
+            if self.position_enu_m is not None and math.dist(pos, self.position_enu_m) > MAX_SPEED_M_S * dt_s + 0.5:
+                self.stats["rejected_position_jump"] += 1
+                return Seen.NOTHING
+        self.time_boot_ms = ev.time_boot_ms
+        self.position_enu_m = pos
+        self.velocity_enu_m_s = frames.ned_to_enu(ev.velocity_ned_m_s)
+        self.steer_velocity_enu_m_s = self._blend.add(ev.time_boot_ms / 1000.0, pos, self.velocity_enu_m_s)
+        self.position_rx_s = now
+        self.stats["positions"] += 1
+        return Seen.POSITION
+
+    def recent_text(self, now: float, within_wall_s: float) -> str:
+        """What the vehicle said lately (STATUSTEXT), to explain a refusal."""
+        return "; ".join(text for t, text in self.statustext if now - t <= within_wall_s)

@@ -1,0 +1,66 @@
+"""A flight's summary (``summary.json``, ``--json``), its CSV and its figure."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from apf_gcs.core.metrics import LOG_COLUMNS, metrics, window_warning
+from apf_gcs.core.preview import describe
+from apf_gcs.flight.session import LIVE_COLUMNS, Session
+
+from .runlog import write_figure
+
+
+def progress_summary(session: Session, name: str) -> dict[str, Any]:
+    """What a summary says before the metrics: the end so far ("in flight" until there is one)."""
+    f = session.flight
+    return {"mission": name, "end_reason": session.end_reason if f.outcome is not None else "in flight",
+            "phase": f.phase.value, "autopilot": f.profile.name if f.profile is not None else None,
+            "autopilot_version": f.v.version, "output": f.cfg.output, "law": f.cfg.law_name,
+            "airframe": f.airframe if f.cfg.output == "attitude" else None,
+            "final_mode": f.mode_name, "final_armed": f.v.armed, "rows": (session.csv.written if session.csv
+                                                                          else len(session.rows)),
+            "flight_stats": dict(f.stats), "target_stats": dict(session.target.stats),
+            "link_stats": dict(session.link.stats), **station_stats(session.link)}
+
+
+def write_logs(session: Session, log_dir: Path, name: str, tracking_from_s: float) -> dict:
+    """The CSV, the figure and the summary of a flight; returns the summary."""
+    log = session.log_array()
+    f = session.flight
+    summary = progress_summary(session, name)
+    if session.csv is not None:
+        session.csv.close()
+        summary["csv"] = str(session.csv.path)
+    if len(log):
+        cfg, law = session.cfg, session.cfg.law
+        flown = f"{f.profile.name} in {f.profile.tracking_mode}" if f.profile is not None else "the vehicle"
+        output = f"{cfg.output} output" + (f" ({f.airframe})" if cfg.output == "attitude" else "")
+        title = f"{name}: {flown}, {output}, {describe(cfg.law_name, law, cfg.preview)}, speed-up {cfg.speedup:g}"
+        png_path = write_figure(log_dir, name, log, tracking_from_s, title, session.figure_format)
+        m = metrics(log[:, : len(LOG_COLUMNS)], tracking_from_s)
+        if (warning := window_warning(m, tracking_from_s)) is not None:
+            print(f"apf-gcs: warning: {warning}", file=sys.stderr)
+            summary["metrics_warning"] = warning
+        lat = log[:, LIVE_COLUMNS.index("rx_to_tx_ms")]
+        summary.update(m.as_dict())
+        summary.update(png=str(png_path), latency_ms_median=float(np.median(lat)),
+                       latency_ms_p99=float(np.percentile(lat, 99)))
+    # steps: the log's control steps (as offline); setpoints: the tracking setpoints computed, of which
+    # setpoints_sent went out (a newer one of the same read replaces the rest: the CSV's sp_sent)
+    summary.update(setpoints=f.stats["setpoints"],
+                   setpoints_sent=f.stats["setpoints"] - f.stats["setpoints_superseded"],
+                   hold_setpoints=f.stats["hold_setpoints"])
+    if session.link.tlog:
+        summary["tlog"] = str(session.link.tlog.path)
+    return summary
+
+
+def station_stats(link) -> dict:
+    """The ``--out`` stations' counters, when there are stations."""
+    stations = getattr(link, "stations", None)
+    return {"station_stats": {"urls": stations.urls, **stations.stats}} if stations is not None else {}
