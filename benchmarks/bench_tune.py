@@ -17,7 +17,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from apf_gcs.tools import config, tune  # noqa: E402
+from apf_gcs.core import options  # noqa: E402
+from apf_gcs.tools import tune  # noqa: E402
+from apf_gcs.tools.config import SimulateOptions  # noqa: E402
 from apf_gcs.core.mission import load_mission  # noqa: E402
 
 
@@ -28,9 +30,8 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--law", default="preview")
     a = ap.parse_args()
-    values = config.resolve(config.parser("b", "", config.SIMULATE).parse_args(["--law", a.law]), config.SIMULATE)
-    problem = tune.problem_of(load_mission(ROOT / "missions" / f"{a.mission}.yaml"), values, "rms_error_m",
-                              config.disturbances_of(values))
+    opts = options.from_values(SimulateOptions, {"law": a.law}, "simulate")
+    problem = tune.problem_of(load_mission(ROOT / "missions" / f"{a.mission}.yaml"), opts, "rms_error_m")
     rows = []
     for name, make in (("1 local process", lambda: tune.LocalPool(1)),
                        (f"{a.workers} local processes", lambda: tune.LocalPool(a.workers)),

@@ -1,10 +1,8 @@
 """apf-sim: the bundled, MAVLink-speaking AR Drone 2.0 simulator.
 
-    apf-sim [--mavlink URL] [--sysid N] [--compid N] [--speedup N] [--seed N]
-            [--home LAT,LON,ALT] [--physics-hz HZ] [--param NAME=VALUE ...]
-            [--duration S] [--allow-remote] [--start-at E,N,U]
-            [--signing-key FILE|passphrase:TEXT] [--sysid-enforce] [--gcs-sysid N]
-            [--out URL ...]
+    apf-sim [--mavlink URL] [--autopilot ardupilot|px4] [--model ardrone|rigid-body] ...
+
+(every option: ``apf-sim --help``, or docs/reference.md; they are :class:`SimOptions`).
 
 It exits 0 on SIGINT or SIGTERM (or after --duration sim seconds), printing one
 JSON line of counters to stderr; a bad flag is one line and exit code 2.
@@ -19,8 +17,14 @@ import math
 import os
 import signal
 import sys
+from dataclasses import dataclass
 
-from apf_gcs.core.argtypes import OneLineParser, number
+from apf_gcs.core import options
+from apf_gcs.core.argtypes import in_range, mavlink_id, number
+from apf_gcs.core.options import option
+
+from .autopilots import AUTOPILOTS
+from .bodies import MODELS
 
 
 def _floats(n: int, what: str):
@@ -44,52 +48,60 @@ def _param(text: str) -> tuple[str, float]:
     return name.strip(), number(minimum=None)(value)
 
 
-def parse_args(argv):
+@dataclass(frozen=True)
+class SimOptions:
+    """``apf-sim``: one simulated vehicle behind one MAVLink connection."""
+
+    mavlink: str = option("--mavlink", "udpout:127.0.0.1:14550", "pymavlink connection string (udpout:, udpin:, "
+                          "udp:, tcpin:, tcp:)")
+    sysid: int = option("--sysid", 1, "its MAVLink system id", parse=mavlink_id)
+    compid: int = option("--compid", 1, "its MAVLink component id", parse=mavlink_id)
+    speedup: float = option("--speedup", 1.0, "sim time runs this many times faster", parse=in_range(0.01, 1000.0))
+    autopilot: str = option("--autopilot", "ardupilot", "which autopilot to behave as (modes, boot, arming, "
+                            "failsafes, thrust)", choices=AUTOPILOTS)
+    seed: int = option("--seed", 0, "seed of the wind and noise generators", parse=int)
+    model: str = option("--model", "ardrone", "what flies: the paper's identified AR Drone 2.0 model (a tilt is a "
+                        "speed), or a 1.5 kg rigid-body multirotor (the paper's eqs. 1-10; a tilt is an "
+                        "acceleration)", choices=MODELS)
+    home: tuple[float, float, float] | None = option("--home", None, "home LAT,LON,ALT (deg, deg, m MSL)",
+                                                     parse=_floats(3, "--home"),
+                                                     default_doc="ArduPilot SITL's, -35.363261,149.165230,584")
+    physics_hz: float = option("--physics-hz", 100.0, "fixed physics rate", parse=in_range(10.0, 1000.0, "Hz"),
+                               unit="Hz")
+    param: tuple[tuple[str, float], ...] = option("--param", (), "initial parameter NAME=VALUE, repeatable",
+                                                  parse=_param, repeatable=True)
+    duration_s: float | None = option("--duration", None, "stop after this many sim seconds", parse=number(),
+                                      unit="s")
+    start_at: tuple[float, float, float] = option("--start-at", (0.0, 0.0, 0.0), "start position E,N,U (U = 0: on "
+                                                  "the ground)", parse=_floats(3, "--start-at"), unit="m",
+                                                  default_doc="0,0,0")
+    start_yaw_deg: float = option("--start-yaw", 0.0, "start heading, clockwise from north (0, as ArduCopter SITL)",
+                                  parse=number(minimum=-360), unit="deg")
+    mission: str | None = option("--mission", None, "fly this mission file by itself from boot (a moving target for "
+                                 "apf-gcs to follow)")
+    exit_with_parent: bool = option("--exit-with-parent", False, "stop when the process that started it is gone "
+                                    "(apf-gcs uses this for its bundled sim)", switch=True)
+    allow_remote: bool = option("--allow-remote", False, "allow binding to a non-loopback address", switch=True)
+    signing_key: str | None = option("--signing-key", None, "MAVLink 2 signing: sign what is sent, drop unsigned "
+                                     "or badly signed frames (FILE: 32 raw bytes or 64 hex digits; or "
+                                     "passphrase:TEXT)")
+    sysid_enforce: bool = option("--sysid-enforce", False, "obey only the GCS system id (--gcs-sysid), as "
+                                 "ArduPilot's SYSID_ENFORCE", switch=True)
+    gcs_sysid: int = option("--gcs-sysid", 255, "the GCS's system id (ArduPilot's SYSID_MYGCS)", parse=mavlink_id)
+    out: tuple[str, ...] = option("--out", (), "a ground station to copy everything sent to, and to obey, "
+                                  "repeatable (udpout:127.0.0.1:14550 for QGroundControl)", repeatable=True)
+
+
+def build_parser():
     from apf_gcs import __version__
 
-    p = OneLineParser(prog="apf-sim", description="AR Drone 2.0 simulator that speaks MAVLink 2 like ArduCopter "
-                      "or PX4.")
-    p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
-    p.add_argument("--mavlink", default="udpout:127.0.0.1:14550",
-                   help="pymavlink connection string (udpout:, udpin:, udp:, tcpin:, tcp:)")
-    p.add_argument("--sysid", type=int, default=1, choices=range(1, 256), metavar="1..255")
-    p.add_argument("--compid", type=int, default=1, choices=range(1, 256), metavar="1..255")
-    p.add_argument("--speedup", type=number(), default=1.0, help="sim time runs this many times faster")
-    p.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot",
-                   help="which autopilot to behave as (modes, boot, arming, failsafes, thrust)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the wind and noise generators")
-    p.add_argument("--model", choices=("ardrone", "rigid-body"), default="ardrone",
-                   help="what flies: the paper's identified AR Drone 2.0 model (a tilt is a speed), or a 1.5 kg "
-                        "rigid-body multirotor (the paper's eqs. 1-10; a tilt is an acceleration)")
-    p.add_argument("--home", type=_floats(3, "--home"), default=None, help="home LAT,LON,ALT (deg, deg, m MSL)")
-    p.add_argument("--physics-hz", type=number(), default=100.0, help="fixed physics rate (100)")
-    p.add_argument("--param", type=_param, action="append", default=[], help="initial parameter NAME=VALUE")
-    p.add_argument("--duration", type=number(), default=None, help="stop after this many sim seconds")
-    p.add_argument("--start-at", type=_floats(3, "--start-at"), default=(0.0, 0.0, 0.0),
-                   help="start position E,N,U in m (U = 0: on the ground)")
-    p.add_argument("--start-yaw", type=number(minimum=-360), default=0.0,
-                   help="start heading, deg clockwise from north (0, as ArduCopter SITL)")
-    p.add_argument("--mission", type=str, default=None,
-                   help="fly this mission file by itself from boot (a moving target for apf-gcs to follow)")
-    p.add_argument("--exit-with-parent", action="store_true",
-                   help="stop when the process that started it is gone (apf-gcs uses this for its bundled sim)")
-    p.add_argument("--allow-remote", action="store_true", help="allow binding to a non-loopback address")
-    p.add_argument("--signing-key", default=None, metavar="FILE|passphrase:TEXT",
-                   help="MAVLink 2 signing: sign what is sent, drop unsigned or badly signed frames "
-                        "(FILE: 32 raw bytes or 64 hex digits)")
-    p.add_argument("--sysid-enforce", action="store_true",
-                   help="obey only the GCS system id (--gcs-sysid), as ArduPilot's SYSID_ENFORCE")
-    p.add_argument("--gcs-sysid", type=int, default=255, choices=range(1, 256), metavar="1..255",
-                   help="the GCS's system id (ArduPilot's SYSID_MYGCS; 255)")
-    p.add_argument("--out", action="append", default=[], metavar="URL",
-                   help="a ground station to copy everything sent to, and to obey, repeatable "
-                        "(udpout:127.0.0.1:14550 for QGroundControl)")
-    args = p.parse_args(argv)
-    if not 0.01 <= args.speedup <= 1000:
-        p.error(f"argument --speedup: must be in 0.01..1000, got {args.speedup:g}")
-    if not 10 <= args.physics_hz <= 1000:
-        p.error(f"argument --physics-hz: must be in 10..1000, got {args.physics_hz:g}")
-    return p, args
+    return options.parser(SimOptions, "apf-sim", "AR Drone 2.0 simulator that speaks MAVLink 2 like ArduCopter or "
+                          "PX4.", __version__)
+
+
+def parse_args(argv):
+    p = build_parser()
+    return p, options.resolve(SimOptions, p.parse_args(argv), "apf-sim")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -97,9 +109,9 @@ def main(argv: list[str] | None = None) -> int:
     from .bridge import Home, check_loopback, summary
     from .vehicle import Landed
 
-    p, args = parse_args(sys.argv[1:] if argv is None else argv)
-    vehicle = make_vehicle(args.autopilot, dt_s=1.0 / args.physics_hz, seed=args.seed, model=args.model)
-    for name, value in args.param:
+    p, opts = parse_args(sys.argv[1:] if argv is None else argv)
+    vehicle = make_vehicle(opts.autopilot, dt_s=1.0 / opts.physics_hz, seed=opts.seed, model=opts.model)
+    for name, value in opts.param:
         param = vehicle.params.get(name)
         if param is None:
             return p.error(f"argument --param: unknown parameter {name!r} (known: {', '.join(vehicle.params)})")
@@ -108,15 +120,15 @@ def main(argv: list[str] | None = None) -> int:
         param.value = value
     from apf_gcs.core.frames import yaw_ned_to_enu
 
-    vehicle.body.reset(args.start_at, yaw_ned_to_enu(math.radians(args.start_yaw)))
-    if args.start_at[2] > 0:
+    vehicle.body.reset(opts.start_at, yaw_ned_to_enu(math.radians(opts.start_yaw_deg)))
+    if opts.start_at[2] > 0:
         vehicle.landed = Landed.IN_AIR
-    if args.mission:
+    if opts.mission:
         from apf_gcs.core.errors import MissionError
         from apf_gcs.core.mission import load_mission
 
         try:
-            vehicle.fly_trajectory(load_mission(args.mission))
+            vehicle.fly_trajectory(load_mission(opts.mission))
         except MissionError as exc:
             print(f"apf-sim: error: {exc}", file=sys.stderr)
             return 2
@@ -125,17 +137,17 @@ def main(argv: list[str] | None = None) -> int:
     from apf_gcs.mavlink.stations import Stations
 
     try:
-        if not args.allow_remote:
-            for url in [args.mavlink, *args.out]:
+        if not opts.allow_remote:
+            for url in [opts.mavlink, *opts.out]:
                 check_loopback(url)
-        key = signing_key(args.signing_key) if args.signing_key else None
-        stations = Stations.open(args.out) if args.out else None
-        bridge = make_bridge(vehicle, args.mavlink, sysid=args.sysid, compid=args.compid, speedup=args.speedup,
-                             home=Home(*args.home) if args.home else Home(), signing_key=key,
-                             sysid_enforce=args.sysid_enforce, gcs_sysid=args.gcs_sysid, stations=stations)
+        key = signing_key(opts.signing_key) if opts.signing_key else None
+        stations = Stations.open(opts.out) if opts.out else None
+        bridge = make_bridge(vehicle, opts.mavlink, sysid=opts.sysid, compid=opts.compid, speedup=opts.speedup,
+                             home=Home(*opts.home) if opts.home else Home(), signing_key=key,
+                             sysid_enforce=opts.sysid_enforce, gcs_sysid=opts.gcs_sysid, stations=stations)
         bridge.open()
     except OSError as exc:  # the address in use, or not ours to bind: name it
-        print(f"apf-sim: error: cannot open {args.mavlink}: {exc.strerror or exc}", file=sys.stderr)
+        print(f"apf-sim: error: cannot open {opts.mavlink}: {exc.strerror or exc}", file=sys.stderr)
         return 2
     except (ValueError, ConfigError) as exc:
         print(f"apf-sim: error: {exc}", file=sys.stderr)
@@ -150,11 +162,11 @@ def main(argv: list[str] | None = None) -> int:
     # permanent: keep it out of the collector, whose full passes over it took ~26 ms
     # and showed as telemetry jitter.
     gc.freeze()
-    if args.exit_with_parent:
+    if opts.exit_with_parent:
         parent = os.getppid()
         bridge.watchdog = lambda: os.getppid() == parent  # re-parented: our parent died
     try:
-        bridge.run(args.duration)
+        bridge.run(opts.duration_s)
     finally:
         bridge.close()
         print(f"apf-sim: stats {json.dumps(summary(bridge))}", file=sys.stderr, flush=True)

@@ -335,15 +335,17 @@ def mission_path(n: int) -> Report:
 
 
 def params_path(n: int) -> Report:
-    from apf_gcs.tools import config
+    from apf_gcs.core import options
     from apf_gcs.core.errors import ConfigError
+    from apf_gcs.tools.config import FlyOptions, elsewhere
 
-    keys = [o.key for o in config.OPTIONS] + [o.flag[2:] for o in config.OPTIONS] + ["kyaw", "", "params"]
+    known = options.leaf_map(FlyOptions)
+    keys = list(known) + [leaf.opt.flag[2:] for leaf in known.values() if leaf.opt.flag] + ["kyaw", "", "params"]
     rng = random.Random(2)
     tmp = Path(tempfile.mkdtemp(prefix="apf-fuzz-"))
     path = tmp / "p.yaml"
-    parser = config.parser("apf-gcs", "", config.FLY)
-    import apf_sim.vehicle  # noqa: F401 - --sim-param's check imports it: once, before the clock runs
+    parser = options.parser(FlyOptions, "apf-gcs", "")
+    others = elsewhere(FlyOptions)
 
     def inputs():
         for _ in range(n):
@@ -354,7 +356,8 @@ def params_path(n: int) -> Report:
     def feed(text: str):
         path.write_text(text, encoding="utf-8", errors="surrogatepass")
         try:
-            values = config.resolve(parser.parse_args(["--params", str(path)]), config.FLY, [])
+            values = options.flat(options.resolve(FlyOptions, parser.parse_args(["--params", str(path)]), "apf-gcs",
+                                                  [], others))
         except ConfigError as exc:
             return "\n" not in str(exc), False
         nums = [v for v in values.values() if isinstance(v, float)]

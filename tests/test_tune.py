@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 import yaml
 
-from apf_gcs.tools import config
-from apf_gcs.tools import tune
+from apf_gcs.core import options
 from apf_gcs.core.mission import compile_mission
-from apf_gcs.tools.offline import NO_DISTURBANCES, Disturbances
+from apf_gcs.tools import tune
+from apf_gcs.tools.config import SimulateOptions
 
 # a short mission with two corners and an altitude step: a run takes a fraction of a second
 SHORT = {"name": "short", "start_m": [0.5, 0.5, 0.5], "drone_start_m": [0, 0, 0], "start_delay_s": 5,
@@ -29,9 +29,10 @@ def mission_file(tmp_path):
     return path
 
 
-def _problem(law="preview", metric="rms_error_m", d=NO_DISTURBANCES):
-    values = config.resolve(config.parser("t", "", config.SIMULATE).parse_args(["--law", law]), config.SIMULATE)
-    return tune.problem_of(compile_mission(SHORT), values, metric, d)
+def _problem(law="preview", metric="rms_error_m", *argv):
+    opts = options.resolve(SimulateOptions, options.parser(SimulateOptions, "t", "").parse_args(
+        ["mission", "--law", law, *argv]), "simulate")
+    return tune.problem_of(compile_mission(SHORT), opts, metric)
 
 
 def test_the_search_starts_from_the_current_values_and_keeps_inside_the_bounds():
@@ -60,8 +61,8 @@ def test_tuning_never_ends_worse_than_it_started_and_the_refinement_improves_on_
 
 
 def test_monte_carlo_seeds_are_averaged():
-    problem = _problem(d=Disturbances(target_noise_m=0.05))
-    x = tuple(problem.values[d.key] for d in problem.dims)
+    problem = _problem("preview", "rms_error_m", "--target-noise", "0.05")
+    x = tune.start_point(problem)
     one = [tune.run_one(problem, x, s) for s in (0, 1, 2)]
     assert len(set(one)) == 3  # the seeds differ
     got = tune.score_points(problem, [x], [0, 1, 2], tune.LocalPool(1), lambda: None)

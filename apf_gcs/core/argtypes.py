@@ -48,6 +48,17 @@ def in_range(lo: float, hi: float, unit: str = "", minimum: float | None = 0.0):
     return parse
 
 
+def mavlink_id(text: str) -> int:
+    """A MAVLink system or component id, 1..255."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if not 1 <= value <= 255:
+        raise argparse.ArgumentTypeError(f"must be in 1..255, got {value}")
+    return value
+
+
 class OneLineParser(argparse.ArgumentParser):
     """argparse that reports a bad flag in one line and exits 2."""
 

@@ -1,8 +1,9 @@
 """The command line: ``apf-gcs`` (fly), ``apf-gcs simulate``, ``apf-gcs paper``, ``apf-gcs missions``.
 
-Every user error ends in one line on stderr and a documented exit code:
-2 bad flag, parameter file or mission; 3 no vehicle; 4 vehicle refused a
-command; 5 a pilot took over; 130 interrupted before the flight started.
+Every user error ends in one line on stderr and a documented exit code
+(docs/reference.md): 2 bad flag, parameter file or mission; 3 no vehicle;
+4 vehicle refused a command; 5 a pilot took over; 6 target lost; 130
+interrupted.
 """
 
 from __future__ import annotations
@@ -13,53 +14,47 @@ import sys
 from pathlib import Path
 
 from apf_gcs.core.argtypes import OneLineParser
-from apf_gcs.core.errors import ApfError, ConfigError
+from apf_gcs.core.errors import ApfError
 
 
 # --- simulate ------------------------------------------------------------------
 
 def cmd_simulate(argv: list[str]) -> int:
-    from . import config
-    from apf_gcs.core.mission import load_mission
+    from apf_gcs import __version__
+    from apf_gcs.core import options
     from apf_gcs.core.metrics import window_warning
-    from .offline import simulate
+    from apf_gcs.core.mission import load_mission
     from apf_gcs.core.preview import describe
+
+    from .config import SimulateOptions, elsewhere
+    from .offline import simulate_options
     from .runlog import write_run
 
-    p = config.parser("apf-gcs simulate", "Fly a mission offline against the AR Drone model.", config.SIMULATE)
-    p.add_argument("mission", type=Path, help="mission YAML file, or a packaged mission's name (apf-gcs missions)")
-    args = p.parse_args(argv)
+    p = options.parser(SimulateOptions, "apf-gcs simulate", "Fly a mission offline against the AR Drone model.",
+                       __version__)
     notes: list[str] = []
-    values = config.resolve(args, config.SIMULATE, notes)
+    opts = options.resolve(SimulateOptions, p.parse_args(argv), "simulate", notes, elsewhere(SimulateOptions))
     for note in notes:
         print(f"apf-gcs: note: {note}", file=sys.stderr)
-    law, scales = config.law_of(values)
-    traj = load_mission(args.mission)
-    try:
-        res = simulate(traj, law, scales, values["control_period_s"], values["model_step_s"],
-                       output=values["output"] or "attitude", fence=config.fence_of(values), model=values["model"],
-                       airframe=values["airframe"], law=values["law"], preview=config.preview_of(values),
-                       multirotor=config.multirotor_of(values), disturbances=config.disturbances_of(values))
-    except ValueError as exc:
-        raise ConfigError(str(exc)) from None
-    if values["output"] is None:
+    assert opts.mission is not None  # a positional argument: argparse asked for it
+    traj = load_mission(opts.mission)
+    res = simulate_options(traj, opts)
+    if opts.output is None:
         print("apf-gcs: note: output attitude, the paper's (a flight's default is velocity: --output)",
               file=sys.stderr)
-    out = values["out"] or Path("runs") / f"simulate-{traj.name}"
-    output = values["output"] or "attitude"
-    vehicle = "AR Drone 2.0 model" if values["model"] == "ardrone" else "rigid-body multirotor"
-    airframe = values["airframe"] if values["airframe"] != "auto" else (
-        "ardrone" if values["model"] == "ardrone" else "multirotor")
+    out = opts.out or Path("runs") / f"simulate-{traj.name}"
+    output = opts.output or "attitude"
+    vehicle = "AR Drone 2.0 model" if opts.model == "ardrone" else "rigid-body multirotor"
+    airframe = opts.airframe if opts.airframe != "auto" else ("ardrone" if opts.model == "ardrone" else "multirotor")
     stage = "" if output == "velocity" else f" ({airframe})"
     title = (f"{traj.name}: offline, {vehicle}, {output} output{stage}, "
-             f"{describe(values['law'], law, config.preview_of(values))}")
-    csv_path, png_path = write_run(out, traj.name, res.log, traj.start_delay_s, title,
-                                   fmt=values["figure_format"])
+             f"{describe(opts.law.law, opts.law.params(), opts.stage.preview(opts.law))}")
+    csv_path, png_path = write_run(out, traj.name, res.log, traj.start_delay_s, title, fmt=opts.figure_format)
     summary = {"mission": traj.name, **res.metrics.as_dict(), "csv": str(csv_path.resolve()),
                "png": str(png_path.resolve())}
     if (warning := window_warning(res.metrics, traj.start_delay_s)) is not None:
         print(f"apf-gcs: warning: {warning}", file=sys.stderr)
-    if values["json"]:
+    if opts.json:
         print(json.dumps(summary))
     else:
         m = res.metrics
@@ -82,14 +77,18 @@ def cmd_missions(argv: list[str]) -> int:
 
 
 def cmd_paper(argv: list[str]) -> int:
+    from apf_gcs import __version__
+    from apf_gcs.core import options
+
+    from .config import PaperOptions
     from .paper import reproduce
 
-    p = OneLineParser(prog="apf-gcs paper", description="Regenerate the analogues of the paper's Figures 6-25.")
-    p.add_argument("outdir", type=Path)
-    p.add_argument("--format", choices=("png", "svg", "pdf"), default="png", help="the figures' file format (png)")
-    args = p.parse_args(argv)
-    rows = reproduce(args.outdir, fmt=args.format)
-    print(f"{len(rows)} runs, {len({r['png'] for r in rows})} figures and metrics.md in {args.outdir}")
+    p = options.parser(PaperOptions, "apf-gcs paper", "Regenerate the analogues of the paper's Figures 6-25.",
+                       __version__)
+    opts = options.resolve(PaperOptions, p.parse_args(argv), "paper")
+    assert opts.outdir is not None  # a positional argument: argparse asked for it
+    rows = reproduce(opts.outdir, fmt=opts.figure_format)
+    print(f"{len(rows)} runs, {len({r['png'] for r in rows})} figures and metrics.md in {opts.outdir}")
     return 0
 
 

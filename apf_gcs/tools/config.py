@@ -1,68 +1,35 @@
-"""One typed configuration: every option of ``apf-gcs`` (flying) and
-``apf-gcs simulate`` defined once (name, type, unit, default, help), and from
-that one table the command line, ``--params`` files, the configuration in
-``summary.json`` and the README's option table.
+"""Every option of ``apf-gcs`` (flying), ``apf-gcs simulate`` and ``apf-gcs tune``,
+declared once, as frozen dataclasses (``core.options``): the command line,
+``--params`` files, the configuration in ``summary.json`` and the reference
+tables of the docs (``python -m apf_gcs.tools.config``) all come from them.
 
-A ``--params`` YAML file sets any option by its key (``v_max_m_s: 1.4``) or by
-its flag's name (``v-max: 1.4``, ``end: land``); each value goes through the
-option's own parser, and the command line wins. A key that belongs only to
-the other command (``rate_hz`` in ``simulate``) is ignored with a note, so one
-file serves both.
+The groups (the law, the output stage, the fence, the disturbances) are shared
+by the commands that have them, and turn themselves into the core's parameter
+types (``LawParams``, ``PreviewParams``, ``Fence`` ...); a bad combination is a
+one-line ConfigError.
 """
 
 from __future__ import annotations
 
 import argparse
+import ipaddress
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
-
-from apf_gcs.core.argtypes import OneLineParser, connection_string, in_range, number
+from apf_gcs.core.airframe import MultirotorParams, for_law
+from apf_gcs.core.argtypes import connection_string, in_range, mavlink_id, number
 from apf_gcs.core.errors import ConfigError
 from apf_gcs.core.fence import Fence
 from apf_gcs.core.law import LawParams, VehicleScales
+from apf_gcs.core.models.simparams import default_params
+from apf_gcs.core.options import Leaf, group, leaf_map, markdown_table, option
 from apf_gcs.core.preview import LAWS, PreviewParams
-from apf_gcs.core.mission import parse_yaml, read_bounded
-
-FLY, SIMULATE = "fly", "simulate"
-BOTH = frozenset({FLY, SIMULATE})
-MAX_PARAMS_BYTES = 1 << 20
-# a summary.json given as --params reproduces the flight, not where it wrote or how it printed
-NOT_FROM_SUMMARY = frozenset({"log_dir", "json", "quiet"})
-
-
-def _sysid(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
-    if not 1 <= value <= 255:
-        raise argparse.ArgumentTypeError(f"must be in 1..255, got {value}")
-    return value
-
-
-def _target(text: str) -> tuple:
-    """mission | lps:HOST:PORT | mavlink:SYSID"""
-    kind, _, rest = text.partition(":")
-    if kind == "mission" and not rest:
-        return ("mission",)
-    if kind == "lps":
-        host, _, port = rest.rpartition(":")
-        if not host or not port.isdigit() or not 0 <= int(port) <= 65535:
-            raise argparse.ArgumentTypeError(f"expected lps:HOST:PORT, got {text!r}")
-        return ("lps", host, int(port))
-    if kind == "mavlink":
-        return ("mavlink", _sysid(rest))
-    raise argparse.ArgumentTypeError(f"expected mission, lps:HOST:PORT or mavlink:SYSID, got {text!r}")
+from apf_gcs.flight.specs import MissionSpec, TargetSpec, parse_target
 
 
 def _sender(text: str) -> tuple[str, int | None]:
     """IP[:PORT]: the only sender a feed accepts."""
-    import ipaddress
-
     host, port = text, None
     if text.count(":") == 1 or (text.startswith("[") and "]:" in text):
         host, _, p = text.rpartition(":")
@@ -77,10 +44,13 @@ def _sender(text: str) -> tuple[str, int | None]:
     return host, port
 
 
+def _show_sender(v: tuple[str, int | None]) -> str:
+    host = f"[{v[0]}]" if ":" in v[0] and v[1] is not None else v[0]
+    return host if v[1] is None else f"{host}:{v[1]}"
+
+
 def _sim_param(text: str) -> str:
     """NAME=VALUE for the bundled apf-sim, checked against its own table."""
-    from apf_gcs.core.models.simparams import default_params
-
     name, sep, value = text.partition("=")
     params = default_params()
     if not sep or name not in params:
@@ -98,347 +68,283 @@ def _connection(text: str) -> str:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
-def _text(text: str) -> str:
-    return text
+def _params_of(cls, **values):
+    """One of the core's parameter types; a bad value is a one-line ConfigError."""
+    try:
+        return cls(**values)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
 
 
-def _flag(_: str) -> bool:  # store_true options; the parser is never called on text
-    return True
+# --- groups shared by the commands --------------------------------------------------------
+@dataclass(frozen=True)
+class LawOptions:
+    """The tracking law (Kownacki 2024, eqs. 11-20), or the preview law built on it."""
+
+    law: str = option("--law", "paper", "the tracking law: paper (eqs. 11-20) or preview (the paper's field closed "
+                      "on the measured velocity, the target's acceleration fed forward, a mission target looked "
+                      "ahead: docs/laws.md)", choices=LAWS)
+    lookahead_s: float = option("--lookahead", 0.8, "preview law: half-width of the window a mission target is "
+                                "seen through horizontally (0: none; the vertical axis's is 1.5 s; a feed is never "
+                                "looked ahead)", parse=in_range(0.0, 10.0, "s"), unit="s")
+    v_max_m_s: float = option("--v-max", 3.78, "saturation of the gradient's length, eq. 13", parse=number(),
+                              unit="m/s")
+    dead_zone_m: float = option("--dead-zone", 0.0, "dead-zone radius R ('inf' allowed)",
+                                parse=number(allow_inf=True), unit="m")
+    k_yaw: float = option("--k-yaw", 1.0, "k_psi of eq. 20", parse=number())
+    k_vh: float = option("--k-vh", 1.0, "k_Vh of eq. 19", parse=number())
+    vcr_limit_m_s: float = option("--vcr-limit", 1.0, "upper limit of |V_Cr(x,y)|, eqs. 17-18", parse=number(),
+                                  unit="m/s")
+    min_course_speed_m_s: float = option("--min-course-speed", 0.0, "below this horizontal |V_C| the yaw command "
+                                         "is zero (0: the paper)", parse=number(), unit="m/s")
+    pitch_speed_m_s: float = option("--pitch-speed", 3.78, "speed of a full pitch command, eq. 18", parse=number(),
+                                    unit="m/s")
+    roll_speed_m_s: float = option("--roll-speed", 2.88, "speed of a full roll command, eq. 17", parse=number(),
+                                   unit="m/s")
+
+    def params(self) -> LawParams:
+        return _params_of(LawParams, v_max_m_s=self.v_max_m_s, dead_zone_m=self.dead_zone_m, k_yaw=self.k_yaw,
+                          k_vh=self.k_vh, vcr_limit_m_s=self.vcr_limit_m_s,
+                          min_course_speed_m_s=self.min_course_speed_m_s)
+
+    def scales(self) -> VehicleScales:
+        return _params_of(VehicleScales, pitch_speed_m_s=self.pitch_speed_m_s, roll_speed_m_s=self.roll_speed_m_s)
 
 
 @dataclass(frozen=True)
-class Option:
-    key: str  # the one name: argparse dest, params-file key, summary key (unit-suffixed)
-    flag: str
-    parse: Callable[[str], Any]
-    default: Any  # None: derived at run time, as ``default_doc`` says
-    help: str
-    unit: str = ""
-    scopes: frozenset[str] = BOTH
-    choices: tuple | None = None
-    default_doc: str | None = None  # how a None default is derived
-    group: str = "flight"
-    repeatable: bool = False
+class StageOptions:
+    """What turns the law's V_C into attitude setpoints on a multirotor."""
 
-    @property
-    def is_flag(self) -> bool:
-        return self.parse is _flag
+    k_v_1_s: float | None = option("--k-v", None, "gain of the velocity loop: the multirotor stage's, and the "
+                                   "preview law's AR Drone stage's", parse=number(), unit="1/s",
+                                   default_doc="3 with the paper law (its feed-forward is the derivative of V_C), "
+                                               "4.5 with the preview law")
+    tilt_max_deg: float = option("--tilt-max", 20.0, "multirotor: the tilt limit", parse=in_range(1.0, 45.0, "deg"),
+                                 unit="deg")
 
-    def default_text(self) -> str:
-        if self.default_doc is not None:
-            return self.default_doc
-        if self.default is None or self.default is False:
-            return ""
-        return f"{self.default:g}" if isinstance(self.default, float) else str(self.default)
+    def k_v(self, law: str) -> float:
+        """The velocity loop's gain: as given, or the law's own default."""
+        return self.k_v_1_s if self.k_v_1_s is not None else for_law(law, PreviewParams()).k_v_1_s
+
+    def multirotor(self, law: str) -> MultirotorParams:
+        return _params_of(MultirotorParams, k_v_1_s=self.k_v(law), tilt_max_deg=self.tilt_max_deg)
+
+    def preview(self, law: LawOptions) -> PreviewParams:
+        return _params_of(PreviewParams, lookahead_s=law.lookahead_s, k_v_1_s=self.k_v(law.law))
 
 
-LAW = "tracking law (Kownacki 2024)"
-DIST = "disturbances (offline)"
-STAGE = "attitude output stage (--airframe multirotor)"
-OPTIONS: tuple[Option, ...] = (
-    Option("connect", "--connect", _connection, None, "the vehicle's connection string, pymavlink's (udpin:HOST:PORT, "
-           "tcp:HOST:PORT, /dev/ttyACM0,115200) or MAVSDK's (udp://:14540)", scopes=frozenset({FLY}),
-           default_doc="the bundled apf-sim, started on a free loopback port"),
-    Option("mission", "--mission", Path, None, "mission YAML: the virtual target and its timeline",
-           scopes=frozenset({FLY})),
-    Option("target", "--target", _target, ("mission",), "mission, lps:HOST:PORT (a UDP position feed) or "
-           "mavlink:SYSID", scopes=frozenset({FLY}), default_doc="mission"),
-    Option("signing_key", "--signing-key", _text, None, "MAVLink 2 signing key: FILE (32 raw bytes or 64 hex "
-           "digits) or passphrase:TEXT; unsigned and badly signed frames are then dropped",
-           scopes=frozenset({FLY}), default_doc="none (the bundled sim: a fresh key for each flight)"),
-    Option("forward_to", "--out", _connection, None, "a ground station to forward the flight to, repeatable: "
-           "everything the vehicle sends is copied to it, and what it sends goes to the vehicle "
-           "(udpout:127.0.0.1:14550 for QGroundControl)", scopes=frozenset({FLY}), repeatable=True,
-           default_doc="none"),
-    Option("lps_from", "--lps-from", _sender, None, "accept the LPS feed only from this sender, IP or IP:PORT",
-           scopes=frozenset({FLY}), default_doc="the first sender heard, until it is silent for --target-timeout"),
-    Option("target_message", "--target-message", _text, "auto", "what a MAVLink target is followed from",
-           scopes=frozenset({FLY}), choices=("auto", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "FOLLOW_TARGET")),
-    Option("speedup", "--speedup", in_range(0.01, 1000.0), 1.0, "bundled sim: run this many times faster; with "
-           "--connect: the vehicle's own speed-up (SITL), for timeouts", scopes=frozenset({FLY})),
-    Option("autopilot", "--autopilot", _text, "auto", "the vehicle's autopilot (auto: from its HEARTBEAT; another "
-           "autopilot is an error)", scopes=frozenset({FLY}), choices=("auto", "ardupilot", "px4")),
-    Option("output", "--output", _text, None, "velocity: SET_POSITION_TARGET_LOCAL_NED; attitude: "
-           "SET_ATTITUDE_TARGET (offline: the law's four commands drive the model)",
-           choices=("velocity", "attitude"), default_doc="velocity (flying), attitude (simulate, the paper)"),
-    Option("airframe", "--airframe", _text, "auto", "what turns the law's V_C into attitude setpoints: ardrone "
-           "(the paper's eqs. 17-20: a tilt is a speed) or multirotor (a velocity loop on the measured velocity)",
-           choices=("auto", "ardrone", "multirotor"),
-           default_doc="auto: ardrone for the bundled AR Drone (and the AR Drone model), multirotor for any "
-                       "other vehicle (and the rigid-body model)"),
-    Option("model", "--model", _text, "ardrone", "the offline vehicle: the paper's identified AR Drone 2.0 model, "
-           "or a 1.5 kg rigid-body multirotor (the paper's eqs. 1-10)", scopes=frozenset({SIMULATE}),
-           choices=("ardrone", "rigid-body")),
-    Option("rate_hz", "--rate", in_range(10.0, 100.0, "Hz"), 20.0, "control rate", "Hz", scopes=frozenset({FLY})),
-    Option("takeoff_alt_m", "--takeoff-alt", number(minimum=0.2), None, "take-off altitude", "m",
-           scopes=frozenset({FLY}), default_doc="the target's start altitude (+ --alt-offset), at least 0.3"),
-    Option("alt_offset_m", "--alt-offset", number(minimum=None), 0.0, "lift the mission target and the take-off "
-           "(PX4's height estimate wanders: fly its missions 2.5 m up)", "m", scopes=frozenset({FLY})),
-    Option("end_action", "--end", _text, "hold", "at the end: hold (LOITER) or land (until disarmed)",
-           scopes=frozenset({FLY}), choices=("hold", "land")),
-    Option("vehicle_sysid", "--sysid", _sysid, 1, "the vehicle's system id", scopes=frozenset({FLY})),
-    Option("vehicle_compid", "--target-compid", _sysid, None, "the autopilot's component id",
-           scopes=frozenset({FLY}), default_doc="the first component whose HEARTBEAT is an autopilot's"),
-    Option("target_sysid", "--target-sysid", _sysid, None, "a MAVLink target's system id (as --target mavlink:N)",
-           scopes=frozenset({FLY})),
-    Option("duration_s", "--duration", number(), None, "tracking time, in vehicle seconds", "s",
-           scopes=frozenset({FLY}), default_doc="the mission's duration_s"),
-    Option("heartbeat_timeout_s", "--heartbeat-timeout", number(), 10.0, "wall seconds to wait for the vehicle's "
-           "first HEARTBEAT", "s", scopes=frozenset({FLY})),
-    Option("ready_timeout_s", "--ready-timeout", number(minimum=1.0), 120.0, "vehicle seconds for boot, EKF and "
-           "pre-arm before giving up (exit 4)", "s", scopes=frozenset({FLY})),
-    Option("target_timeout_s", "--target-timeout", number(), 1.0, "without a fresh target sample this long, hold",
-           "s", scopes=frozenset({FLY})),
-    Option("target_lost_end_s", "--target-lost-end", number(), 10.0, "a target lost this long ends the flight "
-           "(exit 6)", "s", scopes=frozenset({FLY})),
-    Option("metrics_from_s", "--metrics-from", number(), None, "the summary's metrics from this tracking time on",
-           "s", scopes=frozenset({FLY}), default_doc="the mission's start_delay_s, or 0"),
-    Option("log_dir", "--log-dir", Path, None, "where the .tlog, CSV, PNG and summary go", scopes=frozenset({FLY}),
-           default_doc="runs/<name>-<time>"),
-    Option("sim_param", "--sim-param", _sim_param, None, "a bundled-sim parameter NAME=VALUE (wind, noise, start-up "
-           "timings), repeatable", scopes=frozenset({FLY}), repeatable=True),
-    Option("fence_radius_m", "--fence-radius", number(minimum=0.1), 50.0, "the fence: a cylinder of this radius "
-           "about home (the take-off point); the target is tracked at its edge when outside", "m"),
-    Option("fence_alt_min_m", "--fence-alt-min", number(minimum=None), 0.2, "the fence's floor", "m"),
-    Option("fence_alt_max_m", "--fence-alt-max", number(minimum=None), 30.0, "the fence's ceiling", "m"),
-    Option("control_period_s", "--control-period", number(minimum=0.001), 0.05, "control period", "s",
-           scopes=frozenset({SIMULATE})),
-    Option("model_step_s", "--model-step", number(minimum=0.0001), 0.01, "model step", "s",
-           scopes=frozenset({SIMULATE})),
-    Option("out", "--out", Path, None, "output folder", scopes=frozenset({SIMULATE}),
-           default_doc="runs/simulate-<mission>"),
-    Option("figure_format", "--format", _text, "png", "the figure's file format", choices=("png", "svg", "pdf")),
-    Option("wind_m_s", "--wind", number(), 0.0, "a steady wind", "m/s", scopes=frozenset({SIMULATE}), group=DIST),
-    Option("wind_from_deg", "--wind-from", in_range(0.0, 360.0, "deg"), 0.0, "where the wind blows from, clockwise "
-           "from north", "deg", scopes=frozenset({SIMULATE}), group=DIST),
-    Option("gust_m_s", "--gust", number(), 0.0, "gusts: the std of a 2 s Gauss-Markov process (a third of it "
-           "vertical)", "m/s", scopes=frozenset({SIMULATE}), group=DIST),
-    Option("target_noise_m", "--target-noise", number(), 0.0, "the target is a measured feed: this std of noise "
-           "per axis on its position, its velocity estimated (the preview law then looks nowhere ahead)", "m",
-           scopes=frozenset({SIMULATE}), group=DIST),
-    Option("telemetry_loss", "--telemetry-loss", in_range(0.0, 0.9), 0.0, "the fraction of control periods "
-           "without telemetry (the last command held)", scopes=frozenset({SIMULATE}), group=DIST),
-    Option("disturbance_seed", "--disturbance-seed", in_range(0, 2 ** 32 - 1), 0.0, "seed of the gusts, noise "
-           "and loss", scopes=frozenset({SIMULATE}), group=DIST),
-    Option("check", "--check", _flag, False, "connect, print what is ready and what is not (pre-arm, estimator, "
-           "mode, failsafe parameters) and exit 0 if ready, else 4; never arms or changes a mode",
-           scopes=frozenset({FLY})),
-    Option("json", "--json", _flag, False, "print the summary as one JSON object at the end"),
-    Option("quiet", "--quiet", _flag, False, "no live status line, no notes (warnings still show)",
-           scopes=frozenset({FLY})),
-    Option("k_v_1_s", "--k-v", number(), None, "gain of the velocity loop: the multirotor stage's, and the "
-           "preview law's AR Drone stage's", "1/s", group=STAGE,
-           default_doc="3 with the paper law (its feed-forward is the derivative of V_C), 4.5 with the preview law"),
-    Option("tilt_max_deg", "--tilt-max", in_range(1.0, 45.0, "deg"), 20.0, "multirotor: the tilt limit", "deg",
-           group=STAGE),
-    Option("velocity_blend_s", "--velocity-blend", in_range(0.0, 10.0, "s"), 0.3, "the velocity loops close on "
-           "the reported velocity plus its drift from the position estimate's rate, low-passed over this time "
-           "(0: the reported velocity as it is; PX4's SIH velocity drifts 0.2 m/s off its position's rate)", "s",
-           scopes=frozenset({FLY}), group=STAGE),
-    # the law, eqs. 11-20
-    Option("law", "--law", _text, "paper", "the tracking law: paper (eqs. 11-20) or preview (the paper's field "
-           "closed on the measured velocity, the target's acceleration fed forward, a mission target looked "
-           "ahead: README, 'The preview law')", choices=LAWS, group=LAW),
-    Option("lookahead_s", "--lookahead", in_range(0.0, 10.0, "s"), 0.8, "preview law: half-width of the window "
-           "a mission target is seen through horizontally (0: none; the vertical axis's is 1.5 s; a feed is never "
-           "looked ahead)", "s", group=LAW),
-    Option("v_max_m_s", "--v-max", number(), 3.78, "saturation of the gradient's length, eq. 13", "m/s", group=LAW),
-    Option("dead_zone_m", "--dead-zone", number(allow_inf=True), 0.0, "dead-zone radius R ('inf' allowed)", "m",
-           group=LAW),
-    Option("k_yaw", "--k-yaw", number(), 1.0, "k_psi of eq. 20", group=LAW),
-    Option("k_vh", "--k-vh", number(), 1.0, "k_Vh of eq. 19", group=LAW),
-    Option("vcr_limit_m_s", "--vcr-limit", number(), 1.0, "upper limit of |V_Cr(x,y)|, eqs. 17-18", "m/s", group=LAW),
-    Option("min_course_speed_m_s", "--min-course-speed", number(), 0.0, "below this horizontal |V_C| the yaw "
-           "command is zero (0: the paper)", "m/s", group=LAW),
-    Option("pitch_speed_m_s", "--pitch-speed", number(), 3.78, "speed of a full pitch command, eq. 18", "m/s",
-           group=LAW),
-    Option("roll_speed_m_s", "--roll-speed", number(), 2.88, "speed of a full roll command, eq. 17", "m/s",
-           group=LAW),
-)
-BY_KEY = {o.key: o for o in OPTIONS}
-LAW_FIELDS = ("v_max_m_s", "dead_zone_m", "k_yaw", "k_vh", "vcr_limit_m_s", "min_course_speed_m_s")
-SCALE_FIELDS = ("pitch_speed_m_s", "roll_speed_m_s")
+@dataclass(frozen=True)
+class FenceOptions:
+    fence_radius_m: float = option("--fence-radius", 50.0, "the fence: a cylinder of this radius about home (the "
+                                   "take-off point); the target is tracked at its edge when outside",
+                                   parse=number(minimum=0.1), unit="m")
+    fence_alt_min_m: float = option("--fence-alt-min", 0.2, "the fence's floor", parse=number(minimum=None),
+                                    unit="m")
+    fence_alt_max_m: float = option("--fence-alt-max", 30.0, "the fence's ceiling", parse=number(minimum=None),
+                                    unit="m")
+
+    def fence(self) -> Fence:
+        return _params_of(Fence, radius_m=self.fence_radius_m, alt_min_m=self.fence_alt_min_m,
+                          alt_max_m=self.fence_alt_max_m)
 
 
-def options(scope: str) -> list[Option]:
-    return [o for o in OPTIONS if scope in o.scopes]
+@dataclass(frozen=True)
+class DisturbanceOptions:
+    wind_m_s: float = option("--wind", 0.0, "a steady wind", parse=number(), unit="m/s")
+    wind_from_deg: float = option("--wind-from", 0.0, "where the wind blows from, clockwise from north",
+                                  parse=in_range(0.0, 360.0, "deg"), unit="deg")
+    gust_m_s: float = option("--gust", 0.0, "gusts: the std of a 2 s Gauss-Markov process (a third of it "
+                             "vertical)", parse=number(), unit="m/s")
+    target_noise_m: float = option("--target-noise", 0.0, "the target is a measured feed: this std of noise per "
+                                   "axis on its position, its velocity estimated (the preview law then looks "
+                                   "nowhere ahead)", parse=number(), unit="m")
+    telemetry_loss: float = option("--telemetry-loss", 0.0, "the fraction of control periods without telemetry "
+                                   "(the last command held)", parse=in_range(0.0, 0.9))
+    disturbance_seed: int = option("--disturbance-seed", 0, "seed of the gusts, noise and loss",
+                                   parse=lambda text: int(in_range(0, 2 ** 32 - 1)(text)))
+
+    def disturbances(self):
+        from .offline import Disturbances
+
+        return _params_of(Disturbances, wind_m_s=self.wind_m_s, wind_from_deg=self.wind_from_deg,
+                          gust_m_s=self.gust_m_s, target_noise_m=self.target_noise_m,
+                          telemetry_loss=self.telemetry_loss, seed=int(self.disturbance_seed))
 
 
-def add_options(p: argparse.ArgumentParser, scope: str) -> None:
-    """Every option of ``scope`` on a parser, with ``--params``; defaults stay None
-    here, so that a params file can tell what the command line left unset."""
-    groups: dict[str, Any] = {}
-    for o in options(scope):
-        g = p if o.group == "flight" else groups.setdefault(o.group, p.add_argument_group(o.group))
-        shown = o.default_text()
-        text = o.help + (f" [{o.unit}]" if o.unit else "") + (f" (default {shown})" if shown else "")
-        if o.is_flag:
-            g.add_argument(o.flag, dest=o.key, action="store_true", default=None, help=text)
-        else:
-            g.add_argument(o.flag, dest=o.key, type=o.parse, default=None, choices=o.choices, help=text,
-                           action="append" if o.repeatable else "store")
-    p.add_argument("--params", type=Path, help="YAML file setting any option by its key or flag name (flags win)")
+def _output(default_doc: str):
+    return option("--output", None, "velocity: SET_POSITION_TARGET_LOCAL_NED; attitude: SET_ATTITUDE_TARGET "
+                  "(offline: the law's four commands drive the model)", choices=("velocity", "attitude"),
+                  default_doc=default_doc)
 
 
-def _params_doc(path: Path) -> dict:
+def _airframe():
+    return option("--airframe", "auto", "what turns the law's V_C into attitude setpoints: ardrone (the paper's eqs. "
+                  "17-20: a tilt is a speed) or multirotor (a velocity loop on the measured velocity)",
+                  choices=("auto", "ardrone", "multirotor"),
+                  default_doc="auto: ardrone for the bundled AR Drone (and the AR Drone model), multirotor for any "
+                              "other vehicle (and the rigid-body model)")
+
+
+def _figure_format():
+    return option("--format", "png", "the figure's file format", choices=("png", "svg", "pdf"))
+
+
+def _json():
+    return option("--json", False, "print the summary as one JSON object at the end", switch=True)
+
+
+# --- apf-gcs: a flight ---------------------------------------------------------------------
+@dataclass(frozen=True)
+class FlyOptions:
+    """``apf-gcs [--connect URL] --mission FILE ...``: a flight."""
+
+    connect: str | None = option("--connect", None, "the vehicle's connection string, pymavlink's "
+                                 "(udpin:HOST:PORT, tcp:HOST:PORT, /dev/ttyACM0,115200) or MAVSDK's (udp://:14540)",
+                                 parse=_connection, default_doc="the bundled apf-sim, started on a free loopback port")
+    mission: Path | None = option("--mission", None, "mission YAML: the virtual target and its timeline", parse=Path)
+    target: TargetSpec = option("--target", MissionSpec(), "mission, lps:HOST:PORT (a UDP position feed) or "
+                                "mavlink:SYSID", parse=parse_target, show=str, default_doc="mission")
+    signing_key: str | None = option("--signing-key", None, "MAVLink 2 signing key: FILE (32 raw bytes or 64 hex "
+                                     "digits) or passphrase:TEXT; unsigned and badly signed frames are then dropped",
+                                     default_doc="none (the bundled sim: a fresh key for each flight)")
+    forward_to: tuple[str, ...] = option("--out", (), "a ground station to forward the flight to, repeatable: "
+                                         "everything the vehicle sends is copied to it, and what it sends goes to "
+                                         "the vehicle (udpout:127.0.0.1:14550 for QGroundControl)", parse=_connection,
+                                         repeatable=True, default_doc="none")
+    lps_from: tuple[str, int | None] | None = option("--lps-from", None, "accept the LPS feed only from this sender, "
+                                                     "IP or IP:PORT", parse=_sender, show=_show_sender,
+                                                     default_doc="the first sender heard, until it is silent for "
+                                                                 "--target-timeout")
+    target_message: str = option("--target-message", "auto", "what a MAVLink target is followed from",
+                                 choices=("auto", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "FOLLOW_TARGET"))
+    speedup: float = option("--speedup", 1.0, "bundled sim: run this many times faster; with --connect: the "
+                            "vehicle's own speed-up (SITL), for timeouts", parse=in_range(0.01, 1000.0))
+    autopilot: str = option("--autopilot", "auto", "the vehicle's autopilot (auto: from its HEARTBEAT; another "
+                            "autopilot is an error)", choices=("auto", "ardupilot", "px4"))
+    output: str | None = _output("velocity")
+    airframe: str = _airframe()
+    rate_hz: float = option("--rate", 20.0, "control rate", parse=in_range(10.0, 100.0, "Hz"), unit="Hz")
+    takeoff_alt_m: float | None = option("--takeoff-alt", None, "take-off altitude", parse=number(minimum=0.2),
+                                         unit="m", default_doc="the target's start altitude (+ --alt-offset), at "
+                                                               "least 0.3")
+    alt_offset_m: float = option("--alt-offset", 0.0, "lift the mission target and the take-off (PX4's height "
+                                 "estimate wanders: fly its missions 2.5 m up)", parse=number(minimum=None), unit="m")
+    end_action: str = option("--end", "hold", "at the end: hold (LOITER) or land (until disarmed)",
+                             choices=("hold", "land"))
+    vehicle_sysid: int = option("--sysid", 1, "the vehicle's system id", parse=mavlink_id)
+    vehicle_compid: int | None = option("--target-compid", None, "the autopilot's component id", parse=mavlink_id,
+                                        default_doc="the first component whose HEARTBEAT is an autopilot's")
+    target_sysid: int | None = option("--target-sysid", None, "a MAVLink target's system id (as --target "
+                                      "mavlink:N)", parse=mavlink_id)
+    duration_s: float | None = option("--duration", None, "tracking time, in vehicle seconds", parse=number(),
+                                      unit="s", default_doc="the mission's duration_s")
+    heartbeat_timeout_s: float = option("--heartbeat-timeout", 10.0, "wall seconds to wait for the vehicle's first "
+                                        "HEARTBEAT", parse=number(), unit="s")
+    ready_timeout_s: float = option("--ready-timeout", 120.0, "vehicle seconds for boot, EKF and pre-arm before "
+                                    "giving up (exit 4)", parse=number(minimum=1.0), unit="s")
+    target_timeout_s: float = option("--target-timeout", 1.0, "without a fresh target sample this long, hold",
+                                     parse=number(), unit="s")
+    target_lost_end_s: float = option("--target-lost-end", 10.0, "a target lost this long ends the flight (exit 6)",
+                                      parse=number(), unit="s")
+    metrics_from_s: float | None = option("--metrics-from", None, "the summary's metrics from this tracking time on",
+                                          parse=number(), unit="s", default_doc="the mission's start_delay_s, or 0")
+    log_dir: Path | None = option("--log-dir", None, "where the .tlog, CSV, PNG and summary go", parse=Path,
+                                  default_doc="runs/<name>-<time>")
+    sim_param: tuple[str, ...] = option("--sim-param", (), "a bundled-sim parameter NAME=VALUE (wind, noise, "
+                                        "start-up timings), repeatable", parse=_sim_param, repeatable=True)
+    figure_format: str = _figure_format()
+    check: bool = option("--check", False, "connect, print what is ready and what is not (pre-arm, estimator, mode, "
+                         "failsafe parameters) and exit 0 if ready, else 4; never arms or changes a mode", switch=True)
+    json: bool = _json()
+    quiet: bool = option("--quiet", False, "no live status line, no notes (warnings still show)", switch=True)
+    velocity_blend_s: float = option("--velocity-blend", 0.3, "the velocity loops close on the reported velocity "
+                                     "plus its drift from the position estimate's rate, low-passed over this time "
+                                     "(0: the reported velocity as it is; PX4's SIH velocity drifts 0.2 m/s off its "
+                                     "position's rate)", parse=in_range(0.0, 10.0, "s"), unit="s")
+    stage: StageOptions = group(StageOptions, "attitude output stage (--airframe multirotor)")
+    fence: FenceOptions = group(FenceOptions, "the fence")
+    law: LawOptions = group(LawOptions, "tracking law (Kownacki 2024)")
+
+
+# --- apf-gcs simulate and tune -------------------------------------------------------------
+@dataclass(frozen=True)
+class SimulateOptions:
+    """``apf-gcs simulate MISSION``: one offline run."""
+
+    mission: Path | None = option(None, None, "mission YAML file, or a packaged mission's name (apf-gcs missions)",
+                                  parse=Path)
+    output: str | None = _output("attitude (the paper's)")
+    airframe: str = _airframe()
+    model: str = option("--model", "ardrone", "the offline vehicle: the paper's identified AR Drone 2.0 model, or a "
+                        "1.5 kg rigid-body multirotor (the paper's eqs. 1-10)", choices=("ardrone", "rigid-body"))
+    control_period_s: float = option("--control-period", 0.05, "control period", parse=number(minimum=0.001),
+                                     unit="s")
+    model_step_s: float = option("--model-step", 0.01, "model step", parse=number(minimum=0.0001), unit="s")
+    out: Path | None = option("--out", None, "output folder", parse=Path, default_doc="runs/simulate-<mission>")
+    figure_format: str = _figure_format()
+    json: bool = _json()
+    stage: StageOptions = group(StageOptions, "attitude output stage (--airframe multirotor)")
+    fence: FenceOptions = group(FenceOptions, "the fence")
+    disturbances: DisturbanceOptions = group(DisturbanceOptions, "disturbances (offline)")
+    law: LawOptions = group(LawOptions, "tracking law (Kownacki 2024)")
+
+
+@dataclass(frozen=True)
+class TuneOptions(SimulateOptions):
+    """``apf-gcs tune MISSION``: the law's parameters that minimise a metric offline."""
+
+    metric: str = option("--metric", "rms", "what to minimise: rms or p95 of the 3-D error, or peak horizontal "
+                         "error", choices=("peak", "p95", "rms"))
+    search: str = option("--search", "random", "the first stage", choices=("random", "grid"))
+    samples: int = option("--samples", 64, "points of the search", parse=lambda t: whole(1, 100_000, t))
+    refine: int = option("--refine", 30, "Nelder-Mead evaluations from the search's best point (0: none)",
+                         parse=lambda t: whole(0, 10_000, t))
+    seeds: int = option("--seeds", 1, "Monte Carlo seeds per point, averaged: N disturbance seeds from "
+                        "--disturbance-seed (more is useful with --gust, --target-noise or --telemetry-loss)",
+                        parse=lambda t: whole(1, 1000, t))
+    seed: int = option("--seed", 0, "of the random search", parse=lambda t: whole(0, 2 ** 32 - 1, t))
+    workers: int | None = option("--workers", None, "local processes", parse=lambda t: whole(1, 256, t),
+                                 default_doc="one per core")
+    dask: str | None = option("--dask", None, "run on this Dask scheduler (tcp://HOST:8786) instead of local "
+                              "processes")
+    dask_timeout_s: float = option("--dask-timeout", 10.0, "how long to try to reach the scheduler",
+                                   parse=in_range(0.1, 600.0, "s"), unit="s")
+
+
+@dataclass(frozen=True)
+class PaperOptions:
+    """``apf-gcs paper OUTDIR``: the analogues of the paper's Figures 6-25 and their metrics."""
+
+    outdir: Path | None = option(None, None, "the folder for the figures and metrics.md", parse=Path)
+    figure_format: str = option("--format", "png", "the figures' file format", choices=("png", "svg", "pdf"))
+
+
+def whole(lo: int, hi: int, text: str) -> int:
+    """A whole number in lo..hi (argparse's error otherwise)."""
     try:
-        doc = parse_yaml(read_bounded(path, MAX_PARAMS_BYTES).decode("utf-8"))
-    except UnicodeDecodeError:
-        raise ConfigError(f"{path}: cannot read parameter file: not UTF-8 text") from None
-    except ValueError as exc:
-        raise ConfigError(f"{path}: parameter file: {exc}") from None
-    if doc is None:
-        return {}
-    if not isinstance(doc, dict):
-        raise ConfigError(f"{path}: a parameter file must be a mapping of option: value")
-    if isinstance(doc.get("config"), dict) and "exit_code" in doc:  # a flight's summary.json
-        return {k: v for k, v in doc["config"].items() if k not in NOT_FROM_SUMMARY and v is not None}
-    return doc
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if not lo <= value <= hi:
+        raise argparse.ArgumentTypeError(f"must be in {lo}..{hi}, got {value}")
+    return value
 
 
-def _key_of(name) -> str | None:
-    """An option's key from a params-file key: its key, or its flag's name."""
-    if not isinstance(name, str):
-        return None
-    if name in BY_KEY:
-        return name
-    flag = "--" + name.replace("_", "-")
-    return next((o.key for o in OPTIONS if o.flag == flag), None)
+COMMANDS = {"apf-gcs": FlyOptions, "apf-gcs simulate": SimulateOptions, "apf-gcs tune": TuneOptions,
+            "apf-gcs paper": PaperOptions}
 
 
-def _convert(o: Option, value, where: str):
-    if o.is_flag:
-        if not isinstance(value, bool):
-            raise ConfigError(f"{where}: must be true or false, got {value!r}")
-        return value
-    if o.repeatable and isinstance(value, list):
-        return [_convert(Option(**{**o.__dict__, "repeatable": False}), v, where) for v in value]
-    if isinstance(value, (bool, dict, list)) or value is None:
-        raise ConfigError(f"{where}: must be a single value, got {value!r}")
-    if isinstance(value, (list, tuple)) and o.key == "target":  # a summary's tuple, written back
-        value = ":".join(map(str, value))
-    try:
-        converted = o.parse(str(value))
-    except (argparse.ArgumentTypeError, ValueError, OverflowError) as exc:
-        raise ConfigError(f"{where}: {exc}") from None
-    if o.choices is not None and converted not in o.choices:
-        raise ConfigError(f"{where}: must be one of {', '.join(map(str, o.choices))}, got {value!r}")
-    return [converted] if o.repeatable else converted
+def elsewhere(cls: type) -> dict[str, Leaf]:
+    """The leaves of the other commands (a params file's keys of theirs are ignored with a note)."""
+    own = leaf_map(cls)
+    return {k: leaf for other in COMMANDS.values() if other is not cls
+            for k, leaf in leaf_map(other).items() if k not in own}
 
 
-def resolve(args: argparse.Namespace, scope: str, notes: list[str] | None = None) -> dict[str, Any]:
-    """The configuration of one command: the command line, then the ``--params``
-    file for what it left unset, then the defaults (None where derived later)."""
-    values = {o.key: getattr(args, o.key, None) for o in options(scope)}
-    path = getattr(args, "params", None)
-    if path:
-        for name, value in _params_doc(path).items():
-            key = _key_of(name)
-            if key is None:
-                raise ConfigError(f"{path}: {name}: unknown parameter (known: "
-                                  f"{', '.join(o.key for o in options(scope))})")
-            o = BY_KEY[key]
-            if scope not in o.scopes:
-                if notes is not None:
-                    notes.append(f"{path}: {name}: not an option of {scope}: ignored")
-                continue
-            if values[key] is None:  # the command line wins
-                values[key] = _convert(o, value, f"{path}: {name}")
-    for o in options(scope):
-        if values[o.key] is None:
-            values[o.key] = o.default
-    return values
-
-
-def fence_of(values: dict[str, Any]) -> Fence:
-    try:
-        return Fence(radius_m=values["fence_radius_m"], alt_min_m=values["fence_alt_min_m"],
-                     alt_max_m=values["fence_alt_max_m"])
-    except ValueError as exc:
-        raise ConfigError(str(exc)) from None
-
-
-def k_v_of(values: dict[str, Any]) -> float:
-    """The velocity loop's gain: as given, or the law's own default."""
-    from apf_gcs.core.airframe import for_law
-
-    if values.get("k_v_1_s") is not None:
-        return float(values["k_v_1_s"])
-    return for_law(values.get("law", "paper"), PreviewParams()).k_v_1_s
-
-
-def multirotor_of(values: dict[str, Any]):
-    from apf_gcs.core.airframe import MultirotorParams
-
-    try:
-        return MultirotorParams(k_v_1_s=k_v_of(values), tilt_max_deg=values["tilt_max_deg"])
-    except ValueError as exc:
-        raise ConfigError(str(exc)) from None
-
-
-def preview_of(values: dict[str, Any]) -> PreviewParams:
-    try:
-        return PreviewParams(lookahead_s=values["lookahead_s"], k_v_1_s=k_v_of(values))
-    except ValueError as exc:
-        raise ConfigError(str(exc)) from None
-
-
-def disturbances_of(values: dict[str, Any]):
-    from .offline import Disturbances
-
-    try:
-        return Disturbances(wind_m_s=values["wind_m_s"], wind_from_deg=values["wind_from_deg"],
-                            gust_m_s=values["gust_m_s"], target_noise_m=values["target_noise_m"],
-                            telemetry_loss=values["telemetry_loss"], seed=int(values["disturbance_seed"]))
-    except ValueError as exc:
-        raise ConfigError(str(exc)) from None
-
-
-def law_of(values: dict[str, Any]) -> tuple[LawParams, VehicleScales]:
-    try:
-        return (LawParams(**{k: values[k] for k in LAW_FIELDS}),
-                VehicleScales(**{k: values[k] for k in SCALE_FIELDS}))
-    except ValueError as exc:
-        raise ConfigError(str(exc)) from None
-
-
-def for_summary(values: dict[str, Any]) -> dict[str, Any]:
-    """The configuration as JSON values, keyed as a params file takes them back."""
-    out: dict[str, Any] = {}
-    for key, v in values.items():
-        if isinstance(v, Path):
-            v = str(v.resolve())
-        elif key == "target" and isinstance(v, tuple):
-            v = ":".join(map(str, v))
-        elif key == "lps_from" and isinstance(v, tuple):
-            host = f"[{v[0]}]" if ":" in v[0] and v[1] is not None else v[0]
-            v = host if v[1] is None else f"{host}:{v[1]}"
-        elif isinstance(v, float) and not math.isfinite(v):
-            v = str(v)  # 'inf' (a dead zone): JSON has no infinity, the parser takes the text
-        out[key] = v
-    return out
-
-
-def markdown_table() -> str:
-    """The README's option table, made from OPTIONS."""
-    rows = ["| option | key (params file) | default | unit | meaning | in |", "|---|---|---|---|---|---|"]
-    for o in OPTIONS:
-        where = " and ".join(sorted(o.scopes)) if o.scopes != BOTH else "both"
-        bar = "\\|"
-        choice = f" ({bar.join(o.choices)})" if o.choices else ""
-        default, meaning = o.default_text().replace("|", bar), o.help.replace("|", bar)
-        rows.append(f"| `{o.flag}` | `{o.key}` | {default} | {o.unit} | {meaning}{choice} | {where} |")
-    return "\n".join(rows)
-
-
-def parser(prog: str, description: str, scope: str) -> OneLineParser:
-    from apf_gcs import __version__
-
-    p = OneLineParser(prog=prog, description=description)
-    p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
-    add_options(p, scope)
-    return p
+def reference() -> str:
+    """The options of every command, as the reference's tables (docs/reference.md)."""
+    return "\n\n".join(f"### `{name}`\n\n{markdown_table(cls)}" for name, cls in COMMANDS.items())
 
 
 if __name__ == "__main__":
-    print(markdown_table())
+    print(reference())

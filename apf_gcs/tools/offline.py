@@ -311,3 +311,18 @@ def simulate_batch(
         state = model.advance(state, cmds[:, k], sub)
     err = np.linalg.norm(drone - tgt[None], axis=2)
     return BatchResult(traj, tuple(params), t_s, tgt, drone, cmds, err)
+
+
+def simulate_options(traj: Trajectory, opts) -> SimResult:
+    """``simulate`` with a command's options (``tools.config.SimulateOptions``); a bad combination is a
+    one-line ConfigError."""
+    from apf_gcs.core.errors import ConfigError
+
+    law = opts.law
+    try:
+        return simulate(traj, law.params(), law.scales(), opts.control_period_s, opts.model_step_s,
+                        output=opts.output or "attitude", fence=opts.fence.fence(), model=opts.model,
+                        airframe=opts.airframe, law=law.law, preview=opts.stage.preview(law),
+                        multirotor=opts.stage.multirotor(law.law), disturbances=opts.disturbances.disturbances())
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import json
+import math
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -64,3 +67,22 @@ def station_stats(link) -> dict:
     """The ``--out`` stations' counters, when there are stations."""
     stations = getattr(link, "stations", None)
     return {"station_stats": {"urls": stations.urls, **stations.stats}} if stations is not None else {}
+
+
+def write_json(path: Path, doc: dict) -> None:
+    """Write a JSON file whole or not at all (a kill mid-write leaves the previous one)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(json_safe(doc), indent=1, allow_nan=False) + "\n", encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def json_safe(value):
+    """The value with every non-finite float as null: JSON has no NaN or infinity."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    return value

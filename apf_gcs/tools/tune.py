@@ -18,7 +18,6 @@ time, so it gains from workers only as many times as there are seeds.
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import os
@@ -26,17 +25,18 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
-from . import config
-from apf_gcs.core.argtypes import in_range
+from apf_gcs import __version__
+from apf_gcs.core import options
 from apf_gcs.core.errors import ConfigError
 from apf_gcs.core.mission import Trajectory, load_mission
-from .offline import Disturbances, simulate
+
+from .config import SimulateOptions, TuneOptions, elsewhere
+from .offline import simulate_options
 
 METRICS = {"rms": "rms_error_m", "p95": "p95_error_m", "peak": "max_horizontal_error_m"}
 
@@ -63,30 +63,32 @@ class Problem:
     """What every run needs (picklable: it travels to the workers)."""
 
     traj: Trajectory
-    values: dict[str, Any]  # the configuration (simulate's options), the searched keys overwritten per run
+    opts: SimulateOptions  # the configuration, the searched keys overwritten per run
     dims: tuple[Dim, ...]
     metric: str  # a Metrics field
-    disturbances: Disturbances  # its seed is replaced by each run's
 
 
-def problem_of(traj: Trajectory, values: dict[str, Any], metric: str, d: Disturbances) -> Problem:
-    """The problem of a configuration: its law's space, the law's own K_v made explicit, and every
-    starting value inside the bounds (one outside starts at the nearest bound)."""
-    values = {**values, "k_v_1_s": config.k_v_of(values)}
-    dims = SPACES[values["law"]]
+def problem_of(traj: Trajectory, opts: SimulateOptions, metric: str) -> Problem:
+    """The problem of a configuration (its disturbances included: each run replaces their seed): its
+    law's space, the law's own K_v made explicit, and every starting value inside the bounds (one
+    outside starts at the nearest bound)."""
+    dims = SPACES[opts.law.law]
+    values = {"k_v_1_s": opts.stage.k_v(opts.law.law)}
+    current = options.flat(opts)
     for dim in dims:
-        values[dim.key] = min(dim.hi, max(dim.lo, float(values[dim.key])))
-    return Problem(traj, values, dims, metric, d)
+        values[dim.key] = min(dim.hi, max(dim.lo, float(values.get(dim.key, current[dim.key]))))
+    return Problem(traj, options.with_values(opts, **values), dims, metric)
+
+
+def start_point(problem: Problem) -> tuple[float, ...]:
+    current = options.flat(problem.opts)
+    return tuple(float(current[d.key]) for d in problem.dims)
 
 
 def run_one(problem: Problem, x: Sequence[float], seed: int) -> float:
     """One offline run at parameter point x (in the dims' units) and seed: the metric."""
-    v = {**problem.values, **{d.key: float(xi) for d, xi in zip(problem.dims, x, strict=True)}}
-    law, scales = config.law_of(v)
-    res = simulate(problem.traj, law, scales, v["control_period_s"], v["model_step_s"],
-                   output=v["output"] or "attitude", fence=config.fence_of(v), model=v["model"],
-                   airframe=v["airframe"], law=v["law"], preview=config.preview_of(v),
-                   multirotor=config.multirotor_of(v), disturbances=replace(problem.disturbances, seed=seed))
+    opts = options.with_values(problem.opts, **{d.key: float(xi) for d, xi in zip(problem.dims, x, strict=True)})
+    res = simulate_options(problem.traj, options.with_values(opts, disturbance_seed=seed))
     return float(getattr(res.metrics, problem.metric))
 
 
@@ -212,7 +214,7 @@ def _progress_bar(total: int, enabled: bool):
 def tune(problem: Problem, search: str, samples: int, refine_evals: int, seeds: Sequence[int], pool,
          rng_seed: int = 0, show_progress: bool = False) -> tuple[Evaluations, float]:
     """The search, then the refinement: (every evaluation, wall seconds)."""
-    start = tuple(float(problem.values[d.key]) for d in problem.dims)
+    start = start_point(problem)
     points = candidates(problem.dims, start, search, samples, np.random.default_rng(rng_seed))
     t0 = time.perf_counter()
     with _progress_bar(len(points) * len(seeds) + refine_evals * len(seeds), show_progress) as bar:
@@ -230,86 +232,54 @@ def params_yaml(problem: Problem, law: str, best: tuple[float, ...], header: lis
     return "\n".join(lines) + "\n"
 
 
-def whole(lo: int, hi: int):
-    """An argparse type: a whole number in lo..hi."""
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
-        if not lo <= value <= hi:
-            raise argparse.ArgumentTypeError(f"must be in {lo}..{hi}, got {value}")
-        return value
-    return parse
-
-
-def build_parser() -> argparse.ArgumentParser:
-    p = config.parser("apf-gcs tune", "Find the law's parameters that minimise a tracking metric offline.",
-                      config.SIMULATE)
-    p.add_argument("mission", type=Path, help="mission YAML file, or a packaged mission's name")
-    t = p.add_argument_group("tuning")
-    t.add_argument("--metric", choices=sorted(METRICS), default="rms",
-                   help="what to minimise: rms or p95 of the 3-D error, or peak horizontal error (default rms)")
-    t.add_argument("--search", choices=("random", "grid"), default="random", help="the first stage (random)")
-    t.add_argument("--samples", type=whole(1, 100_000), default=64, help="points of the search (64)")
-    t.add_argument("--refine", type=whole(0, 10_000), default=30,
-                   help="Nelder-Mead evaluations from the search's best point (30; 0: none)")
-    t.add_argument("--seeds", type=whole(1, 1000), default=1,
-                   help="Monte Carlo seeds per point, averaged: N disturbance seeds from --disturbance-seed "
-                        "(1; more is useful with --gust, --target-noise or --telemetry-loss)")
-    t.add_argument("--seed", type=whole(0, 2**32 - 1), default=0, help="of the random search (0)")
-    t.add_argument("--workers", type=whole(1, 256), default=None,
-                   help="local processes (default: one per core)")
-    t.add_argument("--dask", metavar="ADDRESS", default=None,
-                   help="run on this Dask scheduler (tcp://HOST:8786) instead of local processes")
-    t.add_argument("--dask-timeout", type=in_range(0.1, 600.0, "s"), default=10.0, metavar="S",
-                   help="how long to try to reach the scheduler, s (10)")
-    return p
+def build_parser():
+    return options.parser(TuneOptions, "apf-gcs tune", "Find the law's parameters that minimise a tracking metric "
+                          "offline.", __version__)
 
 
 def main(argv: list[str]) -> int:
-    args = build_parser().parse_args(argv)
     notes: list[str] = []
-    values = config.resolve(args, config.SIMULATE, notes)
+    opts = options.resolve(TuneOptions, build_parser().parse_args(argv), "tune", notes, elsewhere(TuneOptions))
     for note in notes:
         print(f"apf-gcs: note: {note}", file=sys.stderr)
-    traj = load_mission(args.mission)
-    law = values["law"]
+    assert opts.mission is not None  # a positional argument: argparse asked for it
+    traj = load_mission(opts.mission)
+    law = opts.law.law
     dims = SPACES[law]
-    d = config.disturbances_of(values)
-    problem = problem_of(traj, values, METRICS[args.metric], d)
+    opts.disturbances.disturbances()  # a bad disturbance is a one-line error here
+    problem = problem_of(traj, opts, METRICS[opts.metric])
     try:
-        run_one(problem, tuple(problem.values[dim.key] for dim in dims), 0)  # a bad configuration fails here, once
+        run_one(problem, start_point(problem), 0)  # a bad configuration fails here, once
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
-    base = int(values["disturbance_seed"])
-    seeds = list(range(base, base + args.seeds))
-    workers = args.workers if args.workers else (os.cpu_count() or 1)
-    pool = DaskPool(args.dask, args.dask_timeout) if args.dask else LocalPool(workers)
+    base = int(opts.disturbances.disturbance_seed)
+    seeds = list(range(base, base + opts.seeds))
+    workers = opts.workers if opts.workers else (os.cpu_count() or 1)
+    pool = DaskPool(opts.dask, opts.dask_timeout_s) if opts.dask else LocalPool(workers)
     try:
-        ev, wall_s = tune(problem, args.search, args.samples, args.refine, seeds, pool, args.seed,
-                          sys.stderr.isatty() and not values["json"])
+        ev, wall_s = tune(problem, opts.search, opts.samples, opts.refine, seeds, pool, opts.seed,
+                          sys.stderr.isatty() and not opts.json)
     finally:
         pool.close()
     best, best_score = ev.best()
     start_score = ev.scores[0]
     rate = ev.runs / wall_s if wall_s > 0 else math.inf
-    where = f"Dask at {args.dask} ({pool.workers} workers)" if args.dask else f"{pool.workers} local processes"
-    header = [f"apf-gcs tune {traj.name}: law {law}, metric {args.metric} ({METRICS[args.metric]}) over "
-              f"{len(seeds)} seed(s), {values['output'] or 'attitude'} output, model {values['model']}",
+    where = f"Dask at {opts.dask} ({pool.workers} workers)" if opts.dask else f"{pool.workers} local processes"
+    header = [f"apf-gcs tune {traj.name}: law {law}, metric {opts.metric} ({METRICS[opts.metric]}) over "
+              f"{len(seeds)} seed(s), {opts.output or 'attitude'} output, model {opts.model}",
               f"best {best_score:.4f} m; the starting values {start_score:.4f} m",
               f"{ev.runs} runs ({len(ev.points)} points) in {wall_s:.1f} s on {where}: {rate:.2f} runs/s"]
-    out = values["out"] or Path("runs") / f"tune-{traj.name}"
+    out = opts.out or Path("runs") / f"tune-{traj.name}"
     out.mkdir(parents=True, exist_ok=True)
     yaml_path = out / "params.yaml"
     yaml_path.write_text(params_yaml(problem, law, best, header))
-    record = {"mission": traj.name, "law": law, "metric": METRICS[args.metric], "seeds": len(seeds),
+    record = {"mission": traj.name, "law": law, "metric": METRICS[opts.metric], "seeds": len(seeds),
               "best": {dm.key: x for dm, x in zip(dims, best, strict=True)}, "best_score_m": best_score,
               "start_score_m": start_score, "runs": ev.runs, "wall_s": wall_s, "runs_per_s": rate,
               "workers": pool.workers, "params": str(yaml_path.resolve()),
               "evaluations": [{"x": list(p), "score_m": s} for p, s in zip(ev.points, ev.scores, strict=True)]}
     (out / "tune.json").write_text(json.dumps(record, indent=1))
-    if values["json"]:
+    if opts.json:
         print(json.dumps({k: v for k, v in record.items() if k != "evaluations"}))
     else:
         print("\n".join(header[1:]))

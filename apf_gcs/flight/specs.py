@@ -1,0 +1,56 @@
+"""Where the target comes from, as ``--target`` names it: a small union of types.
+
+* :class:`MissionSpec` (``mission``): the mission file's virtual point;
+* :class:`LpsSpec` (``lps:HOST:PORT``): a local positioning feed over UDP;
+* :class:`MavlinkSpec` (``mavlink:SYSID``): another MAVLink system.
+
+``str(spec)`` is the text ``--target`` takes back.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass
+
+from apf_gcs.core.argtypes import mavlink_id
+
+
+@dataclass(frozen=True, slots=True)
+class MissionSpec:
+    def __str__(self) -> str:
+        return "mission"
+
+
+@dataclass(frozen=True, slots=True)
+class LpsSpec:
+    host: str
+    port: int
+
+    def __str__(self) -> str:
+        return f"lps:{self.host}:{self.port}"
+
+
+@dataclass(frozen=True, slots=True)
+class MavlinkSpec:
+    sysid: int
+
+    def __str__(self) -> str:
+        return f"mavlink:{self.sysid}"
+
+
+TargetSpec = MissionSpec | LpsSpec | MavlinkSpec
+
+
+def parse_target(text: str) -> TargetSpec:
+    """mission | lps:HOST:PORT | mavlink:SYSID"""
+    kind, _, rest = text.partition(":")
+    if kind == "mission" and not rest:
+        return MissionSpec()
+    if kind == "lps":
+        host, _, port = rest.rpartition(":")
+        if not host or not port.isdigit() or not 0 <= int(port) <= 65535:
+            raise argparse.ArgumentTypeError(f"expected lps:HOST:PORT, got {text!r}")
+        return LpsSpec(host, int(port))
+    if kind == "mavlink":
+        return MavlinkSpec(mavlink_id(rest))
+    raise argparse.ArgumentTypeError(f"expected mission, lps:HOST:PORT or mavlink:SYSID, got {text!r}")

@@ -1,0 +1,53 @@
+"""The bundled apf-sim, as a process of its own: started sending to our port, its
+drone where the mission's starts, signing with the flight's key; watched; stopped."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+
+def start_bundled_sim(port: int, sysid: int, traj, speedup: float, sim_params: list[str], log_dir: Path,
+                      key: bytes | None = None):
+    """apf-sim sending to our port, its drone where the mission's drone starts, signing with ``key``."""
+    start = traj.drone_start_m if traj else (0.0, 0.0, 0.0)
+    cmd = [sys.executable, "-m", "apf_sim", "--mavlink", f"udpout:127.0.0.1:{port}", "--speedup", f"{speedup:g}",
+           "--sysid", str(sysid), "--start-at", ",".join(f"{x:g}" for x in start),
+           "--start-yaw", "90",  # facing east: ENU yaw 0, as the offline loop starts
+           "--exit-with-parent"]
+    for item in sim_params:
+        cmd += ["--param", item]
+    log_dir.mkdir(parents=True, exist_ok=True)
+    if key is not None:
+        key_path = log_dir / "bundled-sim.key"
+        fd = os.open(key_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)  # ours alone to read
+        with os.fdopen(fd, "wb") as f:
+            f.write(key)
+        cmd += ["--signing-key", str(key_path)]
+    err = (log_dir / "apf-sim.log").open("w")
+    # its own session: a Ctrl-C in the terminal reaches apf-gcs only, which then
+    # ends the flight properly and stops the simulator itself
+    return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err, stdin=subprocess.DEVNULL,
+                            start_new_session=True)
+
+
+def sim_exit_reason(proc, log: Path) -> str | None:
+    """None while the bundled simulator runs; else why it stopped (its last line)."""
+    if proc.poll() is None:
+        return None
+    lines = log.read_text(errors="replace").strip().splitlines() if log.exists() else []
+    return f"the bundled apf-sim exited with code {proc.returncode}" + (f": {lines[-1]}" if lines else "")
+
+
+def stop_process(proc, timeout_s: float = 5.0) -> None:
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                proc.wait(timeout_s)
