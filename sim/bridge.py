@@ -27,6 +27,7 @@ from apf_gcs.mavlink.dialect import connect, mavlink, mavutil
 from apf_gcs.mavlink.peers import DatagramPeers, count_refusal, enable_signing
 from apf_gcs.mavlink.stations import Stations
 
+from .params import ParamServer
 from .telemetry import Home, Telemetry
 from .vehicle import Landed, Result, Vehicle
 
@@ -67,8 +68,10 @@ class Bridge:
         self.sysid_enforce, self.gcs_sysid = sysid_enforce, gcs_sysid
         self.stations = stations  # --out: ground stations that get a copy of everything sent, and are obeyed
         self.stopping = False
-        # built once: on_<type> for what comes in
-        self._handlers = {name[3:].upper(): getattr(self, name) for name in dir(self) if name.startswith("on_")}
+        self.param_server = ParamServer(self)
+        # built once: on_<type> for what comes in, the bridge's own and its parameter server's
+        self._handlers = {name[3:].upper(): getattr(obj, name) for obj in (self, self.param_server)
+                          for name in dir(obj) if name.startswith("on_")}
         self.watchdog: Callable[[], bool] | None = None  # checked once a wall second; False stops the loop
 
     # --- connection ---------------------------------------------------------------
@@ -268,42 +271,6 @@ class Bridge:
     def on_timesync(self, msg) -> None:
         if msg.tc1 == 0:  # a request: answer with our time, in ns
             self.mav.timesync_send(int(self.vehicle.t_s * 1e9), msg.ts1)
-
-    # --- parameters -----------------------------------------------------------------
-    def send_param(self, name: str) -> None:
-        names = list(self.vehicle.params)
-        self.mav.param_value_send(name.encode(), float(self.vehicle.params[name].value),
-                                  mavlink.MAV_PARAM_TYPE_REAL32, len(names), names.index(name))
-
-    def on_param_request_list(self, msg) -> None:
-        for name in self.vehicle.params:
-            self.send_param(name)
-
-    def _param_name(self, raw) -> str:
-        return raw.decode("ascii", "replace") if isinstance(raw, bytes) else str(raw)
-
-    def on_param_request_read(self, msg) -> None:
-        names = list(self.vehicle.params)
-        if 0 <= msg.param_index < len(names):
-            return self.send_param(names[msg.param_index])
-        name = self._param_name(msg.param_id).rstrip("\x00")
-        if name in self.vehicle.params:
-            return self.send_param(name)
-        self.stats["unknown_param"] += 1
-
-    def on_param_set(self, msg) -> None:
-        name = self._param_name(msg.param_id).rstrip("\x00")
-        param = self.vehicle.params.get(name)
-        if param is None:
-            self.stats["unknown_param"] += 1
-            return self.statustext(f"Param: unknown {name[:30]}", mavlink.MAV_SEVERITY_WARNING)
-        value = msg.param_value
-        if not math.isfinite(value) or not param.lo <= value <= param.hi:
-            self.stats["refused_param"] += 1
-            self.statustext(f"Param: {name} {value} not in {param.lo:g}..{param.hi:g}", mavlink.MAV_SEVERITY_WARNING)
-        else:
-            param.value = float(value)
-        self.send_param(name)  # the protocol's answer either way: the value now in force
 
     # --- setpoints --------------------------------------------------------------------
     def refuse_setpoint(self, why: str) -> None:

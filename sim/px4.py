@@ -108,7 +108,7 @@ class PX4Vehicle(Vehicle):
         self._thrust = thrust
         return True
 
-    def _climb_command(self, climb: float) -> float:
+    def climb_command(self, climb: float) -> float:
         accel = 9.81 * (self._thrust / HOVER_THRUST - 1.0) - 0.5 * self._vz_thrust
         climb_max = self.gains().climb_per_vertical_m_s
         self._vz_thrust = max(-climb_max, min(climb_max, self._vz_thrust + accel * self.dt_s))

@@ -15,6 +15,7 @@ from __future__ import annotations
 import enum
 import math
 from collections import deque
+from typing import Any
 
 import numpy as np
 
@@ -25,6 +26,7 @@ from apf_gcs.core.models.wind import wind_step
 from apf_gcs.mavlink.dialect import ARDUCOPTER_MODES, mavlink
 
 from .bodies import MODELS, make_body
+from .guided import Guided
 
 
 class Mode(enum.IntEnum):
@@ -78,76 +80,19 @@ def _finite(*xs: float) -> bool:
     return all(isinstance(x, (int, float)) and math.isfinite(x) for x in xs)
 
 
-class Vehicle:
-    """One simulated copter, as ArduCopter behaves (ArduCopter SITL 4.7, observed). Commands return
-    (Result, reason)."""
+class Reports:
+    """What the vehicle reports of itself (its boot, checks and estimator; its body's state, with the
+    sensor noise its parameters ask for): the part of it that the telemetry reads."""
 
-    autopilot = "ardupilot"
-    INITIAL_MODE = Mode.STABILIZE
-    READY_TEXT = "ArduPilot Ready"
+    t_s: float
+    trajectory: Any
+    body: Any
+    rng: np.random.Generator
+    armed: bool
+    _cmd: np.ndarray
 
-    def __init__(self, dt_s: float = 0.01, seed: int = 0, params: dict[str, Param] | None = None,
-                 model_params: ModelParams = ModelParams(), model: str = "ardrone") -> None:
-        self.dt_s = dt_s
-        if model not in MODELS:
-            raise ValueError(f"model must be one of {', '.join(MODELS)}, got {model!r}")
-        self.body = make_body(model, dt_s, model_params)  # what flies: the AR Drone model or a rigid body
-        self.params = params or self.default_params()
-        if model == "rigid-body":  # ArduCopter's climb speeds, which scale its thrust-as-climb-rate (read-only)
-            up, down = self.body.climb_up_per_cmd * 100.0, self.body.climb_down_per_cmd * 100.0
-            self.params.setdefault("WPNAV_SPEED_UP", Param(up, up, up, "climb rate of a full thrust, cm/s"))
-            self.params.setdefault("WPNAV_SPEED_DN", Param(down, down, down, "descent rate of zero thrust, cm/s"))
-        self.rng = np.random.default_rng(seed)
-        self.t_s = 0.0
-        self.mode = self.INITIAL_MODE
-        self._mode_before = self.mode  # the mode before the last change
-        self._booted = False
-        self._armed_at_s = 0.0
-        self.armed = False
-        self.landed = Landed.ON_GROUND
-        self._cmd = np.zeros((1, 4))
-        self._gust = np.zeros(3)
-        # the GUIDED controller: what it is doing and with what
-        self._sp_kind = "hold"  # hold | velocity | position | attitude | takeoff | land
-        self._sp_time_s = -math.inf
-        self._hold_enu_m = (0.0, 0.0, 0.0)
-        self._hold_yaw_rad = 0.0
-        self._vel_enu = (0.0, 0.0, 0.0)
-        self._yaw_target: float | None = None
-        self._yaw_rate = 0.0
-        self._att = (0.0, 0.0, 0.0)  # roll_cmd, pitch_cmd, vertical_cmd
-        self._ground_since_s = 0.0
-        self._integral = onboard.NO_INTEGRAL  # the velocity loop's integral (east, north), m
-        self.counters = {"setpoints": 0, "setpoint_timeouts": 0, "ignored_not_guided": 0, "arm_refusals": 0,
-                         "offboard_failsafes": 0, "mode_reverts": 0}
-        self._stream_rx_s: deque[float] = deque(maxlen=3)  # when the newest setpoints came
-        self.trajectory = None  # a mission the vehicle flies by itself (a moving-target stand-in)
-        self._roll_gain_rad = self.body.roll_rad_per_cmd  # rad of tilt per unit command
-        self._pitch_gain_rad = self.body.pitch_rad_per_cmd
-        self._gains = onboard.GAINS
-
-    @staticmethod
-    def default_params() -> dict[str, Param]:
-        return default_params()
-
-    def gains(self) -> onboard.Gains:
-        """The autopilot's gains, rebuilt only when WPNAV_SPEED changes."""
-        if self._gains.max_speed_m_s != self.p("WPNAV_SPEED"):
-            self._gains = onboard.Gains(max_speed_m_s=self.p("WPNAV_SPEED"))
-        return self._gains
-
-    def fly_trajectory(self, trajectory) -> None:
-        """Fly ``trajectory`` (an apf_gcs.core.mission.Trajectory) on sim time, armed and
-        in the air from the start, ignoring setpoints: a stand-in for a moving
-        target such as a ground robot or a mobile landing pad."""
-        self.trajectory = trajectory
-        self.body.reset(trajectory.at(0.0)[0], self.yaw_enu_rad)
-        self.mode, self.armed = Mode.GUIDED, True
-        self.landed = Landed.IN_AIR if trajectory.at(0.0)[0][2] > 0 else Landed.ON_GROUND
-
-    # --- what the vehicle reports --------------------------------------------
     def p(self, name: str) -> float:
-        return self.params[name].value
+        raise NotImplementedError
 
     @property
     def booting(self) -> bool:
@@ -201,6 +146,68 @@ class Vehicle:
     def attitude_noise_rad(self) -> float:
         sd = self.p("SIM_ATT_NOISE")
         return 0.0 if sd == 0 else float(self.rng.normal(0.0, sd))
+
+
+class Vehicle(Reports):
+    """One simulated copter, as ArduCopter behaves (ArduCopter SITL 4.7, observed). Commands return
+    (Result, reason)."""
+
+    autopilot = "ardupilot"
+    INITIAL_MODE = Mode.STABILIZE
+    READY_TEXT = "ArduPilot Ready"
+
+    def __init__(self, dt_s: float = 0.01, seed: int = 0, params: dict[str, Param] | None = None,
+                 model_params: ModelParams = ModelParams(), model: str = "ardrone") -> None:
+        self.dt_s = dt_s
+        if model not in MODELS:
+            raise ValueError(f"model must be one of {', '.join(MODELS)}, got {model!r}")
+        self.body = make_body(model, dt_s, model_params)  # what flies: the AR Drone model or a rigid body
+        self.params = params or self.default_params()
+        if model == "rigid-body":  # ArduCopter's climb speeds, which scale its thrust-as-climb-rate (read-only)
+            up, down = self.body.climb_up_per_cmd * 100.0, self.body.climb_down_per_cmd * 100.0
+            self.params.setdefault("WPNAV_SPEED_UP", Param(up, up, up, "climb rate of a full thrust, cm/s"))
+            self.params.setdefault("WPNAV_SPEED_DN", Param(down, down, down, "descent rate of zero thrust, cm/s"))
+        self.rng = np.random.default_rng(seed)
+        self.t_s = 0.0
+        self.mode = self.INITIAL_MODE
+        self._mode_before = self.mode  # the mode before the last change
+        self._booted = False
+        self._armed_at_s = 0.0
+        self.armed = False
+        self.landed = Landed.ON_GROUND
+        self._cmd = np.zeros((1, 4))
+        self._gust = np.zeros(3)
+        self.guided = Guided()  # the controller: what it is doing and with what
+        self._ground_since_s = 0.0
+        self.counters = {"setpoints": 0, "setpoint_timeouts": 0, "ignored_not_guided": 0, "arm_refusals": 0,
+                         "offboard_failsafes": 0, "mode_reverts": 0}
+        self._stream_rx_s: deque[float] = deque(maxlen=3)  # when the newest setpoints came
+        self.trajectory = None  # a mission the vehicle flies by itself (a moving-target stand-in)
+        self._roll_gain_rad = self.body.roll_rad_per_cmd  # rad of tilt per unit command
+        self._pitch_gain_rad = self.body.pitch_rad_per_cmd
+        self._gains = onboard.GAINS
+
+    @staticmethod
+    def default_params() -> dict[str, Param]:
+        return default_params()
+
+    def p(self, name: str) -> float:
+        return self.params[name].value
+
+    def gains(self) -> onboard.Gains:
+        """The autopilot's gains, rebuilt only when WPNAV_SPEED changes."""
+        if self._gains.max_speed_m_s != self.p("WPNAV_SPEED"):
+            self._gains = onboard.Gains(max_speed_m_s=self.p("WPNAV_SPEED"))
+        return self._gains
+
+    def fly_trajectory(self, trajectory) -> None:
+        """Fly ``trajectory`` (an apf_gcs.core.mission.Trajectory) on sim time, armed and
+        in the air from the start, ignoring setpoints: a stand-in for a moving
+        target such as a ground robot or a mobile landing pad."""
+        self.trajectory = trajectory
+        self.body.reset(trajectory.at(0.0)[0], self.yaw_enu_rad)
+        self.mode, self.armed = Mode.GUIDED, True
+        self.landed = Landed.IN_AIR if trajectory.at(0.0)[0][2] > 0 else Landed.ON_GROUND
 
     # --- commands ------------------------------------------------------------
     def arm(self, arm: bool, force: bool = False) -> tuple[Result, str]:
@@ -256,7 +263,7 @@ class Vehicle:
             self.mode = mode
             self._hold_here()
             if mode == Mode.LAND:
-                self._sp_kind = "land"
+                self.guided.land()
         return Result.ACCEPTED, f"mode {mode.name}"
 
     def takeoff(self, alt_m: float) -> tuple[Result, str]:
@@ -273,8 +280,7 @@ class Vehicle:
         if alt_m <= self.position_enu_m[2]:
             return Result.FAILED, "Takeoff: altitude not above the current one"
         x, y, _ = self.position_enu_m
-        self._hold_enu_m = (x, y, alt_m)
-        self._sp_kind = "takeoff"
+        self.guided.takeoff((x, y, alt_m))
         self.landed = Landed.TAKEOFF
         return Result.ACCEPTED, "taking off"
 
@@ -290,26 +296,21 @@ class Vehicle:
             self.counters["ignored_not_guided"] += 1
             return False
         self.counters["setpoints"] += 1
-        self._sp_time_s = self.t_s
         return True
 
     def velocity_setpoint(self, v_enu_m_s, yaw_enu_rad: float | None, yaw_rate_enu_rad_s: float | None) -> bool:
         """ENU m/s, and a heading or a counter-clockwise rate (neither: hold yaw)."""
         if not self._guided_setpoint():
             return False
-        self._sp_kind = "velocity"
-        self._vel_enu = tuple(v_enu_m_s)
-        self._yaw_target = yaw_enu_rad if yaw_enu_rad is not None else (
-            None if yaw_rate_enu_rad_s is not None else self.yaw_enu_rad)
-        self._yaw_rate = yaw_rate_enu_rad_s or 0.0
+        target = yaw_enu_rad if yaw_enu_rad is not None else (None if yaw_rate_enu_rad_s is not None
+                                                               else self.yaw_enu_rad)
+        self.guided.velocity(self.t_s, v_enu_m_s, target, yaw_rate_enu_rad_s or 0.0)
         return True
 
     def position_setpoint(self, p_enu_m, yaw_enu_rad: float | None) -> bool:
         if not self._guided_setpoint():
             return False
-        self._sp_kind = "position"
-        self._hold_enu_m = tuple(p_enu_m)
-        self._hold_yaw_rad = self.yaw_enu_rad if yaw_enu_rad is None else yaw_enu_rad
+        self.guided.position(self.t_s, p_enu_m, self.yaw_enu_rad if yaw_enu_rad is None else yaw_enu_rad)
         return True
 
     def attitude_setpoint(self, roll_left_rad: float, pitch_fwd_rad: float, yaw_enu_rad: float | None,
@@ -318,64 +319,34 @@ class Vehicle:
         SET_ATTITUDE_TARGET's thrust: ArduPilot reads it as a climb rate (0.5 holds)."""
         if not self._guided_setpoint():
             return False
-        self._sp_kind = "attitude"
-        self._att = (roll_left_rad / self._roll_gain_rad, pitch_fwd_rad / self._pitch_gain_rad, 2.0 * thrust - 1.0)
-        self._yaw_target = yaw_enu_rad
-        self._yaw_rate = yaw_rate_enu_rad_s or 0.0
+        self.guided.attitude(self.t_s, roll_left_rad / self._roll_gain_rad, pitch_fwd_rad / self._pitch_gain_rad,
+                             2.0 * thrust - 1.0, yaw_enu_rad, yaw_rate_enu_rad_s or 0.0)
         return True
 
     def _hold_here(self) -> None:
-        self._sp_kind = "hold"
-        self._hold_enu_m = self.position_enu_m
-        self._hold_yaw_rad = self.yaw_enu_rad
+        self.guided.hold(self.position_enu_m, self.yaw_enu_rad)
 
     # --- physics ---------------------------------------------------------------
     def _setpoint_timeout(self) -> None:
         """ArduPilot's GUID_TIMEOUT: without a setpoint that long, stop and hover."""
-        if self.mode == Mode.GUIDED and self._sp_kind in ("velocity", "attitude", "position"):
-            if self.t_s - self._sp_time_s > self.p("GUID_TIMEOUT"):
+        if self.mode == Mode.GUIDED and self.guided.streamed:
+            if self.t_s - self.guided.sp_time_s > self.p("GUID_TIMEOUT"):
                 self.counters["setpoint_timeouts"] += 1
                 self._hold_here()
 
-    def _climb_command(self, climb: float) -> float:
+    def climb_command(self, climb: float) -> float:
         """The vertical command of an attitude setpoint (ArduPilot: the thrust's climb rate as given)."""
         return climb
 
     def _controller(self) -> tuple[float, float, float, float]:
         """The four commands for this step, from the mode and the setpoint."""
-        yaw = self.yaw_enu_rad
-        g = self.gains()
         if self.trajectory is not None:
             # feed-forward of the path's velocity plus a pull toward its point
             pos, vel = self.trajectory.at(self.t_s)
-            pull = onboard.toward_position(pos, self.position_enu_m, g)
-            v = (vel[0] + pull[0], vel[1] + pull[1], vel[2] + pull[2])
-            return self._fly_velocity(v, 0.0, yaw, g)
+            pull = onboard.toward_position(pos, self.position_enu_m, self.gains())
+            return self.guided.fly_velocity(self, (vel[0] + pull[0], vel[1] + pull[1], vel[2] + pull[2]), 0.0)
         self._setpoint_timeout()
-        kind = self._sp_kind if self.mode in (Mode.GUIDED, Mode.LAND) else "hold"
-        if kind == "velocity":
-            rate = self._yaw_rate if self._yaw_target is None else onboard.yaw_rate_toward(self._yaw_target, yaw, g)
-            return self._fly_velocity(self._vel_enu, rate, yaw, g)
-        if kind == "attitude":
-            rate = self._yaw_rate
-            if self._yaw_target is not None:
-                rate += onboard.yaw_rate_toward(self._yaw_target, yaw, g)
-            roll, pitch, climb = self._att
-            climb = self._climb_command(climb)
-            yaw_cmd = rate / g.yaw_rate_per_cmd_rad_s
-            roll, pitch, yaw_cmd, climb = (max(-1.0, min(1.0, c)) for c in (roll, pitch, yaw_cmd, climb))
-            return roll, pitch, yaw_cmd, climb
-        if kind == "land":
-            x, y, _ = self._hold_enu_m
-            v = onboard.toward_position((x, y, 0.0), self.position_enu_m, g)
-            return self._fly_velocity((v[0], v[1], -self.p("LAND_SPEED")), 0.0, yaw, g)
-        # hold, position and take-off: fly to the point and keep the heading
-        v = onboard.toward_position(self._hold_enu_m, self.position_enu_m, g)
-        return self._fly_velocity(v, onboard.yaw_rate_toward(self._hold_yaw_rad, yaw, g), yaw, g)
-
-    def _fly_velocity(self, v_enu, yaw_rate: float, yaw: float, g) -> tuple[float, float, float, float]:
-        cmd, self._integral = self.body.velocity_commands(v_enu, yaw_rate, yaw, self._integral, self.dt_s, g)
-        return cmd
+        return self.guided.commands(self, self.guided.kind if self.mode in (Mode.GUIDED, Mode.LAND) else "hold")
 
     def _wind(self) -> np.ndarray | None:
         wind, self._gust = wind_step(self._gust, self.p("SIM_WIND_SPD"), self.p("SIM_WIND_DIR"),
@@ -438,7 +409,7 @@ class Vehicle:
             self._touch_down()
         elif z > 0.05 and self.landed == Landed.ON_GROUND:
             self.landed = Landed.IN_AIR
-        elif self.landed == Landed.TAKEOFF and z >= self._hold_enu_m[2] - 0.1:
+        elif self.landed == Landed.TAKEOFF and z >= self.guided.hold_enu_m[2] - 0.1:
             self.landed = Landed.IN_AIR
         elif self.mode == Mode.LAND and self.landed == Landed.IN_AIR:
             self.landed = Landed.LANDING
@@ -448,7 +419,7 @@ class Vehicle:
         self._ground_since_s = self.t_s
         self.body.rest()  # at rest on the ground: no speed, no tilt
         self._hold_here()
-        self._integral = onboard.NO_INTEGRAL
+        self.guided.reset_integral()
         if self.mode == Mode.LAND:
-            self._sp_kind = "land"
+            self.guided.land()
 

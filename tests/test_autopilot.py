@@ -66,7 +66,7 @@ def test_the_wind_correction_survives_a_turn():
     assert sum(speeds) / len(speeds) < 0.6  # against a 1.5 m/s wind
     fly(v, 15.0)
     assert math.hypot(*v.velocity_enu_m_s[:2]) < 0.02
-    assert math.hypot(*v._integral) * autopilot.GAINS.k_int_1_s == pytest.approx(1.5, abs=0.02)  # = the wind
+    assert math.hypot(*v.guided.integral) * autopilot.GAINS.k_int_1_s == pytest.approx(1.5, abs=0.02)  # = the wind
 
 
 def test_the_integral_does_not_wind_up_against_saturation():

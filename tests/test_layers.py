@@ -130,3 +130,16 @@ def test_that_no_module_imports_itself_back():
     for mod in graph:
         if mod not in state:
             visit(mod, [mod])
+
+
+MAX_MODULE_LINES, MAX_CLASS_LINES = 500, 300
+
+
+def test_that_modules_and_classes_stay_small_enough_to_hold_in_ones_head():
+    for name, path in modules().items():
+        text = path.read_text(encoding="utf-8")
+        assert len(text.splitlines()) <= MAX_MODULE_LINES, f"{name}: {len(text.splitlines())} lines"
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, ast.ClassDef):
+                lines = node.end_lineno - node.lineno + 1
+                assert lines <= MAX_CLASS_LINES, f"{name}.{node.name}: {lines} lines"

@@ -44,19 +44,15 @@ from __future__ import annotations
 import csv
 import io
 import math
-import os
-import stat
 from bisect import bisect_right
 from dataclasses import dataclass
 from pathlib import Path
 
-import yaml
-
 from .argtypes import strict_float
 from .errors import MissionError
+from .files import parse_yaml, read_bounded
 from .frames import Vec3
 
-SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 MAX_MISSION_BYTES = 1 << 20
 MAX_RECORDED_BYTES = 50 << 20
 MAX_RECORDED_ROWS = 1_000_000
@@ -283,44 +279,6 @@ def _kind(value) -> str:
     if isinstance(value, dict):
         return "a mapping"
     return type(value).__name__
-
-
-def read_bounded(path: Path, max_bytes: int) -> bytes:
-    """A regular file's bytes, at most ``max_bytes`` of them; ValueError saying why not."""
-    try:
-        # non-blocking: a FIFO opens at once (and is refused below) instead of waiting for a writer
-        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
-        with os.fdopen(fd, "rb") as f:
-            st = os.fstat(f.fileno())
-            if not stat.S_ISREG(st.st_mode):
-                raise ValueError("not a regular file")
-            if st.st_size > max_bytes:
-                raise ValueError(f"larger than {max_bytes >> 20} MB")
-            data = f.read(max_bytes + 1)
-    except FileNotFoundError:
-        raise ValueError("no such file") from None
-    except IsADirectoryError:
-        raise ValueError("not a regular file") from None
-    except OSError as exc:
-        raise ValueError(f"cannot read: {exc.strerror or exc}") from None
-    if len(data) > max_bytes:
-        raise ValueError(f"larger than {max_bytes >> 20} MB")
-    return data
-
-
-def parse_yaml(text: str):
-    """YAML's safe loader (libyaml's, where PyYAML has it: fast, and bounded in nesting);
-    ValueError naming the problem (and its line) for any bad document."""
-    try:
-        return yaml.load(text, Loader=SAFE_LOADER)  # noqa: S506 - a safe loader
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"line {mark.line + 1}: " if mark else ""
-        raise ValueError(f"{where}invalid YAML: {getattr(exc, 'problem', None) or 'invalid YAML'}") from None
-    except RecursionError:
-        raise ValueError("invalid YAML: nested too deeply") from None
-    except (ValueError, OverflowError) as exc:  # an integer past Python's digit limit, and the like
-        raise ValueError(f"invalid YAML: {str(exc).splitlines()[0][:80]}") from None
 
 
 def packaged_missions() -> dict[str, Path]:

@@ -27,7 +27,7 @@ from typing import Any, TypeVar
 
 from .argtypes import OneLineParser
 from .errors import ConfigError
-from .mission import parse_yaml, read_bounded
+from .files import parse_yaml, read_bounded
 
 T = TypeVar("T")
 MAX_PARAMS_BYTES = 1 << 20
