@@ -1,0 +1,76 @@
+"""``apf-gcs --check``: the readiness verdicts in-process, fed telemetry events
+(the command itself: tests/loopback/test_check_command.py)."""
+
+from __future__ import annotations
+
+import pytest
+
+from apf_gcs.mavlink import telemetry as tm
+from apf_gcs.flight.check import INFO, NOT_READY, OK, Readiness
+from apf_gcs.mavlink.dialect import mavlink
+
+ARDUPILOT = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+STANDBY, BOOT = mavlink.MAV_STATE_STANDBY, mavlink.MAV_STATE_BOOT
+STABILIZE = 0
+NOW = 100.0
+
+
+def ready_vehicle(**heartbeat) -> Readiness:
+    """A vehicle that has shown everything a flight needs."""
+    r = Readiness(1)
+    hb = dict(mav_type=mavlink.MAV_TYPE_QUADROTOR, autopilot=ARDUPILOT, custom_mode=STABILIZE, armed=False,
+              system_status=STANDBY)
+    hb.update(heartbeat)
+    for ev in (tm.Heartbeat(**hb), tm.SysStatus(True), tm.EstimatorStatus(True),
+               tm.LocalPosition(1000, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)), tm.AutopilotVersion((4 << 24) | (7 << 16)),
+               tm.ParamValue("GUID_TIMEOUT", 3.0), tm.ParamValue("FS_GCS_ENABLE", 0.0),
+               tm.ParamValue("DISARM_DELAY", 10.0)):
+        r.handle(ev, 1, NOW)
+    return r
+
+
+def states(r: Readiness, now: float = NOW) -> dict[str, tuple[str, str]]:
+    return {row.item: (row.state, row.detail) for row in r.rows(now, rate_hz=20.0)}
+
+
+def test_that_a_vehicle_that_shows_everything_is_ready():
+    r = ready_vehicle()
+    assert r.ready(NOW, 20.0) and r.complete(optional_too=True)
+    s = states(r)
+    assert s["autopilot"] == (OK, "ArduPilot 4.7.0-dev")
+    assert s["GUID_TIMEOUT"][0] == OK and s["GUID_TIMEOUT"][1].startswith("3 s")
+    assert s["FS_GCS_ENABLE"] == (INFO, "0 (off: losing the ground link triggers nothing)")
+    assert s["mode"] == (INFO, "STABILIZE now; the flight uses GUIDED, LOITER and LAND")
+
+
+@pytest.mark.parametrize("spoil, item, detail", [
+    (lambda r: r.handle(tm.Heartbeat(2, ARDUPILOT, 0, False, BOOT), 1, NOW), "system status", "BOOT"),
+    (lambda r: r.handle(tm.Heartbeat(2, ARDUPILOT, 0, True, STANDBY), 1, NOW), "disarmed", "armed"),
+    (lambda r: (r.handle(tm.SysStatus(False), 1, NOW), r.handle(tm.StatusText(3, "PreArm: Compass not calibrated"),
+                                                                1, NOW)),
+     "pre-arm checks", "failing (SYS_STATUS): PreArm: Compass not calibrated"),
+    (lambda r: r.handle(tm.EstimatorStatus(False), 1, NOW), "estimator", "no absolute position"),
+    (lambda r: r.handle(tm.ParamValue("GUID_TIMEOUT", 0.1), 1, NOW), "GUID_TIMEOUT", "0.1 s"),
+    (lambda r: r.v.params.pop("GUID_TIMEOUT"), "GUID_TIMEOUT", "no answer"),
+    (lambda r: r.handle(tm.Heartbeat(mavlink.MAV_TYPE_FIXED_WING, ARDUPILOT, 0, False, STANDBY), 1, NOW),
+     "vehicle", "FIXED_WING: apf-gcs flies multicopters"),
+])
+def test_that_each_missing_item_is_not_ready_and_says_what(spoil, item, detail):
+    r = ready_vehicle()
+    spoil(r)
+    state, text = states(r)[item]
+    assert state == NOT_READY and detail in text, text
+    assert not r.ready(NOW, 20.0)
+
+
+def test_that_a_stale_position_and_another_autopilot_are_not_ready():
+    assert states(ready_vehicle(), NOW + 5.0)["position estimate"] == (NOT_READY, "no LOCAL_POSITION_NED")
+    other = ready_vehicle(autopilot=mavlink.MAV_AUTOPILOT_GENERIC)
+    assert states(other)["autopilot"][0] == NOT_READY and not other.ready(NOW, 20.0)
+
+
+def test_that_other_components_and_stations_do_not_speak_for_the_autopilot():
+    r = ready_vehicle()
+    r.handle(tm.Heartbeat(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, True, BOOT), 1, NOW)
+    r.handle(tm.Heartbeat(mavlink.MAV_TYPE_QUADROTOR, ARDUPILOT, 0, True, BOOT), 42, NOW)  # another component
+    assert r.ready(NOW, 20.0)

@@ -1,0 +1,235 @@
+"""The real-autopilot tier: apf-gcs against ArduCopter SITL and PX4 SITL, from
+a cold boot. Skipped, with the reason, where the SITLs are not found
+(tests/sitl.py says where it looks)."""
+
+import hashlib
+import os
+import signal
+import time
+
+import pytest
+
+from apf_gcs.mavlink.autopilots import ARDUPILOT, PX4
+from apf_gcs.mavlink.dialect import mavutil
+from apf_gcs.mavlink.peers import signing_timestamp_now
+from apf_gcs.testing.procs import MISSION_DIR, TRACK_S, finish, gcs, offline_metrics, wait_for_rows
+from apf_gcs.testing.sitl import Observer, flown, start
+
+pytestmark = [pytest.mark.sitl, pytest.mark.integration]
+SPEEDUP = {"ardupilot": 10, "px4": 10}
+ALT_OFFSET = {"ardupilot": 0.0, "px4": 2.5}  # PX4's height estimate wanders (its README)
+# PX4's velocity loop on the SIH airframe flies 0.66-0.76 of the command: with the paper's 1 m/s
+# cap on |V_Cr(x,y)| it barely keeps up with a 0.7 m/s target (RMS 1.1-1.6 m), so PX4 flies with
+# the cap the paper says to set "relative to the maximum horizontal speed of the tracked point"
+LAW = {"ardupilot": (), "px4": ("--vcr-limit", "1.5")}
+MISSION_NAMES = ["rectangle", "triangle", "circle", "figure_eight"]
+
+
+def fly_on(sitl, kind, tmp_path, *extra, mission="circle", timeout_s=180):
+    return gcs("--connect", sitl.connect, "--sysid", str(sitl.sysid), "--mission", str(MISSION_DIR / f"{mission}.yaml"),
+               "--speedup", str(sitl.speedup), "--alt-offset", str(ALT_OFFSET[kind]), *LAW[kind], *extra,
+               log_dir=tmp_path)
+
+
+@pytest.mark.parametrize("mission", MISSION_NAMES)
+@pytest.mark.parametrize("kind", ["ardupilot", "px4"])
+def test_every_mission_flies_end_to_end_from_a_cold_boot(tmp_path, kind, mission, need_sitl):
+    need_sitl(kind)
+    end = "land" if mission in ("rectangle", "triangle") else "hold"
+    rc, summary, err = flown(kind, SPEEDUP[kind], 1, lambda sitl: finish(
+        fly_on(sitl, kind, tmp_path, "--end", end, "--duration", f"{TRACK_S:g}", mission=mission), timeout_s=240))
+    assert rc == 0, err
+    assert summary["end_reason"] == "mission complete"
+    assert summary["autopilot"] == ("ArduPilot" if kind == "ardupilot" else "PX4")
+    assert summary["window_to_s"] >= TRACK_S - 0.1  # all of it, on the vehicle's clock
+    profile = ARDUPILOT if kind == "ardupilot" else PX4
+    if end == "land":  # landed and disarmed (PX4's HEARTBEAT may then read OFFBOARD again)
+        assert summary["final_armed"] is False
+    else:
+        assert (summary["final_mode"], summary["final_armed"]) == (profile.hold_mode, True)
+    if kind == "ardupilot":
+        offline = offline_metrics(MISSION_DIR / f"{mission}.yaml", TRACK_S, output="velocity").rms_error_m
+        assert summary["rms_error_m"] <= 1.6 * offline, (summary["rms_error_m"], offline)
+    else:
+        assert summary["rms_error_m"] <= 1.2
+
+
+def test_ardupilot_stops_on_guid_timeout_when_the_stream_stalls_and_apf_gcs_resumes(tmp_path, need_sitl):
+    need_sitl("ardupilot")
+    with start("ardupilot", 10, instance=2, observer=True) as sitl:
+        obs = Observer(sitl.observer_url)
+        try:
+            obs.wait(lambda o: "HEARTBEAT" in o.last, 30, "a heartbeat")
+            obs.request("LOCAL_POSITION_NED", 10)
+            flight = fly_on(sitl, "ardupilot", tmp_path, "--duration", "120")
+            wait_for_rows(tmp_path / "circle.csv", 400, flight)
+            obs.wait(lambda o: "LOCAL_POSITION_NED" in o.last, 30, "the vehicle's position")
+            os.kill(flight.pid, signal.SIGSTOP)  # the stream stops; the vehicle's GUID_TIMEOUT is 3 s
+            t0 = obs.last["LOCAL_POSITION_NED"].time_boot_ms
+            obs.wait(lambda o: o.last["LOCAL_POSITION_NED"].time_boot_ms > t0 + 8000, 30, "8 s of vehicle time")
+            p = obs.last["LOCAL_POSITION_NED"]
+            speed = (p.vx ** 2 + p.vy ** 2) ** 0.5
+            os.kill(flight.pid, signal.SIGCONT)
+            rc, summary, err = finish(flight, timeout_s=120)
+        finally:
+            obs.close()
+    assert speed < 0.15, speed  # it stopped by itself, in GUIDED
+    assert rc == 0, err  # and tracked again once the stream came back
+    assert summary["end_reason"] == "mission complete"
+
+
+def test_px4s_offboard_failsafe_ends_the_flight_as_a_takeover(tmp_path, need_sitl):
+    need_sitl("px4")
+
+    def stall(sitl):
+        flight = fly_on(sitl, "px4", tmp_path, "--duration", "120")
+        wait_for_rows(tmp_path / "circle.csv", 200, flight)
+        os.kill(flight.pid, signal.SIGSTOP)
+        time.sleep(3.0)  # the condition itself: no setpoints for ~30 s of vehicle time (COM_OF_LOSS_T, scaled)
+        os.kill(flight.pid, signal.SIGCONT)
+        return finish(flight, timeout_s=60)
+
+    rc, summary, err = flown("px4", 10, 2, stall)
+    assert rc == 5, err
+    # PX4's failsafe took the vehicle: out of OFFBOARD, or (once it has landed by itself,
+    # when its HEARTBEAT may read OFFBOARD again) disarmed
+    assert "the vehicle left OFFBOARD for " in err or "the vehicle was disarmed" in err, err
+    assert summary["end_reason"] == "pilot took over"
+
+
+@pytest.mark.parametrize("kind", ["ardupilot", "px4"])
+def test_a_mode_changed_by_someone_else_is_a_takeover(tmp_path, kind, need_sitl):
+    need_sitl(kind)
+    with start(kind, SPEEDUP[kind], instance=3, observer=True) as sitl:
+        obs = Observer(sitl.observer_url, sysid=sitl.sysid)
+        try:
+            flight = fly_on(sitl, kind, tmp_path, "--duration", "120")
+            wait_for_rows(tmp_path / "circle.csv", 200, flight)
+            profile = ARDUPILOT if kind == "ardupilot" else PX4
+            params = profile.set_mode_params(profile.hold_mode)
+            obs.conn.mav.command_long_send(obs.sysid, 1, 176, 0, *params, 0, 0, 0, 0)  # the pilot: hold
+            rc, summary, err = finish(flight, timeout_s=60)
+        finally:
+            obs.close()
+    assert rc == 5, err
+    assert f"left {profile.tracking_mode} for {profile.hold_mode}" in err
+
+
+def test_an_ardupilot_that_never_gets_a_position_is_never_armed(tmp_path, need_sitl):
+    need_sitl("ardupilot")
+    with start("ardupilot", 10, instance=4, observer=True) as sitl:
+        obs = Observer(sitl.observer_url)
+        try:
+            obs.wait(lambda o: "HEARTBEAT" in o.last, 30, "a heartbeat")
+            obs.conn.mav.param_set_send(1, 1, b"SIM_GPS1_ENABLE", 0, 2)  # no GPS: the EKF never has a position
+            obs.wait(lambda o: "PARAM_VALUE" in o.last, 30, "the parameter's answer")
+            rc, summary, err = finish(fly_on(sitl, "ardupilot", tmp_path, "--ready-timeout", "90"), timeout_s=120)
+            armed_seen = obs.armed_ever
+        finally:
+            obs.close()
+    assert rc == 4, err
+    assert "not ready after 90 s: waiting for a position estimate (LOCAL_POSITION_NED)" in err
+    assert summary["end_reason"] == "VehicleNotReady" and not armed_seen
+
+
+def test_mavlink2_signing_interoperates_with_ardupilot(tmp_path, need_sitl):
+    """Set up ArduPilot's signing with SETUP_SIGNING (over SERIAL0, which it trusts), then:
+    unsigned, apf-gcs is obeyed in nothing (SERIAL2); with the key, it flies (SERIAL1)."""
+    need_sitl("ardupilot")
+    key = hashlib.sha256(b"apf-gcs signing test").digest()
+    (tmp_path / "signing.key").write_bytes(key)
+    with start("ardupilot", 10, instance=5, observer=True) as sitl:
+        obs = Observer(sitl.observer_url)
+        try:
+            obs.wait(lambda o: "HEARTBEAT" in o.last, 30, "a heartbeat")
+            obs.conn.mav.setup_signing_send(1, 1, list(key), signing_timestamp_now())
+            obs.wait(lambda o: o.last["HEARTBEAT"].get_msgbuf()[2] & mavutil.mavlink.MAVLINK_IFLAG_SIGNED, 30,
+                     "a signed heartbeat")
+            serial2 = sitl.connect.rsplit(":", 1)[0] + f":{int(sitl.connect.rsplit(':', 1)[1]) + 1}"
+            rc, summary, err = finish(gcs("--connect", serial2, "--mission", str(MISSION_DIR / "circle.yaml"),
+                                          "--speedup", "10", "--ready-timeout", "20", "--duration", "5",
+                                          log_dir=tmp_path / "unsigned"), timeout_s=120)
+            assert rc == 4 and not obs.armed_ever and ARDUPILOT.mode_number("GUIDED") not in obs.modes, err
+            rc, summary, err = finish(fly_on(sitl, "ardupilot", tmp_path / "signed", "--duration", "10",
+                                             "--signing-key", str(tmp_path / "signing.key")), timeout_s=120)
+        finally:
+            obs.close()
+    assert rc == 0 and summary["end_reason"] == "mission complete", err
+    # every frame of ArduPilot's own was well signed; what was refused came from the observer (system
+    # 250, unsigned on SERIAL0), which ArduPilot forwards to its other links as it received them
+    refused = {k: n for k, n in summary["link_stats"].items() if k.startswith("rejected_signature_from_")}
+    assert set(refused) <= {"rejected_signature_from_250"}, refused
+
+
+@pytest.mark.parametrize("kind", ["ardupilot", "px4"])
+def test_check_reads_a_real_autopilots_readiness_until_ready_and_never_arms_it(tmp_path, kind, need_sitl):
+    import json
+    import subprocess
+    import sys
+
+    from apf_gcs.testing.procs import tlog_messages
+
+    need_sitl(kind)
+
+    def checks(sitl):
+        reports = []
+        deadline = time.monotonic() + 120  # a cold boot: ArduCopter's EKF takes ~40 s of its time
+        while time.monotonic() < deadline:
+            r = subprocess.run([sys.executable, "-m", "apf_gcs", "--check", "--connect", sitl.connect, "--sysid",
+                                str(sitl.sysid), "--json", "--log-dir", str(tmp_path / f"check{len(reports)}")],
+                               capture_output=True, text=True, timeout=60)
+            assert r.returncode in (0, 4), r.stderr  # ready, or not yet: never an error
+            reports.append((r.returncode, json.loads(r.stdout)))
+            if r.returncode == 0:
+                break
+        return reports
+
+    reports = flown(kind, SPEEDUP[kind], 6, checks)
+    code, report = reports[-1]
+    assert code == 0 and report["ready"], reports
+    rows = {row["item"]: row for row in report["rows"]}
+    profile = ARDUPILOT if kind == "ardupilot" else PX4
+    assert rows["autopilot"]["detail"].startswith(profile.name + " ")
+    assert rows["autopilot"]["detail"] != profile.name + " (version not reported)"
+    assert rows[profile.setpoint_timeout_param]["state"] == "ok"
+    for name in profile.failsafe_params:  # every failsafe parameter read back with its value
+        assert rows[name]["detail"][0].isdigit(), rows[name]
+    for k in range(len(reports)):  # no check armed it, changed its mode or took off
+        msgs = tlog_messages(tmp_path / f"check{k}" / "check.tlog")
+        sent = {m.command for m in msgs if m.get_type() == "COMMAND_LONG" and m.get_srcSystem() == 255}
+        assert sent <= {mavlink_cmd("SET_MESSAGE_INTERVAL"), mavlink_cmd("REQUEST_MESSAGE")}, sent
+        assert not any(m.get_type() == "HEARTBEAT" and m.get_srcSystem() == sitl_sysid(kind)
+                       and m.base_mode & 128 for m in msgs)
+
+
+def mavlink_cmd(name: str) -> int:
+    return getattr(mavutil.mavlink, f"MAV_CMD_{name}")
+
+
+def sitl_sysid(kind: str, instance: int = 6) -> int:
+    return 1 if kind == "ardupilot" else instance + 1
+
+
+# what each law flew in attitude output on the rectangle (benchmarks/sitl_attitude.py, in the README):
+# RMS paper ArduCopter 0.10, PX4 0.12 m; preview ArduCopter 0.03, PX4 0.08 m. The RMS bounds are about
+# twice that: a sign slip, a tilt read as a speed or a lost feed-forward exceeds them. The preview law
+# keeps the issue's bar on the horizontal error, 0.4 m (0.09-0.10 and 0.21 m measured); the paper's law
+# has no anticipation of a corner (0.38-0.44 m at the rectangle's, README "Attitude output")
+ATTITUDE_BOUNDS_M = {("ardupilot", "paper"): (0.2, 1.0), ("px4", "paper"): (0.25, 1.0),
+                     ("ardupilot", "preview"): (0.09, 0.4), ("px4", "preview"): (0.16, 0.4)}
+
+
+@pytest.mark.parametrize(("kind", "law"), sorted(ATTITUDE_BOUNDS_M))
+def test_attitude_output_flies_a_real_multirotor_with_a_velocity_loop(tmp_path, kind, law, need_sitl):
+    # the multirotor stage (the default for a vehicle that is not the bundled AR Drone): before it, a
+    # held tilt made ArduCopter accelerate away (RMS 1.67 m, 7 m up on the circle)
+    need_sitl(kind)
+    rc, summary, err = flown(kind, SPEEDUP[kind], 7, lambda sitl: finish(
+        fly_on(sitl, kind, tmp_path, "--output", "attitude", "--law", law, "--duration", f"{TRACK_S:g}",
+               mission="rectangle"), timeout_s=240))
+    assert rc == 0, err
+    assert summary["airframe"] == "multirotor" and summary["end_reason"] == "mission complete"
+    assert summary["law"] == law and summary["window_to_s"] >= TRACK_S - 0.1
+    rms_bound, peak_bound = ATTITUDE_BOUNDS_M[(kind, law)]
+    assert summary["rms_error_m"] <= rms_bound, summary["rms_error_m"]
+    assert summary["max_horizontal_error_m"] <= peak_bound

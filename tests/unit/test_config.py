@@ -1,0 +1,98 @@
+"""Options as types (apf_gcs/core/options.py, declared in apf_gcs/tools/config.py): the
+command line, --params files, summary.json and the reference tables come from the
+dataclasses' fields."""
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from apf_gcs.core import options
+from apf_gcs.core.errors import ConfigError
+from apf_gcs.flight.specs import LpsSpec
+from apf_gcs.tools.config import FlyOptions, SimulateOptions, elsewhere
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def resolve(cls, *argv, notes=None):
+    p = options.parser(cls, "apf-gcs", "")
+    argv = (["mission.yaml"] if cls is SimulateOptions else []) + list(argv)
+    return options.resolve(cls, p.parse_args(argv), "simulate" if cls is SimulateOptions else "apf-gcs", notes,
+                           elsewhere(cls))
+
+
+def test_that_a_params_file_takes_keys_or_flag_names_and_the_command_line_wins(tmp_path):
+    (tmp_path / "p.yaml").write_text("k_yaw: 0.5\ndead-zone: .inf\nv-max: 2.0\nend: land\nrate: 50\noutput: velocity\n")
+    v = resolve(FlyOptions, "--params", str(tmp_path / "p.yaml"), "--v-max", "1.4")
+    law = v.law.params()
+    assert (law.k_yaw, law.dead_zone_m, law.v_max_m_s) == (0.5, math.inf, 1.4)
+    assert (v.end_action, v.rate_hz, v.output, v.speedup) == ("land", 50.0, "velocity", 1.0)
+
+
+def test_that_simulate_ignores_flight_keys_with_a_note(tmp_path):
+    (tmp_path / "p.yaml").write_text("rate_hz: 50\nend: land\nk_vh: 0.5\n")
+    notes = []
+    v = resolve(SimulateOptions, "--params", str(tmp_path / "p.yaml"), notes=notes)
+    assert v.law.k_vh == 0.5 and "rate_hz" not in options.flat(v)
+    assert notes == [f"{tmp_path / 'p.yaml'}: rate_hz: not an option of simulate: ignored",
+                     f"{tmp_path / 'p.yaml'}: end: not an option of simulate: ignored"]
+
+
+@pytest.mark.parametrize(("text", "message"), [
+    ("k_yaw: lots\n", "k_yaw: not a number"), ("kyaw: 1\n", "kyaw: unknown parameter"),
+    ("output: sideways\n", "output: must be one of"), ("k_vh: .nan\n", "k_vh: must be finite"),
+    ("[1, 2]\n", "must be a mapping"), ("k_yaw: [1]\n", "k_yaw: must be a single value"),
+    ("speedup: 0\n", "speedup: must be in 0.01..1000"), ("rate: 5\n", "rate: must be in 10..100 Hz"),
+    ("json: yes please\n", "json: must be true or false"), ("sysid: 1e400\n", "sysid: not a whole number"),
+    ("v_max_m_s: " + "9" * 400 + "\n", "v_max_m_s: must be finite"),
+    ("v_max_m_s: " + "9" * 5000 + "\n", "parameter file: invalid YAML: .*4300 digits"),
+    ("a: " + "[" * 5000 + "\n", "parameter file: line 1: invalid YAML: exceeded maximum nesting depth"),
+])
+def test_that_a_bad_params_file_is_one_clear_error(tmp_path, text, message):
+    (tmp_path / "bad.yaml").write_text(text)
+    with pytest.raises(ConfigError, match=message.replace("[", "\\[")) as exc:
+        resolve(FlyOptions, "--params", str(tmp_path / "bad.yaml"))
+    assert "\n" not in str(exc.value)
+
+
+def test_that_a_missing_or_odd_params_file_is_one_clear_error(tmp_path):
+    with pytest.raises(ConfigError, match="parameter file: no such file"):
+        resolve(FlyOptions, "--params", str(tmp_path / "none.yaml"))
+    for odd in (tmp_path, "/dev/zero"):
+        with pytest.raises(ConfigError, match="not a regular file"):
+            resolve(FlyOptions, "--params", str(odd))
+
+
+def test_that_the_summarys_config_reads_back_as_a_params_file(tmp_path):
+    v = resolve(FlyOptions, "--mission", "missions/circle.yaml", "--v-max", "1.4", "--dead-zone", "inf",
+                "--target", "lps:127.0.0.1:15000", "--sim-param", "SIM_WIND_SPD=1", "--lps-from", "10.0.0.5:7")
+    assert v.target == LpsSpec("127.0.0.1", 15000)
+    summary = {"mission": "circle", "exit_code": 0, "config": options.for_summary(v)}
+    (tmp_path / "summary.json").write_text(json.dumps(summary))
+    again = options.flat(resolve(FlyOptions, "--params", str(tmp_path / "summary.json")))
+    for key, value in options.flat(v).items():
+        if key not in options.NOT_FROM_SUMMARY:
+            assert again[key] == (value.resolve() if isinstance(value, Path) else value), key
+
+
+@pytest.mark.parametrize(("given", "pymavlink_form"), [
+    ("udpin:127.0.0.1:14540", "udpin:127.0.0.1:14540"), ("tcp:localhost:5760", "tcp:localhost:5760"),
+    ("udp://:14540", "udpin:0.0.0.0:14540"), ("udpin://127.0.0.1:14550", "udpin:127.0.0.1:14550"),
+    ("udpout://10.0.0.2:14550", "udpout:10.0.0.2:14550"), ("tcp://127.0.0.1:5760", "tcp:127.0.0.1:5760"),
+    ("serial:///dev/ttyACM0:57600", "/dev/ttyACM0,57600"), ("/dev/ttyUSB0,115200", "/dev/ttyUSB0,115200"),
+])
+def test_that_connection_strings_are_read_in_pymavlinks_and_mavsdks_forms(given, pymavlink_form):
+    assert resolve(FlyOptions, "--connect", given).connect == pymavlink_form
+
+
+@pytest.mark.parametrize(("given", "why"), [("foo:bar", "unknown form"), ("udp:14550", "expected KIND:HOST:PORT"),
+                                             ("tcp:host:99999", "not in 0..65535"), ("ftp://x:1", "unknown scheme"),
+                                             ("serial://ttyS0", "absolute path"), ("/dev/ttyS0,fast", "baud rate")])
+def test_that_a_bad_connection_string_is_one_line_naming_it_and_the_accepted_forms(given, why, capsys):
+    with pytest.raises(SystemExit) as exc:
+        resolve(FlyOptions, "--connect", given)
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and why in err and repr(given) in err and "accepted: udpin:HOST:PORT" in err
+    assert err.count("\n") == 1

@@ -1,0 +1,24 @@
+"""The docs say what is true now: the reference's option tables are the ones the
+option classes make, the README stays a front page, and every page it indexes
+exists."""
+
+import re
+from pathlib import Path
+
+from apf_gcs.testing.reference import DOC, in_doc, options_reference
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_that_the_reference_tables_are_the_ones_made_from_the_option_classes():
+    assert in_doc(DOC.read_text(encoding="utf-8")) == options_reference(), \
+        "docs/reference.md is stale: python -m apf_gcs.testing.reference --write"
+
+
+def test_that_the_readme_is_a_front_page_whose_links_all_lead_somewhere():
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    assert 150 <= len(readme.splitlines()) <= 400
+    links = re.findall(r"\]\(((?:docs/)?[\w/.-]+\.md)(?:#[\w-]+)?\)", readme)
+    assert len({link for link in links if link.startswith("docs/")}) >= 6
+    for link in links:
+        assert (ROOT / link).exists(), link
