@@ -20,7 +20,7 @@ from dataclasses import replace
 from apf_gcs.mavlink import telemetry as tm
 from apf_gcs.mavlink.autopilots import ARDUPILOT, PX4
 from apf_gcs.flight.machine import Flight, FlightConfig, Phase, SendAttitude, SendCommand, SendHeartbeat, SendVelocity
-from apf_gcs.mavlink.dialect import mavlink
+from apf_gcs.mavlink.dialect import mavlink, px4_custom_mode
 from apf_gcs.flight.targets import TargetSample
 
 ACCEPTED, DENIED, FAILED = mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_DENIED, mavlink.MAV_RESULT_FAILED
@@ -107,7 +107,7 @@ class FakeVehicle:
         if self.on_command is not None and (res := self.on_command(self, a)) is not None:
             return res
         if cmd == mavlink.MAV_CMD_DO_SET_MODE:
-            wanted = (int(p[1]) << 16 | int(p[2]) << 24) if self.px4 else int(p[1])
+            wanted = px4_custom_mode(int(p[1]), int(p[2])) if self.px4 else int(p[1])
             offboard = self.px4 and wanted == PX4.mode_number("OFFBOARD")
             if offboard and self.t - self.last_setpoint_t > 0.5:
                 return ACCEPTED  # PX4 ACKs OFFBOARD with no stream, and stays where it is

@@ -13,14 +13,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import statistics
 import subprocess
 import sys
 import time
 
-os.environ["MAVLINK20"] = "1"
-from pymavlink import mavutil  # noqa: E402
+from apf_gcs.mavlink.dialect import connect, mavutil  # noqa: E402
 
 from apf_gcs.testing.procs import cpu_s  # noqa: E402
 
@@ -28,7 +26,7 @@ mavlink = mavutil.mavlink
 
 
 def one_run(speedup: float, hz: float, seconds: float) -> dict:
-    conn = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=255, dialect="ardupilotmega")
+    conn = connect("udpin:127.0.0.1:0", source_system=255)
     port = conn.port.getsockname()[1]
     proc = subprocess.Popen([sys.executable, "-m", "apf_sim", "--mavlink", f"udpout:127.0.0.1:{port}",
                              "--speedup", str(speedup), "--param", "SIM_EKF_S=0"],  # positions from the start

@@ -56,7 +56,7 @@ class FollowFlight:
     """One Follow flight over pymavlink, every wait bounded (wall seconds)."""
 
     def __init__(self, url: str, sysid: int) -> None:
-        from pymavlink import mavutil
+        from apf_gcs.mavlink.dialect import mavutil
 
         self.mavutil = mavutil
         self.m = mavutil.mavlink_connection(url, source_system=LEAD_SYSID, source_component=1,

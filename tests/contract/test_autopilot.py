@@ -122,6 +122,6 @@ def test_a_vehicle_flying_a_trajectory_ignores_setpoints():
 
 
 def test_that_the_simulators_mode_numbers_are_pymavlinks_arducopter_modes():
-    from pymavlink import mavutil
+    from apf_gcs.mavlink.dialect import mavutil
 
     assert {int(m): m.name for m in Mode} == {int(m): mavutil.mode_mapping_acm[int(m)] for m in Mode}

@@ -3,7 +3,7 @@ reader carries out, and a real UDP link's batches."""
 
 import asyncio
 
-from pymavlink import mavutil
+from apf_gcs.mavlink.dialect import mavutil
 
 from apf_gcs.flight.machine import FlightConfig, SendCommand, SendHeartbeat, SendVelocity
 from apf_gcs.mavlink.link import Link

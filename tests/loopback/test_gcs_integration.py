@@ -160,14 +160,12 @@ def test_sigint_mid_flight_leaves_it_holding_or_landed_with_complete_logs(tmp_pa
 
 @pytest.mark.parametrize("takeover", ["mode", "disarm"])
 def test_a_pilot_taking_over_stops_apf_gcs_commanding(tmp_path, takeover):
-    import os
 
-    os.environ["MAVLINK20"] = "1"
-    from pymavlink import mavutil
+    from apf_gcs.mavlink.dialect import connect
 
     port = free_udp_port()
     vehicle = sim("--mavlink", f"udpin:127.0.0.1:{port}", "--speedup", "10")
-    pilot = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=254, dialect="ardupilotmega")
+    pilot = connect(f"udpout:127.0.0.1:{port}", source_system=254)
     try:
         flight = gcs("--connect", f"udpout:127.0.0.1:{port}", "--mission", str(MISSION_DIR / "circle.yaml"),
                      "--speedup", "10", log_dir=tmp_path)

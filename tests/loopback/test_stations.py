@@ -4,7 +4,6 @@ through apf-sim."""
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 import time
@@ -14,8 +13,7 @@ import pytest
 from apf_gcs.testing.procs import MISSION_DIR, finish, gcs, tlog_messages
 from apf_gcs.testing.simclient import running_sim
 
-os.environ["MAVLINK20"] = "1"
-from pymavlink import mavutil  # noqa: E402
+from apf_gcs.mavlink.dialect import connect, mavutil  # noqa: E402
 
 mavlink = mavutil.mavlink
 STATION_SYSID = 254
@@ -24,8 +22,7 @@ LOITER = 5
 
 def station():
     """A ground station listening on a free loopback port, as QGroundControl listens on 14550."""
-    conn = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=STATION_SYSID, source_component=190,
-                                      dialect="ardupilotmega")
+    conn = connect("udpin:127.0.0.1:0", source_system=STATION_SYSID, source_component=190)
     return conn, conn.port.getsockname()[1]
 
 

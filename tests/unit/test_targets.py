@@ -2,7 +2,6 @@
 the MAVLink target's frame conversions."""
 
 import math
-import os
 
 import pytest
 from hypothesis import given
@@ -13,8 +12,7 @@ from apf_gcs.core import frames
 from apf_gcs.core.mission import load_mission
 from apf_gcs.flight.targets import LpsTarget, MavlinkTarget, MissionTarget, VelocityEstimator, parse_lps_line
 
-os.environ["MAVLINK20"] = "1"
-from pymavlink.dialects.v20 import ardupilotmega as m2  # noqa: E402
+from apf_gcs.mavlink.dialect import mavlink as m2  # noqa: E402 - the generated MAVLink 2 module
 
 ENC = m2.MAVLink(None, srcSystem=2, srcComponent=1)
 
