@@ -51,6 +51,10 @@ class Guided:
     def land(self) -> None:
         self.kind = "land"
 
+    def rtl(self, via_enu_m) -> None:
+        """Return: to above home at ``via_enu_m``'s altitude, then land."""
+        self.kind, self.hold_enu_m = "rtl", tuple(via_enu_m)
+
     @property
     def streamed(self) -> bool:
         """Is it flying a stream of setpoints (what a setpoint timeout stops)?"""
@@ -71,6 +75,13 @@ class Guided:
             yaw_cmd = rate / g.yaw_rate_per_cmd_rad_s
             roll, pitch, yaw_cmd, climb = (max(-1.0, min(1.0, c)) for c in (roll, pitch, yaw_cmd, climb))
             return roll, pitch, yaw_cmd, climb
+        if kind == "rtl":
+            x, y, z = self.hold_enu_m
+            p = vehicle.position_enu_m
+            if math.hypot(x - p[0], y - p[1]) > 0.3:  # home first, at the return altitude, then down
+                v = onboard.toward_position(self.hold_enu_m, p, g)
+                return self.fly_velocity(vehicle, v, 0.0)
+            kind = "land"
         if kind == "land":
             x, y, _ = self.hold_enu_m
             v = onboard.toward_position((x, y, 0.0), vehicle.position_enu_m, g)

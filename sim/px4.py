@@ -29,7 +29,7 @@ from .vehicle import Mode, Result, Status, Vehicle
 HOVER_THRUST = 0.5  # PX4 SIH's hover thrust, as observed
 # the vehicle's modes as PX4 names them (pymavlink's px4_map)
 PX4_NAMES = {Mode.GUIDED: "OFFBOARD", Mode.LOITER: "LOITER", Mode.LAND: "LAND", Mode.POSHOLD: "POSCTL",
-             Mode.STABILIZE: "STABILIZED", Mode.ALT_HOLD: "ALTCTL"}
+             Mode.STABILIZE: "STABILIZED", Mode.ALT_HOLD: "ALTCTL", Mode.RTL: "RTL"}
 PX4_MAIN_SUB = {mode: px4_main_sub(name) for mode, name in PX4_NAMES.items()}
 PX4_BY_MAIN_SUB = {v: k for k, v in PX4_MAIN_SUB.items()}
 

@@ -161,8 +161,11 @@ class Telemetry:
                                           _cm_s(vn), _cm_s(ve), _cm_s(vd), hdg)
 
     def send_sys_status(self) -> None:
-        health = SENSORS if self.vehicle.prearm_ok else SENSORS & ~mavlink.MAV_SYS_STATUS_PREARM_CHECK
-        self.mav.sys_status_send(SENSORS, SENSORS, health, 100, 12400, 500, 90, 0, 0, 0, 0, 0, 0)
+        v = self.vehicle
+        health = SENSORS if v.prearm_ok else SENSORS & ~mavlink.MAV_SYS_STATUS_PREARM_CHECK
+        pct = v.battery_pct
+        volts_mv = int(round((10.5 + 2.1 * pct / 100.0) * 1000))  # a 3S pack, 12.6 V full, 10.5 V empty
+        self.mav.sys_status_send(SENSORS, SENSORS, health, 100, volts_mv, 500, int(pct), 0, 0, 0, 0, 0, 0)
 
     def send_estimator_status(self) -> None:
         ok = self.vehicle.ekf_ok

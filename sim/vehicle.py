@@ -39,6 +39,7 @@ class Mode(enum.IntEnum):
     GUIDED = ARDUCOPTER_MODES["GUIDED"]
     LOITER = ARDUCOPTER_MODES["LOITER"]
     LAND = ARDUCOPTER_MODES["LAND"]
+    RTL = ARDUCOPTER_MODES["RTL"]
     POSHOLD = ARDUCOPTER_MODES["POSHOLD"]
     BRAKE = ARDUCOPTER_MODES["BRAKE"]
 
@@ -85,6 +86,7 @@ class Reports:
     sensor noise its parameters ask for): the part of it that the telemetry reads."""
 
     t_s: float
+    armed_s: float
     trajectory: Any
     body: Any
     rng: np.random.Generator
@@ -138,6 +140,12 @@ class Reports:
     def commands(self) -> tuple[float, float, float, float]:
         return tuple(self._cmd[0].tolist())
 
+    @property
+    def battery_pct(self) -> float:
+        """The charge left: drained over SIM_BATT_DRAIN_S of armed time (0: never)."""
+        drain = self.p("SIM_BATT_DRAIN_S")
+        return 100.0 if drain <= 0 else max(0.0, 100.0 * (1.0 - self.armed_s / drain))
+
     def noisy_position_enu_m(self) -> tuple[float, float, float]:
         sd = self.p("SIM_POS_NOISE")
         pos = self.position_enu_m
@@ -178,6 +186,8 @@ class Vehicle(Reports):
         self._cmd = np.zeros((1, 4))
         self._gust = np.zeros(3)
         self.guided = Guided()  # the controller: what it is doing and with what
+        self.home_enu_m = (0.0, 0.0, 0.0)
+        self.armed_s = 0.0  # of armed time, in all (the battery drains over it)
         self._ground_since_s = 0.0
         self.counters = {"setpoints": 0, "setpoint_timeouts": 0, "ignored_not_guided": 0, "arm_refusals": 0,
                          "offboard_failsafes": 0, "mode_reverts": 0}
@@ -220,6 +230,7 @@ class Vehicle(Reports):
                 return refusal
             self.armed = True
             self._ground_since_s = self._armed_at_s = self.t_s
+            self.home_enu_m = self.position_enu_m  # ArduPilot's home: where it armed
             self._on_armed()
             self._hold_here()
             return Result.ACCEPTED, "armed"
@@ -264,6 +275,9 @@ class Vehicle(Reports):
             self._hold_here()
             if mode == Mode.LAND:
                 self.guided.land()
+            elif mode == Mode.RTL:
+                x, y, z = self.position_enu_m
+                self.guided.rtl((self.home_enu_m[0], self.home_enu_m[1], max(z, self.p("RTL_ALT_M"))))
         return Result.ACCEPTED, f"mode {mode.name}"
 
     def takeoff(self, alt_m: float) -> tuple[Result, str]:
@@ -346,7 +360,8 @@ class Vehicle(Reports):
             pull = onboard.toward_position(pos, self.position_enu_m, self.gains())
             return self.guided.fly_velocity(self, (vel[0] + pull[0], vel[1] + pull[1], vel[2] + pull[2]), 0.0)
         self._setpoint_timeout()
-        return self.guided.commands(self, self.guided.kind if self.mode in (Mode.GUIDED, Mode.LAND) else "hold")
+        return self.guided.commands(self, self.guided.kind if self.mode in (Mode.GUIDED, Mode.LAND, Mode.RTL)
+                                    else "hold")
 
     def _wind(self) -> np.ndarray | None:
         wind, self._gust = wind_step(self._gust, self.p("SIM_WIND_SPD"), self.p("SIM_WIND_DIR"),
@@ -368,6 +383,8 @@ class Vehicle(Reports):
     def step(self) -> str | None:
         """Advance sim time by dt_s; returns a STATUSTEXT the vehicle announces, if any."""
         self.t_s += self.dt_s
+        if self.armed:
+            self.armed_s += self.dt_s
         text = self._autopilot_events()
         self._physics()
         return text
@@ -395,7 +412,7 @@ class Vehicle(Reports):
         if on_ground and self._cmd[0, 3] <= 0.0 and self.trajectory is None:
             # armed and idle on the ground: nothing moves
             self._cmd[:] = 0.0
-            delay = self.p("LAND_DISARM_S") if self.mode == Mode.LAND else self.p("DISARM_DELAY")
+            delay = self.p("LAND_DISARM_S") if self.mode in (Mode.LAND, Mode.RTL) else self.p("DISARM_DELAY")
             if self.t_s - self._ground_since_s >= delay:
                 self.armed = False
                 self._disarmed_on_ground()

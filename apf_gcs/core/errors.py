@@ -87,3 +87,30 @@ class VehicleUnreachable(ApfError):
     """The connection to the vehicle cannot be made: refused, no route, no such serial device."""
 
     exit_code = 3
+
+
+class EnvelopeError(ApfError):
+    """The safety envelope ended the track; ``action`` is what the vehicle is then told to do
+    (hold, land or rtl: ``--fence-action``, or land for a low battery)."""
+
+    def __init__(self, text: str, action: str) -> None:
+        self.action = action
+        super().__init__(text)
+
+
+class FenceBreached(EnvelopeError):
+    """The vehicle left apf-gcs's fence, or was about to."""
+
+    exit_code = 7
+
+
+class TrackingDiverged(EnvelopeError):
+    """The tracking error kept growing beyond what the law and the target's speed explain."""
+
+    exit_code = 8
+
+
+class BatteryLow(EnvelopeError):
+    """The battery went below ``--battery-land``: the vehicle lands."""
+
+    exit_code = 9

@@ -26,6 +26,9 @@ from apf_gcs.mavlink.dialect import mavlink
 from apf_gcs.mavlink.decode import decode
 from apf_gcs.mavlink.link import Link, message_id
 
+from apf_gcs.core.envelope import BatteryRule
+from apf_gcs.core.fence import Fence
+
 from .vehicle import VehicleState
 
 OK, NOT_READY, INFO = "ok", "NOT READY", "info"
@@ -61,9 +64,11 @@ class Readiness:
     """What the vehicle has shown (the flight's own ``VehicleState``), and the verdict on it
     at a time ``now`` (monotonic s)."""
 
-    def __init__(self, sysid: int, compid: int | None = None) -> None:
+    def __init__(self, sysid: int, compid: int | None = None, battery: BatteryRule = BatteryRule(),
+                 fence: Fence | None = None) -> None:
         self.sysid = sysid
         self.v = VehicleState(wanted_compid=compid)
+        self.battery, self.fence = battery, fence  # what the flight would hold the vehicle to
 
     @property
     def heartbeat(self) -> tm.Heartbeat | None:
@@ -91,8 +96,8 @@ class Readiness:
 
     def wanted_params(self) -> tuple[str, ...]:
         p = self.profile
-        return (p.setpoint_timeout_param, *(n for n in p.failsafe_params if n != p.setpoint_timeout_param)) \
-            if p is not None else ()
+        return (p.setpoint_timeout_param, *(n for n in p.failsafe_params if n != p.setpoint_timeout_param),
+                *p.fence_params) if p is not None else ()
 
     def handle(self, ev: tm.Event, compid: int, now: float) -> None:
         self.v.update(ev, compid, now)
@@ -140,11 +145,41 @@ class Readiness:
                          None: f"{est} not sent"}[est_ok]))
         rows.append(Row("home", INFO, f"{home.lat_deg:.6f}, {home.lon_deg:.6f}, {home.alt_m:.1f} m"
                         if home else "not reported yet"))
+        rows.append(self._battery_row())
         for name in self.wanted_params():
-            rows.append(self._param_row(name, p, rate_hz))
+            if name not in p.fence_params:
+                rows.append(self._param_row(name, p, rate_hz))
+        rows.append(self._fence_row(p))
         if self.v.last_text:
             rows.append(Row("vehicle says", INFO, self.v.last_text))
         return rows
+
+    def _battery_row(self) -> Row:
+        pct = self.v.battery_pct
+        if pct < 0:
+            return Row("battery", INFO, "not reported (SYS_STATUS battery_remaining -1): the battery rule cannot act")
+        low = self.battery.verdict(pct) == "land"
+        volts = f", {self.v.battery_v:.2f} V" if self.v.battery_v == self.v.battery_v else ""
+        return Row("battery", NOT_READY if low else OK, f"{pct:.0f} %{volts}" + (
+            f": below --battery-land {self.battery.land_pct:g} %" if low else
+            f" (lands below {self.battery.land_pct:g} %)"))
+
+    def _fence_row(self, p: Profile) -> Row:
+        theirs = p.autopilot_fence(self.v.params)
+        names = "/".join(p.fence_params)
+        if theirs is None:
+            return Row("autopilot fence", INFO, f"{names}: no answer to PARAM_REQUEST_READ")
+        enabled, radius, ceiling = theirs
+        if not enabled:
+            return Row("autopilot fence", INFO, f"off ({p.fence_params[0]} {self.v.params[p.fence_params[0]]:g}): "
+                                                "apf-gcs's fence is the only one; set the autopilot's too")
+        text = ", ".join(s for s in (f"radius {radius:g} m" if radius else "", f"ceiling {ceiling:g} m" if ceiling
+                                     else "") if s) or "on"
+        ours = self.fence
+        if ours is not None and ((radius and ours.radius_m > radius) or (ceiling and ours.alt_max_m > ceiling)):
+            text += (f"; apf-gcs's ({ours.radius_m:g} m, ceiling {ours.alt_max_m:g} m) is larger: the autopilot's "
+                     "acts first")
+        return Row("autopilot fence", INFO, text)
 
     def _why(self) -> str:
         return f": {self.v.prearm_text}" if self.v.prearm_text else ""
@@ -175,7 +210,7 @@ def table(rows: list[Row]) -> str:
 
 
 async def check(link: Link, sysid: int, compid: int | None, rate_hz: float, listen_s: float,
-                heartbeat_timeout_s: float) -> Readiness:
+                heartbeat_timeout_s: float, readiness: Readiness | None = None) -> Readiness:
     """Listen to the vehicle and ask what the report needs; returns the evidence.
 
     Waits at most ``heartbeat_timeout_s`` (wall) for the first HEARTBEAT (a
@@ -184,7 +219,7 @@ async def check(link: Link, sysid: int, compid: int | None, rate_hz: float, list
     """
     from apf_gcs.core.errors import LinkTimeout
 
-    r = Readiness(sysid, compid)
+    r = readiness if readiness is not None else Readiness(sysid, compid)
 
     def on_message(rx) -> None:
         if rx.sysid != sysid:

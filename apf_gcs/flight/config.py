@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from apf_gcs.core.airframe import MultirotorParams
+from apf_gcs.core.envelope import BatteryRule, WatchdogParams
 from apf_gcs.core.fence import Fence
 from apf_gcs.core.law import LawParams, VehicleScales
 from apf_gcs.core.preview import PreviewParams
@@ -49,10 +50,26 @@ class FlightConfig:
     # take-off: until ready_timeout_s
     fence: Fence | None = None  # about the take-off point; the target is kept inside it
     velocity_blend_s: float = 0.3  # core.airframe.VelocityBlend's tau (0: the reported velocity as it is)
+    # the envelope (core.envelope): the fence held against the vehicle too, the divergence watchdog, the
+    # battery; what a breach or a divergence then does (hold, land, rtl)
+    vehicle_fence: bool = True
+    fence_margin_m: float = 1.0
+    watchdog: WatchdogParams | None = WatchdogParams()
+    battery: BatteryRule = BatteryRule()
+    fence_action: str = "hold"
+    choice: str = ""  # the first line of a flight: which law and output, and why
 
     def wall(self, vehicle_s: float) -> float:
         """A vehicle-time span as a wall timeout at this flight's speed-up."""
         return wall_timeout_s(vehicle_s, self.speedup)
+
+    @property
+    def law_speed_limit_m_s(self) -> float | None:
+        """The horizontal speed the law's own output allows (eqs. 17-18's |V_Cr| limit), where it has one:
+        velocity output, and the paper's attitude mapping. The multirotor stage's V_C is not capped."""
+        if self.output == "velocity" or self.airframe_for == "ardrone":
+            return self.law.vcr_limit_m_s
+        return None
 
     @property
     def airframe_for(self) -> str:

@@ -30,8 +30,8 @@ from __future__ import annotations
 import math
 from collections import Counter
 
-from apf_gcs.core.errors import (ApfError, CommandRejected, Interrupted, LinkTimeout, PilotTookOver, TakeoffFailed,
-                                 TargetLost)
+from apf_gcs.core.errors import (ApfError, CommandRejected, EnvelopeError, Interrupted, LinkTimeout, PilotTookOver,
+                                 TakeoffFailed, TargetLost)
 from apf_gcs.core.fence import Fence
 from apf_gcs.mavlink import telemetry as tm
 from apf_gcs.mavlink.autopilots import ARDUPILOT, PROFILES, Profile
@@ -45,7 +45,8 @@ from .phases.arm import Arm
 from .phases.base import Phase, Step
 from .phases.configure import Configure
 from .phases.connect import Identify
-from .phases.end import Disarm, EndHold, EndLand
+from .guard import Guard
+from .phases.end import END_PHASES, Disarm
 from .phases.mode import SwitchMode
 from .phases.prestream import Prestream
 from .phases.ready import Ready
@@ -84,6 +85,7 @@ class Flight:
         self.armed_seen = False
         self.track_t0_ms: int | None = None  # the vehicle time tracking began (the mission's time 0)
         self.ending: tuple[str, ApfError | None] | None = None
+        self.guard = Guard(self)
         self._next_hb_vehicle_s = -math.inf
 
     # --- the parts' services -------------------------------------------------------------
@@ -173,6 +175,8 @@ class Flight:
 
     # --- inputs ------------------------------------------------------------------------
     def start(self, now: float) -> None:
+        if self.cfg.choice:
+            self.outbox.append(Say(self.cfg.choice))
         self.current.enter(now)
         self.tick(now)
 
@@ -189,9 +193,17 @@ class Flight:
             assert isinstance(ev, tm.Heartbeat)
             if ev.armed and self.current.armed_matters:
                 self.armed_seen = True
-            self._watch(ev)
+            self._watch(ev, now)
+            self.guard.on_heartbeat(ev.system_status == mavlink.MAV_STATE_CRITICAL, now)
         elif seen is Seen.POSITION:
             self._stream(now)
+            self.guard.on_position(now)
+        elif seen is Seen.BATTERY:
+            self.guard.on_battery(now)
+        elif seen is Seen.STATUSTEXT:
+            self.guard.on_statustext(now)
+        elif seen is Seen.PARAM:
+            self.guard.on_param()
         elif seen is Seen.ACK:
             assert isinstance(ev, tm.CommandAck)
             tx = self.pending
@@ -226,7 +238,7 @@ class Flight:
         return out
 
     # --- watching ------------------------------------------------------------------------
-    def _watch(self, hb: tm.Heartbeat) -> None:
+    def _watch(self, hb: tm.Heartbeat, now: float) -> None:
         """From the confirmed mode on, any other mode (or a disarm) is someone else's doing."""
         if self.watch_mode is None or self.ending is not None:
             return
@@ -235,9 +247,9 @@ class Flight:
             why = f"the vehicle left {p.mode_name(self.watch_mode)} for {p.mode_name(hb.custom_mode)}"
             if hb.system_status == mavlink.MAV_STATE_CRITICAL:
                 why += " (its failsafe: MAV_STATE_CRITICAL)"
-            self._taken_over(why)
-        elif self.armed_seen and not hb.armed:
-            self._taken_over("the vehicle was disarmed")
+            self.taken_over(why, now)
+        elif self.armed_seen and not hb.armed and self.current.armed_matters:
+            self.taken_over("the vehicle was disarmed", now)
 
     def _check_link(self, now: float) -> None:
         lim = self.wall(self.cfg.link_timeout_s)
@@ -288,7 +300,11 @@ class Flight:
             self.outbox[:] = [a for a in self.outbox if isinstance(a, (LogRow, Say))]
             self.done()
 
-    def _taken_over(self, why: str) -> None:
+    def taken_over(self, why: str, now: float) -> None:
+        """Someone else (a pilot, a station, the autopilot's failsafe) has the vehicle: send nothing more."""
+        said = self.guard.failsafe_text(now)
+        if said and said not in why:
+            why += f" (the autopilot says: {said})"
         self.ending = ("pilot took over", PilotTookOver(f"{why}: apf-gcs stopped commanding"))
         self.outbox[:] = [a for a in self.outbox if isinstance(a, (LogRow, Say))]  # nothing more is sent
         self.done()
@@ -306,11 +322,13 @@ class Flight:
             return self.goto(Disarm(self), now) if self.v.armed else self.done()
         for _ in range(3):
             self.stream.hold(self.v.time_boot_ms or 0)
-        self.goto(EndLand(self) if self.cfg.end_action == "land" else EndHold(self), now)
+        action = error.action if isinstance(error, EnvelopeError) else self.cfg.end_action
+        self.goto(END_PHASES[action](self), now)
 
     def end_failed(self, exc: ApfError) -> None:
         self.stats["end_action_failed"] += 1
-        self.outbox.append(Say(f"warning: end action {self.cfg.end_action} failed: {exc}", True))
+        self.outbox.append(Say(f"warning: end action {self.current.detail or self.cfg.end_action} failed: {exc}",
+                               True))
         self.done()
 
     def done(self) -> None:
@@ -329,6 +347,8 @@ def end_reason(reason: str, error: ApfError | None, airborne: bool) -> str:
         return "interrupted"
     if isinstance(error, TakeoffFailed):
         return "take-off failed"
+    if isinstance(error, EnvelopeError):
+        return str(error)  # the rule's own words: "fence breached: ...", "diverging: ..."
     if error is not None and not isinstance(error, TargetLost):
         return type(error).__name__
     return reason

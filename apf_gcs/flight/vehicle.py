@@ -37,6 +37,8 @@ class Seen(enum.Enum):
     ACK = "ack"
     HOME = "home"
     STATUSTEXT = "statustext"
+    BATTERY = "battery"
+    PARAM = "param"
     OTHER = "other"
 
 
@@ -55,6 +57,8 @@ class VehicleState:
     armed: bool = False
     system_status: int | None = None
     prearm_ok: bool | None = None  # None: no SYS_STATUS yet
+    battery_pct: float = -1.0  # the charge left, 0..100 (-1: not reported)
+    battery_v: float = math.nan
     estimator_ok: bool | None = None  # None: the vehicle sends no estimator status
     landed_state: int = 0
     time_boot_ms: int | None = None  # of the newest accepted LOCAL_POSITION_NED
@@ -96,6 +100,14 @@ class VehicleState:
             self.attitude_rx_s, self.attitude_time_boot_ms = now, ev.time_boot_ms
         elif isinstance(ev, tm.SysStatus):
             self.prearm_ok = ev.prearm_ok
+            self.battery_v = ev.battery_v
+            if ev.battery_pct >= 0 or self.battery_pct < 0:
+                self.battery_pct = ev.battery_pct
+            return Seen.BATTERY
+        elif isinstance(ev, tm.Battery):
+            if ev.remaining_pct >= 0:
+                self.battery_pct = ev.remaining_pct
+            return Seen.BATTERY
         elif isinstance(ev, tm.EstimatorStatus):
             self.estimator_ok = ev.position_ok
         elif isinstance(ev, tm.LandedState):
@@ -116,8 +128,8 @@ class VehicleState:
         elif isinstance(ev, tm.ParamValue):
             if ev.name in self.params or len(self.params) < MAX_PARAMS:  # bounded: names come off the wire
                 self.params[ev.name] = ev.value
-            else:
-                self.stats["params_not_kept"] += 1
+                return Seen.PARAM
+            self.stats["params_not_kept"] += 1
         return Seen.OTHER
 
     def _heartbeat(self, hb: tm.Heartbeat, compid: int) -> Seen:

@@ -41,6 +41,25 @@ class Profile:
     attitude_thrust: str  # what SET_ATTITUDE_TARGET.thrust means: "climb-rate" or "collective"
     setpoint_timeout_param: str  # the parameter that bounds a setpoint gap
     failsafe_params: tuple[str, ...]  # parameters a pre-flight check shows
+    rtl_mode: str = "RTL"
+    # the autopilot's own fence: (the parameter that enables it, its radius in m, its ceiling in m); a
+    # value of 0 for the radius or the ceiling is "none" on both
+    fence_params: tuple[str, str, str] = ("FENCE_ENABLE", "FENCE_RADIUS", "FENCE_ALT_MAX")
+    speed_param: str = "WPNAV_SPEED"  # the horizontal speed limit of velocity control
+    speed_param_scale: float = 0.01  # to m/s (ArduPilot's is in cm/s)
+
+    def autopilot_fence(self, params: dict) -> tuple[bool, float | None, float | None] | None:
+        """(enabled, radius m or None, ceiling m or None) from the parameters read, or None if not all came."""
+        names = self.fence_params
+        if not all(n in params for n in names):
+            return None
+        enable, radius, ceiling = (params[n] for n in names)
+        enabled = bool(enable) if self.autopilot_id != mavlink.MAV_AUTOPILOT_PX4 else enable != 0  # GF_ACTION
+        return enabled, (radius if radius > 0 else None), (ceiling if ceiling > 0 else None)
+
+    def speed_limit_m_s(self, params: dict) -> float | None:
+        value = params.get(self.speed_param)
+        return value * self.speed_param_scale if value is not None and value > 0 else None
 
     def mode_number(self, name: str) -> int:
         """custom_mode of a mode name."""
@@ -73,6 +92,8 @@ PX4 = Profile(
     name="PX4", autopilot_id=mavlink.MAV_AUTOPILOT_PX4, tracking_mode="OFFBOARD", hold_mode="LOITER",
     land_mode="LAND", takeoff_by_command=False, stream_before_mode=True, attitude_thrust="collective",
     setpoint_timeout_param="COM_OF_LOSS_T", failsafe_params=("COM_OF_LOSS_T", "COM_OBL_RC_ACT", "NAV_DLL_ACT"),
+    fence_params=("GF_ACTION", "GF_MAX_HOR_DIST", "GF_MAX_VER_DIST"), speed_param="MPC_XY_VEL_MAX",
+    speed_param_scale=1.0,
 )
 PROFILES = {"ardupilot": ARDUPILOT, "px4": PX4}
 
@@ -105,3 +126,15 @@ def is_temporary(text: str) -> bool:
     """True if a vehicle's explanation of a refusal says it is not ready yet."""
     low = text.lower()
     return any(word in low for word in TEMPORARY_REFUSALS)
+
+
+# STATUSTEXTs that are an autopilot's failsafe (or its own fence) taking the vehicle, and those that
+# say one is over ("GCS Failsafe Cleared", PX4's "Failsafe deactivated")
+FAILSAFE_WORDS = ("failsafe", "fence breach")
+FAILSAFE_OVER = ("clear", "deactivat", "resolved", "recovered", "prearm", "pre-arm")
+
+
+def is_failsafe(text: str) -> bool:
+    """True if a vehicle's STATUSTEXT says one of its failsafes (or its own fence) has acted."""
+    low = text.lower()
+    return any(word in low for word in FAILSAFE_WORDS) and not any(word in low for word in FAILSAFE_OVER)

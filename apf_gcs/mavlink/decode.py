@@ -4,6 +4,8 @@ through ``core.frames``)."""
 
 from __future__ import annotations
 
+import math
+
 from . import telemetry as tm
 from .dialect import mavlink
 
@@ -51,7 +53,11 @@ def decode(msg) -> tm.Event | None:
         return tm.Heartbeat(msg.type, msg.autopilot, msg.custom_mode, bool(msg.base_mode & ARMED_FLAG),
                             msg.system_status)
     if kind == "SYS_STATUS":
-        return tm.SysStatus(bool(msg.onboard_control_sensors_health & PREARM_CHECK))
+        volts = msg.voltage_battery / 1000.0 if msg.voltage_battery != 0xFFFF else math.nan
+        return tm.SysStatus(bool(msg.onboard_control_sensors_health & PREARM_CHECK), float(msg.battery_remaining),
+                            volts)
+    if kind == "BATTERY_STATUS":
+        return tm.Battery(float(msg.battery_remaining))
     if kind == "EKF_STATUS_REPORT":
         return tm.EstimatorStatus(bool(msg.flags & EKF_POSITION_OK) and not msg.flags & EKF_NO_POSITION)
     if kind == "ESTIMATOR_STATUS":

@@ -8,6 +8,7 @@ the message has them; ``frames`` converts them to the world frame (ENU).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from apf_gcs.core.frames import Vec3
@@ -25,6 +26,15 @@ class Heartbeat:
 @dataclass(frozen=True, slots=True)
 class SysStatus:
     prearm_ok: bool  # MAV_SYS_STATUS_PREARM_CHECK set in onboard_control_sensors_health
+    battery_pct: float = -1.0  # battery_remaining, 0..100 (-1: not reported)
+    battery_v: float = math.nan  # voltage_battery, V (NaN: not reported)
+
+
+@dataclass(frozen=True, slots=True)
+class Battery:
+    """BATTERY_STATUS, reduced to the charge left."""
+
+    remaining_pct: float  # 0..100 (-1: not reported)
 
 
 @dataclass(frozen=True, slots=True)
@@ -83,5 +93,5 @@ class AutopilotVersion:
     flight_sw_version: int  # major<<24 | minor<<16 | patch<<8 | FIRMWARE_VERSION_TYPE
 
 
-Event = Heartbeat | SysStatus | EstimatorStatus | LocalPosition | Attitude | LandedState | StatusText | CommandAck \
-    | HomePosition | ParamValue | AutopilotVersion
+Event = (Heartbeat | SysStatus | Battery | EstimatorStatus | LocalPosition | Attitude | LandedState | StatusText
+         | CommandAck | HomePosition | ParamValue | AutopilotVersion)

@@ -19,7 +19,8 @@ from dataclasses import replace
 
 from apf_gcs.mavlink import telemetry as tm
 from apf_gcs.mavlink.autopilots import ARDUPILOT, PX4
-from apf_gcs.flight.machine import Flight, FlightConfig, Phase, SendAttitude, SendCommand, SendHeartbeat, SendVelocity
+from apf_gcs.flight.machine import (Flight, FlightConfig, Phase, SendAttitude, SendCommand, SendHeartbeat,
+                                   SendParamRead, SendVelocity)
 from apf_gcs.mavlink.dialect import mavlink, px4_custom_mode
 from apf_gcs.flight.targets import TargetSample
 
@@ -68,6 +69,12 @@ class FakeVehicle:
         self.velocity_bias_enu = (0.0, 0.0, 0.0)  # the reported velocity's error (PX4's SIH drifts like this)
         self.time_jump_s = 0.0
         self.landed_at: float | None = None
+        self.wind_enu = (0.0, 0.0, 0.0)  # m/s the vehicle is pushed by, whatever it is told (it cannot beat it)
+        self.obeys_setpoints = True  # False: a stuck output (setpoints ACKed by nothing, ignored)
+        self.battery_drain_pct_s = 0.0  # %/s while armed (0: a full battery that never drains)
+        self.battery_pct = 100.0
+        self.params: dict[str, float] = {}  # what a PARAM_REQUEST_READ is answered with
+        self._param_answers: list[str] = []
 
     # --- what it says ---------------------------------------------------------------
     def status(self) -> int:
@@ -86,7 +93,7 @@ class FakeVehicle:
             if self.gimbal_heartbeats:
                 out.append((tm.Heartbeat(mavlink.MAV_TYPE_GIMBAL, mavlink.MAV_AUTOPILOT_INVALID, 0, False, 0), 154))
                 out.append((tm.Heartbeat(mavlink.MAV_TYPE_QUADROTOR, self.profile.autopilot_id, 0, False, 0), 42))
-            out.append((tm.SysStatus(self.t >= self.boot_s + self.prearm_s), self.compid))
+            out.append((tm.SysStatus(self.t >= self.boot_s + self.prearm_s, self.battery_pct), self.compid))
         if k % 5 == 0 and self.telemetry_on:
             ms = int(round((self.t + self.time_jump_s) * 1000))
             if self.t >= self.boot_s + self.ekf_s:
@@ -99,6 +106,9 @@ class FakeVehicle:
         for text in self.statustext:
             out.append((tm.StatusText(4, text), self.compid))
         self.statustext = []
+        for name in self._param_answers:
+            out.append((tm.ParamValue(name, self.params[name]), self.compid))
+        self._param_answers = []
         return out
 
     # --- what it does with the machine's actions --------------------------------------------
@@ -138,6 +148,12 @@ class FakeVehicle:
         self.sent.append((self.t, a))
         if isinstance(a, SendCommand):
             return self.command(a)
+        if isinstance(a, SendParamRead):
+            if a.name in self.params:
+                self._param_answers.append(a.name)
+            return None
+        if isinstance(a, (SendVelocity, SendAttitude)) and not self.obeys_setpoints:
+            return None
         if isinstance(a, SendHeartbeat):
             self.heartbeats_heard.append(self.t)
         elif isinstance(a, SendVelocity):
@@ -170,11 +186,21 @@ class FakeVehicle:
 
     def physics(self, dt: float) -> None:
         self.t += dt
+        if self.armed:
+            self.battery_pct = max(0.0, self.battery_pct - self.battery_drain_pct_s * dt)
         if self.px4 and self.mode == PX4.mode_number("OFFBOARD") and self.t - self.last_setpoint_t > 1.0:
             self.mode, self.critical = PX4.mode_number("POSCTL"), True  # COM_OF_LOSS_T failsafe
             self.vel = [0.0, 0.0, 0.0]
             self.statustext.append("Failsafe activated")
-        if self.mode == self.profile.mode_number(self.profile.land_mode) and self.armed:
+        tracking = self.mode == self.profile.mode_number(self.profile.tracking_mode)
+        if not self.px4 and tracking and self.t - self.last_setpoint_t > 3.0:
+            self.vel = [0.0, 0.0, 0.0]  # ArduPilot's GUID_TIMEOUT: without setpoints it stops
+        landing = self.mode == self.profile.mode_number(self.profile.land_mode)
+        if self.mode == self.profile.mode_number(self.profile.rtl_mode) and self.armed:  # home at 1 m/s, then down
+            d = math.hypot(self.pos[0], self.pos[1])
+            self.vel = [-self.pos[0] / d, -self.pos[1] / d, 0.0] if d > 0.2 else [0.0, 0.0, -1.0]
+            landing = d <= 0.2
+        elif landing and self.armed:
             self.vel = [0.0, 0.0, -1.0]
         elif self.mode == self.profile.mode_number(self.profile.hold_mode):
             self.vel = [0.0, 0.0, 0.0]
@@ -185,12 +211,14 @@ class FakeVehicle:
                 self.vel[i] += self.attitude_accel[i] * dt
         if not self.armed:
             self.vel = [0.0, 0.0, min(0.0, self.vel[2])]
+        # the wind pushes what flies on our setpoints; the autopilot's own modes hold against it
+        pushed = self.armed and self.pos[2] > 0.05 and self.mode == self.profile.mode_number(self.profile.tracking_mode)
         for i in range(3):
-            self.pos[i] += self.vel[i] * dt
+            self.pos[i] += (self.vel[i] + (self.wind_enu[i] if pushed else 0.0)) * dt
         if self.pos[2] <= 0.0:
             self.pos[2] = 0.0
-            if self.vel[2] < 0 and self.armed and self.mode == self.profile.mode_number(self.profile.land_mode):
-                self.armed = False  # touched down in LAND: disarm
+            if self.vel[2] < 0 and self.armed and landing:
+                self.armed = False  # touched down in LAND (or at the end of RTL): disarm
 
 
 def fly(flight: Flight, vehicle: FakeVehicle, speedup: float, max_wall_s: float = 600.0,

@@ -84,7 +84,10 @@ def wait_for_rows(csv_path: Path, n: int, proc: subprocess.Popen, timeout_s: flo
     """Until a flight's CSV has n rows: the readiness signal that tracking is under way."""
     deadline = time.monotonic() + timeout_s
     while not csv_path.exists() or csv_path.read_text().count("\n") < n + 1:
-        assert time.monotonic() < deadline and proc.poll() is None, "the flight did not start tracking"
+        if proc.poll() is not None:
+            err = proc.stderr.read() if proc.stderr is not None else ""
+            raise AssertionError(f"the flight ended (exit {proc.returncode}) before {n} rows: {err.strip()[-800:]}")
+        assert time.monotonic() < deadline, f"the flight did not track {n} rows within {timeout_s} s"
         time.sleep(0.05)
 
 

@@ -68,30 +68,38 @@ class Sitl:
 
 
 @contextlib.contextmanager
-def start(kind: str, speedup: int, instance: int, observer: bool = False):
+def start(kind: str, speedup: int, instance: int, observer: bool = False, params: dict[str, float] | None = None):
     """Start a SITL. ArduPilot does not run until a client connects to SERIAL0:
     apf-gcs does (``connect``), or with ``observer`` the test does, and apf-gcs
     takes SERIAL1. PX4's offboard link is apf-gcs's; its GCS link (UDP 14550)
-    is the observer's."""
+    is the observer's. ``params``: set at boot (ArduPilot: a second defaults file
+    beside copter.parm; PX4: its PX4_PARAM_<NAME> environment variables)."""
     logdir = Path(tempfile.mkdtemp(prefix=f"apf-{kind}-"))
     log = logdir / "sitl.log"
     out = log.open("w")
+    env = dict(os.environ)
     if kind == "ardupilot":
         binary = ardupilot_binary()
         if binary is None:
             raise FileNotFoundError(why_missing("ardupilot"))
         script = binary.parent / "start.sh"
-        cmd = [str(script), str(speedup), str(instance)] if script.exists() else [
+        extra: list[str] = []
+        if params:
+            defaults = logdir / "extra.parm"
+            defaults.write_text("".join(f"{name} {value:g}\n" for name, value in params.items()))
+            extra = ["--defaults", f"{binary.parent / 'copter.parm'},{defaults}"]  # the last --defaults wins
+        cmd = [str(script), str(speedup), str(instance), *extra] if script.exists() else [
             str(binary), "--model", "+", "--speedup", str(speedup), "-I", str(instance), "-w",
-            "--home", "-35.363261,149.165230,584,353"]
+            "--home", "-35.363261,149.165230,584,353", *extra]
         base = 5760 + 10 * instance
         connect = f"tcp:127.0.0.1:{base + 2}" if observer else f"tcp:127.0.0.1:{base}"
         obs = f"tcp:127.0.0.1:{base}"
     else:
         cmd = [str(px4_start()), str(speedup), str(instance)]
         connect, obs = f"udpin:127.0.0.1:{14540 + instance}", "udpin:127.0.0.1:14550"
+        env.update({f"PX4_PARAM_{name}": f"{value:g}" for name, value in (params or {}).items()})
     proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, cwd=logdir,
-                            start_new_session=True)
+                            start_new_session=True, env=env)
     sitl = Sitl(kind, proc, connect, obs, log, 1 if kind == "ardupilot" else instance + 1, speedup)
     try:
         if kind == "ardupilot":
@@ -110,12 +118,12 @@ def starved(sitl: Sitl) -> bool:
     return sitl.kind == "px4" and any(s in sitl.log.read_text(errors="replace") for s in STARVED)
 
 
-def flown(kind: str, speedup: int, instance: int, fly, observer: bool = False):
+def flown(kind: str, speedup: int, instance: int, fly, observer: bool = False, params: dict[str, float] | None = None):
     """``fly(sitl)`` against a fresh SITL; if the SITL itself starved (PX4 SIH on a
     loaded machine), once more on a fresh one at half the speed-up, saying so.
     Returns what ``fly`` returned."""
     for attempt in (1, 2):
-        with start(kind, speedup, instance, observer) as sitl:
+        with start(kind, speedup, instance, observer, params) as sitl:
             result = fly(sitl)
         if attempt == 1 and starved(sitl):
             print(f"{kind} SITL starved of CPU at speed-up {speedup} (its log: {STARVED[0]!r}): "

@@ -48,7 +48,7 @@ def cmd_simulate(argv: list[str]) -> int:
     airframe = opts.airframe if opts.airframe != "auto" else ("ardrone" if opts.model == "ardrone" else "multirotor")
     stage = "" if output == "velocity" else f" ({airframe})"
     title = (f"{traj.name}: offline, {vehicle}, {output} output{stage}, "
-             f"{describe(opts.law.law, opts.law.params(), opts.stage.preview(opts.law))}")
+             f"{describe(opts.law.name(), opts.law.params(), opts.stage.preview(opts.law, opts.law.name()))}")
     csv_path, png_path = write_run(out, traj.name, res.log, traj.start_delay_s, title, fmt=opts.figure_format)
     summary = {"mission": traj.name, **res.metrics.as_dict(), "csv": str(csv_path.resolve()),
                "png": str(png_path.resolve())}

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from apf_gcs.core.airframe import MultirotorParams, for_law
+from apf_gcs.core.envelope import BatteryRule, WatchdogParams
 from apf_gcs.core.argtypes import connection_string, in_range, mavlink_id, number
 from apf_gcs.core.errors import ConfigError
 from apf_gcs.core.fence import Fence
@@ -81,9 +82,11 @@ def _params_of(cls, **values):
 class LawOptions:
     """The tracking law (Kownacki 2024, eqs. 11-20), or the preview law built on it."""
 
-    law: str = option("--law", "paper", "the tracking law: paper (eqs. 11-20) or preview (the paper's field closed "
-                      "on the measured velocity, the target's acceleration fed forward, a mission target looked "
-                      "ahead: docs/laws.md)", choices=LAWS)
+    law: str | None = option("--law", None, "the tracking law: paper (eqs. 11-20) or preview (the paper's field "
+                             "closed on the measured velocity, the target's acceleration fed forward, a mission "
+                             "target looked ahead: docs/laws.md)", choices=LAWS,
+                             default_doc="flying: preview on a vehicle of --connect, paper on the bundled AR Drone "
+                                         "(and with --paper); simulate and tune: paper")
     lookahead_s: float = option("--lookahead", 0.8, "preview law: half-width of the window a mission target is "
                                 "seen through horizontally (0: none; the vertical axis's is 1.5 s; a feed is never "
                                 "looked ahead)", parse=in_range(0.0, 10.0, "s"), unit="s")
@@ -101,6 +104,10 @@ class LawOptions:
                                     unit="m/s")
     roll_speed_m_s: float = option("--roll-speed", 2.88, "speed of a full roll command, eq. 17", parse=number(),
                                    unit="m/s")
+
+    def name(self, default: str = "paper") -> str:
+        """The law flown: as given, or ``default``."""
+        return self.law or default
 
     def params(self) -> LawParams:
         return _params_of(LawParams, v_max_m_s=self.v_max_m_s, dead_zone_m=self.dead_zone_m, k_yaw=self.k_yaw,
@@ -129,8 +136,9 @@ class StageOptions:
     def multirotor(self, law: str) -> MultirotorParams:
         return _params_of(MultirotorParams, k_v_1_s=self.k_v(law), tilt_max_deg=self.tilt_max_deg)
 
-    def preview(self, law: LawOptions) -> PreviewParams:
-        return _params_of(PreviewParams, lookahead_s=law.lookahead_s, k_v_1_s=self.k_v(law.law))
+    def preview(self, law: LawOptions, name: str) -> PreviewParams:
+        """The preview law's parameters, for the law ``name`` flown (its K_v default)."""
+        return _params_of(PreviewParams, lookahead_s=law.lookahead_s, k_v_1_s=self.k_v(name))
 
 
 @dataclass(frozen=True)
@@ -146,6 +154,34 @@ class FenceOptions:
     def fence(self) -> Fence:
         return _params_of(Fence, radius_m=self.fence_radius_m, alt_min_m=self.fence_alt_min_m,
                           alt_max_m=self.fence_alt_max_m)
+
+
+@dataclass(frozen=True)
+class EnvelopeOptions:
+    """The safety envelope in flight (docs/safety.md)."""
+
+    fence_action: str = option("--fence-action", "hold", "what a breach of the fence by the vehicle (or a predicted "
+                               "one), or a divergence, does once the track is stopped: hold (LOITER), land (LAND) "
+                               "or rtl (RTL), the autopilot's own modes", choices=("hold", "land", "rtl"))
+    fence_margin_m: float = option("--fence-margin", 1.0, "how far beyond the fence the vehicle (or its stopping "
+                                   "point) may be before it is a breach", parse=number(), unit="m")
+    max_error_m: float = option("--max-error", 5.0, "the divergence watchdog: an error to the tracked point above "
+                                "this, not closing, for --max-error-s ends the track (as does a gap growing by more "
+                                "than 0.3 m/s for 3 s while the law is saturated)", parse=number(minimum=0.1),
+                                unit="m")
+    max_error_s: float = option("--max-error-s", 5.0, "how long the error may stay above --max-error",
+                                parse=number(), unit="s")
+    battery_warn_pct: float = option("--battery-warn", 30.0, "below this charge, a warning (once)",
+                                     parse=in_range(0.0, 100.0, "%"), unit="%")
+    battery_land_pct: float = option("--battery-land", 15.0, "below this charge, the track ends and the vehicle "
+                                     "lands (exit 9); a vehicle below it is not flown", parse=in_range(0.0, 100.0, "%"),
+                                     unit="%")
+
+    def watchdog(self) -> WatchdogParams:
+        return _params_of(WatchdogParams, max_error_m=self.max_error_m, max_error_s=self.max_error_s)
+
+    def battery(self) -> BatteryRule:
+        return _params_of(BatteryRule, warn_pct=self.battery_warn_pct, land_pct=self.battery_land_pct)
 
 
 @dataclass(frozen=True)
@@ -221,7 +257,10 @@ class FlyOptions:
                             "vehicle's own speed-up (SITL), for timeouts", parse=in_range(0.01, 1000.0))
     autopilot: str = option("--autopilot", "auto", "the vehicle's autopilot (auto: from its HEARTBEAT; another "
                             "autopilot is an error)", choices=("auto", "ardupilot", "px4"))
-    output: str | None = _output("velocity")
+    output: str | None = _output("attitude on a vehicle of --connect, velocity on the bundled AR Drone (and with "
+                                  "--paper)")
+    paper: bool = option("--paper", False, "the paper's configuration on any vehicle: its law (eqs. 11-20) in "
+                         "velocity output, as the bundled AR Drone flies by default", switch=True)
     airframe: str = _airframe()
     rate_hz: float = option("--rate", 20.0, "control rate", parse=in_range(10.0, 100.0, "Hz"), unit="Hz")
     takeoff_alt_m: float | None = option("--takeoff-alt", None, "take-off altitude", parse=number(minimum=0.2),
@@ -263,7 +302,26 @@ class FlyOptions:
                                      "position's rate)", parse=in_range(0.0, 10.0, "s"), unit="s")
     stage: StageOptions = group(StageOptions, "attitude output stage (--airframe multirotor)")
     fence: FenceOptions = group(FenceOptions, "the fence")
+    envelope: EnvelopeOptions = group(EnvelopeOptions, "the safety envelope")
     law: LawOptions = group(LawOptions, "tracking law (Kownacki 2024)")
+
+    def law_and_output(self) -> tuple[str, str, str]:
+        """(law, output, why): as given, or the defaults for this vehicle. The bundled AR Drone flies the
+        paper's law in velocity output, as does --paper; any other vehicle the preview law in attitude
+        output (docs/real-vehicles.md measures the pairs)."""
+        if self.paper and self.law.law == "preview":
+            raise ConfigError("--paper flies the paper's law: give --paper or --law preview, not both")
+        paper = self.paper or not self.connect
+        law = self.law.law or ("paper" if paper else "preview")
+        output = self.output or ("velocity" if paper else "attitude")
+        given = [w for w, v in (("--law", self.law.law), ("--output", self.output)) if v is not None]
+        why = ("as given (" + ", ".join(given) + ")" if len(given) == 2 else
+               "the paper's configuration (--paper)" if self.paper else
+               "the defaults for the bundled AR Drone" if not self.connect else
+               "the defaults for a real vehicle (--paper: the paper's law in velocity output)")
+        if given and len(given) < 2:
+            why += f"; {given[0]} as given"
+        return law, output, why
 
 
 # --- apf-gcs simulate and tune -------------------------------------------------------------

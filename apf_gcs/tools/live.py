@@ -89,15 +89,19 @@ def flight_config(opts: FlyOptions, takeoff_alt_m: float):
     from apf_gcs.flight.config import FlightConfig
 
     law = opts.law
+    name, output, why = opts.law_and_output()
+    choice = f"law {name}, {output} output: {why}"
+    env = opts.envelope
     return FlightConfig(
-        law=law.params(), scales=law.scales(), law_name=law.law, preview=opts.stage.preview(law),
-        output=opts.output or "velocity", airframe=opts.airframe, bundled_sim=not opts.connect,
-        multirotor=opts.stage.multirotor(law.law), rate_hz=opts.rate_hz, takeoff_alt_m=takeoff_alt_m,
+        law=law.params(), scales=law.scales(), law_name=name, preview=opts.stage.preview(law, name),
+        output=output, airframe=opts.airframe, bundled_sim=not opts.connect,
+        multirotor=opts.stage.multirotor(name), rate_hz=opts.rate_hz, takeoff_alt_m=takeoff_alt_m,
         end_action=opts.end_action, vehicle_sysid=opts.vehicle_sysid, vehicle_compid=opts.vehicle_compid,
         autopilot=opts.autopilot, duration_s=opts.duration_s, speedup=opts.speedup,
         heartbeat_timeout_s=opts.heartbeat_timeout_s, ready_timeout_s=opts.ready_timeout_s,
         target_timeout_s=opts.target_timeout_s, target_lost_end_s=opts.target_lost_end_s,
-        fence=opts.fence.fence(), velocity_blend_s=opts.velocity_blend_s)
+        fence=opts.fence.fence(), velocity_blend_s=opts.velocity_blend_s, fence_margin_m=env.fence_margin_m,
+        watchdog=env.watchdog(), battery=env.battery(), fence_action=env.fence_action, choice=choice)
 
 
 def target_source(spec, traj, link, opts: FlyOptions, cfg):
@@ -200,7 +204,7 @@ def link_key(opts: FlyOptions) -> bytes | None:
 
 async def check_command(opts: FlyOptions) -> int:
     """``apf-gcs --check``: the readiness table; 0 if ready, 4 if not, 3 with no vehicle."""
-    from apf_gcs.flight.check import CHECK_LISTEN_S, check, table
+    from apf_gcs.flight.check import CHECK_LISTEN_S, Readiness, check, table
     from apf_gcs.mavlink.link import Link
 
     url = opts.connect or "udpin:127.0.0.1:0"
@@ -217,8 +221,9 @@ async def check_command(opts: FlyOptions) -> int:
         if opts.connect is None:
             sim = start_bundled_sim(link.local_port or 0, opts.vehicle_sysid, None, opts.speedup,
                                     list(opts.sim_param), log_dir, key)
+        held_to = Readiness(opts.vehicle_sysid, opts.vehicle_compid, opts.envelope.battery(), opts.fence.fence())
         readiness = await check(link, opts.vehicle_sysid, opts.vehicle_compid, opts.rate_hz, CHECK_LISTEN_S,
-                                opts.heartbeat_timeout_s)
+                                opts.heartbeat_timeout_s, held_to)
     except ApfError as exc:
         print(f"apf-gcs: error: {exc}", file=sys.stderr)
         return exc.exit_code

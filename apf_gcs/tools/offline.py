@@ -318,11 +318,11 @@ def simulate_options(traj: Trajectory, opts) -> SimResult:
     one-line ConfigError."""
     from apf_gcs.core.errors import ConfigError
 
-    law = opts.law
+    law, name = opts.law, opts.law.name()
     try:
         return simulate(traj, law.params(), law.scales(), opts.control_period_s, opts.model_step_s,
                         output=opts.output or "attitude", fence=opts.fence.fence(), model=opts.model,
-                        airframe=opts.airframe, law=law.law, preview=opts.stage.preview(law),
-                        multirotor=opts.stage.multirotor(law.law), disturbances=opts.disturbances.disturbances())
+                        airframe=opts.airframe, law=name, preview=opts.stage.preview(law, name),
+                        multirotor=opts.stage.multirotor(name), disturbances=opts.disturbances.disturbances())
     except ValueError as exc:
         raise ConfigError(str(exc)) from None

@@ -21,7 +21,9 @@ from .runlog import write_figure
 def progress_summary(session: Session, name: str) -> dict[str, Any]:
     """What a summary says before the metrics: the end so far ("in flight" until there is one)."""
     f = session.flight
+    error = f.outcome.error if f.outcome is not None else None
     return {"mission": name, "end_reason": session.end_reason if f.outcome is not None else "in flight",
+            "error": str(error) if error is not None else None,
             "phase": f.phase.value, "autopilot": f.profile.name if f.profile is not None else None,
             "autopilot_version": f.v.version, "output": f.cfg.output, "law": f.cfg.law_name,
             "airframe": f.airframe if f.cfg.output == "attitude" else None,

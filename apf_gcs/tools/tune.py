@@ -72,8 +72,8 @@ def problem_of(traj: Trajectory, opts: SimulateOptions, metric: str) -> Problem:
     """The problem of a configuration (its disturbances included: each run replaces their seed): its
     law's space, the law's own K_v made explicit, and every starting value inside the bounds (one
     outside starts at the nearest bound)."""
-    dims = SPACES[opts.law.law]
-    values = {"k_v_1_s": opts.stage.k_v(opts.law.law)}
+    dims = SPACES[opts.law.name()]
+    values = {"k_v_1_s": opts.stage.k_v(opts.law.name())}
     current = options.flat(opts)
     for dim in dims:
         values[dim.key] = min(dim.hi, max(dim.lo, float(values.get(dim.key, current[dim.key]))))
@@ -244,7 +244,7 @@ def main(argv: list[str]) -> int:
         print(f"apf-gcs: note: {note}", file=sys.stderr)
     assert opts.mission is not None  # a positional argument: argparse asked for it
     traj = load_mission(opts.mission)
-    law = opts.law.law
+    law = opts.law.name()
     dims = SPACES[law]
     opts.disturbances.disturbances()  # a bad disturbance is a one-line error here
     problem = problem_of(traj, opts, METRICS[opts.metric])

@@ -24,7 +24,8 @@ def ready_vehicle(**heartbeat) -> Readiness:
     for ev in (tm.Heartbeat(**hb), tm.SysStatus(True), tm.EstimatorStatus(True),
                tm.LocalPosition(1000, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)), tm.AutopilotVersion((4 << 24) | (7 << 16)),
                tm.ParamValue("GUID_TIMEOUT", 3.0), tm.ParamValue("FS_GCS_ENABLE", 0.0),
-               tm.ParamValue("DISARM_DELAY", 10.0)):
+               tm.ParamValue("DISARM_DELAY", 10.0), tm.ParamValue("FENCE_ENABLE", 1.0),
+               tm.ParamValue("FENCE_RADIUS", 30.0), tm.ParamValue("FENCE_ALT_MAX", 100.0)):
         r.handle(ev, 1, NOW)
     return r
 
@@ -41,6 +42,25 @@ def test_that_a_vehicle_that_shows_everything_is_ready():
     assert s["GUID_TIMEOUT"][0] == OK and s["GUID_TIMEOUT"][1].startswith("3 s")
     assert s["FS_GCS_ENABLE"] == (INFO, "0 (off: losing the ground link triggers nothing)")
     assert s["mode"] == (INFO, "STABILIZE now; the flight uses GUIDED, LOITER and LAND")
+    assert s["autopilot fence"] == (INFO, "radius 30 m, ceiling 100 m")
+    assert s["battery"] == (INFO, "not reported (SYS_STATUS battery_remaining -1): the battery rule cannot act")
+
+
+def test_that_the_autopilots_fence_and_the_battery_are_shown_against_what_the_flight_holds_to():
+    from apf_gcs.core.envelope import BatteryRule
+    from apf_gcs.core.fence import Fence
+
+    r = Readiness(1, battery=BatteryRule(land_pct=20.0), fence=Fence(radius_m=50.0))
+    for ev in (tm.Heartbeat(2, ARDUPILOT, 0, False, STANDBY), tm.SysStatus(True, 12.0, 10.9),
+               tm.ParamValue("FENCE_ENABLE", 1.0), tm.ParamValue("FENCE_RADIUS", 30.0),
+               tm.ParamValue("FENCE_ALT_MAX", 0.0)):
+        r.handle(ev, 1, NOW)
+    s = states(r)
+    assert s["battery"] == (NOT_READY, "12 %, 10.90 V: below --battery-land 20 %")
+    assert s["autopilot fence"] == (INFO, "radius 30 m; apf-gcs's (50 m, ceiling 30 m) is larger: the autopilot's "
+                                          "acts first")
+    r.handle(tm.ParamValue("FENCE_ENABLE", 0.0), 1, NOW)
+    assert states(r)["autopilot fence"][1].startswith("off (FENCE_ENABLE 0)")
 
 
 @pytest.mark.parametrize("spoil, item, detail", [

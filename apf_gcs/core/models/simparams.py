@@ -40,6 +40,8 @@ def default_params() -> dict[str, Param]:
         "COM_OF_LOSS_T": Param(1.0, 0.1, 60.0, "PX4: s without offboard setpoints before the failsafe (POSCTL)"),
         "SIM_SPOOLUP_S": Param(1.0, 0.0, 10.0, "PX4: s after arming before the motors climb (COM_SPOOLUP_TIME)"),
         "SIM_TKO_RAMP_S": Param(3.0, 0.0, 10.0, "PX4: s over which a take-off climb ramps up (MPC_TKO_RAMP_T)"),
+        "SIM_BATT_DRAIN_S": Param(0.0, 0.0, 1e5, "s of armed time that drain the battery from 100 % to 0 (0: never)"),
+        "RTL_ALT_M": Param(3.0, 0.0, 100.0, "RTL: the altitude it returns home at (at least the current one), m"),
     }
 
 

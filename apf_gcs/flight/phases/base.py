@@ -30,6 +30,7 @@ class Phase(enum.Enum):
     TAKING_OFF = "taking off"
     TRACKING = "tracking"
     HOLDING = "holding"
+    RETURNING = "returning"
     LANDING = "landing"
     DONE = "done"
 
@@ -42,6 +43,7 @@ class Step:
     setup = False  # its commands are retried until the readiness deadline (a lossy link delays, never ends)
     ending = False  # one of the end's phases (no stop request, no link check, no takeover watch)
     armed_matters = False  # a disarm now is someone else's doing (the takeover watch)
+    guarded = False  # the envelope acts (flight/guard.py): the vehicle fence, the watchdog, the battery
 
     def __init__(self, flight: Flight) -> None:
         self.f = flight

@@ -6,7 +6,7 @@ from __future__ import annotations
 from apf_gcs.mavlink.autopilots import ARDUPILOT
 from apf_gcs.mavlink.dialect import mavlink
 
-from ..actions import Say, SendCommand
+from ..actions import Say, SendCommand, SendParamRead
 from ..commands import Transaction, TxState, result_name
 from .base import Phase, Step
 from .connect import ask_climb_params
@@ -29,6 +29,7 @@ class Configure(Step):
         self.queue.append(("REQUEST_MESSAGE(HOME_POSITION)", mavlink.MAV_CMD_REQUEST_MESSAGE,
                            (mavlink.MAVLINK_MSG_ID_HOME_POSITION,)))
         ask_version(f)
+        ask_envelope_params(f)
         f.pending = None
         self.tx: Transaction | None = None
 
@@ -50,6 +51,14 @@ class Configure(Step):
                 f.stats["optional_requests_failed"] += 1
                 f.outbox.append(Say(f"warning: {self.tx.name}: {what}; going on", True))
             self.tx = None
+
+
+def ask_envelope_params(f) -> None:
+    """The autopilot's own fence and speed limit, for the envelope's warnings: asked without waiting
+    (flight/guard.py reads the answers when they come)."""
+    for name in (*f.ap.fence_params, f.ap.speed_param):
+        if name not in f.v.params:
+            f.outbox.append(SendParamRead(name))
 
 
 def ask_version(f) -> None:

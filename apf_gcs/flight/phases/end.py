@@ -1,8 +1,9 @@
-"""The end: after three stop setpoints, the hold mode (LOITER, AUTO.LOITER) or the
-land mode (LAND, AUTO.LAND, then until the vehicle disarms), confirmed from the
-HEARTBEAT; or, armed on the ground and going nowhere, a disarm. An end that
-fails (refused, never shown, no disarm) is a warning: the flight's own reason
-stands."""
+"""The end: after three stop setpoints, the hold mode (LOITER, AUTO.LOITER), the
+land mode (LAND, AUTO.LAND, then until the vehicle disarms) or the return mode
+(RTL, AUTO.RTL: the autopilot flies it home), confirmed from the HEARTBEAT; or,
+armed on the ground and going nowhere, a disarm. Which one: ``--end``, or for
+an envelope's verdict its own action. An end that fails (refused, never shown,
+no disarm) is a warning: the flight's own reason stands."""
 
 from __future__ import annotations
 
@@ -22,7 +23,7 @@ class EndMode(Step):
 
     def enter(self, now: float) -> None:
         f = self.f
-        self.mode = f.ap.land_mode if self.mode_kind == "land" else f.ap.hold_mode
+        self.mode = {"land": f.ap.land_mode, "rtl": f.ap.rtl_mode}.get(self.mode_kind, f.ap.hold_mode)
         self.detail = self.mode
         self.request = request_mode(f, self.mode)
         self.deadline_s = now + f.wall(f.cfg.mode_timeout_s * 3 + 2.0)
@@ -45,6 +46,13 @@ class EndMode(Step):
 
 class EndHold(EndMode):
     phase = Phase.HOLDING
+
+
+class EndRtl(EndMode):
+    """The autopilot's return to launch (RTL, AUTO.RTL): shown, then the autopilot flies it home and lands."""
+
+    phase = Phase.RETURNING
+    mode_kind = "rtl"
 
 
 class EndLand(EndMode):
@@ -86,3 +94,6 @@ class Disarm(Step):
     def step(self, now: float) -> None:
         if self.f.transact(self.tx, now) is not TxState.PENDING or not self.f.v.armed:
             self.f.done()
+
+
+END_PHASES: dict[str, type[EndMode]] = {"hold": EndHold, "land": EndLand, "rtl": EndRtl}

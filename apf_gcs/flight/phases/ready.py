@@ -43,4 +43,7 @@ class Ready(Step):
             missing.append("the estimator's position (EKF)")
         if now - v.attitude_rx_s > self.f.wall(1.0):
             missing.append("ATTITUDE")
+        if self.f.cfg.battery.verdict(v.battery_pct) == "land":
+            missing.append(f"a battery above --battery-land {self.f.cfg.battery.land_pct:g} % "
+                           f"(now {v.battery_pct:.0f} %)")
         return missing

@@ -16,9 +16,11 @@ class Track(Step):
     phase = Phase.TRACKING
     watches_link = True
     armed_matters = True
+    guarded = True
 
     def enter(self, now: float) -> None:
         self.f.stream.restart()
+        self.f.guard.start()
         self.lost_since_ms: int | None = None
 
     @property
@@ -41,6 +43,7 @@ class Track(Step):
         sample = f.target.sample(t_ms / 1000.0, now)
         if sample is None:
             f.stream.hold(t_ms)
+            f.guard.target_lost()
             self.lost_since_ms = self.lost_since_ms if self.lost_since_ms is not None else t_ms
             f.stats["target_lost_ticks"] += 1
             if (t_ms - self.lost_since_ms) / 1000.0 > f.cfg.target_lost_end_s:
@@ -48,4 +51,5 @@ class Track(Step):
                 f.finish("target lost", exc, now)
             return
         self.lost_since_ms = None
-        f.stream.track(t_ms, mission_t, sample, getattr(f.target, "lookahead", None))
+        out = f.stream.track(t_ms, mission_t, sample, getattr(f.target, "lookahead", None))
+        f.guard.on_law(t_ms / 1000.0, out, sample.position_enu_m, sample.velocity_enu_m_s, now)

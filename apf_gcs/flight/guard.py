@@ -1,0 +1,173 @@
+"""The safety envelope in flight: the rules of ``core.envelope`` fed with what the
+vehicle shows, and what each does when it fires.
+
+While tracking (and only then: on the ground and in the end's phases nothing
+here acts):
+
+* the vehicle's fence, on every position: a breach or a predicted one ends the
+  track (exit 7) with ``--fence-action`` (hold, land or rtl);
+* the divergence watchdog, on every law evaluation, against the tracked point
+  (the target kept inside the fence): a divergence ends the track (exit 8),
+  with the same action;
+* the battery, on every SYS_STATUS or BATTERY_STATUS: below ``--battery-land``
+  the track ends and the vehicle lands (exit 9); below ``--battery-warn``, a
+  warning, once;
+* the autopilot's own failsafes: a HEARTBEAT saying MAV_STATE_CRITICAL, or a
+  STATUSTEXT saying a failsafe (or its own fence) acted, ends the track as a
+  takeover (exit 5) with the autopilot's words. A mode change is the
+  coordinator's takeover watch, which quotes the same words.
+
+Before it: a target faster than the vehicle can fly here is a warning, the
+first time, with both speeds; and apf-gcs's fence larger than the autopilot's
+own (read from FENCE_* or GF_*) is a warning, once both are known.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+from apf_gcs.core.envelope import BatteryRule, DivergenceWatchdog, VehicleFence
+from apf_gcs.core.errors import BatteryLow, FenceBreached, TrackingDiverged
+from apf_gcs.core.law import LawOutput
+from apf_gcs.mavlink.autopilots import is_failsafe
+
+from .actions import Say
+
+if TYPE_CHECKING:
+    from .machine import Flight
+
+FAILSAFE_TEXT_S = 5.0  # vehicle seconds: the STATUSTEXTs that explain a takeover
+
+
+class Guard:
+    """One flight's envelope: it reads the coordinator's state and ends the track through it."""
+
+    def __init__(self, flight: Flight) -> None:
+        self.f = flight
+        cfg = flight.cfg
+        self.watchdog = DivergenceWatchdog(cfg.watchdog) if cfg.watchdog is not None else None
+        self.battery: BatteryRule = cfg.battery
+        self.vehicle_fence: VehicleFence | None = None
+        self._said: set[str] = set()
+        self._failsafe_said: str | None = None  # a failsafe's STATUSTEXT, until the next HEARTBEAT
+        self._last_eval: tuple[float, float] | None = None  # (vehicle s, wall s) of the last law evaluation
+
+    @property
+    def active(self) -> bool:
+        return self.f.current.guarded and self.f.ending is None
+
+    def start(self) -> None:
+        """Tracking begins: the fence is centred on the take-off point by now."""
+        if self.f.fence is not None and self.f.cfg.vehicle_fence:
+            self.vehicle_fence = VehicleFence(self.f.fence, margin_m=self.f.cfg.fence_margin_m)
+
+    def say_once(self, key: str, text: str, warning: bool = True) -> None:
+        if key not in self._said:
+            self._said.add(key)
+            self.f.outbox.append(Say(text, warning))
+
+    # --- the rules ---------------------------------------------------------------------
+    def on_position(self, now: float) -> None:
+        v = self.f.v
+        if not self.active or self.vehicle_fence is None or v.position_enu_m is None:
+            return
+        breach = self.vehicle_fence.check(v.position_enu_m, v.velocity_enu_m_s)
+        if breach is not None:
+            self.f.stats[f"fence_breach_{breach.where}" + ("_predicted" if breach.predicted else "")] += 1
+            self.f.finish(breach.text, FenceBreached(breach.text, self.f.cfg.fence_action), now)
+
+    def on_law(self, t_s: float, out: LawOutput, target_enu_m, target_vel_enu_m_s, now: float) -> None:
+        """A law evaluation: the watchdog on the error to the tracked point; the target's speed."""
+        f = self.f
+        if not self.active or f.v.position_enu_m is None:
+            return
+        self._speed(target_vel_enu_m_s)
+        if self.watchdog is None:
+            return
+        tracked = f.fence.clamp(target_enu_m, target_vel_enu_m_s)[0] if f.fence is not None else target_enu_m
+        error = math.dist(f.v.position_enu_m, tracked)
+        verdict = self.watchdog.update(t_s, error, out.saturated or out.horizontal_limited, self._credit(t_s, now))
+        if verdict is not None:
+            f.stats[f"diverged_{verdict.rule.replace(' ', '_')}"] += 1
+            f.finish(verdict.text, TrackingDiverged(verdict.text, f.cfg.fence_action), now)
+
+    def _credit(self, t_s: float, now: float) -> float | None:
+        """The vehicle time since the last evaluation that the vehicle flew on our setpoints: no more than the
+        wall's at its speed-up, so that a backlog read at once after a stall of this process (the vehicle had no
+        setpoints from us meanwhile) counts nothing toward a verdict."""
+        last, self._last_eval = self._last_eval, (t_s, now)
+        return None if last is None else max(0.0, now - last[1]) * self.f.cfg.speedup
+
+    def target_lost(self) -> None:
+        if self.watchdog is not None:
+            self.watchdog.reset()
+
+    def _speed(self, target_vel_enu_m_s) -> None:
+        f = self.f
+        speed = math.hypot(target_vel_enu_m_s[0], target_vel_enu_m_s[1])
+        limits = [(f.cfg.law_speed_limit_m_s, "the law's |V_Cr(x,y)| limit, --vcr-limit")]
+        if f.cfg.output == "velocity" and f.profile is not None:
+            limits.append((f.profile.speed_limit_m_s(f.v.params), f"the vehicle's {f.profile.speed_param}"))
+        known = [(lim, why) for lim, why in limits if lim is not None]
+        if not known:
+            return
+        limit, why = min(known)
+        if speed > limit + 0.05:
+            self.say_once("speed", f"warning: the target moves at {speed:.1f} m/s, faster than the vehicle can fly "
+                                   f"here ({limit:g} m/s: {why}); it will fall behind")
+
+    def on_battery(self, now: float) -> None:
+        f, pct = self.f, self.f.v.battery_pct
+        verdict = self.battery.verdict(pct)
+        if verdict == "warn" or (verdict == "land" and not self.active):
+            self.say_once("battery", f"warning: battery at {pct:.0f} % (--battery-warn {self.battery.warn_pct:g} %)")
+        elif verdict == "land":
+            text = f"battery low: {pct:.0f} % (--battery-land {self.battery.land_pct:g} %): landing"
+            f.stats["battery_land"] += 1
+            f.finish(text, BatteryLow(text, "land"), now)
+
+    def failsafe_text(self, now: float) -> str:
+        """What the vehicle said of its failsafes lately."""
+        window = self.f.wall(FAILSAFE_TEXT_S) + 0.5
+        return "; ".join(text for t, text in self.f.v.statustext if now - t <= window and is_failsafe(text))
+
+    def on_statustext(self, now: float) -> None:
+        """A failsafe's STATUSTEXT comes before the HEARTBEAT that shows what it did: it is judged there."""
+        f = self.f
+        if self.active and f.v.statustext and is_failsafe(f.v.statustext[-1][1]):
+            self._failsafe_said = f.v.statustext[-1][1]
+
+    def on_heartbeat(self, critical: bool, now: float) -> None:
+        """After the takeover watch (a mode change is its verdict): a failsafe that left the mode as it was."""
+        f = self.f
+        said, self._failsafe_said = self._failsafe_said, None
+        if not self.active or f.v.mode != f.watch_mode or not (critical or said):
+            return
+        f.stats["autopilot_failsafes"] += 1
+        why = "MAV_STATE_CRITICAL" if critical else said
+        f.taken_over(f"the autopilot's failsafe: {why}", now)
+
+    def on_param(self) -> None:
+        """apf-gcs's fence against the autopilot's own, once both are known."""
+        f = self.f
+        if f.profile is None or f.cfg.fence is None or "autopilot_fence" in self._said:
+            return
+        theirs = f.profile.autopilot_fence(f.v.params)
+        if theirs is None:
+            return
+        enabled, radius, ceiling = theirs
+        ours = f.cfg.fence
+        larger = []
+        if enabled and radius is not None and ours.radius_m > radius:
+            larger.append(f"radius {ours.radius_m:g} m > the autopilot's {radius:g} m")
+        if enabled and ceiling is not None and ours.alt_max_m > ceiling:
+            larger.append(f"ceiling {ours.alt_max_m:g} m > the autopilot's {ceiling:g} m")
+        if larger:
+            self.say_once("autopilot_fence", f"warning: apf-gcs's fence is larger than the autopilot's own "
+                                             f"({', '.join(larger)}): the autopilot's acts first")
+        elif not enabled:
+            self.say_once("autopilot_fence", f"the autopilot's own fence is off ({f.profile.fence_params[0]}): "
+                                             "apf-gcs's fence is the only one", warning=False)
+        else:
+            self._said.add("autopilot_fence")
