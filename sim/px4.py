@@ -108,6 +108,10 @@ class PX4Vehicle(Vehicle):
         self._thrust = thrust
         return True
 
+    def pilot_climb_m_s(self) -> float:
+        """AUTO.LOITER holds its altitude whatever the sticks (and POSCTL here has none)."""
+        return 0.0
+
     def climb_command(self, climb: float) -> float:
         accel = 9.81 * (self._thrust / HOVER_THRUST - 1.0) - 0.5 * self._vz_thrust
         climb_max = self.gains().climb_per_vertical_m_s

@@ -206,8 +206,8 @@ class Vehicle(Reports):
 
     def gains(self) -> onboard.Gains:
         """The autopilot's gains, rebuilt only when WPNAV_SPEED changes."""
-        if self._gains.max_speed_m_s != self.p("WPNAV_SPEED"):
-            self._gains = onboard.Gains(max_speed_m_s=self.p("WPNAV_SPEED"))
+        if self._gains.max_speed_m_s != self.p("WPNAV_SPEED") / 100.0:  # cm/s, as ArduCopter's
+            self._gains = onboard.Gains(max_speed_m_s=self.p("WPNAV_SPEED") / 100.0)
         return self._gains
 
     def fly_trajectory(self, trajectory) -> None:
@@ -348,6 +348,16 @@ class Vehicle(Reports):
                 self.counters["setpoint_timeouts"] += 1
                 self._hold_here()
 
+    def pilot_climb_m_s(self) -> float:
+        """ArduCopter's LOITER and POSHOLD: the throttle stick's climb rate, none within THR_DZ (100) of
+        mid-stick, PILOT_SPEED_UP at either end. With no pilot, SITL's stick rests at 1000: they descend
+        and land ("SIM Hit ground at 2.5 m/s"), so apf-gcs holds in BRAKE."""
+        stick = (self.p("SIM_RC_THR") - 1500.0) / 500.0  # -1..1
+        dead = 0.2
+        if abs(stick) <= dead:
+            return 0.0
+        return self.p("PILOT_SPD_M_S") * (stick - math.copysign(dead, stick)) / (1.0 - dead)
+
     def climb_command(self, climb: float) -> float:
         """The vertical command of an attitude setpoint (ArduPilot: the thrust's climb rate as given)."""
         return climb
@@ -360,6 +370,9 @@ class Vehicle(Reports):
             pull = onboard.toward_position(pos, self.position_enu_m, self.gains())
             return self.guided.fly_velocity(self, (vel[0] + pull[0], vel[1] + pull[1], vel[2] + pull[2]), 0.0)
         self._setpoint_timeout()
+        if self.mode in (Mode.LOITER, Mode.POSHOLD) and self.landed != Landed.ON_GROUND:
+            x, y, z = self.guided.hold_enu_m  # the pilot's stick moves the altitude held
+            self.guided.hold_enu_m = (x, y, max(-1.0, z + self.pilot_climb_m_s() * self.dt_s))
         return self.guided.commands(self, self.guided.kind if self.mode in (Mode.GUIDED, Mode.LAND, Mode.RTL)
                                     else "hold")
 

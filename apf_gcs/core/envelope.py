@@ -43,7 +43,7 @@ import math
 from dataclasses import dataclass
 
 from .argtypes import require_non_negative
-from .fence import Fence
+from .fence import BRAKE_M_S2, REACT_S, Fence, stopping_m
 from .frames import Vec3
 
 
@@ -63,8 +63,8 @@ class VehicleFence:
 
     fence: Fence
     margin_m: float = 1.0
-    react_s: float = 0.5
-    brake_m_s2: float = 2.5
+    react_s: float = REACT_S
+    brake_m_s2: float = BRAKE_M_S2
 
     def __post_init__(self) -> None:
         require_non_negative(self, ("margin_m", "react_s", "brake_m_s2"))
@@ -73,8 +73,7 @@ class VehicleFence:
 
     def stopping_m(self, outward_m_s: float) -> float:
         """How far a vehicle moving outward at this speed goes before it stops."""
-        v = max(0.0, outward_m_s)
-        return v * self.react_s + v * v / (2.0 * self.brake_m_s2)
+        return stopping_m(outward_m_s, self.react_s, self.brake_m_s2)
 
     def check(self, p: Vec3, v: Vec3) -> Breach | None:
         f = self.fence

@@ -4,7 +4,10 @@ It acts twice. On the target: one outside is tracked at the nearest point of
 the fence, with only the part of its velocity along the wall (counted by the
 caller). On V_C (eq. 14), through :meth:`limit`: the vehicle's speed toward
 the wall is at most GAIN_PER_S times its distance to it, so it slows as it
-nears the wall and never flies through it, and outside it is drawn back in.
+nears the wall and never flies through it, and outside it is drawn back in;
+and never more than a vehicle could still stop from in the room left, after
+REACT_S at that speed and braking at BRAKE_M_S2 (the same stopping distance by
+which the vehicle's own fence, ``envelope.VehicleFence``, predicts a breach).
 All in the local ENU frame, metres and m/s.
 """
 
@@ -17,6 +20,26 @@ from .frames import Vec3
 
 
 GAIN_PER_S = 0.8  # the largest speed toward the wall per metre left to it
+REACT_S = 0.5  # a vehicle's stopping: this long at its speed (the setpoints' and its own latency), ...
+BRAKE_M_S2 = 2.5  # ... then braking at this (ArduCopter's WPNAV_ACCEL default; PX4's MPC_ACC_HOR is 3)
+
+
+def stopping_m(speed_m_s: float, react_s: float = REACT_S, brake_m_s2: float = BRAKE_M_S2) -> float:
+    """How far a vehicle moving at this speed goes before it stops (0 for a speed <= 0)."""
+    v = max(0.0, speed_m_s)
+    return v * react_s + v * v / (2.0 * brake_m_s2)
+
+
+def stoppable_m_s(room_m: float, react_s: float = REACT_S, brake_m_s2: float = BRAKE_M_S2) -> float:
+    """The largest speed from which a vehicle stops within ``room_m`` (the inverse of :func:`stopping_m`)."""
+    if room_m <= 0:
+        return 0.0
+    return brake_m_s2 * (math.sqrt(react_s * react_s + 2.0 * room_m / brake_m_s2) - react_s)
+
+
+def toward_wall_limit(room_m: float) -> float:
+    """The largest speed toward a wall this far away: the ramp, and what a vehicle could still stop from."""
+    return min(GAIN_PER_S * room_m, stoppable_m_s(room_m)) if room_m > 0 else GAIN_PER_S * room_m
 
 
 @dataclass(frozen=True, slots=True)
@@ -67,11 +90,11 @@ class Fence:
         if r > 1e-9:
             ue, un = de / r, dn / r
             out = ve * ue + vn * un
-            allowed = GAIN_PER_S * (self.radius_m - r)
+            allowed = toward_wall_limit(self.radius_m - r)
             if out > allowed:
                 ve, vn = ve - (out - allowed) * ue, vn - (out - allowed) * un
-        vu = min(vu, GAIN_PER_S * (self.alt_max_m - p[2]))
-        vu = max(vu, GAIN_PER_S * (self.alt_min_m - p[2]))
+        vu = min(vu, toward_wall_limit(self.alt_max_m - p[2]))
+        vu = max(vu, -toward_wall_limit(p[2] - self.alt_min_m))
         return (ve, vn, vu)
 
     def contains(self, p: Vec3, margin_m: float = 0.0) -> bool:

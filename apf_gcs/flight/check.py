@@ -173,8 +173,12 @@ class Readiness:
         if not enabled:
             return Row("autopilot fence", INFO, f"off ({p.fence_params[0]} {self.v.params[p.fence_params[0]]:g}): "
                                                 "apf-gcs's fence is the only one; set the autopilot's too")
+        if radius is None and ceiling is None:
+            return Row("autopilot fence", INFO, f"{p.fence_params[0]} {self.v.params[p.fence_params[0]]:g} but no "
+                                                f"radius or ceiling ({p.fence_params[1]} and {p.fence_params[2]} 0; "
+                                                "a fence uploaded as a mission may still hold a polygon)")
         text = ", ".join(s for s in (f"radius {radius:g} m" if radius else "", f"ceiling {ceiling:g} m" if ceiling
-                                     else "") if s) or "on"
+                                     else "") if s)
         ours = self.fence
         if ours is not None and ((radius and ours.radius_m > radius) or (ceiling and ours.alt_max_m > ceiling)):
             text += (f"; apf-gcs's ({ours.radius_m:g} m, ceiling {ours.alt_max_m:g} m) is larger: the autopilot's "

@@ -15,7 +15,10 @@ here acts):
 * the autopilot's own failsafes: a HEARTBEAT saying MAV_STATE_CRITICAL, or a
   STATUSTEXT saying a failsafe (or its own fence) acted, ends the track as a
   takeover (exit 5) with the autopilot's words. A mode change is the
-  coordinator's takeover watch, which quotes the same words.
+  coordinator's takeover watch, which quotes the same words;
+* the autopilot's own fence (FENCE_STATUS): a new breach that it acted on is
+  a takeover (its mode changed) quoting it; one that it only reported ends the
+  track as apf-gcs's own fence would (exit 7, ``--fence-action``).
 
 Before it: a target faster than the vehicle can fly here is a warning, the
 first time, with both speeds; and apf-gcs's fence larger than the autopilot's
@@ -31,6 +34,7 @@ from apf_gcs.core.envelope import BatteryRule, DivergenceWatchdog, VehicleFence
 from apf_gcs.core.errors import BatteryLow, FenceBreached, TrackingDiverged
 from apf_gcs.core.law import LawOutput
 from apf_gcs.mavlink.autopilots import is_failsafe
+from apf_gcs.mavlink.dialect import mavlink
 
 from .actions import Say
 
@@ -51,7 +55,9 @@ class Guard:
         self.vehicle_fence: VehicleFence | None = None
         self._said: set[str] = set()
         self._failsafe_said: str | None = None  # a failsafe's STATUSTEXT, until the next HEARTBEAT
+        self._autopilot_fence: tuple[float, str] | None = None  # (wall s, what) of its own fence's newest breach
         self._last_eval: tuple[float, float] | None = None  # (vehicle s, wall s) of the last law evaluation
+        self.farthest_m = 0.0  # the vehicle's largest horizontal distance from the take-off point, from take-off on
 
     @property
     def active(self) -> bool:
@@ -62,6 +68,21 @@ class Guard:
         if self.f.fence is not None and self.f.cfg.vehicle_fence:
             self.vehicle_fence = VehicleFence(self.f.fence, margin_m=self.f.cfg.fence_margin_m)
 
+    def describe(self) -> str:
+        """The envelope in one line, said as a flight starts."""
+        cfg = self.f.cfg
+        parts = []
+        if cfg.fence is not None:
+            held = "the target and the vehicle" if cfg.vehicle_fence else "the target only"
+            parts.append(f"fence {cfg.fence.radius_m:g} m about take-off, {cfg.fence.alt_min_m:g}-"
+                         f"{cfg.fence.alt_max_m:g} m up ({held}, margin {cfg.fence_margin_m:g} m)")
+        w = cfg.watchdog
+        parts.append(f"watchdog {w.max_error_m:g} m for {w.max_error_s:g} s" if w is not None
+                     else "watchdog off (--max-error 0)")
+        b = cfg.battery
+        parts.append(f"battery warn {b.warn_pct:g} %, land {b.land_pct:g} %")
+        return f"envelope: {'; '.join(parts)}; on a breach or a divergence: {cfg.fence_action}"
+
     def say_once(self, key: str, text: str, warning: bool = True) -> None:
         if key not in self._said:
             self._said.add(key)
@@ -70,6 +91,8 @@ class Guard:
     # --- the rules ---------------------------------------------------------------------
     def on_position(self, now: float) -> None:
         v = self.f.v
+        if self.f.home_xy_m is not None and v.position_enu_m is not None:
+            self.farthest_m = max(self.farthest_m, math.dist(v.position_enu_m[:2], self.f.home_xy_m))
         if not self.active or self.vehicle_fence is None or v.position_enu_m is None:
             return
         breach = self.vehicle_fence.check(v.position_enu_m, v.velocity_enu_m_s)
@@ -127,10 +150,15 @@ class Guard:
             f.stats["battery_land"] += 1
             f.finish(text, BatteryLow(text, "land"), now)
 
+    def _window(self) -> float:
+        return self.f.wall(FAILSAFE_TEXT_S) + 0.5
+
     def failsafe_text(self, now: float) -> str:
-        """What the vehicle said of its failsafes lately."""
-        window = self.f.wall(FAILSAFE_TEXT_S) + 0.5
-        return "; ".join(text for t, text in self.f.v.statustext if now - t <= window and is_failsafe(text))
+        """What the vehicle said of its failsafes lately, and of its own fence."""
+        said = [text for t, text in self.f.v.statustext if now - t <= self._window() and is_failsafe(text)]
+        if self._autopilot_fence is not None and now - self._autopilot_fence[0] <= self._window():
+            said.insert(0, self._autopilot_fence[1])
+        return "; ".join(said)
 
     def on_statustext(self, now: float) -> None:
         """A failsafe's STATUSTEXT comes before the HEARTBEAT that shows what it did: it is judged there."""
@@ -138,15 +166,32 @@ class Guard:
         if self.active and f.v.statustext and is_failsafe(f.v.statustext[-1][1]):
             self._failsafe_said = f.v.statustext[-1][1]
 
+    def on_autopilot_fence(self, now: float) -> None:
+        """A new breach of the autopilot's own fence (FENCE_STATUS): judged at the next HEARTBEAT, which shows
+        whether the autopilot acted on it (its FENCE_ACTION) or only reported it."""
+        status = self.f.v.fence_status
+        if self.active and status is not None:
+            entry = mavlink.enums["FENCE_BREACH"].get(status.breach_type)
+            what = entry.description.lower() if entry is not None and status.breach_type else "breached"
+            self._autopilot_fence = (now, f"its own fence: {what}")
+
     def on_heartbeat(self, critical: bool, now: float) -> None:
-        """After the takeover watch (a mode change is its verdict): a failsafe that left the mode as it was."""
+        """After the takeover watch (a mode change is its verdict, quoting what the autopilot said): a
+        failsafe that left the mode as it was is a takeover; the autopilot's fence, breached and only
+        reported, ends the track as apf-gcs's own fence would."""
         f = self.f
         said, self._failsafe_said = self._failsafe_said, None
-        if not self.active or f.v.mode != f.watch_mode or not (critical or said):
+        fence = self._autopilot_fence is not None and now - self._autopilot_fence[0] <= self._window()
+        if not self.active or f.v.mode != f.watch_mode:
             return
-        f.stats["autopilot_failsafes"] += 1
-        why = "MAV_STATE_CRITICAL" if critical else said
-        f.taken_over(f"the autopilot's failsafe: {why}", now)
+        if fence:
+            assert self._autopilot_fence is not None
+            text = f"fence breached: the autopilot's, {self._autopilot_fence[1]} (it did not act)"
+            f.stats["autopilot_fence_breaches"] += 1
+            f.finish(text, FenceBreached(text, f.cfg.fence_action), now)
+        elif critical or said:
+            f.stats["autopilot_failsafes"] += 1
+            f.taken_over(f"the autopilot's failsafe: {'MAV_STATE_CRITICAL' if critical else said}", now)
 
     def on_param(self) -> None:
         """apf-gcs's fence against the autopilot's own, once both are known."""
@@ -166,8 +211,9 @@ class Guard:
         if larger:
             self.say_once("autopilot_fence", f"warning: apf-gcs's fence is larger than the autopilot's own "
                                              f"({', '.join(larger)}): the autopilot's acts first")
-        elif not enabled:
-            self.say_once("autopilot_fence", f"the autopilot's own fence is off ({f.profile.fence_params[0]}): "
+        elif not enabled or (radius is None and ceiling is None):
+            self.say_once("autopilot_fence", f"the autopilot's own fence is off or has no distance "
+                                             f"({'/'.join(f.profile.fence_params)}): "
                                              "apf-gcs's fence is the only one", warning=False)
         else:
             self._said.add("autopilot_fence")

@@ -80,6 +80,7 @@ class Flight:
         self.airborne = False
         self.stop_requested = False
         self.fence: Fence | None = None  # about the take-off point, once it is known
+        self.home_xy_m: tuple[float, float] | None = None  # the take-off point (ENU), once it is known
         self.ready_deadline_s = math.inf  # wall: boot, EKF, pre-arm and the setup's retries
         self.watch_mode: int | None = None  # the mode we confirmed; any other is a takeover
         self.armed_seen = False
@@ -177,6 +178,7 @@ class Flight:
     def start(self, now: float) -> None:
         if self.cfg.choice:
             self.outbox.append(Say(self.cfg.choice))
+        self.outbox.append(Say(self.guard.describe()))
         self.current.enter(now)
         self.tick(now)
 
@@ -202,6 +204,8 @@ class Flight:
             self.guard.on_battery(now)
         elif seen is Seen.STATUSTEXT:
             self.guard.on_statustext(now)
+        elif seen is Seen.FENCE_BREACH:
+            self.guard.on_autopilot_fence(now)
         elif seen is Seen.PARAM:
             self.guard.on_param()
         elif seen is Seen.ACK:

@@ -38,6 +38,7 @@ class Seen(enum.Enum):
     HOME = "home"
     STATUSTEXT = "statustext"
     BATTERY = "battery"
+    FENCE_BREACH = "fence breach"  # the autopilot's own fence: a new breach
     PARAM = "param"
     OTHER = "other"
 
@@ -74,6 +75,7 @@ class VehicleState:
     statustext: deque = field(default_factory=lambda: deque(maxlen=10))  # (rx_s, text), newest last
     prearm_text: str = ""  # the newest STATUSTEXT about a pre-arm check
     params: dict = field(default_factory=dict)
+    fence_status: tm.FenceStatus | None = None  # the autopilot's own fence, if it reports one
     last_ack: tm.CommandAck | None = None
 
     def __post_init__(self) -> None:
@@ -117,6 +119,10 @@ class VehicleState:
             if "prearm" in ev.text.lower().replace("-", ""):
                 self.prearm_text = ev.text
             return Seen.STATUSTEXT
+        elif isinstance(ev, tm.FenceStatus):
+            before, self.fence_status = self.fence_status, ev
+            if ev.breached and (before is None or not before.breached or ev.breach_count > before.breach_count):
+                return Seen.FENCE_BREACH
         elif isinstance(ev, tm.CommandAck):
             self.last_ack = ev
             return Seen.ACK

@@ -45,8 +45,9 @@ class Profile:
     # the autopilot's own fence: (the parameter that enables it, its radius in m, its ceiling in m); a
     # value of 0 for the radius or the ceiling is "none" on both
     fence_params: tuple[str, str, str] = ("FENCE_ENABLE", "FENCE_RADIUS", "FENCE_ALT_MAX")
-    speed_param: str = "WPNAV_SPEED"  # the horizontal speed limit of velocity control
-    speed_param_scale: float = 0.01  # to m/s (ArduPilot's is in cm/s)
+    # the horizontal speed limit of velocity setpoints, m/s: PX4's MPC_XY_VEL_MAX holds them to it (a 6 m/s
+    # setpoint flew 1.5 m/s with it at 2); ArduCopter's GUIDED has none (with WPNAV_SPEED at 2 m/s, 6 flew 6)
+    speed_param: str | None = None
 
     def autopilot_fence(self, params: dict) -> tuple[bool, float | None, float | None] | None:
         """(enabled, radius m or None, ceiling m or None) from the parameters read, or None if not all came."""
@@ -58,8 +59,8 @@ class Profile:
         return enabled, (radius if radius > 0 else None), (ceiling if ceiling > 0 else None)
 
     def speed_limit_m_s(self, params: dict) -> float | None:
-        value = params.get(self.speed_param)
-        return value * self.speed_param_scale if value is not None and value > 0 else None
+        value = params.get(self.speed_param) if self.speed_param is not None else None
+        return value if value is not None and value > 0 else None
 
     def mode_number(self, name: str) -> int:
         """custom_mode of a mode name."""
@@ -83,8 +84,11 @@ class Profile:
         return (flag, ARDUPILOT_MODES[name], 0)
 
 
+# ArduCopter holds in BRAKE, not LOITER: LOITER flies the pilot's throttle stick as a climb rate, and with
+# no pilot (a companion's flight; SITL's stick rests at 1000) it descends at PILOT_SPEED_UP to the ground.
+# BRAKE stops and holds position and altitude, sticks ignored; a pilot takes it back with a mode switch.
 ARDUPILOT = Profile(
-    name="ArduPilot", autopilot_id=mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, tracking_mode="GUIDED", hold_mode="LOITER",
+    name="ArduPilot", autopilot_id=mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, tracking_mode="GUIDED", hold_mode="BRAKE",
     land_mode="LAND", takeoff_by_command=True, stream_before_mode=False, attitude_thrust="climb-rate",
     setpoint_timeout_param="GUID_TIMEOUT", failsafe_params=("GUID_TIMEOUT", "FS_GCS_ENABLE", "DISARM_DELAY"),
 )
@@ -93,7 +97,6 @@ PX4 = Profile(
     land_mode="LAND", takeoff_by_command=False, stream_before_mode=True, attitude_thrust="collective",
     setpoint_timeout_param="COM_OF_LOSS_T", failsafe_params=("COM_OF_LOSS_T", "COM_OBL_RC_ACT", "NAV_DLL_ACT"),
     fence_params=("GF_ACTION", "GF_MAX_HOR_DIST", "GF_MAX_VER_DIST"), speed_param="MPC_XY_VEL_MAX",
-    speed_param_scale=1.0,
 )
 PROFILES = {"ardupilot": ARDUPILOT, "px4": PX4}
 

@@ -67,6 +67,8 @@ def decode(msg) -> tm.Event | None:
     if kind == "STATUSTEXT":
         text = msg.text if isinstance(msg.text, str) else bytes(msg.text).decode("ascii", "replace")
         return tm.StatusText(msg.severity, text.rstrip("\x00").strip())
+    if kind == "FENCE_STATUS":
+        return tm.FenceStatus(bool(msg.breach_status), msg.breach_count, msg.breach_type)
     if kind == "COMMAND_ACK":
         return tm.CommandAck(msg.command, msg.result)
     if kind == "HOME_POSITION":

@@ -70,6 +70,15 @@ class StatusText:
 
 
 @dataclass(frozen=True, slots=True)
+class FenceStatus:
+    """FENCE_STATUS: the autopilot's own fence."""
+
+    breached: bool
+    breach_count: int
+    breach_type: int  # FENCE_BREACH
+
+
+@dataclass(frozen=True, slots=True)
 class CommandAck:
     command: int
     result: int  # MAV_RESULT
@@ -94,4 +103,4 @@ class AutopilotVersion:
 
 
 Event = (Heartbeat | SysStatus | Battery | EstimatorStatus | LocalPosition | Attitude | LandedState | StatusText
-         | CommandAck | HomePosition | ParamValue | AutopilotVersion)
+         | FenceStatus | CommandAck | HomePosition | ParamValue | AutopilotVersion)

@@ -74,6 +74,7 @@ class FakeVehicle:
         self.battery_drain_pct_s = 0.0  # %/s while armed (0: a full battery that never drains)
         self.battery_pct = 100.0
         self.params: dict[str, float] = {}  # what a PARAM_REQUEST_READ is answered with
+        self.fence_status: tm.FenceStatus | None = None  # its own fence's FENCE_STATUS, each second
         self._param_answers: list[str] = []
 
     # --- what it says ---------------------------------------------------------------
@@ -88,6 +89,8 @@ class FakeVehicle:
         """What it sends at vehicle step k (steps of 10 ms of vehicle time)."""
         out: list[tuple[tm.Event, int]] = []
         if k % 100 == 0:
+            if self.fence_status is not None:  # before the HEARTBEAT, as ArduCopter SITL sent them at a breach
+                out.append((self.fence_status, self.compid))
             out.append((tm.Heartbeat(mavlink.MAV_TYPE_QUADROTOR, self.profile.autopilot_id, self.mode, self.armed,
                                      self.status()), self.compid))
             if self.gimbal_heartbeats:

@@ -149,10 +149,10 @@ def sitl_missing(kind: str) -> str | None:
 
 
 def fly_sitl(kind: str, mission: Path, speedup: int, flags: tuple[str, ...],
-             instance: int = 5, log_dir: Path | None = None) -> tuple[dict | None, str, float]:
+             instance: int = 5, log_dir: Path | None = None, any_exit: bool = False) -> tuple[dict | None, str, float]:
     """One whole flight of ``mission`` on a cold-booted SITL (apf_gcs.testing.sitl finds it), PX4's
-    lifted by SITL_ALT_OFFSET_M: (summary or None, stderr, wall seconds). The logs are kept in
-    ``log_dir`` if given."""
+    lifted by SITL_ALT_OFFSET_M: (summary, or None if it did not exit 0, stderr, wall seconds); with
+    ``any_exit`` the summary of any flight that wrote one. The logs are kept in ``log_dir`` if given."""
     from apf_gcs.testing.sitl import start
 
     alt_offset_m = SITL_ALT_OFFSET_M[kind]
@@ -165,6 +165,6 @@ def fly_sitl(kind: str, mission: Path, speedup: int, flags: tuple[str, ...],
                             *flags, "--log-dir", logs, "--quiet", "--json"], capture_output=True, text=True,
                            timeout=600)
         wall = time.monotonic() - t0
-    if r.returncode != 0:
+    if r.returncode != 0 and not (any_exit and r.stdout.strip()):
         return None, f"exit {r.returncode}: {r.stderr.strip()[:80]}", wall
     return json.loads(r.stdout.strip().splitlines()[-1]), r.stderr, wall

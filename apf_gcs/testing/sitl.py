@@ -13,13 +13,16 @@ Each start is a cold boot in a fresh working directory.
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import subprocess
 import tempfile
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
+from apf_gcs.core.frames import geodetic_to_ned
 from apf_gcs.mavlink.dialect import connect, mavutil
 
 ROOT = Path(__file__).resolve().parents[2]  # the repository (this file is apf_gcs/testing/sitl.py)
@@ -154,7 +157,7 @@ class Observer:
     def __init__(self, url: str, sysid: int = 1) -> None:
         self.conn = connect(url, source_system=250, source_component=190)
         self.sysid = sysid
-        self.last: dict[str, object] = {}
+        self.last: dict[str, Any] = {}
         self.modes: list[int] = []  # the autopilot's custom_mode, each change
         self.armed_ever = False
         self._stop = False
@@ -181,6 +184,11 @@ class Observer:
                 if not self.modes or self.modes[-1] != m.custom_mode:
                     self.modes.append(m.custom_mode)
 
+    @property
+    def armed(self) -> bool:
+        """The newest HEARTBEAT's armed flag."""
+        return bool(self.last["HEARTBEAT"].base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+
     def request(self, name: str, hz: float) -> None:
         """Ask for a message on this link (ArduPilot keeps rates per link)."""
         msgid = getattr(mavutil.mavlink, f"MAVLINK_MSG_ID_{name}")
@@ -197,3 +205,52 @@ class Observer:
         self._stop = True
         self._thread.join(2)
         self.conn.close()
+
+
+TRUTH_MESSAGE = {"ardupilot": "SIM_STATE", "px4": "HIL_STATE_QUATERNION"}  # the simulators' own
+
+
+class Truth:
+    """The simulator's own position of the vehicle, horizontal metres from where it first was."""
+
+    def __init__(self, obs: Observer, kind: str) -> None:
+        self.obs, self.kind = obs, kind
+        self.home: tuple[float, float] | None = None
+        obs.request(TRUTH_MESSAGE[kind], 20)
+        obs.wait(lambda o: TRUTH_MESSAGE[kind] in o.last, 30, f"the simulator's truth ({TRUTH_MESSAGE[kind]})")
+        self.farthest_m = 0.0
+
+    def distance_m(self) -> float:
+        m = self.obs.last[TRUTH_MESSAGE[self.kind]]
+        if self.kind == "px4":  # HIL_STATE_QUATERNION: degE7
+            lat, lon = m.lat / 1e7, m.lon / 1e7
+        elif getattr(m, "lat_int", 0):  # SIM_STATE's degE7 extension, when the build sends it
+            lat, lon = m.lat_int / 1e7, m.lon_int / 1e7
+        else:  # SIM_STATE's degrees
+            lat, lon = m.lat, m.lon
+        if self.home is None:
+            self.home = (lat, lon)
+        n, e, _ = geodetic_to_ned(lat, lon, 0.0, self.home[0], self.home[1], 0.0)
+        d = math.hypot(n, e)
+        self.farthest_m = max(self.farthest_m, d)
+        return d
+
+    def follow(self, until, timeout_s: float) -> None:
+        """Keep the farthest distance up to date until ``until()`` or the timeout (an AssertionError)."""
+        deadline = time.monotonic() + timeout_s
+        while not until():
+            self.distance_m()
+            assert time.monotonic() < deadline, f"not within {timeout_s} s"
+            time.sleep(0.02)
+        self.distance_m()
+
+    def watch(self, vehicle_s: float, speedup: float) -> None:
+        """Follow it for this long of the vehicle's clock (its HEARTBEATs come once a second of it)."""
+        beats, last = 0, self.obs.last["HEARTBEAT"]
+
+        def counted() -> bool:
+            nonlocal beats, last
+            if self.obs.last["HEARTBEAT"] is not last:
+                last, beats = self.obs.last["HEARTBEAT"], beats + 1
+            return beats >= vehicle_s
+        self.follow(counted, timeout_s=vehicle_s / speedup * 10 + 30)

@@ -161,14 +161,15 @@ class EnvelopeOptions:
     """The safety envelope in flight (docs/safety.md)."""
 
     fence_action: str = option("--fence-action", "hold", "what a breach of the fence by the vehicle (or a predicted "
-                               "one), or a divergence, does once the track is stopped: hold (LOITER), land (LAND) "
-                               "or rtl (RTL), the autopilot's own modes", choices=("hold", "land", "rtl"))
+                               "one), or a divergence, does once the track is stopped: hold (ArduPilot's BRAKE, PX4's "
+                               "AUTO.LOITER), land (LAND) or rtl (RTL), the autopilot's own modes",
+                               choices=("hold", "land", "rtl"))
     fence_margin_m: float = option("--fence-margin", 1.0, "how far beyond the fence the vehicle (or its stopping "
                                    "point) may be before it is a breach", parse=number(), unit="m")
     max_error_m: float = option("--max-error", 5.0, "the divergence watchdog: an error to the tracked point above "
                                 "this, not closing, for --max-error-s ends the track (as does a gap growing by more "
-                                "than 0.3 m/s for 3 s while the law is saturated)", parse=number(minimum=0.1),
-                                unit="m")
+                                "than 0.3 m/s for 3 s while the law is saturated); 0 turns the watchdog off",
+                                parse=number(), unit="m")
     max_error_s: float = option("--max-error-s", 5.0, "how long the error may stay above --max-error",
                                 parse=number(), unit="s")
     battery_warn_pct: float = option("--battery-warn", 30.0, "below this charge, a warning (once)",
@@ -177,7 +178,9 @@ class EnvelopeOptions:
                                      "lands (exit 9); a vehicle below it is not flown", parse=in_range(0.0, 100.0, "%"),
                                      unit="%")
 
-    def watchdog(self) -> WatchdogParams:
+    def watchdog(self) -> WatchdogParams | None:
+        if self.max_error_m == 0:
+            return None
         return _params_of(WatchdogParams, max_error_m=self.max_error_m, max_error_s=self.max_error_s)
 
     def battery(self) -> BatteryRule:
@@ -268,7 +271,8 @@ class FlyOptions:
                                                                "least 0.3")
     alt_offset_m: float = option("--alt-offset", 0.0, "lift the mission target and the take-off (PX4's height "
                                  "estimate wanders: fly its missions 2.5 m up)", parse=number(minimum=None), unit="m")
-    end_action: str = option("--end", "hold", "at the end: hold (LOITER) or land (until disarmed)",
+    end_action: str = option("--end", "hold", "at the end: hold (ArduPilot's BRAKE, which holds without a pilot's "
+                             "sticks; PX4's AUTO.LOITER) or land (until disarmed)",
                              choices=("hold", "land"))
     vehicle_sysid: int = option("--sysid", 1, "the vehicle's system id", parse=mavlink_id)
     vehicle_compid: int | None = option("--target-compid", None, "the autopilot's component id", parse=mavlink_id,

@@ -26,8 +26,11 @@ def progress_summary(session: Session, name: str) -> dict[str, Any]:
             "error": str(error) if error is not None else None,
             "phase": f.phase.value, "autopilot": f.profile.name if f.profile is not None else None,
             "autopilot_version": f.v.version, "output": f.cfg.output, "law": f.cfg.law_name,
+            "choice": f.cfg.choice,
             "airframe": f.airframe if f.cfg.output == "attitude" else None,
-            "final_mode": f.mode_name, "final_armed": f.v.armed, "rows": (session.csv.written if session.csv
+            "final_mode": f.mode_name, "final_armed": f.v.armed,
+            "farthest_from_home_m": f.guard.farthest_m if f.home_xy_m is not None else None,
+            "rows": (session.csv.written if session.csv
                                                                           else len(session.rows)),
             "flight_stats": dict(f.stats), "target_stats": dict(session.target.stats),
             "link_stats": dict(session.link.stats), **station_stats(session.link)}

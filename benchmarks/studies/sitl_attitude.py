@@ -5,9 +5,10 @@ the paper's law and with the preview law (`--law preview`) in attitude output.
     python benchmarks/sitl_attitude.py [--speedup 10] [--only ardupilot|px4]
 
 Each flight is a cold boot of a fresh SITL and a whole mission (PX4 2.5 m up).
-Velocity output flies as the SITL tier does (PX4 with --vcr-limit 1.5);
-attitude output flies `--output attitude` (airframe multirotor, the default
-for a vehicle that is not the bundled AR Drone). Errors are in each
+Velocity output flies `--paper` (PX4 with --vcr-limit 1.5); attitude output
+`--law paper --output attitude` (airframe multirotor, the default for a
+vehicle that is not the bundled AR Drone), and the preview law with no
+options (the defaults for a real vehicle). Errors are in each
 autopilot's own position estimate, over the metrics window (from the
 mission's start delay, 20 s, on).
 """
@@ -21,7 +22,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 from apf_gcs.testing.procs import MISSION_DIR, MISSION_NAMES, fly_sitl, sitl_missing  # noqa: E402
 
-VELOCITY = {"ardupilot": (), "px4": ("--vcr-limit", "1.5")}
+VELOCITY = {"ardupilot": ("--paper",), "px4": ("--paper", "--vcr-limit", "1.5")}
 
 
 def main() -> None:
@@ -41,8 +42,8 @@ def main() -> None:
         for mission in MISSION_NAMES:
             path = MISSION_DIR / f"{mission}.yaml"
             vel, verr, _ = fly_sitl(kind, path, a.speedup, VELOCITY[kind])
-            att, aerr, _ = fly_sitl(kind, path, a.speedup, ("--output", "attitude"))
-            pre, perr, _ = fly_sitl(kind, path, a.speedup, ("--output", "attitude", "--law", "preview"))
+            att, aerr, _ = fly_sitl(kind, path, a.speedup, ("--law", "paper", "--output", "attitude"))
+            pre, perr, _ = fly_sitl(kind, path, a.speedup, ())  # the defaults: preview, attitude
             if vel is None or att is None or pre is None:
                 print(f"| {kind} | {mission} | {verr if vel is None else ''} | {aerr if att is None else ''} "
                       f"| | | | | {perr if pre is None else ''} | |", flush=True)

@@ -201,7 +201,7 @@ def main() -> None:
         path = MISSION_DIR / f"{mission}.yaml"
         follow, ferr = follow_on_fresh_sitl(path, a.speedup)
         preview, perr, _ = fly_sitl("ardupilot", path, a.speedup, ("--law", "preview", "--output", "attitude"))
-        paper, verr, _ = fly_sitl("ardupilot", path, a.speedup, ("--output", "velocity"))
+        paper, verr, _ = fly_sitl("ardupilot", path, a.speedup, ("--paper",))
         cells = []
         for r, err in ((follow, ferr), (preview, perr), (paper, verr)):
             cells.append(f"{r['rms_error_m']:.3f}" if r else f"failed: {err[:60]}")

@@ -22,7 +22,7 @@ from apf_gcs.tools.offline import simulate  # noqa: E402
 from apf_gcs.testing.procs import MISSION_DIR, MISSION_NAMES, fly_sitl, sitl_missing  # noqa: E402
 
 # (autopilot, law flags): PX4 twice, with the paper's 1 m/s cap on |V_Cr| and with 1.5 m/s (see README)
-RUNS = (("ardupilot", ()), ("px4", ()), ("px4", ("--vcr-limit", "1.5")))
+RUNS = (("ardupilot", ("--paper",)), ("px4", ("--paper",)), ("px4", ("--paper", "--vcr-limit", "1.5")))
 
 
 def main() -> None:
@@ -36,7 +36,7 @@ def main() -> None:
     for kind, law in RUNS:
         if a.only not in (None, kind):
             continue
-        law_name = " ".join(law) or "paper defaults"
+        law_name = " ".join(law)
         if (missing := sitl_missing(kind)) is not None:
             print(f"| {kind} | | | {missing} | | | | | | | |")
             continue

@@ -125,3 +125,22 @@ def test_that_the_simulators_mode_numbers_are_pymavlinks_arducopter_modes():
     from apf_gcs.mavlink.dialect import mavutil
 
     assert {int(m): m.name for m in Mode} == {int(m): mavutil.mode_mapping_acm[int(m)] for m in Mode}
+
+
+@pytest.mark.parametrize(("mode", "stick_pwm", "lands"), [
+    (Mode.LOITER, 1000, True), (Mode.LOITER, 1500, False), (Mode.LOITER, 1580, False), (Mode.BRAKE, 1000, False)])
+def test_loiter_flies_the_throttle_stick_and_brake_holds_without_one(mode, stick_pwm, lands):
+    # as ArduCopter SITL: with no pilot its stick rests at 1000, and LOITER descends at PILOT_SPEED_UP to
+    # the ground ("SIM Hit ground at 2.5 m/s", then disarmed); BRAKE holds, whatever the stick
+    v = airborne()
+    v.params["SIM_RC_THR"].value = stick_pwm
+    z0 = v.position_enu_m[2]
+    assert v.set_mode(mode)[0] == Result.ACCEPTED
+    for _ in range(int(1.0 / v.dt_s)):  # 1 s: as fast as the AR Drone descends
+        v.step()
+    assert (z0 - v.position_enu_m[2] > 0.5) is lands
+    for _ in range(int(20.0 / v.dt_s)):
+        v.step()
+    assert (v.landed == Landed.ON_GROUND and not v.armed) is lands
+    if not lands:
+        assert v.position_enu_m[2] == pytest.approx(z0, abs=0.1)

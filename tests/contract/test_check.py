@@ -41,7 +41,7 @@ def test_that_a_vehicle_that_shows_everything_is_ready():
     assert s["autopilot"] == (OK, "ArduPilot 4.7.0-dev")
     assert s["GUID_TIMEOUT"][0] == OK and s["GUID_TIMEOUT"][1].startswith("3 s")
     assert s["FS_GCS_ENABLE"] == (INFO, "0 (off: losing the ground link triggers nothing)")
-    assert s["mode"] == (INFO, "STABILIZE now; the flight uses GUIDED, LOITER and LAND")
+    assert s["mode"] == (INFO, "STABILIZE now; the flight uses GUIDED, BRAKE and LAND")
     assert s["autopilot fence"] == (INFO, "radius 30 m, ceiling 100 m")
     assert s["battery"] == (INFO, "not reported (SYS_STATUS battery_remaining -1): the battery rule cannot act")
 

@@ -13,6 +13,7 @@ from apf_gcs.core.envelope import BatteryRule, WatchdogParams
 from apf_gcs.core.errors import BatteryLow, FenceBreached, PilotTookOver, TrackingDiverged
 from apf_gcs.core.fence import Fence
 from apf_gcs.flight.machine import Flight, Say, SendCommand
+from apf_gcs.mavlink.dialect import mavlink
 from apf_gcs.testing.fakevehicle import FakeVehicle, StillTarget, config, fly
 
 
@@ -43,7 +44,7 @@ class MovingTarget:
 WINDY = dict(fence=Fence(radius_m=20.0), duration_s=200.0)
 
 
-@pytest.mark.parametrize("action, mode", [("hold", "LOITER"), ("land", "LAND"), ("rtl", "RTL")])
+@pytest.mark.parametrize("action, mode", [("hold", "BRAKE"), ("land", "LAND"), ("rtl", "RTL")])
 def test_that_a_wind_the_law_cannot_beat_is_a_divergence_long_before_the_fence(action, mode):
     # the paper's law in velocity output asks for at most 1 m/s: a 2 m/s wind carries it off at 1 m/s
     v = FakeVehicle("ardupilot")
@@ -66,7 +67,7 @@ def test_that_without_the_watchdog_the_fence_stops_the_vehicle_at_the_wall():
     assert isinstance(f.outcome.error, FenceBreached) and f.outcome.exit_code == 7, f.outcome
     assert f.outcome.reason.startswith("fence breach") and "the fence is 20 m" in f.outcome.reason
     assert 18.0 < math.hypot(v.pos[0], v.pos[1]) < 22.0  # stopped at the wall
-    assert v.mode == v.profile.mode_number("LOITER")
+    assert v.mode == v.profile.mode_number("BRAKE")
 
 
 def test_that_a_stuck_output_is_a_divergence():
@@ -83,6 +84,23 @@ def test_that_a_target_faster_than_the_vehicle_is_a_warning_then_a_divergence():
     assert len(warnings) == 1 and "3.0 m/s" in warnings[0] and "1 m/s" in warnings[0]
     assert isinstance(f.outcome.error, TrackingDiverged), f.outcome
     assert re.search(r"falling back at (1\.9|2\.0) m/s", f.outcome.reason), f.outcome.reason  # 3 - 1 m/s
+
+
+def test_that_px4s_own_speed_limit_is_the_one_warned_of_when_it_is_the_lower():
+    # MPC_XY_VEL_MAX holds PX4's velocity setpoints (a 6 m/s setpoint flew 1.5 m/s with it at 2 on SITL);
+    # ArduCopter's GUIDED has no such limit, so none is read from it
+    from apf_gcs.core.law import LawParams
+
+    v = FakeVehicle("px4")
+    v.params = {"MPC_XY_VEL_MAX": 2.0}
+    fly(Flight(config(duration_s=20.0, law=LawParams(vcr_limit_m_s=5.0)), MovingTarget(3.0)), v, speedup=10)
+    assert [s for s in said(v) if "faster than the vehicle can fly" in s] == [
+        "warning: the target moves at 3.0 m/s, faster than the vehicle can fly here (2 m/s: the vehicle's "
+        "MPC_XY_VEL_MAX); it will fall behind"]
+    v = FakeVehicle("ardupilot")
+    v.params = {"WPNAV_SPEED": 200.0}
+    fly(Flight(config(duration_s=20.0, law=LawParams(vcr_limit_m_s=5.0)), MovingTarget(3.0)), v, speedup=10)
+    assert not [s for s in said(v) if "faster than the vehicle can fly" in s]
 
 
 def test_that_a_catch_up_from_afar_is_not_a_divergence():
@@ -152,6 +170,35 @@ def test_that_a_mode_changed_by_a_failsafe_names_the_failsafe():
     assert "left GUIDED for RTL (the autopilot says: Fence Breached)" in str(f.outcome.error)
 
 
+@pytest.mark.parametrize("acts", [True, False], ids=["it-acts", "it-reports"])
+def test_that_the_autopilots_own_fence_breached_is_a_takeover_if_it_acts_and_our_fence_action_if_not(acts):
+    # FENCE_STATUS comes before the HEARTBEAT that shows the autopilot's FENCE_ACTION (ArduCopter: RTL);
+    # with FENCE_ACTION 0 (report only) nothing changes, and apf-gcs ends the track as its own fence would
+    from apf_gcs.mavlink import telemetry as tm
+
+    v = FakeVehicle("ardupilot")
+    v.fence_status = tm.FenceStatus(False, 0, 0)
+
+    def breach(flight, vehicle):
+        if flight.stats["setpoints"] >= 60 and not vehicle.fence_status.breached:
+            vehicle.fence_status = tm.FenceStatus(True, 1, mavlink.FENCE_BREACH_BOUNDARY)
+            if acts:
+                vehicle.mode = vehicle.profile.mode_number("RTL")
+        return False
+
+    f = fly(Flight(config(duration_s=60.0), StillTarget()), v, speedup=10, until=breach)
+    if acts:
+        assert isinstance(f.outcome.error, PilotTookOver), f.outcome
+        assert "left GUIDED for RTL (the autopilot says: its own fence: breached fence boundary)" in str(
+            f.outcome.error)
+        assert modes_asked(v) == ["DO_SET_MODE(GUIDED)"]  # nothing asked of it after its RTL
+    else:
+        assert isinstance(f.outcome.error, FenceBreached) and f.outcome.exit_code == 7, f.outcome
+        assert f.outcome.reason == "fence breached: the autopilot's, its own fence: breached fence boundary (it did " \
+                                   "not act)"
+        assert modes_asked(v)[-1] == "DO_SET_MODE(BRAKE)" and v.mode == v.profile.mode_number("BRAKE")
+
+
 def test_that_an_autopilot_fence_smaller_than_ours_is_a_warning_and_an_off_one_a_note():
     v = FakeVehicle("ardupilot")
     v.params = {"FENCE_ENABLE": 1.0, "FENCE_RADIUS": 30.0, "FENCE_ALT_MAX": 100.0, "WPNAV_SPEED": 500.0}
@@ -162,7 +209,8 @@ def test_that_an_autopilot_fence_smaller_than_ours_is_a_warning_and_an_off_one_a
     v = FakeVehicle("ardupilot")
     v.params = {"FENCE_ENABLE": 0.0, "FENCE_RADIUS": 30.0, "FENCE_ALT_MAX": 100.0}
     fly(Flight(config(fence=Fence()), StillTarget()), v, speedup=10)
-    assert any("the autopilot's own fence is off (FENCE_ENABLE)" in s for s in said(v))
+    assert any("the autopilot's own fence is off or has no distance (FENCE_ENABLE/FENCE_RADIUS/FENCE_ALT_MAX)" in s
+               for s in said(v))
 
 
 def test_that_the_flight_says_first_which_law_and_output_and_why():

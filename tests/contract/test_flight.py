@@ -26,12 +26,12 @@ def test_that_an_ardupilot_flight_runs_every_phase_in_order():
     f = fly(Flight(config(), StillTarget()), v, speedup=10)
     assert f.outcome.reason == "mission complete" and f.outcome.exit_code == 0
     names = [a.name for _, a in commands(v)]
-    order = [names.index(n) for n in ("DO_SET_MODE(GUIDED)", "ARM", "NAV_TAKEOFF", "DO_SET_MODE(LOITER)")]
+    order = [names.index(n) for n in ("DO_SET_MODE(GUIDED)", "ARM", "NAV_TAKEOFF", "DO_SET_MODE(BRAKE)")]
     assert order == sorted(order)
     # the mode is asked for only once the vehicle is ready: booted, pre-arm set, positions flowing
     assert first_time(v, "DO_SET_MODE") >= v.boot_s + v.ekf_s
     assert f.stats["setpoints"] == pytest.approx(20 * 20, abs=2)
-    assert v.mode == ARDUPILOT.mode_number("LOITER") and v.armed
+    assert v.mode == ARDUPILOT.mode_number("BRAKE") and v.armed
     assert math.dist(v.pos, (1.0, 0.4, 1.2)) < 0.1  # it went to the (asymmetric) target, in ENU
 
 
@@ -249,7 +249,7 @@ def test_that_a_lost_link_in_flight_is_exit_3_and_asks_for_the_hold():
     f = fly(Flight(config(), StillTarget()), v, speedup=10, until=cut)
     assert isinstance(f.outcome.error, LinkTimeout) and f.outcome.reason == "link lost"
     assert "LOCAL_POSITION_NED and ATTITUDE (link lost)" in str(f.outcome.error)
-    assert commands(v, "DO_SET_MODE(LOITER)")
+    assert commands(v, "DO_SET_MODE(BRAKE)")
 
 
 def test_that_a_lost_target_holds_then_ends_with_exit_6():
@@ -278,7 +278,7 @@ def test_that_ctrl_c_in_flight_holds_and_before_take_off_disarms():
 
     fly(f, v, speedup=10, until=ctrl_c)
     assert f.outcome.reason == "interrupted" and f.outcome.exit_code == 130
-    assert v.mode == ARDUPILOT.mode_number("LOITER") and v.pos[2] > 0.5
+    assert v.mode == ARDUPILOT.mode_number("BRAKE") and v.pos[2] > 0.5
     v2 = FakeVehicle("ardupilot")
     f2 = Flight(config(), StillTarget())
     v2.on_command = lambda vehicle, a: FAILED if a.name == "NAV_TAKEOFF" else None
@@ -298,7 +298,7 @@ def test_that_a_slow_climb_is_a_failed_take_off_not_a_lost_link():
     f = fly(Flight(config(), StillTarget()), v, speedup=10)
     assert f.outcome.reason == "take-off failed" and f.outcome.exit_code == 4
     assert "did not climb to 1 m" in str(f.outcome.error)
-    assert commands(v, "DO_SET_MODE(LOITER)")  # airborne: it is left holding
+    assert commands(v, "DO_SET_MODE(BRAKE)")  # airborne: it is left holding
 
 
 def test_that_land_waits_for_the_disarm():
@@ -349,7 +349,7 @@ def test_that_the_status_line_shows_phase_mode_altitude_and_the_vehicles_words()
     assert any(ln.startswith("GUIDED    ARMED") and "tracking " in ln and "/20 s" in ln for ln in lines)
     assert any("alt  1.00 m" in ln for ln in lines)
     assert any(ln.endswith("| EKF3 lane switch 1") for ln in lines)
-    assert s.status_text().startswith("LOITER")  # the mode in force, to the end
+    assert s.status_text().startswith("BRAKE")  # the mode in force, to the end
 
 
 def test_that_an_arm_acked_but_not_shown_is_asked_again_and_three_unshown_end_the_flight():

@@ -42,7 +42,7 @@ def test_flight_tracks_like_the_offline_simulation(tmp_path, mission, output):
     kinds = {m.get_type() for m in tlog_messages(tmp_path / "flight.tlog")}
     sent = "SET_POSITION_TARGET_LOCAL_NED" if output == "velocity" else "SET_ATTITUDE_TARGET"
     assert {sent, "LOCAL_POSITION_NED", "ATTITUDE", "HEARTBEAT", "COMMAND_LONG", "COMMAND_ACK"} <= kinds
-    assert sim_stats((tmp_path / "apf-sim.log").read_text())["mode"] == "LOITER"  # holding at the end
+    assert sim_stats((tmp_path / "apf-sim.log").read_text())["mode"] == "BRAKE"  # holding at the end
     assert_the_csv_shows_the_setpoints_sent(tmp_path, mission, output)
 
 
@@ -131,7 +131,7 @@ def test_a_second_vehicle_is_tracked_over_mavlink(tmp_path):
     # with the machine's load (0.56 m with a soak running beside); a frame or sign slip flies metres off
     assert summary["rms_error_m"] < 1.0
     assert summary["target_stats"]["accepted"] > 400
-    assert vstats["mode"] == "LOITER"
+    assert vstats["mode"] == "BRAKE"
 
 
 @pytest.mark.parametrize("end", ["hold", "land"])
@@ -149,7 +149,7 @@ def test_sigint_mid_flight_leaves_it_holding_or_landed_with_complete_logs(tmp_pa
     if end == "land":
         assert (stats["landed"], stats["armed"]) == ("ON_GROUND", False)
     else:
-        assert (stats["mode"], stats["landed"]) == ("LOITER", "IN_AIR")
+        assert (stats["mode"], stats["landed"]) == ("BRAKE", "IN_AIR")
     msgs = tlog_messages(tmp_path / "flight.tlog")
     # the stream stopped with a stop setpoint: zero velocity, then the end action's mode change
     stops = [m for m in msgs if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED"][-3:]
@@ -164,7 +164,8 @@ def test_a_pilot_taking_over_stops_apf_gcs_commanding(tmp_path, takeover):
     from apf_gcs.mavlink.dialect import connect
 
     port = free_udp_port()
-    vehicle = sim("--mavlink", f"udpin:127.0.0.1:{port}", "--speedup", "10")
+    # the pilot's throttle stick centred, as a pilot taking over in LOITER holds it (it flies the stick)
+    vehicle = sim("--mavlink", f"udpin:127.0.0.1:{port}", "--speedup", "10", "--param", "SIM_RC_THR=1500")
     pilot = connect(f"udpout:127.0.0.1:{port}", source_system=254)
     try:
         flight = gcs("--connect", f"udpout:127.0.0.1:{port}", "--mission", str(MISSION_DIR / "circle.yaml"),
@@ -227,7 +228,7 @@ def test_a_lost_target_makes_it_hold_then_end(tmp_path):
     assert rc == 6, err
     assert summary["end_reason"] == "target lost" and summary["hold_setpoints"] > 150
     stats = sim_stats((tmp_path / "apf-sim.log").read_text())
-    assert (stats["mode"], stats["landed"]) == ("LOITER", "IN_AIR")
+    assert (stats["mode"], stats["landed"]) == ("BRAKE", "IN_AIR")
 
 
 def test_no_vehicle_is_a_clear_error_and_exit_3(tmp_path):

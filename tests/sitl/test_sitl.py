@@ -18,40 +18,60 @@ from apf_gcs.testing.sitl import Observer, flown, start
 pytestmark = [pytest.mark.sitl, pytest.mark.integration]
 SPEEDUP = {"ardupilot": 10, "px4": 10}
 ALT_OFFSET = {"ardupilot": 0.0, "px4": 2.5}  # PX4's height estimate wanders (its README)
-# PX4's velocity loop on the SIH airframe flies 0.66-0.76 of the command: with the paper's 1 m/s
-# cap on |V_Cr(x,y)| it barely keeps up with a 0.7 m/s target (RMS 1.1-1.6 m), so PX4 flies with
-# the cap the paper says to set "relative to the maximum horizontal speed of the tracked point"
-LAW = {"ardupilot": (), "px4": ("--vcr-limit", "1.5")}
 MISSION_NAMES = ["rectangle", "triangle", "circle", "figure_eight"]
+ENVELOPE_STATS = ("fence_breach", "diverged", "battery_land", "autopilot_fence", "autopilot_failsafe")
 
 
 def fly_on(sitl, kind, tmp_path, *extra, mission="circle", timeout_s=180):
     return gcs("--connect", sitl.connect, "--sysid", str(sitl.sysid), "--mission", str(MISSION_DIR / f"{mission}.yaml"),
-               "--speedup", str(sitl.speedup), "--alt-offset", str(ALT_OFFSET[kind]), *LAW[kind], *extra,
-               log_dir=tmp_path)
+               "--speedup", str(sitl.speedup), "--alt-offset", str(ALT_OFFSET[kind]), *extra, log_dir=tmp_path)
+
+
+def no_alarm(summary) -> list[str]:
+    """The envelope's verdicts of a flight (none, on any flight that should simply fly)."""
+    return [k for k in summary["flight_stats"] if k.startswith(ENVELOPE_STATS)]
+
+
+# the defaults on a real autopilot: the preview law in attitude output through the multirotor stage
+# (docs/laws.md; the figures of benchmarks/studies/defaults.py). RMS bounds about twice what was flown
+# (ArduCopter 0.02-0.05 m, PX4 0.05-0.12 m over the four missions), the peak bound the 0.4 m of
+# attitude output's bar: a sign slip, a tilt read as a speed or a lost feed-forward exceeds them.
+DEFAULT_BOUNDS_M = {"ardupilot": (0.1, 0.4), "px4": (0.25, 0.4)}
 
 
 @pytest.mark.parametrize("mission", MISSION_NAMES)
 @pytest.mark.parametrize("kind", ["ardupilot", "px4"])
-def test_every_mission_flies_end_to_end_from_a_cold_boot(tmp_path, kind, mission, need_sitl):
+def test_every_mission_flies_end_to_end_from_a_cold_boot_with_the_defaults(tmp_path, kind, mission, need_sitl):
     need_sitl(kind)
     end = "land" if mission in ("rectangle", "triangle") else "hold"
     rc, summary, err = flown(kind, SPEEDUP[kind], 1, lambda sitl: finish(
         fly_on(sitl, kind, tmp_path, "--end", end, "--duration", f"{TRACK_S:g}", mission=mission), timeout_s=240))
     assert rc == 0, err
-    assert summary["end_reason"] == "mission complete"
+    assert summary["end_reason"] == "mission complete" and no_alarm(summary) == []
     assert summary["autopilot"] == ("ArduPilot" if kind == "ardupilot" else "PX4")
+    assert (summary["law"], summary["output"], summary["airframe"]) == ("preview", "attitude", "multirotor")
+    assert summary["choice"].startswith("law preview, attitude output: ")  # said first, with why
     assert summary["window_to_s"] >= TRACK_S - 0.1  # all of it, on the vehicle's clock
     profile = ARDUPILOT if kind == "ardupilot" else PX4
     if end == "land":  # landed and disarmed (PX4's HEARTBEAT may then read OFFBOARD again)
         assert summary["final_armed"] is False
     else:
         assert (summary["final_mode"], summary["final_armed"]) == (profile.hold_mode, True)
-    if kind == "ardupilot":
-        offline = offline_metrics(MISSION_DIR / f"{mission}.yaml", TRACK_S, output="velocity").rms_error_m
-        assert summary["rms_error_m"] <= 1.6 * offline, (summary["rms_error_m"], offline)
-    else:
-        assert summary["rms_error_m"] <= 1.2
+    rms_bound, peak_bound = DEFAULT_BOUNDS_M[kind]
+    assert summary["rms_error_m"] <= rms_bound, summary["rms_error_m"]
+    assert summary["max_horizontal_error_m"] <= peak_bound, summary["max_horizontal_error_m"]
+
+
+def test_the_papers_configuration_is_one_flag_away_and_flies_like_the_offline_loop(tmp_path, need_sitl):
+    # --paper: the paper's law in velocity output, as the bundled AR Drone flies by default
+    need_sitl("ardupilot")
+    rc, summary, err = flown("ardupilot", SPEEDUP["ardupilot"], 7, lambda sitl: finish(
+        fly_on(sitl, "ardupilot", tmp_path, "--paper", "--duration", f"{TRACK_S:g}", mission="rectangle"),
+        timeout_s=240))
+    assert rc == 0 and summary["end_reason"] == "mission complete" and no_alarm(summary) == [], err
+    assert (summary["law"], summary["output"]) == ("paper", "velocity")
+    offline = offline_metrics(MISSION_DIR / "rectangle.yaml", TRACK_S, output="velocity").rms_error_m
+    assert summary["rms_error_m"] <= 1.6 * offline, (summary["rms_error_m"], offline)
 
 
 def test_ardupilot_stops_on_guid_timeout_when_the_stream_stalls_and_apf_gcs_resumes(tmp_path, need_sitl):
@@ -194,6 +214,12 @@ def test_check_reads_a_real_autopilots_readiness_until_ready_and_never_arms_it(t
     assert rows[profile.setpoint_timeout_param]["state"] == "ok"
     for name in profile.failsafe_params:  # every failsafe parameter read back with its value
         assert rows[name]["detail"][0].isdigit(), rows[name]
+    # the envelope's view: the charge (SITL's batteries start full) and the autopilot's own fence, read
+    # back: off on ArduCopter (FENCE_ENABLE 0); on PX4, GF_ACTION set but no distance
+    assert rows["battery"]["state"] == "ok" and rows["battery"]["detail"].startswith("100 %"), rows["battery"]
+    fence = rows["autopilot fence"]["detail"]
+    assert fence.startswith("off (FENCE_ENABLE 0)") if kind == "ardupilot" else (
+        fence.startswith("GF_ACTION ") and "but no radius or ceiling (GF_MAX_HOR_DIST and GF_MAX_VER_DIST 0" in fence)
     for k in range(len(reports)):  # no check armed it, changed its mode or took off
         msgs = tlog_messages(tmp_path / f"check{k}" / "check.tlog")
         sent = {m.command for m in msgs if m.get_type() == "COMMAND_LONG" and m.get_srcSystem() == 255}
@@ -210,26 +236,27 @@ def sitl_sysid(kind: str, instance: int = 6) -> int:
     return 1 if kind == "ardupilot" else instance + 1
 
 
-# what each law flew in attitude output on the rectangle (benchmarks/sitl_attitude.py, in the README):
-# RMS paper ArduCopter 0.10, PX4 0.12 m; preview ArduCopter 0.03, PX4 0.08 m. The RMS bounds are about
-# twice that: a sign slip, a tilt read as a speed or a lost feed-forward exceeds them. The preview law
-# keeps the issue's bar on the horizontal error, 0.4 m (0.09-0.10 and 0.21 m measured); the paper's law
-# has no anticipation of a corner (0.38-0.44 m at the rectangle's, README "Attitude output")
-ATTITUDE_BOUNDS_M = {("ardupilot", "paper"): (0.2, 1.0), ("px4", "paper"): (0.25, 1.0),
-                     ("ardupilot", "preview"): (0.09, 0.4), ("px4", "preview"): (0.16, 0.4)}
+# the paper's law in attitude output on the rectangle (benchmarks/sitl_attitude.py, in docs/laws.md): RMS
+# ArduCopter 0.10, PX4 0.12 m; the bounds about twice that. It has no anticipation of a corner (0.38-0.44 m
+# at the rectangle's). The preview law, the default, is every mission's test above.
+PAPER_ATTITUDE_BOUNDS_M = {"ardupilot": (0.2, 1.0), "px4": (0.25, 1.0)}
 
 
-@pytest.mark.parametrize(("kind", "law"), sorted(ATTITUDE_BOUNDS_M))
-def test_attitude_output_flies_a_real_multirotor_with_a_velocity_loop(tmp_path, kind, law, need_sitl):
+@pytest.mark.parametrize("kind", ["ardupilot", "px4"])
+def test_the_papers_law_in_attitude_output_flies_a_real_multirotor_with_a_velocity_loop(tmp_path, kind, need_sitl):
     # the multirotor stage (the default for a vehicle that is not the bundled AR Drone): before it, a
-    # held tilt made ArduCopter accelerate away (RMS 1.67 m, 7 m up on the circle)
+    # held tilt made ArduCopter accelerate away (RMS 1.67 m, 7 m up on the circle). PX4 flies with the
+    # cap on |V_Cr(x,y)| the paper says to set "relative to the maximum horizontal speed of the tracked
+    # point": its velocity loop on the SIH airframe flies 0.66-0.76 of the command (its README)
     need_sitl(kind)
+    cap = ("--vcr-limit", "1.5") if kind == "px4" else ()
     rc, summary, err = flown(kind, SPEEDUP[kind], 7, lambda sitl: finish(
-        fly_on(sitl, kind, tmp_path, "--output", "attitude", "--law", law, "--duration", f"{TRACK_S:g}",
-               mission="rectangle"), timeout_s=240))
+        fly_on(sitl, kind, tmp_path, "--law", "paper", *cap, "--duration", f"{TRACK_S:g}", mission="rectangle"),
+        timeout_s=240))
     assert rc == 0, err
     assert summary["airframe"] == "multirotor" and summary["end_reason"] == "mission complete"
-    assert summary["law"] == law and summary["window_to_s"] >= TRACK_S - 0.1
-    rms_bound, peak_bound = ATTITUDE_BOUNDS_M[(kind, law)]
+    assert (summary["law"], summary["output"]) == ("paper", "attitude") and no_alarm(summary) == []
+    assert summary["window_to_s"] >= TRACK_S - 0.1
+    rms_bound, peak_bound = PAPER_ATTITUDE_BOUNDS_M[kind]
     assert summary["rms_error_m"] <= rms_bound, summary["rms_error_m"]
     assert summary["max_horizontal_error_m"] <= peak_bound

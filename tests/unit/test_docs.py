@@ -22,3 +22,12 @@ def test_that_the_readme_is_a_front_page_whose_links_all_lead_somewhere():
     assert len({link for link in links if link.startswith("docs/")}) >= 6
     for link in links:
         assert (ROOT / link).exists(), link
+
+
+def test_that_every_test_the_safety_page_names_exists():
+    page = (ROOT / "docs" / "safety.md").read_text(encoding="utf-8")
+    named = set(re.findall(r"`(test_\w+)`", page))
+    defined = set()
+    for path in (ROOT / "tests").rglob("test_*.py"):
+        defined |= set(re.findall(r"^def (test_\w+)", path.read_text(encoding="utf-8"), re.M))
+    assert len(named) >= 20 and named <= defined, sorted(named - defined)

@@ -10,11 +10,17 @@ import pytest
 from apf_gcs.core import options
 from apf_gcs.core.envelope import BatteryRule, DivergenceWatchdog, VehicleFence, WatchdogParams
 from apf_gcs.core.errors import ConfigError
-from apf_gcs.core.fence import Fence
+from apf_gcs.core.fence import Fence, stoppable_m_s, stopping_m
 from apf_gcs.tools.config import FlyOptions
 
 # home at (3, -2), 20 m radius, 2..30 m up: an asymmetric cylinder
 FENCE = VehicleFence(Fence(3.0, -2.0, 20.0, 2.0, 30.0), margin_m=1.0, react_s=0.5, brake_m_s2=2.5)
+
+
+def test_that_stoppable_speed_is_the_inverse_of_the_stopping_distance():
+    for v in (0.0, 0.4, 3.0, 11.0):
+        assert stoppable_m_s(stopping_m(v)) == pytest.approx(v)
+    assert stoppable_m_s(-1.0) == 0.0 and stopping_m(-2.0) == 0.0
 
 
 def test_that_inside_and_slow_is_no_breach_and_beyond_the_margin_is_one():
@@ -32,6 +38,24 @@ def test_that_the_stopping_point_predicts_a_breach_in_the_direction_of_flight_on
     assert b is not None and b.predicted and b.where == "radius" and b.out_m == pytest.approx(2.2)
     assert FENCE.check(p, (-out[0], -out[1], 0.0)) is None  # the same speed inward
     assert FENCE.check(p, (-out[1], out[0], 0.0)) is None  # along the wall
+
+
+@pytest.mark.parametrize("room_m", [0.3, 2.0, 7.0, 15.0])
+def test_that_a_vehicle_held_to_the_fences_limit_on_v_c_is_never_a_predicted_breach(room_m):
+    # fence.limit caps the speed toward the wall at what can still stop in the room left (the same
+    # stopping distance as the prediction's): a vehicle flying that V_C is no alarm, a little faster is
+    f = FENCE.fence
+    bearing = 2.2
+    p = (f.center_e_m + (f.radius_m - room_m) * math.cos(bearing),
+         f.center_n_m + (f.radius_m - room_m) * math.sin(bearing), 10.0)
+    wanted = (20.0 * math.cos(bearing), 20.0 * math.sin(bearing), 0.0)  # straight out, fast
+    ve, vn, _ = f.limit(p, wanted)
+    speed = math.hypot(ve, vn)
+    assert 0 < speed < 20.0 and speed <= 0.8 * room_m + 1e-9
+    assert FENCE.check(p, (ve, vn, 0.0)) is None
+    if room_m > 7.8:  # where the braking, not the ramp, is the limit: the margin's worth faster is a breach
+        faster = stoppable_m_s(room_m + FENCE.margin_m + 0.5)
+        assert FENCE.check(p, (faster * math.cos(bearing), faster * math.sin(bearing), 0.0)).predicted
 
 
 def test_that_the_ceiling_is_held_and_the_floor_only_by_a_real_breach():

@@ -27,7 +27,8 @@ def default_params() -> dict[str, Param]:
         "DISARM_DELAY": Param(10.0, 0.0, 127.0, "s armed on the ground before it disarms itself"),
         "LAND_SPEED": Param(0.5, 0.1, 0.885, "descent rate in LAND, m/s"),
         "LAND_DISARM_S": Param(2.0, 0.0, 30.0, "s after touchdown in LAND before disarming"),
-        "WPNAV_SPEED": Param(1.0, 0.1, 3.7, "horizontal speed cap of hold, brake and take-off, m/s"),
+        "WPNAV_SPEED": Param(100.0, 10.0, 370.0, "horizontal speed cap of hold, brake and take-off, cm/s (as "
+                             "ArduCopter's; its GUIDED velocity setpoints are not capped by it, nor are these)"),
         "SIM_WIND_SPD": Param(0.0, 0.0, 10.0, "steady wind speed, m/s"),
         "SIM_WIND_DIR": Param(0.0, 0.0, 360.0, "direction the wind blows from, deg clockwise from north"),
         "SIM_WIND_GUST": Param(0.0, 0.0, 5.0, "gust strength (std of a 2 s Gauss-Markov process), m/s"),
@@ -41,6 +42,9 @@ def default_params() -> dict[str, Param]:
         "SIM_SPOOLUP_S": Param(1.0, 0.0, 10.0, "PX4: s after arming before the motors climb (COM_SPOOLUP_TIME)"),
         "SIM_TKO_RAMP_S": Param(3.0, 0.0, 10.0, "PX4: s over which a take-off climb ramps up (MPC_TKO_RAMP_T)"),
         "SIM_BATT_DRAIN_S": Param(0.0, 0.0, 1e5, "s of armed time that drain the battery from 100 % to 0 (0: never)"),
+        "SIM_RC_THR": Param(1000.0, 1000.0, 2000.0, "the pilot's throttle stick, RC3 PWM: LOITER and POSHOLD fly its "
+                            "climb rate (1500 +- 100 holds); ArduCopter SITL's rests at 1000, so they descend"),
+        "PILOT_SPD_M_S": Param(2.5, 0.1, 5.0, "the stick's largest climb or descent rate (PILOT_SPEED_UP), m/s"),
         "RTL_ALT_M": Param(3.0, 0.0, 100.0, "RTL: the altitude it returns home at (at least the current one), m"),
     }
 

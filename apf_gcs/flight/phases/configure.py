@@ -56,7 +56,7 @@ class Configure(Step):
 def ask_envelope_params(f) -> None:
     """The autopilot's own fence and speed limit, for the envelope's warnings: asked without waiting
     (flight/guard.py reads the answers when they come)."""
-    for name in (*f.ap.fence_params, f.ap.speed_param):
+    for name in (*f.ap.fence_params, *([f.ap.speed_param] if f.ap.speed_param else [])):
         if name not in f.v.params:
             f.outbox.append(SendParamRead(name))
 

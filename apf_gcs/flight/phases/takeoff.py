@@ -25,6 +25,7 @@ class TakeOff(Step):
         self.deadline_ms: float | None = None
         p = f.v.position_enu_m or (0.0, 0.0, 0.0)
         self.xy = (p[0], p[1])
+        f.home_xy_m = self.xy
         self.z0_m = p[2]
         self.refusal_wait_s: float | None = None
         f.fence = f.cfg.fence.at(p[0], p[1]) if f.cfg.fence is not None else None  # home: here
