@@ -143,3 +143,12 @@ def test_that_modules_and_classes_stay_small_enough_to_hold_in_ones_head():
             if isinstance(node, ast.ClassDef):
                 lines = node.end_lineno - node.lineno + 1
                 assert lines <= MAX_CLASS_LINES, f"{name}.{node.name}: {lines} lines"
+
+
+def test_that_no_two_test_files_share_a_name_across_the_tiers():
+    # the tiers are folders without __init__.py, so pytest imports each file by its base name: two of
+    # one name stop the whole run at collection (tests/contract/x.py and tests/loopback/x.py)
+    seen: dict[str, Path] = {}
+    for path in sorted((ROOT / "tests").glob("*/test_*.py")):
+        assert path.name not in seen, f"{path.relative_to(ROOT)} and {seen[path.name].relative_to(ROOT)}"
+        seen[path.name] = path
