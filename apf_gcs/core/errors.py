@@ -114,3 +114,13 @@ class BatteryLow(EnvelopeError):
     """The battery went below ``--battery-land``: the vehicle lands."""
 
     exit_code = 9
+
+
+class LandingAborted(EnvelopeError):
+    """A landing on the target did not touch down (no attempt left, no gate, or the pad stopped reporting):
+    the vehicle holds at the approach height."""
+
+    exit_code = 10
+
+    def __init__(self, text: str) -> None:
+        super().__init__(text, "hold")

@@ -255,6 +255,12 @@ class TrackingLaw:
         self.name, self.params, self.scales, self.fence = name, params, scales, fence
         self.preview = PreviewLaw(params, preview, scales, fence) if name == "preview" else None
 
+    def set_fence(self, fence: Fence | None) -> None:
+        """Another fence from now on (a landing opens the floor over the pad)."""
+        self.fence = fence
+        if self.preview is not None:
+            self.preview.fence = fence
+
     def __call__(self, t_s: float, drone_enu_m: Vec3, drone_vel_enu_m_s: Vec3, yaw_enu_rad: float,
                  target_enu_m: Vec3, target_vel_enu_m_s: Vec3,
                  lookahead: PositionAt | None = None) -> tuple[LawOutput, bool]:

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from apf_gcs.core.airframe import MultirotorParams
 from apf_gcs.core.envelope import BatteryRule, WatchdogParams
 from apf_gcs.core.fence import Fence
+from apf_gcs.core.landing import LandingParams
 from apf_gcs.core.law import LawParams, VehicleScales
 from apf_gcs.core.preview import PreviewParams
 
@@ -33,7 +34,8 @@ class FlightConfig:
     bundled_sim: bool = False  # the vehicle is the bundled apf-sim AR Drone (auto airframe: ardrone)
     rate_hz: float = 20.0
     takeoff_alt_m: float = 0.5
-    end_action: str = "hold"  # hold | land
+    end_action: str = "hold"  # hold | land | rtl | land-on-target
+    landing: LandingParams = LandingParams()  # --end land-on-target
     vehicle_sysid: int = 1
     vehicle_compid: int | None = None  # the autopilot's component; None: the first autopilot heartbeat's
     autopilot: str = "auto"  # auto | ardupilot | px4

@@ -37,6 +37,7 @@ from apf_gcs.mavlink.autopilots import is_failsafe
 from apf_gcs.mavlink.dialect import mavlink
 
 from .actions import Say
+from .phases.base import Phase
 
 if TYPE_CHECKING:
     from .machine import Flight
@@ -145,6 +146,12 @@ class Guard:
         verdict = self.battery.verdict(pct)
         if verdict == "warn" or (verdict == "land" and not self.active):
             self.say_once("battery", f"warning: battery at {pct:.0f} % (--battery-warn {self.battery.warn_pct:g} %)")
+        elif verdict == "land" and f.cfg.end_action == "land-on-target":  # on the pad, not where it is
+            if f.current.phase is not Phase.LANDING_ON_TARGET:
+                f.stats["battery_land"] += 1
+                self.say_once("battery", f"battery low: {pct:.0f} % (--battery-land {self.battery.land_pct:g} %): "
+                                         "landing on the target now")
+                f.advance(now)
         elif verdict == "land":
             text = f"battery low: {pct:.0f} % (--battery-land {self.battery.land_pct:g} %): landing"
             f.stats["battery_land"] += 1

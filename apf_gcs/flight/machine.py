@@ -33,6 +33,7 @@ from collections import Counter
 from apf_gcs.core.errors import (ApfError, CommandRejected, EnvelopeError, Interrupted, LinkTimeout, PilotTookOver,
                                  TakeoffFailed, TargetLost)
 from apf_gcs.core.fence import Fence
+from apf_gcs.core.landing import Landing
 from apf_gcs.mavlink import telemetry as tm
 from apf_gcs.mavlink.autopilots import ARDUPILOT, PROFILES, Profile
 from apf_gcs.mavlink.dialect import mavlink
@@ -46,7 +47,8 @@ from .phases.base import Phase, Step
 from .phases.configure import Configure
 from .phases.connect import Identify
 from .guard import Guard
-from .phases.end import END_PHASES, Disarm
+from .phases.end import END_PHASES, Disarm, EndHold
+from .phases.land_on_target import LandOnTarget
 from .phases.mode import SwitchMode
 from .phases.prestream import Prestream
 from .phases.ready import Ready
@@ -62,10 +64,13 @@ __all__ = ["Flight", "FlightConfig", "Phase", "Outcome", "SETPOINT_COLUMNS", "WA
 class Flight:
     """One flight, from the first heartbeat to the end action."""
 
-    PLAN: tuple[type[Step], ...] = (Identify, Configure, Ready, Prestream, SwitchMode, Arm, TakeOff, Track)
+    PLAN: tuple[type[Step], ...] = (Identify, Configure, Ready, Prestream, SwitchMode, Arm, TakeOff, Track,
+                                       LandOnTarget)
 
     def __init__(self, cfg: FlightConfig, target, trajectory_duration_s: float | None = None) -> None:
         self.cfg, self.target = cfg, target
+        self.pad = getattr(target, "pad", target)  # what a landing on the target lands on (targets.AbovePad)
+        self.landing: Landing | None = None  # from a landing on the target's start
         self.duration_s = cfg.duration_s if cfg.duration_s is not None else (
             trajectory_duration_s if trajectory_duration_s is not None else math.inf)
         self.stats: Counter[str] = Counter()
@@ -327,7 +332,7 @@ class Flight:
         for _ in range(3):
             self.stream.hold(self.v.time_boot_ms or 0)
         action = error.action if isinstance(error, EnvelopeError) else self.cfg.end_action
-        self.goto(END_PHASES[action](self), now)
+        self.goto(END_PHASES.get(action, EndHold)(self), now)  # land-on-target's own failures: hold
 
     def end_failed(self, exc: ApfError) -> None:
         self.stats["end_action_failed"] += 1

@@ -100,6 +100,11 @@ class Offset:
         if hasattr(self.inner, "start"):
             self.inner.start(vehicle_time_s)
 
+    def set_home(self, lat_deg: float, lon_deg: float, alt_m: float) -> None:
+        """The follower's home, for an inner source that converts global positions about it."""
+        if hasattr(self.inner, "set_home"):
+            self.inner.set_home(lat_deg, lon_deg, alt_m)
+
     def sample(self, vehicle_time_s: float, now_mono_s: float) -> TargetSample | None:
         s = self.inner.sample(vehicle_time_s, now_mono_s)
         if s is None:
@@ -119,6 +124,15 @@ class Offset:
 
     async def run(self) -> None:
         await self.inner.run()
+
+
+class AbovePad(Offset):
+    """The pad (another target source) tracked at a height above it: the approach of a landing on the
+    target, whose landing then uses ``pad`` itself."""
+
+    def __init__(self, pad, height_m: float) -> None:
+        super().__init__(pad, (0.0, 0.0, height_m))
+        self.pad = pad
 
 
 class VelocityEstimator:
@@ -170,9 +184,12 @@ class _FeedTarget:
     """A target fed by timestamped samples; fresh for ``timeout_s`` of wall time."""
 
     name = "feed"
+    PREDICT_MAX_S = 0.5
+    clock_rate = 1.0  # the feed's seconds per wall second (a simulated sender's speed-up)
 
-    def __init__(self, timeout_s: float) -> None:
+    def __init__(self, timeout_s: float, clock=time.monotonic) -> None:
         self.timeout_s = timeout_s
+        self.clock = clock  # when a sample came (monotonic s)
         self.stats: Counter[str] = Counter()
         self.est = VelocityEstimator(stats=self.stats)
         self.last_rx_mono_s = -math.inf
@@ -180,13 +197,17 @@ class _FeedTarget:
     def accept(self, t_s: float, p_enu: Vec3, v_enu: Vec3 | None) -> bool:
         ok = self.est.add(t_s, p_enu, v_enu)
         if ok:
-            self.last_rx_mono_s = time.monotonic()
+            self.last_rx_mono_s = self.clock()
         return ok
 
     def sample(self, vehicle_time_s: float, now_mono_s: float) -> TargetSample | None:
+        """The newest sample carried forward at its velocity by the time since it came (a 5 Hz beacon
+        is up to 0.2 s old: 0.6 m behind a 3 m/s target), at most PREDICT_MAX_S."""
         if self.est.p is None or now_mono_s - self.last_rx_mono_s > self.timeout_s:
             return None
-        return TargetSample(self.est.p, self.est.velocity)
+        p, v = self.est.p, self.est.velocity
+        age = min(self.PREDICT_MAX_S, max(0.0, now_mono_s - self.last_rx_mono_s) * self.clock_rate)
+        return TargetSample((p[0] + v[0] * age, p[1] + v[1] * age, p[2] + v[2] * age), v)
 
 
 class LpsTarget(_FeedTarget):
@@ -358,8 +379,10 @@ class MavlinkTarget(_FeedTarget):
     name = "mavlink"
     TYPES = ("LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "FOLLOW_TARGET")
 
-    def __init__(self, link, sysid: int, timeout_s: float, prefer: str = "auto") -> None:
-        super().__init__(timeout_s)
+    def __init__(self, link, sysid: int, timeout_s: float, prefer: str = "auto", clock_rate: float = 1.0,
+                 clock=time.monotonic) -> None:
+        super().__init__(timeout_s, clock)
+        self.clock_rate = clock_rate  # the target's seconds per wall second (SITL's speed-up)
         self.link, self.sysid, self.prefer = link, sysid, prefer
         self.home: tuple[float, float, float] | None = None
         self._have_local = False

@@ -75,6 +75,10 @@ class FakeVehicle:
         self.battery_pct = 100.0
         self.params: dict[str, float] = {}  # what a PARAM_REQUEST_READ is answered with
         self.fence_status: tm.FenceStatus | None = None  # its own fence's FENCE_STATUS, each second
+        # a moving deck, as ArduPilot's ship simulator has: vehicle time -> its centre (E, N) and velocity; a
+        # vehicle on the ground within deck_radius_m of the centre moves with it
+        self.deck = None
+        self.deck_radius_m = 0.5
         self._param_answers: list[str] = []
 
     # --- what it says ---------------------------------------------------------------
@@ -220,7 +224,14 @@ class FakeVehicle:
             self.pos[i] += (self.vel[i] + (self.wind_enu[i] if pushed else 0.0)) * dt
         if self.pos[2] <= 0.0:
             self.pos[2] = 0.0
-            if self.vel[2] < 0 and self.armed and landing:
+            descending = self.vel[2] < 0
+            if self.vel[2] <= 0:  # on the ground it neither sinks nor slides
+                self.vel = [0.0, 0.0, 0.0]
+                if self.deck is not None:
+                    (ce, cn), (ve, vn) = self.deck(self.t)
+                    if math.hypot(self.pos[0] - ce, self.pos[1] - cn) <= self.deck_radius_m:
+                        self.vel = [ve, vn, 0.0]  # carried (reported as its velocity, as a ship's deck does)
+            if descending and self.armed and landing:
                 self.armed = False  # touched down in LAND (or at the end of RTL): disarm
 
 

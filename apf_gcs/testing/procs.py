@@ -128,6 +128,9 @@ def proxy_stats(stderr: str) -> dict:
 # altitude step at 60 s); APF_LONG=1 the whole 200 s. Whole missions, one run each, are the benchmarks'
 # (benchmarks/sitl_vs_offline.py ...)
 TRACK_S = 200.0 if os.environ.get("APF_LONG") else 70.0
+# and on each autopilot two missions, one with corners (ending in a landing) and one without (ending in a
+# hold); APF_LONG=1 all four (every mission on both: benchmarks/studies/defaults.py)
+SITL_MISSIONS = MISSION_NAMES if os.environ.get("APF_LONG") else ("rectangle", "figure_eight")
 
 
 def offline_metrics(mission: Path, until_s: float, **simulate_kw):

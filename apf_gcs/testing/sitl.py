@@ -95,7 +95,9 @@ def start(kind: str, speedup: int, instance: int, observer: bool = False, params
             str(binary), "--model", "+", "--speedup", str(speedup), "-I", str(instance), "-w",
             "--home", "-35.363261,149.165230,584,353", *extra]
         base = 5760 + 10 * instance
-        connect = f"tcp:127.0.0.1:{base + 2}" if observer else f"tcp:127.0.0.1:{base}"
+        # SERIAL1 (base + 2) is the ship simulator's own when it is on: apf-gcs then takes SERIAL2
+        beside = 3 if (params or {}).get("SIM_SHIP_ENABLE") else 2
+        connect = f"tcp:127.0.0.1:{base + beside}" if observer else f"tcp:127.0.0.1:{base}"
         obs = f"tcp:127.0.0.1:{base}"
     else:
         cmd = [str(px4_start()), str(speedup), str(instance)]
@@ -154,10 +156,12 @@ class Observer:
     """A second MAVLink client (a pilot's ground station): it keeps reading in a
     thread, remembers the newest message of each type, and can send."""
 
-    def __init__(self, url: str, sysid: int = 1) -> None:
+    def __init__(self, url: str, sysid: int = 1, also: tuple[int, ...] = ()) -> None:
         self.conn = connect(url, source_system=250, source_component=190)
         self.sysid = sysid
         self.last: dict[str, Any] = {}
+        self.others: dict[int, dict[str, Any]] = {n: {} for n in also}  # other systems' newest messages
+        self.rx_s: dict[tuple[int, str], float] = {}  # when each (system, type) came last (monotonic)
         self.modes: list[int] = []  # the autopilot's custom_mode, each change
         self.armed_ever = False
         self._stop = False
@@ -176,9 +180,15 @@ class Observer:
                 m = self.conn.recv_match(blocking=True, timeout=0.05)
             except OSError:
                 continue
-            if m is None or m.get_srcSystem() != self.sysid:
+            if m is None:
+                continue
+            if m.get_srcSystem() in self.others:
+                self.others[m.get_srcSystem()][m.get_type()] = m
+                self.rx_s[(m.get_srcSystem(), m.get_type())] = time.monotonic()
+            if m.get_srcSystem() != self.sysid:
                 continue
             self.last[m.get_type()] = m
+            self.rx_s[(self.sysid, m.get_type())] = time.monotonic()
             if m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1:
                 self.armed_ever |= bool(m.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
                 if not self.modes or self.modes[-1] != m.custom_mode:
@@ -194,6 +204,9 @@ class Observer:
         msgid = getattr(mavutil.mavlink, f"MAVLINK_MSG_ID_{name}")
         self.conn.mav.command_long_send(self.sysid, 1, mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msgid,
                                         1e6 / hz, 0, 0, 0, 0, 0)
+
+    def set_param(self, name: str, value: float) -> None:
+        self.conn.mav.param_set_send(self.sysid, 1, name.encode(), value, mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
 
     def wait(self, cond, timeout_s: float, what: str) -> None:
         deadline = time.monotonic() + timeout_s

@@ -19,6 +19,7 @@ from pathlib import Path
 
 from apf_gcs.core.airframe import MultirotorParams, for_law
 from apf_gcs.core.envelope import BatteryRule, WatchdogParams
+from apf_gcs.core.landing import LandingParams
 from apf_gcs.core.argtypes import connection_string, in_range, mavlink_id, number
 from apf_gcs.core.errors import ConfigError
 from apf_gcs.core.fence import Fence
@@ -188,6 +189,25 @@ class EnvelopeOptions:
 
 
 @dataclass(frozen=True)
+class LandingOptions:
+    """A landing on the target (``--end land-on-target``: docs/landing.md)."""
+
+    approach_m: float = option("--land-approach-alt", 1.5, "the height above the pad that the vehicle tracks it at "
+                               "before the landing, and climbs back to after an abort", parse=number(minimum=0.5),
+                               unit="m")
+    pad_radius_m: float = option("--pad-radius", 0.5, "the pad's (the deck's) radius: a descent below the commit "
+                                 "height aborts beyond three quarters of it", parse=number(minimum=0.05), unit="m")
+    attempts: int = option("--land-attempts", 3, "descents in all before the landing is given up (exit 10, hold)",
+                           parse=lambda text: int(in_range(1, 20)(text)))
+    descent_m_s: float = option("--descent-speed", 0.5, "the descent's speed above the commit height (0.3 m/s "
+                                "below it)", parse=in_range(0.1, 2.0, "m/s"), unit="m/s")
+
+    def params(self) -> LandingParams:
+        return _params_of(LandingParams, approach_m=self.approach_m, pad_radius_m=self.pad_radius_m,
+                          attempts=int(self.attempts), descent_m_s=self.descent_m_s)
+
+
+@dataclass(frozen=True)
 class DisturbanceOptions:
     wind_m_s: float = option("--wind", 0.0, "a steady wind", parse=number(), unit="m/s")
     wind_from_deg: float = option("--wind-from", 0.0, "where the wind blows from, clockwise from north",
@@ -269,11 +289,12 @@ class FlyOptions:
     takeoff_alt_m: float | None = option("--takeoff-alt", None, "take-off altitude", parse=number(minimum=0.2),
                                          unit="m", default_doc="the target's start altitude (+ --alt-offset), at "
                                                                "least 0.3")
-    alt_offset_m: float = option("--alt-offset", 0.0, "lift the mission target and the take-off (PX4's height "
+    alt_offset_m: float = option("--alt-offset", 0.0, "lift the target (of any kind) and the take-off (PX4's height "
                                  "estimate wanders: fly its missions 2.5 m up)", parse=number(minimum=None), unit="m")
     end_action: str = option("--end", "hold", "at the end: hold (ArduPilot's BRAKE, which holds without a pilot's "
-                             "sticks; PX4's AUTO.LOITER) or land (until disarmed)",
-                             choices=("hold", "land"))
+                             "sticks; PX4's AUTO.LOITER), land (until disarmed) or land-on-target (descend onto the "
+                             "moving target, the pad, and touch down on it: docs/landing.md)",
+                             choices=("hold", "land", "land-on-target"))
     vehicle_sysid: int = option("--sysid", 1, "the vehicle's system id", parse=mavlink_id)
     vehicle_compid: int | None = option("--target-compid", None, "the autopilot's component id", parse=mavlink_id,
                                         default_doc="the first component whose HEARTBEAT is an autopilot's")
@@ -307,6 +328,7 @@ class FlyOptions:
     stage: StageOptions = group(StageOptions, "attitude output stage (--airframe multirotor)")
     fence: FenceOptions = group(FenceOptions, "the fence")
     envelope: EnvelopeOptions = group(EnvelopeOptions, "the safety envelope")
+    landing: LandingOptions = group(LandingOptions, "landing on the target")
     law: LawOptions = group(LawOptions, "tracking law (Kownacki 2024)")
 
     def law_and_output(self) -> tuple[str, str, str]:

@@ -101,20 +101,24 @@ def flight_config(opts: FlyOptions, takeoff_alt_m: float):
         heartbeat_timeout_s=opts.heartbeat_timeout_s, ready_timeout_s=opts.ready_timeout_s,
         target_timeout_s=opts.target_timeout_s, target_lost_end_s=opts.target_lost_end_s,
         fence=opts.fence.fence(), velocity_blend_s=opts.velocity_blend_s, fence_margin_m=env.fence_margin_m,
-        watchdog=env.watchdog(), battery=env.battery(), fence_action=env.fence_action, choice=choice)
+        watchdog=env.watchdog(), battery=env.battery(), fence_action=env.fence_action, choice=choice,
+        landing=opts.landing.params())
 
 
 def target_source(spec, traj, link, opts: FlyOptions, cfg):
     from apf_gcs.flight.config import wall_timeout_s
-    from apf_gcs.flight.targets import LpsTarget, MavlinkTarget, MissionTarget, Offset
+    from apf_gcs.flight.targets import AbovePad, LpsTarget, MavlinkTarget, MissionTarget, Offset, TargetSource
 
-    if isinstance(spec, MissionSpec):
-        base = MissionTarget(traj)
-        return base if not opts.alt_offset_m else Offset(base, (0.0, 0.0, opts.alt_offset_m))
     timeout = wall_timeout_s(cfg.target_timeout_s, opts.speedup)
-    if isinstance(spec, LpsSpec):
-        return LpsTarget(spec.host, spec.port, timeout, allow_from=opts.lps_from, clock_rate=opts.speedup)
-    return MavlinkTarget(link, spec.sysid, timeout, prefer=opts.target_message)
+    if isinstance(spec, MissionSpec):
+        base: TargetSource = MissionTarget(traj)
+    elif isinstance(spec, LpsSpec):
+        base = LpsTarget(spec.host, spec.port, timeout, allow_from=opts.lps_from, clock_rate=opts.speedup)
+    else:
+        base = MavlinkTarget(link, spec.sysid, timeout, prefer=opts.target_message, clock_rate=opts.speedup)
+    if opts.alt_offset_m:
+        base = Offset(base, (0.0, 0.0, opts.alt_offset_m))
+    return AbovePad(base, cfg.landing.approach_m) if cfg.end_action == "land-on-target" else base
 
 
 async def run_flight(opts: FlyOptions) -> tuple[int, dict]:
@@ -134,7 +138,10 @@ async def run_flight(opts: FlyOptions) -> tuple[int, dict]:
     name = traj.name if traj else str(spec).split(":")[0]
     started = time.strftime("%Y%m%d-%H%M%S")
     log_dir = (opts.log_dir or Path("runs") / f"{name}-{started}").resolve()
-    takeoff = opts.takeoff_alt_m or max(0.3, (traj.start_m[2] if traj else 1.0) + opts.alt_offset_m)
+    on_pad = opts.end_action == "land-on-target"  # the vehicle flies the approach height above the target
+    start_z = traj.start_m[2] if traj is not None and isinstance(spec, MissionSpec) else (0.0 if on_pad else 1.0)
+    lift = opts.alt_offset_m + (opts.landing.approach_m if on_pad else 0.0)
+    takeoff = opts.takeoff_alt_m or max(0.3, start_z + lift)
     cfg = flight_config(opts, takeoff)
     url = opts.connect or "udpin:127.0.0.1:0"
     wanted = {cfg.vehicle_sysid} | ({spec.sysid} if isinstance(spec, MavlinkSpec) else set())

@@ -30,6 +30,7 @@ def progress_summary(session: Session, name: str) -> dict[str, Any]:
             "airframe": f.airframe if f.cfg.output == "attitude" else None,
             "final_mode": f.mode_name, "final_armed": f.v.armed,
             "farthest_from_home_m": f.guard.farthest_m if f.home_xy_m is not None else None,
+            "landing": f.landing.summary() if f.landing is not None else None,
             "rows": (session.csv.written if session.csv
                                                                           else len(session.rows)),
             "flight_stats": dict(f.stats), "target_stats": dict(session.target.stats),

@@ -12,13 +12,12 @@ import pytest
 from apf_gcs.mavlink.autopilots import ARDUPILOT, PX4
 from apf_gcs.mavlink.dialect import mavutil
 from apf_gcs.mavlink.peers import signing_timestamp_now
-from apf_gcs.testing.procs import MISSION_DIR, TRACK_S, finish, gcs, offline_metrics, wait_for_rows
+from apf_gcs.testing.procs import MISSION_DIR, SITL_MISSIONS, TRACK_S, finish, gcs, offline_metrics, wait_for_rows
 from apf_gcs.testing.sitl import Observer, flown, start
 
 pytestmark = [pytest.mark.sitl, pytest.mark.integration]
 SPEEDUP = {"ardupilot": 10, "px4": 10}
 ALT_OFFSET = {"ardupilot": 0.0, "px4": 2.5}  # PX4's height estimate wanders (its README)
-MISSION_NAMES = ["rectangle", "triangle", "circle", "figure_eight"]
 ENVELOPE_STATS = ("fence_breach", "diverged", "battery_land", "autopilot_fence", "autopilot_failsafe")
 
 
@@ -39,7 +38,7 @@ def no_alarm(summary) -> list[str]:
 DEFAULT_BOUNDS_M = {"ardupilot": (0.1, 0.4), "px4": (0.25, 0.4)}
 
 
-@pytest.mark.parametrize("mission", MISSION_NAMES)
+@pytest.mark.parametrize("mission", SITL_MISSIONS)
 @pytest.mark.parametrize("kind", ["ardupilot", "px4"])
 def test_every_mission_flies_end_to_end_from_a_cold_boot_with_the_defaults(tmp_path, kind, mission, need_sitl):
     need_sitl(kind)

@@ -88,6 +88,18 @@ def test_a_feed_goes_stale_after_its_timeout():
     assert t.sample(0.0, now + 0.6) is None
 
 
+def test_a_feed_sample_is_carried_forward_at_its_velocity_by_its_age_on_the_feeds_clock():
+    now = [100.0]
+    t = MavlinkTarget(link=None, sysid=2, timeout_s=1.0, clock_rate=10.0, clock=lambda: now[0])
+    t.on_message(ENC.local_position_ned_encode(1000, 4.0, 3.0, -2.0, 0.5, -1.0, 0.2))  # N 0.5, E -1, down 0.2 m/s
+    assert t.sample(0.0, 100.0).position_enu_m == (3.0, 4.0, 2.0)  # just in: as it came
+    s = t.sample(0.0, 100.02)  # 0.02 s of wall time at speed-up 10: 0.2 s of the target's
+    assert_allclose(s.position_enu_m, (3.0 - 0.2, 4.0 + 0.1, 2.0 - 0.04), atol=1e-9)
+    assert s.velocity_enu_m_s == (-1.0, 0.5, -0.2)
+    s = t.sample(0.0, 100.09)  # 0.9 s old: carried forward by PREDICT_MAX_S at most
+    assert_allclose(s.position_enu_m[0], 3.0 - 1.0 * t.PREDICT_MAX_S, atol=1e-9)
+
+
 def test_mission_target_runs_on_the_vehicle_clock():
     traj = load_mission("circle")  # the packaged mission, by name
     t = MissionTarget(traj)

@@ -32,6 +32,7 @@ class Phase(enum.Enum):
     HOLDING = "holding"
     RETURNING = "returning"
     LANDING = "landing"
+    LANDING_ON_TARGET = "landing on the target"
     DONE = "done"
 
 

@@ -1,0 +1,300 @@
+"""The landing on a moving pad, as a pure state machine: what the vehicle shows
+and where the pad is, in; the point to track, out.
+
+The law does not change. While landing, it tracks a point above the pad, at a
+height that the landing moves: the pad's position plus ``(0, 0, h_ref)``, with
+the pad's velocity (its motion fed forward) plus the reference's own climb
+rate. So the horizontal tracking of the pad is the same as before the landing,
+and the descent is a moving vertical reference. All ENU, metres, m/s, seconds
+of vehicle time; h is the vehicle's height above the pad, z - z_pad.
+
+Stages::
+
+    APPROACH --gate held settle_s at the approach height--> DESCEND
+    DESCEND  --h < commit_m-->                              COMMITTED
+    COMMITTED --touchdown-->                                TOUCHDOWN (then the flight disarms)
+    DESCEND  --gate lost for grace_s-->                     CLIMB (an abort) --at the approach height--> APPROACH
+    any      --the pad lost-->                              PAD_LOST: climb in place, then FAILED
+    an abort with no attempt left, or no gate at the approach height within approach_timeout_s: FAILED
+
+* **The gate** is a cone that narrows with height: the horizontal error to the
+  pad's centre at most ``cone_base_m + cone_slope * h`` and the horizontal
+  speed relative to the pad at most ``speed_base_m_s + speed_slope_1_s * h``.
+  A descent goes on only inside it.
+* **The descent**: h_ref falls at ``descent_m_s``, never more than ``lead_m``
+  below the vehicle (so the law's vertical pull stays small and the descent
+  rate is the reference's); from ``commit_m`` down, the vertical command is the
+  pad's own climb rate minus ``final_m_s``, nothing else.
+* **Committed** below ``commit_m``: a lost gate no longer aborts (a last
+  centimetre of error is not worth a climb), but an error beyond
+  ``abort_fraction * pad_radius_m`` still does: nobody touches down off the
+  pad on purpose; so does a committed descent that has not touched down
+  10 s after it would have.
+* **Touchdown**: the autopilot says it is on the ground, or the vehicle is
+  within ``touchdown_m`` of the pad with its vertical speed relative to the pad
+  under ``still_m_s`` for ``touchdown_s`` (the descent has stopped; three times
+  as long when higher, since the pad's own height may be off by that much). An
+  autopilot's own land detector may never fire on a moving deck (ArduCopter
+  SITL's did not); this one does not need it.
+* **An abort** climbs back to the approach height and tries again, up to
+  ``attempts`` descents in all. A pad that stops reporting is no pad to land
+  on: the vehicle climbs in place to the approach height above where the pad
+  was, and the landing fails (the flight then holds).
+
+Below the fence's floor (apf-gcs's own, 0.2 m by default) only while
+``floor_open``: descending or committed, so inside the gate, over the pad.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field, fields
+
+from .argtypes import require_non_negative
+from .frames import Vec3
+
+
+class Stage(enum.Enum):
+    APPROACH = "approach"
+    DESCEND = "descend"
+    COMMITTED = "committed"
+    CLIMB = "climb"
+    PAD_LOST = "pad lost"
+    TOUCHDOWN = "touchdown"
+    FAILED = "failed"
+
+
+@dataclass(frozen=True, slots=True)
+class LandingParams:
+    """The landing's heights, speeds and gate (the module docstring)."""
+
+    approach_m: float = 1.5  # the height above the pad of the approach and of every retry
+    pad_radius_m: float = 0.5  # the pad (a deck): a committed descent aborts beyond abort_fraction of it
+    attempts: int = 3  # descents in all, the first included
+    descent_m_s: float = 0.5
+    final_m_s: float = 0.3  # the descent rate below commit_m, whatever the error
+    commit_m: float = 0.3
+    lead_m: float = 0.1
+    cone_base_m: float = 0.15
+    cone_slope: float = 0.3  # metres of error allowed per metre of height
+    speed_base_m_s: float = 0.3
+    speed_slope_1_s: float = 0.3
+    settle_s: float = 1.0  # the gate held this long at the approach height before each descent
+    grace_s: float = 0.4  # a gate lost this long is an abort (one outlier is not)
+    abort_fraction: float = 0.75
+    touchdown_m: float = 0.12
+    still_m_s: float = 0.15
+    touchdown_s: float = 0.3
+    climb_m_s: float = 0.8
+    approach_timeout_s: float = 30.0  # at the approach height without the gate: the landing fails
+    at_height_m: float = 0.2  # "at the approach height": within this
+
+    def __post_init__(self) -> None:
+        require_non_negative(self, tuple(f.name for f in fields(self) if f.name != "attempts"))
+        if self.attempts < 1:
+            raise ValueError(f"attempts must be at least 1, got {self.attempts!r}")
+        for name in ("approach_m", "pad_radius_m", "descent_m_s", "final_m_s", "climb_m_s", "commit_m"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
+        if self.commit_m >= self.approach_m:
+            raise ValueError(f"the commit height ({self.commit_m:g} m) must be below the approach height "
+                             f"({self.approach_m:g} m)")
+
+    def cone_m(self, h_m: float) -> float:
+        """The horizontal error allowed at this height."""
+        return self.cone_base_m + self.cone_slope * max(0.0, h_m)
+
+    def speed_m_s(self, h_m: float) -> float:
+        """The horizontal speed relative to the pad allowed at this height."""
+        return self.speed_base_m_s + self.speed_slope_1_s * max(0.0, h_m)
+
+
+@dataclass(frozen=True, slots=True)
+class Guidance:
+    """What the law tracks now, and what the landing has come to."""
+
+    stage: Stage
+    target_enu_m: Vec3
+    target_vel_enu_m_s: Vec3
+    floor_open: bool  # the fence's floor may be passed (over the pad, inside the gate)
+    track_pad: bool  # the horizontal is the pad's (False: held where the pad was lost)
+
+
+@dataclass(slots=True)
+class Touchdown:
+    t_s: float
+    error_m: float  # horizontal, to the pad's centre
+    relative_speed_m_s: float  # horizontal, to the pad
+    vertical_speed_m_s: float  # the vehicle's relative to the pad as it touched (the last before it stopped)
+    how: str  # "the autopilot's landed state" or "descent stopped"
+
+
+@dataclass(slots=True)
+class Abort:
+    t_s: float
+    attempt: int
+    height_m: float
+    why: str
+
+
+@dataclass
+class Landing:
+    """One landing, from the moment the track hands over (``start``) to a touchdown or a failure."""
+
+    params: LandingParams = field(default_factory=LandingParams)
+    stage: Stage = Stage.APPROACH
+    attempt: int = 0  # descents begun
+    aborts: list[Abort] = field(default_factory=list)
+    touchdown: Touchdown | None = None
+    failure: str | None = None
+    h_ref_m: float = math.nan
+    _t_s: float | None = None
+    _since_s: float | None = None  # when the current condition (gate held, gate lost, still) began
+    _stage_t0_s: float = 0.0
+    _lost_xy: tuple[float, float] | None = None
+    pad_z_m: float = 0.0  # the pad's height, as last seen
+    _contact_vz: float = 0.0
+    disarmed: bool = False  # set by the flight once the vehicle shows itself disarmed
+
+    @property
+    def done(self) -> bool:
+        return self.stage in (Stage.TOUCHDOWN, Stage.FAILED)
+
+    def _go(self, stage: Stage, t_s: float) -> None:
+        self.stage, self._stage_t0_s, self._since_s = stage, t_s, None
+
+    def _held(self, cond: bool, t_s: float, for_s: float) -> bool:
+        """Has ``cond`` been true for ``for_s``? (one condition at a time per stage)"""
+        if not cond:
+            self._since_s = None
+            return False
+        if self._since_s is None:
+            self._since_s = t_s
+        return t_s - self._since_s >= for_s
+
+    def _abort(self, t_s: float, h_m: float, why: str) -> None:
+        self.aborts.append(Abort(t_s, self.attempt, h_m, why))
+        if self.attempt >= self.params.attempts:
+            self.failure = f"{why}; no landing attempt left ({self.attempt} of {self.params.attempts})"
+            self._go(Stage.FAILED, t_s)
+        else:
+            self._go(Stage.CLIMB, t_s)
+
+    def step(self, t_s: float, vehicle_enu_m: Vec3, vehicle_vel_enu_m_s: Vec3, pad_enu_m: Vec3 | None,
+             pad_vel_enu_m_s: Vec3, landed: bool = False) -> Guidance:
+        """One setpoint's worth: the vehicle as it shows itself, the pad (None: it stopped reporting),
+        and whether the autopilot says the vehicle is on the ground."""
+        p = self.params
+        if self._t_s is None:
+            self._stage_t0_s = t_s
+        dt = 0.0 if self._t_s is None else max(0.0, min(0.5, t_s - self._t_s))
+        self._t_s = t_s
+        if pad_enu_m is None or self.stage is Stage.PAD_LOST:
+            return self._pad_lost(t_s, dt, vehicle_enu_m)
+        h = vehicle_enu_m[2] - pad_enu_m[2]
+        if math.isnan(self.h_ref_m):
+            self.h_ref_m = h
+        self._lost_xy, self.pad_z_m = (vehicle_enu_m[0], vehicle_enu_m[1]), pad_enu_m[2]
+        err = math.hypot(vehicle_enu_m[0] - pad_enu_m[0], vehicle_enu_m[1] - pad_enu_m[1])
+        rel = math.hypot(vehicle_vel_enu_m_s[0] - pad_vel_enu_m_s[0], vehicle_vel_enu_m_s[1] - pad_vel_enu_m_s[1])
+        rel_vz = vehicle_vel_enu_m_s[2] - pad_vel_enu_m_s[2]
+        in_gate = err <= p.cone_m(h) and rel <= p.speed_m_s(h)
+        vz_ref = 0.0
+        if self.stage is Stage.APPROACH:
+            vz_ref = self._toward(p.approach_m, p.descent_m_s, dt)
+            at_height = abs(h - p.approach_m) <= p.at_height_m
+            if self._held(at_height and in_gate, t_s, p.settle_s):
+                self.attempt += 1
+                self._go(Stage.DESCEND, t_s)
+            elif t_s - self._stage_t0_s > p.approach_timeout_s:
+                self.failure = (f"no gate at the approach height for {p.approach_timeout_s:g} s: "
+                                f"{gate_text(err, rel, h, p)}")
+                self._go(Stage.FAILED, t_s)
+        elif self.stage is Stage.CLIMB:
+            vz_ref = self._toward(p.approach_m, p.climb_m_s, dt)
+            if h >= p.approach_m - p.at_height_m:
+                self._go(Stage.APPROACH, t_s)
+        elif self.stage is Stage.DESCEND:
+            if self._held(not in_gate, t_s, p.grace_s):
+                self._abort(t_s, h, f"the gate was lost at {max(0.0, h):.2f} m: {gate_text(err, rel, h, p)}")
+            else:
+                self.h_ref_m = max(self.h_ref_m - p.descent_m_s * dt, h - p.lead_m)
+                vz_ref = -p.descent_m_s
+                if h < p.commit_m:
+                    self._go(Stage.COMMITTED, t_s)
+        elif self.stage is Stage.COMMITTED:
+            if t_s - self._stage_t0_s > p.commit_m / p.final_m_s + 10.0:
+                self._abort(t_s, h, f"no touchdown {t_s - self._stage_t0_s:.0f} s after the commit height")
+            elif err > p.abort_fraction * p.pad_radius_m:
+                self._abort(t_s, h, f"off the pad at {max(0.0, h):.2f} m: {err:.2f} m from its centre "
+                                    f"(at most {p.abort_fraction * p.pad_radius_m:.2f} m)")
+            else:
+                self.h_ref_m, vz_ref = h, -p.final_m_s
+                # stopped while told to descend: the deck holds it (longer to be sure, when the pad's height
+                # says it is not down yet: the pad's estimate may be off by that much)
+                stopped = abs(rel_vz) <= p.still_m_s
+                if not stopped:
+                    self._contact_vz = rel_vz  # the vertical speed it last moved at: the one it touched down at
+                if landed or self._held(stopped, t_s, p.touchdown_s * (1.0 if h <= p.touchdown_m else 3.0)):
+                    how = "the autopilot's landed state" if landed else "descent stopped"
+                    self.touchdown = Touchdown(t_s, err, rel, self._contact_vz if not landed else min(
+                        rel_vz, self._contact_vz), how)
+                    self._go(Stage.TOUCHDOWN, t_s)
+        elif self.stage is Stage.TOUCHDOWN:  # until the disarm: still pressed onto the deck
+            self.h_ref_m, vz_ref = h, -p.final_m_s
+        z = pad_enu_m[2] + self.h_ref_m
+        return Guidance(self.stage, (pad_enu_m[0], pad_enu_m[1], z),
+                        (pad_vel_enu_m_s[0], pad_vel_enu_m_s[1], pad_vel_enu_m_s[2] + vz_ref),
+                        self.stage in (Stage.DESCEND, Stage.COMMITTED, Stage.TOUCHDOWN), True)
+
+    def _toward(self, h_goal_m: float, rate_m_s: float, dt: float) -> float:
+        """h_ref moved toward ``h_goal_m`` at ``rate_m_s``; its rate."""
+        step = max(-rate_m_s * dt, min(rate_m_s * dt, h_goal_m - self.h_ref_m))
+        self.h_ref_m += step
+        return step / dt if dt > 0 else 0.0
+
+    def _pad_lost(self, t_s: float, dt: float, vehicle_enu_m: Vec3) -> Guidance:
+        p = self.params
+        if self._lost_xy is None:  # never seen: nothing to climb above
+            self._lost_xy, self.pad_z_m = (vehicle_enu_m[0], vehicle_enu_m[1]), 0.0
+        if self.stage is not Stage.PAD_LOST and not self.done:
+            h = vehicle_enu_m[2] - self.pad_z_m
+            self.aborts.append(Abort(t_s, self.attempt, h, "the pad stopped reporting"))
+            self.h_ref_m = h if math.isnan(self.h_ref_m) else self.h_ref_m
+            self._go(Stage.PAD_LOST, t_s)
+        vz = 0.0
+        if self.stage is Stage.PAD_LOST:
+            vz = self._toward(max(p.approach_m, self.h_ref_m), p.climb_m_s, dt)
+            h = vehicle_enu_m[2] - self.pad_z_m
+            if h >= p.approach_m - p.at_height_m or t_s - self._stage_t0_s > p.approach_m / p.climb_m_s + 5.0:
+                self.failure = "the pad stopped reporting"
+                self._go(Stage.FAILED, t_s)
+        x, y = self._lost_xy
+        return Guidance(self.stage, (x, y, self.pad_z_m + self.h_ref_m), (0.0, 0.0, vz), False, False)
+
+    def summary(self) -> dict:
+        """The summary's ``landing`` object (JSON-ready)."""
+        td = self.touchdown
+        return {
+            "result": "landed" if td is not None else ("failed" if self.stage is Stage.FAILED else self.stage.value),
+            "attempts": self.attempt,
+            "aborts": [{"t_s": round(a.t_s, 3), "attempt": a.attempt, "height_m": round(a.height_m, 3),
+                        "why": a.why} for a in self.aborts],
+            "failure": self.failure,
+            "disarmed": self.disarmed,
+            "touchdown": None if td is None else {
+                "t_s": round(td.t_s, 3), "error_m": round(td.error_m, 4),
+                "relative_speed_m_s": round(td.relative_speed_m_s, 4),
+                "vertical_speed_m_s": round(td.vertical_speed_m_s, 4), "detected_by": td.how},
+        }
+
+
+def gate_text(err_m: float, rel_m_s: float, h_m: float, p: LandingParams) -> str:
+    """The gate's verdict in words: which of its two limits is broken, with both numbers."""
+    parts = []
+    if err_m > p.cone_m(h_m):
+        parts.append(f"{err_m:.2f} m from the pad's centre (at most {p.cone_m(h_m):.2f} m here)")
+    if rel_m_s > p.speed_m_s(h_m):
+        parts.append(f"{rel_m_s:.2f} m/s relative to it (at most {p.speed_m_s(h_m):.2f} m/s here)")
+    return " and ".join(parts) or f"{err_m:.2f} m and {rel_m_s:.2f} m/s (inside the gate)"

@@ -1,0 +1,103 @@
+"""Landings on ArduCopter SITL's own ship, judged by ArduPilot's simulator.
+
+For each ship speed and deck radius of issue 18's table (1 m/s with a 0.75 m
+deck, 3 m/s with 0.5 m), ``--runs`` cold boots of ArduCopter SITL instance 0
+with its ship (still until the vehicle is airborne, then set by PARAM_SET),
+each one apf-gcs flight with the defaults: ``--target mavlink:17 --end
+land-on-target --pad-radius DECK --duration 60``. Per landing:
+
+* **rides the deck**: after the disarm, for 10 s of vehicle time, the vehicle's
+  truth (SIM_STATE) keeps within the deck's radius of the ship's centre and
+  moves at the ship's speed (ArduPilot carries only a vehicle landed on it);
+* **touchdown error (truth)**: the median of that ride's distance from the
+  ship's centre: the simulator carries the vehicle rigidly, so it keeps the
+  offset it touched down at (the ship's beacon carried forward to each truth
+  sample: a few centimetres of its own error at 3 m/s);
+* **vertical speed at touchdown**: the summary's, the vehicle's own estimate
+  as it last moved before the deck stopped it;
+* **tracking**: the horizontal error of the vehicle's GLOBAL_POSITION_INT to the
+  ship's beacon interpolated to the same time_boot_ms (one SITL clock), from
+  20 s to 60 s of the track, from the flight's .tlog.
+
+    python benchmarks/studies/ship_landing.py [--runs 10] [--speedup 10] [--abort]
+
+``--abort`` adds the abort case: a ship that speeds up from 1 to 5 m/s once the
+vehicle is below 0.8 m in its descent.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+from apf_gcs.testing.procs import sitl_missing
+from apf_gcs.testing.ship import beacon_tracking, land_on_ship
+
+CASES = ((1.0, 0.75), (3.0, 0.5))
+TRACK_S = 60.0
+
+
+def track_start_s(csv_path: Path) -> float | None:
+    """The vehicle time (s) at which the track began: the log's first row, less its mission time."""
+    import csv
+
+    with csv_path.open() as fh:
+        row = next(csv.DictReader(fh), None)
+    return None if row is None else float(row["vehicle_time_ms"]) / 1000.0 - float(row["t_s"])
+
+
+def one(speed: float, deck: float, speedup: int, speed_later=None) -> dict:
+    with tempfile.TemporaryDirectory() as tmp:
+        rc, s, err, ride = land_on_ship(Path(tmp), speed, deck, speedup, duration_s=TRACK_S, speed_later=speed_later)
+        rms = mx = float("nan")
+        csv_path, tlog = Path(tmp) / "mavlink.csv", Path(tmp) / "flight.tlog"
+        if csv_path.exists() and tlog.exists() and (t0 := track_start_s(csv_path)) is not None:
+            rms, mx, _ = beacon_tracking(tlog, t0 + 20.0, t0 + TRACK_S)
+    return {"rc": rc, "reason": s.get("end_reason", err[-200:]), "landing": s.get("landing") or {}, "ride": ride,
+            "track_rms": rms, "track_max": mx}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--runs", type=int, default=10)
+    ap.add_argument("--speedup", type=int, default=10)
+    ap.add_argument("--abort", action="store_true")
+    a = ap.parse_args()
+    if (missing := sitl_missing("ardupilot")) is not None:
+        raise SystemExit(f"ship_landing: {missing}")
+    t_start = time.monotonic()
+    print("| ship speed | deck radius | landings that ride the deck | touchdown error, truth: median (max) [m] "
+          "| vertical speed at touchdown: median (fastest) [m/s] | attempts | tracking RMS (max) [m] |")
+    print("|---|---|---|---|---|---|---|")
+    for speed, deck in CASES:
+        runs = [one(speed, deck, a.speedup) for _ in range(a.runs)]
+        rode = [r for r in runs if r["ride"] is not None and r["ride"].on_deck(deck)]
+        offs = [r["ride"].median_offset_m for r in rode]
+        vz = [r["landing"]["touchdown"]["vertical_speed_m_s"] for r in runs if r["landing"].get("touchdown")]
+        tr = [r["track_rms"] for r in runs if r["track_rms"] == r["track_rms"]]
+        trm = [r["track_max"] for r in runs if r["track_max"] == r["track_max"]]
+        attempts = [r["landing"].get("attempts", 0) for r in runs]
+        print(f"| {speed:g} m/s | {deck:g} m | {len(rode)} of {len(runs)} | "
+              f"{statistics.median(offs) if offs else float('nan'):.3f} ({max(offs, default=float('nan')):.3f}) | "
+              f"{statistics.median(vz) if vz else float('nan'):.2f} ({min(vz, default=float('nan')):.2f}) | "
+              f"{max(attempts, default=0)} at most | "
+              f"{statistics.median(tr) if tr else float('nan'):.3f} ({max(trm, default=float('nan')):.3f}) |",
+              flush=True)
+        for r in runs:
+            if r not in rode:
+                print(f"  not on the deck: exit {r['rc']}: {r['reason']}; {r['ride']}")
+    if a.abort:
+        for k in range(max(1, a.runs // 2)):
+            r = one(1.0, 0.75, a.speedup, speed_later=(0.8, 5.0))
+            ride = r["ride"]
+            print(f"abort case {k + 1}: 1 -> 5 m/s below 0.8 m: exit {r['rc']}: {r['reason']}; aborts "
+                  f"{[x['why'] for x in r['landing'].get('aborts', [])]}; "
+                  f"{'rides the deck' if ride is not None and ride.on_deck(0.75) else 'no deck ride'} {ride}")
+    print(f"({time.monotonic() - t_start:.0f} s)")
+
+
+if __name__ == "__main__":
+    main()

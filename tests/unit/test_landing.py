@@ -1,0 +1,148 @@
+"""The landing on a moving pad (core.landing) as pure verdicts: a vehicle that follows its guidance
+onto a deck, gates lost and regained, a pad that stops reporting, the commit height."""
+
+import itertools
+import math
+
+import pytest
+
+from apf_gcs.core.landing import Landing, LandingParams, Stage
+
+DT = 0.05
+
+
+def fly(landing: Landing, pad_at, offset_at=lambda t: (0.0, 0.0), lost_at=lambda t: False, z0=1.5,
+        landed_below_m: float | None = None, until_s: float = 120.0):
+    """A vehicle that follows the guidance's height (a first-order climb rate loop) and sits ``offset_at(t)``
+    from where the guidance puts it horizontally; the deck (the pad's height) holds it up. Returns the stages
+    it went through and the guidance of each step."""
+    t, z, vz = 0.0, z0, 0.0
+    stages, log = [], []
+    x, y, _ = pad_at(0.0)[0]
+    on_pad = True
+    while t < until_s and not landing.done:
+        (px, py, pz), (pvx, pvy) = pad_at(t)
+        ox, oy = offset_at(t)
+        if on_pad:  # it tracks the pad perfectly, but for the offset
+            x, y = px + ox, py + oy
+        vx, vy = (pvx, pvy) if on_pad else (0.0, 0.0)
+        pad = None if lost_at(t) else (px, py, pz)
+        g = landing.step(t, (x, y, z), (vx, vy, vz), pad, (pvx, pvy, 0.0),
+                         landed=landed_below_m is not None and z <= pz + landed_below_m)
+        if not stages or stages[-1] is not g.stage:
+            stages.append(g.stage)
+        log.append((t, z, g))
+        vz = g.target_vel_enu_m_s[2] + 3.0 * (g.target_enu_m[2] - z)
+        z = max(pz, z + vz * DT)
+        if z == pz:
+            vz = 0.0
+        on_pad = g.track_pad
+        t += DT
+    return stages, log
+
+
+def moving_pad(speed=1.0):
+    return lambda t: ((speed * t, 0.0, 0.0), (speed, 0.0))
+
+
+def test_that_a_vehicle_that_follows_its_guidance_touches_down_on_the_pad_once_committed():
+    landing = Landing(LandingParams())
+    stages, log = fly(landing, moving_pad())
+    assert stages == [Stage.APPROACH, Stage.DESCEND, Stage.COMMITTED, Stage.TOUCHDOWN]
+    td = landing.touchdown
+    assert td is not None and td.how == "descent stopped" and td.error_m < 1e-9
+    assert landing.attempt == 1 and not landing.aborts
+    # the descent: at 0.5 m/s above the commit height, at 0.3 m/s below it; never faster
+    rates = [(b[1] - a[1]) / DT for a, b in itertools.pairwise(log)]
+    assert min(rates) > -0.5 * 1.25
+    committed = [g.target_vel_enu_m_s[2] for _, _, g in log if g.stage is Stage.COMMITTED]
+    assert committed and all(v == pytest.approx(-0.3) for v in committed[1:])  # (the first: the step that got there)
+    assert landing.summary()["result"] == "landed"
+
+
+def test_that_the_fence_floor_is_opened_only_over_the_pad_descending():
+    landing = Landing(LandingParams())
+    _, log = fly(landing, moving_pad())
+    for _, _, g in log:
+        assert g.floor_open == (g.stage in (Stage.DESCEND, Stage.COMMITTED, Stage.TOUCHDOWN))
+
+
+def test_that_the_autopilots_landed_state_is_a_touchdown_too():
+    landing = Landing(LandingParams())
+    fly(landing, moving_pad(), landed_below_m=0.05)
+    assert landing.touchdown is not None and landing.touchdown.how == "the autopilot's landed state"
+
+
+def test_that_a_gate_lost_in_the_descent_aborts_climbs_back_and_retries_until_no_attempt_is_left():
+    landing = Landing(LandingParams(attempts=2))
+    # the vehicle drifts 0.6 m off the pad whenever it is below a metre: the gate (0.15 m + 0.3 m per m) is lost
+    drift = {"on": False}
+
+    def offset(t):
+        return (0.6, 0.0) if drift["on"] else (0.0, 0.0)
+
+    def pad(t):
+        drift["on"] = bool(landing.stage is Stage.DESCEND and landing.h_ref_m < 1.0)
+        return moving_pad()(t)
+
+    stages, log = fly(landing, pad, offset)
+    assert stages == [Stage.APPROACH, Stage.DESCEND, Stage.CLIMB, Stage.APPROACH, Stage.DESCEND, Stage.FAILED]
+    assert [a.attempt for a in landing.aborts] == [1, 2]
+    assert all("the gate was lost" in a.why and "from the pad's centre" in a.why for a in landing.aborts)
+    assert landing.failure is not None and "no landing attempt left (2 of 2)" in landing.failure
+    assert landing.touchdown is None
+    first_climb = next(i for i, (_, _, g) in enumerate(log) if g.stage is Stage.CLIMB)
+    retry = next(i for i in range(first_climb, len(log)) if log[i][2].stage is Stage.APPROACH)
+    assert log[retry][1] >= 1.5 - 0.2 > log[first_climb][1]  # back up to the approach height before the retry
+
+
+def test_that_a_pad_that_stops_reporting_is_a_climb_in_place_and_a_failure():
+    landing = Landing(LandingParams())
+    stages, log = fly(landing, moving_pad(), lost_at=lambda t: t > 3.0)
+    assert stages[-2:] == [Stage.PAD_LOST, Stage.FAILED]
+    assert landing.failure == "the pad stopped reporting"
+    lost = [g for _, _, g in log if g.stage is Stage.PAD_LOST]
+    assert lost and all(not g.track_pad and not g.floor_open for g in lost)
+    assert all(g.target_vel_enu_m_s[:2] == (0.0, 0.0) for g in lost)  # held where the pad was last seen
+    assert max(z for _, z, _ in log) >= 1.5 - 0.25  # back up to about the approach height
+
+
+def test_that_below_the_commit_height_a_lost_gate_does_not_abort_but_leaving_the_pad_does():
+    p = LandingParams(pad_radius_m=0.5)
+    landing = Landing(p)
+    t0 = {"t": None}
+
+    def offset(t):  # 0.3 m off below the commit height: outside the cone there (0.15 + 0.3 h), on the deck still
+        if landing.stage is Stage.COMMITTED:
+            return (0.3, 0.0)
+        return (0.0, 0.0)
+
+    fly(landing, moving_pad(), offset)
+    assert landing.touchdown is not None and not landing.aborts
+
+    landing = Landing(p)
+
+    def far(t):  # 0.45 m off: beyond three quarters of the pad's radius
+        if landing.stage is Stage.COMMITTED:
+            t0["t"] = t0["t"] if t0["t"] is not None else t
+            return (0.45, 0.0)
+        return (0.0, 0.0)
+
+    fly(landing, moving_pad(), far, until_s=15.0)
+    assert landing.aborts and "off the pad" in landing.aborts[0].why
+    assert landing.touchdown is None
+
+
+def test_that_no_gate_at_the_approach_height_fails_after_its_timeout_naming_the_limit():
+    landing = Landing(LandingParams(approach_timeout_s=5.0))
+    fly(landing, moving_pad(), offset_at=lambda t: (2.0, 0.0))
+    assert landing.stage is Stage.FAILED and landing.attempt == 0
+    assert landing.failure is not None and "no gate at the approach height for 5 s" in landing.failure
+    assert "2.00 m from the pad's centre" in landing.failure
+
+
+@pytest.mark.parametrize("kw, words", [({"commit_m": 2.0}, "commit height"), ({"attempts": 0}, "attempts"),
+                                       ({"descent_m_s": 0.0}, "descent_m_s"), ({"cone_slope": math.nan}, "cone_slope")])
+def test_that_bad_landing_parameters_are_one_line_errors(kw, words):
+    with pytest.raises(ValueError, match=words):
+        LandingParams(**kw)
