@@ -21,7 +21,8 @@ Stages::
   pad's centre at most ``cone_base_m + cone_slope * h`` and the horizontal
   speed relative to the pad at most ``speed_base_m_s + speed_slope_1_s * h``.
   A descent goes on only inside it.
-* **The descent**: h_ref falls at ``descent_m_s``, never more than ``lead_m``
+* **The descent**: h_ref falls at ``descent_m_s`` (slowing in proportion to the
+  height below ``slow_below_m``, to ``final_m_s``), never more than ``lead_m``
   below the vehicle (so the law's vertical pull stays small and the descent
   rate is the reference's); from ``commit_m`` down, the vertical command is the
   pad's own climb rate minus ``final_m_s``, nothing else.
@@ -32,7 +33,7 @@ Stages::
   10 s after it would have.
 * **Touchdown**: the autopilot says it is on the ground, or the vehicle is
   within ``touchdown_m`` of the pad with its vertical speed relative to the pad
-  under ``still_m_s`` for ``touchdown_s`` (the descent has stopped; three times
+  under ``still_m_s`` for ``touchdown_s`` (the descent has stopped; twice
   as long when higher, since the pad's own height may be off by that much). An
   autopilot's own land detector may never fire on a moving deck (ArduCopter
   SITL's did not); this one does not need it.
@@ -75,6 +76,7 @@ class LandingParams:
     descent_m_s: float = 0.5
     final_m_s: float = 0.3  # the descent rate below commit_m, whatever the error
     commit_m: float = 0.3
+    slow_below_m: float = 1.0
     lead_m: float = 0.1
     cone_base_m: float = 0.15
     cone_slope: float = 0.3  # metres of error allowed per metre of height
@@ -85,7 +87,7 @@ class LandingParams:
     abort_fraction: float = 0.75
     touchdown_m: float = 0.12
     still_m_s: float = 0.15
-    touchdown_s: float = 0.3
+    touchdown_s: float = 0.2
     climb_m_s: float = 0.8
     approach_timeout_s: float = 30.0  # at the approach height without the gate: the landing fails
     at_height_m: float = 0.2  # "at the approach height": within this
@@ -94,7 +96,8 @@ class LandingParams:
         require_non_negative(self, tuple(f.name for f in fields(self) if f.name != "attempts"))
         if self.attempts < 1:
             raise ValueError(f"attempts must be at least 1, got {self.attempts!r}")
-        for name in ("approach_m", "pad_radius_m", "descent_m_s", "final_m_s", "climb_m_s", "commit_m"):
+        for name in ("approach_m", "pad_radius_m", "descent_m_s", "final_m_s", "climb_m_s", "commit_m",
+                     "slow_below_m"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
         if self.commit_m >= self.approach_m:
@@ -104,6 +107,11 @@ class LandingParams:
     def cone_m(self, h_m: float) -> float:
         """The horizontal error allowed at this height."""
         return self.cone_base_m + self.cone_slope * max(0.0, h_m)
+
+    def descent_rate_m_s(self, h_m: float) -> float:
+        """The descent's rate at this height: descent_m_s, slowing in proportion to the height below
+        slow_below_m, never below final_m_s (a height estimate that is off meets the ground slowly)."""
+        return max(self.final_m_s, min(self.descent_m_s, self.descent_m_s * h_m / self.slow_below_m))
 
     def speed_m_s(self, h_m: float) -> float:
         """The horizontal speed relative to the pad allowed at this height."""
@@ -155,6 +163,12 @@ class Landing:
     _lost_xy: tuple[float, float] | None = None
     pad_z_m: float = 0.0  # the pad's height, as last seen
     _contact_vz: float = 0.0
+    _was_moving: bool = False  # it has been descending in this descent
+    _stopped_since_s: float | None = None
+    _contact: tuple[float, float] | None = None  # (error, relative speed) as the stop began
+    _prev: tuple[float, float] = (0.0, 0.0)
+    _last_err: float = 0.0
+    _last_rel: float = 0.0
     disarmed: bool = False  # set by the flight once the vehicle shows itself disarmed
 
     @property
@@ -163,6 +177,8 @@ class Landing:
 
     def _go(self, stage: Stage, t_s: float) -> None:
         self.stage, self._stage_t0_s, self._since_s = stage, t_s, None
+        if stage not in (Stage.COMMITTED, Stage.TOUCHDOWN):  # a descent goes on into the committed stage
+            self._was_moving, self._stopped_since_s = False, None
 
     def _held(self, cond: bool, t_s: float, for_s: float) -> bool:
         """Has ``cond`` been true for ``for_s``? (one condition at a time per stage)"""
@@ -200,6 +216,8 @@ class Landing:
         rel = math.hypot(vehicle_vel_enu_m_s[0] - pad_vel_enu_m_s[0], vehicle_vel_enu_m_s[1] - pad_vel_enu_m_s[1])
         rel_vz = vehicle_vel_enu_m_s[2] - pad_vel_enu_m_s[2]
         in_gate = err <= p.cone_m(h) and rel <= p.speed_m_s(h)
+        self._prev, self._last_err, self._last_rel = (self._last_err, self._last_rel), err, rel
+        contact = self._stopped_since_s is not None  # a stop being confirmed: not a gate's matter any more
         vz_ref = 0.0
         if self.stage is Stage.APPROACH:
             vz_ref = self._toward(p.approach_m, p.descent_m_s, dt)
@@ -216,37 +234,58 @@ class Landing:
             if h >= p.approach_m - p.at_height_m:
                 self._go(Stage.APPROACH, t_s)
         elif self.stage is Stage.DESCEND:
-            if self._held(not in_gate, t_s, p.grace_s):
+            if self._touched(t_s, h, rel_vz, landed, p.descent_m_s):  # down early: the pad's height was off
+                self._touch(t_s, err, rel, rel_vz, landed)
+            elif self._held(not in_gate and not contact, t_s, p.grace_s):
                 self._abort(t_s, h, f"the gate was lost at {max(0.0, h):.2f} m: {gate_text(err, rel, h, p)}")
             else:
-                self.h_ref_m = max(self.h_ref_m - p.descent_m_s * dt, h - p.lead_m)
-                vz_ref = -p.descent_m_s
+                rate = p.descent_rate_m_s(h)
+                self.h_ref_m = max(self.h_ref_m - rate * dt, h - p.lead_m)
+                vz_ref = -rate
                 if h < p.commit_m:
                     self._go(Stage.COMMITTED, t_s)
         elif self.stage is Stage.COMMITTED:
-            if t_s - self._stage_t0_s > p.commit_m / p.final_m_s + 10.0:
+            if self._touched(t_s, h, rel_vz, landed, p.final_m_s):
+                self._touch(t_s, err, rel, rel_vz, landed)
+            elif t_s - self._stage_t0_s > p.commit_m / p.final_m_s + 10.0:
                 self._abort(t_s, h, f"no touchdown {t_s - self._stage_t0_s:.0f} s after the commit height")
-            elif err > p.abort_fraction * p.pad_radius_m:
+            elif err > p.abort_fraction * p.pad_radius_m and not contact:
                 self._abort(t_s, h, f"off the pad at {max(0.0, h):.2f} m: {err:.2f} m from its centre "
                                     f"(at most {p.abort_fraction * p.pad_radius_m:.2f} m)")
             else:
                 self.h_ref_m, vz_ref = h, -p.final_m_s
-                # stopped while told to descend: the deck holds it (longer to be sure, when the pad's height
-                # says it is not down yet: the pad's estimate may be off by that much)
-                stopped = abs(rel_vz) <= p.still_m_s
-                if not stopped:
-                    self._contact_vz = rel_vz  # the vertical speed it last moved at: the one it touched down at
-                if landed or self._held(stopped, t_s, p.touchdown_s * (1.0 if h <= p.touchdown_m else 3.0)):
-                    how = "the autopilot's landed state" if landed else "descent stopped"
-                    self.touchdown = Touchdown(t_s, err, rel, self._contact_vz if not landed else min(
-                        rel_vz, self._contact_vz), how)
-                    self._go(Stage.TOUCHDOWN, t_s)
         elif self.stage is Stage.TOUCHDOWN:  # until the disarm: still pressed onto the deck
             self.h_ref_m, vz_ref = h, -p.final_m_s
         z = pad_enu_m[2] + self.h_ref_m
         return Guidance(self.stage, (pad_enu_m[0], pad_enu_m[1], z),
                         (pad_vel_enu_m_s[0], pad_vel_enu_m_s[1], pad_vel_enu_m_s[2] + vz_ref),
                         self.stage in (Stage.DESCEND, Stage.COMMITTED, Stage.TOUCHDOWN), True)
+
+    def _touched(self, t_s: float, h_m: float, rel_vz: float, landed: bool, rate_m_s: float) -> bool:
+        """Touchdown: the autopilot says it is down, or a vehicle that was descending has stopped while told
+        to descend: something holds it up (longer to be sure when the pad's height says it is not down yet,
+        since the pad's or the vehicle's height estimate may be off by that much)."""
+        p = self.params
+        if rel_vz < -0.5 * rate_m_s:
+            self._was_moving = True
+        stopped = abs(rel_vz) <= p.still_m_s
+        if rel_vz < -p.still_m_s:
+            self._contact_vz = rel_vz  # the speed it last descended at: the one it touched down at (not a bounce)
+        if not (stopped and self._was_moving):
+            self._stopped_since_s = self._contact = None
+        elif self._stopped_since_s is None:
+            self._stopped_since_s = t_s
+            self._contact = self._prev  # the last moment in the air: where it touched, before a ground drags it
+        need_s = p.touchdown_s * (1.0 if h_m <= p.touchdown_m else 2.0)
+        return landed or (self._stopped_since_s is not None and t_s - self._stopped_since_s >= need_s)
+
+    def _touch(self, t_s: float, err: float, rel: float, rel_vz: float, landed: bool) -> None:
+        how = "the autopilot's landed state" if landed else "descent stopped"
+        if self._contact is not None and not landed:
+            err, rel = self._contact
+        vz = self._contact_vz if not landed else min(rel_vz, self._contact_vz)
+        self.touchdown = Touchdown(t_s, err, rel, vz, how)
+        self._go(Stage.TOUCHDOWN, t_s)
 
     def _toward(self, h_goal_m: float, rate_m_s: float, dt: float) -> float:
         """h_ref moved toward ``h_goal_m`` at ``rate_m_s``; its rate."""

@@ -218,6 +218,10 @@ class FakeVehicle:
                 self.vel[i] += self.attitude_accel[i] * dt
         if not self.armed:
             self.vel = [0.0, 0.0, min(0.0, self.vel[2])]
+        if self.deck is not None and self.pos[2] <= 0.0 and self.vel[2] <= 0.0:
+            (ce, cn), (ve, vn) = self.deck(self.t)
+            if math.hypot(self.pos[0] - ce, self.pos[1] - cn) <= self.deck_radius_m:
+                self.vel = [ve, vn, 0.0]  # carried (and reported as its velocity, as on a ship's deck)
         # the wind pushes what flies on our setpoints; the autopilot's own modes hold against it
         pushed = self.armed and self.pos[2] > 0.05 and self.mode == self.profile.mode_number(self.profile.tracking_mode)
         for i in range(3):
@@ -227,10 +231,7 @@ class FakeVehicle:
             descending = self.vel[2] < 0
             if self.vel[2] <= 0:  # on the ground it neither sinks nor slides
                 self.vel = [0.0, 0.0, 0.0]
-                if self.deck is not None:
-                    (ce, cn), (ve, vn) = self.deck(self.t)
-                    if math.hypot(self.pos[0] - ce, self.pos[1] - cn) <= self.deck_radius_m:
-                        self.vel = [ve, vn, 0.0]  # carried (reported as its velocity, as a ship's deck does)
+
             if descending and self.armed and landing:
                 self.armed = False  # touched down in LAND (or at the end of RTL): disarm
 

@@ -19,7 +19,11 @@ land-on-target --pad-radius DECK --duration 60``. Per landing:
   ship's beacon interpolated to the same time_boot_ms (one SITL clock), from
   20 s to 60 s of the track, from the flight's .tlog.
 
-    python benchmarks/studies/ship_landing.py [--runs 10] [--speedup 10] [--abort]
+PX4 SIH has no deck: ``--px4`` adds ``--runs`` landings on the virtual pad of
+``missions/pad.yaml`` (1 m/s), the touchdown error in PX4's estimate as the
+descent stopped.
+
+    python benchmarks/studies/ship_landing.py [--runs 10] [--speedup 10] [--abort] [--px4]
 
 ``--abort`` adds the abort case: a ship that speeds up from 1 to 5 m/s once the
 vehicle is below 0.8 m in its descent.
@@ -65,6 +69,7 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=10)
     ap.add_argument("--speedup", type=int, default=10)
     ap.add_argument("--abort", action="store_true")
+    ap.add_argument("--px4", action="store_true")
     a = ap.parse_args()
     if (missing := sitl_missing("ardupilot")) is not None:
         raise SystemExit(f"ship_landing: {missing}")
@@ -96,7 +101,33 @@ def main() -> None:
             print(f"abort case {k + 1}: 1 -> 5 m/s below 0.8 m: exit {r['rc']}: {r['reason']}; aborts "
                   f"{[x['why'] for x in r['landing'].get('aborts', [])]}; "
                   f"{'rides the deck' if ride is not None and ride.on_deck(0.75) else 'no deck ride'} {ride}")
+    if a.px4:
+        px4_pad(a.runs, a.speedup)
     print(f"({time.monotonic() - t_start:.0f} s)")
+
+
+def px4_pad(runs: int, speedup: int) -> None:
+    from apf_gcs.testing.procs import MISSION_DIR, finish, gcs
+    from apf_gcs.testing.sitl import flown
+
+    results = []
+    for _ in range(runs):
+        with tempfile.TemporaryDirectory() as tmp:
+            rc, s, err = flown("px4", speedup, 2, lambda sitl, tmp=tmp: finish(gcs(
+                "--connect", sitl.connect, "--sysid", str(sitl.sysid), "--mission", str(MISSION_DIR / "pad.yaml"),
+                "--end", "land-on-target", "--speedup", str(speedup), log_dir=Path(tmp)), timeout_s=300))
+        results.append((rc, s.get("end_reason", err[-200:]), (s.get("landing") or {})))
+    landed = [r for r in results if r[0] == 0 and r[2].get("result") == "landed"]
+    errs = [r[2]["touchdown"]["error_m"] for r in landed]
+    vz = [r[2]["touchdown"]["vertical_speed_m_s"] for r in landed]
+    print(f"PX4 SIH, virtual pad at 1 m/s (missions/pad.yaml): {len(landed)} of {len(results)} landed and disarmed; "
+          f"touchdown error (estimate) median {statistics.median(errs) if errs else float('nan'):.3f} m, max "
+          f"{max(errs, default=float('nan')):.3f} m; vertical speed median "
+          f"{statistics.median(vz) if vz else float('nan'):.2f} m/s, fastest {min(vz, default=float('nan')):.2f}; "
+          f"attempts at most {max((r[2].get('attempts', 0) for r in results), default=0)}", flush=True)
+    for r in results:
+        if r not in landed:
+            print(f"  PX4 not landed: exit {r[0]}: {r[1]}")
 
 
 if __name__ == "__main__":

@@ -7,9 +7,14 @@ simulator judges: a vehicle landed within the deck's radius rides the ship,
 one that missed stays behind. Instance 0 only: the ship's beacon is fixed to
 its SERIAL1."""
 
+import subprocess
+import sys
+
 import pytest
 
+from apf_gcs.testing.procs import MISSION_DIR, ROOT, finish, gcs
 from apf_gcs.testing.ship import land_on_ship
+from apf_gcs.testing.sitl import flown
 
 pytestmark = [pytest.mark.sitl, pytest.mark.integration]
 SPEEDUP = 10
@@ -25,3 +30,33 @@ def test_arducopter_lands_on_its_moving_ship_and_rides_the_deck(tmp_path, speed,
     assert landing["disarmed"] and summary["final_armed"] is False
     assert landing["touchdown"]["error_m"] < deck / 2, landing
     assert ride is not None and ride.on_deck(deck), ride  # ArduPilot's verdict: it rides the ship
+
+
+# PX4 SIH has no deck: its pad is virtual, a mission's (missions/pad.yaml: a robot's pad driving a 6 m
+# circle at 1 m/s at ground level) or the same pad streamed as an LPS feed by examples/lps_sender.py. It
+# touches down on the ground where the pad is, and is disarmed. The touchdown error is in PX4's estimate,
+# as the descent stopped (a static ground then drags the vehicle: the pad drives on).
+@pytest.mark.parametrize("source", ["mission", "lps"])
+def test_px4_lands_on_a_virtual_pad_moving_at_1_m_s_and_is_disarmed(tmp_path, source, need_sitl, udp_port):
+    need_sitl("px4")
+    target = ("--mission", str(MISSION_DIR / "pad.yaml")) if source == "mission" else (
+        "--target", f"lps:127.0.0.1:{udp_port}", "--duration", "30")
+    sender = None
+    if source == "lps":  # the pad's point in the sender's clock from now on, 30 samples/s of it
+        sender = subprocess.Popen([sys.executable, str(ROOT / "examples" / "lps_sender.py"),
+                                   "--port", str(udp_port), "--mission", str(MISSION_DIR / "pad.yaml"), "--speedup", str(SPEEDUP), "--rate", "30",
+                                   "--start-delay", "40", "--duration", "2000"])
+    try:
+        rc, summary, err = flown("px4", SPEEDUP, 2, lambda sitl: finish(gcs(
+            "--connect", sitl.connect, "--sysid", str(sitl.sysid), *target, "--end", "land-on-target",
+            "--speedup", str(SPEEDUP), log_dir=tmp_path), timeout_s=300))
+    finally:
+        if sender is not None:
+            sender.kill()
+            sender.wait()
+    assert rc == 0, err
+    landing = summary["landing"]
+    assert summary["end_reason"] == "landed on the target" and landing["result"] == "landed", landing
+    assert landing["disarmed"] and summary["final_armed"] is False
+    assert landing["touchdown"]["error_m"] <= 0.25, landing  # the goal is 0.15 m: benchmarks/studies/
+    assert -0.6 <= landing["touchdown"]["vertical_speed_m_s"] < 0.0, landing

@@ -52,7 +52,7 @@ def test_that_a_vehicle_that_follows_its_guidance_touches_down_on_the_pad_once_c
     td = landing.touchdown
     assert td is not None and td.how == "descent stopped" and td.error_m < 1e-9
     assert landing.attempt == 1 and not landing.aborts
-    # the descent: at 0.5 m/s above the commit height, at 0.3 m/s below it; never faster
+    # the descent: at 0.5 m/s, slowing below 1 m to 0.3 m/s at the commit height and below; never faster
     rates = [(b[1] - a[1]) / DT for a, b in itertools.pairwise(log)]
     assert min(rates) > -0.5 * 1.25
     committed = [g.target_vel_enu_m_s[2] for _, _, g in log if g.stage is Stage.COMMITTED]
