@@ -28,6 +28,7 @@ from apf_gcs.mavlink.peers import DatagramPeers, count_refusal, enable_signing
 from apf_gcs.mavlink.stations import Stations
 
 from .params import ParamServer
+from .ship import Ship
 from .telemetry import Home, Telemetry
 from .vehicle import Landed, Result, Vehicle
 
@@ -69,6 +70,7 @@ class Bridge:
         self.stations = stations  # --out: ground stations that get a copy of everything sent, and are obeyed
         self.stopping = False
         self.param_server = ParamServer(self)
+        self.ship = Ship(vehicle, home)  # SIM_SHIP_ENABLE: a moving deck with its beacon
         # built once: on_<type> for what comes in, the bridge's own and its parameter server's
         self._handlers = {name[3:].upper(): getattr(obj, name) for obj in (self, self.param_server)
                           for name in dir(obj) if name.startswith("on_")}
@@ -87,6 +89,7 @@ class Bridge:
         if self.stations is not None:
             stations = self.stations
             self.mav.set_send_callback(lambda msg, *_args, **_kw: stations.copy(msg.get_msgbuf()))
+        self.ship.open(self.conn, self.mav.signing if self.signing_key is not None else None)
 
     def close(self) -> None:
         if self.conn is not None:
@@ -116,6 +119,7 @@ class Bridge:
             for _ in range(due):
                 if (text := self.vehicle.step()) is not None:
                     self.statustext(text, mavlink.MAV_SEVERITY_INFO)
+                self.ship.step(dt)
                 k += 1
                 self.telemetry.send_due()
             self.drain()
@@ -338,5 +342,7 @@ def summary(bridge: Bridge) -> dict:
     v = bridge.vehicle
     link = dict(bridge.peers.stats) if bridge.peers is not None else {}
     stations = {f"stations_{k}": n for k, n in bridge.stations.stats.items()} if bridge.stations else {}
+    ship = bridge.ship
     return {"sim_time_s": round(v.t_s, 3), **link, **stations, **dict(bridge.stats), **v.counters,
-            "mode": v.mode.name, "armed": v.armed, "landed": Landed(v.landed).name}
+            "mode": v.mode.name, "armed": v.armed, "landed": Landed(v.landed).name,
+            **({"ship": ship.report()} if ship.enabled else {})}

@@ -121,7 +121,8 @@ class Reports:
 
     @property
     def velocity_enu_m_s(self) -> tuple[float, float, float]:
-        return self.body.velocity_enu_m_s
+        carried = getattr(self, "carried_velocity_enu_m_s", None)  # on a moving deck (sim/ship.py)
+        return carried if carried is not None else self.body.velocity_enu_m_s
 
     @property
     def yaw_enu_rad(self) -> float:
@@ -193,6 +194,7 @@ class Vehicle(Reports):
                          "offboard_failsafes": 0, "mode_reverts": 0}
         self._stream_rx_s: deque[float] = deque(maxlen=3)  # when the newest setpoints came
         self.trajectory = None  # a mission the vehicle flies by itself (a moving-target stand-in)
+        self.carried_velocity_enu_m_s: tuple[float, float, float] | None = None  # by a ship's deck
         self._roll_gain_rad = self.body.roll_rad_per_cmd  # rad of tilt per unit command
         self._pitch_gain_rad = self.body.pitch_rad_per_cmd
         self._gains = onboard.GAINS

@@ -40,7 +40,9 @@ Stages::
 * **An abort** climbs back to the approach height and tries again, up to
   ``attempts`` descents in all. A pad that stops reporting is no pad to land
   on: the vehicle climbs in place to the approach height above where the pad
-  was, and the landing fails (the flight then holds).
+  was, and the landing fails (the flight then holds). For a landing the pad
+  is lost once its newest measurement is ``pad_max_age_s`` old, long before
+  the track's own target timeout: nobody lands on where a pad was.
 
 Below the fence's floor (apf-gcs's own, 0.2 m by default) only while
 ``floor_open``: descending or committed, so inside the gate, over the pad.
@@ -90,6 +92,7 @@ class LandingParams:
     touchdown_s: float = 0.2
     climb_m_s: float = 0.8
     approach_timeout_s: float = 30.0  # at the approach height without the gate: the landing fails
+    pad_max_age_s: float = 0.6  # a pad measured longer ago than this is no pad to land on (a 5 Hz beacon: 3 of them)
     at_height_m: float = 0.2  # "at the approach height": within this
 
     def __post_init__(self) -> None:

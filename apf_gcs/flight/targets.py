@@ -48,6 +48,7 @@ MAX_SPEED_M_S = 30.0
 class TargetSample:
     position_enu_m: Vec3
     velocity_enu_m_s: Vec3
+    age_s: float = 0.0  # how far the newest measurement was carried forward (the feed's seconds; a mission: 0)
 
 
 class MissionTarget:
@@ -110,7 +111,7 @@ class Offset:
         if s is None:
             return None
         p, o = s.position_enu_m, self.offset_enu_m
-        return TargetSample((p[0] + o[0], p[1] + o[1], p[2] + o[2]), s.velocity_enu_m_s)
+        return TargetSample((p[0] + o[0], p[1] + o[1], p[2] + o[2]), s.velocity_enu_m_s, s.age_s)
 
     @property
     def lookahead(self):
@@ -207,7 +208,8 @@ class _FeedTarget:
             return None
         p, v = self.est.p, self.est.velocity
         age = min(self.PREDICT_MAX_S, max(0.0, now_mono_s - self.last_rx_mono_s) * self.clock_rate)
-        return TargetSample((p[0] + v[0] * age, p[1] + v[1] * age, p[2] + v[2] * age), v)
+        return TargetSample((p[0] + v[0] * age, p[1] + v[1] * age, p[2] + v[2] * age), v,
+                            max(0.0, now_mono_s - self.last_rx_mono_s) * self.clock_rate)
 
 
 class LpsTarget(_FeedTarget):

@@ -89,18 +89,19 @@ class ShipJudge:
 
 
 def land_on_ship(log_dir: Path, speed_m_s: float, deck_m: float, speedup: float, *flags: str,
-                 duration_s: float = 30.0, speed_later: tuple[float, float] | None = None):
+                 duration_s: float = 30.0, below: tuple[float, dict[str, float]] | None = None):
     """One cold boot of ArduCopter SITL instance 0 with its ship, still until the vehicle is airborne
     (then ``speed_m_s``), and one apf-gcs flight that follows the ship's beacon for ``duration_s`` and
-    lands on it. ``speed_later``: (a height, a new ship speed) set once the vehicle is below that height
-    above home (a ship that speeds up during the descent). Returns (exit code, summary, stderr,
-    the ride after it, or None when it did not land)."""
+    lands on it. ``below``: (a height, parameters) set once the vehicle is below that height above home
+    (a ship that speeds up in the descent: SIM_SHIP_SPEED; a beacon that stops: SIM_SHIP_ENABLE 0).
+    Returns (exit code, summary, stderr, the ride after it, or None when it did not land)."""
     params = {**SHIP_PARAMS, "SIM_SHIP_DSIZE": deck_m}
     with start("ardupilot", int(speedup), 0, observer=True, params=params) as sitl:
         obs = Observer(sitl.observer_url, also=(SHIP_SYSID,))
         try:
             obs.wait(lambda o: "HEARTBEAT" in o.last, 30, "a heartbeat")
             judge = ShipJudge(obs, speedup)
+            obs.request("GLOBAL_POSITION_INT", 20)  # the height that ``below`` waits for, at the truth's rate
             flight = gcs("--connect", sitl.connect, "--target", f"mavlink:{SHIP_SYSID}", "--end", "land-on-target",
                          "--pad-radius", str(deck_m), "--duration", str(duration_s), "--speedup", str(speedup),
                          *flags, log_dir=log_dir)
@@ -108,11 +109,13 @@ def land_on_ship(log_dir: Path, speed_m_s: float, deck_m: float, speedup: float,
                 o.armed and o.last.get("GLOBAL_POSITION_INT") is not None
                 and o.last["GLOBAL_POSITION_INT"].relative_alt > 1000), 300, "the vehicle airborne")
             judge.set_speed(speed_m_s)
-            if speed_later is not None:  # once the vehicle is down to this height (the descent), a new speed
-                below_mm, later = speed_later[0] * 1000.0, speed_later[1]
-                obs.wait(lambda o: flight.poll() is not None or o.last["GLOBAL_POSITION_INT"].relative_alt < below_mm,
-                         600, f"the vehicle below {speed_later[0]:g} m")
-                judge.set_speed(later)
+            if below is not None:  # once the vehicle is down to this height (the descent): these parameters
+                height_m, params = below
+                obs.wait(lambda o: flight.poll() is not None
+                         or o.last["GLOBAL_POSITION_INT"].relative_alt < height_m * 1000.0,
+                         600, f"the vehicle below {height_m:g} m")
+                for name, value in params.items():
+                    obs.set_param(name, value)
             rc, summary, err = finish(flight, timeout_s=600)
             ride = judge.ride(10) if rc == 0 else None
         finally:
@@ -121,31 +124,33 @@ def land_on_ship(log_dir: Path, speed_m_s: float, deck_m: float, speedup: float,
 
 
 def beacon_tracking(tlog: Path, from_s: float, to_s: float, vehicle_sysid: int = 1) -> tuple[float, float, int]:
-    """The horizontal error of the vehicle's GLOBAL_POSITION_INT to the ship's beacon interpolated to the same
-    time_boot_ms (one clock: SITL's), over [from_s, to_s] after the first beacon in the log: (RMS, max, n)."""
+    """The horizontal error of the vehicle's LOCAL_POSITION_NED to the ship's beacon interpolated to the same
+    time_boot_ms (one clock: SITL's) and put in the local frame about the vehicle's HOME_POSITION, over
+    [from_s, to_s] of vehicle time: (RMS, max, n). What apf-gcs saw, judged against what the ship sent."""
     ship: list[tuple[float, float, float]] = []
     vehicle: list[tuple[float, float, float]] = []
+    home = None
     for m in tlog_messages(tlog):
-        if m.get_type() != "GLOBAL_POSITION_INT":
-            continue
-        row = (m.time_boot_ms / 1000.0, m.lat / 1e7, m.lon / 1e7)
-        if m.get_srcSystem() == SHIP_SYSID:
-            ship.append(row)
-        elif m.get_srcSystem() == vehicle_sysid:
-            vehicle.append(row)
-    if len(ship) < 2:
+        kind, src = m.get_type(), m.get_srcSystem()
+        if kind == "GLOBAL_POSITION_INT" and src == SHIP_SYSID:
+            ship.append((m.time_boot_ms / 1000.0, m.lat / 1e7, m.lon / 1e7))
+        elif kind == "LOCAL_POSITION_NED" and src == vehicle_sysid:
+            vehicle.append((m.time_boot_ms / 1000.0, m.x, m.y))
+        elif kind == "HOME_POSITION" and src == vehicle_sysid:
+            home = (m.latitude / 1e7, m.longitude / 1e7)
+    if len(ship) < 2 or home is None:
         return math.nan, math.nan, 0
     ship.sort()
     times = [r[0] for r in ship]
     errs = []
-    for t, lat, lon in vehicle:
+    for t, n_m, e_m in vehicle:
         if not (from_s <= t <= to_s) or not times[0] <= t <= times[-1]:
             continue
         i = min(max(bisect.bisect_right(times, t) - 1, 0), len(ship) - 2)
         (t0, la0, lo0), (t1, la1, lo1) = ship[i], ship[i + 1]
         a = (t - t0) / (t1 - t0) if t1 > t0 else 0.0
-        n, e, _ = geodetic_to_ned(lat, lon, 0.0, la0 + a * (la1 - la0), lo0 + a * (lo1 - lo0), 0.0)
-        errs.append(math.hypot(n, e))
+        sn, se, _ = geodetic_to_ned(la0 + a * (la1 - la0), lo0 + a * (lo1 - lo0), 0.0, home[0], home[1], 0.0)
+        errs.append(math.hypot(n_m - sn, e_m - se))
     if not errs:
         return math.nan, math.nan, 0
     return math.sqrt(sum(x * x for x in errs) / len(errs)), max(errs), len(errs)

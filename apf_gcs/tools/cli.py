@@ -18,6 +18,31 @@ from apf_gcs.core.errors import ApfError
 
 
 # --- simulate ------------------------------------------------------------------
+def simulate_landing(traj, opts) -> int:
+    """``simulate --end land-on-target``: one offline landing on the mission's point; exit 10 if none."""
+    from .landing_sim import LandingCase, land_offline
+
+    d = opts.disturbances
+    if opts.model != "rigid-body":
+        print("apf-gcs: note: a landing flies the rigid-body multirotor (the AR Drone model has no ground)",
+              file=sys.stderr)
+    case = LandingCase(wind_m_s=d.wind_m_s, wind_from_deg=d.wind_from_deg, gust_m_s=d.gust_m_s,
+                       pad_noise_m=d.target_noise_m, latency_s=opts.pad_latency_s, track_s=opts.land_after_s,
+                       seed=int(d.disturbance_seed))
+    run = land_offline(traj, case, opts.landing.params(), law=opts.law.name("preview"),
+                       control_period_s=opts.control_period_s, model_step_s=opts.model_step_s,
+                       law_params=opts.law.params())
+    doc = {"mission": traj.name, "landing": run.as_dict()}
+    if opts.json:
+        print(json.dumps(doc, allow_nan=False, default=str))
+    else:
+        how = (f"touched down {run.error_m:.3f} m from the pad's centre at {-run.vertical_speed_m_s:.2f} m/s"
+               if run.error_m == run.error_m else "no touchdown")
+        print(f"{traj.name}: landing {run.result} after {run.attempts} attempt(s): {how}"
+              + (f"; {run.failure}" if run.failure else ""))
+    return 0 if run.landed else 10
+
+
 
 def cmd_simulate(argv: list[str]) -> int:
     from apf_gcs import __version__
@@ -38,6 +63,8 @@ def cmd_simulate(argv: list[str]) -> int:
         print(f"apf-gcs: note: {note}", file=sys.stderr)
     assert opts.mission is not None  # a positional argument: argparse asked for it
     traj = load_mission(opts.mission)
+    if opts.end_action == "land-on-target":
+        return simulate_landing(traj, opts)
     res = simulate_options(traj, opts)
     if opts.output is None:
         print("apf-gcs: note: output attitude, the paper's (a flight's default is velocity: --output)",

@@ -352,8 +352,8 @@ class FlyOptions:
 
 # --- apf-gcs simulate and tune -------------------------------------------------------------
 @dataclass(frozen=True)
-class SimulateOptions:
-    """``apf-gcs simulate MISSION``: one offline run."""
+class OfflineOptions:
+    """What an offline run of a mission takes (``simulate``, ``tune``)."""
 
     mission: Path | None = option(None, None, "mission YAML file, or a packaged mission's name (apf-gcs missions)",
                                   parse=Path)
@@ -374,7 +374,23 @@ class SimulateOptions:
 
 
 @dataclass(frozen=True)
-class TuneOptions(SimulateOptions):
+class SimulateOptions(OfflineOptions):
+    """``apf-gcs simulate MISSION``: one offline run, or a landing on the mission's point."""
+
+    end_action: str = option("--end", "none", "land-on-target: track the mission's point (the pad, which carries "
+                             "what touches down on it) for --land-after, then land on it, with the rigid-body "
+                             "model and the flight's landing (docs/landing.md); exit 10 if it does not land",
+                             choices=("none", "land-on-target"))
+    land_after_s: float = option("--land-after", 20.0, "with --end land-on-target: the track before the landing",
+                                 parse=number(), unit="s")
+    pad_latency_s: float = option("--pad-latency", 0.0, "with --end land-on-target: how late the pad's samples "
+                                  "arrive (a feed's latency; the pad is then a feed sampled at 20 Hz, its noise "
+                                  "--target-noise)", parse=in_range(0.0, 2.0, "s"), unit="s")
+    landing: LandingOptions = group(LandingOptions, "landing on the target")
+
+
+@dataclass(frozen=True)
+class TuneOptions(OfflineOptions):
     """``apf-gcs tune MISSION``: the law's parameters that minimise a metric offline."""
 
     metric: str = option("--metric", "rms", "what to minimise: rms or p95 of the 3-D error, or peak horizontal "

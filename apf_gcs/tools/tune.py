@@ -35,7 +35,7 @@ from apf_gcs.core import options
 from apf_gcs.core.errors import ConfigError
 from apf_gcs.core.mission import Trajectory, load_mission
 
-from .config import SimulateOptions, TuneOptions, elsewhere
+from .config import OfflineOptions, TuneOptions, elsewhere
 from .offline import simulate_options
 
 METRICS = {"rms": "rms_error_m", "p95": "p95_error_m", "peak": "max_horizontal_error_m"}
@@ -63,12 +63,12 @@ class Problem:
     """What every run needs (picklable: it travels to the workers)."""
 
     traj: Trajectory
-    opts: SimulateOptions  # the configuration, the searched keys overwritten per run
+    opts: OfflineOptions  # the configuration, the searched keys overwritten per run
     dims: tuple[Dim, ...]
     metric: str  # a Metrics field
 
 
-def problem_of(traj: Trajectory, opts: SimulateOptions, metric: str) -> Problem:
+def problem_of(traj: Trajectory, opts: OfflineOptions, metric: str) -> Problem:
     """The problem of a configuration (its disturbances included: each run replaces their seed): its
     law's space, the law's own K_v made explicit, and every starting value inside the bounds (one
     outside starts at the nearest bound)."""
@@ -103,14 +103,15 @@ class LocalPool:
         self.workers = workers
         self._pool = ProcessPoolExecutor(workers) if workers > 1 else None
 
-    def map(self, jobs: list, progress: Callable[[], None]) -> list[float]:
+    def map(self, jobs: list, progress: Callable[[], None], fn: Callable = _run_job) -> list:
+        """``fn(job)`` of every job (a module-level function: it goes to other processes), in order."""
         if self._pool is None:
             out = []
             for job in jobs:
-                out.append(_run_job(job))
+                out.append(fn(job))
                 progress()
             return out
-        futures = [self._pool.submit(_run_job, job) for job in jobs]
+        futures = [self._pool.submit(fn, job) for job in jobs]
         for f in futures:
             f.add_done_callback(lambda _: progress())
         return [f.result() for f in futures]
@@ -134,13 +135,13 @@ class DaskPool:
             raise ConfigError(f"--dask {address}: cannot reach the scheduler: {exc}") from None
         self.workers = max(1, len(self.client.scheduler_info().get("workers", {})))
 
-    def map(self, jobs: list, progress: Callable[[], None]) -> list[float]:
+    def map(self, jobs: list, progress: Callable[[], None], fn: Callable = _run_job) -> list:
         from distributed import as_completed
 
-        futures = self.client.map(_run_job, jobs, pure=False)
+        futures = self.client.map(fn, jobs, pure=False)
         for _ in as_completed(futures):
             progress()
-        return [float(r) for r in self.client.gather(futures)]
+        return list(self.client.gather(futures))
 
     def close(self) -> None:
         self.client.close()

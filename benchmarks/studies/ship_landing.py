@@ -25,8 +25,9 @@ descent stopped.
 
     python benchmarks/studies/ship_landing.py [--runs 10] [--speedup 10] [--abort] [--px4]
 
-``--abort`` adds the abort case: a ship that speeds up from 1 to 5 m/s once the
-vehicle is below 0.8 m in its descent.
+``--abort`` adds the abort cases, once the vehicle is below 0.8 m in its
+descent: a ship that speeds up from 1 to 5 m/s, and a beacon that stops
+(SIM_SHIP_ENABLE 0: ArduPilot's ship then neither reports nor carries).
 """
 
 from __future__ import annotations
@@ -53,9 +54,9 @@ def track_start_s(csv_path: Path) -> float | None:
     return None if row is None else float(row["vehicle_time_ms"]) / 1000.0 - float(row["t_s"])
 
 
-def one(speed: float, deck: float, speedup: int, speed_later=None) -> dict:
+def one(speed: float, deck: float, speedup: int, below=None) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
-        rc, s, err, ride = land_on_ship(Path(tmp), speed, deck, speedup, duration_s=TRACK_S, speed_later=speed_later)
+        rc, s, err, ride = land_on_ship(Path(tmp), speed, deck, speedup, duration_s=TRACK_S, below=below)
         rms = mx = float("nan")
         csv_path, tlog = Path(tmp) / "mavlink.csv", Path(tmp) / "flight.tlog"
         if csv_path.exists() and tlog.exists() and (t0 := track_start_s(csv_path)) is not None:
@@ -95,12 +96,15 @@ def main() -> None:
             if r not in rode:
                 print(f"  not on the deck: exit {r['rc']}: {r['reason']}; {r['ride']}")
     if a.abort:
-        for k in range(max(1, a.runs // 2)):
-            r = one(1.0, 0.75, a.speedup, speed_later=(0.8, 5.0))
-            ride = r["ride"]
-            print(f"abort case {k + 1}: 1 -> 5 m/s below 0.8 m: exit {r['rc']}: {r['reason']}; aborts "
-                  f"{[x['why'] for x in r['landing'].get('aborts', [])]}; "
-                  f"{'rides the deck' if ride is not None and ride.on_deck(0.75) else 'no deck ride'} {ride}")
+        cases = (("the ship speeds up from 1 to 5 m/s below 0.8 m", (0.8, {"SIM_SHIP_SPEED": 5.0})),
+                 ("the beacon stops below 1 m", (1.0, {"SIM_SHIP_ENABLE": 0.0})))
+        for what, params in cases:
+            for k in range(max(1, a.runs // 2)):
+                r = one(1.0, 0.75, a.speedup, below=params)
+                ride = r["ride"]
+                print(f"{what}, {k + 1}: exit {r['rc']}: {r['reason']}; aborts "
+                      f"{[x['why'] for x in r['landing'].get('aborts', [])]}; "
+                      f"{'rides the deck' if ride is not None and ride.on_deck(0.75) else 'no deck ride'}", flush=True)
     if a.px4:
         px4_pad(a.runs, a.speedup)
     print(f"({time.monotonic() - t_start:.0f} s)")

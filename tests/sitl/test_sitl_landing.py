@@ -44,8 +44,8 @@ def test_px4_lands_on_a_virtual_pad_moving_at_1_m_s_and_is_disarmed(tmp_path, so
     sender = None
     if source == "lps":  # the pad's point in the sender's clock from now on, 30 samples/s of it
         sender = subprocess.Popen([sys.executable, str(ROOT / "examples" / "lps_sender.py"),
-                                   "--port", str(udp_port), "--mission", str(MISSION_DIR / "pad.yaml"), "--speedup", str(SPEEDUP), "--rate", "30",
-                                   "--start-delay", "40", "--duration", "2000"])
+                                   "--port", str(udp_port), "--mission", str(MISSION_DIR / "pad.yaml"),
+                                   "--speedup", str(SPEEDUP), "--rate", "30", "--duration", "2000"])
     try:
         rc, summary, err = flown("px4", SPEEDUP, 2, lambda sitl: finish(gcs(
             "--connect", sitl.connect, "--sysid", str(sitl.sysid), *target, "--end", "land-on-target",
@@ -60,3 +60,15 @@ def test_px4_lands_on_a_virtual_pad_moving_at_1_m_s_and_is_disarmed(tmp_path, so
     assert landing["disarmed"] and summary["final_armed"] is False
     assert landing["touchdown"]["error_m"] <= 0.25, landing  # the goal is 0.15 m: benchmarks/studies/
     assert -0.6 <= landing["touchdown"]["vertical_speed_m_s"] < 0.0, landing
+
+
+def test_arducopter_whose_ship_stops_reporting_in_the_descent_climbs_back_and_holds(tmp_path, need_sitl):
+    # SIM_SHIP_ENABLE 0 once the vehicle is below 1 m: the ship's beacon stops. No pad, no landing: it climbs
+    # back to the approach height where it was, and holds there in BRAKE (exit 10, the landing's reason)
+    need_sitl("ardupilot")
+    rc, summary, err, _ = land_on_ship(tmp_path, 1.0, 0.75, SPEEDUP, below=(1.0, {"SIM_SHIP_ENABLE": 0.0}))
+    assert rc == 10, err
+    assert summary["end_reason"] == "landing aborted: the pad stopped reporting", summary["end_reason"]
+    landing = summary["landing"]
+    assert landing["touchdown"] is None and landing["aborts"][-1]["why"] == "the pad stopped reporting"
+    assert (summary["final_mode"], summary["final_armed"]) == ("BRAKE", True)

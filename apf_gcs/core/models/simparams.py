@@ -46,6 +46,13 @@ def default_params() -> dict[str, Param]:
                             "climb rate (1500 +- 100 holds); ArduCopter SITL's rests at 1000, so they descend"),
         "PILOT_SPD_M_S": Param(2.5, 0.1, 5.0, "the stick's largest climb or descent rate (PILOT_SPEED_UP), m/s"),
         "RTL_ALT_M": Param(3.0, 0.0, 100.0, "RTL: the altitude it returns home at (at least the current one), m"),
+        # a moving landing platform, as ArduPilot SITL's ship simulator (its SIM_SHIP_*; sim/ship.py)
+        "SIM_SHIP_ENABLE": Param(0.0, 0.0, 1.0, "1: a ship sails from home, with a beacon and a deck"),
+        "SIM_SHIP_SPEED": Param(3.0, 0.0, 20.0, "the ship's speed (it accelerates at most 3 m/s^2), m/s"),
+        "SIM_SHIP_PSIZE": Param(1000.0, 1.0, 1e5, "the diameter of the circle it sails (clockwise from north), m"),
+        "SIM_SHIP_SYSID": Param(17.0, 1.0, 255.0, "the beacon's system id (its component: 34, MAV_COMP_ID_USER10)"),
+        "SIM_SHIP_DSIZE": Param(10.0, 0.05, 100.0, "the deck's radius: a vehicle landed this close to the ship's "
+                                "centre moves with it, m"),
     }
 
 

@@ -65,6 +65,9 @@ class LandOnTarget(Step):
         assert f.v.position_enu_m is not None and f.track_t0_ms is not None
         t_s = t_ms / 1000.0
         pad = f.pad.sample(t_s, now)
+        if pad is not None and pad.age_s > f.cfg.landing.pad_max_age_s:
+            f.stats["landing_pad_stale"] += 1
+            pad = None  # no landing on where the pad was: it is lost for the landing
         g = self.landing.step(t_s, f.v.position_enu_m, f.v.velocity_enu_m_s,
                               pad.position_enu_m if pad is not None else None,
                               pad.velocity_enu_m_s if pad is not None else (0.0, 0.0, 0.0),
