@@ -28,8 +28,11 @@ Stages::
   pad's own climb rate minus ``final_m_s``, nothing else.
 * **Committed** below ``commit_m``: a lost gate no longer aborts (a last
   centimetre of error is not worth a climb), but an error beyond
-  ``abort_fraction * pad_radius_m`` still does: nobody touches down off the
-  pad on purpose; so does a committed descent that has not touched down
+  ``abort_fraction * pad_radius_m``, or a horizontal speed relative to the pad
+  above ``touchdown_speed_m_s``, still does: nobody touches down off the pad
+  on purpose, nor skids onto it (a pad that speeds up under the vehicle); a
+  touchdown that happens off the pad all the same is reported as one, never
+  as a landing; so does a committed descent that has not touched down
   10 s after it would have.
 * **Touchdown**: the autopilot says it is on the ground, or the vehicle is
   within ``touchdown_m`` of the pad with its vertical speed relative to the pad
@@ -87,6 +90,7 @@ class LandingParams:
     settle_s: float = 1.0  # the gate held this long at the approach height before each descent
     grace_s: float = 0.4  # a gate lost this long is an abort (one outlier is not)
     abort_fraction: float = 0.75
+    touchdown_speed_m_s: float = 0.6  # a committed descent faster than this relative to the pad aborts
     touchdown_m: float = 0.12
     still_m_s: float = 0.15
     touchdown_s: float = 0.2
@@ -220,7 +224,6 @@ class Landing:
         rel_vz = vehicle_vel_enu_m_s[2] - pad_vel_enu_m_s[2]
         in_gate = err <= p.cone_m(h) and rel <= p.speed_m_s(h)
         self._prev, self._last_err, self._last_rel = (self._last_err, self._last_rel), err, rel
-        contact = self._stopped_since_s is not None  # a stop being confirmed: not a gate's matter any more
         vz_ref = 0.0
         if self.stage is Stage.APPROACH:
             vz_ref = self._toward(p.approach_m, p.descent_m_s, dt)
@@ -229,8 +232,8 @@ class Landing:
                 self.attempt += 1
                 self._go(Stage.DESCEND, t_s)
             elif t_s - self._stage_t0_s > p.approach_timeout_s:
-                self.failure = (f"no gate at the approach height for {p.approach_timeout_s:g} s: "
-                                f"{gate_text(err, rel, h, p)}")
+                self.failure = (f"no gate at the approach height for {p.approach_timeout_s:g} s (held for "
+                                f"{p.settle_s:g} s at a time): now {gate_text(err, rel, h, p)}")
                 self._go(Stage.FAILED, t_s)
         elif self.stage is Stage.CLIMB:
             vz_ref = self._toward(p.approach_m, p.climb_m_s, dt)
@@ -239,7 +242,7 @@ class Landing:
         elif self.stage is Stage.DESCEND:
             if self._touched(t_s, h, rel_vz, landed, p.descent_m_s):  # down early: the pad's height was off
                 self._touch(t_s, err, rel, rel_vz, landed)
-            elif self._held(not in_gate and not contact, t_s, p.grace_s):
+            elif self._held(not in_gate and self._stopped_since_s is None, t_s, p.grace_s):
                 self._abort(t_s, h, f"the gate was lost at {max(0.0, h):.2f} m: {gate_text(err, rel, h, p)}")
             else:
                 rate = p.descent_rate_m_s(h)
@@ -252,9 +255,12 @@ class Landing:
                 self._touch(t_s, err, rel, rel_vz, landed)
             elif t_s - self._stage_t0_s > p.commit_m / p.final_m_s + 10.0:
                 self._abort(t_s, h, f"no touchdown {t_s - self._stage_t0_s:.0f} s after the commit height")
-            elif err > p.abort_fraction * p.pad_radius_m and not contact:
+            elif err > p.abort_fraction * p.pad_radius_m and self._stopped_since_s is None:
                 self._abort(t_s, h, f"off the pad at {max(0.0, h):.2f} m: {err:.2f} m from its centre "
                                     f"(at most {p.abort_fraction * p.pad_radius_m:.2f} m)")
+            elif rel > p.touchdown_speed_m_s and self._stopped_since_s is None:
+                self._abort(t_s, h, f"too fast for the pad at {max(0.0, h):.2f} m: {rel:.2f} m/s relative to it "
+                                    f"(at most {p.touchdown_speed_m_s:.2f} m/s)")
             else:
                 self.h_ref_m, vz_ref = h, -p.final_m_s
         elif self.stage is Stage.TOUCHDOWN:  # until the disarm: still pressed onto the deck
@@ -288,6 +294,9 @@ class Landing:
             err, rel = self._contact
         vz = self._contact_vz if not landed else min(rel_vz, self._contact_vz)
         self.touchdown = Touchdown(t_s, err, rel, vz, how)
+        if err > self.params.pad_radius_m:  # down, but not on the pad: no success, whatever happens next
+            self.failure = (f"touched down off the pad: {err:.2f} m from its centre (its radius "
+                            f"{self.params.pad_radius_m:g} m)")
         self._go(Stage.TOUCHDOWN, t_s)
 
     def _toward(self, h_goal_m: float, rate_m_s: float, dt: float) -> float:
@@ -319,7 +328,8 @@ class Landing:
         """The summary's ``landing`` object (JSON-ready)."""
         td = self.touchdown
         return {
-            "result": "landed" if td is not None else ("failed" if self.stage is Stage.FAILED else self.stage.value),
+            "result": ("landed" if td is not None and self.failure is None else "off the pad" if td is not None
+                       else "failed" if self.stage is Stage.FAILED else self.stage.value),
             "attempts": self.attempt,
             "aborts": [{"t_s": round(a.t_s, 3), "attempt": a.attempt, "height_m": round(a.height_m, 3),
                         "why": a.why} for a in self.aborts],
@@ -339,4 +349,4 @@ def gate_text(err_m: float, rel_m_s: float, h_m: float, p: LandingParams) -> str
         parts.append(f"{err_m:.2f} m from the pad's centre (at most {p.cone_m(h_m):.2f} m here)")
     if rel_m_s > p.speed_m_s(h_m):
         parts.append(f"{rel_m_s:.2f} m/s relative to it (at most {p.speed_m_s(h_m):.2f} m/s here)")
-    return " and ".join(parts) or f"{err_m:.2f} m and {rel_m_s:.2f} m/s (inside the gate)"
+    return " and ".join(parts) or f"{err_m:.2f} m and {rel_m_s:.2f} m/s, inside the gate"

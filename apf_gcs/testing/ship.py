@@ -36,6 +36,7 @@ class Ride:
     ship_speed_m_s: float  # the mean of the ship's beacon speed
     vehicle_speed_m_s: float  # the mean of the truth's horizontal speed
     armed: bool  # was the vehicle armed at any time of it
+    touchdown_truth_m: float = math.nan  # the simulator's truth (dataflash SIM) against the beacon, at touchdown
 
     def on_deck(self, deck_radius_m: float) -> bool:
         return (self.samples > 0 and not self.armed and self.max_offset_m <= deck_radius_m
@@ -120,7 +121,41 @@ def land_on_ship(log_dir: Path, speed_m_s: float, deck_m: float, speedup: float,
             ride = judge.ride(10) if rc == 0 else None
         finally:
             obs.close()
+        sitl.stop()  # its dataflash log complete
+        td = (summary.get("landing") or {}).get("touchdown")
+        if ride is not None and td is not None and (bin_path := sitl.dataflash()) is not None:
+            ride.touchdown_truth_m = touchdown_truth_m(bin_path, log_dir / "flight.tlog", td["t_s"])
     return rc, summary, err, ride
+
+
+def touchdown_truth_m(bin_path: Path, tlog: Path, t_s: float) -> float:
+    """The vehicle's horizontal distance from the ship's centre at vehicle time ``t_s``, in truth: the dataflash
+    log's SIM (the simulator's position, TimeUS on the vehicle's clock) against the ship's beacon (its
+    time_boot_ms on the same clock), both interpolated to ``t_s``."""
+    from pymavlink import DFReader
+
+    sim: list[tuple[float, float, float]] = []
+    log = DFReader.DFReader_binary(str(bin_path))
+    while (m := log.recv_match(type=["SIM"])) is not None:
+        sim.append((m.TimeUS / 1e6, m.Lat, m.Lng))
+    ship = sorted((m.time_boot_ms / 1000.0, m.lat / 1e7, m.lon / 1e7) for m in tlog_messages(tlog)
+                  if m.get_type() == "GLOBAL_POSITION_INT" and m.get_srcSystem() == SHIP_SYSID)
+    a, b = _at(sim, t_s), _at(ship, t_s)
+    if a is None or b is None:
+        return math.nan
+    n, e, _ = geodetic_to_ned(a[0], a[1], 0.0, b[0], b[1], 0.0)
+    return math.hypot(n, e)
+
+
+def _at(rows: list[tuple[float, float, float]], t_s: float) -> tuple[float, float] | None:
+    """(lat, lon) linearly interpolated to ``t_s`` from time-sorted rows, or None outside them."""
+    times = [r[0] for r in rows]
+    if len(rows) < 2 or not times[0] <= t_s <= times[-1]:
+        return None
+    i = min(max(bisect.bisect_right(times, t_s) - 1, 0), len(rows) - 2)
+    (t0, la0, lo0), (t1, la1, lo1) = rows[i], rows[i + 1]
+    a = (t_s - t0) / (t1 - t0) if t1 > t0 else 0.0
+    return la0 + a * (la1 - la0), lo0 + a * (lo1 - lo0)
 
 
 def beacon_tracking(tlog: Path, from_s: float, to_s: float, vehicle_sysid: int = 1) -> tuple[float, float, int]:

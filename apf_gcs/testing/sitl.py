@@ -15,6 +15,7 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import shutil
 import subprocess
 import tempfile
 import threading
@@ -59,6 +60,19 @@ class Sitl:
         self.kind, self.proc, self.connect, self.observer_url, self.log = kind, proc, connect, observer, log
         self.speedup = speedup
         self.sysid = sysid  # PX4's instance N is system N + 1
+
+    @property
+    def workdir(self) -> Path | None:
+        """The SITL's own working folder (ArduPilot's start.sh makes one: eeprom.bin, logs/), as it printed it."""
+        import re
+
+        m = re.search(r"workdir (\S+)", self.log.read_text(errors="replace")) if self.log.exists() else None
+        return Path(m.group(1)) if m else None
+
+    def dataflash(self) -> Path | None:
+        """ArduPilot's newest dataflash log (logs/*.BIN: SIM, the simulator's truth; XKF1), once stopped."""
+        logs = sorted((self.workdir / "logs").glob("*.BIN")) if self.workdir is not None else []
+        return logs[-1] if logs else None
 
     def stop(self) -> None:
         if self.proc.poll() is None:
@@ -113,6 +127,8 @@ def start(kind: str, speedup: int, instance: int, observer: bool = False, params
     finally:
         sitl.stop()
         out.close()
+        if (work := sitl.workdir) is not None and work.name.startswith("arducopter-sitl."):
+            shutil.rmtree(work, ignore_errors=True)  # its eeprom and dataflash logs: read them inside the with
 
 
 STARVED = ("No valid data from",)  # PX4 SIH's sensors missed their deadlines: the machine was too busy

@@ -9,10 +9,9 @@ land-on-target --pad-radius DECK --duration 60``. Per landing:
 * **rides the deck**: after the disarm, for 10 s of vehicle time, the vehicle's
   truth (SIM_STATE) keeps within the deck's radius of the ship's centre and
   moves at the ship's speed (ArduPilot carries only a vehicle landed on it);
-* **touchdown error (truth)**: the median of that ride's distance from the
-  ship's centre: the simulator carries the vehicle rigidly, so it keeps the
-  offset it touched down at (the ship's beacon carried forward to each truth
-  sample: a few centimetres of its own error at 3 m/s);
+* **touchdown error (truth)**: at the touchdown's vehicle time, the dataflash
+  log's SIM (the simulator's own position, on the vehicle's clock) against the
+  ship's beacon (its time_boot_ms, the same clock), both interpolated;
 * **vertical speed at touchdown**: the summary's, the vehicle's own estimate
   as it last moved before the deck stopped it;
 * **tracking**: the horizontal error of the vehicle's GLOBAL_POSITION_INT to the
@@ -81,7 +80,7 @@ def main() -> None:
     for speed, deck in CASES:
         runs = [one(speed, deck, a.speedup) for _ in range(a.runs)]
         rode = [r for r in runs if r["ride"] is not None and r["ride"].on_deck(deck)]
-        offs = [r["ride"].median_offset_m for r in rode]
+        offs = [r["ride"].touchdown_truth_m for r in rode if r["ride"].touchdown_truth_m == r["ride"].touchdown_truth_m]
         vz = [r["landing"]["touchdown"]["vertical_speed_m_s"] for r in runs if r["landing"].get("touchdown")]
         tr = [r["track_rms"] for r in runs if r["track_rms"] == r["track_rms"]]
         trm = [r["track_max"] for r in runs if r["track_max"] == r["track_max"]]
@@ -102,8 +101,10 @@ def main() -> None:
             for k in range(max(1, a.runs // 2)):
                 r = one(1.0, 0.75, a.speedup, below=params)
                 ride = r["ride"]
+                td = r["landing"].get("touchdown") or {}
+                truth = f", {ride.touchdown_truth_m:.3f} m in truth" if ride is not None else ""
                 print(f"{what}, {k + 1}: exit {r['rc']}: {r['reason']}; aborts "
-                      f"{[x['why'] for x in r['landing'].get('aborts', [])]}; "
+                      f"{[x['why'] for x in r['landing'].get('aborts', [])]}; touchdown {td or 'none'}{truth}; "
                       f"{'rides the deck' if ride is not None and ride.on_deck(0.75) else 'no deck ride'}", flush=True)
     if a.px4:
         px4_pad(a.runs, a.speedup)

@@ -30,6 +30,7 @@ def test_arducopter_lands_on_its_moving_ship_and_rides_the_deck(tmp_path, speed,
     assert landing["disarmed"] and summary["final_armed"] is False
     assert landing["touchdown"]["error_m"] < deck / 2, landing
     assert ride is not None and ride.on_deck(deck), ride  # ArduPilot's verdict: it rides the ship
+    assert ride.touchdown_truth_m < deck / 2, ride  # the simulator's own position at touchdown (dataflash SIM)
 
 
 # PX4 SIH has no deck: its pad is virtual, a mission's (missions/pad.yaml: a robot's pad driving a 6 m

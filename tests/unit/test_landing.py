@@ -12,9 +12,10 @@ DT = 0.05
 
 
 def fly(landing: Landing, pad_at, offset_at=lambda t: (0.0, 0.0), lost_at=lambda t: False, z0=1.5,
-        landed_below_m: float | None = None, until_s: float = 120.0):
+        landed_below_m: float | None = None, until_s: float = 120.0, vel_at=None):
     """A vehicle that follows the guidance's height (a first-order climb rate loop) and sits ``offset_at(t)``
-    from where the guidance puts it horizontally; the deck (the pad's height) holds it up. Returns the stages
+    from where the guidance puts it horizontally, at the pad's velocity (or ``vel_at(t)``); the deck (the pad's
+    height) holds it up. Returns the stages
     it went through and the guidance of each step."""
     t, z, vz = 0.0, z0, 0.0
     stages, log = [], []
@@ -26,6 +27,8 @@ def fly(landing: Landing, pad_at, offset_at=lambda t: (0.0, 0.0), lost_at=lambda
         if on_pad:  # it tracks the pad perfectly, but for the offset
             x, y = px + ox, py + oy
         vx, vy = (pvx, pvy) if on_pad else (0.0, 0.0)
+        if vel_at is not None:
+            vx, vy = vel_at(t)
         pad = None if lost_at(t) else (px, py, pz)
         g = landing.step(t, (x, y, z), (vx, vy, vz), pad, (pvx, pvy, 0.0),
                          landed=landed_below_m is not None and z <= pz + landed_below_m)
@@ -146,3 +149,26 @@ def test_that_no_gate_at_the_approach_height_fails_after_its_timeout_naming_the_
 def test_that_bad_landing_parameters_are_one_line_errors(kw, words):
     with pytest.raises(ValueError, match=words):
         LandingParams(**kw)
+
+
+def test_that_a_committed_descent_faster_than_the_pad_allows_aborts():
+    landing = Landing(LandingParams())
+
+    def pad(t):  # the pad speeds away at 3 m/s once the descent is committed; the vehicle keeps 1 m/s
+        return ((t, 0.0, 0.0), (3.0 if landing.stage is Stage.COMMITTED else 1.0, 0.0))
+
+    fly(landing, pad, until_s=8.0, vel_at=lambda t: (1.0, 0.0))
+    assert landing.aborts and landing.aborts[0].why.startswith("too fast for the pad"), landing.aborts
+    assert landing.touchdown is None
+
+
+def test_that_a_touchdown_off_the_pad_is_reported_as_one_never_as_a_landing():
+    landing = Landing(LandingParams(pad_radius_m=0.5))
+
+    def offset(t):  # knocked 0.6 m aside just as the autopilot says it is down
+        return (0.6, 0.0) if landing.stage is Stage.COMMITTED or landing.h_ref_m < 0.35 else (0.0, 0.0)
+
+    fly(landing, moving_pad(), offset, landed_below_m=0.3)
+    assert landing.touchdown is not None and landing.touchdown.error_m > 0.5
+    s = landing.summary()
+    assert s["result"] == "off the pad" and s["failure"].startswith("touched down off the pad: 0.60 m"), s

@@ -130,6 +130,9 @@ class LandOnTarget(Step):
         if not f.v.armed:
             self.landing.disarmed = True
             f.airborne = False
+            if self.landing.failure is not None:  # down and disarmed, but off the pad: not a success
+                text = f"landing aborted: {self.landing.failure}"
+                f.ending = (text, LandingAborted(text))
             return f.done()
         if state is TxState.REFUSED or now >= self.deadline_s:
             why = (str(f.refused(self.disarm, now)) if state is TxState.REFUSED
