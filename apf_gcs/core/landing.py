@@ -19,7 +19,10 @@ Stages::
 
 * **The gate** is a cone that narrows with height: the horizontal error to the
   pad's centre at most ``cone_base_m + cone_slope * h`` and the horizontal
-  speed relative to the pad at most ``speed_base_m_s + speed_slope_1_s * h``.
+  speed relative to the pad at most ``speed_base_m_s + speed_slope_1_s * h``;
+  and the pad itself not accelerating harder than ``pad_accel_max_m_s2``
+  (estimated from the changes of its velocity), which a vehicle could not
+  follow down onto it.
   A descent goes on only inside it.
 * **The descent**: h_ref falls at ``descent_m_s`` (slowing in proportion to the
   height below ``slow_below_m``, to ``final_m_s``), never more than ``lead_m``
@@ -29,7 +32,7 @@ Stages::
 * **Committed** below ``commit_m``: a lost gate no longer aborts (a last
   centimetre of error is not worth a climb), but an error beyond
   ``abort_fraction * pad_radius_m``, or a horizontal speed relative to the pad
-  above ``touchdown_speed_m_s``, still does: nobody touches down off the pad
+  above ``touchdown_speed_m_s`` (0.4 m/s), still does: nobody touches down off the pad
   on purpose, nor skids onto it (a pad that speeds up under the vehicle); a
   touchdown that happens off the pad all the same is reported as one, never
   as a landing; so does a committed descent that has not touched down
@@ -40,6 +43,11 @@ Stages::
   as long when higher, since the pad's own height may be off by that much). An
   autopilot's own land detector may never fire on a moving deck (ArduCopter
   SITL's did not); this one does not need it.
+* **On the deck** (a touchdown being confirmed, and after it) the point
+  tracked horizontally is the vehicle's own, with the pad's velocity: nothing
+  pulls it across the deck (a vehicle that tilts to chase the centre while it
+  rests on the deck skids over it; on ArduCopter SITL's accelerating ship it
+  skidded off).
 * **An abort** climbs back to the approach height and tries again, up to
   ``attempts`` descents in all. A pad that stops reporting is no pad to land
   on: the vehicle climbs in place to the approach height above where the pad
@@ -55,10 +63,14 @@ from __future__ import annotations
 
 import enum
 import math
+from collections import deque
 from dataclasses import dataclass, field, fields
 
 from .argtypes import require_non_negative
 from .frames import Vec3
+
+
+ACCEL_SPAN_S = 0.4  # the pad's acceleration: its velocity's change over this long
 
 
 class Stage(enum.Enum):
@@ -90,7 +102,8 @@ class LandingParams:
     settle_s: float = 1.0  # the gate held this long at the approach height before each descent
     grace_s: float = 0.4  # a gate lost this long is an abort (one outlier is not)
     abort_fraction: float = 0.75
-    touchdown_speed_m_s: float = 0.6  # a committed descent faster than this relative to the pad aborts
+    touchdown_speed_m_s: float = 0.4  # a committed descent faster than this relative to the pad aborts
+    pad_accel_max_m_s2: float = 1.5  # a pad that accelerates harder is no pad to land on now (the gate)
     touchdown_m: float = 0.12
     still_m_s: float = 0.15
     touchdown_s: float = 0.2
@@ -170,6 +183,8 @@ class Landing:
     _lost_xy: tuple[float, float] | None = None
     pad_z_m: float = 0.0  # the pad's height, as last seen
     _contact_vz: float = 0.0
+    pad_accel_m_s2: float = 0.0  # the pad's horizontal acceleration, as estimated
+    _pad_v: deque = field(default_factory=deque)  # (t, vx, vy) of the last ACCEL_SPAN_S
     _was_moving: bool = False  # it has been descending in this descent
     _stopped_since_s: float | None = None
     _contact: tuple[float, float] | None = None  # (error, relative speed) as the stop began
@@ -222,7 +237,8 @@ class Landing:
         err = math.hypot(vehicle_enu_m[0] - pad_enu_m[0], vehicle_enu_m[1] - pad_enu_m[1])
         rel = math.hypot(vehicle_vel_enu_m_s[0] - pad_vel_enu_m_s[0], vehicle_vel_enu_m_s[1] - pad_vel_enu_m_s[1])
         rel_vz = vehicle_vel_enu_m_s[2] - pad_vel_enu_m_s[2]
-        in_gate = err <= p.cone_m(h) and rel <= p.speed_m_s(h)
+        accel = self._pad_accel(t_s, pad_vel_enu_m_s)
+        in_gate = err <= p.cone_m(h) and rel <= p.speed_m_s(h) and accel <= p.pad_accel_max_m_s2
         self._prev, self._last_err, self._last_rel = (self._last_err, self._last_rel), err, rel
         vz_ref = 0.0
         if self.stage is Stage.APPROACH:
@@ -233,7 +249,7 @@ class Landing:
                 self._go(Stage.DESCEND, t_s)
             elif t_s - self._stage_t0_s > p.approach_timeout_s:
                 self.failure = (f"no gate at the approach height for {p.approach_timeout_s:g} s (held for "
-                                f"{p.settle_s:g} s at a time): now {gate_text(err, rel, h, p)}")
+                                f"{p.settle_s:g} s at a time): now {gate_text(err, rel, h, p, accel)}")
                 self._go(Stage.FAILED, t_s)
         elif self.stage is Stage.CLIMB:
             vz_ref = self._toward(p.approach_m, p.climb_m_s, dt)
@@ -243,7 +259,7 @@ class Landing:
             if self._touched(t_s, h, rel_vz, landed, p.descent_m_s):  # down early: the pad's height was off
                 self._touch(t_s, err, rel, rel_vz, landed)
             elif self._held(not in_gate and self._stopped_since_s is None, t_s, p.grace_s):
-                self._abort(t_s, h, f"the gate was lost at {max(0.0, h):.2f} m: {gate_text(err, rel, h, p)}")
+                self._abort(t_s, h, f"the gate was lost at {max(0.0, h):.2f} m: {gate_text(err, rel, h, p, accel)}")
             else:
                 rate = p.descent_rate_m_s(h)
                 self.h_ref_m = max(self.h_ref_m - rate * dt, h - p.lead_m)
@@ -258,6 +274,9 @@ class Landing:
             elif err > p.abort_fraction * p.pad_radius_m and self._stopped_since_s is None:
                 self._abort(t_s, h, f"off the pad at {max(0.0, h):.2f} m: {err:.2f} m from its centre "
                                     f"(at most {p.abort_fraction * p.pad_radius_m:.2f} m)")
+            elif accel > p.pad_accel_max_m_s2 and self._stopped_since_s is None:
+                self._abort(t_s, h, f"the pad accelerates at {accel:.1f} m/s^2 at {max(0.0, h):.2f} m (at most "
+                                    f"{p.pad_accel_max_m_s2:g} m/s^2)")
             elif rel > p.touchdown_speed_m_s and self._stopped_since_s is None:
                 self._abort(t_s, h, f"too fast for the pad at {max(0.0, h):.2f} m: {rel:.2f} m/s relative to it "
                                     f"(at most {p.touchdown_speed_m_s:.2f} m/s)")
@@ -266,9 +285,27 @@ class Landing:
         elif self.stage is Stage.TOUCHDOWN:  # until the disarm: still pressed onto the deck
             self.h_ref_m, vz_ref = h, -p.final_m_s
         z = pad_enu_m[2] + self.h_ref_m
-        return Guidance(self.stage, (pad_enu_m[0], pad_enu_m[1], z),
-                        (pad_vel_enu_m_s[0], pad_vel_enu_m_s[1], pad_vel_enu_m_s[2] + vz_ref),
+        x, y = pad_enu_m[0], pad_enu_m[1]
+        if self.stage is Stage.TOUCHDOWN or (self._stopped_since_s is not None and self.stage is not Stage.CLIMB):
+            # on the deck (or being confirmed there): no pull across it, only its motion fed forward; a vehicle
+            # that tilts to chase the centre while it rests on the deck skids over it
+            x, y = vehicle_enu_m[0], vehicle_enu_m[1]
+        return Guidance(self.stage, (x, y, z), (pad_vel_enu_m_s[0], pad_vel_enu_m_s[1], pad_vel_enu_m_s[2] + vz_ref),
                         self.stage in (Stage.DESCEND, Stage.COMMITTED, Stage.TOUCHDOWN), True)
+
+    def _pad_accel(self, t_s: float, v: Vec3) -> float:
+        """The pad's horizontal acceleration: the change of its velocity over the last ACCEL_SPAN_S (long
+        enough that a noisy feed's estimated velocity does not read as one; a ship that speeds up at
+        3 m/s^2 shows within it)."""
+        hist = self._pad_v
+        hist.append((t_s, v[0], v[1]))
+        while len(hist) > 2 and t_s - hist[1][0] >= ACCEL_SPAN_S:
+            hist.popleft()
+        t0, vx0, vy0 = hist[0]
+        if t_s - t0 < 0.8 * ACCEL_SPAN_S:
+            return self.pad_accel_m_s2
+        self.pad_accel_m_s2 = math.hypot(v[0] - vx0, v[1] - vy0) / (t_s - t0)
+        return self.pad_accel_m_s2
 
     def _touched(self, t_s: float, h_m: float, rel_vz: float, landed: bool, rate_m_s: float) -> bool:
         """Touchdown: the autopilot says it is down, or a vehicle that was descending has stopped while told
@@ -342,9 +379,11 @@ class Landing:
         }
 
 
-def gate_text(err_m: float, rel_m_s: float, h_m: float, p: LandingParams) -> str:
-    """The gate's verdict in words: which of its two limits is broken, with both numbers."""
+def gate_text(err_m: float, rel_m_s: float, h_m: float, p: LandingParams, accel_m_s2: float = 0.0) -> str:
+    """The gate's verdict in words: which of its limits is broken, with the numbers."""
     parts = []
+    if accel_m_s2 > p.pad_accel_max_m_s2:
+        parts.append(f"the pad accelerates at {accel_m_s2:.1f} m/s^2 (at most {p.pad_accel_max_m_s2:g})")
     if err_m > p.cone_m(h_m):
         parts.append(f"{err_m:.2f} m from the pad's centre (at most {p.cone_m(h_m):.2f} m here)")
     if rel_m_s > p.speed_m_s(h_m):

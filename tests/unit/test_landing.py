@@ -154,10 +154,10 @@ def test_that_bad_landing_parameters_are_one_line_errors(kw, words):
 def test_that_a_committed_descent_faster_than_the_pad_allows_aborts():
     landing = Landing(LandingParams())
 
-    def pad(t):  # the pad speeds away at 3 m/s once the descent is committed; the vehicle keeps 1 m/s
-        return ((t, 0.0, 0.0), (3.0 if landing.stage is Stage.COMMITTED else 1.0, 0.0))
+    def vel(t):  # the vehicle overshoots to 1.6 m/s once committed, the pad drives on at 1 m/s
+        return (1.6, 0.0) if landing.stage is Stage.COMMITTED else (1.0, 0.0)
 
-    fly(landing, pad, until_s=8.0, vel_at=lambda t: (1.0, 0.0))
+    fly(landing, moving_pad(), until_s=8.0, vel_at=vel)
     assert landing.aborts and landing.aborts[0].why.startswith("too fast for the pad"), landing.aborts
     assert landing.touchdown is None
 
@@ -172,3 +172,21 @@ def test_that_a_touchdown_off_the_pad_is_reported_as_one_never_as_a_landing():
     assert landing.touchdown is not None and landing.touchdown.error_m > 0.5
     s = landing.summary()
     assert s["result"] == "off the pad" and s["failure"].startswith("touched down off the pad: 0.60 m"), s
+
+
+def test_that_a_pad_that_speeds_up_under_the_vehicle_is_no_pad_to_land_on():
+    landing = Landing(LandingParams())
+    t_up = {"t": None}
+
+    def pad(t):  # 1 m/s, then 3 m/s^2 once the descent begins (a ship that speeds up): the vehicle keeps up
+        if landing.stage is Stage.DESCEND and t_up["t"] is None:
+            t_up["t"] = t
+        dt = 0.0 if t_up["t"] is None else t - t_up["t"]
+        v = min(5.0, 1.0 + 3.0 * dt)
+        return ((t, 0.0, 0.0), (v, 0.0))
+
+    fly(landing, pad, until_s=30.0)
+    assert landing.aborts and "the pad accelerates at" in landing.aborts[0].why, landing.aborts
+    assert landing.aborts[0].t_s < t_up["t"] + 1.0  # within a second of its speeding up
+    # the retry, on a pad at a steady 5 m/s again, may land: never while it accelerated
+    assert landing.touchdown is None or landing.touchdown.t_s > t_up["t"] + 4.0 / 3.0

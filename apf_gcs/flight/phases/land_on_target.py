@@ -33,6 +33,7 @@ from .base import Phase, Step
 
 FORCE_DISARM = 21196.0  # MAV_CMD_COMPONENT_ARM_DISARM's param2: disarm even if the vehicle thinks it flies
 DISARM_WAIT_S = 5.0
+PAD_AGE_WALL_FLOOR_S = 0.15  # a pad's age never judged stale in less wall time than this
 
 
 class LandOnTarget(Step):
@@ -65,7 +66,8 @@ class LandOnTarget(Step):
         assert f.v.position_enu_m is not None and f.track_t0_ms is not None
         t_s = t_ms / 1000.0
         pad = f.pad.sample(t_s, now)
-        if pad is not None and pad.age_s > f.cfg.landing.pad_max_age_s:
+        # judged on the wall clock too (at speed-up 10 a stall of 60 ms of ours is 0.6 s of the vehicle's)
+        if pad is not None and pad.age_s > max(f.cfg.landing.pad_max_age_s, PAD_AGE_WALL_FLOOR_S * f.cfg.speedup):
             f.stats["landing_pad_stale"] += 1
             pad = None  # no landing on where the pad was: it is lost for the landing
         g = self.landing.step(t_s, f.v.position_enu_m, f.v.velocity_enu_m_s,
