@@ -34,8 +34,9 @@ Stages::
   ``abort_fraction * pad_radius_m``, or a horizontal speed relative to the pad
   above ``touchdown_speed_m_s`` (0.4 m/s), still does: nobody touches down off the pad
   on purpose, nor skids onto it (a pad that speeds up under the vehicle); a
-  touchdown that happens off the pad all the same is reported as one, never
-  as a landing; so does a committed descent that has not touched down
+  touchdown that happens off the pad (or faster than that relative to it) all
+  the same is reported as one, never as a landing; and below ``grace_above_m``
+  a lost gate aborts at once, without the grace it has higher up; so does a committed descent that has not touched down
   10 s after it would have.
 * **Touchdown**: the autopilot says it is on the ground, or the vehicle is
   within ``touchdown_m`` of the pad with its vertical speed relative to the pad
@@ -98,9 +99,10 @@ class LandingParams:
     cone_base_m: float = 0.15
     cone_slope: float = 0.3  # metres of error allowed per metre of height
     speed_base_m_s: float = 0.3
-    speed_slope_1_s: float = 0.3
+    speed_slope_1_s: float = 0.4
     settle_s: float = 1.0  # the gate held this long at the approach height before each descent
-    grace_s: float = 0.4  # a gate lost this long is an abort (one outlier is not)
+    grace_s: float = 0.4  # a gate lost this long is an abort (one outlier is not), ...
+    grace_above_m: float = 0.6  # ... above this height; below it, at once
     abort_fraction: float = 0.75
     touchdown_speed_m_s: float = 0.4  # a committed descent faster than this relative to the pad aborts
     pad_accel_max_m_s2: float = 1.5  # a pad that accelerates harder is no pad to land on now (the gate)
@@ -258,7 +260,8 @@ class Landing:
         elif self.stage is Stage.DESCEND:
             if self._touched(t_s, h, rel_vz, landed, p.descent_m_s):  # down early: the pad's height was off
                 self._touch(t_s, err, rel, rel_vz, landed)
-            elif self._held(not in_gate and self._stopped_since_s is None, t_s, p.grace_s):
+            elif self._held(not in_gate and self._stopped_since_s is None, t_s, p.grace_s if h > p.grace_above_m
+                            else 0.0):  # near the pad, no grace: a lost gate there is an abort at once
                 self._abort(t_s, h, f"the gate was lost at {max(0.0, h):.2f} m: {gate_text(err, rel, h, p, accel)}")
             else:
                 rate = p.descent_rate_m_s(h)
@@ -331,9 +334,12 @@ class Landing:
             err, rel = self._contact
         vz = self._contact_vz if not landed else min(rel_vz, self._contact_vz)
         self.touchdown = Touchdown(t_s, err, rel, vz, how)
-        if err > self.params.pad_radius_m:  # down, but not on the pad: no success, whatever happens next
-            self.failure = (f"touched down off the pad: {err:.2f} m from its centre (its radius "
-                            f"{self.params.pad_radius_m:g} m)")
+        p = self.params
+        if err > p.pad_radius_m:  # down, but not on the pad: no success, whatever happens next
+            self.failure = f"touched down off the pad: {err:.2f} m from its centre (its radius {p.pad_radius_m:g} m)"
+        elif rel > p.touchdown_speed_m_s:  # down, but skidding: it may slide off, or tip
+            self.failure = (f"touched down at {rel:.2f} m/s relative to the pad (at most {p.touchdown_speed_m_s:g} "
+                            f"m/s), {err:.2f} m from its centre")
         self._go(Stage.TOUCHDOWN, t_s)
 
     def _toward(self, h_goal_m: float, rate_m_s: float, dt: float) -> float:

@@ -164,12 +164,16 @@ def test_that_a_committed_descent_faster_than_the_pad_allows_aborts():
 
 def test_that_a_touchdown_off_the_pad_is_reported_as_one_never_as_a_landing():
     landing = Landing(LandingParams(pad_radius_m=0.5))
-
-    def offset(t):  # knocked 0.6 m aside just as the autopilot says it is down
-        return (0.6, 0.0) if landing.stage is Stage.COMMITTED or landing.h_ref_m < 0.35 else (0.0, 0.0)
-
-    fly(landing, moving_pad(), offset, landed_below_m=0.3)
-    assert landing.touchdown is not None and landing.touchdown.error_m > 0.5
+    pad, still = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+    t = 0.0
+    while landing.stage is Stage.APPROACH:  # settled over the pad at the approach height
+        landing.step(t, (0.0, 0.0, 1.5), still, pad, still)
+        t += DT
+    landing.step(t, (0.0, 0.0, 0.2), (0.0, 0.0, -0.3), pad, still)  # down to the commit height
+    assert landing.stage is Stage.COMMITTED
+    # knocked 0.6 m aside just as the autopilot says it is down
+    landing.step(t + DT, (0.6, 0.0, 0.05), (0.0, 0.0, -0.3), pad, still, landed=True)
+    assert landing.stage is Stage.TOUCHDOWN and landing.touchdown is not None
     s = landing.summary()
     assert s["result"] == "off the pad" and s["failure"].startswith("touched down off the pad: 0.60 m"), s
 
