@@ -34,7 +34,6 @@ from .base import Phase, Step
 
 FORCE_DISARM = 21196.0  # MAV_CMD_COMPONENT_ARM_DISARM's param2: disarm even if the vehicle thinks it flies
 DISARM_WAIT_S = 5.0
-PAD_AGE_WALL_FLOOR_S = 0.15  # a pad's age never judged stale in less wall time than this
 
 
 class LandOnTarget(Step):
@@ -53,6 +52,7 @@ class LandOnTarget(Step):
         self.floor_open = False
         self.disarm: Transaction | None = None
         self.detail = "approach"
+        self._pad_accepted, self._pad_new_s = -1, 0.0  # the feed's accepted samples, and when they last grew
         f.stream.restart()
 
     @property
@@ -67,8 +67,7 @@ class LandOnTarget(Step):
         assert f.v.position_enu_m is not None and f.track_t0_ms is not None
         t_s = t_ms / 1000.0
         pad = f.pad.sample(t_s, now)
-        # judged on the wall clock too (at speed-up 10 a stall of 60 ms of ours is 0.6 s of the vehicle's)
-        if pad is not None and pad.age_s > max(f.cfg.landing.pad_max_age_s, PAD_AGE_WALL_FLOOR_S * f.cfg.speedup):
+        if pad is not None and self._stale(t_s):
             f.stats["landing_pad_stale"] += 1
             pad = None  # no landing on where the pad was: it is lost for the landing
         g = self.landing.step(t_s, f.v.position_enu_m, f.v.velocity_enu_m_s,
@@ -90,6 +89,16 @@ class LandOnTarget(Step):
             self._floor(False)
             text = f"landing aborted: {self.landing.failure}"
             f.finish(text, LandingAborted(text), now)
+
+    def _stale(self, t_s: float) -> bool:
+        """A feed's pad with no new sample for ``pad_max_age_s`` of the vehicle's time (the setpoints' clock:
+        a stall of ours delays both streams alike, so it is no lost pad). A mission's pad is never stale."""
+        accepted = self.f.pad.stats.get("accepted", 0)
+        if not accepted:
+            return False
+        if accepted != self._pad_accepted:
+            self._pad_accepted, self._pad_new_s = accepted, t_s
+        return t_s - self._pad_new_s > self.f.cfg.landing.pad_max_age_s
 
     def _lookahead(self, g: Guidance):
         """A mission pad's known future, horizontally; the landing's own height and climb rate."""
