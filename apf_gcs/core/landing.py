@@ -35,8 +35,7 @@ Stages::
   above ``touchdown_speed_m_s`` (0.4 m/s), still does: nobody touches down off the pad
   on purpose, nor skids onto it (a pad that speeds up under the vehicle); a
   touchdown that happens off the pad (or faster than that relative to it) all
-  the same is reported as one, never as a landing; and below ``grace_above_m``
-  a lost gate aborts at once, without the grace it has higher up; so does a committed descent that has not touched down
+  the same is reported as one, never as a landing; so does a committed descent that has not touched down
   10 s after it would have.
 * **Touchdown**: the autopilot says it is on the ground, or the vehicle is
   within ``touchdown_m`` of the pad with its vertical speed relative to the pad
@@ -101,8 +100,7 @@ class LandingParams:
     speed_base_m_s: float = 0.3
     speed_slope_1_s: float = 0.4
     settle_s: float = 1.0  # the gate held this long at the approach height before each descent
-    grace_s: float = 0.4  # a gate lost this long is an abort (one outlier is not), ...
-    grace_above_m: float = 0.6  # ... above this height; below it, at once
+    grace_s: float = 0.4  # a gate lost this long is an abort (one outlier is not)
     abort_fraction: float = 0.75
     touchdown_speed_m_s: float = 0.4  # a committed descent faster than this relative to the pad aborts
     pad_accel_max_m_s2: float = 1.5  # a pad that accelerates harder is no pad to land on now (the gate)
@@ -260,8 +258,7 @@ class Landing:
         elif self.stage is Stage.DESCEND:
             if self._touched(t_s, h, rel_vz, landed, p.descent_m_s):  # down early: the pad's height was off
                 self._touch(t_s, err, rel, rel_vz, landed)
-            elif self._held(not in_gate and self._stopped_since_s is None, t_s, p.grace_s if h > p.grace_above_m
-                            else 0.0):  # near the pad, no grace: a lost gate there is an abort at once
+            elif self._held(not in_gate and self._stopped_since_s is None, t_s, p.grace_s):
                 self._abort(t_s, h, f"the gate was lost at {max(0.0, h):.2f} m: {gate_text(err, rel, h, p, accel)}")
             else:
                 rate = p.descent_rate_m_s(h)

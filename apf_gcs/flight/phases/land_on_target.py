@@ -8,8 +8,9 @@ never fire on a moving deck), with MAV_CMD_COMPONENT_ARM_DISARM forced (param2
 The pad is the target source before the approach height was added (``Flight.pad``).
 While the landing is over the pad and inside its gate (``Guidance.floor_open``),
 the fence's floor is the pad's height less a metre, for the law and for the
-vehicle fence alike, and after an abort until the vehicle is back at the
-approach height; at any other time it is the fence's own.
+vehicle fence alike, and from then on until the landing ends (an abort's
+climb included); before the first descent, and after a failed landing, it is
+the fence's own.
 
 Exit reasons: "landed on the target" (exit 0) once the vehicle shows itself
 disarmed; a landing that fails (no attempt left, no gate, the pad lost) is a
@@ -75,10 +76,9 @@ class LandOnTarget(Step):
                               pad.velocity_enu_m_s if pad is not None else (0.0, 0.0, 0.0),
                               landed=f.v.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND)
         self.detail = g.stage.value + (f", attempt {self.landing.attempt}" if self.landing.attempt > 1 else "")
-        # opened over the pad in the descent; kept open after an abort until the vehicle is back up at the
-        # approach height (a height estimate that says it is below the floor there is no fence breach)
-        back_up = f.v.position_enu_m[2] - self.landing.pad_z_m >= f.cfg.landing.approach_m - 0.2
-        self._floor(g.floor_open or (self.floor_open and not back_up))
+        # opened over the pad in the first descent, and open from then on until the landing ends (a height
+        # estimate that wanders below the floor after a touch of the ground, as PX4 SIH's did, is no breach)
+        self._floor(g.floor_open or self.floor_open)
         sample = TargetSample(g.target_enu_m, g.target_vel_enu_m_s)
         mission_t = (t_ms - f.track_t0_ms) / 1000.0
         out = f.stream.track(t_ms, mission_t, sample, self._lookahead(g))
