@@ -56,7 +56,8 @@ class Ship:
 
     @property
     def velocity_enu_m_s(self) -> tuple[float, float, float]:
-        return (self.speed_m_s * math.sin(self.heading_rad), self.speed_m_s * math.cos(self.heading_rad), 0.0)
+        h = self.heading_rad  # NED: from north, clockwise
+        return frames.ned_to_enu((self.speed_m_s * math.cos(h), self.speed_m_s * math.sin(h), 0.0))
 
     def open(self, conn, signing=None) -> None:
         """Send the beacon on this connection (the vehicle's), as its own system."""
@@ -75,8 +76,8 @@ class Ship:
         self.yaw_rate_rad_s = self.speed_m_s / (0.5 * self.p("SIM_SHIP_PSIZE"))
         was = (self.e_m, self.n_m)
         self.heading_rad = (self.heading_rad + self.yaw_rate_rad_s * dt_s) % (2.0 * math.pi)
-        self.e_m += dist * math.sin(self.heading_rad)
-        self.n_m += dist * math.cos(self.heading_rad)
+        de, dn, _ = frames.ned_to_enu((dist * math.cos(self.heading_rad), dist * math.sin(self.heading_rad), 0.0))
+        self.e_m, self.n_m = self.e_m + de, self.n_m + dn
         self._carry(dt_s, was)
         self._beacon()
 
@@ -85,14 +86,14 @@ class Ship:
 
     def _carry(self, dt_s: float, was: tuple[float, float]) -> None:
         """A vehicle on the deck (judged where the ship was) moves with it: the deck's point under it
-        turns with the ship about the ship's centre (clockwise: negative in ENU) and moves with it."""
+        turns with the ship about the ship's centre and moves with it."""
         v = self.vehicle
         e, n, _ = v.position_enu_m
         on = math.hypot(e - was[0], n - was[1]) <= self.p("SIM_SHIP_DSIZE")
         if v.landed != Landed.ON_GROUND or not on:
             v.carried_velocity_enu_m_s = None
             return
-        d = -self.yaw_rate_rad_s * dt_s
+        d = frames.yaw_rate_ned_to_enu(self.yaw_rate_rad_s) * dt_s  # the deck turns clockwise: negative in ENU
         re, rn = e - was[0], n - was[1]
         re, rn = re * math.cos(d) - rn * math.sin(d), re * math.sin(d) + rn * math.cos(d)
         v.body.reset((self.e_m + re, self.n_m + rn, 0.0), v.yaw_enu_rad + d)
@@ -111,7 +112,7 @@ class Ship:
             h = self.home
             lat, lon, alt = frames.ned_to_geodetic(frames.enu_to_ned(self.position_enu_m), h.lat_deg, h.lon_deg,
                                                    h.alt_m)
-            vn, ve, _ = frames.enu_to_ned(self.velocity_enu_m_s)
+            vn, ve, _ = frames.enu_to_ned(self.velocity_enu_m_s)  # GLOBAL_POSITION_INT's vx north, vy east
             self.mav.global_position_int_send(int(round(t * 1000.0)) & 0xFFFFFFFF, int(round(lat * 1e7)),
                                               int(round(lon * 1e7)), int(round(alt * 1000)), 0,
                                               int(round(vn * 100)), int(round(ve * 100)), 0,

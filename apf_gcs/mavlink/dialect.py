@@ -32,6 +32,13 @@ def connect(url: str, **kwargs):
     return mavutil.mavlink_connection(url, dialect=DIALECT, **kwargs)
 
 
+def dataflash(path: str):
+    """An ArduPilot dataflash log (.BIN) read with pymavlink's own reader: ``recv_match(type=[...])``."""
+    from pymavlink import DFReader
+
+    return DFReader.DFReader_binary(path)
+
+
 def px4_main_sub(name: str) -> tuple[int, int]:
     """(main mode, sub-mode) of a PX4 mode name of pymavlink's ``px4_map`` (OFFBOARD, LOITER, LAND, ...)."""
     _, main, sub = mavutil.px4_map[name]

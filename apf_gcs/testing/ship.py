@@ -132,10 +132,10 @@ def touchdown_truth_m(bin_path: Path, tlog: Path, t_s: float) -> float:
     """The vehicle's horizontal distance from the ship's centre at vehicle time ``t_s``, in truth: the dataflash
     log's SIM (the simulator's position, TimeUS on the vehicle's clock) against the ship's beacon (its
     time_boot_ms on the same clock), both interpolated to ``t_s``."""
-    from pymavlink import DFReader
+    from apf_gcs.mavlink.dialect import dataflash
 
     sim: list[tuple[float, float, float]] = []
-    log = DFReader.DFReader_binary(str(bin_path))
+    log = dataflash(str(bin_path))
     while (m := log.recv_match(type=["SIM"])) is not None:
         sim.append((m.TimeUS / 1e6, m.Lat, m.Lng))
     ship = sorted((m.time_boot_ms / 1000.0, m.lat / 1e7, m.lon / 1e7) for m in tlog_messages(tlog)

@@ -198,7 +198,7 @@ class LandingOptions:
     pad_radius_m: float = option("--pad-radius", 0.5, "the pad's (the deck's) radius: a descent below the commit "
                                  "height aborts beyond three quarters of it", parse=number(minimum=0.05), unit="m")
     attempts: int = option("--land-attempts", 3, "descents in all before the landing is given up (exit 10, hold)",
-                           parse=lambda text: int(in_range(1, 20)(text)))
+                           parse=lambda text: whole(1, 20, text))
     descent_m_s: float = option("--descent-speed", 0.5, "the descent's speed above the commit height (0.3 m/s "
                                 "below it)", parse=in_range(0.1, 2.0, "m/s"), unit="m/s")
 
@@ -379,8 +379,9 @@ class SimulateOptions(OfflineOptions):
 
     end_action: str = option("--end", "none", "land-on-target: track the mission's point (the pad, which carries "
                              "what touches down on it) for --land-after, then land on it, with the rigid-body "
-                             "model and the flight's landing (docs/landing.md); exit 10 if it does not land",
-                             choices=("none", "land-on-target"))
+                             "model and the flight's landing (docs/landing.md); exit 10 if it does not land. "
+                             "none, hold and land (a flight's ends, as its params file has them): the mission "
+                             "to its end", choices=("none", "hold", "land", "land-on-target"))
     land_after_s: float = option("--land-after", 20.0, "with --end land-on-target: the track before the landing",
                                  parse=number(), unit="s")
     pad_latency_s: float = option("--pad-latency", 0.0, "with --end land-on-target: how late the pad's samples "

@@ -32,12 +32,13 @@ def test_that_a_params_file_takes_keys_or_flag_names_and_the_command_line_wins(t
 
 
 def test_that_simulate_ignores_flight_keys_with_a_note(tmp_path):
-    (tmp_path / "p.yaml").write_text("rate_hz: 50\nend: land\nk_vh: 0.5\n")
+    (tmp_path / "p.yaml").write_text("rate_hz: 50\nend: land\nspeedup: 10\nk_vh: 0.5\n")
     notes = []
     v = resolve(SimulateOptions, "--params", str(tmp_path / "p.yaml"), notes=notes)
     assert v.law.k_vh == 0.5 and "rate_hz" not in options.flat(v)
+    assert v.end_action == "land"  # a flight's end, which simulate takes: the mission to its end
     assert notes == [f"{tmp_path / 'p.yaml'}: rate_hz: not an option of simulate: ignored",
-                     f"{tmp_path / 'p.yaml'}: end: not an option of simulate: ignored"]
+                     f"{tmp_path / 'p.yaml'}: speedup: not an option of simulate: ignored"]
 
 
 @pytest.mark.parametrize(("text", "message"), [
@@ -96,3 +97,15 @@ def test_that_a_bad_connection_string_is_one_line_naming_it_and_the_accepted_for
     err = capsys.readouterr().err
     assert exc.value.code == 2 and why in err and repr(given) in err and "accepted: udpin:HOST:PORT" in err
     assert err.count("\n") == 1
+
+
+@pytest.mark.parametrize(("argv", "names"), [
+    (("--pad-radius", "-1"), "--pad-radius"), (("--land-attempts", "0"), "--land-attempts"),
+    (("--land-approach-alt", "nan"), "--land-approach-alt"), (("--descent-speed", "inf"), "--descent-speed"),
+    (("--end", "land-on-pad"), "--end"), (("--land-attempts", "2.5"), "--land-attempts")])
+def test_that_a_bad_landing_option_is_one_line_naming_it(argv, names, capsys):
+    with pytest.raises(SystemExit) as exc:
+        resolve(FlyOptions, *argv)
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and names in err and err.count("\n") == 1, err
+
