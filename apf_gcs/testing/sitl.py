@@ -63,7 +63,8 @@ class Sitl:
 
     @property
     def workdir(self) -> Path | None:
-        """The SITL's own working folder (ArduPilot's start.sh makes one: eeprom.bin, logs/), as it printed it."""
+        """The SITL's own working folder (each start.sh makes one: ArduPilot's eeprom.bin and logs/, PX4's
+        rootfs), as it printed it."""
         import re
 
         m = re.search(r"workdir (\S+)", self.log.read_text(errors="replace")) if self.log.exists() else None
@@ -127,8 +128,8 @@ def start(kind: str, speedup: int, instance: int, observer: bool = False, params
     finally:
         sitl.stop()
         out.close()
-        if (work := sitl.workdir) is not None and work.name.startswith("arducopter-sitl."):
-            shutil.rmtree(work, ignore_errors=True)  # its eeprom and dataflash logs: read them inside the with
+        if (work := sitl.workdir) is not None and work.name.startswith(("arducopter-sitl.", "px4-sitl.")):
+            shutil.rmtree(work, ignore_errors=True)  # its eeprom, logs and dataflash: read them inside the with
 
 
 STARVED = ("No valid data from",)  # PX4 SIH's sensors missed their deadlines: the machine was too busy

@@ -62,8 +62,10 @@ def test_px4_pushed_out_by_a_second_source_of_setpoints_is_stopped_at_its_fence_
         try:
             obs.wait(lambda o: "HEARTBEAT" in o.last, 30, "a heartbeat")
             truth = Truth(obs, "px4")
+            # the watchdog off: pushed out at 4 m/s, it would often call the vehicle diverging first (exit 8,
+            # the same action), and this test is the fence's (the watchdog's: the wind test above)
             flight = fly(sitl, "px4", tmp_path, "--fence-radius", "8", "--fence-action", "rtl", "--duration", "120",
-                         mission="circle")
+                         "--max-error", "0", mission="circle")
             wait_for_rows(tmp_path / "circle.csv", 300, flight)
             deadline = time.monotonic() + 30
             while flight.poll() is None:
