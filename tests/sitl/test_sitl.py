@@ -80,7 +80,9 @@ def test_ardupilot_stops_on_guid_timeout_when_the_stream_stalls_and_apf_gcs_resu
         try:
             obs.wait(lambda o: "HEARTBEAT" in o.last, 30, "a heartbeat")
             obs.request("LOCAL_POSITION_NED", 10)
-            flight = fly_on(sitl, "ardupilot", tmp_path, "--duration", "120")
+            # velocity output: GUIDED's velocity timeout brakes to a stop (an attitude target's timeout only
+            # levels the vehicle, which coasts on: 0.25-0.27 m/s 8 s later)
+            flight = fly_on(sitl, "ardupilot", tmp_path, "--duration", "120", "--output", "velocity")
             wait_for_rows(tmp_path / "circle.csv", 400, flight)
             obs.wait(lambda o: "LOCAL_POSITION_NED" in o.last, 30, "the vehicle's position")
             os.kill(flight.pid, signal.SIGSTOP)  # the stream stops; the vehicle's GUID_TIMEOUT is 3 s
