@@ -161,6 +161,14 @@ class SetpointStream:
             self.emit(level_attitude(t_ms, self.v.yaw_enu_rad))
         self.stats["hold_setpoints"] += 1
 
+    def held_for_stale_attitude(self, t_ms: int) -> bool:
+        """Without a yaw of this moment (eq. 15 needs it) a hold goes out instead, counted; True if it did."""
+        if attitude_fresh(self.v, t_ms, self.cfg.link_timeout_s):
+            return False
+        self.stats["stale_attitude_holds"] += 1
+        self.hold(t_ms)
+        return True
+
     def climb(self, t_ms: int, alt_m: float, xy: tuple[float, float]) -> None:
         """PX4's take-off: a capped proportional climb to ``alt_m``, holding x, y."""
         p = self.v.position_enu_m

@@ -29,7 +29,6 @@ from apf_gcs.mavlink.dialect import mavlink
 
 from ..actions import Say
 from ..commands import Transaction, TxState
-from ..stream import attitude_fresh
 from ..targets import TargetSample
 from .base import Phase, Step
 
@@ -62,9 +61,8 @@ class LandOnTarget(Step):
 
     def setpoint(self, t_ms: int, now: float) -> None:
         f = self.f
-        if not attitude_fresh(f.v, t_ms, f.cfg.link_timeout_s):
-            f.stats["stale_attitude_holds"] += 1
-            return f.stream.hold(t_ms)
+        if f.stream.held_for_stale_attitude(t_ms):
+            return
         assert f.v.position_enu_m is not None and f.track_t0_ms is not None
         t_s = t_ms / 1000.0
         pad = f.pad.sample(t_s, now)

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 from apf_gcs.core.errors import TargetLost
 
-from ..stream import attitude_fresh
 from .base import Phase, Step
 
 
@@ -29,9 +28,8 @@ class Track(Step):
 
     def setpoint(self, t_ms: int, now: float) -> None:
         f = self.f
-        if not attitude_fresh(f.v, t_ms, f.cfg.link_timeout_s):
-            f.stats["stale_attitude_holds"] += 1
-            return f.stream.hold(t_ms)
+        if f.stream.held_for_stale_attitude(t_ms):
+            return
         if f.track_t0_ms is None:
             f.track_t0_ms = t_ms
             f.stream.start_tracking(f.ap, f.fence)
