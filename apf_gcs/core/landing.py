@@ -188,6 +188,7 @@ class Landing:
     _was_moving: bool = False  # it has been descending in this descent
     _stopped_since_s: float | None = None
     _contact: tuple[float, float] | None = None  # (error, relative speed) as the stop began
+    _air: tuple[float, float] | None = None  # (error, relative speed) when it was last seen descending
     _prev: tuple[float, float] = (0.0, 0.0)
     _last_err: float = 0.0
     _last_rel: float = 0.0
@@ -200,7 +201,7 @@ class Landing:
     def _go(self, stage: Stage, t_s: float) -> None:
         self.stage, self._stage_t0_s, self._since_s = stage, t_s, None
         if stage not in (Stage.COMMITTED, Stage.TOUCHDOWN):  # a descent goes on into the committed stage
-            self._was_moving, self._stopped_since_s = False, None
+            self._was_moving, self._stopped_since_s, self._air = False, None, None
 
     def _held(self, cond: bool, t_s: float, for_s: float) -> bool:
         """Has ``cond`` been true for ``for_s``? (one condition at a time per stage)"""
@@ -317,6 +318,7 @@ class Landing:
         stopped = abs(rel_vz) <= p.still_m_s
         if rel_vz < -p.still_m_s:
             self._contact_vz = rel_vz  # the speed it last descended at: the one it touched down at (not a bounce)
+            self._air = (self._last_err, self._last_rel)
         if not (stopped and self._was_moving):
             self._stopped_since_s = self._contact = None
         elif self._stopped_since_s is None:
@@ -327,8 +329,12 @@ class Landing:
 
     def _touch(self, t_s: float, err: float, rel: float, rel_vz: float, landed: bool) -> None:
         how = "the autopilot's landed state" if landed else "descent stopped"
-        if self._contact is not None and not landed:
+        # where and how fast it met the pad: the last moment in the air, not now. A ground that holds a vehicle
+        # still while a virtual pad moves on (or a deck that drags it) would tell of a skid that never was
+        if self._contact is not None:
             err, rel = self._contact
+        elif self._air is not None:
+            err, rel = self._air
         vz = self._contact_vz if not landed else min(rel_vz, self._contact_vz)
         self.touchdown = Touchdown(t_s, err, rel, vz, how)
         p = self.params

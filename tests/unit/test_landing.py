@@ -178,6 +178,27 @@ def test_that_a_touchdown_off_the_pad_is_reported_as_one_never_as_a_landing():
     assert s["result"] == "off the pad" and s["failure"].startswith("touched down off the pad: 0.60 m"), s
 
 
+def test_that_a_touchdown_is_judged_where_the_vehicle_met_the_pad_not_after_the_ground_stopped_it():
+    # a virtual pad on the ground (PX4's test): the vehicle rides it down at 1 m/s, the ground stops it dead while
+    # the pad moves on, and the autopilot's landed state comes before the stop is confirmed (CI saw 1.00 m/s)
+    landing = Landing(LandingParams())
+    t, v = 0.0, (1.0, 0.0, 0.0)
+    while landing.stage is Stage.APPROACH:
+        landing.step(t, (t, 0.0, 1.5), v, (t, 0.0, 0.0), v)
+        t += DT
+    landing.step(t, (t, 0.0, 0.2), (1.0, 0.0, -0.3), (t, 0.0, 0.0), v)
+    assert landing.stage is Stage.COMMITTED
+    t += DT
+    landing.step(t, (t + 0.03, 0.0, 0.05), (1.0, 0.0, -0.3), (t, 0.0, 0.0), v)  # the last moment in the air
+    x_down = t + 0.03
+    for k in range(1, 4):  # on the ground, still, the pad 5 cm further on each step; landed on the third
+        landing.step(t + k * DT, (x_down, 0.0, 0.0), (0.0, 0.0, 0.0), (t + k * DT, 0.0, 0.0), v, landed=k == 3)
+    td = landing.touchdown
+    assert td is not None and td.how == "the autopilot's landed state"
+    assert td.error_m == pytest.approx(0.03) and td.relative_speed_m_s == pytest.approx(0.0)
+    assert landing.summary()["result"] == "landed", landing.summary()
+
+
 def test_that_a_pad_that_speeds_up_under_the_vehicle_is_no_pad_to_land_on():
     landing = Landing(LandingParams())
     t_up = {"t": None}
