@@ -124,3 +124,13 @@ class LandingAborted(EnvelopeError):
 
     def __init__(self, text: str) -> None:
         super().__init__(text, "hold")
+
+
+class PoseLost(EnvelopeError):
+    """The vehicle's own pose feed (``--vehicle-pose``) went quiet in flight: without it the autopilot has no
+    position, so the vehicle lands where it is (the autopilot's own LAND needs none)."""
+
+    exit_code = 11
+
+    def __init__(self, text: str) -> None:
+        super().__init__(text, "land")

@@ -154,3 +154,57 @@ def geodetic_to_ned(lat_deg: float, lon_deg: float, alt_m: float,
     n = math.radians(lat_deg - home_lat_deg) * EARTH_RADIUS_M
     e = math.radians(lon_deg - home_lon_deg) * EARTH_RADIUS_M * math.cos(math.radians(home_lat_deg))
     return (n, e, home_alt_m - alt_m)
+
+
+# --- a positioning system's own axes (motion capture, UWB) -> ENU ----------------------------
+#
+# ``--pose-frame`` names them. Each row gives one ENU axis in the system's coordinates: east = row 0 . p,
+# north = row 1 . p, up = row 2 . p. A rigid body's own x axis is the vehicle's forward (define it so in the
+# mocap software, with the vehicle level and facing the system's +x).
+#
+# * ``enu``: x east, y north, z up (the mission's frame; a UWB system set up so).
+# * ``ned``: x north, y east, z down.
+# * ``yup``: OptiTrack Motive's default: y up, x and z horizontal, right-handed. x is east here and z is
+#   therefore south (x cross y = z).
+POSE_FRAMES: dict[str, tuple[Vec3, Vec3, Vec3]] = {
+    "enu": ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)),
+    "ned": ((0.0, 1.0, 0.0), (1.0, 0.0, 0.0), (0.0, 0.0, -1.0)),
+    "yup": ((1.0, 0.0, 0.0), (0.0, 0.0, -1.0), (0.0, 1.0, 0.0)),
+}
+# each frame's vertical axis in its own coordinates, and whether it points up (a yaw turns about it)
+_POSE_VERTICAL: dict[str, tuple[int, float]] = {"enu": (2, 1.0), "ned": (2, -1.0), "yup": (1, 1.0)}
+
+
+def pose_to_enu(v: Vec3, frame: str) -> Vec3:
+    """A position or velocity in a positioning system's axes (``POSE_FRAMES``) as ENU."""
+    rows = POSE_FRAMES[frame]
+    return tuple(r[0] * v[0] + r[1] * v[1] + r[2] * v[2] for r in rows)  # type: ignore[return-value]
+
+
+def _rotate(q: tuple[float, float, float, float], v: Vec3) -> Vec3:
+    """v rotated by the unit quaternion q (w, x, y, z)."""
+    w, x, y, z = q
+    tx, ty, tz = 2 * (y * v[2] - z * v[1]), 2 * (z * v[0] - x * v[2]), 2 * (x * v[1] - y * v[0])
+    return (v[0] + w * tx + y * tz - z * ty, v[1] + w * ty + z * tx - x * tz, v[2] + w * tz + x * ty - y * tx)
+
+
+def pose_quaternion_to_yaw_enu(q: tuple[float, float, float, float], frame: str) -> float:
+    """A rigid body's attitude (unit quaternion w, x, y, z: body to the system's axes) as the vehicle's yaw
+    in ENU (counter-clockwise from east): where its forward axis (the body's x) points, seen from above."""
+    n = math.sqrt(sum(c * c for c in q))
+    if not (math.isfinite(n) and n > 1e-6):
+        raise ValueError("not a rotation: a zero or non-finite quaternion")
+    fe, fn, _ = pose_to_enu(_rotate((q[0] / n, q[1] / n, q[2] / n, q[3] / n), (1.0, 0.0, 0.0)), frame)
+    if math.hypot(fe, fn) < 1e-6:
+        raise ValueError("no heading: the body's forward axis points straight up or down")
+    return math.atan2(fn, fe)
+
+
+def pose_yaw_to_enu(yaw_rad: float, frame: str) -> float:
+    """A yaw in a positioning system's axes (a right-handed turn about its vertical axis, from its x axis,
+    as the system reports it) as the vehicle's yaw in ENU."""
+    axis, _ = _POSE_VERTICAL[frame]
+    half = yaw_rad / 2.0
+    q = [math.cos(half), 0.0, 0.0, 0.0]
+    q[1 + axis] = math.sin(half)
+    return pose_quaternion_to_yaw_enu((q[0], q[1], q[2], q[3]), frame)

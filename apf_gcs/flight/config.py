@@ -47,6 +47,8 @@ class FlightConfig:
     link_timeout_s: float = 2.0  # no LOCAL_POSITION_NED or ATTITUDE for this long: link lost
     target_timeout_s: float = 1.0
     target_lost_end_s: float = 10.0
+    pose_timeout_s: float = 0.5  # --vehicle-pose: no sample this long in flight is a lost pose (the vehicle lands)
+    pose_agree_m: float = 0.3  # before arming: the estimate within this of the pose feed (the EKF took it)
     prestream_s: float = 1.0  # PX4: setpoints streamed before OFFBOARD is asked for
     command_attempts: int = 6  # sends of one command before giving up (timeouts grow 1.5x); before
     # take-off: until ready_timeout_s

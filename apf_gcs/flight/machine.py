@@ -31,6 +31,7 @@ import math
 from collections import Counter
 
 from apf_gcs.core.errors import (ApfError, CommandRejected, EnvelopeError, Interrupted, LinkTimeout, PilotTookOver,
+                                 PoseLost,
                                  TakeoffFailed, TargetLost)
 from apf_gcs.core.fence import Fence
 from apf_gcs.core.landing import Landing
@@ -67,8 +68,9 @@ class Flight:
     PLAN: tuple[type[Step], ...] = (Identify, Configure, Ready, Prestream, SwitchMode, Arm, TakeOff, Track,
                                        LandOnTarget)
 
-    def __init__(self, cfg: FlightConfig, target, trajectory_duration_s: float | None = None) -> None:
+    def __init__(self, cfg: FlightConfig, target, trajectory_duration_s: float | None = None, pose=None) -> None:
         self.cfg, self.target = cfg, target
+        self.pose = pose  # the vehicle's own pose feed (--vehicle-pose: flight/pose.py), or None: it has its own
         self.pad = getattr(target, "pad", target)  # what a landing on the target lands on (targets.AbovePad)
         self.landing: Landing | None = None  # from a landing on the target's start
         self.duration_s = cfg.duration_s if cfg.duration_s is not None else (
@@ -240,7 +242,22 @@ class Flight:
                 self._check_link(now)
             except LinkTimeout as exc:
                 self.finish(str(exc), exc, now)
+        if self.pose is not None and self.airborne and self.ending is None:
+            self._check_pose(now)
         self._step(now)
+
+    def pose_fresh(self, now: float) -> bool:
+        return self.pose is not None and self.pose.sample(self.vehicle_time_s(now), now) is not None
+
+    def _check_pose(self, now: float) -> None:
+        """In flight on an external pose: one that stops leaves the autopilot blind, so the vehicle lands."""
+        if self.pose_fresh(now):
+            return
+        age = (now - self.pose.last_rx_mono_s) * self.cfg.speedup
+        text = (f"vehicle pose lost: no sample from --vehicle-pose for {age:.1f} s" if math.isfinite(age) else
+                "vehicle pose lost: --vehicle-pose never sent a sample")
+        self.stats["pose_lost"] += 1
+        self.finish(text, PoseLost(text), now)
 
     def take_outbox(self) -> list[Action]:
         out, self.outbox = self.outbox, []

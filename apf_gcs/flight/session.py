@@ -4,8 +4,9 @@ It owns what the machine must not: the link, the clock, the tasks and the
 files. Tasks, in one ``asyncio.TaskGroup``: the link's reader (each message
 is decoded and handed to the machine at once, so a new position becomes a
 setpoint within the same wake-up), the ticker (the machine's timeouts,
-retries and GCS heartbeat, every TICK_S), the target source, the logger and
-the status line. The machine's actions are carried out as soon as it leaves
+retries and GCS heartbeat, every TICK_S), the target source, the vehicle's
+own pose feed and its forwarder (``--vehicle-pose``), the logger and the
+status line. The machine's actions are carried out as soon as it leaves
 them. Ctrl-C and SIGTERM ask the machine to end the flight its own way.
 """
 
@@ -30,6 +31,7 @@ from .actions import (SETPOINT_COLUMNS, SETPOINTS, LogRow, Outcome, Say, SendAtt
                       SendParamRead, SendVelocity)
 from .config import FlightConfig
 from .machine import Flight, Phase
+from .pose import PoseForwarder
 from .rowlog import CsvStream, RowLog
 
 __all__ = ["LIVE_COLUMNS", "Session"]
@@ -47,9 +49,12 @@ class Session:
     """One live flight: a Flight machine driven over a Link."""
 
     def __init__(self, link: L.Link, cfg: FlightConfig, target, trajectory_duration_s: float | None = None,
-                 csv_path: Path | None = None, status_line: bool = True, quiet: bool = False) -> None:
+                 csv_path: Path | None = None, status_line: bool = True, quiet: bool = False, pose=None,
+                 pose_origin: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
         self.link, self.cfg, self.target = link, cfg, target
-        self.flight = Flight(cfg, target, trajectory_duration_s)
+        self.flight = Flight(cfg, target, trajectory_duration_s, pose=pose)
+        # the vehicle's own pose (--vehicle-pose), forwarded to the autopilot as each sample comes
+        self.pose = PoseForwarder(pose, link, self.flight, pose_origin) if pose is not None else None
         self.csv = CsvStream(csv_path, LIVE_COLUMNS) if csv_path is not None else None
         self.rows = RowLog(LIVE_COLUMNS)
         self.status_line = status_line and not quiet and sys.stderr.isatty()
@@ -197,8 +202,10 @@ class Session:
         self.link.add_listener(self.on_message, self.on_batch_end)
         try:
             async with asyncio.TaskGroup() as tg:
-                background = [tg.create_task(c) for c in (self.link.run_reader(), self.target.run(),
-                                                          self.logger_loop(), self.status_loop())]
+                tasks = [self.link.run_reader(), self.target.run(), self.logger_loop(), self.status_loop()]
+                if self.pose is not None:
+                    tasks.append(self.pose.run())
+                background = [tg.create_task(c) for c in tasks]
                 ticker = tg.create_task(self.ticker())
                 ticker.add_done_callback(lambda _: [b.cancel() for b in background])
         except* ApfError as group:

@@ -4,7 +4,11 @@
 * :class:`LpsSpec` (``lps:HOST:PORT``): a local positioning feed over UDP;
 * :class:`MavlinkSpec` (``mavlink:SYSID``): another MAVLink system.
 
-``str(spec)`` is the text ``--target`` takes back.
+and where the vehicle's own pose comes from, as ``--vehicle-pose`` names it:
+an :class:`LpsSpec`, or a :class:`MocapSpec` (``mocap:TYPE:HOST:BODY``): a rigid
+body of a motion-capture system, read through the ``motioncapture`` package.
+
+``str(spec)`` is the text the option takes back.
 """
 
 from __future__ import annotations
@@ -54,3 +58,35 @@ def parse_target(text: str) -> TargetSpec:
     if kind == "mavlink":
         return MavlinkSpec(mavlink_id(rest))
     raise argparse.ArgumentTypeError(f"expected mission, lps:HOST:PORT or mavlink:SYSID, got {text!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class MocapSpec:
+    system: str  # the motioncapture package's type: optitrack, vicon, qualisys, vrpn, nokov, motionanalysis, mock
+    host: str
+    body: str
+
+    def __str__(self) -> str:
+        return f"mocap:{self.system}:{self.host}:{self.body}"
+
+
+PoseSpec = LpsSpec | MocapSpec
+MOCAP_SYSTEMS = ("optitrack", "optitrack_closed_source", "vicon", "qualisys", "vrpn", "nokov", "motionanalysis",
+                 "mock")
+
+
+def parse_pose(text: str) -> PoseSpec:
+    """lps:HOST:PORT | mocap:TYPE:HOST:BODY"""
+    kind, _, rest = text.partition(":")
+    if kind == "lps":
+        spec = parse_target(text)
+        assert isinstance(spec, LpsSpec)
+        return spec
+    if kind == "mocap":
+        system, _, rest = rest.partition(":")
+        host, _, body = rest.rpartition(":")
+        if system not in MOCAP_SYSTEMS or not host or not body:
+            raise argparse.ArgumentTypeError(f"expected mocap:TYPE:HOST:BODY with TYPE one of "
+                                             f"{', '.join(MOCAP_SYSTEMS)}, got {text!r}")
+        return MocapSpec(system, host, body)
+    raise argparse.ArgumentTypeError(f"expected lps:HOST:PORT or mocap:TYPE:HOST:BODY, got {text!r}")

@@ -8,13 +8,10 @@ target-lost reaction then holds the vehicle). Sources:
   vehicle's clock (time_boot_ms), so it stays consistent under --speedup.
 * :class:`LpsTarget` - an external local positioning feed over UDP (OptiTrack,
   UWB, a ground robot's odometry). One datagram holds one or more lines, each
-  a sample in the mission's local ENU frame, either JSON::
-
-      {"t": 12.35, "x": 1.0, "y": 2.0, "z": 0.5}            # t in s, x y z in m
-      {"t": 12.40, "x": 1.0, "y": 2.1, "z": 0.5, "vx": 0, "vy": 2.0, "vz": 0}
-
-  or CSV: ``t,x,y,z`` or ``t,x,y,z,vx,vy,vz``. ``t`` is the sender's clock
-  (seconds, any origin, increasing).
+  a sample in the format of ``core.lps`` (JSON or CSV: ``t,x,y,z`` and
+  optionally the velocity and a yaw), in the positioning system's axes
+  (``--pose-frame``), converted to the mission's local ENU frame on arrival.
+  The same feed is the vehicle's own pose (``flight.pose``).
 * :class:`MavlinkTarget` - another MAVLink system, chosen by sysid, followed
   from its LOCAL_POSITION_NED, GLOBAL_POSITION_INT or FOLLOW_TARGET.
 
@@ -29,16 +26,17 @@ faster than 30 m/s) samples are rejected and counted in ``stats``.
 from __future__ import annotations
 
 import asyncio
-import json
 import math
 import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
 from apf_gcs.core import frames
-from apf_gcs.core.argtypes import strict_float
 from apf_gcs.core.frames import Vec3
+from apf_gcs.core.lps import (MAX_ABS_POSITION_M, MAX_LPS_DATAGRAM_BYTES, LpsSample, parse_lps_line,  # noqa: F401
+                              parse_lps_sample)
 from apf_gcs.core.mission import Trajectory
 
 MAX_SPEED_M_S = 30.0
@@ -230,9 +228,14 @@ class LpsTarget(_FeedTarget):
     RESYNC_AFTER = 3
 
     def __init__(self, host: str, port: int, timeout_s: float,
-                 allow_from: tuple[str, int | None] | None = None, clock_rate: float = 1.0) -> None:
+                 allow_from: tuple[str, int | None] | None = None, clock_rate: float = 1.0,
+                 frame: str = "enu") -> None:
         super().__init__(timeout_s)
         self.host, self.port = host, port
+        self.frame = frame  # the positioning system's axes (core.frames.POSE_FRAMES)
+        self.yaw_enu_rad: float | None = None  # of the newest accepted sample, when it had one
+        # called with (t_s, position ENU, velocity ENU, yaw ENU or None) for each accepted sample
+        self.on_sample: Callable[[float, Vec3, Vec3, float | None], None] | None = None
         self.allow_from = allow_from
         self.sender: tuple | None = None
         self.transport: asyncio.DatagramTransport | None = None
@@ -272,14 +275,34 @@ class LpsTarget(_FeedTarget):
             line = line.strip()
             if not line:
                 continue
-            parsed = parse_lps_line(line)
-            if parsed is None:
+            sample = parse_lps_sample(line)
+            if sample is None:
                 self.stats["rejected_malformed"] += 1
                 continue
-            if self._take(*parsed, now) and addr is not None and addr[:2] != (self.sender or ())[:2]:
+            if not self._take_sample(sample, now):
+                continue
+            if addr is not None and addr[:2] != (self.sender or ())[:2]:
                 if self.sender is not None:
                     self.stats["sender_changes"] += 1
                 self.sender = addr[:2]
+
+    def _take_sample(self, s: LpsSample, now: float) -> bool:
+        """A parsed sample in the system's axes: converted to ENU, judged, and handed on if accepted."""
+        f = self.frame
+        p = frames.pose_to_enu(s.position, f)
+        v = frames.pose_to_enu(s.velocity, f) if s.velocity is not None else None
+        try:
+            yaw = (frames.pose_yaw_to_enu(s.yaw_rad, f) if s.yaw_rad is not None else
+                   frames.pose_quaternion_to_yaw_enu(s.q_wxyz, f) if s.q_wxyz is not None else None)
+        except ValueError:  # a body pointing straight up has no heading
+            self.stats["rejected_attitude"] += 1
+            return False
+        if not self._take(s.t_s, p, v, now):
+            return False
+        self.yaw_enu_rad = yaw
+        if self.on_sample is not None:
+            self.on_sample(s.t_s, p, self.est.velocity, yaw)
+        return True
 
     def _take(self, t_s: float, p: Vec3, v: Vec3 | None, now: float) -> bool:
         est = self.est
@@ -327,46 +350,6 @@ class LpsTarget(_FeedTarget):
             await asyncio.Future()  # until cancelled
         finally:
             transport.close()
-
-
-MAX_LPS_DATAGRAM_BYTES = 8192
-MAX_LPS_LINE_CHARS = 512
-MAX_ABS_POSITION_M = 1.0e5  # a local frame: 100 km is already absurd
-MAX_ABS_VELOCITY_M_S = 1.0e3
-MAX_ABS_TIME_S = 1.0e10  # about 300 years of any clock's origin
-def _reject_constant(name: str) -> float:
-    raise ValueError(f"{name} is not a number here")
-
-
-def parse_lps_line(line: str) -> tuple[float, Vec3, Vec3 | None] | None:
-    """One LPS sample: (t_s, position ENU, velocity ENU or None), or None if malformed or out of bounds."""
-    if len(line) > MAX_LPS_LINE_CHARS:
-        return None
-    try:
-        if line.startswith("{"):
-            d = json.loads(line, parse_int=strict_float, parse_float=strict_float,
-                           parse_constant=_reject_constant)
-            if not isinstance(d, dict):
-                return None
-            raw = [d["t"], d["x"], d["y"], d["z"]]
-            raw += [d["vx"], d["vy"], d["vz"]] if "vx" in d else []
-            if not all(type(x) is float for x in raw):  # a bool, a string, a list: not a number
-                return None
-            nums = raw
-        else:
-            parts = line.split(",")
-            if len(parts) not in (4, 7):
-                return None
-            nums = [strict_float(x) for x in parts]
-    except (ValueError, KeyError, TypeError, RecursionError):  # json.JSONDecodeError is a ValueError
-        return None
-    t, x, y, z = nums[:4]
-    if abs(t) > MAX_ABS_TIME_S or max(abs(x), abs(y), abs(z)) > MAX_ABS_POSITION_M:
-        return None
-    vel = (nums[4], nums[5], nums[6]) if len(nums) == 7 else None
-    if vel is not None and max(abs(c) for c in vel) > MAX_ABS_VELOCITY_M_S:
-        return None
-    return t, (x, y, z), vel
 
 
 class MavlinkTarget(_FeedTarget):

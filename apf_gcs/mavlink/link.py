@@ -29,6 +29,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import errno
+import math
 import socket
 import struct
 import time
@@ -149,6 +150,7 @@ class Link:
         self.peers: DatagramPeers | None = None
         self.stations: Stations | None = None
         self.commands, self.params, self.setpoints = Commands(self.mav), Params(self.mav), Setpoints(self.mav)
+        self.external_nav = ExternalNav(self.mav)
         self.mav.set_send_callback(self._on_send)
 
     @classmethod
@@ -375,3 +377,31 @@ class Setpoints:
         the yaw rate as feed-forward, and thrust (0.5 holds altitude on ArduPilot)."""
         self._mav.set_attitude_target_send(time_boot_ms & 0xFFFFFFFF, target, target_component, 0, list(q_wxyz),
                                            0.0, 0.0, body_yaw_rate_rad_s, thrust)
+
+
+NAN_COVARIANCE_21 = [math.nan] + [0.0] * 20  # "unknown": the autopilot's own noise parameters apply
+NAN_COVARIANCE_9 = [math.nan] + [0.0] * 8
+
+
+class ExternalNav:
+    """The vehicle's own position from an external system (motion capture, UWB), in MAVLink's NED as the
+    caller converted it: ArduPilot's VISION_POSITION_ESTIMATE (+ VISION_SPEED_ESTIMATE), PX4's ODOMETRY,
+    and SET_GPS_GLOBAL_ORIGIN for the estimator's origin."""
+
+    def __init__(self, mav) -> None:
+        self._mav = mav
+
+    def vision_position(self, usec: int, p_ned_m, rpy_rad, reset_counter: int) -> None:
+        self._mav.vision_position_estimate_send(usec, *p_ned_m, *rpy_rad, NAN_COVARIANCE_21, reset_counter & 0xFF)
+
+    def vision_speed(self, usec: int, v_ned_m_s, reset_counter: int) -> None:
+        self._mav.vision_speed_estimate_send(usec, *v_ned_m_s, NAN_COVARIANCE_9, reset_counter & 0xFF)
+
+    def odometry(self, usec: int, p_ned_m, q_wxyz, v_ned_m_s, reset_counter: int) -> None:
+        """ODOMETRY in MAV_FRAME_LOCAL_NED (pose and velocity), from a vision system; NaN = not measured."""
+        self._mav.odometry_send(usec, mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_LOCAL_NED, *p_ned_m,
+                                list(q_wxyz), *v_ned_m_s, math.nan, math.nan, math.nan, NAN_COVARIANCE_21,
+                                NAN_COVARIANCE_21, reset_counter & 0xFF, mavlink.MAV_ESTIMATOR_TYPE_VISION, 0)
+
+    def origin(self, target: int, lat_deg: float, lon_deg: float, alt_m: float) -> None:
+        self._mav.set_gps_global_origin_send(target, round(lat_deg * 1e7), round(lon_deg * 1e7), round(alt_m * 1000))

@@ -102,7 +102,7 @@ def flight_config(opts: FlyOptions, takeoff_alt_m: float):
         target_timeout_s=opts.target_timeout_s, target_lost_end_s=opts.target_lost_end_s,
         fence=opts.fence.fence(), velocity_blend_s=opts.velocity_blend_s, fence_margin_m=env.fence_margin_m,
         watchdog=env.watchdog(), battery=env.battery(), fence_action=env.fence_action, choice=choice,
-        landing=opts.landing.params())
+        landing=opts.landing.params(), pose_timeout_s=opts.pose.pose_timeout_s)
 
 
 def target_source(spec, traj, link, opts: FlyOptions, cfg):
@@ -113,12 +113,32 @@ def target_source(spec, traj, link, opts: FlyOptions, cfg):
     if isinstance(spec, MissionSpec):
         base: TargetSource = MissionTarget(traj)
     elif isinstance(spec, LpsSpec):
-        base = LpsTarget(spec.host, spec.port, timeout, allow_from=opts.lps_from, clock_rate=opts.speedup)
+        base = LpsTarget(spec.host, spec.port, timeout, allow_from=opts.lps_from, clock_rate=opts.speedup,
+                         frame=opts.pose.pose_frame)
     else:
         base = MavlinkTarget(link, spec.sysid, timeout, prefer=opts.target_message, clock_rate=opts.speedup)
     if opts.alt_offset_m:
         base = Offset(base, (0.0, 0.0, opts.alt_offset_m))
     return AbovePad(base, cfg.landing.approach_m) if cfg.end_action == "land-on-target" else base
+
+
+def pose_source(opts: FlyOptions, target_spec, cfg):
+    """The vehicle's own pose feed (``--vehicle-pose``), or None."""
+    from apf_gcs.flight.config import wall_timeout_s
+    from apf_gcs.flight.pose import MocapFeed
+    from apf_gcs.flight.specs import LpsSpec
+    from apf_gcs.flight.targets import LpsTarget
+
+    spec, p = opts.pose.pose_source, opts.pose
+    if spec is None:
+        return None
+    timeout = wall_timeout_s(cfg.pose_timeout_s, opts.speedup)
+    if isinstance(spec, LpsSpec):
+        if isinstance(target_spec, LpsSpec) and target_spec.port == spec.port:
+            raise ConfigError(f"--target and --vehicle-pose both listen on port {spec.port}: give each its own")
+        return LpsTarget(spec.host, spec.port, timeout, allow_from=opts.lps_from, clock_rate=opts.speedup,
+                         frame=p.pose_frame)
+    return MocapFeed(spec.system, spec.host, spec.body, timeout, clock_rate=opts.speedup, frame=p.pose_frame)
 
 
 async def run_flight(opts: FlyOptions) -> tuple[int, dict]:
@@ -164,7 +184,8 @@ async def run_flight(opts: FlyOptions) -> tuple[int, dict]:
         link.forward(stations, key)
     target = target_source(spec, traj, link, opts, cfg)
     session = Session(link, cfg, target, traj.duration_s if traj is not None else None,
-                      csv_path=log_dir / f"{name}.csv", quiet=opts.quiet)
+                      csv_path=log_dir / f"{name}.csv", quiet=opts.quiet, pose=pose_source(opts, spec, cfg),
+                      pose_origin=opts.pose.pose_origin)
     session.figure_format = opts.figure_format
     session.progress = lambda: write_json(summary_path, {**base, **progress_summary(session, name), "exit_code": None})
     sim = None

@@ -34,7 +34,8 @@ def progress_summary(session: Session, name: str) -> dict[str, Any]:
             "rows": (session.csv.written if session.csv
                                                                           else len(session.rows)),
             "flight_stats": dict(f.stats), "target_stats": dict(session.target.stats),
-            "link_stats": dict(session.link.stats), **station_stats(session.link)}
+            "link_stats": dict(session.link.stats), **station_stats(session.link),
+            **({"pose_stats": dict(session.pose.feed.stats)} if session.pose is not None else {})}
 
 
 def write_logs(session: Session, log_dir: Path, name: str, tracking_from_s: float) -> dict:

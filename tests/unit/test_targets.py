@@ -10,7 +10,8 @@ from numpy.testing import assert_allclose
 
 from apf_gcs.core import frames
 from apf_gcs.core.mission import load_mission
-from apf_gcs.flight.targets import LpsTarget, MavlinkTarget, MissionTarget, VelocityEstimator, parse_lps_line
+from apf_gcs.flight.targets import (LpsTarget, MavlinkTarget, MissionTarget, VelocityEstimator, parse_lps_line,
+                                    parse_lps_sample)
 
 from apf_gcs.mavlink.dialect import mavlink as m2  # noqa: E402 - the generated MAVLink 2 module
 
@@ -27,9 +28,44 @@ def test_lps_lines_parse(line, want):
     assert parse_lps_line(line) == want
 
 
+@pytest.mark.parametrize(("line", "yaw", "q"), [
+    ('{"t": 1, "x": 1, "y": 2, "z": 3, "yaw": 0.5}', 0.5, None),
+    ("1,1,2,3,0.5", 0.5, None),
+    ("1,1,2,3,0,0,0,0.5", 0.5, None),
+    ('{"t": 1, "x": 1, "y": 2, "z": 3, "qw": 0.7071, "qx": 0, "qy": 0.7071, "qz": 0}', None, (0.7071, 0, 0.7071, 0)),
+])
+def test_lps_lines_carry_a_yaw_or_a_quaternion(line, yaw, q):
+    s = parse_lps_sample(line)
+    assert s is not None and s.position == (1.0, 2.0, 3.0) and s.yaw_rad == yaw
+    assert (s.q_wxyz is None) == (q is None) and (q is None or s.q_wxyz == pytest.approx(q))
+
+
+def test_that_a_y_up_feed_is_turned_into_enu_position_velocity_and_yaw():
+    # OptiTrack's default axes: x east, y up, z south. An asymmetric point, velocity and yaw
+    feed = LpsTarget("127.0.0.1", 0, 1.0, frame="yup")
+    got = []
+    feed.on_sample = lambda t, p, v, yaw: got.append((p, v, yaw))
+    # the body turned 0.5 rad about y (up): counter-clockwise seen from above, as a +0.5 rad ENU yaw
+    half = 0.25
+    feed.feed(f'{{"t": 1, "x": 1, "y": 2, "z": 3, "vx": 0.1, "vy": 0.2, "vz": 0.3, '
+              f'"qw": {math.cos(half)}, "qx": 0, "qy": {math.sin(half)}, "qz": 0}}'.encode(), now_mono_s=0.0)
+    feed.feed(b"2,1,2,3,0,0,0,-0.5", now_mono_s=1.0)
+    (p, v, yaw), (_, _, yaw2) = got
+    assert p == pytest.approx((1.0, -3.0, 2.0)) and v == pytest.approx((0.1, -0.3, 0.2))
+    assert yaw == pytest.approx(0.5) and yaw2 == pytest.approx(-0.5)
+    ned = LpsTarget("127.0.0.1", 0, 1.0, frame="ned")  # x north, y east, z down; yaw clockwise from north
+    ned.on_sample = lambda t, p, v, yaw: got.append((p, v, yaw))
+    ned.feed(b"1,1,2,3,0.5", now_mono_s=0.0)
+    assert got[-1][0] == pytest.approx((2.0, 1.0, -3.0)) and got[-1][2] == pytest.approx(math.pi / 2 - 0.5)
+
+
 @pytest.mark.parametrize("line", ['{"t": 1}', '{"t": 1, "x": "a", "y": 2, "z": 3}', "[1, 2, 3, 4]", "1,2,3",
-                                  "1,2,3,4,5", "a,b,c,d", '{"t": true, "x": 1, "y": 2, "z": 3}', "{", '"x"'])
-def test_malformed_lps_lines_are_refused(line):
+                                  "1,2,3,4,5,6", "1,2,3,4,5,6,7,8,9", "a,b,c,d",
+                                  '{"t": 1, "x": 1, "y": 2, "z": 3, "yaw": 0, "qw": 1, "qx": 0, "qy": 0, "qz": 0}',
+                                  '{"t": 1, "x": 1, "y": 2, "z": 3, "qw": 0, "qx": 0, "qy": 0, "qz": 0}',
+                                  '{"t": 1, "x": 1, "y": 2, "z": 3, "qw": 1, "qx": 0}', "1,2,3,4,1e9",
+                                  '{"t": true, "x": 1, "y": 2, "z": 3}', "{", '"x"'])
+def test_malformed_lps_lines_are_refused(line):  # (two attitudes, a zero or partial quaternion, a yaw of 1e9)
     assert parse_lps_line(line) is None
 
 

@@ -1,10 +1,14 @@
 """Ready: system_status STANDBY, the pre-arm bit of SYS_STATUS, a position estimate
 (LOCAL_POSITION_NED flowing; the estimator's flags where it sends them) and an
-ATTITUDE, within ``ready_timeout_s`` (exit 4 naming what is missing). Only then
+ATTITUDE, within ``ready_timeout_s`` (exit 4 naming what is missing). On an
+external pose (``--vehicle-pose``) also a fresh pose sample, and the estimate
+within ``pose_agree_m`` of it: the autopilot's EKF took it. Only then
 is a mode asked for, so ArduCopter's revert to STABILIZE at the end of its boot
 can never catch it."""
 
 from __future__ import annotations
+
+import math
 
 from apf_gcs.core.errors import VehicleNotReady
 from apf_gcs.mavlink.dialect import mavlink
@@ -41,9 +45,25 @@ class Ready(Step):
             missing.append("a position estimate (LOCAL_POSITION_NED)")
         elif v.estimator_ok is False:
             missing.append("the estimator's position (EKF)")
+        if self.f.pose is not None:
+            missing += self._pose(now)
         if now - v.attitude_rx_s > self.f.wall(1.0):
             missing.append("ATTITUDE")
         if self.f.cfg.battery.verdict(v.battery_pct) == "land":
             missing.append(f"a battery above --battery-land {self.f.cfg.battery.land_pct:g} % "
                            f"(now {v.battery_pct:.0f} %)")
         return missing
+
+    def _pose(self, now: float) -> list[str]:
+        f = self.f
+        pose = f.pose.sample(f.vehicle_time_s(now), now)
+        if pose is None:
+            return ["the vehicle's pose from --vehicle-pose"]
+        est = f.v.position_enu_m
+        if est is None or now - f.v.position_rx_s > f.wall(1.0):
+            return []  # (the position estimate's own line says so)
+        apart = math.dist(est, pose.position_enu_m)
+        if apart > f.cfg.pose_agree_m:
+            return [f"the estimate to take the external pose (now {apart:.2f} m from it, at most "
+                    f"{f.cfg.pose_agree_m:g} m)"]
+        return []

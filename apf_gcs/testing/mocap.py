@@ -1,0 +1,114 @@
+"""A motion-capture stand-in for the SITL tests: the simulator's own truth of the
+vehicle (ArduPilot's SIM_STATE, PX4 SIH's HIL_STATE_QUATERNION), as a positioning
+system would measure it, streamed to apf-gcs's ``--vehicle-pose lps:`` in the LPS
+line format.
+
+It reads the truth through an :class:`~apf_gcs.testing.sitl.Observer` (a second
+MAVLink client), takes the first sample as the origin (the vehicle boots where
+its home is), and sends ENU metres and the yaw, ``rate_hz`` samples per vehicle
+second, with Gaussian noise of ``noise_m`` per axis, ``latency_s`` late, and a
+fraction ``drop`` of samples lost. ``stop()`` silences it (a pose feed that dies
+in flight); ``truth_enu()`` is the truth in the same frame, for measuring.
+"""
+
+from __future__ import annotations
+
+import collections
+import json
+import math
+import random
+import socket
+import threading
+import time
+
+from apf_gcs.core import frames
+from apf_gcs.core.frames import Vec3
+
+from .sitl import TRUTH_MESSAGE, Observer
+
+# the parameter files docs/indoors.md gives, read by the tests so the tested files are the documented ones
+PARAM_FILES = {"ardupilot": "ardupilot-indoors.parm", "px4": "px4-indoors.params"}
+SIM_GPS_OFF = {"ardupilot": {"SIM_GPS1_ENABLE": 0.0}, "px4": {"SENS_EN_GPSSIM": 0.0}}  # the simulator's GPS, off
+
+
+def indoor_params(kind: str) -> dict[str, float]:
+    """The documented parameter file of this autopilot, plus its simulator's GPS switched off."""
+    from .sitl import ROOT
+
+    params: dict[str, float] = {}
+    for line in (ROOT / "docs" / "params" / PARAM_FILES[kind]).read_text().splitlines():
+        line = line.split("#")[0].strip()
+        if line:
+            name, value = line.replace(",", " ").split()[:2]
+            params[name] = float(value)
+    return params | SIM_GPS_OFF[kind]
+
+
+def truth_of(kind: str, m) -> tuple[float, float, float, float]:
+    """(lat deg, lon deg, alt m, yaw NED rad) of a truth message."""
+    if kind == "px4":
+        _, _, yaw = frames.quaternion_to_euler(tuple(m.attitude_quaternion))
+        return m.lat / 1e7, m.lon / 1e7, m.alt / 1000.0, yaw
+    if getattr(m, "lat_int", 0):
+        return m.lat_int / 1e7, m.lon_int / 1e7, m.alt, m.yaw
+    return m.lat, m.lon, m.alt, m.yaw
+
+
+class MocapStandin:
+    def __init__(self, obs: Observer, kind: str, port: int, speedup: float, rate_hz: float = 30.0,
+                 noise_m: float = 0.005, latency_s: float = 0.02, drop: float = 0.0, seed: int = 0) -> None:
+        self.obs, self.kind, self.port, self.speedup = obs, kind, port, speedup
+        self.rate_hz, self.noise_m, self.latency_s, self.drop = rate_hz, noise_m, latency_s, drop
+        self.rng = random.Random(seed)
+        self.origin: tuple[float, float, float] | None = None
+        self.sent = self.dropped = 0
+        self.history: collections.deque[tuple[float, Vec3]] = collections.deque(maxlen=20000)  # (t, truth ENU)
+        self._stop = threading.Event()
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        obs.request(TRUTH_MESSAGE[kind], 50)
+        obs.wait(lambda o: TRUTH_MESSAGE[kind] in o.last, 30, f"the simulator's truth ({TRUTH_MESSAGE[kind]})")
+        self._thread = threading.Thread(target=self._run, daemon=True, name="mocap-standin")
+        self._thread.start()
+
+    def truth_enu(self) -> Vec3:
+        """The newest truth, ENU metres about the origin."""
+        return self._enu(self.obs.last[TRUTH_MESSAGE[self.kind]])[0]
+
+    def _enu(self, m) -> tuple[Vec3, float]:
+        lat, lon, alt, yaw_ned = truth_of(self.kind, m)
+        if self.origin is None:
+            self.origin = (lat, lon, alt)
+        ned = frames.geodetic_to_ned(lat, lon, alt, *self.origin)
+        return frames.ned_to_enu(ned), frames.yaw_ned_to_enu(yaw_ned)
+
+    def _run(self) -> None:
+        pending: collections.deque[tuple[float, bytes]] = collections.deque()  # (send at, line)
+        last, next_t = None, -math.inf
+        while not self._stop.is_set():
+            m = self.obs.last.get(TRUTH_MESSAGE[self.kind])
+            now = time.monotonic()
+            t = now * self.speedup  # the system's clock: the vehicle's rate (a simulated one runs at the speed-up)
+            if m is not None and m is not last and t >= next_t:
+                last, next_t = m, max(next_t + 1.0 / self.rate_hz, t - 1.0 / self.rate_hz)
+                p, yaw = self._enu(m)
+                self.history.append((t, p))
+                if self.rng.random() < self.drop:
+                    self.dropped += 1
+                else:
+                    noisy = [round(c + self.rng.gauss(0.0, self.noise_m), 4) for c in p]
+                    line = json.dumps({"t": round(t, 4), "x": noisy[0], "y": noisy[1], "z": noisy[2],
+                                       "yaw": round(yaw, 4)})
+                    pending.append((now + self.latency_s / self.speedup, line.encode()))
+            while pending and pending[0][0] <= now:
+                self._sock.sendto(pending.popleft()[1], ("127.0.0.1", self.port))
+                self.sent += 1
+            time.sleep(0.002)
+
+    def stop(self) -> None:
+        """The positioning system goes silent."""
+        self._stop.set()
+        self._thread.join(2)
+
+    def close(self) -> None:
+        self.stop()
+        self._sock.close()
