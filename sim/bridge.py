@@ -27,6 +27,7 @@ from apf_gcs.mavlink.dialect import connect, mavlink, mavutil
 from apf_gcs.mavlink.peers import DatagramPeers, count_refusal, enable_signing
 from apf_gcs.mavlink.stations import Stations
 
+from .extnav import ExternalNav
 from .params import ParamServer
 from .ship import Ship
 from .telemetry import Home, Telemetry
@@ -71,8 +72,10 @@ class Bridge:
         self.stopping = False
         self.param_server = ParamServer(self)
         self.ship = Ship(vehicle, home)  # SIM_SHIP_ENABLE: a moving deck with its beacon
-        # built once: on_<type> for what comes in, the bridge's own and its parameter server's
-        self._handlers = {name[3:].upper(): getattr(obj, name) for obj in (self, self.param_server)
+        # SIM_GPS_ENABLE 0: the estimator's position only from external navigation (ArduPilot: after an origin)
+        vehicle.extnav = self.extnav = ExternalNav(self, needs_origin=self.ESTIMATOR_MESSAGE == "EKF_STATUS_REPORT")
+        # built once: on_<type> for what comes in: the bridge's own, its parameter server's, its external nav's
+        self._handlers = {name[3:].upper(): getattr(obj, name) for obj in (self, self.param_server, self.extnav)
                           for name in dir(obj) if name.startswith("on_")}
         self.watchdog: Callable[[], bool] | None = None  # checked once a wall second; False stops the loop
 

@@ -33,7 +33,9 @@ DEFAULT_INTERVALS = {
     "HOME_POSITION": 5.0,
     "EKF_STATUS_REPORT": 1.0,  # ArduPilot's
     "ESTIMATOR_STATUS": 1.0,  # PX4's
+    "SIM_STATE": 0.02,  # the simulator's truth, as ArduPilot SITL's: off until SET_MESSAGE_INTERVAL asks for it
 }
+OFF_UNTIL_ASKED = ("SIM_STATE",)
 # EKF_STATUS_REPORT's flags as ArduCopter SITL sent them (0xA7 before the EKF uses GPS, 0x33F after)
 EKF_FLAGS_NO_POSITION = (mavlink.EKF_ATTITUDE | mavlink.EKF_VELOCITY_HORIZ | mavlink.EKF_VELOCITY_VERT
                          | mavlink.EKF_POS_VERT_ABS | mavlink.EKF_CONST_POS_MODE)
@@ -68,7 +70,8 @@ class Telemetry:
     def __init__(self, bridge, home: Home, estimator_message: str) -> None:
         self.bridge, self.vehicle, self.home = bridge, bridge.vehicle, home
         other = "EKF_STATUS_REPORT" if estimator_message == "ESTIMATOR_STATUS" else "ESTIMATOR_STATUS"
-        self.intervals: dict[str, float | None] = {k: v for k, v in DEFAULT_INTERVALS.items() if k != other}
+        self.intervals: dict[str, float | None] = {k: (None if k in OFF_UNTIL_ASKED else v)
+                                                   for k, v in DEFAULT_INTERVALS.items() if k != other}
         self.next_due: dict[str, float] = {name: 0.0 for name in self.intervals}
         self._senders = {name: getattr(self, f"send_{name.lower()}") for name in ON_REQUEST if name != other}
         self.stats: Counter[str] = bridge.stats
@@ -151,6 +154,8 @@ class Telemetry:
 
     def send_global_position_int(self) -> None:
         v = self.vehicle
+        if not v.ekf_ok and v.extnav is not None and v.extnav.enabled:
+            return  # no GPS and no external position: no global position either
         pos = v.noisy_position_enu_m()
         lat, lon, alt = frames.ned_to_geodetic(frames.enu_to_ned(pos), self.home.lat_deg, self.home.lon_deg,
                                                self.home.alt_m)
@@ -159,6 +164,19 @@ class Telemetry:
         self.mav.global_position_int_send(self.time_boot_ms, int(round(lat * 1e7)), int(round(lon * 1e7)),
                                           int(round(alt * 1000)), int(round(pos[2] * 1000)),
                                           _cm_s(vn), _cm_s(ve), _cm_s(vd), hdg)
+
+    def send_sim_state(self) -> None:
+        """The truth (the body's own state, no noise, no estimator), as ArduPilot SITL's SIM_STATE."""
+        v = self.vehicle
+        pos = v.position_enu_m
+        lat, lon, alt = frames.ned_to_geodetic(frames.enu_to_ned(pos), self.home.lat_deg, self.home.lon_deg,
+                                               self.home.alt_m)
+        roll, pitch = frames.tilt_flu_to_mavlink(*v.tilt_flu_rad)
+        yaw = frames.yaw_enu_to_ned(v.yaw_enu_rad)
+        q = frames.euler_to_quaternion(roll, pitch, yaw)
+        vn, ve, vd = frames.enu_to_ned(v.velocity_enu_m_s)
+        self.mav.sim_state_send(*q, roll, pitch, yaw, 0.0, 0.0, -9.81, 0.0, 0.0, 0.0, lat, lon, alt, 0.0, 0.0,
+                                vn, ve, vd, int(round(lat * 1e7)), int(round(lon * 1e7)))
 
     def send_sys_status(self) -> None:
         v = self.vehicle

@@ -104,10 +104,17 @@ class Reports:
     def prearm_ok(self) -> bool:
         return self.t_s >= self.p("SIM_BOOT_S") + self.p("SIM_PREARM_S") or self.trajectory is not None
 
+    extnav: Any = None  # sim/extnav.py: the estimator's external position (SIM_GPS_ENABLE 0)
+
     @property
     def ekf_ok(self) -> bool:
-        """The estimator has a position: LOCAL_POSITION_NED flows, position modes arm."""
-        return self.t_s >= self.p("SIM_BOOT_S") + self.p("SIM_EKF_S") or self.trajectory is not None
+        """The estimator has a position: LOCAL_POSITION_NED flows, position modes arm. Without GPS, only
+        from a fresh external position."""
+        if self.trajectory is not None:
+            return True
+        if self.extnav is not None and self.extnav.enabled and not self.extnav.fresh(self.t_s):
+            return False
+        return self.t_s >= self.p("SIM_BOOT_S") + self.p("SIM_EKF_S")
 
     @property
     def system_status(self) -> Status:
@@ -148,6 +155,8 @@ class Reports:
         return 100.0 if drain <= 0 else max(0.0, 100.0 * (1.0 - self.armed_s / drain))
 
     def noisy_position_enu_m(self) -> tuple[float, float, float]:
+        if self.extnav is not None and self.extnav.enabled and self.extnav.sample is not None:
+            return self.extnav.estimate(self.t_s, self.velocity_enu_m_s)  # what the companion said, dead-reckoned
         sd = self.p("SIM_POS_NOISE")
         pos = self.position_enu_m
         return pos if sd == 0 else tuple((np.asarray(pos) + self.rng.normal(0.0, sd, 3)).tolist())
@@ -401,6 +410,8 @@ class Vehicle(Reports):
         if self.armed:
             self.armed_s += self.dt_s
         text = self._autopilot_events()
+        if self.extnav is not None:
+            text = self.extnav.check() or text
         self._physics()
         return text
 

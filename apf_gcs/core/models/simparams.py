@@ -38,6 +38,11 @@ def default_params() -> dict[str, Param]:
         "SIM_BOOT_S": Param(1.5, 0.0, 60.0, "s in MAV_STATE_BOOT (ArduPilot; a mode set then reverts) or UNINIT"),
         "SIM_PREARM_S": Param(23.5, 0.0, 300.0, "s after boot until the pre-arm bit is set"),
         "SIM_EKF_S": Param(41.5, 0.0, 300.0, "s after boot until the EKF has a position (LOCAL_POSITION_NED flows)"),
+        "SIM_GPS_ENABLE": Param(1.0, 0.0, 1.0, "0: no GPS: the estimator's position only from VISION_POSITION_"
+                                "ESTIMATE or ODOMETRY (ArduPilot: after SET_GPS_GLOBAL_ORIGIN; sim/extnav.py)"),
+        "SIM_EXTNAV_LOSS_S": Param(5.0, 0.1, 30.0, "without GPS: s without an external position before the "
+                                   "estimate lapses (in the air: its EKF failsafe, LAND; ArduCopter SITL had not "
+                                   "acted 2.6 s after its feed stopped)"),
         "COM_OF_LOSS_T": Param(1.0, 0.1, 60.0, "PX4: s without offboard setpoints before the failsafe (POSCTL)"),
         "SIM_SPOOLUP_S": Param(1.0, 0.0, 10.0, "PX4: s after arming before the motors climb (COM_SPOOLUP_TIME)"),
         "SIM_TKO_RAMP_S": Param(3.0, 0.0, 10.0, "PX4: s over which a take-off climb ramps up (MPC_TKO_RAMP_T)"),

@@ -1,0 +1,96 @@
+"""Flying without GPS against apf-sim (``SIM_GPS_ENABLE 0``): its estimator has a
+position only from what apf-gcs forwards (``--vehicle-pose``), dead-reckoned
+between samples, so a sample in the wrong frame flies the vehicle wrong. The
+pose feed is the motion-capture stand-in of the SITL tests, fed by apf-sim's own
+truth (SIM_STATE, as ArduPilot SITL's), through a second client."""
+
+import math
+import time
+
+import pytest
+
+from apf_gcs.testing.mocap import MocapStandin
+from apf_gcs.testing.procs import MISSION_DIR, finish, free_udp_port, gcs, sim, stop
+from apf_gcs.testing.sitl import Observer
+
+pytestmark = pytest.mark.integration
+SPEEDUP = 4
+
+
+def fly(tmp_path, *gcs_flags, autopilot="ardupilot", stop_after_rows=None, sim_params=()):
+    port, pose_port = free_udp_port(), free_udp_port()
+    extra = [a for p in sim_params for a in ("--param", p)]
+    vehicle = sim("--mavlink", f"udpin:127.0.0.1:{port}", "--speedup", str(SPEEDUP), "--autopilot", autopilot,
+                  "--param", "SIM_GPS_ENABLE=0", "--param", "SIM_PREARM_S=1", "--param", "SIM_BOOT_S=0.5", *extra)
+    obs = Observer(f"udpout:127.0.0.1:{port}")
+    mocap = None
+    try:
+        obs.wait(lambda o: "HEARTBEAT" in o.last, 10, "apf-sim's heartbeat")
+        mocap = MocapStandin(obs, "ardupilot", pose_port, SPEEDUP)  # SIM_STATE in either flavour
+        flight = gcs("--connect", f"udpout:127.0.0.1:{port}", "--mission", str(MISSION_DIR / "circle.yaml"),
+                     "--speedup", str(SPEEDUP), "--vehicle-pose", f"lps:127.0.0.1:{pose_port}", *gcs_flags,
+                     log_dir=tmp_path)
+        apart, stopped = [], False
+        deadline = time.monotonic() + 200
+        while flight.poll() is None:
+            assert time.monotonic() < deadline, "the flight did not end"
+            lp = obs.last.get("LOCAL_POSITION_NED")
+            if lp is not None and not stopped:
+                e, n, _ = mocap.truth_enu()
+                apart.append(math.hypot(lp.y - e, lp.x - n))
+            csv = tmp_path / "circle.csv"
+            if stop_after_rows and not stopped and csv.exists() and csv.read_text().count("\n") > stop_after_rows:
+                mocap.stop()
+                stopped = True
+            time.sleep(0.05)
+        rc, summary, err = finish(flight)
+        if stopped:
+            obs.wait(lambda o: not o.armed, 60, "apf-sim disarmed after its pose stopped")
+        return rc, summary, err, apart, obs.modes
+    finally:
+        if mocap is not None:
+            mocap.close()
+        obs.close()
+        stop(vehicle)
+
+
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+def test_apf_sim_without_gps_flies_on_the_forwarded_pose(tmp_path, autopilot):
+    rc, summary, err, apart, _ = fly(tmp_path, autopilot=autopilot)
+    assert rc == 0, err
+    assert summary["end_reason"] == "mission complete" and summary["flight_stats"]["pose_sent"] > 100
+    assert summary["rms_error_m"] < 0.3, summary["rms_error_m"]
+    assert apart and max(apart[5:]) < 0.2, max(apart)  # its estimate is the forwarded truth, a sample late
+
+
+def test_apf_sim_refuses_to_arm_without_the_pose_and_apf_gcs_says_what_it_waits_for(tmp_path):
+    port = free_udp_port()
+    vehicle = sim("--mavlink", f"udpin:127.0.0.1:{port}", "--speedup", str(SPEEDUP), "--param", "SIM_GPS_ENABLE=0",
+                  "--param", "SIM_PREARM_S=1", "--param", "SIM_BOOT_S=0.5")
+    try:
+        # a pose feed that nobody sends to: no position estimate, and apf-gcs names both
+        rc, summary, err = finish(gcs("--connect", f"udpout:127.0.0.1:{port}", "--mission",
+                                      str(MISSION_DIR / "circle.yaml"), "--speedup", str(SPEEDUP), "--vehicle-pose",
+                                      f"lps:127.0.0.1:{free_udp_port()}", "--ready-timeout", "20", log_dir=tmp_path))
+    finally:
+        stop(vehicle)
+    assert rc == 4, err
+    assert "the vehicle's pose from --vehicle-pose" in err and "a position estimate" in err, err
+    assert summary["final_armed"] is False
+
+
+def test_a_pose_that_stops_in_flight_lands_the_vehicle_before_the_autopilots_own_failsafe(tmp_path):
+    # apf-gcs's reaction: no sample for --pose-timeout, then LAND where it is (exit 11)
+    rc, summary, err, _, modes = fly(tmp_path, stop_after_rows=150, sim_params=("SIM_EXTNAV_LOSS_S=10",))
+    assert rc == 11, err
+    assert summary["end_reason"].startswith("vehicle pose lost: no sample from --vehicle-pose"), summary
+    assert summary["final_mode"] == "LAND" and modes[-1] == 9, modes  # LAND, by apf-gcs's command
+
+
+def test_a_pose_that_stops_in_flight_under_the_autopilots_faster_failsafe_is_its_takeover(tmp_path):
+    # the autopilot's reaction, when it acts first (its EKF failsafe: LAND): a takeover, quoting it (exit 5)
+    rc, summary, err, _, modes = fly(tmp_path, "--pose-timeout", "10", stop_after_rows=150,
+                                     sim_params=("SIM_EXTNAV_LOSS_S=0.3",))
+    assert rc == 5, err
+    assert summary["end_reason"] == "pilot took over" and "EKF Failsafe: changed to LAND Mode" in summary["error"], summary
+    assert modes[-1] == 9, modes
