@@ -7,6 +7,7 @@ truth (SIM_STATE, as ArduPilot SITL's), through a second client."""
 import math
 import time
 
+import numpy as np
 import pytest
 
 from apf_gcs.testing.mocap import MocapStandin
@@ -56,11 +57,12 @@ def fly(tmp_path, *gcs_flags, autopilot="ardupilot", stop_after_rows=None, sim_p
 
 @pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
 def test_apf_sim_without_gps_flies_on_the_forwarded_pose(tmp_path, autopilot):
-    rc, summary, err, apart, _ = fly(tmp_path, autopilot=autopilot)
+    rc, summary, err, apart, _ = fly(tmp_path, "--duration", "40", "--metrics-from", "10", autopilot=autopilot)
     assert rc == 0, err
     assert summary["end_reason"] == "mission complete" and summary["flight_stats"]["pose_sent"] > 100
     assert summary["rms_error_m"] < 0.3, summary["rms_error_m"]
-    assert apart and max(apart[5:]) < 0.2, max(apart)  # its estimate is the forwarded truth, a sample late
+    # its estimate is the forwarded truth, a sample late (the observer's two messages differ by up to 0.1 s)
+    assert apart and np.median(apart) < 0.05 and np.percentile(apart, 95) < 0.3, (np.median(apart), max(apart))
 
 
 def test_apf_sim_refuses_to_arm_without_the_pose_and_apf_gcs_says_what_it_waits_for(tmp_path):
@@ -92,5 +94,6 @@ def test_a_pose_that_stops_in_flight_under_the_autopilots_faster_failsafe_is_its
     rc, summary, err, _, modes = fly(tmp_path, "--pose-timeout", "10", stop_after_rows=150,
                                      sim_params=("SIM_EXTNAV_LOSS_S=0.3",))
     assert rc == 5, err
-    assert summary["end_reason"] == "pilot took over" and "EKF Failsafe: changed to LAND Mode" in summary["error"], summary
+    assert summary["end_reason"] == "pilot took over", summary
+    assert "EKF Failsafe: changed to LAND Mode" in summary["error"], summary
     assert modes[-1] == 9, modes
