@@ -65,8 +65,9 @@ class Readiness:
     at a time ``now`` (monotonic s)."""
 
     def __init__(self, sysid: int, compid: int | None = None, battery: BatteryRule = BatteryRule(),
-                 fence: Fence | None = None) -> None:
+                 fence: Fence | None = None, external_pose: bool = False) -> None:
         self.sysid = sysid
+        self.external_pose = external_pose  # --vehicle-pose: the autopilot must take an external position
         self.v = VehicleState(wanted_compid=compid)
         self.battery, self.fence = battery, fence  # what the flight would hold the vehicle to
 
@@ -97,7 +98,7 @@ class Readiness:
     def wanted_params(self) -> tuple[str, ...]:
         p = self.profile
         return (p.setpoint_timeout_param, *(n for n in p.failsafe_params if n != p.setpoint_timeout_param),
-                *p.fence_params) if p is not None else ()
+                *p.fence_params, *(n.name for n in p.extnav_params)) if p is not None else ()
 
     def handle(self, ev: tm.Event, compid: int, now: float) -> None:
         self.v.update(ev, compid, now)
@@ -106,7 +107,9 @@ class Readiness:
         """What the verdict needs has been answered (the check can stop listening early);
         ``optional_too``: the other parameters as well."""
         p = self.profile
-        needed = self.wanted_params() if optional_too else (p.setpoint_timeout_param,) if p is not None else ()
+        needed = self.wanted_params() if optional_too else (
+            (p.setpoint_timeout_param, *(n.name for n in p.extnav_params if self.external_pose))
+            if p is not None else ())
         return (self.heartbeat is not None and self.prearm_ok is not None and self.version is not None
                 and all(n in self.params for n in needed))
 
@@ -146,10 +149,12 @@ class Readiness:
         rows.append(Row("home", INFO, f"{home.lat_deg:.6f}, {home.lon_deg:.6f}, {home.alt_m:.1f} m"
                         if home else "not reported yet"))
         rows.append(self._battery_row())
+        extnav = {n.name for n in p.extnav_params}
         for name in self.wanted_params():
-            if name not in p.fence_params:
+            if name not in p.fence_params and name not in extnav:
                 rows.append(self._param_row(name, p, rate_hz))
         rows.append(self._fence_row(p))
+        rows.append(self._extnav_row(p))
         if self.v.last_text:
             rows.append(Row("vehicle says", INFO, self.v.last_text))
         return rows
@@ -184,6 +189,19 @@ class Readiness:
             text += (f"; apf-gcs's ({ours.radius_m:g} m, ceiling {ours.alt_max_m:g} m) is larger: the autopilot's "
                      "acts first")
         return Row("autopilot fence", INFO, text)
+
+    def _extnav_row(self, p: Profile) -> Row:
+        """Is the autopilot set up to fly on an external position (--vehicle-pose)? Needed only with one."""
+        missing = p.extnav_missing(self.v.params)
+        needed = NOT_READY if self.external_pose else INFO
+        if missing is None:
+            names = "/".join(n.name for n in p.extnav_params)
+            return Row("external navigation", needed, f"{names}: no answer to PARAM_REQUEST_READ")
+        if not missing:
+            return Row("external navigation", OK if self.external_pose else INFO,
+                       "set up for an external position (--vehicle-pose)")
+        text = "not set up for an external position: set " + "; ".join(missing) + " (docs/indoors.md)"
+        return Row("external navigation", needed, text if self.external_pose else text + "; a GPS flight needs none")
 
     def _why(self) -> str:
         return f": {self.v.prearm_text}" if self.v.prearm_text else ""

@@ -81,10 +81,12 @@ class PoseForwarder:
         if f.profile is None or f.v.compid is None:
             self.stats["pose_before_heartbeat"] += 1  # nobody to send it to yet
             return
-        if self._jumped(t_s, p_enu):
+        jumped = self._jumped(t_s, p_enu)
+        if jumped:
             self.reset_counter = (self.reset_counter + 1) % 256
             self.stats["pose_resets"] += 1
-        self._last = (t_s, p_enu, v_enu)
+        # after a jump the velocity estimate has the jump in it: the next sample is judged from the new place
+        self._last = (t_s, p_enu, (0.0, 0.0, 0.0) if jumped else v_enu)
         usec = max(0, round(t_s * 1e6)) & 0xFFFFFFFFFFFFFFFF
         p_ned = frames.enu_to_ned(p_enu)
         given_v = self.feed.est.given_v  # a velocity the system measured (not our finite difference)
@@ -142,8 +144,11 @@ class MocapFeed(LpsTarget):
         except ImportError:
             raise ConfigError("--vehicle-pose mocap: needs the motioncapture package: "
                               "pip install 'apf-gcs[mocap]'") from None
+        # the mock system (libmotioncapture's own test backend) takes its bodies where others take a host:
+        # mocap:mock:NAME(x,y,z,qw,qx,qy,qz):NAME
+        config = {"rigid_bodies": self.host} if self.system == "mock" else {"hostname": self.host}
         try:
-            return motioncapture.connect(self.system, {"hostname": self.host})
+            return motioncapture.connect(self.system, config)
         except RuntimeError as exc:
             raise ConfigError(f"cannot connect to the {self.system} system at {self.host}: {exc}") from None
 
@@ -152,13 +157,13 @@ class MocapFeed(LpsTarget):
         while not self._stop.is_set():
             mc.waitForNextFrame()
             body = mc.rigidBodies.get(self.body)
-            if body is None:
-                loop.call_soon_threadsafe(self.stats.update, {"mocap_body_missing": 1})
-                continue
-            p, q = body.position, body.rotation
-            sample = LpsSample(0.0, (float(p[0]), float(p[1]), float(p[2])), None, None,
-                               (float(q.w), float(q.x), float(q.y), float(q.z)))
-            with contextlib.suppress(RuntimeError):  # the loop closed meanwhile
+            with contextlib.suppress(RuntimeError):  # the loop closed meanwhile: the flight is over
+                if body is None:
+                    loop.call_soon_threadsafe(self.stats.update, {"mocap_body_missing": 1})
+                    continue
+                p, q = body.position, body.rotation
+                sample = LpsSample(0.0, (float(p[0]), float(p[1]), float(p[2])), None, None,
+                                   (float(q.w), float(q.x), float(q.y), float(q.z)))
                 loop.call_soon_threadsafe(self.arrived, sample)
 
     def arrived(self, s: LpsSample, now_mono_s: float | None = None) -> None:

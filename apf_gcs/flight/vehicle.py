@@ -133,7 +133,7 @@ class VehicleState:
             self.version = version_text(ev.flight_sw_version)
         elif isinstance(ev, tm.ParamValue):
             if ev.name in self.params or len(self.params) < MAX_PARAMS:  # bounded: names come off the wire
-                self.params[ev.name] = ev.value
+                self.params[ev.name] = ev.value_of(self.autopilot)
                 return Seen.PARAM
             self.stats["params_not_kept"] += 1
         return Seen.OTHER

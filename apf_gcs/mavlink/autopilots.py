@@ -28,6 +28,24 @@ from .dialect import mavlink, mavutil, px4_custom_mode, px4_main_sub, px4_mode_n
 
 
 @dataclass(frozen=True)
+class NavParam:
+    """A parameter that external navigation (a position without GPS) needs: its accepted values, or the
+    bits that must be set (``bits``)."""
+
+    name: str
+    values: tuple[int, ...] = ()
+    bits: int = 0
+    means: str = ""
+
+    def ok(self, value: float) -> bool:
+        v = int(value)
+        return (v & self.bits) == self.bits if self.bits else v in self.values
+
+    def wanted(self) -> str:
+        return f"{self.name} {self.means}"
+
+
+@dataclass(frozen=True)
 class Profile:
     """How one autopilot family is flown with setpoints."""
 
@@ -48,6 +66,15 @@ class Profile:
     # the horizontal speed limit of velocity setpoints, m/s: PX4's MPC_XY_VEL_MAX holds them to it (a 6 m/s
     # setpoint flew 1.5 m/s with it at 2); ArduCopter's GUIDED has none (with WPNAV_SPEED at 2 m/s, 6 flew 6)
     speed_param: str | None = None
+    # what flying on an external position (--vehicle-pose) needs set (docs/indoors.md, docs/params/)
+    extnav_params: tuple[NavParam, ...] = ()
+
+    def extnav_missing(self, params: dict) -> list[str] | None:
+        """The external-navigation parameters not set as needed ('NAME wanted (now V)'), or None if not all
+        were read."""
+        if not all(n.name in params for n in self.extnav_params):
+            return None
+        return [f"{n.wanted()} (now {params[n.name]:g})" for n in self.extnav_params if not n.ok(params[n.name])]
 
     def autopilot_fence(self, params: dict) -> tuple[bool, float | None, float | None] | None:
         """(enabled, radius m or None, ceiling m or None) from the parameters read, or None if not all came."""
@@ -91,12 +118,18 @@ ARDUPILOT = Profile(
     name="ArduPilot", autopilot_id=mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, tracking_mode="GUIDED", hold_mode="BRAKE",
     land_mode="LAND", takeoff_by_command=True, stream_before_mode=False, attitude_thrust="climb-rate",
     setpoint_timeout_param="GUID_TIMEOUT", failsafe_params=("GUID_TIMEOUT", "FS_GCS_ENABLE", "DISARM_DELAY"),
+    extnav_params=(NavParam("VISO_TYPE", (1,), means="1 (MAVLink: VISION_POSITION_ESTIMATE)"),
+                   NavParam("EK3_SRC1_POSXY", (6,), means="6 (ExternalNav)"),
+                   NavParam("EK3_SRC1_VELXY", (0, 6), means="6 (ExternalNav) or 0"),
+                   NavParam("EK3_SRC1_POSZ", (1, 6), means="1 (Baro) or 6 (ExternalNav)")),
 )
 PX4 = Profile(
     name="PX4", autopilot_id=mavlink.MAV_AUTOPILOT_PX4, tracking_mode="OFFBOARD", hold_mode="LOITER",
     land_mode="LAND", takeoff_by_command=False, stream_before_mode=True, attitude_thrust="collective",
     setpoint_timeout_param="COM_OF_LOSS_T", failsafe_params=("COM_OF_LOSS_T", "COM_OBL_RC_ACT", "NAV_DLL_ACT"),
     fence_params=("GF_ACTION", "GF_MAX_HOR_DIST", "GF_MAX_VER_DIST"), speed_param="MPC_XY_VEL_MAX",
+    extnav_params=(NavParam("EKF2_EV_CTRL", bits=3, means="with bits 0 and 1 (horizontal and vertical position)"),
+                   NavParam("EKF2_HGT_REF", (1, 3), means="3 (vision) or 1 (baro)")),
 )
 PROFILES = {"ardupilot": ARDUPILOT, "px4": PX4}
 

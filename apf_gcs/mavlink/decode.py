@@ -75,7 +75,7 @@ def decode(msg) -> tm.Event | None:
         return tm.HomePosition(*home_position(msg))
     if kind == "PARAM_VALUE":
         name = msg.param_id if isinstance(msg.param_id, str) else bytes(msg.param_id).decode("ascii", "replace")
-        return tm.ParamValue(name.rstrip("\x00"), msg.param_value)
+        return tm.ParamValue(name.rstrip("\x00"), msg.param_value, msg.param_type)
     if kind == "AUTOPILOT_VERSION":
         return tm.AutopilotVersion(msg.flight_sw_version)
     return None

@@ -9,6 +9,7 @@ the message has them; ``frames`` converts them to the world frame (ENU).
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass
 
 from apf_gcs.core.frames import Vec3
@@ -94,7 +95,20 @@ class HomePosition:
 @dataclass(frozen=True, slots=True)
 class ParamValue:
     name: str
-    value: float
+    value: float  # as it came: PX4 sends an integer parameter's bits in the float (bytewise encoding)
+    param_type: int = 9  # MAV_PARAM_TYPE (9: REAL32)
+
+    def value_of(self, autopilot: int | None) -> float:
+        """The parameter's value: PX4's integer parameters are their float's bits read as an integer
+        (MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE); ArduPilot casts them to the float."""
+        if autopilot != 12 or self.param_type not in _INT_FORMATS:  # 12: MAV_AUTOPILOT_PX4
+            return self.value
+        fmt = _INT_FORMATS[self.param_type]
+        return float(struct.unpack(fmt, struct.pack("<f", self.value)[: struct.calcsize(fmt)])[0])
+
+
+# MAV_PARAM_TYPE's integer types and how their bytes read (little-endian, in the float's four bytes)
+_INT_FORMATS = {1: "<B", 2: "<b", 3: "<H", 4: "<h", 5: "<I", 6: "<i"}
 
 
 @dataclass(frozen=True, slots=True)

@@ -249,7 +249,8 @@ async def check_command(opts: FlyOptions) -> int:
         if opts.connect is None:
             sim = start_bundled_sim(link.local_port or 0, opts.vehicle_sysid, None, opts.speedup,
                                     list(opts.sim_param), log_dir, key)
-        held_to = Readiness(opts.vehicle_sysid, opts.vehicle_compid, opts.envelope.battery(), opts.fence.fence())
+        held_to = Readiness(opts.vehicle_sysid, opts.vehicle_compid, opts.envelope.battery(), opts.fence.fence(),
+                            external_pose=opts.pose.pose_source is not None)
         readiness = await check(link, opts.vehicle_sysid, opts.vehicle_compid, opts.rate_hz, CHECK_LISTEN_S,
                                 opts.heartbeat_timeout_s, held_to)
     except ApfError as exc:

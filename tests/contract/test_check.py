@@ -15,9 +15,12 @@ STABILIZE = 0
 NOW = 100.0
 
 
-def ready_vehicle(**heartbeat) -> Readiness:
-    """A vehicle that has shown everything a flight needs."""
-    r = Readiness(1)
+GPS_NAV = {"VISO_TYPE": 0.0, "EK3_SRC1_POSXY": 3.0, "EK3_SRC1_VELXY": 3.0, "EK3_SRC1_POSZ": 1.0}  # a GPS set-up
+
+
+def ready_vehicle(external_pose: bool = False, nav: dict | None = None, **heartbeat) -> Readiness:
+    """A vehicle that has shown everything a flight needs (a GPS flight's, unless ``nav`` says otherwise)."""
+    r = Readiness(1, external_pose=external_pose)
     hb = dict(mav_type=mavlink.MAV_TYPE_QUADROTOR, autopilot=ARDUPILOT, custom_mode=STABILIZE, armed=False,
               system_status=STANDBY)
     hb.update(heartbeat)
@@ -25,7 +28,8 @@ def ready_vehicle(**heartbeat) -> Readiness:
                tm.LocalPosition(1000, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)), tm.AutopilotVersion((4 << 24) | (7 << 16)),
                tm.ParamValue("GUID_TIMEOUT", 3.0), tm.ParamValue("FS_GCS_ENABLE", 0.0),
                tm.ParamValue("DISARM_DELAY", 10.0), tm.ParamValue("FENCE_ENABLE", 1.0),
-               tm.ParamValue("FENCE_RADIUS", 30.0), tm.ParamValue("FENCE_ALT_MAX", 100.0)):
+               tm.ParamValue("FENCE_RADIUS", 30.0), tm.ParamValue("FENCE_ALT_MAX", 100.0),
+               *(tm.ParamValue(k, v) for k, v in (GPS_NAV if nav is None else nav).items())):
         r.handle(ev, 1, NOW)
     return r
 
@@ -94,3 +98,49 @@ def test_that_other_components_and_stations_do_not_speak_for_the_autopilot():
     r.handle(tm.Heartbeat(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, True, BOOT), 1, NOW)
     r.handle(tm.Heartbeat(mavlink.MAV_TYPE_QUADROTOR, ARDUPILOT, 0, True, BOOT), 42, NOW)  # another component
     assert r.ready(NOW, 20.0)
+
+
+def test_that_external_navigation_is_shown_and_needed_only_with_a_vehicle_pose():
+    # a GPS set-up: information for a GPS flight, NOT READY for one on --vehicle-pose, naming each parameter
+    assert states(ready_vehicle())["external navigation"][0] == INFO and ready_vehicle().ready(NOW, 20.0)
+    r = ready_vehicle(external_pose=True)
+    state, text = states(r)["external navigation"]
+    assert state == NOT_READY and not r.ready(NOW, 20.0)
+    assert "VISO_TYPE 1 (MAVLink: VISION_POSITION_ESTIMATE) (now 0)" in text
+    assert "EK3_SRC1_POSXY 6 (ExternalNav) (now 3)" in text and "EK3_SRC1_POSZ" not in text  # (baro is fine)
+    # docs/params/ardupilot-indoors.parm's values: ready
+    from apf_gcs.testing.mocap import indoor_params
+
+    indoor = {k: v for k, v in indoor_params("ardupilot").items() if k in GPS_NAV}
+    r = ready_vehicle(external_pose=True, nav=indoor)
+    assert states(r)["external navigation"][0] == OK and r.ready(NOW, 20.0)
+    # not answered: not ready with a pose, said either way
+    r = ready_vehicle(external_pose=True, nav={})
+    assert states(r)["external navigation"] == (NOT_READY, "VISO_TYPE/EK3_SRC1_POSXY/EK3_SRC1_VELXY/EK3_SRC1_POSZ: "
+                                                           "no answer to PARAM_REQUEST_READ")
+
+
+def test_that_px4s_vision_bits_are_read_as_bits():
+    from apf_gcs.mavlink.autopilots import PX4
+
+    assert PX4.extnav_missing({"EKF2_EV_CTRL": 15.0, "EKF2_HGT_REF": 3.0}) == []
+    assert PX4.extnav_missing({"EKF2_EV_CTRL": 4.0, "EKF2_HGT_REF": 0.0}) == [
+        "EKF2_EV_CTRL with bits 0 and 1 (horizontal and vertical position) (now 4)",
+        "EKF2_HGT_REF 3 (vision) or 1 (baro) (now 0)"]
+    assert PX4.extnav_missing({"EKF2_EV_CTRL": 3.0}) is None
+
+
+def test_that_px4s_integer_parameters_are_read_from_their_bytes_and_ardupilots_as_floats():
+    # PX4 sends an INT32 parameter's bits in PARAM_VALUE's float (GF_ACTION 0 is 0.0, but 3 is 4.2e-45);
+    # ArduPilot casts its integers to the float
+    import struct
+
+    three_bits = struct.unpack("<f", struct.pack("<i", 3))[0]
+    px4 = Readiness(1, external_pose=True)
+    px4.handle(tm.Heartbeat(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4, 0, False, STANDBY), 1, NOW)
+    px4.handle(tm.ParamValue("EKF2_EV_CTRL", three_bits, mavlink.MAV_PARAM_TYPE_INT32), 1, NOW)
+    px4.handle(tm.ParamValue("COM_OF_LOSS_T", 1.5, mavlink.MAV_PARAM_TYPE_REAL32), 1, NOW)
+    assert px4.v.params["EKF2_EV_CTRL"] == 3.0 and px4.v.params["COM_OF_LOSS_T"] == 1.5
+    ap = ready_vehicle()
+    ap.handle(tm.ParamValue("VISO_TYPE", 1.0, mavlink.MAV_PARAM_TYPE_INT8), 1, NOW)
+    assert ap.v.params["VISO_TYPE"] == 1.0

@@ -108,3 +108,18 @@ def test_a_pose_feed_that_stops_in_flight_lands_the_vehicle_and_says_why(tmp_pat
     assert f.truth_up_m is not None and f.truth_up_m < 0.3, (f.truth_up_m, f.modes)
     print(f"{kind}: exit {f.rc}, {f.summary['end_reason']!r}; disarmed {f.disarmed_after_s:.1f} s (wall) after "
           f"the feed stopped, the truth {f.truth_up_m:.2f} m up; modes {f.modes}")
+
+
+@pytest.mark.parametrize("kind", ["ardupilot", "px4"])
+def test_check_shows_whether_the_autopilot_is_set_up_for_an_external_position(tmp_path, kind, need_sitl, udp_port):
+    # with the documented parameter file: set up; with the stock parameters (a GPS vehicle): not, naming them
+    need_sitl(kind)
+    for params, wanted in ((indoor_params(kind), "ok"), ({}, "NOT READY")):
+        with start(kind, SPEEDUP, INSTANCE, params=params) as sitl:
+            rc, summary, err = finish(gcs("--connect", sitl.connect, "--sysid", str(sitl.sysid), "--check",
+                                          "--vehicle-pose", f"lps:127.0.0.1:{udp_port}", log_dir=tmp_path),
+                                      timeout_s=120)
+        rows = {r["item"]: r for r in summary["rows"]}
+        assert rows["external navigation"]["state"] == wanted, rows["external navigation"]
+        if wanted != "ok":
+            assert rc == 4 and "not set up for an external position: set" in rows["external navigation"]["detail"]

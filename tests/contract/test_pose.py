@@ -1,0 +1,155 @@
+"""The vehicle's own pose from an external system (flight/pose.py and the
+machine's rules for it): what goes to each autopilot, in which frame, with
+which timestamp and reset counter; the wait for the estimator to take it before
+arming; the landing when it stops in flight; the motion-capture feed through
+libmotioncapture's own mock system."""
+
+import asyncio
+import math
+from collections import Counter
+from types import SimpleNamespace
+
+import pytest
+
+from apf_gcs.core import frames
+from apf_gcs.flight.machine import Flight
+from apf_gcs.flight.pose import MocapFeed, PoseForwarder
+from apf_gcs.flight.targets import LpsTarget, TargetSample
+from apf_gcs.mavlink.autopilots import ARDUPILOT, PX4
+from apf_gcs.testing.fakevehicle import FakeVehicle, StillTarget, config, fly
+
+
+class Nav:
+    """The link's external_nav, recording what was sent."""
+
+    def __init__(self) -> None:
+        self.sent: list = []
+
+    def __getattr__(self, name):
+        return lambda *args: self.sent.append((name, args))
+
+
+def forwarder(profile, frame="enu"):
+    feed = LpsTarget("127.0.0.1", 0, 1.0, frame=frame)
+    link = SimpleNamespace(external_nav=Nav())
+    flight = SimpleNamespace(profile=profile, v=SimpleNamespace(compid=1, yaw_enu_rad=0.25), stats=Counter(),
+                             cfg=SimpleNamespace(vehicle_sysid=1, speedup=1.0))
+    return PoseForwarder(feed, link, flight, (47.0, 8.0, 400.0)), feed, link.external_nav.sent
+
+
+def test_that_ardupilot_gets_a_vision_position_estimate_in_ned_with_the_samples_own_timestamp():
+    fwd, feed, sent = forwarder(ARDUPILOT)
+    feed.feed(b'{"t": 12.5, "x": 1.0, "y": 2.0, "z": 0.5, "yaw": 0.3}', now_mono_s=0.0)  # east 1, north 2, up 0.5
+    (name, (usec, p_ned, rpy, reset)), = sent
+    assert name == "vision_position" and usec == 12_500_000 and reset == 0
+    assert p_ned == pytest.approx((2.0, 1.0, -0.5)) and rpy[2] == pytest.approx(math.pi / 2 - 0.3)
+    # with a measured velocity, VISION_SPEED_ESTIMATE too; without a yaw, the vehicle's own (its compass's)
+    feed.feed(b'{"t": 12.6, "x": 1.0, "y": 2.0, "z": 0.5, "vx": 0.5, "vy": 0, "vz": -0.1}', now_mono_s=0.1)
+    assert [s[0] for s in sent[1:]] == ["vision_position", "vision_speed"]
+    assert sent[1][1][2][2] == pytest.approx(frames.yaw_enu_to_ned(0.25))
+    assert sent[2][1][1] == pytest.approx((0.0, 0.5, 0.1))
+
+
+def test_that_px4_gets_odometry_in_local_ned_and_no_attitude_or_velocity_it_was_not_given():
+    fwd, feed, sent = forwarder(PX4, frame="yup")
+    feed.feed(b"1.0,1.0,2.0,3.0", now_mono_s=0.0)  # Y-up: east 1, up 2, south 3
+    (name, (usec, p_ned, q, v_ned, reset)), = sent
+    assert name == "odometry" and p_ned == pytest.approx((-3.0, 1.0, -2.0))
+    assert all(math.isnan(c) for c in q) and all(math.isnan(c) for c in v_ned)
+    feed.feed(b"1.1,1.0,2.0,3.0,0.5", now_mono_s=0.1)  # a yaw of 0.5 rad about up: ENU 0.5
+    q = sent[-1][1][2]
+    assert frames.quaternion_to_euler(q)[2] == pytest.approx(frames.yaw_enu_to_ned(0.5))
+
+
+def test_that_a_jump_of_the_positioning_frame_steps_the_reset_counter():
+    fwd, feed, sent = forwarder(ARDUPILOT)
+    for k in range(5):
+        feed.feed(f"{k * 0.1:.1f},{k * 0.01:.2f},0,1".encode(), now_mono_s=k * 0.1)
+    feed.feed(b"0.5,2.0,0,1", now_mono_s=0.5)  # 2 m away in 0.1 s: re-calibrated (20 m/s: accepted)
+    feed.feed(b"0.6,2.0,0,1", now_mono_s=0.6)
+    assert [s[1][3] for s in sent] == [0, 0, 0, 0, 0, 1, 1]
+    assert fwd.stats["pose_resets"] == 1
+
+
+def test_that_samples_before_the_vehicle_is_known_are_counted_not_sent():
+    fwd, feed, sent = forwarder(None)
+    feed.feed(b"1,0,0,0", now_mono_s=0.0)
+    assert sent == [] and fwd.stats["pose_before_heartbeat"] == 1
+
+
+class Pose:
+    """A pose feed for the machine: fresh until ``lost``, at the vehicle's own position (or ``offset`` from it)."""
+
+    def __init__(self, vehicle: FakeVehicle, offset=(0.0, 0.0, 0.0)) -> None:
+        self.vehicle, self.offset, self.lost = vehicle, offset, False
+        self.last_rx_mono_s = -math.inf
+
+    def sample(self, vehicle_time_s, now_mono_s):
+        if self.lost:
+            return None
+        self.last_rx_mono_s = now_mono_s
+        p = self.vehicle.pos
+        return TargetSample((p[0] + self.offset[0], p[1] + self.offset[1], p[2] + self.offset[2]), (0.0, 0.0, 0.0))
+
+
+def test_that_the_flight_arms_only_once_the_estimate_has_taken_the_pose():
+    v = FakeVehicle("ardupilot")
+    pose = Pose(v, offset=(0.8, 0.0, 0.0))  # the EKF has not taken it: 0.8 m apart
+    f = fly(Flight(config(ready_timeout_s=20.0), StillTarget(), pose=pose), v, speedup=10)
+    assert f.outcome.exit_code == 4 and not v.armed
+    assert "the estimate to take the external pose (now 0.80 m from it, at most 0.3 m)" in str(f.outcome.error)
+    v = FakeVehicle("ardupilot")
+    f = fly(Flight(config(), StillTarget(), pose=Pose(v)), v, speedup=10)
+    assert f.outcome.exit_code == 0 and f.outcome.reason == "mission complete"
+
+
+def test_that_a_pose_lost_in_flight_lands_the_vehicle_and_ends_with_exit_11():
+    v = FakeVehicle("px4")
+    pose = Pose(v)
+
+    def lose(flight, vehicle):
+        if flight.tracking_time_s is not None and flight.tracking_time_s > 5.0:
+            pose.lost = True
+        return False
+    f = fly(Flight(config(), StillTarget(), pose=pose), v, speedup=10, until=lose)
+    f = fly(f, v, speedup=10)
+    assert f.outcome.exit_code == 11 and f.outcome.reason.startswith("vehicle pose lost"), f.outcome
+    assert v.profile.mode_name(v.mode) == "LAND" and f.stats["pose_lost"] == 1
+
+
+def test_that_a_motion_capture_body_is_read_through_libmotioncapture_in_the_systems_axes():
+    pytest.importorskip("motioncapture", reason="the motioncapture package (apf-gcs[mocap], in [test])")
+
+    async def read():
+        # libmotioncapture's mock system: one body at x 1, y 2, z 3 (Y-up), turned 90 degrees about y
+        c = math.sqrt(0.5)
+        feed = MocapFeed("mock", f"drone(1,2,3,{c},0,{c},0)", "drone", 1.0, frame="yup")
+        got = []
+        feed.on_sample = lambda t, p, v, yaw: got.append((p, yaw))
+        task = asyncio.create_task(feed.run())
+        for _ in range(500):
+            if len(got) >= 3:
+                break
+            await asyncio.sleep(0.01)
+        task.cancel()
+        return got, feed.stats
+    got, stats = asyncio.run(read())
+    assert len(got) >= 3, stats
+    p, yaw = got[-1]
+    assert p == pytest.approx((1.0, -3.0, 2.0)) and yaw == pytest.approx(math.pi / 2)
+
+
+def test_that_an_unknown_motion_capture_body_is_counted_and_never_a_sample():
+    pytest.importorskip("motioncapture", reason="the motioncapture package (apf-gcs[mocap], in [test])")
+
+    async def read():
+        feed = MocapFeed("mock", "drone(1,2,3,1,0,0,0)", "other", 1.0)
+        task = asyncio.create_task(feed.run())
+        for _ in range(500):
+            if feed.stats["mocap_body_missing"] >= 3:
+                break
+            await asyncio.sleep(0.01)
+        task.cancel()
+        return feed
+    feed = asyncio.run(read())
+    assert feed.stats["mocap_body_missing"] >= 3 and feed.est.p is None
