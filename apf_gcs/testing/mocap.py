@@ -20,12 +20,17 @@ import random
 import socket
 import threading
 import time
+from dataclasses import dataclass
+from pathlib import Path
 
 from apf_gcs.core import frames
 from apf_gcs.core.frames import Vec3
 
-from .sitl import TRUTH_MESSAGE, Observer
+from .procs import MISSION_DIR, SITL_ALT_OFFSET_M, finish, free_udp_port, gcs
+from .sitl import TRUTH_MESSAGE, Observer, start
 
+# where each simulator puts its vehicle: the estimator's origin, whose magnetic declination its compass needs
+ORIGIN = {"ardupilot": "-35.363261,149.16523,584", "px4": "47.3977432,8.5455942,489.4"}
 # the parameter files docs/indoors.md gives, read by the tests so the tested files are the documented ones
 PARAM_FILES = {"ardupilot": "ardupilot-indoors.parm", "px4": "px4-indoors.params"}
 SIM_GPS_OFF = {"ardupilot": {"SIM_GPS1_ENABLE": 0.0}, "px4": {"SENS_EN_GPSSIM": 0.0}}  # the simulator's GPS, off
@@ -112,3 +117,65 @@ class MocapStandin:
     def close(self) -> None:
         self.stop()
         self._sock.close()
+
+
+@dataclass
+class Flown:
+    """What a GPS-free flight left: apf-gcs's exit, summary and stderr; the estimate's distance from the
+    truth in flight; and, after a pose feed that stopped, the vehicle's fate in the simulator's truth."""
+
+    rc: int = -1
+    summary: dict | None = None
+    err: str = ""
+    apart_m: list | None = None
+    disarmed_after_s: float | None = None  # wall seconds from the feed's stop to the vehicle's disarm
+    truth_up_m: float | None = None  # the truth's height when it was disarmed
+    modes: list | None = None
+
+
+def fly_indoors(kind: str, tmp_path: Path, udp_port: int, speedup: int, instance: int, *flags: str,
+                mission: str = "circle", stop_after_rows: int | None = None, gps: bool = False, **standin) -> Flown:
+    """One GPS-free flight from a cold boot, the pose from a MocapStandin (``standin``: its rate, noise,
+    latency, loss); ``stop_after_rows``: the pose feed dies once the track has logged this many rows, and the
+    vehicle is watched until it is disarmed. ``gps``: the same flight with the simulator's GPS and the stock
+    parameters, no pose feed (the stand-in still measures the truth)."""
+    out = Flown()
+    with start(kind, speedup, instance, observer=True, params=None if gps else indoor_params(kind)) as sitl:
+        obs = Observer(sitl.observer_url, sysid=sitl.sysid)
+        mocap = None
+        try:
+            obs.wait(lambda o: "HEARTBEAT" in o.last, 30, "a heartbeat")
+            obs.request("LOCAL_POSITION_NED", 10)  # the estimate, on this link too (ArduPilot's rates are per link)
+            mocap = MocapStandin(obs, kind, udp_port if not gps else free_udp_port(), speedup, **standin)
+            pose = () if gps else ("--vehicle-pose", f"lps:127.0.0.1:{udp_port}", f"--pose-origin={ORIGIN[kind]}")
+            flight = gcs("--connect", sitl.connect, "--sysid", str(sitl.sysid), "--mission",
+                         str(MISSION_DIR / f"{mission}.yaml"), "--speedup", str(speedup), "--alt-offset",
+                         str(SITL_ALT_OFFSET_M[kind]), *pose, *flags, log_dir=tmp_path)
+            out.apart_m, stopped_at = [], None
+            deadline = time.monotonic() + 400 + 1000 / speedup
+            while flight.poll() is None:
+                assert time.monotonic() < deadline, "the flight did not end"
+                lp = obs.last.get("LOCAL_POSITION_NED")
+                if lp is not None and obs.armed and -lp.z > 0.5 and stopped_at is None:
+                    e, n, _ = mocap.truth_enu()
+                    out.apart_m.append(math.hypot(lp.y - e, lp.x - n))
+                if stop_after_rows is not None and stopped_at is None and rows(tmp_path, mission) >= stop_after_rows:
+                    mocap.stop()
+                    stopped_at = time.monotonic()
+                time.sleep(0.05)
+            out.rc, out.summary, out.err = finish(flight)
+            if stopped_at is not None:
+                obs.wait(lambda o: not o.armed, 120, "the vehicle disarmed after its pose feed stopped")
+                out.disarmed_after_s = time.monotonic() - stopped_at
+                out.truth_up_m = mocap.truth_enu()[2]
+                out.modes = list(obs.modes)
+        finally:
+            if mocap is not None:
+                mocap.close()
+            obs.close()
+    return out
+
+
+def rows(tmp_path: Path, mission: str) -> int:
+    path = tmp_path / f"{mission}.csv"
+    return path.read_text().count("\n") - 1 if path.exists() else 0

@@ -1,0 +1,70 @@
+"""Flying without GPS on both real autopilots, against the same flights with GPS.
+
+For each autopilot (ArduCopter SITL, PX4 SIH) and each mission, one cold boot
+with the simulator's GPS off and docs/params/'s parameter file, the pose from
+the motion-capture stand-in (apf_gcs.testing.mocap: the simulator's truth at
+30 Hz, sigma 5 mm per axis, 20 ms late), and one cold boot with GPS and the
+stock parameters; the same law and output (the defaults). Then, on the circle,
+the feed's robustness: 10 Hz, 100 ms late, and 20 % of the samples lost.
+
+Per flight: the tracking RMS (apf-gcs's, in the estimate it flew on), and the
+estimate's horizontal distance from the truth in flight (median and p95; the
+observer pairs LOCAL_POSITION_NED with the newest SIM_STATE or
+HIL_STATE_QUATERNION, so up to a tenth of a second apart). The table: the
+GPS-off RMS over the GPS one (the goal: at most 1.3).
+
+    python benchmarks/studies/indoors.py [--missions circle,rectangle,...] [--speedup 5] [--robustness]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+from pathlib import Path
+
+from apf_gcs.testing.mocap import fly_indoors
+from apf_gcs.testing.procs import MISSION_NAMES, free_udp_port, sitl_missing
+
+INSTANCE = 6
+FEEDS = {"30 Hz, 20 ms, sigma 5 mm": {}, "10 Hz": {"rate_hz": 10.0}, "100 ms late": {"latency_s": 0.1},
+         "20 % lost": {"drop": 0.2}}
+
+
+def one(kind: str, mission: str, speedup: int, gps: bool, **standin) -> dict:
+    with tempfile.TemporaryDirectory() as tmp:
+        f = fly_indoors(kind, Path(tmp), free_udp_port(), speedup, INSTANCE, mission=mission, gps=gps, **standin)
+    s = f.summary or {}
+    apart = sorted(f.apart_m or [float("nan")])
+    return {"rc": f.rc, "rms": s.get("rms_error_m", float("nan")), "end": s.get("end_reason", f.err[-200:]),
+            "apart_median": statistics.median(apart), "apart_p95": apart[int(0.95 * (len(apart) - 1))]}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--missions", default=",".join(MISSION_NAMES))
+    ap.add_argument("--speedup", type=int, default=5)
+    ap.add_argument("--autopilots", default="ardupilot,px4")
+    ap.add_argument("--robustness", action="store_true", help="also the circle at 10 Hz, 100 ms and 20 %% loss")
+    args = ap.parse_args()
+    print("| autopilot | mission | feed | exit | RMS GPS off (m) | RMS GPS (m) | ratio | estimate-truth median / p95 "
+          "GPS off (m) | GPS (m) |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for kind in args.autopilots.split(","):
+        if (why := sitl_missing(kind)) is not None:
+            print(f"| {kind} | skipped: {why} |")
+            continue
+        for mission in args.missions.split(","):
+            off, on = one(kind, mission, args.speedup, False), one(kind, mission, args.speedup, True)
+            print(f"| {kind} | {mission} | {next(iter(FEEDS))} | {off['rc']} / {on['rc']} | {off['rms']:.3f} | "
+                  f"{on['rms']:.3f} | {off['rms'] / on['rms']:.2f} | {off['apart_median']:.3f} / "
+                  f"{off['apart_p95']:.3f} | {on['apart_median']:.3f} / {on['apart_p95']:.3f} |", flush=True)
+        if args.robustness:
+            for name, standin in list(FEEDS.items())[1:]:
+                r = one(kind, "circle", args.speedup, False, **standin)
+                print(f"| {kind} | circle | {name} | {r['rc']} | {r['rms']:.3f} | | | {r['apart_median']:.3f} / "
+                      f"{r['apart_p95']:.3f} | |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
