@@ -2,11 +2,12 @@
 
 * :class:`MissionSpec` (``mission``): the mission file's virtual point;
 * :class:`LpsSpec` (``lps:HOST:PORT``): a local positioning feed over UDP;
+* :class:`MocapSpec` (``mocap:TYPE:HOST:BODY``): a rigid body of a
+  motion-capture system, read through the ``motioncapture`` package;
 * :class:`MavlinkSpec` (``mavlink:SYSID``): another MAVLink system.
 
 and where the vehicle's own pose comes from, as ``--vehicle-pose`` names it:
-an :class:`LpsSpec`, or a :class:`MocapSpec` (``mocap:TYPE:HOST:BODY``): a rigid
-body of a motion-capture system, read through the ``motioncapture`` package.
+an :class:`LpsSpec` or a :class:`MocapSpec`.
 
 ``str(spec)`` is the text the option takes back.
 """
@@ -42,24 +43,6 @@ class MavlinkSpec:
         return f"mavlink:{self.sysid}"
 
 
-TargetSpec = MissionSpec | LpsSpec | MavlinkSpec
-
-
-def parse_target(text: str) -> TargetSpec:
-    """mission | lps:HOST:PORT | mavlink:SYSID"""
-    kind, _, rest = text.partition(":")
-    if kind == "mission" and not rest:
-        return MissionSpec()
-    if kind == "lps":
-        host, _, port = rest.rpartition(":")
-        if not host or not port.isdigit() or not 0 <= int(port) <= 65535:
-            raise argparse.ArgumentTypeError(f"expected lps:HOST:PORT, got {text!r}")
-        return LpsSpec(host, int(port))
-    if kind == "mavlink":
-        return MavlinkSpec(mavlink_id(rest))
-    raise argparse.ArgumentTypeError(f"expected mission, lps:HOST:PORT or mavlink:SYSID, got {text!r}")
-
-
 @dataclass(frozen=True, slots=True)
 class MocapSpec:
     system: str  # the motioncapture package's type: optitrack, vicon, qualisys, vrpn, nokov, motionanalysis, mock
@@ -68,6 +51,27 @@ class MocapSpec:
 
     def __str__(self) -> str:
         return f"mocap:{self.system}:{self.host}:{self.body}"
+
+
+TargetSpec = MissionSpec | LpsSpec | MocapSpec | MavlinkSpec
+
+
+def parse_target(text: str) -> TargetSpec:
+    """mission | lps:HOST:PORT | mocap:TYPE:HOST:BODY | mavlink:SYSID"""
+    kind, _, rest = text.partition(":")
+    if kind == "mission" and not rest:
+        return MissionSpec()
+    if kind == "lps":
+        host, _, port = rest.rpartition(":")
+        if not host or not port.isdigit() or not 0 <= int(port) <= 65535:
+            raise argparse.ArgumentTypeError(f"expected lps:HOST:PORT, got {text!r}")
+        return LpsSpec(host, int(port))
+    if kind == "mocap":
+        return parse_mocap(text)
+    if kind == "mavlink":
+        return MavlinkSpec(mavlink_id(rest))
+    raise argparse.ArgumentTypeError(f"expected mission, lps:HOST:PORT, mocap:TYPE:HOST:BODY or mavlink:SYSID, "
+                                     f"got {text!r}")
 
 
 PoseSpec = LpsSpec | MocapSpec
@@ -83,10 +87,15 @@ def parse_pose(text: str) -> PoseSpec:
         assert isinstance(spec, LpsSpec)
         return spec
     if kind == "mocap":
-        system, _, rest = rest.partition(":")
-        host, _, body = rest.rpartition(":")
-        if system not in MOCAP_SYSTEMS or not host or not body:
-            raise argparse.ArgumentTypeError(f"expected mocap:TYPE:HOST:BODY with TYPE one of "
-                                             f"{', '.join(MOCAP_SYSTEMS)}, got {text!r}")
-        return MocapSpec(system, host, body)
+        return parse_mocap(text)
     raise argparse.ArgumentTypeError(f"expected lps:HOST:PORT or mocap:TYPE:HOST:BODY, got {text!r}")
+
+
+def parse_mocap(text: str) -> MocapSpec:
+    """mocap:TYPE:HOST:BODY"""
+    system, _, rest = text.removeprefix("mocap:").partition(":")
+    host, _, body = rest.rpartition(":")
+    if system not in MOCAP_SYSTEMS or not host or not body:
+        raise argparse.ArgumentTypeError(f"expected mocap:TYPE:HOST:BODY with TYPE one of "
+                                         f"{', '.join(MOCAP_SYSTEMS)}, got {text!r}")
+    return MocapSpec(system, host, body)

@@ -296,7 +296,8 @@ class FlyOptions:
                                  "(udpin:HOST:PORT, tcp:HOST:PORT, /dev/ttyACM0,115200) or MAVSDK's (udp://:14540)",
                                  parse=_connection, default_doc="the bundled apf-sim, started on a free loopback port")
     mission: Path | None = option("--mission", None, "mission YAML: the virtual target and its timeline", parse=Path)
-    target: TargetSpec = option("--target", MissionSpec(), "mission, lps:HOST:PORT (a UDP position feed) or "
+    target: TargetSpec = option("--target", MissionSpec(), "mission, lps:HOST:PORT (a UDP position feed), "
+                                "mocap:TYPE:HOST:BODY (a motion-capture body: docs/indoors.md) or "
                                 "mavlink:SYSID", parse=parse_target, show=str, default_doc="mission")
     signing_key: str | None = option("--signing-key", None, "MAVLink 2 signing key: FILE (32 raw bytes or 64 hex "
                                      "digits) or passphrase:TEXT; unsigned and badly signed frames are then dropped",

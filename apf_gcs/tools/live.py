@@ -21,7 +21,7 @@ from typing import Any
 from apf_gcs import __version__
 from apf_gcs.core import options
 from apf_gcs.core.errors import ApfError, ConfigError, PilotTookOver
-from apf_gcs.flight.specs import LpsSpec, MavlinkSpec, MissionSpec
+from apf_gcs.flight.specs import LpsSpec, MavlinkSpec, MissionSpec, MocapSpec
 from apf_gcs.mavlink.peers import signing_key
 
 from .bundled import sim_exit_reason, start_bundled_sim, stop_process
@@ -114,6 +114,11 @@ def target_source(spec, traj, link, opts: FlyOptions, cfg):
         base: TargetSource = MissionTarget(traj)
     elif isinstance(spec, LpsSpec):
         base = LpsTarget(spec.host, spec.port, timeout, allow_from=opts.lps_from, clock_rate=opts.speedup,
+                         frame=opts.pose.pose_frame)
+    elif isinstance(spec, MocapSpec):
+        from apf_gcs.flight.pose import MocapFeed
+
+        base = MocapFeed(spec.system, spec.host, spec.body, timeout, clock_rate=opts.speedup,
                          frame=opts.pose.pose_frame)
     else:
         base = MavlinkTarget(link, spec.sysid, timeout, prefer=opts.target_message, clock_rate=opts.speedup)

@@ -4,6 +4,7 @@ between samples, so a sample in the wrong frame flies the vehicle wrong. The
 pose feed is the motion-capture stand-in of the SITL tests, fed by apf-sim's own
 truth (SIM_STATE, as ArduPilot SITL's), through a second client."""
 
+import csv
 import math
 import time
 
@@ -97,3 +98,16 @@ def test_a_pose_that_stops_in_flight_under_the_autopilots_faster_failsafe_is_its
     assert summary["end_reason"] == "pilot took over", summary
     assert "EKF Failsafe: changed to LAND Mode" in summary["error"], summary
     assert modes[-1] == 9, modes
+
+
+def test_a_motion_capture_body_is_a_target_too(tmp_path):
+    # the same sources serve --target: libmotioncapture's mock system, one body 2 m east, 1 m north, 1.5 m up
+    pytest.importorskip("motioncapture", reason="the motioncapture package (apf-gcs[mocap], in [test])")
+    rc, summary, err = finish(gcs("--target", "mocap:mock:pad(2,1,1.5,1,0,0,0):pad", "--duration", "20",
+                                  "--speedup", "10", log_dir=tmp_path))
+    assert rc == 0, err
+    assert summary["end_reason"] == "mission complete" and summary["target_stats"]["accepted"] > 100
+    rows = list(csv.DictReader((tmp_path / "mocap.csv").open()))
+    first, last = rows[0], rows[-1]
+    assert (float(first["target_e_m"]), float(first["target_n_m"]), float(first["target_u_m"])) == (2.0, 1.0, 1.5)
+    assert math.dist((float(last["drone_e_m"]), float(last["drone_n_m"])), (2.0, 1.0)) < 0.3, last  # there

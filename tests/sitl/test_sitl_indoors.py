@@ -21,7 +21,7 @@ INSTANCE = 6
 @pytest.mark.parametrize("kind", ["ardupilot", "px4"])
 def test_a_vehicle_without_gps_flies_a_mission_on_the_external_pose(tmp_path, kind, need_sitl, udp_port):
     need_sitl(kind)
-    f = fly_indoors(kind, tmp_path, udp_port, SPEEDUP, INSTANCE)
+    f = fly_indoors(kind, tmp_path, udp_port, SPEEDUP, INSTANCE, "--duration", "60")  # the circle's first 40 s
     assert f.rc == 0, f.err
     assert f.summary["end_reason"] == "mission complete" and f.summary["pose_stats"]["accepted"] > 100, f.summary
     assert f.summary["flight_stats"]["pose_sent"] > 100
@@ -32,18 +32,24 @@ def test_a_vehicle_without_gps_flies_a_mission_on_the_external_pose(tmp_path, ki
 
 
 @pytest.mark.parametrize("kind", ["ardupilot", "px4"])
-def test_a_pose_feed_that_stops_in_flight_lands_the_vehicle_and_says_why(tmp_path, kind, need_sitl, udp_port):
-    # the positioning system dies mid-track: apf-gcs sees no sample for --pose-timeout (0.5 s) and lands the
-    # vehicle where it is (exit 11), unless the autopilot's own failsafe acted first (a takeover, exit 5,
-    # quoting it). Either way the vehicle comes down and is disarmed, and the truth says it is on the ground
+@pytest.mark.parametrize("first", ["apf-gcs", "autopilot"])
+def test_a_pose_feed_that_stops_in_flight_lands_the_vehicle_and_says_why(tmp_path, kind, first, need_sitl, udp_port):
+    # the positioning system dies mid-track. apf-gcs's reaction: no sample for --pose-timeout (0.5 s), then
+    # LAND where it is (exit 11). The autopilot's own (apf-gcs told to wait 20 s): its estimator's failsafe
+    # takes the vehicle, and apf-gcs ends as a takeover quoting it (exit 5). Either way the vehicle comes
+    # down and is disarmed, and the simulator's truth says it is on the ground
     need_sitl(kind)
-    f = fly_indoors(kind, tmp_path, udp_port, SPEEDUP, INSTANCE, stop_after_rows=200)
-    assert f.rc in (11, 5), f.err
-    if f.rc == 11:
+    flags = ("--pose-timeout", "10") if first == "autopilot" else ()
+    f = fly_indoors(kind, tmp_path, udp_port, SPEEDUP, INSTANCE, *flags, stop_after_rows=200)
+    print(f"{kind}, {first} first: exit {f.rc}, {f.summary.get('end_reason')!r} ({f.summary.get('error')}); "
+          f"disarmed {f.disarmed_after_s:.1f} s (wall) after the feed stopped, the truth {f.truth_up_m:.2f} m up; "
+          f"modes {f.modes}")
+    if first == "apf-gcs":
+        assert f.rc == 11, f.err
         assert f.summary["end_reason"].startswith("vehicle pose lost: no sample from --vehicle-pose"), f.summary
+    else:
+        assert f.rc == 5 and f.summary["end_reason"] == "pilot took over", f.err
     assert f.truth_up_m is not None and f.truth_up_m < 0.3, (f.truth_up_m, f.modes)
-    print(f"{kind}: exit {f.rc}, {f.summary['end_reason']!r}; disarmed {f.disarmed_after_s:.1f} s (wall) after "
-          f"the feed stopped, the truth {f.truth_up_m:.2f} m up; modes {f.modes}")
 
 
 @pytest.mark.parametrize("kind", ["ardupilot", "px4"])
