@@ -168,6 +168,7 @@ async def run_flight(opts: FlyOptions) -> tuple[int, dict]:
     lift = opts.alt_offset_m + (opts.landing.approach_m if on_pad else 0.0)
     takeoff = opts.takeoff_alt_m or max(0.3, start_z + lift)
     cfg = flight_config(opts, takeoff)
+    pose = pose_source(opts, spec, cfg)  # (a bad one is an error before anything is opened)
     url = opts.connect or "udpin:127.0.0.1:0"
     wanted = {cfg.vehicle_sysid} | ({spec.sysid} if isinstance(spec, MavlinkSpec) else set())
     key = link_key(opts)
@@ -189,7 +190,7 @@ async def run_flight(opts: FlyOptions) -> tuple[int, dict]:
         link.forward(stations, key)
     target = target_source(spec, traj, link, opts, cfg)
     session = Session(link, cfg, target, traj.duration_s if traj is not None else None,
-                      csv_path=log_dir / f"{name}.csv", quiet=opts.quiet, pose=pose_source(opts, spec, cfg),
+                      csv_path=log_dir / f"{name}.csv", quiet=opts.quiet, pose=pose,
                       pose_origin=opts.pose.pose_origin)
     session.figure_format = opts.figure_format
     session.progress = lambda: write_json(summary_path, {**base, **progress_summary(session, name), "exit_code": None})

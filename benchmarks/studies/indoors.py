@@ -4,8 +4,9 @@ For each autopilot (ArduCopter SITL, PX4 SIH) and each mission, one cold boot
 with the simulator's GPS off and docs/params/'s parameter file, the pose from
 the motion-capture stand-in (apf_gcs.testing.mocap: the simulator's truth at
 30 Hz, sigma 5 mm per axis, 20 ms late), and one cold boot with GPS and the
-stock parameters; the same law and output (the defaults). Then, on the circle,
-the feed's robustness: 10 Hz, 100 ms late, and 20 % of the samples lost.
+stock parameters; the same law and output (the defaults). With
+``--robustness``, each mission again with a worse feed: 10 Hz, 100 ms late,
+and 20 % of the samples lost (``--only-robustness``: those alone).
 
 Per flight: the tracking RMS (apf-gcs's, in the estimate it flew on), and the
 estimate's horizontal distance from the truth in flight (median and p95; the
@@ -14,6 +15,7 @@ HIL_STATE_QUATERNION, so up to a tenth of a second apart). The table: the
 GPS-off RMS over the GPS one (the goal: at most 1.3).
 
     python benchmarks/studies/indoors.py [--missions circle,rectangle,...] [--speedup 5] [--robustness]
+        [--only-robustness] [--autopilots ardupilot,px4]
 """
 
 from __future__ import annotations
@@ -45,7 +47,8 @@ def main() -> None:
     ap.add_argument("--missions", default=",".join(MISSION_NAMES))
     ap.add_argument("--speedup", type=int, default=5)
     ap.add_argument("--autopilots", default="ardupilot,px4")
-    ap.add_argument("--robustness", action="store_true", help="also the circle at 10 Hz, 100 ms and 20 %% loss")
+    ap.add_argument("--robustness", action="store_true", help="also each mission at 10 Hz, 100 ms and 20 %% loss")
+    ap.add_argument("--only-robustness", action="store_true", help="only those")
     args = ap.parse_args()
     print("| autopilot | mission | feed | exit | RMS GPS off (m) | RMS GPS (m) | ratio | estimate-truth median / p95 "
           "GPS off (m) | GPS (m) |")
@@ -55,15 +58,16 @@ def main() -> None:
             print(f"| {kind} | skipped: {why} |")
             continue
         for mission in args.missions.split(","):
-            off, on = one(kind, mission, args.speedup, False), one(kind, mission, args.speedup, True)
-            print(f"| {kind} | {mission} | {next(iter(FEEDS))} | {off['rc']} / {on['rc']} | {off['rms']:.3f} | "
-                  f"{on['rms']:.3f} | {off['rms'] / on['rms']:.2f} | {off['apart_median']:.3f} / "
-                  f"{off['apart_p95']:.3f} | {on['apart_median']:.3f} / {on['apart_p95']:.3f} |", flush=True)
-        if args.robustness:
-            for name, standin in list(FEEDS.items())[1:]:
-                r = one(kind, "circle", args.speedup, False, **standin)
-                print(f"| {kind} | circle | {name} | {r['rc']} | {r['rms']:.3f} | | | {r['apart_median']:.3f} / "
-                      f"{r['apart_p95']:.3f} | |", flush=True)
+            if not args.only_robustness:
+                off, on = one(kind, mission, args.speedup, False), one(kind, mission, args.speedup, True)
+                print(f"| {kind} | {mission} | {next(iter(FEEDS))} | {off['rc']} / {on['rc']} | {off['rms']:.3f} | "
+                      f"{on['rms']:.3f} | {off['rms'] / on['rms']:.2f} | {off['apart_median']:.3f} / "
+                      f"{off['apart_p95']:.3f} | {on['apart_median']:.3f} / {on['apart_p95']:.3f} |", flush=True)
+            if args.robustness or args.only_robustness:
+                for name, standin in list(FEEDS.items())[1:]:
+                    r = one(kind, mission, args.speedup, False, **standin)
+                    print(f"| {kind} | {mission} | {name} | {r['rc']} | {r['rms']:.3f} | | | "
+                          f"{r['apart_median']:.3f} / {r['apart_p95']:.3f} | |", flush=True)
 
 
 if __name__ == "__main__":

@@ -111,3 +111,9 @@ def test_a_motion_capture_body_is_a_target_too(tmp_path):
     first, last = rows[0], rows[-1]
     assert (float(first["target_e_m"]), float(first["target_n_m"]), float(first["target_u_m"])) == (2.0, 1.0, 1.5)
     assert math.dist((float(last["drone_e_m"]), float(last["drone_n_m"])), (2.0, 1.0)) < 0.3, last  # there
+
+
+def test_a_target_and_a_pose_on_one_port_is_a_one_line_error(tmp_path):
+    rc, summary, err = finish(gcs("--target", "lps:127.0.0.1:5999", "--vehicle-pose", "lps:127.0.0.1:5999",
+                                  log_dir=tmp_path), timeout_s=30)
+    assert rc == 2 and err.strip().count("\n") == 0 and "both listen on port 5999" in err, err

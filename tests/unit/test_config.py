@@ -109,3 +109,24 @@ def test_that_a_bad_landing_option_is_one_line_naming_it(argv, names, capsys):
     err = capsys.readouterr().err
     assert exc.value.code == 2 and names in err and err.count("\n") == 1, err
 
+
+
+@pytest.mark.parametrize(("argv", "names"), [
+    (("--vehicle-pose", "gps:1"), "--vehicle-pose"), (("--vehicle-pose", "lps:host"), "--vehicle-pose"),
+    (("--vehicle-pose", "mocap:kinect:10.0.0.1:drone"), "--vehicle-pose"),
+    (("--vehicle-pose", "mocap:vicon:10.0.0.1:"), "--vehicle-pose"), (("--pose-frame", "xyz"), "--pose-frame"),
+    (("--pose-origin", "1,2"), "--pose-origin"), (("--pose-origin=91,0,0",), "--pose-origin"),
+    (("--pose-origin", "nan,0,0"), "--pose-origin"), (("--pose-timeout", "0"), "--pose-timeout"),
+    (("--pose-timeout", "inf"), "--pose-timeout"), (("--target", "mocap:optitrack:host"), "--target")])
+def test_that_a_bad_pose_option_is_one_line_naming_it(argv, names, capsys):
+    with pytest.raises(SystemExit) as exc:
+        resolve(FlyOptions, *argv)
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and names in err and err.count("\n") == 1, err
+
+
+def test_that_the_pose_options_read_back_as_given():
+    o = resolve(FlyOptions, "--vehicle-pose", "mocap:optitrack:192.168.1.10:drone", "--pose-frame", "yup",
+                "--pose-origin=-35.5,149.25,580", "--pose-timeout", "1.5", "--target", "lps:0.0.0.0:5006")
+    assert str(o.pose.pose_source) == "mocap:optitrack:192.168.1.10:drone" and o.pose.pose_frame == "yup"
+    assert o.pose.pose_origin == (-35.5, 149.25, 580.0) and o.pose.pose_timeout_s == 1.5
