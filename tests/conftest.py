@@ -10,9 +10,6 @@
   (marked ``sitl`` and ``integration``); skipped, with where they were looked
   for, when they are not found.
 
-With pytest-xdist (``-n 2``, as pyproject.toml sets it) the SITL tier runs in
-one group, a test at a time, beside the other tiers.
-
 Fixtures: ``udp_port`` (a free loopback port), ``apf_sim`` (a standalone apf-sim
 and a pymavlink client of it), ``need_sitl`` (skip unless that SITL is here).
 """
@@ -32,11 +29,8 @@ TIER_MARKS = {"loopback": ("integration",), "sitl": ("sitl", "integration")}
 
 def pytest_collection_modifyitems(config, items):
     for item in items:
-        tier = Path(str(item.fspath)).parent.name
-        for mark in TIER_MARKS.get(tier, ()):
+        for mark in TIER_MARKS.get(Path(str(item.fspath)).parent.name, ()):
             item.add_marker(getattr(pytest.mark, mark))
-        if tier == "sitl":  # one autopilot at a time (fixed instances and ports; PX4 SIH starves under load)
-            item.add_marker(pytest.mark.xdist_group("sitl"))
 
 
 @pytest.fixture()

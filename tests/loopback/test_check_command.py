@@ -5,6 +5,7 @@ arms or changes anything."""
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 
@@ -35,7 +36,7 @@ def test_the_bundled_simulator_ready_at_once_checks_ready_and_is_left_alone(tmp_
 def test_a_booting_vehicle_checks_not_ready_with_exit_4_and_no_vehicle_exit_3(tmp_path):
     r = check(tmp_path / "booting")  # the bundled sim's ArduCopter timings: pre-arm after 23.5 s
     assert r.returncode == 4, r.stdout + r.stderr
-    assert "pre-arm checks     NOT READY" in r.stdout and r.stdout.strip().endswith("or stop")
+    assert re.search(r"^  pre-arm checks +NOT READY ", r.stdout, re.M) and r.stdout.strip().endswith("or stop")
     r = check(tmp_path / "none", "--connect", f"udpin:127.0.0.1:{free_udp_port()}", "--heartbeat-timeout", "1")
     assert r.returncode == 3 and r.stderr.strip().splitlines() == [
         "apf-gcs: error: timed out after 1 s waiting for the HEARTBEAT of system 1"]

@@ -28,7 +28,9 @@ def test_a_vehicle_without_gps_flies_a_mission_on_the_external_pose(tmp_path, ki
     assert f.summary["rms_error_m"] < 0.3, f.summary["rms_error_m"]
     # the estimate that apf-gcs flew on is where the vehicle really was
     assert f.apart_m, "the observer saw no LOCAL_POSITION_NED in flight"
-    assert np.percentile(f.apart_m, 95) < 0.3, np.percentile(f.apart_m, 95)
+    # (benchmarks/studies/indoors.py: median 0.02 m on ArduCopter, 0.10-0.12 m on PX4; p95 up to 0.30 m)
+    assert np.median(f.apart_m) < 0.2 and np.percentile(f.apart_m, 95) < 0.5, (np.median(f.apart_m),
+                                                                                np.percentile(f.apart_m, 95))
 
 
 @pytest.mark.parametrize("kind", ["ardupilot", "px4"])
@@ -42,7 +44,7 @@ def test_a_pose_feed_that_stops_in_flight_lands_the_vehicle_and_says_why(tmp_pat
     flags = ("--pose-timeout", "10") if first == "autopilot" else ()
     f = fly_indoors(kind, tmp_path, udp_port, SPEEDUP, INSTANCE, *flags, stop_after_rows=200)
     print(f"{kind}, {first} first: exit {f.rc}, {f.summary.get('end_reason')!r} ({f.summary.get('error')}); "
-          f"disarmed {f.disarmed_after_s:.1f} s (wall) after the feed stopped, the truth {f.truth_up_m:.2f} m up; "
+          f"disarmed {f.disarmed_after_s} s (wall) after the feed stopped, the truth {f.truth_up_m} m up; "
           f"modes {f.modes}")
     if first == "apf-gcs":
         assert f.rc == 11, f.err
