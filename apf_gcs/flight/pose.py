@@ -64,6 +64,7 @@ class PoseForwarder:
         self.origin_known = False
         self._last: tuple[float, Vec3, Vec3] | None = None  # (t, p, v) of the last sample sent
         self._resyncs = 0
+        self._t0_s: float | None = None  # the sender's clock at its first sample (or since it restarted)
         feed.on_sample = self.on_sample
 
     def _jumped(self, t_s: float, p: Vec3) -> bool:
@@ -85,9 +86,11 @@ class PoseForwarder:
         if jumped:
             self.reset_counter = (self.reset_counter + 1) % 256
             self.stats["pose_resets"] += 1
+        if self._t0_s is None or t_s < self._t0_s:  # (a clock of any origin, negative too)
+            self._t0_s = t_s
         # after a jump the velocity estimate has the jump in it: the next sample is judged from the new place
         self._last = (t_s, p_enu, (0.0, 0.0, 0.0) if jumped else v_enu)
-        usec = max(0, round(t_s * 1e6)) & 0xFFFFFFFFFFFFFFFF
+        usec = round((t_s - self._t0_s) * 1e6) + 1_000_000  # the sample's own time, on the sender's clock from 1 s
         p_ned = frames.enu_to_ned(p_enu)
         given_v = self.feed.est.given_v  # a velocity the system measured (not our finite difference)
         v_ned = frames.enu_to_ned(given_v) if given_v is not None else None

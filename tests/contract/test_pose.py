@@ -41,11 +41,11 @@ def test_that_ardupilot_gets_a_vision_position_estimate_in_ned_with_the_samples_
     fwd, feed, sent = forwarder(ARDUPILOT)
     feed.feed(b'{"t": 12.5, "x": 1.0, "y": 2.0, "z": 0.5, "yaw": 0.3}', now_mono_s=0.0)  # east 1, north 2, up 0.5
     (name, (usec, p_ned, rpy, reset)), = sent
-    assert name == "vision_position" and usec == 12_500_000 and reset == 0
+    assert name == "vision_position" and usec == 1_000_000 and reset == 0  # the sender's clock, from 1 s
     assert p_ned == pytest.approx((2.0, 1.0, -0.5)) and rpy[2] == pytest.approx(math.pi / 2 - 0.3)
     # with a measured velocity, VISION_SPEED_ESTIMATE too; without a yaw, the vehicle's own (its compass's)
     feed.feed(b'{"t": 12.6, "x": 1.0, "y": 2.0, "z": 0.5, "vx": 0.5, "vy": 0, "vz": -0.1}', now_mono_s=0.1)
-    assert [s[0] for s in sent[1:]] == ["vision_position", "vision_speed"]
+    assert [s[0] for s in sent[1:]] == ["vision_position", "vision_speed"] and sent[1][1][0] == 1_100_000
     assert sent[1][1][2][2] == pytest.approx(frames.yaw_enu_to_ned(0.25))
     assert sent[2][1][1] == pytest.approx((0.0, 0.5, 0.1))
 
