@@ -17,7 +17,9 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import math
 import time
+from collections import Counter
 from dataclasses import dataclass
 
 from apf_gcs.mavlink import telemetry as tm
@@ -65,10 +67,12 @@ class Readiness:
     at a time ``now`` (monotonic s)."""
 
     def __init__(self, sysid: int, compid: int | None = None, battery: BatteryRule = BatteryRule(),
-                 fence: Fence | None = None, external_pose: bool = False) -> None:
-        self.sysid = sysid
-        self.external_pose = external_pose  # --vehicle-pose: the autopilot must take an external position
-        self.v = VehicleState(wanted_compid=compid)
+                 fence: Fence | None = None, pose=None, speedup: float = 1.0, pose_agree_m: float = 0.3) -> None:
+        self.sysid, self.speedup = sysid, speedup
+        # --vehicle-pose: its feed (forwarded while the check listens); the autopilot must take it
+        self.pose, self.pose_agree_m = pose, pose_agree_m
+        self.stats: Counter[str] = Counter()
+        self.v = VehicleState(wanted_compid=compid, stats=self.stats)
         self.battery, self.fence = battery, fence  # what the flight would hold the vehicle to
 
     @property
@@ -108,7 +112,7 @@ class Readiness:
         ``optional_too``: the other parameters as well."""
         p = self.profile
         needed = self.wanted_params() if optional_too else (
-            (p.setpoint_timeout_param, *(n.name for n in p.extnav_params if self.external_pose))
+            (p.setpoint_timeout_param, *(n.name for n in p.extnav_params if self.pose is not None))
             if p is not None else ())
         return (self.heartbeat is not None and self.prearm_ok is not None and self.version is not None
                 and all(n in self.params for n in needed))
@@ -155,6 +159,8 @@ class Readiness:
                 rows.append(self._param_row(name, p, rate_hz))
         rows.append(self._fence_row(p))
         rows.append(self._extnav_row(p))
+        if self.pose is not None:
+            rows.append(self.pose_row(now))
         if self.v.last_text:
             rows.append(Row("vehicle says", INFO, self.v.last_text))
         return rows
@@ -193,15 +199,32 @@ class Readiness:
     def _extnav_row(self, p: Profile) -> Row:
         """Is the autopilot set up to fly on an external position (--vehicle-pose)? Needed only with one."""
         missing = p.extnav_missing(self.v.params)
-        needed = NOT_READY if self.external_pose else INFO
+        wanted = self.pose is not None
+        needed = NOT_READY if wanted else INFO
         if missing is None:
             names = "/".join(n.name for n in p.extnav_params)
             return Row("external navigation", needed, f"{names}: no answer to PARAM_REQUEST_READ")
         if not missing:
-            return Row("external navigation", OK if self.external_pose else INFO,
+            return Row("external navigation", OK if wanted else INFO,
                        "set up for an external position (--vehicle-pose)")
         text = "not set up for an external position: set " + "; ".join(missing) + " (docs/indoors.md)"
-        return Row("external navigation", needed, text if self.external_pose else text + "; a GPS flight needs none")
+        return Row("external navigation", needed, text if wanted else text + "; a GPS flight needs none")
+
+    def pose_row(self, now: float) -> Row:
+        """The pose feed, forwarded while the check listens, against the autopilot's estimate: it took it?"""
+        sample = self.pose.sample(now * self.speedup, now)
+        if sample is None:
+            return Row("vehicle pose", NOT_READY, "no sample from --vehicle-pose" + (
+                f" ({dict(self.pose.stats)})" if self.pose.stats else ""))
+        e, n, u = sample.position_enu_m
+        text = f"east {e:.2f}, north {n:.2f}, up {u:.2f} m"
+        est = self.v.position_enu_m
+        if est is None or now - self.v.position_rx_s > POSITION_FRESH_S:
+            return Row("vehicle pose", NOT_READY, text + "; the autopilot has no estimate of its own yet")
+        apart = math.dist(est, sample.position_enu_m)
+        ok = apart <= self.pose_agree_m
+        return Row("vehicle pose", OK if ok else NOT_READY, text + f"; its estimate {apart:.2f} m from it"
+                   + ("" if ok else f" (at most {self.pose_agree_m:g} m: the EKF has not taken it)"))
 
     def _why(self) -> str:
         return f": {self.v.prearm_text}" if self.v.prearm_text else ""
@@ -232,16 +255,23 @@ def table(rows: list[Row]) -> str:
 
 
 async def check(link: Link, sysid: int, compid: int | None, rate_hz: float, listen_s: float,
-                heartbeat_timeout_s: float, readiness: Readiness | None = None) -> Readiness:
+                heartbeat_timeout_s: float, readiness: Readiness | None = None,
+                pose_origin: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> Readiness:
     """Listen to the vehicle and ask what the report needs; returns the evidence.
 
     Waits at most ``heartbeat_timeout_s`` (wall) for the first HEARTBEAT (a
     LinkTimeout after it), then listens until everything is answered, at least
-    a second and at most ``listen_s`` (wall).
+    a second and at most ``listen_s`` (wall). With a pose feed (the readiness's
+    ``pose``) it forwards the pose meanwhile, as a flight would, and listens until
+    the estimate has taken it (or ``listen_s``).
     """
     from apf_gcs.core.errors import LinkTimeout
 
+    from .pose import PoseForwarder
+
     r = readiness if readiness is not None else Readiness(sysid, compid)
+    forwarding = (asyncio.create_task(PoseForwarder(r.pose, link, r, sysid, r.speedup, pose_origin).run())
+                  if r.pose is not None else None)
 
     def on_message(rx) -> None:
         if rx.sysid != sysid:
@@ -274,7 +304,9 @@ async def check(link: Link, sysid: int, compid: int | None, rate_hz: float, list
             now = time.monotonic()
             listened = now - heard
             answered = r.complete(optional_too=True) or (listened >= OPTIONAL_WAIT_S and r.complete(optional_too=False))
-            if listened >= listen_s or (answered and listened >= 1.0 and now - r.v.position_rx_s <= POSITION_FRESH_S):
+            taken = r.pose is None or r.pose_row(now).state == OK
+            if listened >= listen_s or (answered and listened >= 1.0 and now - r.v.position_rx_s <= POSITION_FRESH_S
+                                        and taken):
                 return r
             if now >= next_ask:  # ask again each second for what is still unanswered
                 next_ask = now + 1.0
@@ -288,6 +320,8 @@ async def check(link: Link, sysid: int, compid: int | None, rate_hz: float, list
                         link.params.request(sysid, target, name)
             await asyncio.sleep(0.05)
     finally:
-        reader.cancel()
-        with contextlib.suppress(asyncio.CancelledError):
-            await reader
+        for task in (reader, forwarding):
+            if task is not None:
+                task.cancel()
+                with contextlib.suppress(asyncio.CancelledError):
+                    await task

@@ -33,7 +33,7 @@ import math
 import threading
 import time
 from dataclasses import replace
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 from apf_gcs.core import frames
 from apf_gcs.core.errors import ConfigError, LinkTimeout
@@ -44,9 +44,12 @@ from apf_gcs.mavlink.autopilots import ARDUPILOT
 from .targets import LpsTarget
 
 if TYPE_CHECKING:
+    from collections import Counter
+
+    from apf_gcs.mavlink.autopilots import Profile
     from apf_gcs.mavlink.link import Link
 
-    from .machine import Flight
+    from .vehicle import VehicleState
 
 RESET_JUMP_M = 0.5
 ORIGIN_EVERY_S = 2.0  # vehicle seconds between SET_GPS_GLOBAL_ORIGINs, until the vehicle has one
@@ -54,12 +57,28 @@ NAN4 = (math.nan, math.nan, math.nan, math.nan)
 NAN3 = (math.nan, math.nan, math.nan)
 
 
+class VehicleView(Protocol):
+    """What the forwarder needs to know of the vehicle: a flight (``machine.Flight``) or ``--check``'s
+    readiness (``check.Readiness``) answers it."""
+
+    @property
+    def profile(self) -> Profile | None: ...  # from its first HEARTBEAT
+
+    @property
+    def v(self) -> VehicleState: ...  # its compid and yaw
+
+    @property
+    def stats(self) -> Counter: ...
+
+
 class PoseForwarder:
     """Sends each accepted pose sample of ``feed`` to the flight's vehicle, in its autopilot's message."""
 
-    def __init__(self, feed: LpsTarget, link: Link, flight: Flight, origin: tuple[float, float, float]) -> None:
-        self.feed, self.link, self.flight, self.origin = feed, link, flight, origin
-        self.stats = flight.stats
+    def __init__(self, feed: LpsTarget, link: Link, vehicle: VehicleView, sysid: int, speedup: float,
+                 origin: tuple[float, float, float]) -> None:
+        self.feed, self.link, self.vehicle, self.origin = feed, link, vehicle, origin
+        self.sysid, self.speedup = sysid, speedup
+        self.stats = vehicle.stats
         self.reset_counter = 0
         self.origin_known = False
         self._last: tuple[float, Vec3, Vec3] | None = None  # (t, p, v) of the last sample sent
@@ -78,7 +97,7 @@ class PoseForwarder:
         return math.dist(p, (p0[0] + v0[0] * dt, p0[1] + v0[1] * dt, p0[2] + v0[2] * dt)) > RESET_JUMP_M
 
     def on_sample(self, t_s: float, p_enu: Vec3, v_enu: Vec3, yaw_enu_rad: float | None) -> None:
-        f = self.flight
+        f = self.vehicle
         if f.profile is None or f.v.compid is None:
             self.stats["pose_before_heartbeat"] += 1  # nobody to send it to yet
             return
@@ -108,14 +127,13 @@ class PoseForwarder:
 
     async def keep_origin(self) -> None:
         """SET_GPS_GLOBAL_ORIGIN until the vehicle reports an origin (its GPS_GLOBAL_ORIGIN)."""
-        f = self.flight
-        with self.link.subscribe(("GPS_GLOBAL_ORIGIN",), f.cfg.vehicle_sysid, maxsize=8) as sub:
+        with self.link.subscribe(("GPS_GLOBAL_ORIGIN",), self.sysid, maxsize=8) as sub:
             while not self.origin_known:
-                if f.profile is not None:
-                    self.link.external_nav.origin(f.cfg.vehicle_sysid, *self.origin)
+                if self.vehicle.profile is not None:
+                    self.link.external_nav.origin(self.sysid, *self.origin)
                     self.stats["pose_origin_sent"] += 1
                 try:
-                    await sub.get(max(0.05, ORIGIN_EVERY_S / f.cfg.speedup))
+                    await sub.get(max(0.05, ORIGIN_EVERY_S / self.speedup))
                     self.origin_known = True
                 except LinkTimeout:
                     pass

@@ -54,7 +54,8 @@ class Session:
         self.link, self.cfg, self.target = link, cfg, target
         self.flight = Flight(cfg, target, trajectory_duration_s, pose=pose)
         # the vehicle's own pose (--vehicle-pose), forwarded to the autopilot as each sample comes
-        self.pose = PoseForwarder(pose, link, self.flight, pose_origin) if pose is not None else None
+        self.pose = (PoseForwarder(pose, link, self.flight, cfg.vehicle_sysid, cfg.speedup, pose_origin)
+                     if pose is not None else None)
         self.csv = CsvStream(csv_path, LIVE_COLUMNS) if csv_path is not None else None
         self.rows = RowLog(LIVE_COLUMNS)
         self.status_line = status_line and not quiet and sys.stderr.isatty()

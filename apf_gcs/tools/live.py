@@ -256,9 +256,10 @@ async def check_command(opts: FlyOptions) -> int:
             sim = start_bundled_sim(link.local_port or 0, opts.vehicle_sysid, None, opts.speedup,
                                     list(opts.sim_param), log_dir, key)
         held_to = Readiness(opts.vehicle_sysid, opts.vehicle_compid, opts.envelope.battery(), opts.fence.fence(),
-                            external_pose=opts.pose.pose_source is not None)
+                            pose=pose_source(opts, flight_target(opts), flight_config(opts, 1.0)),
+                            speedup=opts.speedup)
         readiness = await check(link, opts.vehicle_sysid, opts.vehicle_compid, opts.rate_hz, CHECK_LISTEN_S,
-                                opts.heartbeat_timeout_s, held_to)
+                                opts.heartbeat_timeout_s, held_to, opts.pose.pose_origin)
     except ApfError as exc:
         print(f"apf-gcs: error: {exc}", file=sys.stderr)
         return exc.exit_code

@@ -18,9 +18,22 @@ NOW = 100.0
 GPS_NAV = {"VISO_TYPE": 0.0, "EK3_SRC1_POSXY": 3.0, "EK3_SRC1_VELXY": 3.0, "EK3_SRC1_POSZ": 1.0}  # a GPS set-up
 
 
-def ready_vehicle(external_pose: bool = False, nav: dict | None = None, **heartbeat) -> Readiness:
-    """A vehicle that has shown everything a flight needs (a GPS flight's, unless ``nav`` says otherwise)."""
-    r = Readiness(1, external_pose=external_pose)
+class Pose:
+    """A --vehicle-pose feed for the readiness: at ``p`` (ENU), or silent (None)."""
+
+    def __init__(self, p=(0.0, 0.0, 0.0)) -> None:
+        self.p, self.stats = p, {}
+
+    def sample(self, vehicle_time_s, now_mono_s):
+        from apf_gcs.flight.targets import TargetSample
+
+        return None if self.p is None else TargetSample(self.p, (0.0, 0.0, 0.0))
+
+
+def ready_vehicle(external_pose: bool = False, nav: dict | None = None, pose=None, **heartbeat) -> Readiness:
+    """A vehicle that has shown everything a flight needs (a GPS flight's, unless ``nav`` says otherwise; with
+    ``external_pose``, a pose feed where its estimate is, or ``pose``)."""
+    r = Readiness(1, pose=(pose or Pose()) if external_pose else None)
     hb = dict(mav_type=mavlink.MAV_TYPE_QUADROTOR, autopilot=ARDUPILOT, custom_mode=STABILIZE, armed=False,
               system_status=STANDBY)
     hb.update(heartbeat)
@@ -114,6 +127,13 @@ def test_that_external_navigation_is_shown_and_needed_only_with_a_vehicle_pose()
     indoor = {k: v for k, v in indoor_params("ardupilot").items() if k in GPS_NAV}
     r = ready_vehicle(external_pose=True, nav=indoor)
     assert states(r)["external navigation"][0] == OK and r.ready(NOW, 20.0)
+    # the pose itself: forwarded while the check listens, and taken by the estimate (within 0.3 m), or not
+    assert states(r)["vehicle pose"] == (OK, "east 0.00, north 0.00, up 0.00 m; its estimate 0.00 m from it")
+    far = ready_vehicle(external_pose=True, nav=indoor, pose=Pose((0.5, 0.0, 0.0)))
+    assert states(far)["vehicle pose"] == (NOT_READY, "east 0.50, north 0.00, up 0.00 m; its estimate 0.50 m from "
+                                                      "it (at most 0.3 m: the EKF has not taken it)")
+    silent = ready_vehicle(external_pose=True, nav=indoor, pose=Pose(None))
+    assert states(silent)["vehicle pose"] == (NOT_READY, "no sample from --vehicle-pose") and not silent.ready(NOW, 20)
     # not answered: not ready with a pose, said either way
     r = ready_vehicle(external_pose=True, nav={})
     assert states(r)["external navigation"] == (NOT_READY, "VISO_TYPE/EK3_SRC1_POSXY/EK3_SRC1_VELXY/EK3_SRC1_POSZ: "
@@ -136,7 +156,7 @@ def test_that_px4s_integer_parameters_are_read_from_their_bytes_and_ardupilots_a
     import struct
 
     three_bits = struct.unpack("<f", struct.pack("<i", 3))[0]
-    px4 = Readiness(1, external_pose=True)
+    px4 = Readiness(1, pose=Pose())
     px4.handle(tm.Heartbeat(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4, 0, False, STANDBY), 1, NOW)
     px4.handle(tm.ParamValue("EKF2_EV_CTRL", three_bits, mavlink.MAV_PARAM_TYPE_INT32), 1, NOW)
     px4.handle(tm.ParamValue("COM_OF_LOSS_T", 1.5, mavlink.MAV_PARAM_TYPE_REAL32), 1, NOW)

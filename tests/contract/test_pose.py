@@ -32,9 +32,8 @@ class Nav:
 def forwarder(profile, frame="enu"):
     feed = LpsTarget("127.0.0.1", 0, 1.0, frame=frame)
     link = SimpleNamespace(external_nav=Nav())
-    flight = SimpleNamespace(profile=profile, v=SimpleNamespace(compid=1, yaw_enu_rad=0.25), stats=Counter(),
-                             cfg=SimpleNamespace(vehicle_sysid=1, speedup=1.0))
-    return PoseForwarder(feed, link, flight, (47.0, 8.0, 400.0)), feed, link.external_nav.sent
+    flight = SimpleNamespace(profile=profile, v=SimpleNamespace(compid=1, yaw_enu_rad=0.25), stats=Counter())
+    return PoseForwarder(feed, link, flight, 1, 1.0, (47.0, 8.0, 400.0)), feed, link.external_nav.sent
 
 
 def test_that_ardupilot_gets_a_vision_position_estimate_in_ned_with_the_samples_own_timestamp():

@@ -5,7 +5,10 @@ pose feed is the motion-capture stand-in of the SITL tests, fed by apf-sim's own
 truth (SIM_STATE, as ArduPilot SITL's), through a second client."""
 
 import csv
+import json
 import math
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -120,3 +123,26 @@ def test_a_target_and_a_pose_on_one_port_is_a_one_line_error(tmp_path):
     rc, summary, err = finish(gcs("--target", "lps:127.0.0.1:5999", "--vehicle-pose", "lps:127.0.0.1:5999",
                                   log_dir=tmp_path), timeout_s=30)
     assert rc == 2 and err.strip().count("\n") == 0 and "both listen on port 5999" in err, err
+
+
+def test_check_forwards_the_pose_and_shows_the_estimate_take_it_without_arming(tmp_path):
+    port, pose_port = free_udp_port(), free_udp_port()
+    vehicle = sim("--mavlink", f"udpin:127.0.0.1:{port}", "--speedup", str(SPEEDUP), "--param", "SIM_GPS_ENABLE=0",
+                  "--param", "SIM_PREARM_S=1", "--param", "SIM_BOOT_S=0.5")
+    obs = Observer(f"udpout:127.0.0.1:{port}")
+    try:
+        obs.wait(lambda o: "HEARTBEAT" in o.last, 10, "apf-sim's heartbeat")
+        mocap = MocapStandin(obs, "ardupilot", pose_port, SPEEDUP)
+        try:
+            r = subprocess.run([sys.executable, "-m", "apf_gcs", "--connect", f"udpout:127.0.0.1:{port}", "--check",
+                                "--json", "--speedup", str(SPEEDUP), "--vehicle-pose", f"lps:127.0.0.1:{pose_port}",
+                                "--log-dir", str(tmp_path)], capture_output=True, text=True, timeout=60)
+        finally:
+            mocap.close()
+        armed = obs.armed_ever
+    finally:
+        obs.close()
+        stop(vehicle)
+    rows = {row["item"]: row for row in json.loads(r.stdout)["rows"]}
+    assert rows["vehicle pose"]["state"] == "ok", rows["vehicle pose"]  # apf-sim's estimate is what was forwarded
+    assert rows["position estimate"]["state"] == "ok" and not armed

@@ -9,9 +9,9 @@ vehicle is measured against the truth, not only against its estimate."""
 import numpy as np
 import pytest
 
-from apf_gcs.testing.mocap import fly_indoors, indoor_params
+from apf_gcs.testing.mocap import ORIGIN, MocapStandin, fly_indoors, indoor_params
 from apf_gcs.testing.procs import finish, gcs
-from apf_gcs.testing.sitl import start
+from apf_gcs.testing.sitl import Observer, start
 
 pytestmark = [pytest.mark.sitl, pytest.mark.integration]
 SPEEDUP = 5
@@ -56,14 +56,30 @@ def test_a_pose_feed_that_stops_in_flight_lands_the_vehicle_and_says_why(tmp_pat
 
 @pytest.mark.parametrize("kind", ["ardupilot", "px4"])
 def test_check_shows_whether_the_autopilot_is_set_up_for_an_external_position(tmp_path, kind, need_sitl, udp_port):
-    # with the documented parameter file: set up; with the stock parameters (a GPS vehicle): not, naming them
+    # with the documented parameter file and the pose streaming: set up, and --check forwards the pose while it
+    # listens, so the estimate takes it (never arming); with the stock parameters (a GPS vehicle): not, naming them
     need_sitl(kind)
-    for params, wanted in ((indoor_params(kind), "ok"), ({}, "NOT READY")):
-        with start(kind, SPEEDUP, INSTANCE, params=params) as sitl:
-            rc, summary, err = finish(gcs("--connect", sitl.connect, "--sysid", str(sitl.sysid), "--check",
-                                          "--vehicle-pose", f"lps:127.0.0.1:{udp_port}", log_dir=tmp_path),
-                                      timeout_s=120)
-        rows = {r["item"]: r for r in summary["rows"]}
-        assert rows["external navigation"]["state"] == wanted, rows["external navigation"]
-        if wanted != "ok":
-            assert rc == 4 and "not set up for an external position: set" in rows["external navigation"]["detail"]
+    with start(kind, SPEEDUP, INSTANCE, observer=True, params=indoor_params(kind)) as sitl:
+        obs = Observer(sitl.observer_url, sysid=sitl.sysid)
+        try:
+            obs.wait(lambda o: "HEARTBEAT" in o.last, 30, "a heartbeat")
+            mocap = MocapStandin(obs, kind, udp_port, SPEEDUP)
+            try:
+                rc, summary, err = finish(gcs("--connect", sitl.connect, "--sysid", str(sitl.sysid), "--check",
+                                              "--vehicle-pose", f"lps:127.0.0.1:{udp_port}",
+                                              f"--pose-origin={ORIGIN[kind]}", log_dir=tmp_path), timeout_s=120)
+            finally:
+                mocap.close()
+            armed = obs.armed_ever
+        finally:
+            obs.close()
+    rows = {r["item"]: r for r in summary["rows"]}
+    assert rows["external navigation"]["state"] == "ok", rows["external navigation"]
+    assert rows["vehicle pose"]["state"] == "ok", rows["vehicle pose"]  # the EKF took what --check forwarded
+    assert not armed
+    with start(kind, SPEEDUP, INSTANCE) as sitl:
+        rc, summary, err = finish(gcs("--connect", sitl.connect, "--sysid", str(sitl.sysid), "--check",
+                                      "--vehicle-pose", f"lps:127.0.0.1:{udp_port}", log_dir=tmp_path), timeout_s=120)
+    rows = {r["item"]: r for r in summary["rows"]}
+    assert rc == 4 and rows["external navigation"]["state"] == "NOT READY", rows["external navigation"]
+    assert "not set up for an external position: set" in rows["external navigation"]["detail"]
