@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 import tempfile
 from pathlib import Path
 
@@ -37,6 +38,9 @@ def one(kind: str, mission: str, speedup: int, gps: bool, **standin) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         f = fly_indoors(kind, Path(tmp), free_udp_port(), speedup, INSTANCE, mission=mission, gps=gps, **standin)
     s = f.summary or {}
+    if f.rc != 0:  # why, on stderr (the table keeps its shape)
+        print(f"{kind} {mission} {'gps' if gps else standin}: exit {f.rc}: {s.get('end_reason')}: {s.get('error')} | "
+              f"{f.err.strip()[-600:]}", file=sys.stderr, flush=True)
     apart = sorted(f.apart_m or [float("nan")])
     return {"rc": f.rc, "rms": s.get("rms_error_m", float("nan")), "end": s.get("end_reason", f.err[-200:]),
             "apart_median": statistics.median(apart), "apart_p95": apart[int(0.95 * (len(apart) - 1))]}
