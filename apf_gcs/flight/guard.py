@@ -9,6 +9,9 @@ here acts):
 * the divergence watchdog, on every law evaluation, against the tracked point
   (the target kept inside the fence): a divergence ends the track (exit 8),
   with the same action;
+* in flight on an external pose (``--vehicle-pose``), from take-off on: a pose
+  that stops, or an autopilot that stops giving a position while it still
+  talks (it no longer takes the pose), lands the vehicle (exit 11);
 * the battery, on every SYS_STATUS or BATTERY_STATUS: below ``--battery-land``
   the track ends and the vehicle lands (exit 9); below ``--battery-warn``, a
   warning, once;
@@ -31,7 +34,7 @@ import math
 from typing import TYPE_CHECKING
 
 from apf_gcs.core.envelope import BatteryRule, DivergenceWatchdog, VehicleFence
-from apf_gcs.core.errors import BatteryLow, FenceBreached, TrackingDiverged
+from apf_gcs.core.errors import BatteryLow, FenceBreached, PoseLost, TrackingDiverged
 from apf_gcs.core.law import LawOutput
 from apf_gcs.mavlink.autopilots import is_failsafe
 from apf_gcs.mavlink.dialect import mavlink
@@ -90,6 +93,26 @@ class Guard:
             self.f.outbox.append(Say(text, warning))
 
     # --- the rules ---------------------------------------------------------------------
+    def on_pose(self, now: float) -> None:
+        """In flight on an external pose (--vehicle-pose): one that stops leaves the autopilot blind, so the
+        vehicle lands (exit 11)."""
+        f = self.f
+        if f.pose.sample(f.vehicle_time_s(now), now) is not None:
+            return
+        age = (now - f.pose.last_rx_mono_s) * f.cfg.speedup
+        text = (f"vehicle pose lost: no sample from --vehicle-pose for {age:.1f} s" if math.isfinite(age) else
+                "vehicle pose lost: --vehicle-pose never sent a sample")
+        f.stats["pose_lost"] += 1
+        f.finish(text, PoseLost(text), now)
+
+    def pose_not_taken(self, silent_wall_s: float) -> PoseLost:
+        """On an external pose the vehicle still talks but sends no position: its EKF dropped (or rejects) the
+        pose (PX4 then sends no LOCAL_POSITION_NED). No lost link: it lands, as on a lost pose."""
+        self.f.stats["pose_not_taken"] += 1
+        return PoseLost(f"vehicle pose lost: the autopilot's estimate has no position (no LOCAL_POSITION_NED for "
+                        f"{silent_wall_s * self.f.cfg.speedup:.1f} s while it still talks): it is not taking "
+                        "--vehicle-pose")
+
     def on_position(self, now: float) -> None:
         v = self.f.v
         if self.f.home_xy_m is not None and v.position_enu_m is not None:

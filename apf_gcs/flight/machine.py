@@ -240,24 +240,11 @@ class Flight:
             # so after a stall of our own the newest data is in before the verdict
             try:
                 self._check_link(now)
-            except LinkTimeout as exc:
+            except (LinkTimeout, PoseLost) as exc:
                 self.finish(str(exc), exc, now)
         if self.pose is not None and self.airborne and self.ending is None:
-            self._check_pose(now)
+            self.guard.on_pose(now)
         self._step(now)
-
-    def pose_fresh(self, now: float) -> bool:
-        return self.pose is not None and self.pose.sample(self.vehicle_time_s(now), now) is not None
-
-    def _check_pose(self, now: float) -> None:
-        """In flight on an external pose: one that stops leaves the autopilot blind, so the vehicle lands."""
-        if self.pose_fresh(now):
-            return
-        age = (now - self.pose.last_rx_mono_s) * self.cfg.speedup
-        text = (f"vehicle pose lost: no sample from --vehicle-pose for {age:.1f} s" if math.isfinite(age) else
-                "vehicle pose lost: --vehicle-pose never sent a sample")
-        self.stats["pose_lost"] += 1
-        self.finish(text, PoseLost(text), now)
 
     def take_outbox(self) -> list[Action]:
         out, self.outbox = self.outbox, []
@@ -280,6 +267,8 @@ class Flight:
     def _check_link(self, now: float) -> None:
         lim = self.wall(self.cfg.link_timeout_s)
         ages = (("LOCAL_POSITION_NED", now - self.v.position_rx_s), ("ATTITUDE", now - self.v.attitude_rx_s))
+        if self.pose is not None and self.airborne and ages[0][1] > lim >= ages[1][1]:
+            raise self.guard.pose_not_taken(ages[0][1])
         if any(age > lim for _, age in ages):  # name every stream that went quiet, not just the first
             raise LinkTimeout(" and ".join(name for name, age in ages if age > 0.5 * lim) + " (link lost)", lim)
 

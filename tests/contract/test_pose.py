@@ -116,6 +116,29 @@ def test_that_a_pose_lost_in_flight_lands_the_vehicle_and_ends_with_exit_11():
     assert v.profile.mode_name(v.mode) == "LAND" and f.stats["pose_lost"] == 1
 
 
+def test_that_an_autopilot_that_stops_taking_the_pose_in_flight_is_a_lost_pose_not_a_lost_link():
+    # PX4 sends no LOCAL_POSITION_NED once its EKF rejects the external position: the vehicle still talks
+    # (ATTITUDE), so it is no lost link (exit 3) but a lost pose: it lands (exit 11). (The ArduPilot fake: the
+    # PX4 one's offboard failsafe, 1 s without setpoints, comes before the 2 s link rule; on PX4 SITL it is
+    # scaled by the speed-up, and apf-gcs comes first)
+    v = FakeVehicle("ardupilot")
+
+    def drop(flight, vehicle):
+        if flight.tracking_time_s is not None and flight.tracking_time_s > 5.0:
+            vehicle.ekf_s = 1e9  # its estimator no longer has a position
+        return False
+    f = fly(Flight(config(), StillTarget(), pose=Pose(v)), v, speedup=10, until=drop)
+    f = fly(f, v, speedup=10)
+    assert f.outcome.exit_code == 11, f.outcome
+    assert "the autopilot's estimate has no position" in f.outcome.reason and f.stats["pose_not_taken"] == 1
+    assert v.profile.mode_name(v.mode) == "LAND"
+    # without --vehicle-pose the same silence is a lost link, as before
+    v = FakeVehicle("ardupilot")
+    f = fly(Flight(config(), StillTarget()), v, speedup=10, until=drop)
+    f = fly(f, v, speedup=10)
+    assert f.outcome.exit_code == 3
+
+
 def test_that_a_motion_capture_body_is_read_through_libmotioncapture_in_the_systems_axes():
     pytest.importorskip("motioncapture", reason="the motioncapture package (apf-gcs[mocap], in [test])")
 
