@@ -13,6 +13,18 @@ import time
 from apf_gcs.mavlink.dialect import connect, mavlink
 
 
+class Wire:
+    """A file-like end for an in-process MAVLink sender (``mavlink.MAVLink(Wire())``): it parses what is
+    written and keeps the frames."""
+
+    def __init__(self) -> None:
+        self.frames: list = []
+        self.parser = mavlink.MAVLink(None)
+
+    def write(self, buf) -> None:
+        self.frames += self.parser.parse_buffer(bytes(buf)) or []
+
+
 class Sim:
     def __init__(self, proc: subprocess.Popen, conn, sysid: int = 1) -> None:
         self.proc, self.conn, self.sysid = proc, conn, sysid

@@ -8,18 +8,10 @@ import math
 import pytest
 
 from apf_gcs.mavlink.dialect import mavlink
+from apf_gcs.testing.simclient import Wire
 from apf_sim.bridge import Bridge
 from apf_sim.px4 import PX4Bridge
 from apf_sim.vehicle import Landed, Mode, Vehicle
-
-
-class Wire:
-    def __init__(self) -> None:
-        self.frames: list = []
-        self.parser = mavlink.MAVLink(None)
-
-    def write(self, buf) -> None:
-        self.frames += self.parser.parse_buffer(bytes(buf)) or []
 
 
 def bridge(cls=Bridge) -> tuple[Bridge, Vehicle, Wire]:

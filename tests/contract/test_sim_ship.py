@@ -8,6 +8,7 @@ import pytest
 
 from apf_gcs.core import frames
 from apf_gcs.mavlink.dialect import mavlink
+from apf_gcs.testing.simclient import Wire
 from apf_sim.ship import Ship
 from apf_sim.telemetry import Home
 from apf_sim.vehicle import Landed, Vehicle
@@ -41,14 +42,6 @@ def test_that_the_ship_sails_a_clockwise_circle_from_home_heading_north_at_its_s
 
 def test_that_the_beacon_is_system_17_component_34_at_5_hz_with_its_velocity():
     ship, v = ship_with(SIM_SHIP_SPEED=1.0, SIM_SHIP_PSIZE=40.0)
-
-    class Wire:
-        def __init__(self) -> None:
-            self.frames: list = []
-            self.parser = mavlink.MAVLink(None)
-
-        def write(self, buf) -> None:
-            self.frames += self.parser.parse_buffer(bytes(buf)) or []
 
     wire = Wire()
     ship.open(wire)
