@@ -127,23 +127,23 @@ def target_source(spec, traj, link, opts: FlyOptions, cfg):
     return AbovePad(base, cfg.landing.approach_m) if cfg.end_action == "land-on-target" else base
 
 
-def pose_source(opts: FlyOptions, target_spec, cfg):
+def pose_source(opts: FlyOptions, target_spec):
     """The vehicle's own pose feed (``--vehicle-pose``), or None."""
     from apf_gcs.flight.config import wall_timeout_s
     from apf_gcs.flight.pose import MocapFeed
     from apf_gcs.flight.specs import LpsSpec
     from apf_gcs.flight.targets import LpsTarget
 
-    spec, p = opts.pose.pose_source, opts.pose
+    spec, frame = opts.pose.pose_source, opts.pose.pose_frame
     if spec is None:
         return None
-    timeout = wall_timeout_s(cfg.pose_timeout_s, opts.speedup)
+    timeout = wall_timeout_s(opts.pose.pose_timeout_s, opts.speedup)
     if isinstance(spec, LpsSpec):
         if isinstance(target_spec, LpsSpec) and target_spec.port == spec.port:
             raise ConfigError(f"--target and --vehicle-pose both listen on port {spec.port}: give each its own")
         return LpsTarget(spec.host, spec.port, timeout, allow_from=opts.lps_from, clock_rate=opts.speedup,
-                         frame=p.pose_frame)
-    return MocapFeed(spec.system, spec.host, spec.body, timeout, clock_rate=opts.speedup, frame=p.pose_frame)
+                         frame=frame)
+    return MocapFeed(spec.system, spec.host, spec.body, timeout, clock_rate=opts.speedup, frame=frame)
 
 
 async def run_flight(opts: FlyOptions) -> tuple[int, dict]:
@@ -168,7 +168,7 @@ async def run_flight(opts: FlyOptions) -> tuple[int, dict]:
     lift = opts.alt_offset_m + (opts.landing.approach_m if on_pad else 0.0)
     takeoff = opts.takeoff_alt_m or max(0.3, start_z + lift)
     cfg = flight_config(opts, takeoff)
-    pose = pose_source(opts, spec, cfg)  # (a bad one is an error before anything is opened)
+    pose = pose_source(opts, spec)  # (a bad one is an error before anything is opened)
     url = opts.connect or "udpin:127.0.0.1:0"
     wanted = {cfg.vehicle_sysid} | ({spec.sysid} if isinstance(spec, MavlinkSpec) else set())
     key = link_key(opts)
@@ -256,7 +256,7 @@ async def check_command(opts: FlyOptions) -> int:
             sim = start_bundled_sim(link.local_port or 0, opts.vehicle_sysid, None, opts.speedup,
                                     list(opts.sim_param), log_dir, key)
         held_to = Readiness(opts.vehicle_sysid, opts.vehicle_compid, opts.envelope.battery(), opts.fence.fence(),
-                            pose=pose_source(opts, flight_target(opts), flight_config(opts, 1.0)),
+                            pose=pose_source(opts, flight_target(opts)),
                             speedup=opts.speedup)
         readiness = await check(link, opts.vehicle_sysid, opts.vehicle_compid, opts.rate_hz, CHECK_LISTEN_S,
                                 opts.heartbeat_timeout_s, held_to, opts.pose.pose_origin)
