@@ -96,13 +96,23 @@ def flight_config(opts: FlyOptions, takeoff_alt_m: float):
         law=law.params(), scales=law.scales(), law_name=name, preview=opts.stage.preview(law, name),
         output=output, airframe=opts.airframe, bundled_sim=not opts.connect,
         multirotor=opts.stage.multirotor(name), rate_hz=opts.rate_hz, takeoff_alt_m=takeoff_alt_m,
-        end_action=opts.end_action, vehicle_sysid=opts.vehicle_sysid, vehicle_compid=opts.vehicle_compid,
+        end_action=end_action(opts), vehicle_sysid=opts.vehicle_sysid, vehicle_compid=opts.vehicle_compid,
         autopilot=opts.autopilot, duration_s=opts.duration_s, speedup=opts.speedup,
         heartbeat_timeout_s=opts.heartbeat_timeout_s, ready_timeout_s=opts.ready_timeout_s,
         target_timeout_s=opts.target_timeout_s, target_lost_end_s=opts.target_lost_end_s,
         fence=opts.fence.fence(), velocity_blend_s=opts.velocity_blend_s, fence_margin_m=env.fence_margin_m,
         watchdog=env.watchdog(), battery=env.battery(), fence_action=env.fence_action, choice=choice,
         landing=opts.landing.params(), pose_timeout_s=opts.pose.pose_timeout_s)
+
+
+def end_action(opts: FlyOptions) -> str:
+    """--end, except that on --vehicle-pose a hold becomes a landing: apf-gcs is then the vehicle's only
+    source of position, and it stops forwarding it when it exits (a held vehicle would be left blind)."""
+    if opts.pose.pose_source is not None and opts.end_action == "hold":
+        print("apf-gcs: note: --vehicle-pose: the flight ends landed, not held (the pose stops with apf-gcs)",
+              file=sys.stderr)
+        return "land"
+    return opts.end_action
 
 
 def target_source(spec, traj, link, opts: FlyOptions, cfg):

@@ -146,3 +146,9 @@ def test_check_forwards_the_pose_and_shows_the_estimate_take_it_without_arming(t
     rows = {row["item"]: row for row in json.loads(r.stdout)["rows"]}
     assert rows["vehicle pose"]["state"] == "ok", rows["vehicle pose"]  # apf-sim's estimate is what was forwarded
     assert rows["position estimate"]["state"] == "ok" and not armed
+
+
+def test_a_flight_on_the_vehicle_pose_ends_landed_never_held_on_a_pose_that_stops_with_apf_gcs(tmp_path):
+    rc, summary, err, _, modes = fly(tmp_path, "--duration", "15", "--end", "hold")
+    assert rc == 0 and "ends landed, not held" in err, err
+    assert summary["final_armed"] is False and modes[-1] == 9, (summary["final_mode"], modes)  # LAND, disarmed
