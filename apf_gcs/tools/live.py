@@ -177,8 +177,8 @@ async def run_flight(opts: FlyOptions) -> tuple[int, dict]:
     start_z = traj.start_m[2] if traj is not None and isinstance(spec, MissionSpec) else (0.0 if on_pad else 1.0)
     lift = opts.alt_offset_m + (opts.landing.approach_m if on_pad else 0.0)
     takeoff = opts.takeoff_alt_m or max(0.3, start_z + lift)
+    pose = pose_source(opts, spec)  # (a bad one is an error before anything is opened or said)
     cfg = flight_config(opts, takeoff)
-    pose = pose_source(opts, spec)  # (a bad one is an error before anything is opened)
     url = opts.connect or "udpin:127.0.0.1:0"
     wanted = {cfg.vehicle_sysid} | ({spec.sysid} if isinstance(spec, MavlinkSpec) else set())
     key = link_key(opts)
