@@ -15,11 +15,12 @@ Two implementations of the same equations live here:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from .fence import Fence
+from .obstacles import Avoidance, ObstacleField
 from .frames import Vec3, world_enu_to_body_flu, wrap_pi
 
 
@@ -125,6 +126,8 @@ class LawOutput:
     velocity: VelocitySetpoint
     # beyond the paper (the preview law, ``preview.py``): the acceleration fed forward, ENU m/s^2
     accel_ff_enu_m_s2: Vec3 | None = None
+    # beyond the paper (``obstacles.py``): what the obstacles' field and filter did to V_C
+    avoidance: Avoidance | None = None
 
 
 def _clip1(x: float) -> float:
@@ -159,6 +162,8 @@ def track(
     params: LawParams,
     scales: VehicleScales,
     fence: Fence | None = None,
+    obstacles: ObstacleField | None = None,
+    drone_vel_enu_m_s: Vec3 | None = None,
 ) -> LawOutput:
     """One evaluation of eqs. 11-20.
 
@@ -166,13 +171,26 @@ def track(
     yaw_enu_rad: the drone's heading psi, counter-clockwise from east.
     target_vel_enu_m_s: V_T, the target's velocity in ENU m/s.
     fence: beyond the paper, V_C limited so that the drone stays inside it.
+    obstacles: beyond the paper, their repulsion and vortex added to V_C, and its filter (``obstacles.py``),
+        which also reads the drone's measured velocity (ENU m/s) if given.
     """
     v, saturated, in_dead_zone = attraction(drone_enu_m, target_enu_m, params)
     # eq. 14: V_C = V_T + V
     vc = (target_vel_enu_m_s[0] + v[0], target_vel_enu_m_s[1] + v[1], target_vel_enu_m_s[2] + v[2])
+    vc, avoidance = shaped(drone_enu_m, vc, target_enu_m, fence, obstacles, drone_vel_enu_m_s)
+    out = commands_of(v, target_vel_enu_m_s, vc, yaw_enu_rad, saturated, in_dead_zone, params, scales)
+    return out if avoidance is None else replace(out, avoidance=avoidance)
+
+
+def shaped(drone_enu_m: Vec3, vc: Vec3, target_enu_m: Vec3, fence: Fence | None,
+           obstacles: ObstacleField | None, drone_vel_enu_m_s: Vec3 | None = None) -> tuple[Vec3, Avoidance | None]:
+    """V_C (eq. 14) kept inside the fence and clear of the obstacles, the obstacles' filter last."""
+    wanted = vc
     if fence is not None:
         vc = fence.limit(drone_enu_m, vc)
-    return commands_of(v, target_vel_enu_m_s, vc, yaw_enu_rad, saturated, in_dead_zone, params, scales)
+    if obstacles is None or not obstacles.obstacles:
+        return vc, None
+    return obstacles.shape(drone_enu_m, vc, wanted, target_enu_m, drone_vel_enu_m_s)
 
 
 def commands_of(v: Vec3, target_vel_enu_m_s: Vec3, vc: Vec3, yaw_enu_rad: float, saturated: bool,

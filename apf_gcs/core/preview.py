@@ -65,7 +65,8 @@ from dataclasses import dataclass, replace
 from .argtypes import require_non_negative
 from .fence import Fence
 from .frames import Vec3, world_enu_to_body_flu
-from .law import Commands, LawOutput, LawParams, VehicleScales, _clip1, attraction, commands_of, track
+from .law import Commands, LawOutput, LawParams, VehicleScales, _clip1, attraction, commands_of, shaped, track
+from .obstacles import ObstacleField
 
 LAWS = ("paper", "preview")
 WINDOW_POINTS = 8  # midpoint-rule points per half window (the integrals above)
@@ -192,8 +193,9 @@ class PreviewLaw:
     external target's acceleration estimate."""
 
     def __init__(self, params: LawParams, preview: PreviewParams, scales: VehicleScales,
-                 fence: Fence | None = None) -> None:
+                 fence: Fence | None = None, obstacles: ObstacleField | None = None) -> None:
         self.params, self.preview, self.scales, self.fence = params, preview, scales, fence
+        self.obstacles = obstacles
         self.estimator = AccelerationEstimator(preview.accel_tau_s)
         self._integral: Vec3 = (0.0, 0.0, 0.0)
         self._last_t: float | None = None
@@ -220,8 +222,10 @@ class PreviewLaw:
         params, scales, fence = self.params, self.scales, self.fence
         v, saturated, in_dead_zone = attraction(drone_enu_m, ref.position_enu_m, params)
         vc = _add(ref.velocity_enu_m_s, v)  # eq. 14 on the reference
-        if fence is not None:
-            vc = fence.limit(drone_enu_m, vc)
+        vc, avoidance = shaped(drone_enu_m, vc, ref.position_enu_m, fence, self.obstacles, drone_vel_enu_m_s)
+        a_ref = ref.accel_enu_m_s2
+        if avoidance is not None:  # nothing fed forward toward a near obstacle either
+            a_ref = self.obstacles.limit_accel(drone_enu_m, a_ref)  # type: ignore[union-attr]
         out = commands_of(v, ref.velocity_enu_m_s, vc, yaw_enu_rad, saturated, in_dead_zone, params, scales)
         err = (vc[0] - drone_vel_enu_m_s[0], vc[1] - drone_vel_enu_m_s[1], 0.0)
         dt = t_s - self._last_t if self._last_t is not None else 0.0
@@ -230,12 +234,12 @@ class PreviewLaw:
             self._integral = _limit(_add(self._integral, err, self.preview.k_i_1_s2 * dt),
                                     scales.pitch_drag_1_s * scales.pitch_speed_m_s)
         k = self.preview.k_v_1_s
-        accel = _add(_add(ref.accel_enu_m_s2, err, k), self._integral)
+        accel = _add(_add(a_ref, err, k), self._integral)
         c = out.commands
         roll, pitch = ardrone_tilt_commands(accel, drone_vel_enu_m_s, yaw_enu_rad,
                                             c.yaw_rate * scales.yaw_rate_rad_s, scales)
-        return replace(out, commands=Commands(roll, pitch, c.yaw_rate, c.vertical),
-                       accel_ff_enu_m_s2=ref.accel_enu_m_s2)
+        return replace(out, commands=Commands(roll, pitch, c.yaw_rate, c.vertical), accel_ff_enu_m_s2=a_ref,
+                       avoidance=avoidance)
 
 
 def _limit(a: Vec3, max_len: float) -> Vec3:
@@ -249,11 +253,12 @@ class TrackingLaw:
     ``lookahead`` (a mission: its position and velocity dt from now) or estimated from the samples."""
 
     def __init__(self, name: str, params: LawParams, preview: PreviewParams, scales: VehicleScales,
-                 fence: Fence | None = None) -> None:
+                 fence: Fence | None = None, obstacles: ObstacleField | None = None) -> None:
         if name not in LAWS:
             raise ValueError(f"law must be one of {', '.join(LAWS)}, got {name!r}")
         self.name, self.params, self.scales, self.fence = name, params, scales, fence
-        self.preview = PreviewLaw(params, preview, scales, fence) if name == "preview" else None
+        self.obstacles = obstacles
+        self.preview = PreviewLaw(params, preview, scales, fence, obstacles) if name == "preview" else None
 
     def set_fence(self, fence: Fence | None) -> None:
         """Another fence from now on (a landing opens the floor over the pad)."""
@@ -269,7 +274,8 @@ class TrackingLaw:
         if fence is not None:
             p, v, outside = fence.clamp(p, v)  # tracked at the fence's edge
         if self.preview is None:
-            return track(drone_enu_m, yaw_enu_rad, p, v, self.params, self.scales, fence), outside
+            return track(drone_enu_m, yaw_enu_rad, p, v, self.params, self.scales, fence, self.obstacles,
+                         drone_vel_enu_m_s), outside
         ref = (self.preview.known(lookahead) if lookahead is not None
                else self.preview.estimated(t_s, target_enu_m, target_vel_enu_m_s))
         if fence is not None:

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from apf_gcs.core.airframe import MultirotorParams
 from apf_gcs.core.envelope import BatteryRule, WatchdogParams
 from apf_gcs.core.fence import Fence
+from apf_gcs.core.obstacles import AvoidParams, Obstacle, avoid_params_for
 from apf_gcs.core.landing import LandingParams
 from apf_gcs.core.law import LawParams, VehicleScales
 from apf_gcs.core.preview import PreviewParams
@@ -53,6 +54,8 @@ class FlightConfig:
     command_attempts: int = 6  # sends of one command before giving up (timeouts grow 1.5x); before
     # take-off: until ready_timeout_s
     fence: Fence | None = None  # about the take-off point; the target is kept inside it
+    obstacles: tuple[Obstacle, ...] = ()  # the mission's, in the flight's local ENU frame (core.obstacles)
+    avoid: AvoidParams | None = None  # their field and filter; None: the vehicle's own (avoid_params_for)
     velocity_blend_s: float = 0.3  # core.airframe.VelocityBlend's tau (0: the reported velocity as it is)
     # the envelope (core.envelope): the fence held against the vehicle too, the divergence watchdog, the
     # battery; what a breach or a divergence then does (hold, land, rtl)
@@ -66,6 +69,12 @@ class FlightConfig:
     def wall(self, vehicle_s: float) -> float:
         """A vehicle-time span as a wall timeout at this flight's speed-up."""
         return wall_timeout_s(vehicle_s, self.speedup)
+
+    @property
+    def avoid_params(self) -> AvoidParams:
+        """The obstacles' field and filter: as configured, or the stopping of this vehicle (the bundled AR
+        Drone's, or a multirotor's under an autopilot)."""
+        return self.avoid or avoid_params_for("ardrone" if self.bundled_sim else "multirotor")
 
     @property
     def law_speed_limit_m_s(self) -> float | None:

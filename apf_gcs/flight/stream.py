@@ -20,13 +20,14 @@ from __future__ import annotations
 import math
 from collections import Counter, deque
 from collections.abc import Callable
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 from apf_gcs.core import frames
 from apf_gcs.core.airframe import MultirotorParams, MultirotorStage, for_law
 from apf_gcs.core.fence import Fence
 from apf_gcs.core.law import LawOutput
 from apf_gcs.core.metrics import log_row
+from apf_gcs.core.obstacles import Avoidance, ObstacleField
 from apf_gcs.core.preview import TrackingLaw
 from apf_gcs.mavlink.autopilots import Profile
 
@@ -117,6 +118,31 @@ def output_for(cfg: FlightConfig, profile: Profile, params: dict) -> Output:
     return PaperAttitudeOutput(cfg)
 
 
+@dataclass
+class Clearances:
+    """What the obstacles' field and filter did in one flight: the vehicle's smallest clearance (its
+    distance to the nearest margin, m; < 0 inside one), the time it spent inside a margin (vehicle s),
+    and the setpoints the filter changed."""
+
+    min_clearance_m: float = math.inf
+    inside_margin_s: float = 0.0
+    filtered_setpoints: int = 0
+    setpoints: int = 0
+    _last_t_s: float | None = None
+
+    def add(self, t_s: float, a: Avoidance) -> None:
+        if a.clearance_m < 0 and self._last_t_s is not None and 0 < t_s - self._last_t_s <= 1.0:
+            self.inside_margin_s += t_s - self._last_t_s
+        self._last_t_s = t_s
+        self.min_clearance_m = min(self.min_clearance_m, a.clearance_m)
+        self.setpoints += 1
+        self.filtered_setpoints += any(abs(c) > 1e-9 for c in a.filtered_enu_m_s)
+
+    def summary(self) -> dict:
+        return {"min_clearance_m": self.min_clearance_m, "inside_margin_s": round(self.inside_margin_s, 3),
+                "filtered_setpoints": self.filtered_setpoints, "setpoints": self.setpoints}
+
+
 class SetpointStream:
     """The schedule, the law and the output stage of one flight; what it makes goes to ``emit``."""
 
@@ -126,6 +152,7 @@ class SetpointStream:
         self.output: Output | None = None  # from tracking on
         self.law: TrackingLaw | None = None
         self.last_error_m = math.nan
+        self.obstacles = Clearances()
         self.loop_hz = 0.0
         self._ticks_ms: deque[int] = deque(maxlen=21)
 
@@ -148,7 +175,8 @@ class SetpointStream:
 
     def start_tracking(self, profile: Profile, fence: Fence | None) -> None:
         self.output = output_for(self.cfg, profile, self.v.params)
-        self.law = TrackingLaw(self.cfg.law_name, self.cfg.law, self.cfg.preview, self.cfg.scales, fence)
+        field = ObstacleField(self.cfg.obstacles, self.cfg.avoid_params) if self.cfg.obstacles else None
+        self.law = TrackingLaw(self.cfg.law_name, self.cfg.law, self.cfg.preview, self.cfg.scales, fence, field)
 
     # --- what goes out -----------------------------------------------------------------
     def hold(self, t_ms: int) -> None:
@@ -197,6 +225,8 @@ class SetpointStream:
         row = log_row(mission_t_s, sample.position_enu_m, sample.velocity_enu_m_s, pos, v.velocity_enu_m_s, yaw, out)
         self.emit(LogRow(row + [t_ms] + sent, v.position_rx_s))
         self.last_error_m = row[-1]
+        if out.avoidance is not None:
+            self.obstacles.add(t_s, out.avoidance)
         self._ticks_ms.append(t_ms)
         if len(self._ticks_ms) > 1 and self._ticks_ms[-1] > self._ticks_ms[0]:
             self.loop_hz = (len(self._ticks_ms) - 1) / ((self._ticks_ms[-1] - self._ticks_ms[0]) / 1000.0)

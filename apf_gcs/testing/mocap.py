@@ -134,13 +134,15 @@ class Flown:
 
 
 def fly_indoors(kind: str, tmp_path: Path, udp_port: int, speedup: int, instance: int, *flags: str,
-                mission: str = "circle", stop_after_rows: int | None = None, gps: bool = False, **standin) -> Flown:
+                mission: str = "circle", stop_after_rows: int | None = None, gps: bool = False,
+                params: dict[str, float] | None = None, **standin) -> Flown:
     """One GPS-free flight from a cold boot, the pose from a MocapStandin (``standin``: its rate, noise,
     latency, loss); ``stop_after_rows``: the pose feed dies once the track has logged this many rows, and the
     vehicle is watched until it is disarmed. ``gps``: the same flight with the simulator's GPS and the stock
-    parameters, no pose feed (the stand-in still measures the truth)."""
+    parameters, no pose feed (the stand-in still measures the truth). ``params``: set over the documented file."""
     out = Flown()
-    with start(kind, speedup, instance, observer=True, params=None if gps else indoor_params(kind)) as sitl:
+    boot = None if gps else indoor_params(kind) | (params or {})
+    with start(kind, speedup, instance, observer=True, params=boot) as sitl:
         obs = Observer(sitl.observer_url, sysid=sitl.sysid)
         mocap = None
         try:

@@ -9,7 +9,7 @@ does), the target sampled from the mission at the same instants.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -25,6 +25,7 @@ from apf_gcs.core.frames import Vec3
 from apf_gcs.core.law import BatchParams, LawOutput, LawParams, VehicleScales, track_batch
 from apf_gcs.core.metrics import Metrics, log_row, metrics
 from apf_gcs.core.mission import Trajectory
+from apf_gcs.core.obstacles import AvoidParams, ObstacleField, avoid_params_for
 from apf_gcs.core.preview import PreviewParams, TrackingLaw
 from apf_gcs.flight.targets import VelocityEstimator
 
@@ -97,10 +98,12 @@ class _Tracker:
     noisy measurement of it), one evaluation per control period, and which periods are lost."""
 
     def __init__(self, traj: Trajectory, params: LawParams, scales: VehicleScales, law: str,
-                 preview: PreviewParams, fence: Fence | None, d: Disturbances, rng: np.random.Generator) -> None:
+                 preview: PreviewParams, fence: Fence | None, d: Disturbances, rng: np.random.Generator,
+                 avoid: AvoidParams | None = None) -> None:
         self.traj, self.params, self.scales, self.d, self.rng = traj, params, scales, d, rng
         home_fence = fence.at(traj.drone_start_m[0], traj.drone_start_m[1]) if fence is not None else None
-        self.law = TrackingLaw(law, params, preview, scales, home_fence)
+        field = ObstacleField(traj.obstacles, avoid) if traj.obstacles and avoid is not None else None
+        self.law = TrackingLaw(law, params, preview, scales, home_fence, field)
         self.measured = VelocityEstimator() if d.target_noise_m > 0 else None
 
     def lost(self, k: int) -> bool:
@@ -138,6 +141,8 @@ def simulate(
     preview: PreviewParams = PreviewParams(),
     multirotor: MultirotorParams | None = None,
     disturbances: Disturbances = NO_DISTURBANCES,
+    avoid: AvoidParams | None = None,
+    ignore_obstacles: bool = False,
 ) -> SimResult:
     """Fly one mission offline with the scalar law (``fence``: about the drone's start, the
     target kept inside it, as in flight).
@@ -151,12 +156,16 @@ def simulate(
     paper's tilt-as-speed mapping does to a vehicle with little drag).
     law: "paper" (eqs. 11-20) or "preview" (``preview.py``); multirotor: the multirotor stage's
     parameters (None: the defaults, with the law's own K_v); disturbances: wind, target noise and
-    telemetry loss (robustness runs).
+    telemetry loss (robustness runs); avoid: the obstacles' field and filter (None: the model's own,
+    ``obstacles.avoid_params_for``); ignore_obstacles: fly as if the mission had none (a comparison).
     """
     if output not in ("attitude", "velocity"):
         raise ValueError(f"output must be 'attitude' or 'velocity', got {output!r}")
     rng = np.random.default_rng(disturbances.seed)
-    tracker = _Tracker(traj, params, scales, law, preview, fence, disturbances, rng)
+    if ignore_obstacles:
+        traj = replace(traj, obstacles=())
+    avoid = avoid or avoid_params_for("multirotor" if model == "rigid-body" else "ardrone")
+    tracker = _Tracker(traj, params, scales, law, preview, fence, disturbances, rng, avoid)
     wind = _Wind(disturbances, model_step_s, rng)
     if model == "rigid-body":
         return _simulate_rigid_body(traj, tracker, control_period_s, model_step_s, output,
@@ -208,8 +217,6 @@ def _simulate_rigid_body(traj: Trajectory, tracker: _Tracker, control_period_s: 
     multirotor stage, its thrust read as ArduPilot reads it (a climb-rate demand). Velocity output: the
     law's velocity setpoint through an autopilot's velocity loop (the same stage without feed-forward,
     at every model step)."""
-    from dataclasses import replace
-
     from apf_gcs.core.models.rigidbody import Demand, RigidBodyModel
 
     from apf_gcs.core.airframe import MultirotorStage

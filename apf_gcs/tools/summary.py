@@ -35,7 +35,9 @@ def progress_summary(session: Session, name: str) -> dict[str, Any]:
                                                                           else len(session.rows)),
             "flight_stats": dict(f.stats), "target_stats": dict(session.target.stats),
             "link_stats": dict(session.link.stats), **station_stats(session.link),
-            **({"pose_stats": dict(session.pose.feed.stats)} if session.pose is not None else {})}
+            **({"pose_stats": dict(session.pose.feed.stats)} if session.pose is not None else {}),
+            **({"obstacles": {"count": len(f.cfg.obstacles), **f.stream.obstacles.summary()}}
+               if f.cfg.obstacles else {})}
 
 
 def write_logs(session: Session, log_dir: Path, name: str, tracking_from_s: float) -> dict:

@@ -1,0 +1,171 @@
+"""The obstacles (core/obstacles.py): each shape's distance and normal, the repulsion as the
+gradient of its potential, the filter's bound, the way out of the classic trap, the mission
+file's obstacles, and random scenes where no margin may be crossed (CI runs a few; the
+10,000 of the goal are benchmarks/studies/obstacles.py's, or APF_LONG=1)."""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+from numpy.testing import assert_allclose
+
+from apf_gcs.core.errors import MissionError
+from apf_gcs.core.fence import stoppable_m_s
+from apf_gcs.core.mission import compile_mission
+from apf_gcs.core.obstacles import (AvoidParams, ObstacleField, Sphere, avoid_params_for, box, cylinder, no_fly,
+                                    translated)
+from apf_gcs.testing.scenes import judge, scene
+from apf_gcs.tools.offline import simulate
+
+POINT = st.tuples(*(st.floats(-6.0, 6.0, allow_nan=False),) * 3)
+SHAPES = {
+    "sphere": Sphere((1.0, -0.5, 2.0), 1.2, margin_m=0.3),
+    "cylinder": cylinder((0.5, 1.5), 0.8, floor_m=0.0, ceiling_m=3.0),
+    "box": box((-1.0, -2.0, 0.5), (2.0, 0.5, 2.5)),
+    "concave no-fly zone": no_fly(((0, 0), (4, 0), (4, 4), (2, 1.5), (0, 4)), floor_m=1.0, ceiling_m=5.0),
+}
+
+
+def numeric_gradient(f, p, h=1e-6):
+    return np.array([(f(tuple(p + h * e)) - f(tuple(p - h * e))) / (2 * h) for e in np.eye(3)])
+
+
+@pytest.mark.parametrize("name", SHAPES)
+@settings(max_examples=150, deadline=None)
+@given(p=POINT)
+def test_that_the_normal_is_the_gradient_of_the_distance(name, p):
+    ob = SHAPES[name]
+    d, n = ob.clearance(p)
+    assert math.isfinite(d) and math.isclose(math.hypot(*n), 1.0, rel_tol=1e-9)
+    g = numeric_gradient(lambda q: ob.clearance(q)[0], np.array(p))
+    if abs(np.linalg.norm(g) - 1.0) < 1e-3:  # away from the ridges where the nearest surface point jumps
+        assert_allclose(n, g, atol=1e-4)
+
+
+def test_the_distances_of_an_asymmetric_case_by_hand():
+    c = cylinder((1.0, 2.0), 0.5, floor_m=0.0, ceiling_m=3.0)
+    d, n = c.clearance((1.0, 4.0, 1.0))  # north of it
+    assert d == pytest.approx(1.5) and n == pytest.approx((0.0, 1.0, 0.0))
+    d, n = c.clearance((4.0, 2.0, 7.0))  # east of the rim and above it: 2.5 m out, 4 m up
+    assert d == pytest.approx(math.hypot(2.5, 4.0)) and n == pytest.approx((2.5 / d, 0.0, 4.0 / d))
+    assert c.clearance((1.2, 2.0, 2.5))[0] == pytest.approx(-0.3)  # inside: 0.3 m to the wall, 0.5 m to the lid
+    b = box((0.0, 0.0, 0.0), (2.0, 1.0, 4.0))
+    d, n = b.clearance((1.0, -3.0, 1.0))  # south of it
+    assert d == pytest.approx(3.0) and n == pytest.approx((0.0, -1.0, 0.0))
+    z = no_fly(((0, 0), (4, 0), (4, 4), (2, 1.5), (0, 4)))
+    assert z.clearance((2.0, 3.0, 1.0))[0] > 0  # in the notch: outside
+    assert z.clearance((0.5, 0.5, 1.0))[0] == pytest.approx(-0.5)
+
+
+def test_that_the_repulsion_is_the_negative_gradient_of_khatibs_potential():
+    ob = cylinder((0.0, 0.0), 1.0)
+    pp = AvoidParams(vortex=False, max_repulsion_m_s=100.0)
+    field = ObstacleField((ob,), pp)
+
+    def potential(q):
+        rho = ob.clearance(q)[0] - ob.margin_m
+        return 0.5 * pp.gain_m3_s * (1 / rho - 1 / pp.influence_m) ** 2 if rho < pp.influence_m else 0.0
+
+    for p in [(2.0, 0.3, 1.0), (-1.3, 1.4, 0.0), (0.2, -2.4, 5.0)]:
+        _, a = field.shape(p, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (9.0, 9.0, 0.0))
+        assert_allclose(a.repulsion_enu_m_s, -numeric_gradient(potential, np.array(p)), rtol=1e-4)
+    _, far = field.shape((3.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (9.0, 9.0, 0.0))
+    assert far.repulsion_enu_m_s == (0.0, 0.0, 0.0)  # beyond the reach
+
+
+@settings(max_examples=300, deadline=None)
+@given(p=POINT, vc=POINT, v=POINT)
+def test_that_the_filter_never_leaves_a_speed_toward_an_obstacle_above_its_bound(p, vc, v):
+    """Wherever the vehicle is clear of every margin (then standing still meets every bound), among
+    obstacles that overlap and a concave one."""
+    field = ObstacleField(tuple(SHAPES.values()), avoid_params_for("multirotor"))
+    assume(field.clearance_m(p) >= field.params.buffer_m)
+    out = field.limit(p, vc, v)
+    for rho, n in field.clearances(p):
+        allowed = field.approach_limit_m_s(rho)
+        assert -np.dot(out, n) <= allowed + 1e-6
+    inside = ObstacleField((cylinder((0.0, 0.0), 1.0),))
+    out = inside.limit((1.2, 0.0, 1.0), (-1.0, 0.5, 0.0))  # in the margin, flying in: it flies out
+    assert out[0] >= inside.params.retreat_gain_1_s * (inside.params.buffer_m + 0.3) - 1e-9
+    far = ObstacleField((cylinder((50.0, 50.0), 1.0),))
+    assert far.limit(p, vc) == vc  # an obstacle far away changes nothing
+
+
+def test_the_filter_bound_is_what_a_vehicle_stops_from_and_inside_the_buffer_a_retreat():
+    pp = AvoidParams()
+    field = ObstacleField((cylinder((0.0, 0.0), 1.0),), pp)
+    assert field.approach_limit_m_s(2.0) == pytest.approx(stoppable_m_s(2.0 - pp.buffer_m, pp.react_s,
+                                                                        pp.brake_m_s2))
+    assert field.approach_limit_m_s(0.0) == pytest.approx(-pp.retreat_gain_1_s * pp.buffer_m)
+    # 2 m east of the margin, flying west at 3 m/s: what is left westward is the bound
+    out = field.limit((1.0 + 0.5 + 2.0, 0.0, 1.0), (-3.0, 0.7, 0.0))
+    assert out == pytest.approx((-field.approach_limit_m_s(2.0), 0.7, 0.0))
+
+
+CLASSIC_TRAP = {"name": "trap", "start_m": [0, 0, 1.5], "drone_start_m": [0, 0, 1.5], "duration_s": 40,
+                "path": [{"hold": {"duration_s": 1}}, {"line": {"to_m": [8, 0], "speed_m_s": 2.0}},
+                         {"hold": {"duration_s": 30}}],
+                "obstacles": [{"box": {"min_m": [3.5, -2, 0], "max_m": [4.0, 2, 5], "name": "wall"}}]}
+
+
+@pytest.mark.parametrize("config", [("rigid-body", "preview", "attitude"), ("ardrone", "paper", "velocity")])
+def test_that_a_target_straight_behind_a_wall_is_reached_round_it_and_without_the_vortex_is_not(config):
+    traj = compile_mission(CLASSIC_TRAP)
+    model, law, output = config
+    field = ObstacleField(traj.obstacles)
+    for vortex in (True, False):
+        avoid = replace(avoid_params_for("multirotor" if model == "rigid-body" else "ardrone"), vortex=vortex)
+        log = simulate(traj, model=model, law=law, output=output, avoid=avoid).log
+        clearance = min(field.clearance_m(tuple(p)) for p in log[:, 7:10])
+        assert clearance >= 0.0, (vortex, clearance)
+        reached = log[(log[:, -1] < 0.3) & (log[:, 0] > 5.0), 0]
+        if vortex:
+            assert len(reached) and reached[0] < 25.0, "the vehicle did not get round the wall"
+        else:  # pure APF and the filter: stuck at the wall, the target straight behind it
+            assert not len(reached)
+
+
+def test_the_mission_files_obstacles_and_their_one_line_errors():
+    base = {"start_m": [0, 0, 1], "path": []}
+    doc = {**base, "obstacles": [{"cylinder": {"center_m": [1, 2], "radius_m": 0.5}},
+                                 {"sphere": {"center_m": [0, 0, 3], "radius_m": 1, "margin_m": 0.2}},
+                                 {"box": {"min_m": [0, 0, 0], "max_m": [1, 1, 1], "name": "crate"}},
+                                 {"no_fly": {"points_m": [[0, 0], [2, 0], [1, 2]], "ceiling_m": 10}}]}
+    obs = compile_mission(doc).obstacles
+    assert [o.name for o in obs] == ["cylinder", "sphere", "crate", "no_fly"] and obs[1].margin_m == 0.2
+    for bad, where in [
+        ({"cone": {}}, "obstacles[0].cone: unknown obstacle"),
+        ({"sphere": {"center_m": [0, 0], "radius_m": 1}}, "obstacles[0].sphere.center_m"),
+        ({"cylinder": {"center_m": [0, 0], "radius_m": -1}}, "obstacles[0].cylinder.radius_m"),
+        ({"cylinder": {"center_m": [0, 0], "radius_m": 1, "floor_m": 3, "ceiling_m": 2}}, "ceiling_m"),
+        ({"box": {"min_m": [1, 0, 0], "max_m": [0, 1, 1]}}, "obstacles[0].box: obstacle box: min_m"),
+        ({"no_fly": {"points_m": [[0, 0], [1, 1], [2, 2]]}}, "enclose an area"),
+        ({"sphere": {"center_m": [0, 0, 0], "radius_m": float("nan")}}, "radius_m"),
+        ({"sphere": {"center_m": [0, 0, 0], "radius_m": 1, "margin_m": 1, "colour": "red"}}, "unknown key"),
+    ]:
+        with pytest.raises(MissionError) as e:
+            compile_mission({**base, "obstacles": [bad]})
+        assert where in str(e.value) and "\n" not in str(e.value), str(e.value)
+
+
+def test_that_an_obstacle_moves_with_the_frame():
+    moved = translated(cylinder((1.0, 2.0), 0.5, floor_m=0.0, ceiling_m=3.0), (0.5, -1.0, 2.5))
+    assert moved.clearance((1.5, 1.0, 4.0))[0] == pytest.approx(-0.5)  # on its axis, above its old lid
+    assert moved.clearance((1.5, 1.0, 2.4))[0] == pytest.approx(0.1)  # just under its new floor
+    assert translated(Sphere((0.0, 0.0, 1.0), 1.0), (0.0, 0.0, 2.5)).clearance((0.0, 0.0, 5.5))[0] == pytest.approx(1.0)
+
+
+RANDOM_RUNS = 10_000 if os.environ.get("APF_LONG") else 24
+
+
+@settings(max_examples=RANDOM_RUNS, deadline=None, derandomize=True)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_that_in_random_scenes_no_margin_is_crossed_and_no_vehicle_is_trapped(seed):
+    verdict = judge(scene(seed))
+    assert verdict.ok, verdict
