@@ -28,9 +28,12 @@ vehicle to the obstacle's surface, less its margin) and outward unit normal n_i:
    vehicle could still stop from in the room left, rho_i - buffer, after
    reacting for ``react_s`` and braking at ``brake_m_s2`` (``fence.stoppable_m_s``,
    the fence's own rule); inside the buffer it must fly away at
-   ``retreat_gain_1_s`` (buffer - rho_i). The excess is removed along n_i, in
-   passes over the obstacles; if the passes do not settle (two obstacles
-   facing each other), V_C is scaled down until it meets every bound.
+   ``retreat_gain_1_s`` (buffer - rho_i). Each bound is a half-space of
+   velocities, and the filter's V_C is the nearest one to the field's that lies
+   in all of them (with one bound broken: the excess removed along n_i; with
+   more: Dykstra's alternating projections). Where they have no common point
+   (the vehicle inside two margins that face each other), nothing toward any
+   obstacle, and away from those whose buffer it is in.
 
 Shapes (all in the local ENU frame, metres): :class:`Sphere`, and extrusions
 (:class:`Extrusion`) of a 2-D footprint (a :class:`Circle`: a vertical cylinder,
@@ -315,10 +318,14 @@ class ObstacleField:
             return pp.retreat_gain_1_s * room
         return stoppable_m_s(room, pp.react_s, pp.brake_m_s2)
 
-    def shape(self, p: Vec3, vc: Vec3, wanted: Vec3, target: Vec3,
-              v: Vec3 | None = None) -> tuple[Vec3, Avoidance]:
+    def shape(self, p: Vec3, vc: Vec3, wanted: Vec3, target: Vec3, v: Vec3 | None = None,
+              speed_limit_m_s: float | None = None) -> tuple[Vec3, Avoidance]:
         """V_C with the repulsion and the vortex added (``wanted``: V_T + V, ``target``: p_T, ``v``: the
-        vehicle's measured velocity, all ENU), then filtered; and what each part did."""
+        vehicle's measured velocity, all ENU), then filtered; and what each part did.
+
+        ``speed_limit_m_s``: the horizontal speed the law's output keeps V_C's direction within (the paper's
+        eqs. 17-18 scale |V_Cr| down to 1 m/s). The field's V_C is scaled to it *before* the filter: scaled
+        after, a large V_C along an obstacle would shrink the filter's retreat from it with the rest."""
         if not self.obstacles:
             return vc, NO_AVOIDANCE
         pp, near = self.params, self.clearances(p)
@@ -341,6 +348,9 @@ class ObstacleField:
                 w = min(1.0, max(0.0, 1.0 - rho / pp.influence_m))
                 vor = _axpy(vor, side * w * blocked, t)
         raw = _axpy(_axpy(vc, 1.0, rep), 1.0, vor)
+        h = math.hypot(raw[0], raw[1])
+        if speed_limit_m_s is not None and h > speed_limit_m_s:
+            raw = (raw[0] * speed_limit_m_s / h, raw[1] * speed_limit_m_s / h, raw[2])
         safe = self.filter(near, raw, v)
         return safe, Avoidance(rep, vor, _axpy(safe, -1.0, raw), min(rho for rho, _ in near))
 
@@ -375,20 +385,39 @@ class ObstacleField:
                 allowed = min(allowed, self.approach_limit_m_s(rho - self.params.predict_s * max(0.0, toward)))
                 allowed -= self.params.excess_gain * max(0.0, toward - allowed)
             bounds.append((allowed, n))
-        for _ in range(4):
-            moved = False
-            for allowed, n in bounds:
-                toward = -_dot(vc, n)
-                if toward > allowed + 1e-12:
-                    vc = _axpy(vc, toward - allowed, n)
-                    moved = True
-            if not moved:
-                return vc
-        if all(-_dot(vc, n) <= allowed + 1e-9 for allowed, n in bounds):
+        active = [(allowed, n) for allowed, n in bounds if -_dot(vc, n) > allowed + 1e-12]
+        if not active:
             return vc
+        if len(active) == 1:  # the excess removed along its normal, if that breaks no other bound
+            allowed, n = active[0]
+            x = _axpy(vc, -_dot(vc, n) - allowed, n)
+            if all(-_dot(x, m) <= a + 1e-9 for a, m in bounds):
+                return x
+        # the nearest V_C that meets every bound: Dykstra's alternating projections onto the half-spaces
+        x, carry = vc, [(0.0, 0.0, 0.0)] * len(bounds)
+        for _ in range(60):
+            for i, (allowed, n) in enumerate(bounds):
+                y = _axpy(x, 1.0, carry[i])
+                excess = -_dot(y, n) - allowed
+                x = _axpy(y, excess, n) if excess > 0 else y
+                carry[i] = _axpy(y, -1.0, x)
+            if all(-_dot(x, n) <= allowed + 1e-9 for allowed, n in bounds):
+                return x
         # the passes did not settle: nothing toward any obstacle, and away from those inside their buffer
         out = (0.0, 0.0, 0.0)
         for allowed, n in bounds:
             if allowed < 0:
                 out = _axpy(out, -allowed, n)
         return out
+
+
+def clearance_record(t_s, positions_enu_m, obstacles: tuple[Obstacle, ...]) -> dict:
+    """Over a run's samples (times s, positions ENU m): the smallest clearance (distance to the nearest
+    margin, m; < 0 inside one) and the time spent inside a margin (s, each sample for its own period)."""
+    field = ObstacleField(tuple(obstacles))
+    rho = [field.clearance_m(tuple(p)) for p in positions_enu_m]
+    inside = 0.0
+    for k in range(1, len(rho)):
+        if rho[k] < 0:
+            inside += float(t_s[k] - t_s[k - 1])
+    return {"min_clearance_m": min(rho, default=math.inf), "inside_margin_s": inside}

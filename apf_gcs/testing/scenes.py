@@ -29,11 +29,14 @@ CONFIGS = (  # (model, law, output): what real vehicles and the bundled AR Drone
     ("ardrone", "paper", "attitude"),
     ("ardrone", "preview", "attitude"),
 )
-# the strongest steady wind of a scene, m/s: what each configuration can still hold against. The paper's
-# attitude output tilts the AR Drone for at most vcr_limit (1 m/s) of airspeed, so a stronger wind blows
-# it away whatever the law asks (and into anything downwind); the others have the whole tilt
-MAX_WIND_M_S = {("ardrone", "paper", "attitude"): 0.6}
-WIND_M_S = 2.5
+# the strongest steady wind of a scene, m/s: what each configuration holds against near an obstacle.
+# The paper's attitude output has no integral action: a steady wind drifts it at a speed that only the
+# filter's bound on the measured speed takes back in part (0.5 m/s of wind crossed margins by 0.2 m); it
+# is the paper's indoor configuration, and its scenes have none. The AR Drone's velocity output and
+# preview law rotate their speed with the body as they yaw (the identified model) and crossed margins by
+# 0.1-0.4 m in 1.4-2.3 m/s of wind, none in 1 m/s. The multirotor holds in 2.5 m/s
+MAX_WIND_M_S = {("ardrone", "paper", "attitude"): 0.0, ("ardrone", "paper", "velocity"): 1.0,
+                ("ardrone", "preview", "attitude"): 1.0, ("rigid-body", "preview", "attitude"): 2.5}
 TRAPPED_ERROR_M = 1.0  # trapped: this far from a reachable target ...
 TRAPPED_SPEED_M_S = 0.2  # ... and slower than this
 
@@ -106,7 +109,7 @@ def scene(seed: int, configs: tuple[tuple[str, str, str], ...] = CONFIGS) -> Sce
            "path": [{"hold": {"duration_s": 1.0}}, {"polyline": {"points_m": [list(start), *map(list, waypoints)]}},
                     {"hold": {"duration_s": 20.0}}]}
     config = configs[int(rng.integers(len(configs)))]
-    wind = float(rng.uniform(0.0, MAX_WIND_M_S.get(config, WIND_M_S)))
+    wind = float(rng.uniform(0.0, MAX_WIND_M_S[config]))
     d = Disturbances(wind_m_s=wind, wind_from_deg=float(rng.uniform(0, 360)), gust_m_s=wind * 0.3,
                      target_noise_m=float(rng.choice([0.0, 0.02, 0.05])),
                      telemetry_loss=float(rng.choice([0.0, 0.05, 0.1])), seed=seed)

@@ -49,6 +49,8 @@ def cmd_simulate(argv: list[str]) -> int:
     from apf_gcs.core import options
     from apf_gcs.core.metrics import window_warning
     from apf_gcs.core.mission import load_mission
+    from apf_gcs.core.metrics import COL
+    from apf_gcs.core.obstacles import clearance_record
     from apf_gcs.core.preview import describe
 
     from .config import SimulateOptions, elsewhere
@@ -76,9 +78,14 @@ def cmd_simulate(argv: list[str]) -> int:
     stage = "" if output == "velocity" else f" ({airframe})"
     title = (f"{traj.name}: offline, {vehicle}, {output} output{stage}, "
              f"{describe(opts.law.name(), opts.law.params(), opts.stage.preview(opts.law, opts.law.name()))}")
-    csv_path, png_path = write_run(out, traj.name, res.log, traj.start_delay_s, title, fmt=opts.figure_format)
+    csv_path, png_path = write_run(out, traj.name, res.log, traj.start_delay_s, title, fmt=opts.figure_format,
+                                   obstacles=traj.obstacles)
     summary = {"mission": traj.name, **res.metrics.as_dict(), "csv": str(csv_path.resolve()),
                "png": str(png_path.resolve())}
+    if traj.obstacles:
+        DRONE_COLS = [COL["drone_e_m"], COL["drone_n_m"], COL["drone_u_m"]]  # noqa: N806
+        summary["obstacles"] = {"count": len(traj.obstacles), "ignored": bool(opts.ignore_obstacles),
+                                **clearance_record(res.log[:, COL["t_s"]], res.log[:, DRONE_COLS], traj.obstacles)}
     if (warning := window_warning(res.metrics, traj.start_delay_s)) is not None:
         print(f"apf-gcs: warning: {warning}", file=sys.stderr)
     if opts.json:

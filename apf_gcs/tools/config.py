@@ -425,6 +425,8 @@ class SimulateOptions(OfflineOptions):
                                   "arrive (a feed's latency; the pad is then a feed sampled at 20 Hz, its noise "
                                   "--target-noise)", parse=in_range(0.0, 2.0, "s"), unit="s")
     landing: LandingOptions = group(LandingOptions, "landing on the target")
+    ignore_obstacles: bool = option("--ignore-obstacles", False, "fly as if the mission had no obstacles (a "
+                                    "comparison; they are still drawn)", switch=True)
 
 
 @dataclass(frozen=True)

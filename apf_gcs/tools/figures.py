@@ -67,9 +67,11 @@ def plot_runs(
     errors_m: list[np.ndarray],
     labels: list[str],
     tracking_from_s: float | None = None,
+    obstacles: tuple = (),
 ) -> Path:
     """One figure: the reference (target) and any number of drone runs; the format
-    is the path's suffix (.png, .svg or .pdf)."""
+    is the path's suffix (.png, .svg or .pdf). ``obstacles`` (core.obstacles) are drawn in the plan:
+    their section at the first run's median height, filled, and their margin's edge, dashed."""
     path = Path(path)
     if path.suffix.lstrip(".") not in FORMATS:
         raise ValueError(f"{path}: a figure is one of {', '.join(FORMATS)}")
@@ -82,6 +84,9 @@ def plot_runs(
         axp.plot(drone[:, 0], drone[:, 1], **style)
         axz.plot(t_s, drone[:, 2], **style)
         axe.plot(t_s, err, **style)
+    if obstacles:
+        _draw_obstacles(axp, obstacles, np.vstack([target_enu_m, *drones_enu_m]),
+                        float(np.median(drones_enu_m[0][:, 2])) if len(drones_enu_m[0]) else 0.0)
     ref = dict(color="k", ls=(0, (5, 3)), lw=1.0, alpha=0.85, zorder=5, label="target (reference)")
     ax3.plot(*target_enu_m.T, **ref)
     axp.plot(target_enu_m[:, 0], target_enu_m[:, 1], **ref)
@@ -97,3 +102,21 @@ def plot_runs(
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def _draw_obstacles(ax, obstacles: tuple, points_enu_m: np.ndarray, height_m: float, cells: int = 240) -> None:
+    """Each obstacle's section at ``height_m`` (grey) and its margin's edge (dashed), over the data's extent
+    and the obstacles' own: the level sets of their distance on a grid, whatever their shape."""
+    from matplotlib.lines import Line2D
+
+    lo, hi = points_enu_m[:, :2].min(axis=0), points_enu_m[:, :2].max(axis=0)
+    pad = 0.15 * float(max(hi - lo)) + 1.0
+    xs, ys = np.linspace(lo[0] - pad, hi[0] + pad, cells), np.linspace(lo[1] - pad, hi[1] + pad, cells)
+    for ob in obstacles:
+        d = np.array([[ob.clearance((x, y, height_m))[0] for x in xs] for y in ys])
+        if d.min() > ob.margin_m:
+            continue  # not at this height, or off the plot
+        if d.min() < 0:
+            ax.contourf(xs, ys, d, levels=[d.min() - 1.0, 0.0], colors=["0.55"], alpha=0.6, zorder=2)
+        ax.contour(xs, ys, d, levels=[ob.margin_m], colors=["0.35"], linestyles="dashed", linewidths=0.9, zorder=2)
+    ax.add_line(Line2D([], [], color="0.35", ls="--", lw=0.9, label=f"obstacle margins (at {height_m:.1f} m)"))

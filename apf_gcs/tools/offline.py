@@ -330,6 +330,7 @@ def simulate_options(traj: Trajectory, opts) -> SimResult:
         return simulate(traj, law.params(), law.scales(), opts.control_period_s, opts.model_step_s,
                         output=opts.output or "attitude", fence=opts.fence.fence(), model=opts.model,
                         airframe=opts.airframe, law=name, preview=opts.stage.preview(law, name),
-                        multirotor=opts.stage.multirotor(name), disturbances=opts.disturbances.disturbances())
+                        multirotor=opts.stage.multirotor(name), disturbances=opts.disturbances.disturbances(),
+                        ignore_obstacles=getattr(opts, "ignore_obstacles", False))
     except ValueError as exc:
         raise ConfigError(str(exc)) from None

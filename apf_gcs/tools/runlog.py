@@ -21,16 +21,16 @@ def write_csv(path: Path, log: np.ndarray, columns: tuple[str, ...] = LOG_COLUMN
 
 
 def write_figure(outdir: Path, name: str, log: np.ndarray, tracking_from_s: float, title: str | None = None,
-                 fmt: str = "png") -> Path:
-    """``<outdir>/<name>.<fmt>`` from a log whose first columns are LOG_COLUMNS."""
+                 fmt: str = "png", obstacles: tuple = ()) -> Path:
+    """``<outdir>/<name>.<fmt>`` from a log whose first columns are LOG_COLUMNS (``obstacles``: drawn)."""
     target = log[:, [COL["target_e_m"], COL["target_n_m"], COL["target_u_m"]]]
     drone = log[:, [COL["drone_e_m"], COL["drone_n_m"], COL["drone_u_m"]]]
     return plot_runs(Path(outdir) / f"{name}.{fmt}", title or f"{name}: target and drone", log[:, COL["t_s"]],
-                     target, [drone], [log[:, COL["error_m"]]], ["drone"], tracking_from_s)
+                     target, [drone], [log[:, COL["error_m"]]], ["drone"], tracking_from_s, obstacles)
 
 
 def write_run(outdir: Path, name: str, log: np.ndarray, tracking_from_s: float, title: str | None = None,
-              columns: tuple[str, ...] = LOG_COLUMNS, fmt: str = "png") -> tuple[Path, Path]:
+              columns: tuple[str, ...] = LOG_COLUMNS, fmt: str = "png", obstacles: tuple = ()) -> tuple[Path, Path]:
     """``<outdir>/<name>.csv`` and the figure ``<outdir>/<name>.<fmt>``."""
     csv_path = write_csv(Path(outdir) / f"{name}.csv", log, columns)
-    return csv_path, write_figure(outdir, name, log, tracking_from_s, title, fmt)
+    return csv_path, write_figure(outdir, name, log, tracking_from_s, title, fmt, obstacles)

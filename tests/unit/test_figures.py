@@ -29,3 +29,19 @@ def test_that_an_unknown_format_is_refused():
 def test_that_a_run_repeating_an_earlier_one_says_so():
     _, _, drones, labels = runs()
     assert _labels(drones, labels) == ["R = inf", "V_max = 0 (same as R = inf)", "paper"]
+
+
+def test_that_the_obstacles_are_drawn_in_the_plan_at_the_flights_height(tmp_path):
+    import matplotlib
+
+    from apf_gcs.core.obstacles import Sphere, cylinder
+
+    t, target, drones, labels = runs()
+    obstacles = (cylinder((0.0, 0.0), 0.3), Sphere((0.0, 0.0, 9.0), 0.5, name="above the flight"))
+    with matplotlib.rc_context({"svg.fonttype": "none"}):  # text as text, to be read back
+        svg = plot_runs(tmp_path / "f.svg", "title", t, target, drones, [np.ones_like(t)] * 3, labels, 2.0,
+                        obstacles).read_text()
+        plain = plot_runs(tmp_path / "g.svg", "title", t, target, drones, [np.ones_like(t)] * 3, labels,
+                          2.0).read_text()
+    assert "obstacle margins (at 0.7 m)" in svg  # the legend names the section's height (the first run's median)
+    assert "obstacle margins" not in plain and len(svg) > len(plain) + 2000

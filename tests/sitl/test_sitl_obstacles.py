@@ -1,0 +1,30 @@
+"""An obstacle on the circle's path, against the real autopilots from a cold boot: the target
+drives through a pole, and the vehicle goes round it. Judged on the simulator's truth (ArduCopter's
+SIM_STATE, PX4 SIH's HIL_STATE_QUATERNION), not only on the estimate apf-gcs flew on. The tracking
+away from the pole against the same path without it: benchmarks/studies/obstacles.py --sitl (its
+figures are in docs/obstacles.md; a test holds a looser bound, a busy machine flies worse)."""
+
+import pytest
+
+from apf_gcs.testing.obstacle_flights import fly
+
+pytestmark = [pytest.mark.sitl, pytest.mark.integration]
+SPEEDUP = {"ardupilot": 10, "px4": 5}
+INSTANCE = 9
+# PX4 SIH's estimate is 0.2-0.3 m off its truth with GPS (its README): the margin is held in the
+# estimate, so the truth may come that much nearer
+ESTIMATE_OFF_M = {"ardupilot": 0.1, "px4": 0.35}
+
+
+@pytest.mark.parametrize("kind", ["ardupilot", "px4"])
+def test_that_the_vehicle_goes_round_a_pole_on_the_circle_and_keeps_its_margin_in_the_truth(tmp_path, kind,
+                                                                                             need_sitl):
+    need_sitl(kind)
+    f = fly(kind, tmp_path, "circle_pole", SPEEDUP[kind], INSTANCE, "--duration", "60")
+    assert f.rc == 0 and f.summary["end_reason"] == "mission complete", f.err
+    seen = f.summary["obstacles"]
+    assert seen["filtered_setpoints"] > 0, seen  # the target drove through the pole twice
+    assert seen["min_clearance_m"] >= 0.0 and seen["inside_margin_s"] == 0.0, seen
+    assert f.truth_clearance_m >= -ESTIMATE_OFF_M[kind], f.truth_clearance_m
+    assert len(f.truth_enu_m) > 100
+    assert f.rms_away_m < 0.3, f.rms_away_m  # away from the pole it tracks (obstacle-free: 0.02-0.09 m)
