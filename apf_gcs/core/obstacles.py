@@ -142,13 +142,23 @@ def _check(name: str, margin_m: float, **lengths: float) -> None:
 
 @dataclass(frozen=True, slots=True)
 class Sphere:
+    """``share``: the part of the filter's bound this vehicle may use: 1 for a still obstacle, 0.5 for
+    another vehicle, which keeps away too (``formation.py``); ``reach_m``: its repulsion's reach, if not
+    the field's (another vehicle's is short: its slot is near); ``velocity_enu_m_s``: another vehicle's,
+    whose closing speed, not our own speed, is what the filter bounds."""
+
     center_m: Vec3
     radius_m: float
     margin_m: float = 0.5
     name: str = "sphere"
+    share: float = 1.0
+    reach_m: float | None = None  # the repulsion's own reach (None: the field's influence_m)
+    velocity_enu_m_s: Vec3 = (0.0, 0.0, 0.0)  # a moving obstacle's: the filter bounds the speed relative to it
 
     def __post_init__(self) -> None:
         _check(self.name, self.margin_m, radius_m=self.radius_m)
+        if not 0 < self.share <= 1:
+            raise ValueError(f"obstacle {self.name}: share must be in (0, 1], got {self.share!r}")
 
     def clearance(self, p: Vec3) -> tuple[float, Vec3]:
         d = (p[0] - self.center_m[0], p[1] - self.center_m[1], p[2] - self.center_m[2])
@@ -243,7 +253,6 @@ class AvoidParams:
     brake_m_s2: float = 1.5
     retreat_gain_1_s: float = 1.0
     excess_gain: float = 1.0
-    predict_s: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("influence_m", "gain_m3_s", "max_repulsion_m_s", "react_s", "brake_m_s2", "retreat_gain_1_s",
@@ -297,6 +306,11 @@ class ObstacleField:
     obstacles: tuple[Obstacle, ...]
     params: AvoidParams = DEFAULT_AVOID
     _sides: dict[int, float] = field(default_factory=dict)
+    floor_m: float | None = 0.0  # the ground (ENU up, m): the filter never sends the vehicle through it
+
+    def with_others(self, others: tuple[Obstacle, ...]) -> ObstacleField:
+        """These obstacles and some more (other vehicles, this period), the vortex's sides kept."""
+        return ObstacleField(self.obstacles + others, self.params, self._sides, self.floor_m)
 
     def clearances(self, p: Vec3) -> list[tuple[float, Vec3]]:
         """Each obstacle's (rho, n) at p: its distance less its margin, and its outward normal."""
@@ -330,12 +344,13 @@ class ObstacleField:
             return vc, NO_AVOIDANCE
         pp, near = self.params, self.clearances(p)
         rep, vor = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
-        for i, (rho, n) in enumerate(near):
-            if rho >= pp.influence_m:
+        for i, ((rho, n), ob) in enumerate(zip(near, self.obstacles, strict=True)):
+            reach = getattr(ob, "reach_m", None) or pp.influence_m
+            if rho >= reach:
                 self._sides.pop(i, None)
                 continue
             if rho > 0:
-                push = min(pp.gain_m3_s * (1.0 / rho - 1.0 / pp.influence_m) / (rho * rho), pp.max_repulsion_m_s)
+                push = min(pp.gain_m3_s * (1.0 / rho - 1.0 / reach) / (rho * rho), pp.max_repulsion_m_s)
             else:
                 push = pp.max_repulsion_m_s
             rep = _axpy(rep, push, n)
@@ -345,13 +360,13 @@ class ObstacleField:
                 t = (-n[1] / h, n[0] / h, 0.0)  # counter-clockwise about the obstacle, seen from above
                 side = self._sides.get(i) or self._side(t, p, target, vc)
                 self._sides[i] = side
-                w = min(1.0, max(0.0, 1.0 - rho / pp.influence_m))
+                w = min(1.0, max(0.0, 1.0 - rho / reach))
                 vor = _axpy(vor, side * w * blocked, t)
         raw = _axpy(_axpy(vc, 1.0, rep), 1.0, vor)
         h = math.hypot(raw[0], raw[1])
         if speed_limit_m_s is not None and h > speed_limit_m_s:
             raw = (raw[0] * speed_limit_m_s / h, raw[1] * speed_limit_m_s / h, raw[2])
-        safe = self.filter(near, raw, v)
+        safe = self.filter(near, raw, v, p, asked_down_m_s=-vc[2])
         return safe, Avoidance(rep, vor, _axpy(safe, -1.0, raw), min(rho for rho, _ in near))
 
     @staticmethod
@@ -372,19 +387,30 @@ class ObstacleField:
 
     def limit(self, p: Vec3, vc: Vec3, v: Vec3 | None = None) -> Vec3:
         """The safety filter alone, on a V_C at p (``v``: the measured velocity)."""
-        return self.filter(self.clearances(p), vc, v) if self.obstacles else vc
+        return self.filter(self.clearances(p), vc, v, p) if self.obstacles else vc
 
-    def filter(self, near: list[tuple[float, Vec3]], vc: Vec3, v: Vec3 | None = None) -> Vec3:
+    def filter(self, near: list[tuple[float, Vec3]], vc: Vec3, v: Vec3 | None = None,
+               p: Vec3 | None = None, asked_down_m_s: float | None = None) -> Vec3:
         """Point 3 of the module docstring, on each obstacle's (rho, n); with the measured velocity v,
-        a vehicle already faster toward an obstacle than its bound is asked to take the excess back."""
+        a vehicle already faster toward an obstacle than its bound is asked to take the excess back.
+        With its position p, the ground is one more bound: the filter adds no speed down toward it
+        beyond what the ground leaves room for, so a retreat from an obstacle above goes round, not
+        into the ground (a descent the law asked for itself, ``asked_down_m_s``, a landing's, is left
+        as it is; by default V_C's own)."""
         bounds = []
-        for rho, n in near:
+        if p is not None and self.floor_m is not None:
+            room = self.approach_limit_m_s(p[2] - self.floor_m + self.params.buffer_m)
+            asked = -vc[2] if asked_down_m_s is None else asked_down_m_s
+            bounds.append((max(0.0, room, asked), (0.0, 0.0, 1.0)))
+        for (rho, n), ob in zip(near, self.obstacles, strict=True):
             allowed = self.approach_limit_m_s(rho)
+            if allowed > 0:
+                allowed *= getattr(ob, "share", 1.0)
+            moving = getattr(ob, "velocity_enu_m_s", (0.0, 0.0, 0.0))  # the bound is on the relative speed
             if v is not None:
-                toward = -_dot(v, n)
-                allowed = min(allowed, self.approach_limit_m_s(rho - self.params.predict_s * max(0.0, toward)))
+                toward = _dot(moving, n) - _dot(v, n)
                 allowed -= self.params.excess_gain * max(0.0, toward - allowed)
-            bounds.append((allowed, n))
+            bounds.append((allowed - _dot(moving, n), n))
         active = [(allowed, n) for allowed, n in bounds if -_dot(vc, n) > allowed + 1e-12]
         if not active:
             return vc

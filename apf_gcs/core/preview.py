@@ -260,6 +260,12 @@ class TrackingLaw:
         self.obstacles = obstacles
         self.preview = PreviewLaw(params, preview, scales, fence, obstacles) if name == "preview" else None
 
+    def set_obstacles(self, obstacles: ObstacleField | None) -> None:
+        """Other obstacles from now on (a formation's: the other vehicles where they are now)."""
+        self.obstacles = obstacles
+        if self.preview is not None:
+            self.preview.obstacles = obstacles
+
     def set_fence(self, fence: Fence | None) -> None:
         """Another fence from now on (a landing opens the floor over the pad)."""
         self.fence = fence

@@ -211,6 +211,16 @@ def simulate(
     return SimResult(traj, params, log, metrics(log, traj.start_delay_s))
 
 
+def rigid_demand(sp, climb_m_s: float):
+    """An attitude setpoint (MAVLink's signs) as the rigid body's demand, its thrust read as ArduPilot
+    reads it: a climb-rate demand, 0.5 for none, 0 and 1 for ``climb_m_s`` down and up."""
+    from apf_gcs.core.models.rigidbody import Demand
+
+    roll_left, pitch_fwd = frames.tilt_mavlink_to_flu(sp.roll_rad, sp.pitch_rad)
+    return Demand(roll_left, pitch_fwd, frames.yaw_rate_ned_to_enu(sp.yaw_rate_rad_s),
+                  (sp.thrust - 0.5) / 0.5 * climb_m_s)
+
+
 def _simulate_rigid_body(traj: Trajectory, tracker: _Tracker, control_period_s: float, model_step_s: float,
                          output: str, airframe: str, multirotor: MultirotorParams, wind: _Wind) -> SimResult:
     """The same loop against the rigid-body multirotor. Attitude output: the law's V_C through the
@@ -234,9 +244,7 @@ def _simulate_rigid_body(traj: Trajectory, tracker: _Tracker, control_period_s: 
     no_wind = (0.0, 0.0, 0.0)
 
     def demand(sp) -> Demand:
-        roll_left, pitch_fwd = frames.tilt_mavlink_to_flu(sp.roll_rad, sp.pitch_rad)
-        return Demand(roll_left, pitch_fwd, frames.yaw_rate_ned_to_enu(sp.yaw_rate_rad_s),
-                      (sp.thrust - 0.5) / 0.5 * climb)
+        return rigid_demand(sp, climb)
 
     def advance(state, d: Demand):
         w = wind.step()

@@ -1,0 +1,171 @@
+"""Several vehicles about one target: slots, their assignment, and the separation between vehicles.
+
+A formation is a list of slots, each an offset from the target, either in ENU or in the target's
+heading frame (x along its course, y to its left, z up: FLU about the course). Each vehicle
+tracks its slot's point with the ordinary law (the slot's point is the target of eq. 11), and:
+
+* **Assignment.** Vehicles are matched to slots by the least sum of squared distances (the
+  Hungarian method, ``scipy.optimize.linear_sum_assignment``). For vehicles flying straight to
+  their slots, that matching has no two paths crossing (two crossing paths could swap ends and
+  be shorter in squares), so nobody flies across the group. It is made at the start and again
+  whenever the heading frame has turned by more than ``reassign_turn_deg`` since the last one
+  (the target turned round: the leading slots are now the trailing ones); ``reassignments``
+  counts the times it changed.
+* **The heading frame** follows the target's course, turned at most ``turn_rate_deg_s`` (a
+  corner of the path turns the slots over a second or two, not at once), and held while the
+  target is slower than ``heading_min_speed_m_s``. A mission's course is known ahead: the frame
+  is then the chord of its path over +-``course_chord_s`` (a corner or the figure eight's change
+  of turn spread over that), and the preview law looks ahead along the slot's own known path.
+* **Separation.** Every other vehicle is an obstacle to each (``obstacles.Sphere`` about its
+  position, its margin ``min_separation_m``, its reach ``reach_m``, ``share`` 0.5, moving at its
+  measured velocity): the repulsion and the safety filter of ``obstacles.py`` keep them apart.
+  The filter bounds the speed relative to the other vehicle, and each takes half of the closing
+  speed the pair may have: two vehicles flying side by side are not slowed, two closing are
+  each turned away by half.
+
+Pure, except for the assignment and the heading, which :class:`Formation` keeps for a run.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from .frames import Vec3, wrap_pi
+from .obstacles import Sphere
+
+FRAMES = ("heading", "enu")
+
+
+@dataclass(frozen=True, slots=True)
+class FormationParams:
+    """min_separation_m: no two vehicles nearer than this (centre to centre), m.
+    reach_m: another vehicle's repulsion reaches this far beyond min_separation_m (short: slots are
+        near each other, and a longer reach would push every vehicle off its slot), m.
+    frame: the slots' frame, "heading" (FLU about the target's course) or "enu".
+    reassign_turn_deg: reassign the slots when the heading frame has turned this much since.
+    turn_rate_deg_s: the heading frame's largest turn rate.
+    heading_min_speed_m_s: below this target speed the heading frame is held.
+    course_chord_s: a known path's heading is its chord from t - this to t + this (offline 1.5 s left
+        0.13 m of slot RMS on the figure eight, 3 s 0.04 m: the change of turn spread wider)."""
+
+    min_separation_m: float = 1.0
+    reach_m: float = 0.5
+    frame: str = "heading"
+    reassign_turn_deg: float = 90.0
+    turn_rate_deg_s: float = 45.0
+    heading_min_speed_m_s: float = 0.2
+    course_chord_s: float = 3.0
+
+    def __post_init__(self) -> None:
+        if self.frame not in FRAMES:
+            raise ValueError(f"frame must be one of {', '.join(FRAMES)}, got {self.frame!r}")
+        for name in ("min_separation_m", "reach_m", "reassign_turn_deg", "turn_rate_deg_s", "heading_min_speed_m_s",
+                     "course_chord_s"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+
+
+def slot_point(target_enu_m: Vec3, heading_rad: float, offset_m: Vec3, frame: str) -> Vec3:
+    """A slot's point: the target plus the offset, turned by the heading in the heading frame."""
+    x, y, z = offset_m
+    if frame == "heading":
+        c, s = math.cos(heading_rad), math.sin(heading_rad)
+        x, y = c * x - s * y, s * x + c * y
+    return (target_enu_m[0] + x, target_enu_m[1] + y, target_enu_m[2] + z)
+
+
+def slot_velocity(target_vel_enu_m_s: Vec3, heading_rad: float, turn_rate_rad_s: float, offset_m: Vec3,
+                  frame: str) -> Vec3:
+    """The slot point's velocity: the target's, plus the turning frame's omega x r."""
+    if frame != "heading" or turn_rate_rad_s == 0.0:
+        return target_vel_enu_m_s
+    x, y, _ = offset_m
+    c, s = math.cos(heading_rad), math.sin(heading_rad)
+    re, rn = c * x - s * y, s * x + c * y
+    return (target_vel_enu_m_s[0] - turn_rate_rad_s * rn, target_vel_enu_m_s[1] + turn_rate_rad_s * re,
+            target_vel_enu_m_s[2])
+
+
+def assign(vehicles_enu_m: list[Vec3], slots_enu_m: list[Vec3]) -> list[int]:
+    """For each vehicle, the index of its slot: the matching with the least sum of squared distances."""
+    from scipy.optimize import linear_sum_assignment
+
+    cost = np.array([[sum((a - b) ** 2 for a, b in zip(p, q, strict=True)) for q in slots_enu_m]
+                     for p in vehicles_enu_m])
+    rows, cols = linear_sum_assignment(cost)
+    out = [0] * len(vehicles_enu_m)
+    for r, c in zip(rows, cols, strict=True):
+        out[int(r)] = int(c)
+    return out
+
+
+def neighbours(i: int, states: Sequence[tuple[Vec3, Vec3] | None], params: FormationParams) -> tuple[Sphere, ...]:
+    """Vehicle i's obstacles for the separation: every other vehicle whose (position, velocity) is known."""
+    return tuple(Sphere(s[0], 1e-3, params.min_separation_m, name=f"vehicle {j + 1}", share=0.5,
+                        reach_m=params.reach_m, velocity_enu_m_s=s[1])
+                 for j, s in enumerate(states) if j != i and s is not None)
+
+
+class Formation:
+    """The slots of one run, who flies which, and the heading frame."""
+
+    def __init__(self, slots_m: list[Vec3], params: FormationParams = FormationParams()) -> None:
+        if not slots_m:
+            raise ValueError("a formation needs at least one slot")
+        self.slots_m, self.params = list(slots_m), params
+        self.heading_rad: float | None = None
+        self.turn_rate_rad_s = 0.0
+        self.assigned_at_rad: float | None = None
+        self.assignment: list[int] | None = None
+        self.reassignments = 0  # how often the assignment changed (a target that turned round)
+        self._last_t: float | None = None
+
+    def _turn(self, t_s: float, target_vel_enu_m_s: Vec3) -> None:
+        speed = math.hypot(target_vel_enu_m_s[0], target_vel_enu_m_s[1])
+        course = math.atan2(target_vel_enu_m_s[1], target_vel_enu_m_s[0])
+        dt = t_s - self._last_t if self._last_t is not None else 0.0
+        self._last_t = t_s
+        if self.heading_rad is None:
+            self.heading_rad = course if speed >= self.params.heading_min_speed_m_s else 0.0
+            return
+        if speed < self.params.heading_min_speed_m_s or dt <= 0:
+            self.turn_rate_rad_s = 0.0
+            return
+        step = math.radians(self.params.turn_rate_deg_s) * dt
+        turn = max(-step, min(step, wrap_pi(course - self.heading_rad)))
+        self.heading_rad = wrap_pi(self.heading_rad + turn)
+        self.turn_rate_rad_s = turn / dt
+
+    def points(self, target_enu_m: Vec3, heading_rad: float | None = None) -> list[Vec3]:
+        h = self.heading_rad if heading_rad is None else heading_rad
+        return [slot_point(target_enu_m, h or 0.0, s, self.params.frame) for s in self.slots_m]
+
+    def update(self, t_s: float, target_enu_m: Vec3, target_vel_enu_m_s: Vec3,
+               vehicles_enu_m: list[Vec3], known_course_rad: float | None = None) -> list[tuple[Vec3, Vec3]]:
+        """Each vehicle's target this period: its slot's point and velocity (ENU). ``known_course_rad``: a
+        mission's course now, from its known path: the heading frame is then the course itself (the
+        preview law's look-ahead, along the same known path, smooths its turns), not a rate-limited
+        follower of the sampled velocity."""
+        if known_course_rad is not None and self.params.frame == "heading":
+            last_t, last_h = self._last_t, self.heading_rad
+            self.heading_rad, self._last_t = known_course_rad, t_s
+            dt = t_s - last_t if last_t is not None else 0.0
+            self.turn_rate_rad_s = wrap_pi(known_course_rad - last_h) / dt if last_h is not None and dt > 0 else 0.0
+        else:
+            self._turn(t_s, target_vel_enu_m_s)
+        assert self.heading_rad is not None
+        points = self.points(target_enu_m)
+        turned = (abs(wrap_pi(self.heading_rad - self.assigned_at_rad)) if self.assigned_at_rad is not None
+                  else math.inf)
+        turning = self.params.frame == "heading" and turned > math.radians(self.params.reassign_turn_deg)
+        if self.assignment is None or turning:
+            new = assign(vehicles_enu_m, points)
+            self.reassignments += self.assignment is not None and new != self.assignment
+            self.assignment, self.assigned_at_rad = new, self.heading_rad
+        return [(points[k], slot_velocity(target_vel_enu_m_s, self.heading_rad, self.turn_rate_rad_s,
+                                          self.slots_m[k], self.params.frame)) for k in self.assignment]

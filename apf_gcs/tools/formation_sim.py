@@ -1,0 +1,140 @@
+"""A formation offline: N rigid-body multirotors (the real vehicles' configuration: the preview
+law, the multirotor attitude stage) about one mission target, each tracking its slot
+(``core.formation``), every other vehicle one of its obstacles, besides the mission's own.
+
+Deterministic, as ``offline.simulate`` is: the law every control period, the model every model
+step, all vehicles stepped together (each sees the others where they were at the period's start,
+as a live formation sees the positions it last received).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from apf_gcs.core.airframe import MultirotorStage, for_law
+from apf_gcs.core.formation import Formation, FormationParams, neighbours, slot_point
+from apf_gcs.core.law import LawParams, VehicleScales
+from apf_gcs.core.mission import Trajectory
+from apf_gcs.core.models.rigidbody import RigidBodyModel
+from apf_gcs.core.obstacles import ObstacleField, avoid_params_for
+from apf_gcs.core.preview import PreviewParams, TrackingLaw
+
+from .offline import NO_DISTURBANCES, Disturbances, _substeps, _Wind, rigid_demand
+
+
+@dataclass(frozen=True)
+class FormationResult:
+    """t_s (T,); target_enu_m (T, 3); drones_enu_m and slots_enu_m (N, T, 3): each vehicle and the
+    point of the slot it flew for; separation_m (T,): the nearest two vehicles' distance."""
+
+    t_s: np.ndarray
+    target_enu_m: np.ndarray
+    drones_enu_m: np.ndarray
+    slots_enu_m: np.ndarray
+    separation_m: np.ndarray
+    reassignments: int
+    params: FormationParams
+    tracking_from_s: float
+
+    @property
+    def slot_error_m(self) -> np.ndarray:
+        return np.linalg.norm(self.drones_enu_m - self.slots_enu_m, axis=2)
+
+    def summary(self) -> dict:
+        """The formation's figures over the tracking window: each vehicle's slot RMS, the smallest
+        separation, and the time any two vehicles spent nearer than the minimum."""
+        w = self.t_s >= self.tracking_from_s
+        err = self.slot_error_m[:, w]
+        dt = float(np.median(np.diff(self.t_s))) if len(self.t_s) > 1 else 0.0
+        return {"vehicles": int(self.drones_enu_m.shape[0]),
+                "slot_rms_m": [float(np.sqrt(np.mean(e ** 2))) for e in err],
+                "min_separation_m": float(self.separation_m.min()) if len(self.separation_m) else math.inf,
+                "inside_separation_s": float(np.sum(self.separation_m < self.params.min_separation_m) * dt),
+                "reassignments": self.reassignments}
+
+
+def _nearest_pair_m(positions: list) -> float:
+    best = math.inf
+    for i in range(len(positions)):
+        for j in range(i + 1, len(positions)):
+            best = min(best, math.dist(positions[i], positions[j]))
+    return best
+
+
+DEFAULT_FORMATION = FormationParams()
+
+
+def simulate_formation(traj: Trajectory, slots_m: list, params: FormationParams = DEFAULT_FORMATION,
+                       law_params: LawParams = LawParams(), preview: PreviewParams = PreviewParams(),
+                       control_period_s: float = 0.05, model_step_s: float = 0.01,
+                       disturbances: Disturbances = NO_DISTURBANCES, starts_enu_m: list | None = None,
+                       duration_s: float | None = None) -> FormationResult:
+    """Fly a formation offline. ``starts_enu_m``: where each vehicle starts (default: under its slot's
+    point at t = 0, on the ground); ``duration_s``: shorter than the mission's, for benchmarks."""
+    from dataclasses import replace
+
+    n = len(slots_m)
+    formation = Formation(slots_m, params)
+    t0_target, t0_vel = traj.at(0.0)
+    if starts_enu_m is None:
+        h = math.atan2(t0_vel[1], t0_vel[0]) if math.hypot(t0_vel[0], t0_vel[1]) > 0 else 0.0
+        starts_enu_m = [(*slot_point(t0_target, h, s, params.frame)[:2], traj.drone_start_m[2]) for s in slots_m]
+    if len(starts_enu_m) != n:
+        raise ValueError(f"{n} slots and {len(starts_enu_m)} start positions")
+    sub = _substeps(control_period_s, model_step_s)
+    rb = RigidBodyModel(model_step_s)
+    climb = rb.p.climb_max_m_s
+    mp = replace(for_law("preview", preview), climb_up_m_s=climb, climb_down_m_s=climb)
+    scales = VehicleScales()
+    avoid = avoid_params_for("multirotor")
+    base = [ObstacleField(traj.obstacles, avoid) for _ in range(n)]
+    laws = [TrackingLaw("preview", law_params, preview, scales, None, base[i]) for i in range(n)]
+    stages = [MultirotorStage(mp, "climb-rate", control_period_s) for _ in range(n)]
+    states = [rb.initial(p) for p in starts_enu_m]
+    winds = [_Wind(replace(disturbances, seed=disturbances.seed + i), model_step_s,
+                   np.random.default_rng(disturbances.seed + i)) for i in range(n)]
+    steps = int(math.floor((duration_s or traj.duration_s) / control_period_s + 1e-9)) + 1
+    held, chord = [0.0], params.course_chord_s
+
+    def course(t_s: float) -> float:
+        """The mission's course at t_s: the chord of its path from t_s - H to t_s + H (a corner, or the
+        figure eight's change of turn, spread over 2 H), held where the target moves less than the
+        heading needs."""
+        (ae, an, _), (be, bn, _) = traj.at(t_s - chord)[0], traj.at(t_s + chord)[0]
+        if math.hypot(be - ae, bn - an) >= 2 * chord * params.heading_min_speed_m_s:
+            held[0] = math.atan2(bn - an, be - ae)
+        return held[0]
+
+    t_log, tgt_log = np.empty(steps), np.empty((steps, 3))
+    drones, slots, sep = np.empty((n, steps, 3)), np.empty((n, steps, 3)), np.empty(steps)
+    for k in range(steps):
+        t = k * control_period_s
+        target, target_v = traj.at(t)
+        positions = [s.position_enu_m for s in states]
+        seen = [(s.position_enu_m, s.velocity_enu_m_s) for s in states]
+        aims = formation.update(t, target, target_v, positions, course(t))
+        t_log[k], tgt_log[k], sep[k] = t, target, _nearest_pair_m(positions)
+        demands = []
+        for i, s in enumerate(states):
+            drones[i, k], slots[i, k] = s.position_enu_m, aims[i][0]
+            laws[i].set_obstacles(base[i].with_others(neighbours(i, seen, params)))
+            offset = formation.slots_m[formation.assignment[i]]  # type: ignore[index]
+
+            def ahead(dt: float, t=t, offset=offset):
+                p, v = traj.at(t + dt)  # the slot's point then, on the course then
+                return slot_point(p, course(t + dt), offset, params.frame), v
+
+            out, _ = laws[i](t, s.position_enu_m, s.velocity_enu_m_s, s.yaw_enu_rad, aims[i][0], aims[i][1], ahead)
+            c = out.commands
+            sp = stages[i].step(t, out.v_cmd_enu_m_s, s.velocity_enu_m_s, s.yaw_enu_rad,
+                                c.yaw_rate * scales.yaw_rate_rad_s, out.accel_ff_enu_m_s2)
+            demands.append(rigid_demand(sp, climb))
+        for _ in range(sub):
+            for i in range(n):
+                w = winds[i].step()
+                states[i] = rb.step(states[i], demands[i], (0.0, 0.0, 0.0) if w is None else tuple(w.tolist()))
+    return FormationResult(t_log, tgt_log, drones, slots, sep, formation.reassignments, params,
+                           traj.start_delay_s)
