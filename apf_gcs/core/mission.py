@@ -24,7 +24,7 @@ The schema (every key optional unless marked; unknown keys are errors)::
       - climb: {dz_m: dz, speed_m_s: s}                      # a vertical line
       - step: {dz_m: dz}                                     # an instant jump
       - recorded: {file: track.csv}  # CSV rows t,x,y,z (s, ENU m), t from 0
-    obstacles: [...]                # keep-out volumes: mission_obstacles.py
+    obstacles: [...]                # keep-out volumes; formation: {...}, slots: mission_scene.py
 
 A 2-D point keeps the current altitude. ``arc`` turns about ``center_m`` at
 the current distance from it. ``figure_eight`` goes to ``center_m`` and flies
@@ -53,7 +53,7 @@ from .argtypes import strict_float
 from .errors import MissionError
 from .files import parse_yaml, read_bounded
 from .frames import Vec3
-from .mission_obstacles import parse_obstacles
+from .mission_scene import parse_formation, parse_obstacles
 from .obstacles import Obstacle
 
 MAX_MISSION_BYTES = 1 << 20
@@ -68,7 +68,7 @@ MAX_PATH_S = 1e6
 MIN_RADIUS_M = 1e-3
 
 TOP_KEYS = {"name", "description", "start_m", "drone_start_m", "start_delay_s", "speed_m_s",
-            "repeat", "duration_s", "altitude_steps", "path", "obstacles"}
+            "repeat", "duration_s", "altitude_steps", "path", "obstacles", "formation"}
 SEGMENT_KEYS = {
     "line": ({"to_m"}, {"speed_m_s"}),
     "polyline": ({"points_m"}, {"speed_m_s"}),
@@ -166,6 +166,7 @@ class Trajectory:
     description: str = ""
     source: str = ""
     obstacles: tuple[Obstacle, ...] = ()  # keep-out volumes about the path (obstacles.py)
+    formation: tuple | None = None  # (slots, FormationParams): several vehicles about the target (formation.py)
 
     @property
     def path_end_s(self) -> float:
@@ -363,6 +364,7 @@ def compile_mission(doc, file: str = "<mission>", base_dir: Path = Path(".")) ->
         description=description,
         source=file,
         obstacles=parse_obstacles(ck, doc.get("obstacles")),
+        formation=parse_formation(ck, doc.get("formation")),
     )
 
 

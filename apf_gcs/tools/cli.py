@@ -67,6 +67,10 @@ def cmd_simulate(argv: list[str]) -> int:
     traj = load_mission(opts.mission)
     if opts.end_action == "land-on-target":
         return simulate_landing(traj, opts)
+    if traj.formation is not None:
+        from .formation_sim import simulate_formation_command
+
+        return simulate_formation_command(traj, opts, opts.out or Path("runs") / f"simulate-{traj.name}")
     res = simulate_options(traj, opts)
     if opts.output is None:
         print("apf-gcs: note: output attitude, the paper's (a flight's default is velocity: --output)",

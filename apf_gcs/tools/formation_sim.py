@@ -138,3 +138,48 @@ def simulate_formation(traj: Trajectory, slots_m: list, params: FormationParams 
                 states[i] = rb.step(states[i], demands[i], (0.0, 0.0, 0.0) if w is None else tuple(w.tolist()))
     return FormationResult(t_log, tgt_log, drones, slots, sep, formation.reassignments, params,
                            traj.start_delay_s)
+
+
+def simulate_formation_command(traj: Trajectory, opts, out_dir) -> int:
+    """``apf-gcs simulate`` on a mission with a ``formation``: every vehicle offline (the rigid-body
+    multirotor, the preview law: the real vehicles' configuration), one figure with all of them, one
+    CSV row per vehicle and period, and the formation's summary."""
+    import json
+    import sys
+    from pathlib import Path
+
+    from .figures import plot_runs
+
+    assert traj.formation is not None
+    slots, params = traj.formation
+    if opts.model != "rigid-body" or opts.law.name() != "preview":
+        print("apf-gcs: note: a formation flies the rigid-body multirotor with the preview law (the real "
+              "vehicles' configuration), whatever --model and --law say", file=sys.stderr)
+    res = simulate_formation(traj, slots, params, opts.law.params(), opts.stage.preview(opts.law, "preview"),
+                             opts.control_period_s, opts.model_step_s, opts.disturbances.disturbances())
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    csv_path = out / f"{traj.name}.csv"
+    with csv_path.open("w") as f:
+        f.write("t_s,vehicle,slot_e_m,slot_n_m,slot_u_m,drone_e_m,drone_n_m,drone_u_m,slot_error_m\n")
+        err = res.slot_error_m
+        for k, t in enumerate(res.t_s):
+            for i in range(res.drones_enu_m.shape[0]):
+                s, d = res.slots_enu_m[i, k], res.drones_enu_m[i, k]
+                f.write(f"{t:.3f},{i + 1},{s[0]:.4f},{s[1]:.4f},{s[2]:.4f},{d[0]:.4f},{d[1]:.4f},{d[2]:.4f},"
+                        f"{err[i, k]:.4f}\n")
+    labels = [f"vehicle {i + 1}" for i in range(len(slots))]
+    png_path = plot_runs(out / f"{traj.name}.{opts.figure_format}",
+                         f"{traj.name}: formation of {len(slots)} offline, slots in the {params.frame} frame, "
+                         f"min separation {params.min_separation_m:g} m (error: each to its slot)",
+                         res.t_s, res.target_enu_m, list(res.drones_enu_m), list(res.slot_error_m), labels,
+                         traj.start_delay_s, traj.obstacles)
+    summary = {"mission": traj.name, **res.summary(), "csv": str(csv_path.resolve()), "png": str(png_path.resolve())}
+    if opts.json:
+        print(json.dumps(summary))
+    else:
+        rms = ", ".join(f"{r:.3f}" for r in summary["slot_rms_m"])
+        print(f"{traj.name}: formation of {len(slots)}; slot RMS {rms} m; nearest two "
+              f"{summary['min_separation_m']:.2f} m (min {params.min_separation_m:g} m, "
+              f"{summary['inside_separation_s']:.1f} s nearer)\n  log  {csv_path}\n  plot {png_path}")
+    return 0 if summary["inside_separation_s"] == 0 else 1

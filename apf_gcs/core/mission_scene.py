@@ -1,24 +1,32 @@
-"""The ``obstacles`` list of a mission file (``mission.py`` reads the rest)::
+"""What a mission file says beside the target's path (``mission.py`` reads that): its
+``obstacles`` and its ``formation``::
 
     obstacles:                      # keep-out volumes, ENU m (obstacles.py)
       - cylinder: {center_m: [x, y], radius_m: r, floor_m: 0, ceiling_m: 10}
       - sphere: {center_m: [x, y, z], radius_m: r}
       - box: {min_m: [x, y, z], max_m: [x, y, z]}
       - no_fly: {points_m: [[x, y], [x, y], [x, y], ...], floor_m: 0, ceiling_m: 5}
+    formation:                      # several vehicles about the target (formation.py)
+      slots_m: [[0, -2], [0, 0], [0, 2]]  # offsets [x, y] or [x, y, z], m, one per vehicle
+      frame: heading                # or enu: x along the target's course, y to its left
+      min_separation_m: 1.0         # no two vehicles nearer (centre to centre)
 
 Each also takes ``margin_m`` (default 0.5: no vehicle comes closer to the
 surface) and ``name``. A cylinder's and a no-fly zone's floor and ceiling are
 optional (unbounded). At most MAX_OBSTACLES, and a no-fly zone has at most
-MAX_VERTICES vertices.
+MAX_VERTICES vertices. A formation has 1 to MAX_SLOTS slots, at least min_separation_m apart.
 """
 
 from __future__ import annotations
 
 import math
 
+from .formation import FRAMES, FormationParams
 from .obstacles import Obstacle, Sphere, box, cylinder, no_fly
 
 MAX_OBSTACLES = 200
+MAX_SLOTS = 64
+FORMATION_KEYS = {"slots_m", "frame", "min_separation_m"}
 MAX_VERTICES = 200
 COMMON = {"margin_m", "name"}
 KINDS = {
@@ -75,3 +83,24 @@ def _one(ck, item, key: str) -> Obstacle:
         return no_fly(vertices, floor, ceiling, margin, name)
     except ValueError as exc:  # the shape's own checks (a flat polygon, a box inside out)
         raise ck.fail(key, str(exc)) from None
+
+
+def parse_formation(ck, doc) -> tuple[list, FormationParams] | None:
+    """The slots and parameters of a mission document's ``formation`` value, or None."""
+    if doc is None:
+        return None
+    ck.mapping(doc, "formation", {"slots_m"}, FORMATION_KEYS - {"slots_m"})
+    slots = doc["slots_m"]
+    if not isinstance(slots, list) or not 1 <= len(slots) <= MAX_SLOTS:
+        raise ck.fail("formation.slots_m", f"must be a list of 1 to {MAX_SLOTS} offsets [x, y] or [x, y, z]")
+    offsets = [ck.point(s, f"formation.slots_m[{i}]", 0.0) for i, s in enumerate(slots)]
+    frame = doc.get("frame", "heading")
+    if frame not in FRAMES:
+        raise ck.fail("formation.frame", f"must be one of {', '.join(FRAMES)}, got {frame!r}")
+    separation = ck.number(doc.get("min_separation_m", 1.0), "formation.min_separation_m", positive=True)
+    for i in range(len(offsets)):
+        for j in range(i + 1, len(offsets)):
+            if math.dist(offsets[i], offsets[j]) < separation:
+                raise ck.fail(f"formation.slots_m[{j}]", f"is {math.dist(offsets[i], offsets[j]):.2f} m from "
+                                                         f"slot {i}, nearer than min_separation_m ({separation:g} m)")
+    return offsets, FormationParams(min_separation_m=separation, frame=frame)

@@ -1,0 +1,109 @@
+"""Formations (core/formation.py, tools/formation_sim.py): the slots' frame, the assignment that
+crosses nobody, the reassignment when the target turns round, and random formations offline in
+which no two vehicles ever come nearer than the minimum separation."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from apf_gcs.core.errors import MissionError
+from apf_gcs.core.formation import Formation, FormationParams, assign, neighbours, slot_point, slot_velocity
+from apf_gcs.core.mission import compile_mission, load_mission
+from apf_gcs.core.obstacles import ObstacleField
+from apf_gcs.tools.cli import main
+from apf_gcs.tools.formation_sim import simulate_formation
+
+
+def test_the_heading_frame_on_an_asymmetric_case():
+    # the target at (10, 20, 3) heading north: a slot 1 m ahead and 2 m to the left is 2 m west, 1 m north
+    assert slot_point((10.0, 20.0, 3.0), math.pi / 2, (1.0, 2.0, 0.5), "heading") == pytest.approx((8.0, 21.0, 3.5))
+    assert slot_point((10.0, 20.0, 3.0), math.pi / 2, (1.0, 2.0, 0.5), "enu") == pytest.approx((11.0, 22.0, 3.5))
+    # the slot's velocity is the point's derivative as the frame turns (omega x r)
+    h, r, dt, offset = 0.3, 0.4, 1e-6, (1.0, -2.0, 0.0)
+    numeric = np.subtract(slot_point((0.0, 0.0, 0.0), h + r * dt, offset, "heading"),
+                          slot_point((0.0, 0.0, 0.0), h - r * dt, offset, "heading")) / (2 * dt)
+    assert slot_velocity((0.0, 0.0, 0.0), h, r, offset, "heading") == pytest.approx(tuple(numeric), abs=1e-6)
+
+
+def test_that_the_assignment_crosses_nobody():
+    vehicles = [(0.0, 0.0, 1.0), (0.0, 2.0, 1.0)]
+    slots = [(5.0, 2.5, 1.0), (5.0, -0.5, 1.0)]  # in order, vehicle 1 would fly up across vehicle 2's path
+    assert assign(vehicles, slots) == [1, 0]
+
+
+def test_that_the_slots_are_reassigned_when_the_target_turns_round():
+    f = Formation([(2.0, 0.0, 0.0), (-2.0, 0.0, 0.0)], FormationParams(turn_rate_deg_s=90.0))
+    east, west = (1.0, 0.0, 0.0), (-1.0, 0.0, 0.0)
+    aims = f.update(0.0, (0.0, 0.0, 1.0), east, [(2.0, 0.0, 1.0), (-2.0, 0.0, 1.0)])
+    assert [a[0][0] for a in aims] == pytest.approx([2.0, -2.0]) and f.assignment == [0, 1]
+    t, positions = 0.0, [(2.0, 0.0, 1.0), (-2.0, 0.0, 1.0)]
+    for _ in range(60):  # the target turns west; the vehicles stay where they were
+        t += 0.05
+        f.update(t, (0.0, 0.0, 1.0), west, positions)
+    assert abs(math.cos(f.heading_rad)) == pytest.approx(1.0) and math.cos(f.heading_rad) < 0
+    assert f.assignment == [1, 0] and f.reassignments == 1  # the lead slot is now west: the west vehicle's
+
+
+def test_that_another_vehicle_is_an_obstacle_whose_closing_speed_is_shared():
+    params = FormationParams(min_separation_m=1.0)
+    others = neighbours(0, [((0.0, 0.0, 1.0), (0.0, 0.0, 0.0)), ((3.0, 0.0, 1.0), (1.0, 0.0, 0.0)), None], params)
+    assert len(others) == 1 and others[0].share == 0.5 and others[0].velocity_enu_m_s == (1.0, 0.0, 0.0)
+    field = ObstacleField(others)
+    side_by_side = field.limit((0.0, 0.0, 1.0), (1.0, 0.0, 0.0))  # flying on with the other: not slowed
+    assert side_by_side == pytest.approx((1.0, 0.0, 0.0))
+    still = ObstacleField(neighbours(0, [None, ((3.0, 0.0, 1.0), (0.0, 0.0, 0.0))], params))
+    toward = still.limit((0.0, 0.0, 1.0), (3.0, 0.0, 0.0))[0]
+    assert toward == pytest.approx(0.5 * still.approach_limit_m_s(3.0 - 1e-3 - 1.0), rel=1e-6)
+
+
+def test_the_mission_files_formation_and_its_one_line_errors():
+    traj = load_mission("figure_eight_three")
+    slots, params = traj.formation
+    assert slots == [(0.0, -2.0, 0.0), (0.0, 0.0, 0.0), (0.0, 2.0, 0.0)] and params.frame == "heading"
+    base = {"start_m": [0, 0, 1], "path": []}
+    for bad, where in [({"slots_m": []}, "formation.slots_m"), ({"slots_m": [[0, 0]], "frame": "ned"}, "frame"),
+                       ({"slots_m": [[0, 0], [0, 0.5]]}, "formation.slots_m[1]: is 0.50 m from slot 0"),
+                       ({"slots_m": [[0, 0]], "spacing": 2}, "unknown key")]:
+        with pytest.raises(MissionError) as e:
+            compile_mission({**base, "formation": bad})
+        assert where in str(e.value) and "\n" not in str(e.value), str(e.value)
+
+
+def test_that_simulate_flies_a_formation_mission_and_reports_each_vehicle(tmp_path, capsys):
+    assert main(["simulate", "figure_eight_three", "--out", str(tmp_path), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["vehicles"] == 3 and summary["inside_separation_s"] == 0.0
+    assert max(summary["slot_rms_m"]) < 0.15 and summary["min_separation_m"] >= 1.0
+    assert (tmp_path / "figure_eight_three.png").stat().st_size > 10_000
+    assert (tmp_path / "figure_eight_three.csv").read_text().count("\n") == 3 * 4001 + 1
+
+
+RANDOM_FORMATIONS = 200 if os.environ.get("APF_LONG") else 6
+
+
+@settings(max_examples=RANDOM_FORMATIONS, deadline=None, derandomize=True)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_that_in_random_formations_no_two_vehicles_come_nearer_than_the_minimum(seed):
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(2, 6))
+    slots: list = []
+    while len(slots) < n:  # slots at least 1.5 m apart, within 4 m of the target
+        s = (float(rng.uniform(-4, 4)), float(rng.uniform(-4, 4)), 0.0)
+        if all(math.dist(s, q) >= 1.5 for q in slots):
+            slots.append(s)
+    points = [[float(x), float(y)] for x, y in rng.uniform(-8, 8, size=(4, 2))]
+    doc = {"start_m": [0, 0, 2], "drone_start_m": [0, 0, 0], "start_delay_s": 5,
+           "speed_m_s": float(rng.uniform(0.3, 2.0)), "duration_s": 30,
+           "path": [{"polyline": {"points_m": [[0, 0], *points]}}]}
+    frame = ("heading", "enu")[int(rng.integers(2))]
+    res = simulate_formation(compile_mission(doc), slots, FormationParams(min_separation_m=1.0, frame=frame),
+                             duration_s=30.0)
+    summary = res.summary()
+    assert summary["inside_separation_s"] == 0.0 and summary["min_separation_m"] >= 1.0, (seed, n, frame, summary)
