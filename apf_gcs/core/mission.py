@@ -24,7 +24,7 @@ The schema (every key optional unless marked; unknown keys are errors)::
       - climb: {dz_m: dz, speed_m_s: s}                      # a vertical line
       - step: {dz_m: dz}                                     # an instant jump
       - recorded: {file: track.csv}  # CSV rows t,x,y,z (s, ENU m), t from 0
-    obstacles: [...]                # keep-out volumes; formation: {...}, slots: mission_scene.py
+    obstacles: [...]                # keep-out volumes; avoidance, formation: mission_scene.py
 
 A 2-D point keeps the current altitude. ``arc`` turns about ``center_m`` at
 the current distance from it. ``figure_eight`` goes to ``center_m`` and flies
@@ -32,12 +32,10 @@ two tangent circles of ``radius_m`` east and west of it, crossing there.
 ``recorded`` plays a CSV relative to its own start; its positions are absolute.
 A bad file raises :class:`MissionError` naming the file, the key and why.
 
-Bounds, so that no file can make a run slow or large: a mission file is a
-regular file of at most 1 MB, a recorded CSV one of at most 50 MB and 10^6
-rows; every number is finite and at most 10^6 in size (10^5 m for a
-coordinate); a speed is in 0.001..100 m/s; ``repeat`` and ``turns`` are at
-most 1000; the compiled path has at most 20,000 pieces and lasts at most
-10^6 s.
+Bounds, so that no file can make a run slow or large: a mission file is a regular file of at
+most 1 MB, a recorded CSV one of at most 50 MB and 10^6 rows; every number is finite and at most
+10^6 in size (10^5 m for a coordinate); a speed is in 0.001..100 m/s; ``repeat`` and ``turns``
+are at most 1000; the compiled path has at most 20,000 pieces and lasts at most 10^6 s.
 """
 
 from __future__ import annotations
@@ -53,7 +51,7 @@ from .argtypes import strict_float
 from .errors import MissionError
 from .files import parse_yaml, read_bounded
 from .frames import Vec3
-from .mission_scene import parse_formation, parse_obstacles
+from .mission_scene import parse_avoidance, parse_formation, parse_obstacles
 from .obstacles import Obstacle
 
 MAX_MISSION_BYTES = 1 << 20
@@ -68,7 +66,7 @@ MAX_PATH_S = 1e6
 MIN_RADIUS_M = 1e-3
 
 TOP_KEYS = {"name", "description", "start_m", "drone_start_m", "start_delay_s", "speed_m_s",
-            "repeat", "duration_s", "altitude_steps", "path", "obstacles", "formation"}
+            "repeat", "duration_s", "altitude_steps", "path", "obstacles", "avoidance", "formation"}
 SEGMENT_KEYS = {
     "line": ({"to_m"}, {"speed_m_s"}),
     "polyline": ({"points_m"}, {"speed_m_s"}),
@@ -167,6 +165,7 @@ class Trajectory:
     source: str = ""
     obstacles: tuple[Obstacle, ...] = ()  # keep-out volumes about the path (obstacles.py)
     formation: tuple | None = None  # (slots, FormationParams): several vehicles about the target (formation.py)
+    avoidance: dict | None = None  # overrides of the obstacle field's gains (obstacles.AvoidParams)
 
     @property
     def path_end_s(self) -> float:
@@ -365,6 +364,7 @@ def compile_mission(doc, file: str = "<mission>", base_dir: Path = Path(".")) ->
         source=file,
         obstacles=parse_obstacles(ck, doc.get("obstacles")),
         formation=parse_formation(ck, doc.get("formation")),
+        avoidance=parse_avoidance(ck, doc.get("avoidance")),
     )
 
 

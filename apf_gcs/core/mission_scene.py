@@ -6,6 +6,7 @@
       - sphere: {center_m: [x, y, z], radius_m: r}
       - box: {min_m: [x, y, z], max_m: [x, y, z]}
       - no_fly: {points_m: [[x, y], [x, y], [x, y], ...], floor_m: 0, ceiling_m: 5}
+    avoidance: {influence_m: 1.5, gain_m3_s: 0.5}   # the field's gains (obstacles.AvoidParams)
     formation:                      # several vehicles about the target (formation.py)
       slots_m: [[0, -2], [0, 0], [0, 2]]  # offsets [x, y] or [x, y, z], m, one per vehicle
       frame: heading                # or enu: x along the target's course, y to its left
@@ -27,6 +28,7 @@ from .obstacles import Obstacle, Sphere, box, cylinder, no_fly
 MAX_OBSTACLES = 200
 MAX_SLOTS = 64
 FORMATION_KEYS = {"slots_m", "frame", "min_separation_m"}
+AVOIDANCE_KEYS = {"influence_m", "gain_m3_s", "max_repulsion_m_s", "buffer_m"}  # the vehicle's stopping stays its own
 MAX_VERTICES = 200
 COMMON = {"margin_m", "name"}
 KINDS = {
@@ -104,3 +106,12 @@ def parse_formation(ck, doc) -> tuple[list, FormationParams] | None:
                 raise ck.fail(f"formation.slots_m[{j}]", f"is {math.dist(offsets[i], offsets[j]):.2f} m from "
                                                          f"slot {i}, nearer than min_separation_m ({separation:g} m)")
     return offsets, FormationParams(min_separation_m=separation, frame=frame)
+
+
+def parse_avoidance(ck, doc) -> dict[str, float]:
+    """The mission's ``avoidance`` overrides of the field's gains (each a number > 0; buffer_m >= 0)."""
+    if doc is None:
+        return {}
+    ck.mapping(doc, "avoidance", set(), AVOIDANCE_KEYS)
+    return {k: ck.number(v, f"avoidance.{k}", positive=k != "buffer_m", non_negative=k == "buffer_m")
+            for k, v in doc.items()}

@@ -234,7 +234,7 @@ class AvoidParams:
     """The field's and the filter's gains.
 
     influence_m: rho_0, the repulsion's reach beyond the margin, m.
-    gain_m3_s: eta of the repulsion, m^3/s (0.5: 0.6 m/s at half of a 1.5 m reach).
+    gain_m3_s: eta of the repulsion, m^3/s (0.15: 1.75 m/s at half of a 0.7 m reach).
     max_repulsion_m_s: the repulsion's saturation, m/s.
     vortex: turn the blocked part of the wanted velocity along the obstacle (point 2).
     buffer_m: the filter keeps this much room inside the margin's edge, m (its aim: lag overshoots).
@@ -244,8 +244,8 @@ class AvoidParams:
         this many times the excess (its velocity loop lags, or the wind pushes it).
     """
 
-    influence_m: float = 1.5
-    gain_m3_s: float = 0.5
+    influence_m: float = 0.7
+    gain_m3_s: float = 0.15
     max_repulsion_m_s: float = 2.0
     vortex: bool = True
     buffer_m: float = 0.15
@@ -265,17 +265,22 @@ class AvoidParams:
 
 
 DEFAULT_AVOID = AvoidParams()
-# the stopping the filter assumes, per vehicle: the AR Drone's speed follows its tilt with a 1.5-2.2 s lag
-# (ardrone-model.md) and the paper's law tilts it by at most a third; a multirotor under an autopilot's
-# velocity loop stops about as ArduCopter's and PX4's defaults do (the scenes' runs pick these, benchmarks/
-# studies/obstacles.py measures them)
-STOPPING = {"ardrone": (1.5, 0.8), "multirotor": (0.6, 1.5)}  # (react_s, brake_m_s2)
+# per vehicle: the stopping the filter assumes, and the field's reach and gain. The AR Drone's speed
+# follows its tilt with a 1.5-2.2 s lag (ardrone-model.md) and the paper's law tilts it by at most a third:
+# it stops late, and a longer, stronger field turns it earlier. A multirotor under an autopilot's velocity
+# loop stops about as ArduCopter's and PX4's defaults do; a short, soft field leaves its tracking away
+# from the obstacle as it was (ArduCopter SITL, circle_pole: 1.06-1.09 of the obstacle-free RMS with
+# these, 1.31-1.45 with the AR Drone's; benchmarks/studies/obstacles.py, docs/obstacles.md)
+VEHICLE_AVOID = {
+    "ardrone": {"react_s": 1.5, "brake_m_s2": 0.8, "influence_m": 1.5, "gain_m3_s": 0.5},
+    "multirotor": {"react_s": 0.6, "brake_m_s2": 1.5, "influence_m": 0.7, "gain_m3_s": 0.15},
+}
 
 
-def avoid_params_for(vehicle: str) -> AvoidParams:
-    """The field's and the filter's parameters for an "ardrone" or a "multirotor"."""
-    react_s, brake_m_s2 = STOPPING[vehicle]
-    return AvoidParams(react_s=react_s, brake_m_s2=brake_m_s2)
+def avoid_params_for(vehicle: str, gains: dict | None = None) -> AvoidParams:
+    """The field's and the filter's parameters for an "ardrone" or a "multirotor" (``gains``: a mission's
+    ``avoidance`` overrides of the field's gains)."""
+    return AvoidParams(**{**VEHICLE_AVOID[vehicle], **(gains or {})})
 
 
 @dataclass(frozen=True, slots=True)

@@ -56,6 +56,7 @@ class FlightConfig:
     fence: Fence | None = None  # about the take-off point; the target is kept inside it
     obstacles: tuple[Obstacle, ...] = ()  # the mission's, in the flight's local ENU frame (core.obstacles)
     avoid: AvoidParams | None = None  # their field and filter; None: the vehicle's own (avoid_params_for)
+    avoid_gains: dict | None = None  # the mission's ``avoidance`` overrides of the field's gains
     velocity_blend_s: float = 0.3  # core.airframe.VelocityBlend's tau (0: the reported velocity as it is)
     # the envelope (core.envelope): the fence held against the vehicle too, the divergence watchdog, the
     # battery; what a breach or a divergence then does (hold, land, rtl)
@@ -74,7 +75,7 @@ class FlightConfig:
     def avoid_params(self) -> AvoidParams:
         """The obstacles' field and filter: as configured, or the stopping of this vehicle (the bundled AR
         Drone's, or a multirotor's under an autopilot)."""
-        return self.avoid or avoid_params_for("ardrone" if self.bundled_sim else "multirotor")
+        return self.avoid or avoid_params_for("ardrone" if self.bundled_sim else "multirotor", self.avoid_gains)
 
     @property
     def law_speed_limit_m_s(self) -> float | None:

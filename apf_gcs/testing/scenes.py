@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from apf_gcs.core.mission import compile_mission
-from apf_gcs.core.obstacles import DEFAULT_AVOID, AvoidParams, ObstacleField
+from apf_gcs.core.obstacles import VEHICLE_AVOID, AvoidParams, ObstacleField
 from apf_gcs.tools.offline import Disturbances, simulate
 
 AREA_M = 10.0  # the scene: +-AREA_M about the origin
@@ -83,7 +83,7 @@ def _obstacle(rng: np.random.Generator, center: tuple[float, float], size: float
 
 def scene(seed: int, configs: tuple[tuple[str, str, str], ...] = CONFIGS) -> Scene:
     rng = np.random.default_rng(seed)
-    reach = DEFAULT_AVOID.influence_m
+    reach = max(v["influence_m"] for v in VEHICLE_AVOID.values())  # the longest vehicle's
     placed: list[tuple[float, float, float]] = []  # (x, y, radius of the margin and the reach)
     start = (float(rng.uniform(-AREA_M, AREA_M)), float(rng.uniform(-AREA_M, AREA_M)))
     obstacles: list[dict] = []

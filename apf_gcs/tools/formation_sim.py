@@ -89,7 +89,7 @@ def simulate_formation(traj: Trajectory, slots_m: list, params: FormationParams 
     climb = rb.p.climb_max_m_s
     mp = replace(for_law("preview", preview), climb_up_m_s=climb, climb_down_m_s=climb)
     scales = VehicleScales()
-    avoid = avoid_params_for("multirotor")
+    avoid = avoid_params_for("multirotor", traj.avoidance)
     base = [ObstacleField(traj.obstacles, avoid) for _ in range(n)]
     laws = [TrackingLaw("preview", law_params, preview, scales, None, base[i]) for i in range(n)]
     stages = [MultirotorStage(mp, "climb-rate", control_period_s) for _ in range(n)]

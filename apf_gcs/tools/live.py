@@ -84,9 +84,9 @@ def flight_target(opts: FlyOptions):
     return spec
 
 
-def flight_config(opts: FlyOptions, takeoff_alt_m: float, obstacles: tuple = ()):
+def flight_config(opts: FlyOptions, takeoff_alt_m: float, obstacles: tuple = (), avoid_gains: dict | None = None):
     """The flight machine's configuration from the command's options (``obstacles``: the mission's, in its
-    own frame: lifted here by --alt-offset, as its path is)."""
+    own frame: lifted here by --alt-offset, as its path is; ``avoid_gains``: its ``avoidance``)."""
     from apf_gcs.core.obstacles import translated
     from apf_gcs.flight.config import FlightConfig
 
@@ -105,7 +105,7 @@ def flight_config(opts: FlyOptions, takeoff_alt_m: float, obstacles: tuple = ())
         fence=opts.fence.fence(), velocity_blend_s=opts.velocity_blend_s, fence_margin_m=env.fence_margin_m,
         watchdog=env.watchdog(), battery=env.battery(), fence_action=env.fence_action, choice=choice,
         landing=opts.landing.params(), pose_timeout_s=opts.pose.pose_timeout_s,
-        obstacles=tuple(translated(ob, (0.0, 0.0, opts.alt_offset_m)) for ob in obstacles))
+        obstacles=tuple(translated(ob, (0.0, 0.0, opts.alt_offset_m)) for ob in obstacles), avoid_gains=avoid_gains)
 
 
 def end_action(opts: FlyOptions) -> str:
@@ -181,7 +181,8 @@ async def run_flight(opts: FlyOptions) -> tuple[int, dict]:
     lift = opts.alt_offset_m + (opts.landing.approach_m if on_pad else 0.0)
     takeoff = opts.takeoff_alt_m or max(0.3, start_z + lift)
     pose = pose_source(opts, spec)  # (a bad one is an error before anything is opened or said)
-    cfg = flight_config(opts, takeoff, traj.obstacles if traj is not None else ())
+    cfg = flight_config(opts, takeoff, traj.obstacles if traj is not None else (),
+                        traj.avoidance if traj is not None else None)
     url = opts.connect or "udpin:127.0.0.1:0"
     wanted = {cfg.vehicle_sysid} | ({spec.sysid} if isinstance(spec, MavlinkSpec) else set())
     key = link_key(opts)

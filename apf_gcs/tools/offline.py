@@ -164,7 +164,7 @@ def simulate(
     rng = np.random.default_rng(disturbances.seed)
     if ignore_obstacles:
         traj = replace(traj, obstacles=())
-    avoid = avoid or avoid_params_for("multirotor" if model == "rigid-body" else "ardrone")
+    avoid = avoid or avoid_params_for("multirotor" if model == "rigid-body" else "ardrone", traj.avoidance)
     tracker = _Tracker(traj, params, scales, law, preview, fence, disturbances, rng, avoid)
     wind = _Wind(disturbances, model_step_s, rng)
     if model == "rigid-body":

@@ -93,7 +93,8 @@ def pole_offline() -> None:
 
 
 def pole_sitl(kinds: list[str]) -> None:
-    print("\ncircle_pole on the real autopilots (60 s of tracking, from a cold boot, the defaults)\n")
+    print("\ncircle_pole on the real autopilots (the whole mission: six passes of the pole; a cold boot, the "
+          "defaults)\n")
     print("| autopilot | exit | smallest clearance, estimate / truth (m) | time inside (s) | RMS away, with / "
           "without the pole (m) | ratio |")
     print("|---|---|---|---|---|---|")
@@ -104,7 +105,7 @@ def pole_sitl(kinds: list[str]) -> None:
         flights = []
         for mission in ("circle_pole", "circle"):
             with tempfile.TemporaryDirectory() as tmp:
-                flights.append(fly(kind, Path(tmp), mission, SITL_SPEEDUP[kind], SITL_INSTANCE, "--duration", "60",
+                flights.append(fly(kind, Path(tmp), mission, SITL_SPEEDUP[kind], SITL_INSTANCE,
                                    judged_by="circle_pole"))
         with_, without = flights
         seen = with_.summary.get("obstacles", {})
