@@ -154,6 +154,19 @@ def test_the_mission_files_obstacles_and_their_one_line_errors():
         assert where in str(e.value) and "\n" not in str(e.value), str(e.value)
 
 
+def test_that_a_missions_avoidance_overrides_the_fields_gains_and_nothing_else():
+    base = {"start_m": [0, 0, 1], "path": [], "obstacles": [{"sphere": {"center_m": [0, 0, 3], "radius_m": 1}}]}
+    traj = compile_mission({**base, "avoidance": {"influence_m": 2.0, "gain_m3_s": 0.3}})
+    avoid = avoid_params_for("multirotor", traj.avoidance)
+    assert (avoid.influence_m, avoid.gain_m3_s) == (2.0, 0.3)
+    assert (avoid.react_s, avoid.brake_m_s2) == (avoid_params_for("multirotor").react_s, 1.5)  # its own stopping
+    for bad, where in [({"influence_m": -1}, "avoidance.influence_m: must be > 0"),
+                       ({"react_s": 3}, "avoidance.react_s: unknown key")]:
+        with pytest.raises(MissionError) as e:
+            compile_mission({**base, "avoidance": bad})
+        assert where in str(e.value), str(e.value)
+
+
 def test_that_an_obstacle_moves_with_the_frame():
     moved = translated(cylinder((1.0, 2.0), 0.5, floor_m=0.0, ceiling_m=3.0), (0.5, -1.0, 2.5))
     assert moved.clearance((1.5, 1.0, 4.0))[0] == pytest.approx(-0.5)  # on its axis, above its old lid
