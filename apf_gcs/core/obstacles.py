@@ -33,7 +33,10 @@ vehicle to the obstacle's surface, less its margin) and outward unit normal n_i:
    in all of them (with one bound broken: the excess removed along n_i; with
    more: Dykstra's alternating projections). Where they have no common point
    (the vehicle inside two margins that face each other), nothing toward any
-   obstacle, and away from those whose buffer it is in.
+   obstacle, and away from those whose buffer it is in. The ground is one more
+   bound (no speed down added beyond what the height leaves room for). A moving
+   obstacle (another vehicle, ``formation.py``) bounds the speed relative to it,
+   and ``share`` of the bound is this vehicle's (the other keeps away too).
 
 Shapes (all in the local ENU frame, metres): :class:`Sphere`, and extrusions
 (:class:`Extrusion`) of a 2-D footprint (a :class:`Circle`: a vertical cylinder,
