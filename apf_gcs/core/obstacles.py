@@ -22,7 +22,8 @@ vehicle to the obstacle's surface, less its margin) and outward unit normal n_i:
 
    with t_i the horizontal unit tangent (z x n_i, normalised) and s_i = +-1
    the side of the obstacle the target is on, kept (hysteresis) while the
-   vehicle stays inside rho_0, so that it does not chatter at the middle.
+   vehicle stays inside rho_0, so that it does not chatter at the middle,
+   unless the target itself has moved SIDE_SWITCH_M round the other way.
 3. **The safety filter** (the rule; the field is a preference): on the final
    V_C, the speed toward each obstacle, -V_C . n_i, is at most what the
    vehicle could still stop from in the room left, rho_i - buffer, after
@@ -268,6 +269,7 @@ class AvoidParams:
 
 
 DEFAULT_AVOID = AvoidParams()
+SIDE_SWITCH_M = 1.0  # the vortex changes sides once the target has moved this far round the other way
 # per vehicle: the stopping the filter assumes, and the field's reach and gain. The AR Drone's speed
 # follows its tilt with a 1.5-2.2 s lag (ardrone-model.md) and the paper's law tilts it by at most a third:
 # it stops late, and a longer, stronger field turns it earlier. A multirotor under an autopilot's velocity
@@ -313,7 +315,7 @@ class ObstacleField:
 
     obstacles: tuple[Obstacle, ...]
     params: AvoidParams = DEFAULT_AVOID
-    _sides: dict[int, float] = field(default_factory=dict)
+    _sides: dict[int, tuple[float, Vec3]] = field(default_factory=dict)  # (side, the target when chosen)
     floor_m: float | None = 0.0  # the ground (ENU up, m): the filter never sends the vehicle through it
 
     def with_others(self, others: tuple[Obstacle, ...]) -> ObstacleField:
@@ -366,8 +368,15 @@ class ObstacleField:
             h = math.hypot(n[0], n[1])
             if pp.vortex and blocked > 0 and h > 1e-6:
                 t = (-n[1] / h, n[0] / h, 0.0)  # counter-clockwise about the obstacle, seen from above
-                side = self._sides.get(i) or self._side(t, p, target, vc)
-                self._sides[i] = side
+                kept = self._sides.get(i)
+                if kept is not None:  # the side stays, unless the target itself has moved well round the other way
+                    side, then = kept
+                    if side * (t[0] * (target[0] - then[0]) + t[1] * (target[1] - then[1])) < -SIDE_SWITCH_M:
+                        kept = None
+                if kept is None:
+                    kept = (self._side(t, p, target, vc), target)
+                self._sides[i] = kept
+                side = kept[0]
                 w = min(1.0, max(0.0, 1.0 - rho / reach))
                 vor = _axpy(vor, side * w * blocked, t)
         raw = _axpy(_axpy(vc, 1.0, rep), 1.0, vor)
@@ -405,44 +414,56 @@ class ObstacleField:
         beyond what the ground leaves room for, so a retreat from an obstacle above goes round, not
         into the ground (a descent the law asked for itself, ``asked_down_m_s``, a landing's, is left
         as it is; by default V_C's own)."""
-        bounds = []
+        ground = []
         if p is not None and self.floor_m is not None:
             room = self.approach_limit_m_s(p[2] - self.floor_m + self.params.buffer_m)
             asked = -vc[2] if asked_down_m_s is None else asked_down_m_s
-            bounds.append((max(0.0, room, asked), (0.0, 0.0, 1.0)))
+            ground.append((max(0.0, room, asked), (0.0, 0.0, 1.0)))
+        plain, strict = list(ground), list(ground)  # without and with the measured speed's excess taken back
         for (rho, n), ob in zip(near, self.obstacles, strict=True):
             allowed = self.approach_limit_m_s(rho)
             if allowed > 0:
                 allowed *= getattr(ob, "share", 1.0)
             moving = getattr(ob, "velocity_enu_m_s", (0.0, 0.0, 0.0))  # the bound is on the relative speed
+            plain.append((allowed - _dot(moving, n), n))
             if v is not None:
                 toward = _dot(moving, n) - _dot(v, n)
                 allowed -= self.params.excess_gain * max(0.0, toward - allowed)
-            bounds.append((allowed - _dot(moving, n), n))
-        active = [(allowed, n) for allowed, n in bounds if -_dot(vc, n) > allowed + 1e-12]
-        if not active:
-            return vc
-        if len(active) == 1:  # the excess removed along its normal, if that breaks no other bound
-            allowed, n = active[0]
-            x = _axpy(vc, -_dot(vc, n) - allowed, n)
-            if all(-_dot(x, m) <= a + 1e-9 for a, m in bounds):
+            strict.append((allowed - _dot(moving, n), n))
+        for bounds in (strict, plain):  # the excess asks for a retreat the other bounds may not leave room for
+            x = _nearest_within(vc, bounds)
+            if x is not None:
                 return x
-        # the nearest V_C that meets every bound: Dykstra's alternating projections onto the half-spaces
-        x, carry = vc, [(0.0, 0.0, 0.0)] * len(bounds)
-        for _ in range(60):
-            for i, (allowed, n) in enumerate(bounds):
-                y = _axpy(x, 1.0, carry[i])
-                excess = -_dot(y, n) - allowed
-                x = _axpy(y, excess, n) if excess > 0 else y
-                carry[i] = _axpy(y, -1.0, x)
-            if all(-_dot(x, n) <= allowed + 1e-9 for allowed, n in bounds):
-                return x
-        # the passes did not settle: nothing toward any obstacle, and away from those inside their buffer
+        # no V_C meets them all: nothing toward any obstacle, and away from those inside their buffer
         out = (0.0, 0.0, 0.0)
-        for allowed, n in bounds:
+        for allowed, n in plain:
             if allowed < 0:
                 out = _axpy(out, -allowed, n)
         return out
+
+
+def _nearest_within(vc: Vec3, bounds: list[tuple[float, Vec3]]) -> Vec3 | None:
+    """The nearest velocity to vc whose speed along -n is at most ``allowed`` for every (allowed, n), or
+    None where the passes find none (the half-spaces have no common point)."""
+    active = [(allowed, n) for allowed, n in bounds if -_dot(vc, n) > allowed + 1e-12]
+    if not active:
+        return vc
+    if len(active) == 1:  # the excess removed along its normal, if that breaks no other bound
+        allowed, n = active[0]
+        x = _axpy(vc, -_dot(vc, n) - allowed, n)
+        if all(-_dot(x, m) <= a + 1e-9 for a, m in bounds):
+            return x
+    # Dykstra's alternating projections onto the half-spaces: they converge to the nearest common point
+    x, carry = vc, [(0.0, 0.0, 0.0)] * len(bounds)
+    for _ in range(60):
+        for i, (allowed, n) in enumerate(bounds):
+            y = _axpy(x, 1.0, carry[i])
+            excess = -_dot(y, n) - allowed
+            x = _axpy(y, excess, n) if excess > 0 else y
+            carry[i] = _axpy(y, -1.0, x)
+        if all(-_dot(x, n) <= allowed + 1e-9 for allowed, n in bounds):
+            return x
+    return None
 
 
 def clearance_record(t_s, positions_enu_m, obstacles: tuple[Obstacle, ...]) -> dict:
