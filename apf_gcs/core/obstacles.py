@@ -22,8 +22,7 @@ vehicle to the obstacle's surface, less its margin) and outward unit normal n_i:
 
    with t_i the horizontal unit tangent (z x n_i, normalised) and s_i = +-1
    the side of the obstacle the target is on, kept (hysteresis) while the
-   vehicle stays inside rho_0, so that it does not chatter at the middle,
-   unless the target itself has moved SIDE_SWITCH_M round the other way.
+   vehicle stays inside rho_0, so that it does not chatter at the middle.
 3. **The safety filter** (the rule; the field is a preference): on the final
    V_C, the speed toward each obstacle, -V_C . n_i, is at most what the
    vehicle could still stop from in the room left, rho_i - buffer, after
@@ -269,7 +268,6 @@ class AvoidParams:
 
 
 DEFAULT_AVOID = AvoidParams()
-SIDE_SWITCH_M = 1.0  # the vortex changes sides once the target has moved this far round the other way
 # per vehicle: the stopping the filter assumes, and the field's reach and gain. The AR Drone's speed
 # follows its tilt with a 1.5-2.2 s lag (ardrone-model.md) and the paper's law tilts it by at most a third:
 # it stops late, and a longer, stronger field turns it earlier. A multirotor under an autopilot's velocity
@@ -315,7 +313,7 @@ class ObstacleField:
 
     obstacles: tuple[Obstacle, ...]
     params: AvoidParams = DEFAULT_AVOID
-    _sides: dict[int, tuple[float, Vec3]] = field(default_factory=dict)  # (side, the target when chosen)
+    _sides: dict[int, float] = field(default_factory=dict)
     floor_m: float | None = 0.0  # the ground (ENU up, m): the filter never sends the vehicle through it
 
     def with_others(self, others: tuple[Obstacle, ...]) -> ObstacleField:
@@ -368,15 +366,8 @@ class ObstacleField:
             h = math.hypot(n[0], n[1])
             if pp.vortex and blocked > 0 and h > 1e-6:
                 t = (-n[1] / h, n[0] / h, 0.0)  # counter-clockwise about the obstacle, seen from above
-                kept = self._sides.get(i)
-                if kept is not None:  # the side stays, unless the target itself has moved well round the other way
-                    side, then = kept
-                    if side * (t[0] * (target[0] - then[0]) + t[1] * (target[1] - then[1])) < -SIDE_SWITCH_M:
-                        kept = None
-                if kept is None:
-                    kept = (self._side(t, p, target, vc), target)
-                self._sides[i] = kept
-                side = kept[0]
+                side = self._sides.get(i) or self._side(t, p, target, vc)
+                self._sides[i] = side
                 w = min(1.0, max(0.0, 1.0 - rho / reach))
                 vor = _axpy(vor, side * w * blocked, t)
         raw = _axpy(_axpy(vc, 1.0, rep), 1.0, vor)

@@ -50,7 +50,7 @@ class FormationResult:
         err = self.slot_error_m[:, w]
         dt = float(np.median(np.diff(self.t_s))) if len(self.t_s) > 1 else 0.0
         return {"vehicles": int(self.drones_enu_m.shape[0]),
-                "slot_rms_m": [float(np.sqrt(np.mean(e ** 2))) for e in err],
+                "slot_rms_m": [float(np.sqrt(np.mean(e ** 2))) if e.size else math.nan for e in err],
                 "min_separation_m": float(self.separation_m.min()) if len(self.separation_m) else math.inf,
                 "inside_separation_s": float(np.sum(self.separation_m < self.params.min_separation_m) * dt),
                 "reassignments": self.reassignments}

@@ -58,8 +58,8 @@ def main() -> None:
           "per vehicle, over N = first |")
     print("|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['vehicles']} | {r['wall_s_per_sim_s']:.3f} | {r['ms_per_vehicle_period']:.2f} | "
-              f"{r['min_separation_m'] if math.isfinite(r['min_separation_m']) else float('nan'):.2f} | "
+        nearest = f"{r['min_separation_m']:.2f}" if math.isfinite(r["min_separation_m"]) else "(one vehicle)"
+        print(f"| {r['vehicles']} | {r['wall_s_per_sim_s']:.3f} | {r['ms_per_vehicle_period']:.2f} | {nearest} | "
               f"{r['per_vehicle_over_first']:.2f} |")
 
 

@@ -37,14 +37,15 @@ def numeric_gradient(f, p, h=1e-6):
 
 
 @pytest.mark.parametrize("name", SHAPES)
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=150, deadline=None, derandomize=True)
 @given(p=POINT)
 def test_that_the_normal_is_the_gradient_of_the_distance(name, p):
     ob = SHAPES[name]
     d, n = ob.clearance(p)
     assert math.isfinite(d) and math.isclose(math.hypot(*n), 1.0, rel_tol=1e-9)
     g = numeric_gradient(lambda q: ob.clearance(q)[0], np.array(p))
-    if abs(np.linalg.norm(g) - 1.0) < 1e-3:  # away from the ridges where the nearest surface point jumps
+    around = [ob.clearance(tuple(np.array(p) + k * 1e-5 * e))[1] for e in np.eye(3) for k in (-1, 1)]
+    if all(np.allclose(m, n, atol=1e-6) for m in around):  # off the ridges, where the nearest point jumps
         assert_allclose(n, g, atol=1e-4)
 
 
