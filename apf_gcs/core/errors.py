@@ -134,3 +134,10 @@ class PoseLost(EnvelopeError):
 
     def __init__(self, text: str) -> None:
         super().__init__(text, "land")
+
+
+class ObstacleMarginEntered(ApfError):
+    """The vehicle was inside an obstacle's margin (or nearer another vehicle than the separation) at some
+    time of the flight or run: the job was not done safely, whatever else went right."""
+
+    exit_code = 12

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .frames import Vec3, wrap_pi
+from .frames import Vec3, body_flu_to_world_enu, wrap_pi
 from .obstacles import Sphere
 
 FRAMES = ("heading", "enu")
@@ -71,11 +71,8 @@ class FormationParams:
 
 
 def slot_point(target_enu_m: Vec3, heading_rad: float, offset_m: Vec3, frame: str) -> Vec3:
-    """A slot's point: the target plus the offset, turned by the heading in the heading frame."""
-    x, y, z = offset_m
-    if frame == "heading":
-        c, s = math.cos(heading_rad), math.sin(heading_rad)
-        x, y = c * x - s * y, s * x + c * y
+    """A slot's point: the target plus the offset (in the heading frame: FLU about the course)."""
+    x, y, z = body_flu_to_world_enu(offset_m, heading_rad) if frame == "heading" else offset_m
     return (target_enu_m[0] + x, target_enu_m[1] + y, target_enu_m[2] + z)
 
 
@@ -84,9 +81,7 @@ def slot_velocity(target_vel_enu_m_s: Vec3, heading_rad: float, turn_rate_rad_s:
     """The slot point's velocity: the target's, plus the turning frame's omega x r."""
     if frame != "heading" or turn_rate_rad_s == 0.0:
         return target_vel_enu_m_s
-    x, y, _ = offset_m
-    c, s = math.cos(heading_rad), math.sin(heading_rad)
-    re, rn = c * x - s * y, s * x + c * y
+    re, rn, _ = body_flu_to_world_enu(offset_m, heading_rad)
     return (target_vel_enu_m_s[0] - turn_rate_rad_s * rn, target_vel_enu_m_s[1] + turn_rate_rad_s * re,
             target_vel_enu_m_s[2])
 

@@ -54,6 +54,7 @@ def cmd_simulate(argv: list[str]) -> int:
     from apf_gcs.core.preview import describe
 
     from .config import SimulateOptions, elsewhere
+    from .summary import margin_entered
     from .offline import simulate_options
     from .runlog import write_run
 
@@ -99,6 +100,10 @@ def cmd_simulate(argv: list[str]) -> int:
         print(f"{traj.name}: RMS {m.rms_error_m:.3f} m, p95 {m.p95_error_m:.3f} m, max {m.max_error_m:.3f} m "
               f"over {m.duration_s:.0f} s (from {m.window_from_s:g} s; {m.steps} steps)\n  log  {csv_path}\n"
               f"  plot {png_path}")
+    entered = None if opts.ignore_obstacles else margin_entered(summary.get("obstacles"))
+    if entered is not None:
+        print(f"apf-gcs: error: {entered}", file=sys.stderr)
+        return entered.exit_code
     return 0
 
 

@@ -148,6 +148,8 @@ def simulate_formation_command(traj: Trajectory, opts, out_dir) -> int:
     import sys
     from pathlib import Path
 
+    from apf_gcs.core.errors import ObstacleMarginEntered
+
     from .figures import plot_runs
 
     assert traj.formation is not None
@@ -182,4 +184,9 @@ def simulate_formation_command(traj: Trajectory, opts, out_dir) -> int:
         print(f"{traj.name}: formation of {len(slots)}; slot RMS {rms} m; nearest two "
               f"{summary['min_separation_m']:.2f} m (min {params.min_separation_m:g} m, "
               f"{summary['inside_separation_s']:.1f} s nearer)\n  log  {csv_path}\n  plot {png_path}")
-    return 0 if summary["inside_separation_s"] == 0 else 1
+    if summary["inside_separation_s"] > 0:
+        error = ObstacleMarginEntered(f"two vehicles were nearer than {params.min_separation_m:g} m for "
+                                      f"{summary['inside_separation_s']:.2f} s")
+        print(f"apf-gcs: error: {error}", file=sys.stderr)
+        return error.exit_code
+    return 0

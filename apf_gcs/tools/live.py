@@ -26,7 +26,7 @@ from apf_gcs.mavlink.peers import signing_key
 
 from .bundled import sim_exit_reason, start_bundled_sim, stop_process
 from .config import FlyOptions, elsewhere
-from .summary import json_safe, write_json
+from .summary import json_safe, margin_entered, write_json
 
 DESCRIPTION = ("Make a copter follow a moving target with the APF law of Kownacki (2024). Subcommands: "
                "'simulate MISSION' (offline), 'tune MISSION', 'paper OUTDIR', 'missions' (the packaged ones).")
@@ -237,6 +237,9 @@ async def run_flight(opts: FlyOptions) -> tuple[int, dict]:
     else:
         metrics_from = traj.start_delay_s if traj is not None and isinstance(spec, MissionSpec) else 0.0
     summary = write_logs(session, log_dir, name, metrics_from)
+    if code == 0 and (entered := margin_entered(summary.get("obstacles"))) is not None:
+        print(f"apf-gcs: error: {entered}", file=sys.stderr)  # the job was not done safely: no success
+        code, summary["error"] = entered.exit_code, str(entered)
     summary.update(exit_code=code, **base)
     write_json(summary_path, summary)
     return code, summary

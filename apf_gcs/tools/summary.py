@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from apf_gcs.core.errors import ObstacleMarginEntered
 from apf_gcs.core.metrics import LOG_COLUMNS, metrics, window_warning
 from apf_gcs.core.preview import describe
 from apf_gcs.flight.session import LIVE_COLUMNS, Session
@@ -70,6 +71,16 @@ def write_logs(session: Session, log_dir: Path, name: str, tracking_from_s: floa
     if session.link.tlog:
         summary["tlog"] = str(session.link.tlog.path)
     return summary
+
+
+def margin_entered(obstacles: Any) -> ObstacleMarginEntered | None:
+    """A flight's or a run's obstacle record (a summary's ``obstacles``) as the error it is, if the vehicle
+    was ever inside a margin."""
+    if not isinstance(obstacles, dict) or not obstacles.get("inside_margin_s"):
+        return None
+    inside_s, deepest_m = obstacles["inside_margin_s"], -obstacles["min_clearance_m"]
+    return ObstacleMarginEntered(f"the vehicle was inside an obstacle's margin for {inside_s:.2f} s "
+                                 f"(at most {deepest_m:.2f} m in)")
 
 
 def station_stats(link) -> dict:
