@@ -76,7 +76,10 @@ def write_logs(session: Session, log_dir: Path, name: str, tracking_from_s: floa
 def margin_entered(obstacles: Any) -> ObstacleMarginEntered | None:
     """A flight's or a run's obstacle record (a summary's ``obstacles``) as the error it is, if the vehicle
     was ever inside a margin."""
-    if not isinstance(obstacles, dict) or not obstacles.get("inside_margin_s"):
+    if not isinstance(obstacles, dict):
+        return None
+    nearest = obstacles.get("min_clearance_m")
+    if not obstacles.get("inside_margin_s") and not (isinstance(nearest, (int, float)) and nearest < 0):
         return None
     inside_s, deepest_m = obstacles["inside_margin_s"], -obstacles["min_clearance_m"]
     return ObstacleMarginEntered(f"the vehicle was inside an obstacle's margin for {inside_s:.2f} s "

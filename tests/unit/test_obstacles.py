@@ -183,3 +183,12 @@ RANDOM_RUNS = 10_000 if os.environ.get("APF_LONG") else 24
 def test_that_in_random_scenes_no_margin_is_crossed_and_no_vehicle_is_trapped(seed):
     verdict = judge(scene(seed))
     assert verdict.ok, verdict
+
+
+def test_that_any_time_inside_a_margin_is_an_error_and_a_clear_record_is_not():
+    from apf_gcs.tools.summary import margin_entered
+
+    assert margin_entered(None) is None and margin_entered({"min_clearance_m": 0.3, "inside_margin_s": 0.0}) is None
+    assert margin_entered({"min_clearance_m": None, "inside_margin_s": 0.0}) is None  # no obstacle was ever near
+    once = margin_entered({"min_clearance_m": -0.01, "inside_margin_s": 0.0})  # one sample inside: still an error
+    assert once is not None and once.exit_code == 12 and "0.01 m in" in str(once)
