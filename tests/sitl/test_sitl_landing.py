@@ -37,9 +37,11 @@ def test_arducopter_lands_on_its_moving_ship_and_rides_the_deck(tmp_path, speed,
 # circle at 1 m/s at ground level) or the same pad streamed as an LPS feed by examples/lps_sender.py. It
 # touches down on the ground where the pad is, and is disarmed. The touchdown error is in PX4's estimate,
 # as the descent stopped (a static ground then drags the vehicle: the pad drives on).
-@pytest.mark.parametrize("source", ["mission", "lps"])
-def test_px4_lands_on_a_virtual_pad_moving_at_1_m_s_and_is_disarmed(tmp_path, source, need_sitl, udp_port):
-    need_sitl("px4")
+# PX4 SIH lands 9 of 10 (its height estimate wanders by up to a metre: issue 18's open goal,
+# benchmarks/studies/ship_landing.py --px4), so one flight would fail the suite one run in ten: it flies
+# twice at most from a cold boot and needs one landing, and a flight that does not land must say so
+# honestly: exit 10, a landing aborted, the vehicle held or down.
+def fly_px4_pad(tmp_path, source: str, udp_port: int):
     target = ("--mission", str(MISSION_DIR / "pad.yaml")) if source == "mission" else (
         "--target", f"lps:127.0.0.1:{udp_port}", "--duration", "30")
     sender = None
@@ -48,20 +50,30 @@ def test_px4_lands_on_a_virtual_pad_moving_at_1_m_s_and_is_disarmed(tmp_path, so
                                    "--port", str(udp_port), "--mission", str(MISSION_DIR / "pad.yaml"),
                                    "--speedup", str(SPEEDUP), "--rate", "30", "--duration", "2000"])
     try:
-        rc, summary, err = flown("px4", SPEEDUP, 2, lambda sitl: finish(gcs(
+        return flown("px4", SPEEDUP, 2, lambda sitl: finish(gcs(
             "--connect", sitl.connect, "--sysid", str(sitl.sysid), *target, "--end", "land-on-target",
             "--speedup", str(SPEEDUP), log_dir=tmp_path), timeout_s=300))
     finally:
         if sender is not None:
             sender.kill()
             sender.wait()
-    landing = summary.get("landing") or {}
-    if rc == 10 and landing.get("result") == "off the pad":
-        # PX4 SIH's height estimate wanders by up to a metre: the ground may come while the cone is still wide
-        # (1 of 10 in benchmarks/studies/ship_landing.py --px4). Then it must say so: down, disarmed, exit 10
-        assert summary["end_reason"].startswith("landing aborted: touched down off the pad"), summary["end_reason"]
-        assert landing["disarmed"] and summary["final_armed"] is False
-        return
+
+
+@pytest.mark.parametrize("source", ["mission", "lps"])
+def test_px4_lands_on_a_virtual_pad_moving_at_1_m_s_and_is_disarmed(tmp_path, source, need_sitl, udp_port):
+    need_sitl("px4")
+    for attempt in (1, 2):
+        rc, summary, err = fly_px4_pad(tmp_path / f"flight-{attempt}", source, udp_port)
+        landing = summary.get("landing") or {}
+        if rc == 0:
+            break
+        # not landed: honestly so, or the test fails here
+        assert rc == 10 and summary["end_reason"].startswith("landing aborted: "), err
+        if landing.get("disarmed"):  # down off the pad: disarmed by apf-gcs
+            assert summary["final_armed"] is False and landing["result"] != "landed", landing
+        else:  # out of attempts: holding in the air
+            assert summary["final_armed"] is True and "LOITER" in summary["final_mode"], summary["final_mode"]
+        print(f"PX4 SIH flight {attempt} did not land ({summary['end_reason']}): exit 10, as it must")
     assert rc == 0, err
     assert summary["end_reason"] == "landed on the target" and landing["result"] == "landed", landing
     assert landing["disarmed"] and summary["final_armed"] is False
