@@ -22,7 +22,8 @@ PX4 SIH has no deck: ``--px4`` adds ``--runs`` landings on the virtual pad of
 ``missions/pad.yaml`` (1 m/s), the touchdown error in PX4's estimate as the
 descent stopped.
 
-    python benchmarks/studies/ship_landing.py [--runs 10] [--speedup 10] [--abort] [--px4]
+    python benchmarks/studies/ship_landing.py [--runs 10] [--speedup 10] [--abort] [--px4 [--px4-only]]
+        [--px4-speedup 5]
 
 ``--abort`` adds the abort cases, once the vehicle is below 0.8 m in its
 descent: a ship that speeds up from 1 to 5 m/s, and a beacon that stops
@@ -70,10 +71,16 @@ def main() -> None:
     ap.add_argument("--speedup", type=int, default=10)
     ap.add_argument("--abort", action="store_true")
     ap.add_argument("--px4", action="store_true")
+    ap.add_argument("--px4-speedup", type=int, default=5, help="PX4 SIH's (at 10 on 2 cores its loops starve)")
+    ap.add_argument("--px4-only", action="store_true", help="no ship landings: only --px4's")
     a = ap.parse_args()
+    t_start = time.monotonic()
+    if a.px4_only:
+        px4_pad(a.runs, a.px4_speedup)
+        print(f"({time.monotonic() - t_start:.0f} s)")
+        return
     if (missing := sitl_missing("ardupilot")) is not None:
         raise SystemExit(f"ship_landing: {missing}")
-    t_start = time.monotonic()
     print("| ship speed | deck radius | landings that ride the deck | touchdown error, truth: median (max) [m] "
           "| vertical speed at touchdown: median (fastest) [m/s] | attempts | tracking RMS (max) [m] |")
     print("|---|---|---|---|---|---|---|")
@@ -107,7 +114,7 @@ def main() -> None:
                       f"{[x['why'] for x in r['landing'].get('aborts', [])]}; touchdown {td or 'none'}{truth}; "
                       f"{'rides the deck' if ride is not None and ride.on_deck(0.75) else 'no deck ride'}", flush=True)
     if a.px4:
-        px4_pad(a.runs, a.speedup)
+        px4_pad(a.runs, a.px4_speedup)
     print(f"({time.monotonic() - t_start:.0f} s)")
 
 

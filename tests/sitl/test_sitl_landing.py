@@ -37,11 +37,13 @@ def test_arducopter_lands_on_its_moving_ship_and_rides_the_deck(tmp_path, speed,
 # circle at 1 m/s at ground level) or the same pad streamed as an LPS feed by examples/lps_sender.py. It
 # touches down on the ground where the pad is, and is disarmed. The touchdown error is in PX4's estimate,
 # as the descent stopped (a static ground then drags the vehicle: the pad drives on).
-# PX4 SIH lands 9 of 10 (its height estimate wanders by up to a metre: issue 18's open goal,
-# benchmarks/studies/ship_landing.py --px4), so one flight would fail the suite one run in ten: it flies
-# twice at most from a cold boot, and a flight that does not land must say so honestly: exit 10, a
-# landing aborted, the vehicle held or down. Two honest failures are an expected failure (xfail, shown
-# in the suite's summary), the open rate of issue 18; anything else fails.
+# PX4 SIH runs at 5 times real time here: at 10 on two loaded cores its own loops starve and the vehicle
+# swings about the pad by 0.5 m/s (it landed 5 of 6 there, 6 of 6 at 5; benchmarks/studies/ship_landing.py
+# --px4 measures the rate). It flies twice at most from a cold boot, one must land, and a flight that does
+# not land must say so honestly: exit 10, a landing aborted, the vehicle held or down.
+PX4_SPEEDUP = 5
+
+
 def fly_px4_pad(tmp_path, source: str, udp_port: int):
     target = ("--mission", str(MISSION_DIR / "pad.yaml")) if source == "mission" else (
         "--target", f"lps:127.0.0.1:{udp_port}", "--duration", "30")
@@ -49,11 +51,11 @@ def fly_px4_pad(tmp_path, source: str, udp_port: int):
     if source == "lps":  # the pad's point in the sender's clock from now on, 30 samples/s of it
         sender = subprocess.Popen([sys.executable, str(ROOT / "examples" / "lps_sender.py"),
                                    "--port", str(udp_port), "--mission", str(MISSION_DIR / "pad.yaml"),
-                                   "--speedup", str(SPEEDUP), "--rate", "30", "--duration", "2000"])
+                                   "--speedup", str(PX4_SPEEDUP), "--rate", "30", "--duration", "2000"])
     try:
-        return flown("px4", SPEEDUP, 2, lambda sitl: finish(gcs(
+        return flown("px4", PX4_SPEEDUP, 2, lambda sitl: finish(gcs(
             "--connect", sitl.connect, "--sysid", str(sitl.sysid), *target, "--end", "land-on-target",
-            "--speedup", str(SPEEDUP), log_dir=tmp_path), timeout_s=300))
+            "--speedup", str(PX4_SPEEDUP), log_dir=tmp_path), timeout_s=300))
     finally:
         if sender is not None:
             sender.kill()
@@ -75,10 +77,6 @@ def test_px4_lands_on_a_virtual_pad_moving_at_1_m_s_and_is_disarmed(tmp_path, so
         else:  # out of attempts: holding in the air
             assert summary["final_armed"] is True and "LOITER" in summary["final_mode"], summary["final_mode"]
         print(f"PX4 SIH flight {attempt} did not land ({summary['end_reason']}): exit 10, as it must")
-    if rc != 0:  # both failed, each honestly (asserted above): the landing rate is issue 18's open goal, and
-        # visible here as an expected failure, never a pass (on 2026-12-17 the mission pad did not land in 3 flights)
-        pytest.xfail(f"PX4 SIH did not land on the pad in two flights, each aborted honestly (exit 10): "
-                     f"{summary['end_reason']}")
     assert rc == 0, err
     assert summary["end_reason"] == "landed on the target" and landing["result"] == "landed", landing
     assert landing["disarmed"] and summary["final_armed"] is False

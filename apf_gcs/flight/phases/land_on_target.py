@@ -69,7 +69,9 @@ class LandOnTarget(Step):
         if pad is not None and self._stale(t_s):
             f.stats["landing_pad_stale"] += 1
             pad = None  # no landing on where the pad was: it is lost for the landing
-        g = self.landing.step(t_s, f.v.position_enu_m, f.v.velocity_enu_m_s,
+        # the gate judges the velocity the loops steer with (VelocityBlend's): PX4 SIH's reported velocity
+        # drifts from its own position's rate by up to 0.5 m/s, which alone read as a vehicle too fast for the pad
+        g = self.landing.step(t_s, f.v.position_enu_m, f.v.steer_velocity_enu_m_s,
                               pad.position_enu_m if pad is not None else None,
                               pad.velocity_enu_m_s if pad is not None else (0.0, 0.0, 0.0),
                               landed=f.v.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND)
