@@ -141,3 +141,10 @@ class ObstacleMarginEntered(ApfError):
     time of the flight or run: the job was not done safely, whatever else went right."""
 
     exit_code = 12
+
+
+class FormationBroken(EnvelopeError):
+    """A vehicle of a formation was lost (its link, a takeover, its own envelope): the others held their
+    slots about the stopped target, then ended with their end action (``action``)."""
+
+    exit_code = 13

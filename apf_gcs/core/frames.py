@@ -156,6 +156,18 @@ def geodetic_to_ned(lat_deg: float, lon_deg: float, alt_m: float,
     return (n, e, home_alt_m - alt_m)
 
 
+def local_origin(home_lat_deg: float, home_lon_deg: float, home_alt_m: float, home_local_ned_m: Vec3) -> Vec3:
+    """A vehicle's local frame's origin (lat_deg, lon_deg, alt_m MSL), from its home and home's local position."""
+    n, e, d = home_local_ned_m
+    return ned_to_geodetic((-n, -e, -d), home_lat_deg, home_lon_deg, home_alt_m)
+
+
+def origin_offset_enu_m(origin: Vec3, reference: Vec3) -> Vec3:
+    """Where one local frame's origin (lat_deg, lon_deg, alt_m) is in another's, as an ENU offset (m): a
+    point's position in the reference frame is its position in the other plus this."""
+    return ned_to_enu(geodetic_to_ned(*origin, *reference))
+
+
 # --- a positioning system's own axes (motion capture, UWB) -> ENU ----------------------------
 #
 # ``--pose-frame`` names them. Each row gives one ENU axis in the system's coordinates: east = row 0 . p,

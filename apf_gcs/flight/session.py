@@ -50,8 +50,9 @@ class Session:
 
     def __init__(self, link: L.Link, cfg: FlightConfig, target, trajectory_duration_s: float | None = None,
                  csv_path: Path | None = None, status_line: bool = True, quiet: bool = False, pose=None,
-                 pose_origin: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
+                 pose_origin: tuple[float, float, float] = (0.0, 0.0, 0.0), signals: bool = True) -> None:
         self.link, self.cfg, self.target = link, cfg, target
+        self.signals = signals  # Ctrl-C and SIGTERM end this flight (False: its caller handles them, a formation)
         self.flight = Flight(cfg, target, trajectory_duration_s, pose=pose)
         # the vehicle's own pose (--vehicle-pose), forwarded to the autopilot as each sample comes
         self.pose = (PoseForwarder(pose, link, self.flight, cfg.vehicle_sysid, cfg.speedup, pose_origin)
@@ -198,7 +199,8 @@ class Session:
     # --- the whole flight --------------------------------------------------------------
     async def run(self) -> Outcome:
         loop = asyncio.get_running_loop()
-        for sig in (signal.SIGINT, signal.SIGTERM):
+        signals = (signal.SIGINT, signal.SIGTERM) if self.signals else ()
+        for sig in signals:
             loop.add_signal_handler(sig, self.flight.request_stop)
         self.link.add_listener(self.on_message, self.on_batch_end)
         try:
@@ -212,7 +214,7 @@ class Session:
         except* ApfError as group:
             raise group.exceptions[0] from None
         finally:
-            for sig in (signal.SIGINT, signal.SIGTERM):
+            for sig in signals:
                 loop.remove_signal_handler(sig)
             if self.status_line:
                 print("\r\x1b[K" + self.status_text(), file=sys.stderr)

@@ -151,6 +151,7 @@ class SetpointStream:
         self._due_ms: float | None = None
         self.output: Output | None = None  # from tracking on
         self.law: TrackingLaw | None = None
+        self._field: ObstacleField | None = None  # the mission's obstacles (None: it has none)
         self.last_error_m = math.nan
         self.obstacles = Clearances()
         self.loop_hz = 0.0
@@ -177,6 +178,16 @@ class SetpointStream:
         self.output = output_for(self.cfg, profile, self.v.params)
         field = ObstacleField(self.cfg.obstacles, self.cfg.avoid_params) if self.cfg.obstacles else None
         self.law = TrackingLaw(self.cfg.law_name, self.cfg.law, self.cfg.preview, self.cfg.scales, fence, field)
+        self._field = field
+
+    def _with_others(self, others: tuple) -> None:
+        """A sample's moving obstacles (a formation's other vehicles) join the mission's for this period."""
+        assert self.law is not None
+        if not others and self.law.obstacles is self._field:
+            return
+        if self._field is None:
+            self._field = ObstacleField((), self.cfg.avoid_params)
+        self.law.set_obstacles(self._field.with_others(others) if others else self._field)
 
     # --- what goes out -----------------------------------------------------------------
     def hold(self, t_ms: int) -> None:
@@ -215,6 +226,7 @@ class SetpointStream:
         pos, yaw = v.position_enu_m, v.yaw_enu_rad
         assert pos is not None and yaw is not None
         t_s = t_ms / 1000.0
+        self._with_others(getattr(sample, "others", ()))
         out, outside = self.law(t_s, pos, v.steer_velocity_enu_m_s, yaw, sample.position_enu_m,
                                 sample.velocity_enu_m_s, (lambda dt: lookahead(t_s, dt)) if lookahead else None)
         if self.law.fence is not None:

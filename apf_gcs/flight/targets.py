@@ -47,6 +47,7 @@ class TargetSample:
     position_enu_m: Vec3
     velocity_enu_m_s: Vec3
     age_s: float = 0.0  # how far the newest measurement was carried forward (the feed's seconds; a mission: 0)
+    others: tuple = ()  # moving obstacles about it now (a formation's other vehicles, in this vehicle's frame)
 
 
 class MissionTarget:

@@ -35,9 +35,11 @@ def follow_target(msg) -> tuple[float, float, float, tuple[float, float, float] 
     return (msg.lat / 1e7, msg.lon / 1e7, float(msg.alt), tuple(msg.vel) if has_vel else None, msg.timestamp / 1000.0)
 
 
-def home_position(msg) -> tuple[float, float, float]:
-    """HOME_POSITION: (lat_deg, lon_deg, alt_m MSL)."""
-    return msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0
+def home_position(msg) -> tuple[float, float, float, tuple[float, float, float]]:
+    """HOME_POSITION: (lat_deg, lon_deg, alt_m MSL, its local NED position (x, y, z) m; a field that is not
+    a finite number is 0: the local frame's origin is then taken to be at home)."""
+    local = tuple(float(v) if math.isfinite(v) else 0.0 for v in (msg.x, msg.y, msg.z))
+    return msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0, local  # type: ignore[return-value]
 
 
 def decode(msg) -> tm.Event | None:

@@ -90,6 +90,7 @@ class HomePosition:
     lat_deg: float
     lon_deg: float
     alt_m: float  # MSL
+    local_ned_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # home in the vehicle's local frame (x, y, z)
 
 
 @dataclass(frozen=True, slots=True)

@@ -11,13 +11,20 @@ from pathlib import Path
 
 
 def start_bundled_sim(port: int, sysid: int, traj, speedup: float, sim_params: list[str], log_dir: Path,
-                      key: bytes | None = None):
-    """apf-sim sending to our port, its drone where the mission's drone starts, signing with ``key``."""
+                      key: bytes | None = None, home: tuple[float, float, float] | None = None,
+                      model: str | None = None):
+    """apf-sim sending to our port, its drone where the mission's drone starts, signing with ``key``;
+    ``home``: its own (lat, lon, alt MSL), the origin of its local frame (a formation's vehicles each have one);
+    ``model``: what flies (apf-sim's --model; default its AR Drone)."""
     start = traj.drone_start_m if traj else (0.0, 0.0, 0.0)
     cmd = [sys.executable, "-m", "apf_sim", "--mavlink", f"udpout:127.0.0.1:{port}", "--speedup", f"{speedup:g}",
            "--sysid", str(sysid), "--start-at", ",".join(f"{x:g}" for x in start),
            "--start-yaw", "90",  # facing east: ENU yaw 0, as the offline loop starts
            "--exit-with-parent"]
+    if home is not None:
+        cmd.append("--home=" + ",".join(f"{x:.9f}" for x in home))  # (a latitude may start with "-")
+    if model is not None:
+        cmd += ["--model", model]
     for item in sim_params:
         cmd += ["--param", item]
     log_dir.mkdir(parents=True, exist_ok=True)

@@ -151,6 +151,10 @@ def main(argv: list[str] | None = None) -> int:
 
         from .live import fly_command
 
+        if argv and argv[0] == "formation":
+            from .formation_live import formation_command
+
+            return asyncio.run(formation_command(argv[1:]))  # (the flights' asyncio.run: one or the other)
         return asyncio.run(fly_command(argv))  # the one asyncio.run of the project
     except ApfError as exc:
         print(f"apf-gcs: error: {exc}", file=sys.stderr)

@@ -38,7 +38,7 @@ def progress_summary(session: Session, name: str) -> dict[str, Any]:
             "link_stats": dict(session.link.stats), **station_stats(session.link),
             **({"pose_stats": dict(session.pose.feed.stats)} if session.pose is not None else {}),
             **({"obstacles": {"count": len(f.cfg.obstacles), **f.stream.obstacles.summary()}}
-               if f.cfg.obstacles else {})}
+               if f.cfg.obstacles or f.stream.obstacles.setpoints else {})}  # (a formation's: the others)
 
 
 def write_logs(session: Session, log_dir: Path, name: str, tracking_from_s: float) -> dict:

@@ -1,0 +1,275 @@
+"""A formation flown live: one target, N vehicles, each its own :class:`~apf_gcs.flight.machine.Flight`
+on its own link, all in one event loop (``tools/formation_live.py``). The hub is what they share.
+
+* **One world frame.** Each autopilot has its own local frame, about its own origin. The formation's
+  world frame is the mission's: about a given geodetic origin (``reference``: the bundled simulators'
+  common home), or else vehicle 1's local frame, as a single flight's mission is. Vehicle i's origin in
+  it comes from the geodetic origins (each from its HOME_POSITION, less home's local position:
+  ``frames.local_origin``), so a position p_i in vehicle i's frame is p_i + o_i in the world's; vehicle
+  i is given its slot's point p at p - o_i. Vehicles that share one positioning frame (an LPS) have o_i = 0.
+* **One clock.** The vehicles boot at different times, so the mission's time is the wall clock (times
+  the speed-up), its 0 the moment the last vehicle began tracking. Until then every tracking vehicle
+  flies to its slot about the target's start.
+* **Slots and separation** are ``core.formation``'s: the assignment, the heading frame, and every other
+  vehicle an obstacle to each (a moving sphere, its margin the minimum separation), handed to each
+  flight with its target sample (``TargetSample.others``), so its field and safety filter keep clear.
+* **A vehicle lost** (its flight ended before the formation's: a lost link, a takeover, its fence, its
+  watchdog) stops the target where it is: the others hold their slots, the lost one stays an obstacle
+  where it was last seen, and after ``hold_s`` of vehicle time the others end with their end action
+  (``FormationBroken``, exit 13). Nobody flies into the gap.
+
+Clock-free: every method takes the wall time it is asked at (``now``), as the machine does.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from dataclasses import dataclass, field
+
+from apf_gcs.core import frames
+from apf_gcs.core.formation import Formation, FormationParams, neighbours, slot_point
+from apf_gcs.core.frames import Vec3
+from apf_gcs.core.mission import Trajectory
+
+from .targets import TargetSample
+
+ZERO: Vec3 = (0.0, 0.0, 0.0)
+AIM_PERIOD_S = 0.02  # the slots are made again after this much mission time (s)
+COURSE_GRID_S = 0.01  # the known course's grid (s): it turns by 45 deg/s at most, 0.45 deg in one
+
+
+@dataclass
+class Member:
+    """One vehicle of the formation, as the hub sees it."""
+
+    index: int  # 0-based; vehicle index + 1 in what is said
+    flight: object | None = None  # its Flight, once its session exists
+    origin_enu_m: Vec3 | None = None  # its local origin in the world frame (vehicle 1's), once known
+    last_seen: tuple[Vec3, Vec3] | None = None  # (position, velocity) in the world frame, newest
+    lost: str | None = None  # why it left the formation
+
+    @property
+    def name(self) -> str:
+        return f"vehicle {self.index + 1}"
+
+
+@dataclass
+class SeparationLog:
+    """The nearest two vehicles over the formation's flight (world frame), and the time spent nearer
+    than the minimum separation (wall time times the speed-up: vehicle seconds)."""
+
+    min_separation_m: float = math.inf
+    inside_s: float = 0.0
+    _last: float | None = None
+    samples: int = 0
+
+    def add(self, t_s: float, distance_m: float, limit_m: float) -> None:
+        if self._last is not None and distance_m < limit_m and 0 < t_s - self._last <= 1.0:
+            self.inside_s += t_s - self._last
+        self._last = t_s
+        self.min_separation_m = min(self.min_separation_m, distance_m)
+        self.samples += 1
+
+
+@dataclass
+class FormationHub:
+    """What the N flights of one formation share: the target, the slots, the vehicles' world positions."""
+
+    traj: Trajectory
+    slots_m: list[Vec3]
+    params: FormationParams
+    speedup: float = 1.0
+    alt_offset_m: float = 0.0
+    shared_frame: bool = False  # one positioning frame for all (an LPS): no origins needed
+    hold_s: float = 10.0  # after a loss, the others hold their slots this long (vehicle s), then end
+    reference: Vec3 | None = None  # the world (mission) frame's geodetic origin; None: vehicle 1's origin
+    duration_s: float | None = None  # the formation's mission time (default the mission's duration)
+    members: list[Member] = field(default_factory=list)
+    stats: Counter = field(default_factory=Counter)
+
+    def __post_init__(self) -> None:
+        self.formation = Formation(self.slots_m, self.params)
+        self.members = [Member(i) for i in range(len(self.slots_m))]
+        self.t0_mono: float | None = None  # the mission's time 0, wall
+        self.frozen_s: float | None = None  # the mission time the target stopped at (a vehicle lost)
+        self.lost_at_mono: float | None = None
+        self.separation = SeparationLog()
+        self.ended_by_formation: set[int] = set()  # the vehicles the formation itself ended (not lost)
+        self.slot_errors_m: list[list[float]] = [[] for _ in self.members]  # while it runs, from start_delay_s
+        self._aims: tuple[float, list[tuple[Vec3, Vec3]]] | None = None  # (mission t, each vehicle's slot: world)
+        self._course = 0.0
+        self._courses: dict[int, float] = {}
+
+    # --- the clock ---------------------------------------------------------------------
+    def mission_time_s(self, now: float) -> float:
+        if self.t0_mono is None:
+            return 0.0
+        t = (now - self.t0_mono) * self.speedup
+        return min(t, self.frozen_s) if self.frozen_s is not None else t
+
+    @property
+    def running(self) -> bool:
+        return self.t0_mono is not None and self.frozen_s is None
+
+    def complete(self, now: float) -> bool:
+        """The mission's duration is flown (and nobody was lost)."""
+        duration = self.duration_s if self.duration_s is not None else self.traj.duration_s
+        return self.running and self.mission_time_s(now) >= duration
+
+    # --- the frames ----------------------------------------------------------------------
+    def _origin(self, m: Member) -> Vec3 | None:
+        """Member m's local origin in the world frame: known once its home (and vehicle 1's) is."""
+        if m.origin_enu_m is not None:
+            return m.origin_enu_m
+        if self.shared_frame:
+            m.origin_enu_m = ZERO
+            return ZERO
+        home = getattr(getattr(m.flight, "v", None), "home", None)
+        if home is None:
+            return None
+        origin = frames.local_origin(home.lat_deg, home.lon_deg, home.alt_m, home.local_ned_m)
+        if self.reference is None and m.index == 0:
+            self.reference = origin
+        if self.reference is None:
+            return None
+        m.origin_enu_m = frames.origin_offset_enu_m(origin, self.reference)
+        return m.origin_enu_m
+
+    def _world(self, m: Member) -> tuple[Vec3, Vec3] | None:
+        """Member m's position and velocity in the world frame, if known (else where it was last seen)."""
+        v = getattr(m.flight, "v", None)
+        o = self._origin(m)
+        if v is None or v.position_enu_m is None or o is None:  # (a lost link: where it was last seen)
+            return m.last_seen
+        p = v.position_enu_m
+        m.last_seen = ((p[0] + o[0], p[1] + o[1], p[2] + o[2]), v.steer_velocity_enu_m_s)
+        return m.last_seen
+
+    # --- the slots -----------------------------------------------------------------------
+    def _target(self, t_s: float) -> tuple[Vec3, Vec3]:
+        p, v = self.traj.at(t_s)
+        return (p[0], p[1], p[2] + self.alt_offset_m), (v if self.running else ZERO)
+
+    def course(self, t_s: float) -> float:
+        """The mission's course at t_s: the chord of its path over +-course_chord_s (as offline), held where
+        the target moves too little for a heading. On a COURSE_GRID_S grid of mission time: the preview law
+        asks for it at a few dozen times per setpoint, per vehicle."""
+        key = round(t_s / COURSE_GRID_S)
+        if (known := self._courses.get(key)) is not None:
+            return known
+        h, t = self.params.course_chord_s, key * COURSE_GRID_S
+        (ae, an, _), (be, bn, _) = self.traj.at(t - h)[0], self.traj.at(t + h)[0]
+        if math.hypot(be - ae, bn - an) >= 2 * h * self.params.heading_min_speed_m_s:
+            self._course = math.atan2(bn - an, be - ae)
+        if len(self._courses) > 100_000:  # bounded: a long flight forgets its past
+            self._courses.clear()
+        self._courses[key] = self._course
+        return self._course
+
+    def aims(self, now: float) -> list[tuple[Vec3, Vec3]] | None:
+        """Every vehicle's slot (point, velocity: world) now; None until every vehicle's position is known.
+        Made once per AIM_PERIOD_S of mission time (the N flights ask in turn, each at its own moment)."""
+        t = self.mission_time_s(now)
+        if self._aims is not None and self.running and 0 <= t - self._aims[0] < AIM_PERIOD_S:
+            return self._aims[1]
+        states = [self._world(m) for m in self.members]
+        if any(s is None for s in states):
+            return None
+        target, vel = self._target(t)
+        positions = [s[0] for s in states]  # type: ignore[index]
+        aims = self.formation.update(t, target, vel, positions, self.course(t))
+        if not self.running:  # the target waits at its start, or where it stopped: the slots are still
+            aims = [(p, ZERO) for p, _ in aims]
+        nearest = min((math.dist(a, b) for i, a in enumerate(positions) for b in positions[i + 1:]), default=math.inf)
+        self.separation.add(now * self.speedup, nearest, self.params.min_separation_m)
+        if self.running and t >= self.traj.start_delay_s:
+            for errs, p, (aim, _) in zip(self.slot_errors_m, positions, aims, strict=True):
+                errs.append(math.dist(p, aim))
+        self._aims = (t, aims)
+        return aims
+
+    def sample(self, i: int, now: float) -> TargetSample | None:
+        """Vehicle i's target now, in its own frame, with the other vehicles as its moving obstacles."""
+        m = self.members[i]
+        aims, o = self.aims(now), self._origin(m)
+        if aims is None or o is None:
+            self.stats["waiting_for_positions"] += 1
+            return self._hold_here(m)
+        p, v = aims[i]
+        states = [self._world(x) for x in self.members]
+        local = [None if s is None else ((s[0][0] - o[0], s[0][1] - o[1], s[0][2] - o[2]), s[1]) for s in states]
+        return TargetSample((p[0] - o[0], p[1] - o[1], p[2] - o[2]), v, others=neighbours(i, local, self.params))
+
+    def _hold_here(self, m: Member) -> TargetSample | None:
+        """Before every position is known: the vehicle holds where it is (no slot yet to fly to)."""
+        v = getattr(m.flight, "v", None)
+        if v is None or v.position_enu_m is None:
+            return None
+        return TargetSample(v.position_enu_m, ZERO)
+
+    def lookahead(self, i: int, now: float, dt_s: float) -> tuple[Vec3, Vec3]:
+        """Vehicle i's slot dt_s ahead (the preview law's): on the known path while the target moves,
+        where it is while it waits."""
+        o = self._origin(self.members[i]) or ZERO
+        t = self.mission_time_s(now) + (dt_s if self.running else 0.0)
+        target, vel = self._target(t)
+        k = self.formation.assignment[i] if self.formation.assignment is not None else i
+        p = slot_point(target, self.course(t), self.slots_m[k], self.params.frame)
+        return (p[0] - o[0], p[1] - o[1], p[2] - o[2]), vel
+
+    # --- the formation's life ------------------------------------------------------------
+    def watch(self, now: float, tracking: list[bool], ended: list[str | None]) -> None:
+        """Each vehicle's state: tracking (its track began), ended (why its flight ended, or None).
+        Starts the clock once all track; a vehicle that ended before the formation stops the target."""
+        for m, why in zip(self.members, ended, strict=True):
+            if why is not None and m.lost is None and not self.complete(now):
+                m.lost = why
+                self.stats["vehicles_lost"] += 1
+                if self.frozen_s is None:
+                    self.frozen_s, self.lost_at_mono = self.mission_time_s(now), now
+        if self.t0_mono is None and self.frozen_s is None and all(tracking):
+            if all(self._origin(m) is not None for m in self.members):
+                self.t0_mono = now
+
+    def held_long_enough(self, now: float) -> bool:
+        """A vehicle was lost and the others have held their slots for ``hold_s``."""
+        return self.lost_at_mono is not None and (now - self.lost_at_mono) * self.speedup >= self.hold_s
+
+    @property
+    def lost(self) -> list[Member]:
+        return [m for m in self.members if m.lost is not None]
+
+    def summary(self) -> dict:
+        """The formation's figures: each vehicle's slot RMS (world frame, while the target moved, from the
+        mission's start_delay_s), the nearest two vehicles, the time nearer than the minimum separation."""
+        rms = [math.sqrt(sum(e * e for e in errs) / len(errs)) if errs else None for errs in self.slot_errors_m]
+        return {"slot_rms_m": rms, "slot_max_m": [max(errs) if errs else None for errs in self.slot_errors_m],
+                "min_separation_m": self.separation.min_separation_m,
+                "inside_separation_s": round(self.separation.inside_s, 3),
+                "min_separation_limit_m": self.params.min_separation_m,
+                "reassignments": self.formation.reassignments,
+                "lost": [{"vehicle": m.index + 1, "why": m.lost} for m in self.lost],
+                "origins_enu_m": [m.origin_enu_m for m in self.members],
+                "formation_stats": dict(self.stats)}
+
+
+class SlotTarget:
+    """Vehicle i's target source: its slot of the hub's formation (a flight's ``TargetSource``)."""
+
+    name = "formation"
+
+    def __init__(self, hub: FormationHub, index: int) -> None:
+        self.hub, self.index = hub, index
+        self.stats: Counter[str] = Counter()
+        self._now = 0.0  # the wall time of the last sample: the look-ahead that follows it is from then
+
+    def sample(self, vehicle_time_s: float, now_mono_s: float) -> TargetSample | None:
+        self._now = now_mono_s
+        return self.hub.sample(self.index, now_mono_s)
+
+    def lookahead(self, vehicle_time_s: float, dt_s: float) -> tuple[Vec3, Vec3]:
+        return self.hub.lookahead(self.index, self._now, dt_s)
+
+    async def run(self) -> None:  # nothing to receive: the hub is fed by the flights
+        return None

@@ -1,0 +1,92 @@
+"""``apf-gcs formation`` against three bundled apf-sims, one link each, each booted under its slot with its
+own home (its own local frame, as three vehicles are): the hub must put them in one frame to keep them
+apart. Speed-up 5: one apf-gcs process flies all three (at 10 on two loaded cores its setpoints came late)."""
+
+import csv
+import json
+import os
+import signal
+import time
+
+import pytest
+
+from apf_gcs.testing.procs import MISSION_DIR, gcs
+
+pytestmark = pytest.mark.integration
+MISSION = str(MISSION_DIR / "figure_eight_three.yaml")  # abreast, 2 m apart, the outer two cross at the turns
+SPEEDUP = "5"
+
+
+def read(path):
+    return json.loads(path.read_text())
+
+
+def test_three_vehicles_fly_the_figure_eight_in_their_slots_and_never_nearer_than_the_minimum(tmp_path):
+    proc = gcs("formation", MISSION, "--speedup", SPEEDUP, "--duration", "45", log_dir=tmp_path)
+    out, err = proc.communicate(timeout=240)
+    s = json.loads(out.strip().splitlines()[-1])
+    assert proc.returncode == 0 and s["exit_code"] == 0 and s["end_reason"] == "formation complete", err
+    assert s["vehicles"] == 3 and [v["exit_code"] for v in s["per_vehicle"]] == [0, 0, 0], s["per_vehicle"]
+    assert s["min_separation_m"] >= 1.0 and s["inside_separation_s"] == 0.0, s
+    assert all(r is not None and r <= 0.4 for r in s["slot_rms_m"]), s["slot_rms_m"]
+    # each sim's home is under its slot (2 m apart, north at heading east): the hub found their origins
+    o = s["origins_enu_m"]
+    assert [round(x[1] - o[0][1], 1) for x in o] == [0.0, 2.0, 4.0] and all(abs(x[0] - o[0][0]) < 0.01 for x in o), o
+    assert s["lost"] == [] and read(tmp_path / "summary.json") == s
+    for k in (1, 2, 3):
+        v = read(tmp_path / f"vehicle-{k}" / "summary.json")
+        assert v["end_reason"] == "formation complete" and v["final_armed"] is True, v["end_reason"]
+        assert v["obstacles"]["min_clearance_m"] >= 0.0 and v["obstacles"]["inside_margin_s"] == 0.0
+        assert (tmp_path / f"vehicle-{k}" / "flight.tlog").stat().st_size > 10_000
+
+
+def sim_pid(log_dir):
+    """The bundled apf-sim whose log is in ``log_dir`` (its signing key lies there)."""
+    key = str(log_dir / "bundled-sim.key")
+    for pid in os.listdir("/proc"):
+        if pid.isdigit():
+            try:
+                cmd = open(f"/proc/{pid}/cmdline", "rb").read().split(b"\0")
+            except OSError:
+                continue
+            if b"apf_sim" in cmd and key.encode() in cmd:
+                return int(pid)
+    return None
+
+
+def tracking_s(csv_path):
+    """The newest mission time of a flight's streamed CSV (0 before it tracks)."""
+    try:
+        rows = list(csv.reader(csv_path.open()))
+    except OSError:
+        return 0.0
+    return float(rows[-1][0]) if len(rows) > 1 else 0.0
+
+
+def test_a_vehicle_lost_in_flight_makes_the_others_hold_their_slots_then_end_exit_13(tmp_path):
+    proc = gcs("formation", MISSION, "--speedup", SPEEDUP, "--duration", "120", "--end", "hold", log_dir=tmp_path)
+    deadline = time.monotonic() + 120
+    while tracking_s(tmp_path / "vehicle-1" / "figure_eight_three.csv") < 28.0:  # the target is moving
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()[1]
+        time.sleep(0.1)
+    pid = sim_pid(tmp_path / "vehicle-2")
+    assert pid is not None
+    os.kill(pid, signal.SIGKILL)  # vehicle 2 is gone
+    out, err = proc.communicate(timeout=120)
+    s = json.loads(out.strip().splitlines()[-1])
+    assert proc.returncode == 13 and s["exit_code"] == 13, err
+    assert [x["vehicle"] for x in s["lost"]] == [2], s["lost"]
+    assert s["lost"][0]["why"].startswith("link lost (the bundled apf-sim exited"), s["lost"]
+    assert s["end_reason"].startswith("formation broken: vehicle 2") and s["inside_separation_s"] == 0.0, s
+    for k in (1, 3):  # held their slots about the stopped target, then ended with their end action (hold)
+        v = read(tmp_path / f"vehicle-{k}" / "summary.json")
+        assert v["exit_code"] == 13 and v["end_reason"].startswith("formation broken: vehicle 2"), v["end_reason"]
+        assert v["final_armed"] is True and v["final_mode"] == "BRAKE", (v["final_mode"], v["final_armed"])
+        rows = [{k: float(x) for k, x in r.items()} for r in
+                csv.DictReader((tmp_path / f"vehicle-{k}" / "figure_eight_three.csv").open())]
+        moving = [r["t_s"] for r in rows if r["t_s"] >= 20.0 and abs(r["target_ve_m_s"]) + abs(r["target_vn_m_s"]) > 0]
+        stopped_t = moving[-1]  # the slot's last motion: the loss stopped the target
+        held = [r for r in rows if r["t_s"] > stopped_t + 2.0]  # then still, the vehicle in its slot
+        assert held[-1]["t_s"] - stopped_t >= 9.0, (stopped_t, held[-1]["t_s"])  # for about the 10 s hold
+        assert max(r["error_m"] for r in held) < 0.3 and len({(r["target_e_m"], r["target_n_m"]) for r in held}) == 1
+    assert read(tmp_path / "vehicle-2" / "summary.json")["exit_code"] == 3
