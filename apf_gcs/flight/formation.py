@@ -6,7 +6,8 @@ on its own link, all in one event loop (``tools/formation_live.py``). The hub is
   common home), or else vehicle 1's local frame, as a single flight's mission is. Vehicle i's origin in
   it comes from the geodetic origins (each from its HOME_POSITION, less home's local position:
   ``frames.local_origin``), so a position p_i in vehicle i's frame is p_i + o_i in the world's; vehicle
-  i is given its slot's point p at p - o_i. Vehicles that share one positioning frame (an LPS) have o_i = 0.
+  i is given its slot's point p at p - o_i. Horizontally only: a mission's heights are each vehicle's
+  own, above its own origin, as in a single flight (two GPS altitudes disagree by a metre: PX4 SIH's did).
 * **One clock.** The vehicles boot at different times, so the mission's time is the wall clock (times
   the speed-up), its 0 the moment the last vehicle began tracking. Until then every tracking vehicle
   flies to its slot about the target's start.
@@ -81,7 +82,6 @@ class FormationHub:
     params: FormationParams
     speedup: float = 1.0
     alt_offset_m: float = 0.0
-    shared_frame: bool = False  # one positioning frame for all (an LPS): no origins needed
     hold_s: float = 10.0  # after a loss, the others hold their slots this long (vehicle s), then end
     reference: Vec3 | None = None  # the world (mission) frame's geodetic origin; None: vehicle 1's origin
     duration_s: float | None = None  # the formation's mission time (default the mission's duration)
@@ -122,9 +122,6 @@ class FormationHub:
         """Member m's local origin in the world frame: known once its home (and vehicle 1's) is."""
         if m.origin_enu_m is not None:
             return m.origin_enu_m
-        if self.shared_frame:
-            m.origin_enu_m = ZERO
-            return ZERO
         home = getattr(getattr(m.flight, "v", None), "home", None)
         if home is None:
             return None
@@ -133,7 +130,8 @@ class FormationHub:
             self.reference = origin
         if self.reference is None:
             return None
-        m.origin_enu_m = frames.origin_offset_enu_m(origin, self.reference)
+        e, n, _ = frames.origin_offset_enu_m(origin, self.reference)
+        m.origin_enu_m = (e, n, 0.0)  # heights: each vehicle's own, above its own origin (as a single flight's)
         return m.origin_enu_m
 
     def _world(self, m: Member) -> tuple[Vec3, Vec3] | None:

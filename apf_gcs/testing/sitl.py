@@ -86,12 +86,15 @@ class Sitl:
 
 
 @contextlib.contextmanager
-def start(kind: str, speedup: int, instance: int, observer: bool = False, params: dict[str, float] | None = None):
+def start(kind: str, speedup: int, instance: int, observer: bool = False, params: dict[str, float] | None = None,
+          home: tuple[float, float, float] | None = None, sysid: int | None = None):
     """Start a SITL. ArduPilot does not run until a client connects to SERIAL0:
     apf-gcs does (``connect``), or with ``observer`` the test does, and apf-gcs
     takes SERIAL1. PX4's offboard link is apf-gcs's; its GCS link (UDP 14550)
     is the observer's. ``params``: set at boot (ArduPilot: a second defaults file
-    beside copter.parm; PX4: its PX4_PARAM_<NAME> environment variables)."""
+    beside copter.parm; PX4: its PX4_PARAM_<NAME> environment variables); ``home``:
+    where it boots, (lat, lon, alt MSL) (ArduPilot: --home; PX4: PX4_HOME_LAT/LON/ALT); ``sysid``: ArduPilot's
+    MAVLink system id (--sysid: MAV_SYSID, SYSID_THISMAV before 4.7; PX4's is its instance + 1)."""
     logdir = Path(tempfile.mkdtemp(prefix=f"apf-{kind}-"))
     log = logdir / "sitl.log"
     out = log.open("w")
@@ -106,6 +109,10 @@ def start(kind: str, speedup: int, instance: int, observer: bool = False, params
             defaults = logdir / "extra.parm"
             defaults.write_text("".join(f"{name} {value:g}\n" for name, value in params.items()))
             extra = ["--defaults", f"{binary.parent / 'copter.parm'},{defaults}"]  # the last --defaults wins
+        if home is not None:  # (the last --home wins; heading 353 deg, as start.sh's)
+            extra += ["--home", ",".join(f"{x:.9f}" for x in home) + ",353"]
+        if sysid is not None:
+            extra += ["--sysid", str(sysid)]
         cmd = [str(script), str(speedup), str(instance), *extra] if script.exists() else [
             str(binary), "--model", "+", "--speedup", str(speedup), "-I", str(instance), "-w",
             "--home", "-35.363261,149.165230,584,353", *extra]
@@ -118,9 +125,11 @@ def start(kind: str, speedup: int, instance: int, observer: bool = False, params
         cmd = [str(px4_start()), str(speedup), str(instance)]
         connect, obs = f"udpin:127.0.0.1:{14540 + instance}", "udpin:127.0.0.1:14550"
         env.update({f"PX4_PARAM_{name}": f"{value:g}" for name, value in (params or {}).items()})
+        if home is not None:
+            env.update(PX4_HOME_LAT=f"{home[0]:.9f}", PX4_HOME_LON=f"{home[1]:.9f}", PX4_HOME_ALT=f"{home[2]:.3f}")
     proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, cwd=logdir,
                             start_new_session=True, env=env)
-    sitl = Sitl(kind, proc, connect, obs, log, 1 if kind == "ardupilot" else instance + 1, speedup)
+    sitl = Sitl(kind, proc, connect, obs, log, (sysid or 1) if kind == "ardupilot" else instance + 1, speedup)
     try:
         if kind == "ardupilot":
             wait_listening(5760 + 10 * instance, proc)
@@ -216,11 +225,11 @@ class Observer:
         """The newest HEARTBEAT's armed flag."""
         return bool(self.last["HEARTBEAT"].base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
 
-    def request(self, name: str, hz: float) -> None:
-        """Ask for a message on this link (ArduPilot keeps rates per link)."""
+    def request(self, name: str, hz: float, sysid: int | None = None) -> None:
+        """Ask for a message on this link (ArduPilot keeps rates per link), of this system (default its own)."""
         msgid = getattr(mavutil.mavlink, f"MAVLINK_MSG_ID_{name}")
-        self.conn.mav.command_long_send(self.sysid, 1, mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msgid,
-                                        1e6 / hz, 0, 0, 0, 0, 0)
+        self.conn.mav.command_long_send(sysid or self.sysid, 1, mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                                        msgid, 1e6 / hz, 0, 0, 0, 0, 0)
 
     def set_param(self, name: str, value: float) -> None:
         self.conn.mav.param_set_send(self.sysid, 1, name.encode(), value, mavutil.mavlink.MAV_PARAM_TYPE_REAL32)

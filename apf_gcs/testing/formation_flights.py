@@ -1,0 +1,116 @@
+"""A formation against real autopilots: N cold-booted SITLs of one kind, each at its own home (its own
+local frame) and system id, flown by one ``apf-gcs formation``. For the SITL tier and
+``benchmarks/studies/formation.py``.
+
+The homes: vehicle 1 at the autopilot's usual home (the mission frame's origin is vehicle 1's own), vehicle
+k where slot k is from slot 1 as the mission starts, so every vehicle has the same short way to its slot
+and nobody's crosses another's."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from apf_gcs.core import frames
+from apf_gcs.core.formation import slot_point
+from apf_gcs.core.mission import load_mission
+
+from apf_gcs.mavlink.dialect import mavutil
+
+from .mocap import truth_of
+from .sitl import TRUTH_MESSAGE, Observer, start
+
+HOMES = {"ardupilot": (-35.363261, 149.165230, 584.0), "px4": (47.3977432, 8.5455942, 489.4)}
+
+
+def homes(kind: str, mission: Path) -> list[tuple[float, float, float]]:
+    traj = load_mission(mission)
+    assert traj.formation is not None
+    slots, params = traj.formation
+    (lat, lon, alt), target = HOMES[kind], traj.at(0.0)[0]
+    first = slot_point(target, 0.0, tuple(slots[0]), params.frame)
+    out = []
+    for s in slots:
+        e, n, _ = slot_point(target, 0.0, tuple(s), params.frame)
+        out.append(frames.ned_to_geodetic((n - first[1], e - first[0], 0.0), lat, lon, alt))
+    return out
+
+
+@dataclass
+class FormationFlight:
+    rc: int = -1
+    summary: dict = field(default_factory=dict)
+    err: str = ""
+    truth_min_separation_m: float = math.inf  # the simulators' own positions: the nearest two, airborne
+    truth_samples: int = 0
+
+
+def fly_formation(kind: str, mission: Path, instances: list[int], speedup: int, log_dir: Path,
+                  *args: str, timeout_s: float = 600.0) -> FormationFlight:
+    """One formation flight on fresh SITLs, the simulators' truth followed throughout (ArduPilot: an
+    observer on each SERIAL0, apf-gcs on SERIAL1; PX4: one observer on the GCS port all instances send to)."""
+    spots = homes(kind, mission)
+    if len(spots) != len(instances):
+        raise ValueError(f"{mission} has {len(spots)} slots, {len(instances)} instances given")
+    out, msg = FormationFlight(), TRUTH_MESSAGE[kind]
+    with contextlib.ExitStack() as stack:
+        sitls = []
+        for k, (inst, home) in enumerate(zip(instances, spots, strict=True)):
+            sysid = k + 1 if kind == "ardupilot" else None  # (PX4's: its instance + 1)
+            sitls.append(stack.enter_context(start(kind, speedup, inst, observer=True, home=home, sysid=sysid)))
+        ids = [s.sysid for s in sitls]
+        if kind == "ardupilot":
+            observers = [Observer(s.observer_url, sysid=s.sysid) for s in sitls]
+        else:
+            observers = [Observer(sitls[0].observer_url, sysid=ids[0], also=tuple(ids[1:]))]
+        for o in observers:
+            stack.callback(o.close)
+
+        def newest(k: int):
+            o = observers[k] if kind == "ardupilot" else observers[0]
+            return (o.last if o.sysid == ids[k] else o.others[ids[k]]).get(msg)
+
+        def airborne(k: int) -> bool:
+            o = observers[k] if kind == "ardupilot" else observers[0]
+            hb = (o.last if o.sysid == ids[k] else o.others[ids[k]]).get("HEARTBEAT")
+            return hb is not None and bool(hb.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+
+        connects = [x for s in sitls for x in ("--connect", s.connect)]
+        cmd = [sys.executable, "-m", "apf_gcs", "formation", str(mission), *connects,
+               "--sysids", ",".join(str(i) for i in ids), "--speedup", str(speedup),
+               "--log-dir", str(log_dir), "--quiet", "--json", *args]
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        requested = time.monotonic() - 10.0
+        deadline = time.monotonic() + timeout_s
+        while proc.poll() is None:
+            if time.monotonic() > deadline:
+                proc.kill()
+                break
+            if time.monotonic() - requested > 5.0:  # (again: a SITL that booted late did not hear the first)
+                requested = time.monotonic()
+                for k, i in enumerate(ids):
+                    (observers[k] if kind == "ardupilot" else observers[0]).request(msg, 20, sysid=i)
+            truth = [newest(k) for k in range(len(ids))]
+            if all(t is not None for t in truth) and all(airborne(k) for k in range(len(ids))):
+                p = [truth_of(kind, t)[:2] for t in truth]
+                near = min(math.hypot(*frames.geodetic_to_ned(a[0], a[1], 0.0, b[0], b[1], 0.0)[:2])
+                           for i, a in enumerate(p) for b in p[i + 1:])
+                out.truth_min_separation_m = min(out.truth_min_separation_m, near)
+                out.truth_samples += 1
+            time.sleep(0.02)
+        stdout, out.err = proc.communicate(timeout=30)
+    lines = stdout.strip().splitlines()
+    out.rc, out.summary = proc.returncode, (json.loads(lines[-1]) if lines else {})
+    return out
+
+
+def spread_m(summary: dict) -> float:
+    """How far apart the vehicles' origins were (their local frames), m: the frames the hub aligned."""
+    o = summary.get("origins_enu_m") or []
+    return max((math.dist(a, b) for a in o for b in o if a and b), default=0.0)

@@ -1,0 +1,31 @@
+"""Formations against the real autopilots, from a cold boot: each SITL its own instance, system id and
+home (so its own local frame: apf-gcs aligns them from their HOME_POSITIONs), one ``apf-gcs formation``
+flying them all. Judged by the formation's summary (its world frame) and by the simulators' own truth:
+the nearest two vehicles, airborne. The whole 200 s missions: benchmarks/studies/formation.py."""
+
+import pytest
+
+from apf_gcs.testing.formation_flights import fly_formation, spread_m
+from apf_gcs.testing.procs import MISSION_DIR, SITL_ALT_OFFSET_M
+
+pytestmark = [pytest.mark.sitl, pytest.mark.integration]
+# PX4 at 2: two SIH instances and apf-gcs on two cores (at 5 PX4 missed its deadlines and failed safe)
+SPEEDUP = {"ardupilot": 5, "px4": 2}
+INSTANCES = {"ardupilot": [11, 12, 13], "px4": [3, 4]}  # PX4's systems 4 and 5
+MISSIONS = {"ardupilot": "figure_eight_three", "px4": "figure_eight_two"}
+
+
+@pytest.mark.parametrize("kind", ["ardupilot", "px4"])
+def test_a_formation_flies_the_figure_eight_keeping_every_vehicle_apart_in_the_truth(tmp_path, kind, need_sitl):
+    need_sitl(kind)
+    f = fly_formation(kind, MISSION_DIR / f"{MISSIONS[kind]}.yaml", INSTANCES[kind], SPEEDUP[kind], tmp_path,
+                      "--duration", "70", "--alt-offset", str(SITL_ALT_OFFSET_M[kind]))
+    s = f.summary
+    assert f.rc == 0 and s["end_reason"] == "formation complete", f.err
+    n = len(INSTANCES[kind])
+    assert [v["exit_code"] for v in s["per_vehicle"]] == [0] * n and s["lost"] == [], s["per_vehicle"]
+    assert spread_m(s) > 2.5, s["origins_enu_m"]  # (its frames were apart: 4 m and 3 m)
+    assert s["min_separation_m"] >= 1.0 and s["inside_separation_s"] == 0.0, s
+    assert f.truth_samples > 100 and f.truth_min_separation_m >= 0.8, (f.truth_samples, f.truth_min_separation_m)
+    if kind == "ardupilot":  # the issue's goal is 0.15 m on the whole mission (the study); a busy machine flies worse
+        assert all(r is not None and r <= 0.25 for r in s["slot_rms_m"]), s["slot_rms_m"]

@@ -1,0 +1,125 @@
+"""The live formation's hub (flight/formation.py) with stand-in flights, and the formation command's
+bad input: one world frame from the vehicles' homes, one clock started once every vehicle tracks, each
+vehicle's slot in its own frame with the others as its obstacles, and the target stopped for a loss."""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import pytest
+
+from apf_gcs.core import frames
+from apf_gcs.core.formation import FormationParams
+from apf_gcs.core.mission import compile_mission
+from apf_gcs.flight.formation import FormationHub, SlotTarget
+from apf_gcs.mavlink.telemetry import HomePosition
+from apf_gcs.tools.cli import main
+
+HOME = (-35.363261, 149.165230, 584.0)
+
+
+def test_a_local_frame_origin_and_its_offset_on_an_asymmetric_case():
+    # home 3 m east and 7 m south of the reference, and itself at local (n 1, e -2, d 0.5) of its own frame:
+    # that frame's origin is 1 m south, 2 m east of home and 0.5 m above it
+    lat, lon, alt = frames.ned_to_geodetic((-7.0, 3.0, 0.0), *HOME)
+    origin = frames.local_origin(lat, lon, alt, (1.0, -2.0, 0.5))
+    assert frames.origin_offset_enu_m(origin, HOME) == pytest.approx((5.0, -8.0, 0.5), abs=1e-5)
+    assert frames.origin_offset_enu_m(HOME, origin) == pytest.approx((-5.0, 8.0, -0.5), abs=1e-5)
+
+
+def vehicle(position_enu_m, home_ne_m=(0.0, 0.0)):
+    """A stand-in flight: its position in its own frame, its home (= its origin) so far from HOME."""
+    lat, lon, alt = frames.ned_to_geodetic((home_ne_m[0], home_ne_m[1], 0.0), *HOME)
+    return SimpleNamespace(v=SimpleNamespace(position_enu_m=position_enu_m, steer_velocity_enu_m_s=(0.0, 0.0, 0.0),
+                                             home=HomePosition(lat, lon, alt)))
+
+
+def hub(speedup=1.0, hold_s=10.0):
+    traj = compile_mission({"start_m": [0, 0, 1.5], "start_delay_s": 0, "duration_s": 60, "speed_m_s": 1.0,
+                            "path": [{"line": {"to_m": [60, 0]}}]})
+    h = FormationHub(traj, [(0.0, 0.0, 0.0), (0.0, 3.0, 0.0)], FormationParams(min_separation_m=1.0, frame="enu"),
+                     speedup, hold_s=hold_s, reference=HOME)
+    # vehicle 1 booted at the reference, vehicle 2 with its home 4 m north and 1 m east of it: each is on
+    # the ground at its own origin
+    h.members[0].flight, h.members[1].flight = vehicle((0.0, 0.0, 0.0)), vehicle((0.0, 0.0, 0.0), (4.0, 1.0))
+    return h
+
+
+def test_each_vehicle_gets_its_slot_in_its_own_frame_with_the_other_as_its_obstacle():
+    h = hub()
+    assert [m.origin_enu_m for m in h.members] == [None, None]
+    s2 = h.sample(1, now=100.0)
+    assert h.members[1].origin_enu_m == pytest.approx((1.0, 4.0, 0.0), abs=1e-6)
+    # its slot (0, 3) in the world is (-1, -1) in its own frame; the target waits (no clock yet)
+    assert s2.position_enu_m == pytest.approx((-1.0, -1.0, 1.5), abs=1e-6) and s2.velocity_enu_m_s == (0, 0, 0)
+    (other,) = s2.others  # vehicle 1, at the world's origin: (-1, -4) in vehicle 2's frame
+    assert other.name == "vehicle 1" and other.center_m == pytest.approx((-1.0, -4.0, 0.0), abs=1e-6)
+    assert other.margin_m == 1.0
+    assert h.sample(0, now=100.0).position_enu_m == pytest.approx((0.0, 0.0, 1.5))
+    assert h.mission_time_s(100.0) == 0.0
+
+
+def test_the_clock_starts_once_every_vehicle_tracks_and_runs_at_the_speed_up():
+    h = hub(speedup=4.0)
+    h.watch(10.0, [True, False], [None, None])
+    assert h.t0_mono is None and not h.running
+    h.watch(11.0, [True, True], [None, None])
+    assert h.running and h.mission_time_s(13.0) == pytest.approx(8.0)
+    target = SlotTarget(h, 0)
+    s = target.sample(0.0, 13.0)  # 8 s of mission along the line at 1 m/s
+    assert s.position_enu_m == pytest.approx((8.0, 0.0, 1.5)) and s.velocity_enu_m_s == pytest.approx((1.0, 0, 0))
+    assert target.lookahead(0.0, 2.0)[0] == pytest.approx((10.0, 0.0, 1.5))
+    assert not h.complete(20.0) and h.complete(26.0)  # 60 s of mission at 4x: 15 s of wall after 11
+
+
+def test_a_lost_vehicle_stops_the_target_and_the_others_hold_for_hold_s():
+    h = hub(speedup=2.0, hold_s=10.0)
+    h.watch(0.0, [True, True], [None, None])
+    before = h.sample(0, now=3.0).position_enu_m  # 6 s of mission
+    h.watch(3.0, [True, True], [None, "link lost"])
+    assert [m.lost for m in h.members] == [None, "link lost"] and not h.running
+    later = h.sample(0, now=50.0)
+    assert later.position_enu_m == pytest.approx(before) and later.velocity_enu_m_s == (0.0, 0.0, 0.0)
+    assert later.others[0].name == "vehicle 2"  # where it was last seen: still kept clear of
+    assert not h.held_long_enough(7.9) and h.held_long_enough(8.0)  # 10 s of the vehicles' at 2x
+    assert not h.complete(1000.0)
+    assert h.summary()["lost"] == [{"vehicle": 2, "why": "link lost"}]
+
+
+def test_the_separation_log_counts_the_time_two_vehicles_were_nearer_than_the_minimum():
+    h = hub()
+    h.watch(0.0, [True, True], [None, None])
+    h.members[1].flight.v.position_enu_m = (-1.0, -3.5, 0.0)  # 0.5 m from vehicle 1, in the world
+    for k in range(11):
+        h.aims(0.1 * k)
+    s = h.summary()
+    assert s["min_separation_m"] == pytest.approx(0.5, abs=1e-6) and s["inside_separation_s"] == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize(("args", "says"), [
+    ([], "a mission file"),
+    (["circle"], "no formation: block"),
+    (["figure_eight_three", "--connect", "udpin:127.0.0.1:14550"], "3 slots and 1 --connect"),
+    (["figure_eight_three", "--sysids", "1,2,x"], "--sysids: a comma-separated list"),
+    (["figure_eight_three", "--sysids", "1,2,300"], "system ids are 1..255"),
+    (["figure_eight_three", "--sysids", "1,2"], "2 system ids for 3 vehicles"),
+    (["figure_eight_three", "--formation-hold", "nan"], "--formation-hold: seconds >= 0"),
+    (["figure_eight_three", "--end", "land-on-target"], "no pad to land on"),
+    (["figure_eight_three", "--connect"], "--connect needs a value"),
+])
+def test_bad_formation_input_is_a_one_line_error(capsys, args, says):
+    assert main(["formation", *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("apf-gcs: error: ") and says in err[0], err
+
+
+def test_home_position_decodes_home_in_the_local_frame_and_a_nan_is_zero():
+    from apf_gcs.mavlink.decode import decode
+    from apf_gcs.mavlink.dialect import mavlink
+
+    msg = mavlink.MAVLink_home_position_message(-353632610, 1491652300, 584000, 1.5, -2.0, math.nan,
+                                                [1, 0, 0, 0], 0, 0, 0, 0)
+    ev = decode(msg)
+    assert isinstance(ev, HomePosition) and ev.local_ned_m == (1.5, -2.0, 0.0)
+    assert (ev.lat_deg, ev.lon_deg, ev.alt_m) == pytest.approx((-35.363261, 149.16523, 584.0))
