@@ -141,16 +141,21 @@ class Formation:
         return [slot_point(target_enu_m, h or 0.0, s, self.params.frame) for s in self.slots_m]
 
     def update(self, t_s: float, target_enu_m: Vec3, target_vel_enu_m_s: Vec3,
-               vehicles_enu_m: list[Vec3], known_course_rad: float | None = None) -> list[tuple[Vec3, Vec3]]:
+               vehicles_enu_m: list[Vec3], known_course_rad: float | None = None,
+               known_turn_rate_rad_s: float | None = None) -> list[tuple[Vec3, Vec3]]:
         """Each vehicle's target this period: its slot's point and velocity (ENU). ``known_course_rad``: a
         mission's course now, from its known path: the heading frame is then the course itself (the
         preview law's look-ahead, along the same known path, smooths its turns), not a rate-limited
-        follower of the sampled velocity."""
+        follower of the sampled velocity; ``known_turn_rate_rad_s``: that course's rate, if known (else
+        from the last update's course: right for updates a fixed period apart, as offline)."""
         if known_course_rad is not None and self.params.frame == "heading":
             last_t, last_h = self._last_t, self.heading_rad
             self.heading_rad, self._last_t = known_course_rad, t_s
             dt = t_s - last_t if last_t is not None else 0.0
-            self.turn_rate_rad_s = wrap_pi(known_course_rad - last_h) / dt if last_h is not None and dt > 0 else 0.0
+            if known_turn_rate_rad_s is not None:
+                self.turn_rate_rad_s = known_turn_rate_rad_s
+            else:
+                self.turn_rate_rad_s = wrap_pi(known_course_rad - last_h) / dt if last_h is not None and dt > 0 else 0.0
         else:
             self._turn(t_s, target_vel_enu_m_s)
         assert self.heading_rad is not None

@@ -29,7 +29,7 @@ from collections import Counter
 from dataclasses import dataclass, field
 
 from apf_gcs.core import frames
-from apf_gcs.core.formation import Formation, FormationParams, neighbours, slot_point
+from apf_gcs.core.formation import Formation, FormationParams, assign, neighbours, slot_point
 from apf_gcs.core.frames import Vec3
 from apf_gcs.core.mission import Trajectory
 
@@ -37,6 +37,7 @@ from .targets import TargetSample
 
 ZERO: Vec3 = (0.0, 0.0, 0.0)
 AIM_PERIOD_S = 0.02  # the slots are made again after this much mission time (s)
+TURN_SPAN_S = 0.1  # the known course's rate is taken over +-this (s)
 COURSE_GRID_S = 0.01  # the known course's grid (s): it turns by 45 deg/s at most, 0.45 deg in one
 
 
@@ -90,6 +91,9 @@ class FormationHub:
 
     def __post_init__(self) -> None:
         self.formation = Formation(self.slots_m, self.params)
+        # the assignment's first call imports scipy.optimize (0.5-1 s): here, before any link is open, not in
+        # the first setpoint's period (a stall that long lost PX4's offboard signal: it failed safe)
+        assign([(0.0, 0.0, 0.0)], [(0.0, 0.0, 0.0)])
         self.members = [Member(i) for i in range(len(self.slots_m))]
         self.t0_mono: float | None = None  # the mission's time 0, wall
         self.frozen_s: float | None = None  # the mission time the target stopped at (a vehicle lost)
@@ -100,12 +104,16 @@ class FormationHub:
         self._aims: tuple[float, list[tuple[Vec3, Vec3]]] | None = None  # (mission t, each vehicle's slot: world)
         self._course = 0.0
         self._courses: dict[int, float] = {}
+        self._latest_s = 0.0  # the latest mission time asked for
 
     # --- the clock ---------------------------------------------------------------------
     def mission_time_s(self, now: float) -> float:
+        """The mission's time at wall time ``now``: never less than it was (the N flights ask in turn, each
+        at its own message's arrival, and a batch read later may carry an earlier one)."""
         if self.t0_mono is None:
             return 0.0
-        t = (now - self.t0_mono) * self.speedup
+        t = max((now - self.t0_mono) * self.speedup, self._latest_s)
+        self._latest_s = t
         return min(t, self.frozen_s) if self.frozen_s is not None else t
 
     @property
@@ -165,6 +173,13 @@ class FormationHub:
         self._courses[key] = self._course
         return self._course
 
+    def turn_rate(self, t_s: float) -> float:
+        """The known course's rate at t_s (rad/s), over +-TURN_SPAN_S: the heading frame's, for the slots'
+        velocities (their omega x r), whenever the flights happen to ask; 0 while the target waits."""
+        if not self.running:
+            return 0.0
+        return frames.wrap_pi(self.course(t_s + TURN_SPAN_S) - self.course(t_s - TURN_SPAN_S)) / (2 * TURN_SPAN_S)
+
     def aims(self, now: float) -> list[tuple[Vec3, Vec3]] | None:
         """Every vehicle's slot (point, velocity: world) now; None until every vehicle's position is known.
         Made once per AIM_PERIOD_S of mission time (the N flights ask in turn, each at its own moment)."""
@@ -176,7 +191,7 @@ class FormationHub:
             return None
         target, vel = self._target(t)
         positions = [s[0] for s in states]  # type: ignore[index]
-        aims = self.formation.update(t, target, vel, positions, self.course(t))
+        aims = self.formation.update(t, target, vel, positions, self.course(t), self.turn_rate(t))
         if not self.running:  # the target waits at its start, or where it stopped: the slots are still
             aims = [(p, ZERO) for p, _ in aims]
         nearest = min((math.dist(a, b) for i, a in enumerate(positions) for b in positions[i + 1:]), default=math.inf)
@@ -195,9 +210,11 @@ class FormationHub:
             self.stats["waiting_for_positions"] += 1
             return self._hold_here(m)
         p, v = aims[i]
+        ahead = self.mission_time_s(now) - self._aims[0] if self._aims is not None else 0.0  # since they were made
         states = [self._world(x) for x in self.members]
         local = [None if s is None else ((s[0][0] - o[0], s[0][1] - o[1], s[0][2] - o[2]), s[1]) for s in states]
-        return TargetSample((p[0] - o[0], p[1] - o[1], p[2] - o[2]), v, others=neighbours(i, local, self.params))
+        return TargetSample(tuple(a + b * ahead - c for a, b, c in zip(p, v, o, strict=True)),  # type: ignore[arg-type]
+                            v, others=neighbours(i, local, self.params))
 
     def _hold_here(self, m: Member) -> TargetSample | None:
         """Before every position is known: the vehicle holds where it is (no slot yet to fly to)."""

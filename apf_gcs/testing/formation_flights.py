@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import shutil
 import subprocess
 import sys
 import time
@@ -105,6 +106,15 @@ def fly_formation(kind: str, mission: Path, instances: list[int], speedup: int, 
                 out.truth_samples += 1
             time.sleep(0.02)
         stdout, out.err = proc.communicate(timeout=30)
+        if proc.returncode != 0:  # what each autopilot said and logged, kept beside apf-gcs's logs
+            for k, s in enumerate(sitls):
+                keep = log_dir / f"sitl-{k + 1}"
+                keep.mkdir(parents=True, exist_ok=True)
+                shutil.copy(s.log, keep / "sitl.log")
+                if s.workdir is not None:
+                    for f in s.workdir.rglob("*"):
+                        if f.suffix in (".ulg", ".BIN", ".bin") and f.is_file():
+                            shutil.copy(f, keep / f.name)
     lines = stdout.strip().splitlines()
     out.rc, out.summary = proc.returncode, (json.loads(lines[-1]) if lines else {})
     return out

@@ -10,6 +10,11 @@ import sys
 from pathlib import Path
 
 
+# where a formation's bundled simulators are placed about (lat, lon, alt MSL): ArduPilot SITL's CMAC, as
+# apf-sim's own default home (this package does not import the simulator's)
+BUNDLED_HOME = (-35.363261, 149.165230, 584.0)
+
+
 def start_bundled_sim(port: int, sysid: int, traj, speedup: float, sim_params: list[str], log_dir: Path,
                       key: bytes | None = None, home: tuple[float, float, float] | None = None,
                       model: str | None = None):

@@ -36,7 +36,14 @@ from .summary import json_safe, margin_entered, write_json
 # without --connect: what the bundled formation flies (as offline: tools/formation_sim.py), unless given
 BUNDLED_DEFAULTS = (("--law", "preview"), ("--output", "attitude"), ("--airframe", "multirotor"))
 BUNDLED_MODEL = "rigid-body"
+FORMATION_HELP = ("apf-gcs formation MISSION [--connect URL ...] [--sysids A,B,...] [--formation-hold S] "
+                  "[flight options]: the mission's formation slots, one vehicle each (docs/formations.md). "
+                  "--connect: once per slot, in slot order (none: a bundled apf-sim per slot); --sysids: their "
+                  "system ids (default --sysid for all; bundled 1..N); --formation-hold: after a vehicle is "
+                  "lost, the others hold their slots this long (vehicle s, default 10), then end (exit 13). "
+                  "Every flight option below applies to every vehicle; --duration is the formation's.")
 CONDUCT_S = 0.02  # wall seconds between the conductor's looks at the vehicles
+SUMMARY_WALL_S = 2.0  # the formation's summary so far is rewritten this often (a kill -9 leaves it)
 
 if TYPE_CHECKING:
     from apf_gcs.flight.session import Session
@@ -78,12 +85,11 @@ def split_vehicles(argv: list[str]) -> tuple[str | None, list[str], list[int] | 
 
 
 def bundled_homes(hub, n: int) -> list[tuple[float, float, float]]:
-    """Each bundled apf-sim's home: the mission frame's origin (the simulator's default home) moved to where
-    its slot is at the mission's start, so each boots under its slot, in its own local frame."""
-    from apf_sim.telemetry import Home  # the bundled simulator's own default home
+    """Each bundled apf-sim's home: the mission frame's origin (BUNDLED_HOME) moved to where its slot is at
+    the mission's start, so each boots under its slot, in its own local frame."""
+    from .bundled import BUNDLED_HOME
 
-    ref = Home()
-    hub.reference = (ref.lat_deg, ref.lon_deg, ref.alt_m)
+    hub.reference = BUNDLED_HOME
     target, _ = hub.traj.at(0.0)
     heading = hub.course(0.0)
     from apf_gcs.core.formation import slot_point
@@ -91,7 +97,7 @@ def bundled_homes(hub, n: int) -> list[tuple[float, float, float]]:
     homes = []
     for k in range(n):
         e, nn, _ = slot_point(target, heading, hub.slots_m[k], hub.params.frame)
-        homes.append(frames.ned_to_geodetic((nn, e, 0.0), ref.lat_deg, ref.lon_deg, ref.alt_m))
+        homes.append(frames.ned_to_geodetic((nn, e, 0.0), *BUNDLED_HOME))
     return homes
 
 
@@ -108,7 +114,7 @@ async def formation_command(argv: list[str]) -> int:
         given = {a.partition("=")[0] for a in rest}
         rest = [*rest, *(x for k, v in BUNDLED_DEFAULTS if k not in given for x in (k, v))]
     notes: list[str] = []
-    parser = options.parser(FlyOptions, "apf-gcs formation", "Several vehicles about one target.", __version__)
+    parser = options.parser(FlyOptions, "apf-gcs formation", FORMATION_HELP, __version__)
     opts = options.resolve(FlyOptions, parser.parse_args([*rest, "--mission", mission]), "apf-gcs formation",
                            notes, elsewhere(FlyOptions))
     for note in notes:
@@ -139,7 +145,8 @@ async def formation_command(argv: list[str]) -> int:
     try:
         for v, home in zip(flights, homes, strict=True):
             await v.open(home)
-        codes = await conduct(hub, flights)
+        codes = await conduct(hub, flights, lambda: write_json(
+            log_dir / "summary.json", {**base, "end_reason": "in flight", "exit_code": None, **hub.summary()}))
     finally:
         for v in flights:
             v.close()
@@ -186,6 +193,7 @@ class Vehicle:
 
         from .bundled import sim_exit_reason, start_bundled_sim
         from .live import link_key
+        from .summary import progress_summary
 
         key = link_key(self.opts)
         url = self.opts.connect or "udpin:127.0.0.1:0"
@@ -195,6 +203,8 @@ class Vehicle:
         self.session = s = Session(link, self.cfg, target, None, csv_path=self.log_dir / f"{self.traj.name}.csv",
                                    quiet=True, status_line=False, signals=False)
         self.hub.members[self.index].flight = s.flight
+        summary_path, name = self.log_dir / "summary.json", self.traj.name
+        s.progress = lambda: write_json(summary_path, {**progress_summary(s, name), "exit_code": None})
         if self.opts.connect is None:
             self.sim = start_bundled_sim(link.local_port or 0, self.cfg.vehicle_sysid, None, self.opts.speedup,
                                          list(self.opts.sim_param), self.log_dir, key, home=home,
@@ -238,8 +248,9 @@ class Vehicle:
         return self.session is not None and self.session.flight.track_t0_ms is not None
 
 
-async def conduct(hub, vehicles: list[Vehicle]) -> list[int]:
-    """Fly every vehicle; start the formation's clock, end it at the mission's end, hold it on a loss."""
+async def conduct(hub, vehicles: list[Vehicle], progress=lambda: None) -> list[int]:
+    """Fly every vehicle; start the formation's clock, end it at the mission's end, hold it on a loss.
+    ``progress()`` writes the formation's summary so far (every SUMMARY_WALL_S)."""
     loop = asyncio.get_running_loop()
     stop = asyncio.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
@@ -247,8 +258,12 @@ async def conduct(hub, vehicles: list[Vehicle]) -> list[int]:
     done: set[int] = set()
 
     async def conductor() -> None:
+        next_progress = time.monotonic()
         while len(done) < len(vehicles):
             now = time.monotonic()
+            if now >= next_progress:
+                next_progress = now + SUMMARY_WALL_S
+                progress()
             ended = [None if k in hub.ended_by_formation else v.ended for k, v in enumerate(vehicles)]
             hub.watch(now, [v.tracking for v in vehicles], ended)
             why: tuple[str, ApfError | None] | None = None

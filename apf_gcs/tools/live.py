@@ -29,7 +29,8 @@ from .config import FlyOptions, elsewhere
 from .summary import json_safe, margin_entered, write_json
 
 DESCRIPTION = ("Make a copter follow a moving target with the APF law of Kownacki (2024). Subcommands: "
-               "'simulate MISSION' (offline), 'tune MISSION', 'paper OUTDIR', 'missions' (the packaged ones).")
+               "'formation MISSION [--connect URL ...]' (several vehicles), 'simulate MISSION' (offline), "
+               "'tune MISSION', 'paper OUTDIR', 'missions' (the packaged ones).")
 
 
 def build_parser():

@@ -13,6 +13,7 @@ nearer than the minimum separation (the goal: 0).
 from __future__ import annotations
 
 import argparse
+import shutil
 import tempfile
 import time
 from pathlib import Path
@@ -20,7 +21,7 @@ from pathlib import Path
 from apf_gcs.testing.formation_flights import fly_formation
 from apf_gcs.testing.procs import MISSION_DIR, SITL_ALT_OFFSET_M, sitl_missing
 
-CASES = {"ardupilot": ("figure_eight_three", [11, 12, 13], 5), "px4": ("figure_eight_two", [3, 4], 2)}
+CASES = {"ardupilot": ("figure_eight_three", [11, 12, 13], 5), "px4": ("figure_eight_two", [3, 4], 1)}
 
 
 def main() -> None:
@@ -42,16 +43,18 @@ def main() -> None:
         if a.duration:
             extra += ["--duration", f"{a.duration:g}"]
         for run in range(a.runs):
-            with tempfile.TemporaryDirectory() as tmp:
-                f = fly_formation(kind, MISSION_DIR / f"{mission}.yaml", instances, speedup, Path(tmp), *extra)
+            tmp = Path(tempfile.mkdtemp(prefix=f"formation-{kind}-"))
+            f = fly_formation(kind, MISSION_DIR / f"{mission}.yaml", instances, speedup, tmp, *extra)
             s = f.summary
             rms = ", ".join("-" if r is None else f"{r:.3f}" for r in s.get("slot_rms_m", []))
             mx = ", ".join("-" if r is None else f"{r:.2f}" for r in s.get("slot_max_m", []))
             print(f"| {kind} (speed-up {speedup}) | {mission} | {run + 1} | {f.rc} | {rms} | {mx} | "
                   f"{s.get('min_separation_m', float('nan')):.2f} ({f.truth_min_separation_m:.2f}) | "
                   f"{s.get('inside_separation_s', float('nan')):g} |", flush=True)
-            if f.rc != 0:
-                print(f"  exit {f.rc}: {s.get('end_reason')}: {f.err.strip().splitlines()[-1:] }")
+            if f.rc != 0:  # its logs are kept
+                print(f"  exit {f.rc}: {s.get('end_reason')}: {f.err.strip().splitlines()[-1:]}; logs in {tmp}")
+            else:
+                shutil.rmtree(tmp, ignore_errors=True)
     print(f"({time.monotonic() - t0:.0f} s)")
 
 

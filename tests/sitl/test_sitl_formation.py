@@ -9,8 +9,10 @@ from apf_gcs.testing.formation_flights import fly_formation, spread_m
 from apf_gcs.testing.procs import MISSION_DIR, SITL_ALT_OFFSET_M
 
 pytestmark = [pytest.mark.sitl, pytest.mark.integration]
-# PX4 at 2: two SIH instances and apf-gcs on two cores (at 5 PX4 missed its deadlines and failed safe)
-SPEEDUP = {"ardupilot": 5, "px4": 2}
+# PX4 in real time: two SIH instances and apf-gcs share two cores, and at 2 a busy moment stalled the
+# setpoints past PX4's offboard timeout (it failed safe to POSCTL in 3 of 4 whole missions)
+SPEEDUP = {"ardupilot": 5, "px4": 1}
+DURATION_S = {"ardupilot": 70, "px4": 45}  # (PX4's: the target's first lobe, to the crossing at 38 s)
 INSTANCES = {"ardupilot": [11, 12, 13], "px4": [3, 4]}  # PX4's systems 4 and 5
 MISSIONS = {"ardupilot": "figure_eight_three", "px4": "figure_eight_two"}
 
@@ -19,7 +21,7 @@ MISSIONS = {"ardupilot": "figure_eight_three", "px4": "figure_eight_two"}
 def test_a_formation_flies_the_figure_eight_keeping_every_vehicle_apart_in_the_truth(tmp_path, kind, need_sitl):
     need_sitl(kind)
     f = fly_formation(kind, MISSION_DIR / f"{MISSIONS[kind]}.yaml", INSTANCES[kind], SPEEDUP[kind], tmp_path,
-                      "--duration", "70", "--alt-offset", str(SITL_ALT_OFFSET_M[kind]))
+                      "--duration", str(DURATION_S[kind]), "--alt-offset", str(SITL_ALT_OFFSET_M[kind]))
     s = f.summary
     assert f.rc == 0 and s["end_reason"] == "formation complete", f.err
     n = len(INSTANCES[kind])

@@ -123,3 +123,18 @@ def test_home_position_decodes_home_in_the_local_frame_and_a_nan_is_zero():
     ev = decode(msg)
     assert isinstance(ev, HomePosition) and ev.local_ned_m == (1.5, -2.0, 0.0)
     assert (ev.lat_deg, ev.lon_deg, ev.alt_m) == pytest.approx((-35.363261, 149.16523, 584.0))
+
+
+def test_the_hub_imports_the_assignment_before_any_flight_needs_it():
+    # scipy.optimize takes 0.5-1 s to import: in the first setpoint's period that stalled the stream past
+    # PX4's offboard timeout. Made when the hub is, before any link opens.
+    import subprocess
+    import sys
+
+    code = ("import sys; from apf_gcs.flight.formation import FormationHub; assert 'scipy.optimize' not in "
+            "sys.modules; from apf_gcs.core.mission import compile_mission; from apf_gcs.core.formation import "
+            "FormationParams; t = compile_mission({'start_m': [0, 0, 1], 'duration_s': 5, 'path': "
+            "[{'hold': {'duration_s': 5}}]}); FormationHub(t, [(0, 0, 0)], FormationParams()); "
+            "assert 'scipy.optimize' in sys.modules")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
