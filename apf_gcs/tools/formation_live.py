@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING, Any
 from apf_gcs import __version__
 from apf_gcs.core import frames, options
 from apf_gcs.core.errors import ApfError, ConfigError, FormationBroken, ObstacleMarginEntered
+from apf_gcs.flight.specs import MissionSpec
 
 from .config import FlyOptions, elsewhere
 from .summary import json_safe, margin_entered, write_json
@@ -131,6 +132,10 @@ async def formation_command(argv: list[str]) -> int:
         raise ConfigError(f"--sysids names {len(sysids)} system ids for {n} vehicles")
     if opts.end_action == "land-on-target":
         raise ConfigError("--end land-on-target: a formation has no pad to land on (--end hold or land)")
+    if not isinstance(opts.target, MissionSpec) or opts.target_sysid:
+        raise ConfigError("--target: a formation flies its mission's target (a feed's is not supported yet)")
+    if opts.pose.pose_source is not None:
+        raise ConfigError("--vehicle-pose: a formation flies vehicles with their own position (not supported yet)")
     ids = sysids or ([opts.vehicle_sysid] * n if urls else list(range(1, n + 1)))
     hub = FormationHub(traj, [tuple(s) for s in slots], params, opts.speedup, opts.alt_offset_m, hold_s=hold_s,
                        duration_s=opts.duration_s)

@@ -107,6 +107,8 @@ def test_the_separation_log_counts_the_time_two_vehicles_were_nearer_than_the_mi
     (["figure_eight_three", "--formation-hold", "nan"], "--formation-hold: seconds >= 0"),
     (["figure_eight_three", "--end", "land-on-target"], "no pad to land on"),
     (["figure_eight_three", "--connect"], "--connect needs a value"),
+    (["figure_eight_three", "--target", "lps:127.0.0.1:15000"], "flies its mission's target"),
+    (["figure_eight_three", "--vehicle-pose", "lps:127.0.0.1:15001"], "--vehicle-pose: a formation"),
 ])
 def test_bad_formation_input_is_a_one_line_error(capsys, args, says):
     assert main(["formation", *args]) == 2
