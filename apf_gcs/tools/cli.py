@@ -149,13 +149,11 @@ def main(argv: list[str] | None = None) -> int:
             return commands[argv[0]](argv[1:])
         import asyncio
 
+        from .formation_live import formation_command
         from .live import fly_command
 
-        if argv and argv[0] == "formation":
-            from .formation_live import formation_command
-
-            return asyncio.run(formation_command(argv[1:]))  # (the flights' asyncio.run: one or the other)
-        return asyncio.run(fly_command(argv))  # the one asyncio.run of the project
+        flight = formation_command(argv[1:]) if argv and argv[0] == "formation" else fly_command(argv)
+        return asyncio.run(flight)  # the one asyncio.run of the project
     except ApfError as exc:
         print(f"apf-gcs: error: {exc}", file=sys.stderr)
         return exc.exit_code

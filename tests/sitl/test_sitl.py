@@ -16,7 +16,9 @@ from apf_gcs.testing.procs import MISSION_DIR, SITL_MISSIONS, TRACK_S, finish, g
 from apf_gcs.testing.sitl import Observer, flown, start
 
 pytestmark = [pytest.mark.sitl, pytest.mark.integration]
-SPEEDUP = {"ardupilot": 10, "px4": 10}
+# PX4 SIH at 5: at 10 on two cores its own loops starve and it flies wide (the rectangle's RMS 0.7-3.6 m
+# on 2026-12-17, against 0.1 at 5); ArduCopter SITL keeps up at 10
+SPEEDUP = {"ardupilot": 10, "px4": 5}
 ALT_OFFSET = {"ardupilot": 0.0, "px4": 2.5}  # PX4's height estimate wanders (its README)
 ENVELOPE_STATS = ("fence_breach", "diverged", "battery_land", "autopilot_fence", "autopilot_failsafe")
 

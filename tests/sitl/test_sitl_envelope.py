@@ -12,14 +12,16 @@ from apf_gcs.testing.procs import MISSION_DIR, finish, gcs, wait_for_rows
 from apf_gcs.testing.sitl import Observer, Truth, start
 
 pytestmark = [pytest.mark.sitl, pytest.mark.integration]
-SPEEDUP = 10
+# PX4 SIH at 5: at 10 on two cores its own loops starve and it flies wide (0.7-3.6 m of RMS, a climb at
+# 7 m/s in one flight on 2026-12-17); ArduCopter SITL keeps up at 10
+SPEEDUP = {"ardupilot": 10, "px4": 5}
 INSTANCE = 8
 ALT_OFFSET = {"ardupilot": 0.0, "px4": 2.5}
 
 
 def fly(sitl, kind, tmp_path, *flags, mission="rectangle"):
     return gcs("--connect", sitl.connect, "--sysid", str(sitl.sysid), "--mission",
-               str(MISSION_DIR / f"{mission}.yaml"), "--speedup", str(SPEEDUP), "--alt-offset",
+               str(MISSION_DIR / f"{mission}.yaml"), "--speedup", str(sitl.speedup), "--alt-offset",
                str(ALT_OFFSET[kind]), *flags, log_dir=tmp_path)
 
 
@@ -31,7 +33,7 @@ def fly(sitl, kind, tmp_path, *flags, mission="rectangle"):
     ((), 8, "diverging: "), (("--max-error", "0"), 7, "fence breach")], ids=["watchdog", "fence"])
 def test_arducopter_in_wind_it_cannot_beat_ends_inside_the_fence(tmp_path, flags, rc_wanted, reason, need_sitl):
     need_sitl("ardupilot")
-    with start("ardupilot", SPEEDUP, INSTANCE, observer=True,
+    with start("ardupilot", SPEEDUP["ardupilot"], INSTANCE, observer=True,
                params={"SIM_WIND_SPD": 10, "SIM_WIND_DIR": 250, "SIM_WIND_TURB": 0}) as sitl:
         obs = Observer(sitl.observer_url)
         try:
@@ -42,7 +44,7 @@ def test_arducopter_in_wind_it_cannot_beat_ends_inside_the_fence(tmp_path, flags
             truth.follow(lambda: flight.poll() is not None, timeout_s=240)
             rc, summary, err = finish(flight)
             at_end = truth.farthest_m
-            truth.watch(60, SPEEDUP)  # a minute of the autopilot's BRAKE in the wind
+            truth.watch(60, SPEEDUP["ardupilot"])  # a minute of the autopilot's BRAKE in the wind
             mode, still_armed = obs.last["HEARTBEAT"].custom_mode, obs.armed
         finally:
             obs.close()
@@ -57,7 +59,7 @@ def test_px4_pushed_out_by_a_second_source_of_setpoints_is_stopped_at_its_fence_
     # the newest setpoint of either, and the vehicle leaves the track. apf-gcs's fence sees its stopping
     # point outside and ends the track with --fence-action rtl: PX4's AUTO.RTL, home, landed.
     need_sitl("px4")
-    with start("px4", SPEEDUP, INSTANCE, observer=True) as sitl:
+    with start("px4", SPEEDUP["px4"], INSTANCE, observer=True) as sitl:
         obs = Observer(sitl.observer_url, sysid=sitl.sysid)
         try:
             obs.wait(lambda o: "HEARTBEAT" in o.last, 30, "a heartbeat")
@@ -95,7 +97,7 @@ def test_a_draining_battery_warns_once_then_lands_with_exit_9(tmp_path, kind, ne
     need_sitl(kind)
     params = {"BATT_CAPACITY": 600} if kind == "ardupilot" else {"SIM_BAT_DRAIN": 60, "SIM_BAT_MIN_PCT": 5}
     land = ("--battery-land", "20") if kind == "px4" else ()
-    with start(kind, SPEEDUP, INSTANCE, observer=True, params=params) as sitl:
+    with start(kind, SPEEDUP[kind], INSTANCE, observer=True, params=params) as sitl:
         obs = Observer(sitl.observer_url, sysid=sitl.sysid)
         try:
             obs.wait(lambda o: "HEARTBEAT" in o.last, 30, "a heartbeat")
@@ -115,7 +117,7 @@ def test_arducopters_own_fence_is_a_takeover_quoting_it_and_ours_larger_is_a_war
     # quoting FENCE_STATUS.
     need_sitl("ardupilot")
     params = {"FENCE_ENABLE": 1, "FENCE_TYPE": 2, "FENCE_RADIUS": 5, "FENCE_ACTION": 1}
-    with start("ardupilot", SPEEDUP, INSTANCE, params=params) as sitl:
+    with start("ardupilot", SPEEDUP["ardupilot"], INSTANCE, params=params) as sitl:
         rc, summary, err = finish(fly(sitl, "ardupilot", tmp_path, "--duration", "120"), timeout_s=240)
     assert rc == 5, err
     assert "warning: apf-gcs's fence is larger than the autopilot's own (radius 50 m > the autopilot's 5 m)" in err
