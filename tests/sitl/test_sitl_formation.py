@@ -15,6 +15,7 @@ SPEEDUP = {"ardupilot": 5, "px4": 1}
 DURATION_S = {"ardupilot": 70, "px4": 45}  # (PX4's: the target's first lobe, to the crossing at 38 s)
 INSTANCES = {"ardupilot": [11, 12, 13], "px4": [3, 4]}  # PX4's systems 4 and 5
 MISSIONS = {"ardupilot": "figure_eight_three", "px4": "figure_eight_two"}
+SPREAD_M = {"ardupilot": (4.0, 0.05), "px4": (3.0, 0.8)}  # the homes' spread, and how far off it may be found
 
 
 @pytest.mark.parametrize("kind", ["ardupilot", "px4"])
@@ -26,7 +27,9 @@ def test_a_formation_flies_the_figure_eight_keeping_every_vehicle_apart_in_the_t
     assert f.rc == 0 and s["end_reason"] == "formation complete", f.err
     n = len(INSTANCES[kind])
     assert [v["exit_code"] for v in s["per_vehicle"]] == [0] * n and s["lost"] == [], s["per_vehicle"]
-    assert spread_m(s) > 2.5, s["origins_enu_m"]  # (its frames were apart: 4 m and 3 m)
+    # the frames the hub aligned: 4 m apart (ArduCopter's origins are its exact homes) and 3 m (PX4's come
+    # from its GPS fix: 0.1-0.6 m off)
+    assert abs(spread_m(s) - SPREAD_M[kind][0]) <= SPREAD_M[kind][1], s["origins_enu_m"]
     assert s["min_separation_m"] >= 1.0 and s["inside_separation_s"] == 0.0, s
     assert f.truth_samples > 100 and f.truth_min_separation_m >= 0.8, (f.truth_samples, f.truth_min_separation_m)
     if kind == "ardupilot":  # the issue's goal is 0.15 m on the whole mission (the study); a busy machine flies worse
