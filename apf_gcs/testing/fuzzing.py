@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 
+import gc
 import random
 import struct
 import tempfile
@@ -56,6 +57,7 @@ def run(path: str, inputs, feed, n: int) -> Report:
     base = None
     for k, x in enumerate(inputs):
         if k == n // 10:
+            gc.collect()  # what is kept, not garbage a collection has yet to free (cycles wait for one)
             base = tracemalloc.get_traced_memory()[0]
         s = time.perf_counter()
         try:
@@ -71,6 +73,7 @@ def run(path: str, inputs, feed, n: int) -> Report:
         rep.counted += int(counted)
         rep.non_finite_out += int(bad_out)
     rep.seconds = time.perf_counter() - t0
+    gc.collect()
     end = tracemalloc.get_traced_memory()[0]
     tracemalloc.stop()
     rep.memory_growth_kb = (end - (base if base is not None else end)) / 1024
