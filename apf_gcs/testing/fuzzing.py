@@ -11,9 +11,8 @@ non-finite comes out, and the memory in use stays flat.
 
 from __future__ import annotations
 
-import math
-
 import gc
+import math
 import random
 import struct
 import tempfile
