@@ -23,7 +23,10 @@ Stages::
   and the pad itself not accelerating harder than ``pad_accel_max_m_s2``
   (estimated from the changes of its velocity), which a vehicle could not
   follow down onto it.
-  A descent goes on only inside it.
+  A descent goes on only inside it, and begins only with the pad's
+  acceleration under ``begin_accel_fraction`` of that limit: a pad that
+  turns near the limit (a 5 m/s ship on a 20 m radius, 1.25 m/s²) would
+  otherwise read over it on its noise low in the descent, and abort there.
 * **The descent**: h_ref falls at ``descent_m_s`` (slowing in proportion to the
   height below ``slow_below_m``, to ``final_m_s``), never more than ``lead_m``
   below the vehicle (so the law's vertical pull stays small and the descent
@@ -104,6 +107,7 @@ class LandingParams:
     abort_fraction: float = 0.75
     touchdown_speed_m_s: float = 0.4  # a committed descent faster than this relative to the pad aborts
     pad_accel_max_m_s2: float = 1.5  # a pad that accelerates harder is no pad to land on now (the gate)
+    begin_accel_fraction: float = 0.7  # a descent begins only with the pad's acceleration under this part of it
     touchdown_m: float = 0.12
     still_m_s: float = 0.15
     touchdown_s: float = 0.2
@@ -120,6 +124,9 @@ class LandingParams:
                      "slow_below_m"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
+        if self.begin_accel_fraction > 1.0:
+            raise ValueError(f"begin_accel_fraction must be at most 1 (a part of pad_accel_max_m_s2), got "
+                             f"{self.begin_accel_fraction!r}")
         if self.commit_m >= self.approach_m:
             raise ValueError(f"the commit height ({self.commit_m:g} m) must be below the approach height "
                              f"({self.approach_m:g} m)")
@@ -239,18 +246,20 @@ class Landing:
         rel = math.hypot(vehicle_vel_enu_m_s[0] - pad_vel_enu_m_s[0], vehicle_vel_enu_m_s[1] - pad_vel_enu_m_s[1])
         rel_vz = vehicle_vel_enu_m_s[2] - pad_vel_enu_m_s[2]
         accel = self._pad_accel(t_s, pad_vel_enu_m_s)
-        in_gate = err <= p.cone_m(h) and rel <= p.speed_m_s(h) and accel <= p.pad_accel_max_m_s2
+        in_cone = err <= p.cone_m(h) and rel <= p.speed_m_s(h)
+        in_gate = in_cone and accel <= p.pad_accel_max_m_s2
         self._prev, self._last_err, self._last_rel = (self._last_err, self._last_rel), err, rel
         vz_ref = 0.0
         if self.stage is Stage.APPROACH:
             vz_ref = self._toward(p.approach_m, p.descent_m_s, dt)
             at_height = abs(h - p.approach_m) <= p.at_height_m
-            if self._held(at_height and in_gate, t_s, p.settle_s):
+            begin_accel = p.begin_accel_fraction * p.pad_accel_max_m_s2
+            if self._held(at_height and in_cone and accel <= begin_accel, t_s, p.settle_s):
                 self.attempt += 1
                 self._go(Stage.DESCEND, t_s)
             elif t_s - self._stage_t0_s > p.approach_timeout_s:
                 self.failure = (f"no gate at the approach height for {p.approach_timeout_s:g} s (held for "
-                                f"{p.settle_s:g} s at a time): now {gate_text(err, rel, h, p, accel)}")
+                                f"{p.settle_s:g} s at a time): now {gate_text(err, rel, h, p, accel, begin_accel)}")
                 self._go(Stage.FAILED, t_s)
         elif self.stage is Stage.CLIMB:
             vz_ref = self._toward(p.approach_m, p.climb_m_s, dt)
@@ -388,11 +397,14 @@ class Landing:
         }
 
 
-def gate_text(err_m: float, rel_m_s: float, h_m: float, p: LandingParams, accel_m_s2: float = 0.0) -> str:
-    """The gate's verdict in words: which of its limits is broken, with the numbers."""
+def gate_text(err_m: float, rel_m_s: float, h_m: float, p: LandingParams, accel_m_s2: float = 0.0,
+              accel_max_m_s2: float | None = None) -> str:
+    """The gate's verdict in words: which of its limits is broken, with the numbers (the pad's acceleration
+    against ``accel_max_m_s2``, the gate's own unless given: a descent's beginning allows less)."""
     parts = []
-    if accel_m_s2 > p.pad_accel_max_m_s2:
-        parts.append(f"the pad accelerates at {accel_m_s2:.1f} m/s^2 (at most {p.pad_accel_max_m_s2:g})")
+    limit = p.pad_accel_max_m_s2 if accel_max_m_s2 is None else accel_max_m_s2
+    if accel_m_s2 > limit:
+        parts.append(f"the pad accelerates at {accel_m_s2:.1f} m/s^2 (at most {limit:.3g})")
     if err_m > p.cone_m(h_m):
         parts.append(f"{err_m:.2f} m from the pad's centre (at most {p.cone_m(h_m):.2f} m here)")
     if rel_m_s > p.speed_m_s(h_m):

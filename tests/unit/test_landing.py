@@ -215,3 +215,32 @@ def test_that_a_pad_that_speeds_up_under_the_vehicle_is_no_pad_to_land_on():
     assert landing.aborts[0].t_s < t_up["t"] + 1.0  # within a second of its speeding up
     # the retry, on a pad at a steady 5 m/s again, may land: never while it accelerated
     assert landing.touchdown is None or landing.touchdown.t_s > t_up["t"] + 4.0 / 3.0
+
+
+def circling_pad(speed_m_s: float, radius_m: float):
+    """A pad on a circle, as ArduCopter SITL's ship sails: its centripetal acceleration speed^2 / radius."""
+    w = speed_m_s / radius_m
+
+    def at(t):
+        c, s = math.cos(w * t), math.sin(w * t)
+        return (radius_m * s, radius_m * (1.0 - c), 0.0), (speed_m_s * c, speed_m_s * s)
+    return at
+
+
+@pytest.mark.parametrize("speed, lands", [(3.0, True), (5.0, False)])
+def test_that_a_descent_begins_only_on_a_pad_that_turns_well_inside_the_acceleration_limit(speed, lands):
+    # on the 20 m radius: 0.45 m/s^2 at 3 m/s lands; 1.25 m/s^2 at 5 m/s is under the gate's 1.5, but a
+    # descent begun there would read over it on the least noise low down: none begins (above 0.7 of 1.5)
+    landing = Landing(LandingParams(approach_timeout_s=10.0))
+    stages, _ = fly(landing, circling_pad(speed, 20.0), until_s=40.0)
+    assert landing.pad_accel_m_s2 == pytest.approx(speed**2 / 20.0, rel=0.05)
+    if lands:
+        assert landing.touchdown is not None and not landing.aborts, landing.summary()
+    else:
+        assert stages == [Stage.APPROACH, Stage.FAILED] and landing.attempt == 0
+        assert landing.failure is not None and "the pad accelerates at 1.2 m/s^2 (at most 1.05)" in landing.failure
+
+
+def test_that_the_acceleration_margin_is_a_part_of_the_limit():
+    with pytest.raises(ValueError, match="begin_accel_fraction must be at most 1"):
+        LandingParams(begin_accel_fraction=1.5)
