@@ -29,7 +29,7 @@ Pure, except for the assignment and the heading, which :class:`Formation` keeps 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -68,6 +68,36 @@ class FormationParams:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+
+
+class KnownCourse:
+    """A known path's course at a mission time (rad, ENU, from east): its chord from t - course_chord_s to
+    t + course_chord_s (a corner, or the figure eight's change of turn, spread over that), the last one held
+    where the target moves less than the heading needs. ``grid_s``: remembered on a grid of mission time
+    this fine (a live formation asks at a few dozen times per setpoint, per vehicle); None: as asked."""
+
+    def __init__(self, position_at: Callable[[float], Vec3], params: FormationParams,
+                 grid_s: float | None = None) -> None:
+        self.position_at, self.params, self.grid_s = position_at, params, grid_s
+        self.held_rad = 0.0
+        self._known: dict[int, float] = {}
+
+    def __call__(self, t_s: float) -> float:
+        key = None
+        if self.grid_s is not None:
+            key = round(t_s / self.grid_s)
+            if (known := self._known.get(key)) is not None:
+                return known
+            t_s = key * self.grid_s
+        h = self.params.course_chord_s
+        (ae, an, _), (be, bn, _) = self.position_at(t_s - h), self.position_at(t_s + h)
+        if math.hypot(be - ae, bn - an) >= 2 * h * self.params.heading_min_speed_m_s:
+            self.held_rad = math.atan2(bn - an, be - ae)
+        if key is not None:
+            if len(self._known) > 100_000:  # bounded: a long flight forgets its past
+                self._known.clear()
+            self._known[key] = self.held_rad
+        return self.held_rad
 
 
 def slot_point(target_enu_m: Vec3, heading_rad: float, offset_m: Vec3, frame: str) -> Vec3:

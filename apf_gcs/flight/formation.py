@@ -29,7 +29,7 @@ from collections import Counter
 from dataclasses import dataclass, field
 
 from apf_gcs.core import frames
-from apf_gcs.core.formation import Formation, FormationParams, assign, neighbours, slot_point
+from apf_gcs.core.formation import Formation, FormationParams, KnownCourse, assign, neighbours, slot_point
 from apf_gcs.core.frames import Vec3
 from apf_gcs.core.mission import Trajectory
 
@@ -38,7 +38,7 @@ from .targets import TargetSample
 ZERO: Vec3 = (0.0, 0.0, 0.0)
 AIM_PERIOD_S = 0.02  # the slots are made again after this much mission time (s)
 TURN_SPAN_S = 0.1  # the known course's rate is taken over +-this (s)
-COURSE_GRID_S = 0.01  # the known course's grid (s): it turns by 45 deg/s at most, 0.45 deg in one
+COURSE_GRID_S = 0.01  # the known course's grid (s)
 
 
 @dataclass
@@ -102,8 +102,8 @@ class FormationHub:
         self.ended_by_formation: set[int] = set()  # the vehicles the formation itself ended (not lost)
         self.slot_errors_m: list[list[float]] = [[] for _ in self.members]  # while it runs, from start_delay_s
         self._aims: tuple[float, list[tuple[Vec3, Vec3]]] | None = None  # (mission t, each vehicle's slot: world)
-        self._course = 0.0
-        self._courses: dict[int, float] = {}
+        # the course on a grid of COURSE_GRID_S: it turns by 45 deg/s at most, 0.45 deg in one
+        self.course = KnownCourse(lambda t: self.traj.at(t)[0], self.params, grid_s=COURSE_GRID_S)
         self._latest_s = 0.0  # the latest mission time asked for
 
     # --- the clock ---------------------------------------------------------------------
@@ -156,22 +156,6 @@ class FormationHub:
     def _target(self, t_s: float) -> tuple[Vec3, Vec3]:
         p, v = self.traj.at(t_s)
         return (p[0], p[1], p[2] + self.alt_offset_m), (v if self.running else ZERO)
-
-    def course(self, t_s: float) -> float:
-        """The mission's course at t_s: the chord of its path over +-course_chord_s (as offline), held where
-        the target moves too little for a heading. On a COURSE_GRID_S grid of mission time: the preview law
-        asks for it at a few dozen times per setpoint, per vehicle."""
-        key = round(t_s / COURSE_GRID_S)
-        if (known := self._courses.get(key)) is not None:
-            return known
-        h, t = self.params.course_chord_s, key * COURSE_GRID_S
-        (ae, an, _), (be, bn, _) = self.traj.at(t - h)[0], self.traj.at(t + h)[0]
-        if math.hypot(be - ae, bn - an) >= 2 * h * self.params.heading_min_speed_m_s:
-            self._course = math.atan2(bn - an, be - ae)
-        if len(self._courses) > 100_000:  # bounded: a long flight forgets its past
-            self._courses.clear()
-        self._courses[key] = self._course
-        return self._course
 
     def turn_rate(self, t_s: float) -> float:
         """The known course's rate at t_s (rad/s), over +-TURN_SPAN_S: the heading frame's, for the slots'

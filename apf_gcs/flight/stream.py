@@ -226,7 +226,7 @@ class SetpointStream:
         pos, yaw = v.position_enu_m, v.yaw_enu_rad
         assert pos is not None and yaw is not None
         t_s = t_ms / 1000.0
-        self._with_others(getattr(sample, "others", ()))
+        self._with_others(sample.others)
         out, outside = self.law(t_s, pos, v.steer_velocity_enu_m_s, yaw, sample.position_enu_m,
                                 sample.velocity_enu_m_s, (lambda dt: lookahead(t_s, dt)) if lookahead else None)
         if self.law.fence is not None:

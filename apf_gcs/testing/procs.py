@@ -124,13 +124,16 @@ def proxy_stats(stderr: str) -> dict:
     return json.loads(line[len("apf-faultproxy: stats "):])
 
 
+# APF_LONG=1: the long versions of the tests marked slow, every mission and configuration of the parametrized
+# flights, and the whole of each mission (CI runs the short ones: the suite's time, docs/development.md)
+LONG = bool(os.environ.get("APF_LONG"))
 # CI flies 70 s of a mission (20 s still, then the rectangle's first six corners and 10 s after the
 # altitude step at 60 s); APF_LONG=1 the whole 200 s. Whole missions, one run each, are the benchmarks'
 # (benchmarks/sitl_vs_offline.py ...)
-TRACK_S = 200.0 if os.environ.get("APF_LONG") else 70.0
+TRACK_S = 200.0 if LONG else 70.0
 # and on each autopilot two missions, one with corners (ending in a landing) and one without (ending in a
 # hold); APF_LONG=1 all four (every mission on both: benchmarks/studies/defaults.py)
-SITL_MISSIONS = MISSION_NAMES if os.environ.get("APF_LONG") else ("rectangle", "figure_eight")
+SITL_MISSIONS = MISSION_NAMES if LONG else ("rectangle", "figure_eight")
 
 
 def offline_metrics(mission: Path, until_s: float, **simulate_kw):

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from apf_gcs.core.airframe import MultirotorStage, for_law
-from apf_gcs.core.formation import Formation, FormationParams, neighbours, slot_point
+from apf_gcs.core.formation import Formation, FormationParams, KnownCourse, neighbours, slot_point
 from apf_gcs.core.law import LawParams, VehicleScales
 from apf_gcs.core.mission import Trajectory
 from apf_gcs.core.models.rigidbody import RigidBodyModel
@@ -97,16 +97,7 @@ def simulate_formation(traj: Trajectory, slots_m: list, params: FormationParams 
     winds = [_Wind(replace(disturbances, seed=disturbances.seed + i), model_step_s,
                    np.random.default_rng(disturbances.seed + i)) for i in range(n)]
     steps = int(math.floor((duration_s or traj.duration_s) / control_period_s + 1e-9)) + 1
-    held, chord = [0.0], params.course_chord_s
-
-    def course(t_s: float) -> float:
-        """The mission's course at t_s: the chord of its path from t_s - H to t_s + H (a corner, or the
-        figure eight's change of turn, spread over 2 H), held where the target moves less than the
-        heading needs."""
-        (ae, an, _), (be, bn, _) = traj.at(t_s - chord)[0], traj.at(t_s + chord)[0]
-        if math.hypot(be - ae, bn - an) >= 2 * chord * params.heading_min_speed_m_s:
-            held[0] = math.atan2(bn - an, be - ae)
-        return held[0]
+    course = KnownCourse(lambda t: traj.at(t)[0], params)  # as asked: the same course as the live hub's
 
     t_log, tgt_log = np.empty(steps), np.empty((steps, 3))
     drones, slots, sep = np.empty((n, steps, 3)), np.empty((n, steps, 3)), np.empty(steps)

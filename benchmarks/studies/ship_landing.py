@@ -25,9 +25,10 @@ descent stopped.
     python benchmarks/studies/ship_landing.py [--runs 10] [--speedup 10] [--abort] [--px4 [--px4-only]]
         [--px4-speedup 5]
 
-``--abort`` adds the abort cases, once the vehicle is below 0.8 m in its
-descent: a ship that speeds up from 1 to 5 m/s, and a beacon that stops
-(SIM_SHIP_ENABLE 0: ArduPilot's ship then neither reports nor carries).
+``--abort`` adds the abort cases, ``--runs`` / 2 of each: a ship that speeds up
+from 1 to 5 m/s once the vehicle is below 0.8 m, 0.3 m (the commit height) and
+0.15 m, and a beacon that stops once it is below 1 m (SIM_SHIP_ENABLE 0:
+ArduPilot's ship then neither reports nor carries).
 """
 
 from __future__ import annotations
@@ -43,6 +44,7 @@ from apf_gcs.testing.ship import beacon_tracking, land_on_ship
 
 CASES = ((1.0, 0.75), (3.0, 0.5))
 TRACK_S = 60.0
+SPEED_UP_BELOW_M = (0.8, 0.3, 0.15)  # in the descent, at the commit height, and a few centimetres above the deck
 
 
 def track_start_s(csv_path: Path) -> float | None:
@@ -102,8 +104,8 @@ def main() -> None:
             if r not in rode:
                 print(f"  not on the deck: exit {r['rc']}: {r['reason']}; {r['ride']}")
     if a.abort:
-        cases = (("the ship speeds up from 1 to 5 m/s below 0.8 m", (0.8, {"SIM_SHIP_SPEED": 5.0})),
-                 ("the beacon stops below 1 m", (1.0, {"SIM_SHIP_ENABLE": 0.0})))
+        cases = tuple((f"the ship speeds up from 1 to 5 m/s below {h:g} m", (h, {"SIM_SHIP_SPEED": 5.0}))
+                      for h in SPEED_UP_BELOW_M) + (("the beacon stops below 1 m", (1.0, {"SIM_SHIP_ENABLE": 0.0})),)
         for what, params in cases:
             for k in range(max(1, a.runs // 2)):
                 r = one(1.0, 0.75, a.speedup, below=params)

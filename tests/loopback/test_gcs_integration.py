@@ -9,18 +9,22 @@ import time
 
 import pytest
 
-from apf_gcs.testing.procs import (MISSION_DIR, ROOT, TRACK_S, fault_proxy, finish, free_udp_port, gcs,
+from apf_gcs.testing.procs import (LONG, MISSION_DIR, ROOT, TRACK_S, fault_proxy, finish, free_udp_port, gcs,
                                    offline_metrics, proxy_stats, sim, sim_stats, stop, tlog_messages, wait_for_rows)
 
 pytestmark = pytest.mark.integration
 SPEEDUP = "20"
 
 
-# every mission in velocity output (the default); attitude output, which flies at speed-up 10 and so
-# takes twice as long, on a mission with corners and one without (all eight: benchmarks/live_vs_offline.py)
-@pytest.mark.parametrize(("mission", "output"), [(m, "velocity") for m in ("rectangle", "triangle", "circle",
-                                                                            "figure_eight")]
-                         + [("rectangle", "attitude"), ("figure_eight", "attitude")])
+# each output on a mission with corners and one without: velocity output (the default) on the rectangle,
+# attitude output, which flies at speed-up 10 and so takes twice as long, on the figure eight; APF_LONG=1
+# every mission in velocity output and both in attitude output (all eight: benchmarks/live_vs_offline.py)
+FLOWN = ([(m, "velocity") for m in ("rectangle", "triangle", "circle", "figure_eight")]
+         + [("rectangle", "attitude"), ("figure_eight", "attitude")]) if LONG else [("rectangle", "velocity"),
+                                                                                   ("figure_eight", "attitude")]
+
+
+@pytest.mark.parametrize(("mission", "output"), FLOWN)
 def test_flight_tracks_like_the_offline_simulation(tmp_path, mission, output):
     path = MISSION_DIR / f"{mission}.yaml"
     # attitude output is open loop on the tilt: every millisecond of wall latency is speed-up times
@@ -333,7 +337,7 @@ def test_a_refused_command_is_exit_4_and_leaves_the_vehicle_disarmed(tmp_path):
 
 
 # CI: 300 s of vehicle time at speed-up 30; APF_LONG=1: the 30-minute soak, 36,000 s at speed-up 20
-SOAK_S, SOAK_SPEEDUP = (36000, 20) if __import__("os").environ.get("APF_LONG") else (300, 30)
+SOAK_S, SOAK_SPEEDUP = (36000, 20) if LONG else (300, 30)
 
 
 def rss_mb(pid: int) -> float | None:
@@ -424,7 +428,10 @@ def test_a_flight_keeps_inside_its_fence_when_the_target_leaves_it(tmp_path):
     assert summary["config"]["fence_radius_m"] == 2.0
 
 
-@pytest.mark.parametrize(("output", "law"), [("attitude", "paper"), ("attitude", "preview"), ("velocity", "paper")])
+# the defaults of a real multirotor (the preview law in attitude output) and the paper's configuration;
+# APF_LONG=1 also the paper's law in attitude output
+@pytest.mark.parametrize(("output", "law"), [("attitude", "preview"), ("velocity", "paper")]
+                         + ([("attitude", "paper")] if LONG else []))
 def test_the_rigid_body_simulator_flies_like_the_offline_rigid_body(tmp_path, output, law):
     # apf-sim --model rigid-body: a held tilt accelerates it, so attitude output needs the multirotor
     # stage (the default for a vehicle apf-gcs did not start itself), and its own velocity loop is one
