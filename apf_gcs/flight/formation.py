@@ -36,7 +36,7 @@ from apf_gcs.core.mission import Trajectory
 from .targets import TargetSample
 
 ZERO: Vec3 = (0.0, 0.0, 0.0)
-AIM_PERIOD_S = 0.02  # the slots are made again after this much mission time (s)
+AIM_PERIOD_S = 0.02  # the slots are made again after this much mission time (s; vehicle s while it waits)
 TURN_SPAN_S = 0.1  # the known course's rate is taken over +-this (s)
 COURSE_GRID_S = 0.01  # the known course's grid (s)
 
@@ -101,7 +101,8 @@ class FormationHub:
         self.separation = SeparationLog()
         self.ended_by_formation: set[int] = set()  # the vehicles the formation itself ended (not lost)
         self.slot_errors_m: list[list[float]] = [[] for _ in self.members]  # while it runs, from start_delay_s
-        self._aims: tuple[float, list[tuple[Vec3, Vec3]]] | None = None  # (mission t, each vehicle's slot: world)
+        # (mission t, wall time, each vehicle's slot: world), as last made
+        self._aims: tuple[float, float, list[tuple[Vec3, Vec3]]] | None = None
         # the course on a grid of COURSE_GRID_S: it turns by 45 deg/s at most, 0.45 deg in one
         self.course = KnownCourse(lambda t: self.traj.at(t)[0], self.params, grid_s=COURSE_GRID_S)
         self._latest_s = 0.0  # the latest mission time asked for
@@ -166,10 +167,14 @@ class FormationHub:
 
     def aims(self, now: float) -> list[tuple[Vec3, Vec3]] | None:
         """Every vehicle's slot (point, velocity: world) now; None until every vehicle's position is known.
-        Made once per AIM_PERIOD_S of mission time (the N flights ask in turn, each at its own moment)."""
+        Made once per AIM_PERIOD_S of mission time (the N flights ask in turn, each at its own moment), or
+        of vehicle time while the target waits (its mission time stands still)."""
         t = self.mission_time_s(now)
-        if self._aims is not None and self.running and 0 <= t - self._aims[0] < AIM_PERIOD_S:
-            return self._aims[1]
+        if self._aims is not None:
+            made_t, made_now, made = self._aims
+            since_s = t - made_t if self.running else (now - made_now) * self.speedup
+            if 0 <= since_s < AIM_PERIOD_S:
+                return made
         states = [self._world(m) for m in self.members]
         if any(s is None for s in states):
             return None
@@ -183,7 +188,7 @@ class FormationHub:
         if self.running and t >= self.traj.start_delay_s:
             for errs, p, (aim, _) in zip(self.slot_errors_m, positions, aims, strict=True):
                 errs.append(math.dist(p, aim))
-        self._aims = (t, aims)
+        self._aims = (t, now, aims)
         return aims
 
     def sample(self, i: int, now: float) -> TargetSample | None:
@@ -198,7 +203,7 @@ class FormationHub:
         states = [self._world(x) for x in self.members]
         local = [None if s is None else ((s[0][0] - o[0], s[0][1] - o[1], s[0][2] - o[2]), s[1]) for s in states]
         return TargetSample(tuple(a + b * ahead - c for a, b, c in zip(p, v, o, strict=True)),  # type: ignore[arg-type]
-                            v, others=neighbours(i, local, self.params))
+                            v, others=neighbours(i, local, self.params), mission_origin_enu_m=(-o[0], -o[1], -o[2]))
 
     def _hold_here(self, m: Member) -> TargetSample | None:
         """Before every position is known: the vehicle holds where it is (no slot yet to fly to)."""

@@ -25,9 +25,10 @@ from dataclasses import dataclass, replace
 from apf_gcs.core import frames
 from apf_gcs.core.airframe import MultirotorParams, MultirotorStage, for_law
 from apf_gcs.core.fence import Fence
+from apf_gcs.core.frames import Vec3
 from apf_gcs.core.law import LawOutput
 from apf_gcs.core.metrics import log_row
-from apf_gcs.core.obstacles import Avoidance, ObstacleField
+from apf_gcs.core.obstacles import Avoidance, ObstacleField, translated
 from apf_gcs.core.preview import TrackingLaw
 from apf_gcs.mavlink.autopilots import Profile
 
@@ -152,6 +153,8 @@ class SetpointStream:
         self.output: Output | None = None  # from tracking on
         self.law: TrackingLaw | None = None
         self._field: ObstacleField | None = None  # the mission's obstacles (None: it has none)
+        self.mission_origin_enu_m: Vec3 = (0.0, 0.0, 0.0)  # where they are placed about (TargetSample's)
+        self.mission_obstacles = cfg.obstacles  # the mission's obstacles in this flight's frame
         self.last_error_m = math.nan
         self.obstacles = Clearances()
         self.loop_hz = 0.0
@@ -179,6 +182,17 @@ class SetpointStream:
         field = ObstacleField(self.cfg.obstacles, self.cfg.avoid_params) if self.cfg.obstacles else None
         self.law = TrackingLaw(self.cfg.law_name, self.cfg.law, self.cfg.preview, self.cfg.scales, fence, field)
         self._field = field
+
+    def _place_mission_obstacles(self, origin_enu_m: Vec3) -> None:
+        """The mission's obstacles about the mission frame's origin in this flight's frame (a formation's
+        vehicle flies about its own home), moved once it is known."""
+        if origin_enu_m == self.mission_origin_enu_m or not self.cfg.obstacles:
+            return
+        self.mission_origin_enu_m = origin_enu_m
+        self.mission_obstacles = tuple(translated(ob, origin_enu_m) for ob in self.cfg.obstacles)
+        if self._field is not None and self.law is not None:
+            self._field = self._field.with_obstacles(self.mission_obstacles)
+            self.law.set_obstacles(self._field)
 
     def _with_others(self, others: tuple) -> None:
         """A sample's moving obstacles (a formation's other vehicles) join the mission's for this period."""
@@ -226,6 +240,7 @@ class SetpointStream:
         pos, yaw = v.position_enu_m, v.yaw_enu_rad
         assert pos is not None and yaw is not None
         t_s = t_ms / 1000.0
+        self._place_mission_obstacles(sample.mission_origin_enu_m)
         self._with_others(sample.others)
         out, outside = self.law(t_s, pos, v.steer_velocity_enu_m_s, yaw, sample.position_enu_m,
                                 sample.velocity_enu_m_s, (lambda dt: lookahead(t_s, dt)) if lookahead else None)

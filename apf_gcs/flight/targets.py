@@ -48,6 +48,9 @@ class TargetSample:
     velocity_enu_m_s: Vec3
     age_s: float = 0.0  # how far the newest measurement was carried forward (the feed's seconds; a mission: 0)
     others: tuple = ()  # moving obstacles about it now (a formation's other vehicles, in this vehicle's frame)
+    # where the mission frame's origin is in this vehicle's frame: a formation's vehicle flies about its own
+    # home, and the mission's obstacles are placed about this (a single flight's frame is the mission's)
+    mission_origin_enu_m: Vec3 = (0.0, 0.0, 0.0)
 
 
 class MissionTarget:

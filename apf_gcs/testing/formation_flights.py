@@ -21,6 +21,7 @@ from pathlib import Path
 from apf_gcs.core import frames
 from apf_gcs.core.formation import slot_point
 from apf_gcs.core.mission import load_mission
+from apf_gcs.core.obstacles import ObstacleField
 
 from apf_gcs.mavlink.dialect import mavutil
 
@@ -50,6 +51,9 @@ class FormationFlight:
     err: str = ""
     truth_min_separation_m: float = math.inf  # the simulators' own positions: the nearest two, airborne
     truth_samples: int = 0
+    # the nearest any airborne vehicle's truth came to a margin of the mission's obstacles (m; < 0: inside),
+    # in the world frame about vehicle 1's home (ArduCopter's origin is its home; PX4's is within its GPS)
+    truth_min_clearance_m: float = math.inf
 
 
 def fly_formation(kind: str, mission: Path, instances: list[int], speedup: int, log_dir: Path,
@@ -60,6 +64,7 @@ def fly_formation(kind: str, mission: Path, instances: list[int], speedup: int, 
     if len(spots) != len(instances):
         raise ValueError(f"{mission} has {len(spots)} slots, {len(instances)} instances given")
     out, msg = FormationFlight(), TRUTH_MESSAGE[kind]
+    obstacles = ObstacleField(load_mission(mission).obstacles)
     with contextlib.ExitStack() as stack:
         sitls = []
         for k, (inst, home) in enumerate(zip(instances, spots, strict=True)):
@@ -104,6 +109,10 @@ def fly_formation(kind: str, mission: Path, instances: list[int], speedup: int, 
                            for i, a in enumerate(p) for b in p[i + 1:])
                 out.truth_min_separation_m = min(out.truth_min_separation_m, near)
                 out.truth_samples += 1
+                for a in p if obstacles.obstacles else ():
+                    n, e, _ = frames.geodetic_to_ned(a[0], a[1], 0.0, spots[0][0], spots[0][1], 0.0)
+                    up = 1.5  # the obstacles of these missions are vertical: any height between floor and ceiling
+                    out.truth_min_clearance_m = min(out.truth_min_clearance_m, obstacles.clearance_m((e, n, up)))
             time.sleep(0.02)
         stdout, out.err = proc.communicate(timeout=30)
         if proc.returncode != 0:  # what each autopilot said and logged, kept beside apf-gcs's logs

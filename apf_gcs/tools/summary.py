@@ -54,7 +54,8 @@ def write_logs(session: Session, log_dir: Path, name: str, tracking_from_s: floa
         flown = f"{f.profile.name} in {f.profile.tracking_mode}" if f.profile is not None else "the vehicle"
         output = f"{cfg.output} output" + (f" ({f.airframe})" if cfg.output == "attitude" else "")
         title = f"{name}: {flown}, {output}, {describe(cfg.law_name, law, cfg.preview)}, speed-up {cfg.speedup:g}"
-        png_path = write_figure(log_dir, name, log, tracking_from_s, title, session.figure_format, cfg.obstacles)
+        png_path = write_figure(log_dir, name, log, tracking_from_s, title, session.figure_format,
+                                f.stream.mission_obstacles)
         m = metrics(log[:, : len(LOG_COLUMNS)], tracking_from_s)
         if (warning := window_warning(m, tracking_from_s)) is not None:
             print(f"apf-gcs: warning: {warning}", file=sys.stderr)

@@ -90,3 +90,29 @@ def test_a_vehicle_lost_in_flight_makes_the_others_hold_their_slots_then_end_exi
         assert held[-1]["t_s"] - stopped_t >= 9.0, (stopped_t, held[-1]["t_s"])  # for about the 10 s hold
         assert max(r["error_m"] for r in held) < 0.3 and len({(r["target_e_m"], r["target_n_m"]) for r in held}) == 1
     assert read(tmp_path / "vehicle-2" / "summary.json")["exit_code"] == 3
+
+
+def test_the_missions_obstacle_is_where_the_mission_puts_it_for_every_vehicle_and_kept_clear_in_the_world(tmp_path):
+    # circle_pole_three: the middle slot drives through the pole. Each apf-sim boots at its own home (2 m apart),
+    # so each vehicle's own frame has the pole elsewhere: the world frame (each CSV's position plus its
+    # origin) is the judge. The one that came nearest the pole is the one whose slot runs through it (a pole
+    # left where the mission's frame has it, in vehicle 2's own frame, is 2 m south of the real one)
+    from apf_gcs.core.mission import load_mission
+    from apf_gcs.core.obstacles import ObstacleField
+
+    mission = MISSION_DIR / "circle_pole_three.yaml"
+    proc = gcs("formation", str(mission), "--speedup", SPEEDUP, "--duration", "40", log_dir=tmp_path)
+    out, err = proc.communicate(timeout=240)
+    s = json.loads(out.strip().splitlines()[-1])
+    assert proc.returncode == 0 and s["exit_code"] == 0, err
+    assert s["min_separation_m"] >= 1.0 and s["inside_separation_s"] == 0.0, s
+    world = ObstacleField(load_mission(mission).obstacles)
+    nearest = []
+    for k, o in enumerate(s["origins_enu_m"], start=1):
+        rows = list(csv.DictReader((tmp_path / f"vehicle-{k}" / "circle_pole_three.csv").open()))
+        in_world = [world.clearance_m((float(r["drone_e_m"]) + o[0], float(r["drone_n_m"]) + o[1],
+                                       float(r["drone_u_m"]))) for r in rows]
+        v = read(tmp_path / f"vehicle-{k}" / "summary.json")["obstacles"]
+        assert min(in_world) >= 0.0 and v["inside_margin_s"] == 0.0, (k, min(in_world), v)
+        nearest.append(min(in_world))
+    assert nearest.index(min(nearest)) == 1 and nearest[1] < 0.7, nearest  # vehicle 2 went round the pole

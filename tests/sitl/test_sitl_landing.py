@@ -94,3 +94,21 @@ def test_arducopter_whose_ship_stops_reporting_in_the_descent_climbs_back_and_ho
     landing = summary["landing"]
     assert landing["touchdown"] is None and landing["aborts"][-1]["why"] == "the pad stopped reporting"
     assert (summary["final_mode"], summary["final_armed"]) == ("BRAKE", True)
+
+
+def test_arducopter_whose_ship_speeds_up_under_the_committed_vehicle_never_touches_down_off_the_deck(
+        tmp_path, need_sitl):
+    # SIM_SHIP_SPEED 5 once the vehicle is below the commit height (0.3 m): the ship accelerates from 1 to
+    # 5 m/s at 3 m/s^2. The vehicle aborts and climbs (then holds: a 5 m/s ship turns too hard on its circle
+    # to begin another descent), or it was on the deck already and rides it; it never touches down off it
+    need_sitl("ardupilot")
+    rc, summary, err, ride = land_on_ship(tmp_path, 1.0, 0.75, SPEEDUP, below=(0.3, {"SIM_SHIP_SPEED": 5.0}))
+    landing = summary["landing"]
+    if rc == 0:  # down before the ship sped up: ArduPilot's verdict, it rides the deck
+        assert ride is not None and ride.on_deck(0.75), ride
+        return
+    assert rc == 10 and summary["end_reason"].startswith("landing aborted: "), err
+    assert landing["touchdown"] is None, landing  # no touchdown at all, on the deck or off it
+    # the first abort names the acceleration, or the speed it left the vehicle behind at
+    assert any(w in landing["aborts"][0]["why"] for w in ("the pad accelerates at", "too fast for the pad")), landing
+    assert (summary["final_mode"], summary["final_armed"]) == ("BRAKE", True)

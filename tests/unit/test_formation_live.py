@@ -58,6 +58,9 @@ def test_each_vehicle_gets_its_slot_in_its_own_frame_with_the_other_as_its_obsta
     assert other.margin_m == 1.0
     assert h.sample(0, now=100.0).position_enu_m == pytest.approx((0.0, 0.0, 1.5))
     assert h.mission_time_s(100.0) == 0.0
+    # the mission's frame (its obstacles) is 1 m west and 4 m south of vehicle 2's origin: placed there
+    assert s2.mission_origin_enu_m == pytest.approx((-1.0, -4.0, 0.0), abs=1e-6)
+    assert h.sample(0, now=100.0).mission_origin_enu_m == pytest.approx((0.0, 0.0, 0.0))
 
 
 def test_the_clock_starts_once_every_vehicle_tracks_and_runs_at_the_speed_up():
