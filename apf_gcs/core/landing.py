@@ -43,7 +43,13 @@ Stages::
 * **Touchdown**: the autopilot says it is on the ground, or the vehicle is
   within ``touchdown_m`` of the pad with its vertical speed relative to the pad
   under ``still_m_s`` for ``touchdown_s`` (the descent has stopped; twice
-  as long when higher, since the pad's own height may be off by that much). An
+  as long when higher, since the pad's own height may be off by that much).
+  Below ``slow_below_m`` a vehicle that has stopped horizontally (under
+  ``held_fraction`` of the pad's speed) under a pad that moves on steadily (at
+  least ``held_pad_m_s``), and no longer descends, is held by the ground
+  too, however its height estimate drifts up: a virtual pad's static ground
+  stops the vehicle dead while PX4 SIH's estimate still said 0.45 m and then
+  rose at 0.1-0.2 m/s. An
   autopilot's own land detector may never fire on a moving deck (ArduCopter
   SITL's did not); this one does not need it.
 * **On the deck** (a touchdown being confirmed, and after it) the point
@@ -111,6 +117,8 @@ class LandingParams:
     touchdown_m: float = 0.12
     still_m_s: float = 0.15
     touchdown_s: float = 0.2
+    held_pad_m_s: float = 0.5  # a pad at least this fast that the vehicle has stopped under ...
+    held_fraction: float = 0.25  # ... (its own horizontal speed below this part of the pad's) holds it: contact
     climb_m_s: float = 0.8
     approach_timeout_s: float = 30.0  # at the approach height without the gate: the landing fails
     pad_max_age_s: float = 0.6  # a pad measured longer ago than this is no pad to land on (a 5 Hz beacon: 3 of them)
@@ -246,6 +254,12 @@ class Landing:
         rel = math.hypot(vehicle_vel_enu_m_s[0] - pad_vel_enu_m_s[0], vehicle_vel_enu_m_s[1] - pad_vel_enu_m_s[1])
         rel_vz = vehicle_vel_enu_m_s[2] - pad_vel_enu_m_s[2]
         accel = self._pad_accel(t_s, pad_vel_enu_m_s)
+        # the ground holds a vehicle that has stopped horizontally under a pad that moves on steadily (a virtual
+        # pad on static ground, where PX4 SIH's height estimate may still put the vehicle half a metre up)
+        pad_speed = math.hypot(pad_vel_enu_m_s[0], pad_vel_enu_m_s[1])
+        held = (h <= p.slow_below_m and pad_speed >= p.held_pad_m_s and accel <= p.begin_accel_fraction
+                * p.pad_accel_max_m_s2 and math.hypot(vehicle_vel_enu_m_s[0], vehicle_vel_enu_m_s[1])
+                <= p.held_fraction * pad_speed)
         in_cone = err <= p.cone_m(h) and rel <= p.speed_m_s(h)
         in_gate = in_cone and accel <= p.pad_accel_max_m_s2
         self._prev, self._last_err, self._last_rel = (self._last_err, self._last_rel), err, rel
@@ -266,7 +280,7 @@ class Landing:
             if h >= p.approach_m - p.at_height_m:
                 self._go(Stage.APPROACH, t_s)
         elif self.stage is Stage.DESCEND:
-            if self._touched(t_s, h, rel_vz, landed, p.descent_m_s):  # down early: the pad's height was off
+            if self._touched(t_s, h, rel_vz, landed, p.descent_m_s, held):  # down early: the pad's height was off
                 self._touch(t_s, err, rel, rel_vz, landed)
             elif self._held(not in_gate and self._stopped_since_s is None, t_s, p.grace_s):
                 self._abort(t_s, h, f"the gate was lost at {max(0.0, h):.2f} m: {gate_text(err, rel, h, p, accel)}")
@@ -277,7 +291,7 @@ class Landing:
                 if h < p.commit_m:
                     self._go(Stage.COMMITTED, t_s)
         elif self.stage is Stage.COMMITTED:
-            if self._touched(t_s, h, rel_vz, landed, p.final_m_s):
+            if self._touched(t_s, h, rel_vz, landed, p.final_m_s, held):
                 self._touch(t_s, err, rel, rel_vz, landed)
             elif t_s - self._stage_t0_s > p.commit_m / p.final_m_s + 10.0:
                 self._abort(t_s, h, f"no touchdown {t_s - self._stage_t0_s:.0f} s after the commit height")
@@ -317,14 +331,17 @@ class Landing:
         self.pad_accel_m_s2 = math.hypot(v[0] - vx0, v[1] - vy0) / (t_s - t0)
         return self.pad_accel_m_s2
 
-    def _touched(self, t_s: float, h_m: float, rel_vz: float, landed: bool, rate_m_s: float) -> bool:
+    def _touched(self, t_s: float, h_m: float, rel_vz: float, landed: bool, rate_m_s: float,
+                 held: bool = False) -> bool:
         """Touchdown: the autopilot says it is down, or a vehicle that was descending has stopped while told
         to descend: something holds it up (longer to be sure when the pad's height says it is not down yet,
-        since the pad's or the vehicle's height estimate may be off by that much)."""
+        since the pad's or the vehicle's height estimate may be off by that much). ``held``: it has also
+        stopped horizontally under a pad that moves on; then a height estimate that drifts up (PX4 SIH's rose
+        at 0.1-0.2 m/s on the ground) is no climb."""
         p = self.params
         if rel_vz < -0.5 * rate_m_s:
             self._was_moving = True
-        stopped = abs(rel_vz) <= p.still_m_s
+        stopped = abs(rel_vz) <= p.still_m_s or (held and rel_vz >= -p.still_m_s)
         if rel_vz < -p.still_m_s:
             self._contact_vz = rel_vz  # the speed it last descended at: the one it touched down at (not a bounce)
             self._air = (self._last_err, self._last_rel)

@@ -244,3 +244,48 @@ def test_that_a_descent_begins_only_on_a_pad_that_turns_well_inside_the_accelera
 def test_that_the_acceleration_margin_is_a_part_of_the_limit():
     with pytest.raises(ValueError, match="begin_accel_fraction must be at most 1"):
         LandingParams(begin_accel_fraction=1.5)
+
+
+def descend_to(landing: Landing, h_m: float, pad_speed: float = 1.0) -> float:
+    """A vehicle riding a pad at pad_speed down to h_m (perfectly over it); the time it got there."""
+    t, v = 0.0, (pad_speed, 0.0, 0.0)
+    while landing.stage is Stage.APPROACH:
+        landing.step(t, (pad_speed * t, 0.0, 1.5), v, (pad_speed * t, 0.0, 0.0), v)
+        t += DT
+    h = 1.5
+    while h > h_m:
+        h -= 0.4 * DT
+        landing.step(t, (pad_speed * t + 0.02, 0.0, h), (pad_speed, 0.0, -0.4), (pad_speed * t, 0.0, 0.0), v)
+        t += DT
+    return t
+
+
+def test_that_a_vehicle_the_ground_holds_under_a_pad_that_moves_on_has_touched_down_where_it_met_it():
+    # PX4 SIH on a virtual pad: its height estimate still says 0.45 m as the ground stops the vehicle dead, and
+    # then rises at 0.2 m/s while it sits there (no vertical stop, by itself); the pad drives on at 1 m/s
+    landing = Landing(LandingParams())
+    t = descend_to(landing, 0.45)
+    assert landing.stage is Stage.DESCEND and landing.touchdown is None
+    x_down, z = 1.0 * t, 0.45
+    for k in range(12):
+        z += 0.2 * DT
+        landing.step(t + k * DT, (x_down, 0.0, z), (0.0, 0.0, 0.2), ((t + k * DT), 0.0, 0.0), (1.0, 0.0, 0.0))
+    td = landing.touchdown
+    assert td is not None and td.how == "descent stopped" and not landing.aborts, landing.summary()
+    assert td.error_m == pytest.approx(0.02, abs=0.01) and td.relative_speed_m_s == pytest.approx(0.0, abs=0.01)
+    assert landing.summary()["result"] == "landed"
+
+
+@pytest.mark.parametrize("case", ["descending", "too high", "pad slow"])
+def test_that_a_vehicle_merely_behind_its_pad_has_not_touched_down(case):
+    # stopped horizontally under a moving pad, but still descending, or above slow_below_m, or over a pad too
+    # slow to tell, its height estimate rising: no contact (the air holds nothing)
+    landing = Landing(LandingParams(attempts=1))
+    pad_speed = 0.3 if case == "pad slow" else 1.0
+    t = descend_to(landing, 1.2 if case == "too high" else 0.45, pad_speed)
+    z, vz = (1.2 if case == "too high" else 0.45), (-0.4 if case == "descending" else 0.2)
+    for k in range(12):
+        z = max(0.05, z + vz * DT)
+        landing.step(t + k * DT, (pad_speed * t, 0.0, z), (0.0, 0.0, vz), (pad_speed * (t + k * DT), 0.0, 0.0),
+                     (pad_speed, 0.0, 0.0))
+    assert landing.touchdown is None, landing.summary()
