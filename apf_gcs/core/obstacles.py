@@ -22,13 +22,7 @@ vehicle to the obstacle's surface, less its margin) and outward unit normal n_i:
 
    with t_i the horizontal unit tangent (z x n_i, normalised) and s_i = +-1
    the side of the obstacle the target is on, kept (hysteresis) while the
-   vehicle stays inside rho_0, so that it does not chatter at the middle;
-   but chosen again when the vehicle has all but stopped there (slower than
-   ``reconsider_m_s``) with the target at least ``reconsider_lean_m`` round
-   the other side: a side chosen when the target was on one side holds the
-   vehicle still against the obstacle once the target has gone round to the
-   other (a vehicle that slow does not swing in as it turns; one at speed
-   did, so a side is never changed at speed).
+   vehicle stays inside rho_0, so that it does not chatter at the middle.
 3. **The safety filter** (the rule; the field is a preference): on the final
    V_C, the speed toward each obstacle, -V_C . n_i, is at most what the
    vehicle could still stop from in the room left, rho_i - buffer, after
@@ -251,8 +245,6 @@ class AvoidParams:
     retreat_gain_1_s: inside the buffer, the speed away per metre in it, 1/s.
     excess_gain: a vehicle measured faster toward an obstacle than its bound is asked for the bound less
         this many times the excess (its velocity loop lags, or the wind pushes it).
-    reconsider_m_s, reconsider_lean_m: a vortex's side is chosen again when the vehicle is measured slower
-        than this (m/s) with the target this far round the other side (m, along the tangent).
     """
 
     influence_m: float = 0.7
@@ -264,12 +256,10 @@ class AvoidParams:
     brake_m_s2: float = 1.5
     retreat_gain_1_s: float = 1.0
     excess_gain: float = 1.0
-    reconsider_m_s: float = 0.2
-    reconsider_lean_m: float = 0.5
 
     def __post_init__(self) -> None:
         for name in ("influence_m", "gain_m3_s", "max_repulsion_m_s", "react_s", "brake_m_s2", "retreat_gain_1_s",
-                     "excess_gain", "reconsider_m_s", "reconsider_lean_m"):
+                     "excess_gain"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
@@ -307,11 +297,6 @@ class Avoidance:
 
 
 NO_AVOIDANCE = Avoidance((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), math.inf)
-
-
-def _lean(t: Vec3, p: Vec3, target: Vec3) -> float:
-    """How far round the obstacle the target is from p, along the tangent t (m; > 0: t's way)."""
-    return t[0] * (target[0] - p[0]) + t[1] * (target[1] - p[1])
 
 
 def _dot(a: Vec3, b: Vec3) -> float:
@@ -371,7 +356,6 @@ class ObstacleField:
             return vc, NO_AVOIDANCE
         pp, near = self.params, self.clearances(p)
         rep, vor = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
-        stalled = v is not None and math.hypot(v[0], v[1]) < pp.reconsider_m_s
         for i, ((rho, n), ob) in enumerate(zip(near, self.obstacles, strict=True)):
             reach = getattr(ob, "reach_m", None) or pp.influence_m
             if rho >= reach:
@@ -386,9 +370,7 @@ class ObstacleField:
             h = math.hypot(n[0], n[1])
             if pp.vortex and blocked > 0 and h > 1e-6:
                 t = (-n[1] / h, n[0] / h, 0.0)  # counter-clockwise about the obstacle, seen from above
-                side = self._sides.get(i)
-                if side is None or (stalled and side * _lean(t, p, target) <= -pp.reconsider_lean_m):
-                    side = self._side(t, p, target, vc)
+                side = self._sides.get(i) or self._side(t, p, target, vc)
                 self._sides[i] = side
                 w = min(1.0, max(0.0, 1.0 - rho / reach))
                 vor = _axpy(vor, side * w * blocked, t)
@@ -402,7 +384,7 @@ class ObstacleField:
     @staticmethod
     def _side(t: Vec3, p: Vec3, target: Vec3, vc: Vec3) -> float:
         """The way round: toward the target's side; on the line through the obstacle, the way V_C leans."""
-        lean = _lean(t, p, target)
+        lean = t[0] * (target[0] - p[0]) + t[1] * (target[1] - p[1])
         if abs(lean) < 0.1:
             lean = _dot(t, vc)
         return -1.0 if lean < -1e-9 else 1.0

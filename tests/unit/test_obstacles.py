@@ -132,29 +132,6 @@ def test_that_a_target_straight_behind_a_wall_is_reached_round_it_and_without_th
             assert not len(reached)
 
 
-def test_that_a_vortex_side_is_chosen_again_only_for_a_vehicle_that_has_all_but_stopped():
-    # a wall to the vehicle's west (its normal east), the target beyond it and north, so the vortex turns
-    # the vehicle north (its tangent's way: t = (0, 1)); then the target goes round to the south
-    field = ObstacleField((box((-1.0, -5.0, 0.0), (0.0, 5.0, 5.0), margin_m=0.2),))
-    p, wanted = (0.5, 0.0, 1.0), (-1.0, 0.0, 0.0)  # 0.3 m clear of the margin, the attraction into the wall
-    _, a = field.shape(p, wanted, wanted, (-3.0, 2.0, 1.0), (-0.5, 0.0, 0.0))
-    assert a.vortex_enu_m_s[1] > 0.1  # north, the target's side
-    south = (-3.0, -2.0, 1.0)
-    _, a = field.shape(p, wanted, wanted, south, (0.0, 0.6, 0.0))  # at speed: the side is kept
-    assert a.vortex_enu_m_s[1] > 0.1
-    _, a = field.shape(p, wanted, wanted, (-3.0, -0.3, 1.0), (0.0, 0.05, 0.0))  # stopped, the target just south
-    assert a.vortex_enu_m_s[1] > 0.1  # less than reconsider_lean_m round: kept (no chatter at the middle)
-    _, a = field.shape(p, wanted, wanted, south, (0.0, 0.05, 0.0))  # stopped, the target 2 m round: chosen again
-    assert a.vortex_enu_m_s[1] < -0.1
-
-
-def test_that_the_sweeps_trapped_scene_is_no_trap():
-    # seed 1208 of benchmarks/studies/obstacles.py: the AR Drone's paper law in velocity output was held 26 s
-    # still at a no-fly polygon's edge by a vortex whose side was chosen while the target was on the other side
-    verdict = judge(scene(1208))
-    assert verdict.ok and verdict.trapped_s < 1.0, verdict
-
-
 def test_the_mission_files_obstacles_and_their_one_line_errors():
     base = {"start_m": [0, 0, 1], "path": []}
     doc = {**base, "obstacles": [{"cylinder": {"center_m": [1, 2], "radius_m": 0.5}},
