@@ -254,12 +254,12 @@ class Landing:
         rel = math.hypot(vehicle_vel_enu_m_s[0] - pad_vel_enu_m_s[0], vehicle_vel_enu_m_s[1] - pad_vel_enu_m_s[1])
         rel_vz = vehicle_vel_enu_m_s[2] - pad_vel_enu_m_s[2]
         accel = self._pad_accel(t_s, pad_vel_enu_m_s)
+        begin_accel = p.begin_accel_fraction * p.pad_accel_max_m_s2  # steady enough to begin a descent on
         # the ground holds a vehicle that has stopped horizontally under a pad that moves on steadily (a virtual
         # pad on static ground, where PX4 SIH's height estimate may still put the vehicle half a metre up)
         pad_speed = math.hypot(pad_vel_enu_m_s[0], pad_vel_enu_m_s[1])
-        held = (h <= p.slow_below_m and pad_speed >= p.held_pad_m_s and accel <= p.begin_accel_fraction
-                * p.pad_accel_max_m_s2 and math.hypot(vehicle_vel_enu_m_s[0], vehicle_vel_enu_m_s[1])
-                <= p.held_fraction * pad_speed)
+        held = (h <= p.slow_below_m and pad_speed >= p.held_pad_m_s and accel <= begin_accel
+                and math.hypot(vehicle_vel_enu_m_s[0], vehicle_vel_enu_m_s[1]) <= p.held_fraction * pad_speed)
         in_cone = err <= p.cone_m(h) and rel <= p.speed_m_s(h)
         in_gate = in_cone and accel <= p.pad_accel_max_m_s2
         self._prev, self._last_err, self._last_rel = (self._last_err, self._last_rel), err, rel
@@ -267,7 +267,6 @@ class Landing:
         if self.stage is Stage.APPROACH:
             vz_ref = self._toward(p.approach_m, p.descent_m_s, dt)
             at_height = abs(h - p.approach_m) <= p.at_height_m
-            begin_accel = p.begin_accel_fraction * p.pad_accel_max_m_s2
             if self._held(at_height and in_cone and accel <= begin_accel, t_s, p.settle_s):
                 self.attempt += 1
                 self._go(Stage.DESCEND, t_s)
@@ -331,8 +330,7 @@ class Landing:
         self.pad_accel_m_s2 = math.hypot(v[0] - vx0, v[1] - vy0) / (t_s - t0)
         return self.pad_accel_m_s2
 
-    def _touched(self, t_s: float, h_m: float, rel_vz: float, landed: bool, rate_m_s: float,
-                 held: bool = False) -> bool:
+    def _touched(self, t_s: float, h_m: float, rel_vz: float, landed: bool, rate_m_s: float, held: bool) -> bool:
         """Touchdown: the autopilot says it is down, or a vehicle that was descending has stopped while told
         to descend: something holds it up (longer to be sure when the pad's height says it is not down yet,
         since the pad's or the vehicle's height estimate may be off by that much). ``held``: it has also
