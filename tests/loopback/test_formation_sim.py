@@ -1,6 +1,7 @@
 """``apf-gcs formation`` against three bundled apf-sims, one link each, each booted under its slot with its
 own home (its own local frame, as three vehicles are): the hub must put them in one frame to keep them
-apart. Speed-up 5: one apf-gcs process flies all three (at 10 on two loaded cores its setpoints came late)."""
+apart. Speed-up 2: one apf-gcs process flies all three beside three simulators, and at 5 with two busy
+loops on the two cores its setpoints came late (a slot RMS of 1.9 m); at 2 the tests pass so."""
 
 import csv
 import json
@@ -14,7 +15,7 @@ from apf_gcs.testing.procs import MISSION_DIR, gcs
 
 pytestmark = pytest.mark.integration
 MISSION = str(MISSION_DIR / "figure_eight_three.yaml")  # abreast, 2 m apart, the outer two cross at the turns
-SPEEDUP = "5"
+SPEEDUP = "2"
 
 
 def read(path):
