@@ -164,6 +164,7 @@ def track(
     fence: Fence | None = None,
     obstacles: ObstacleField | None = None,
     drone_vel_enu_m_s: Vec3 | None = None,
+    t_s: float | None = None,
 ) -> LawOutput:
     """One evaluation of eqs. 11-20.
 
@@ -172,27 +173,30 @@ def track(
     target_vel_enu_m_s: V_T, the target's velocity in ENU m/s.
     fence: beyond the paper, V_C limited so that the drone stays inside it.
     obstacles: beyond the paper, their repulsion and vortex added to V_C, and its filter (``obstacles.py``),
-        which also reads the drone's measured velocity (ENU m/s) if given.
+        which also reads the drone's measured velocity (ENU m/s) if given, and the time t_s (s) for the
+        vortex's stall timer.
     """
     v, saturated, in_dead_zone = attraction(drone_enu_m, target_enu_m, params)
     # eq. 14: V_C = V_T + V
     vc = (target_vel_enu_m_s[0] + v[0], target_vel_enu_m_s[1] + v[1], target_vel_enu_m_s[2] + v[2])
-    vc, avoidance = shaped(drone_enu_m, vc, target_enu_m, fence, obstacles, drone_vel_enu_m_s, params.vcr_limit_m_s)
+    vc, avoidance = shaped(drone_enu_m, vc, target_enu_m, fence, obstacles, drone_vel_enu_m_s, params.vcr_limit_m_s,
+                           t_s)
     out = commands_of(v, target_vel_enu_m_s, vc, yaw_enu_rad, saturated, in_dead_zone, params, scales)
     return out if avoidance is None else replace(out, avoidance=avoidance)
 
 
 def shaped(drone_enu_m: Vec3, vc: Vec3, target_enu_m: Vec3, fence: Fence | None,
            obstacles: ObstacleField | None, drone_vel_enu_m_s: Vec3 | None = None,
-           speed_limit_m_s: float | None = None) -> tuple[Vec3, Avoidance | None]:
+           speed_limit_m_s: float | None = None, t_s: float | None = None) -> tuple[Vec3, Avoidance | None]:
     """V_C (eq. 14) kept inside the fence and clear of the obstacles, the obstacles' filter last
-    (``speed_limit_m_s``: what the output scales V_C's horizontal part down to, ``ObstacleField.shape``)."""
+    (``speed_limit_m_s``: what the output scales V_C's horizontal part down to; ``t_s``: the time, for the
+    vortex's stall timer; ``ObstacleField.shape``)."""
     wanted = vc
     if fence is not None:
         vc = fence.limit(drone_enu_m, vc)
     if obstacles is None or not obstacles.obstacles:
         return vc, None
-    return obstacles.shape(drone_enu_m, vc, wanted, target_enu_m, drone_vel_enu_m_s, speed_limit_m_s)
+    return obstacles.shape(drone_enu_m, vc, wanted, target_enu_m, drone_vel_enu_m_s, speed_limit_m_s, t_s)
 
 
 def commands_of(v: Vec3, target_vel_enu_m_s: Vec3, vc: Vec3, yaw_enu_rad: float, saturated: bool,

@@ -23,6 +23,13 @@ vehicle to the obstacle's surface, less its margin) and outward unit normal n_i:
    with t_i the horizontal unit tangent (z x n_i, normalised) and s_i = +-1
    the side of the obstacle the target is on, kept (hysteresis) while the
    vehicle stays inside rho_0, so that it does not chatter at the middle.
+   A side chosen while the target was on the other side can hold the vehicle
+   still against the obstacle once the target has gone round (the vortex and
+   the attraction's pull along the obstacle cancel): a **lasting stall**, the
+   vehicle slower than ``stall_speed_m_s`` for ``stall_s`` with a reachable
+   target over ``stall_far_m`` away, chooses every side again from where the
+   target is now (a timer, not one slow moment: a lagging vehicle that slows
+   at a reversal would swing in on a side changed there).
 3. **The safety filter** (the rule; the field is a preference): on the final
    V_C, the speed toward each obstacle, -V_C . n_i, is at most what the
    vehicle could still stop from in the room left, rho_i - buffer, after
@@ -245,6 +252,8 @@ class AvoidParams:
     retreat_gain_1_s: inside the buffer, the speed away per metre in it, 1/s.
     excess_gain: a vehicle measured faster toward an obstacle than its bound is asked for the bound less
         this many times the excess (its velocity loop lags, or the wind pushes it).
+    stall_s, stall_speed_m_s, stall_far_m: a lasting stall (point 2): this long slower than this, a reachable
+        target farther than this, and the vortex's sides are chosen again.
     """
 
     influence_m: float = 0.7
@@ -256,10 +265,13 @@ class AvoidParams:
     brake_m_s2: float = 1.5
     retreat_gain_1_s: float = 1.0
     excess_gain: float = 1.0
+    stall_s: float = 3.0
+    stall_speed_m_s: float = 0.2
+    stall_far_m: float = 1.0
 
     def __post_init__(self) -> None:
         for name in ("influence_m", "gain_m3_s", "max_repulsion_m_s", "react_s", "brake_m_s2", "retreat_gain_1_s",
-                     "excess_gain"):
+                     "excess_gain", "stall_s", "stall_speed_m_s", "stall_far_m"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
@@ -308,21 +320,31 @@ def _axpy(a: Vec3, k: float, b: Vec3) -> Vec3:
 
 
 @dataclass
+class VortexMemory:
+    """What the vortex keeps over one flight or run: the side chosen about each obstacle (by its index), and
+    since when the vehicle has stalled (point 2 of the module docstring; None: it is not stalled)."""
+
+    sides: dict[int, float] = field(default_factory=dict)
+    stalled_since_s: float | None = None
+    rechosen: int = 0  # how many lasting stalls chose the sides again
+
+
+@dataclass
 class ObstacleField:
-    """The obstacles of one flight or run, and the vortex sides it has chosen."""
+    """The obstacles of one flight or run, and the vortex's memory."""
 
     obstacles: tuple[Obstacle, ...]
     params: AvoidParams = DEFAULT_AVOID
-    _sides: dict[int, float] = field(default_factory=dict)
+    memory: VortexMemory = field(default_factory=VortexMemory)
     floor_m: float | None = 0.0  # the ground (ENU up, m): the filter never sends the vehicle through it
 
     def with_obstacles(self, obstacles: tuple[Obstacle, ...]) -> ObstacleField:
-        """These obstacles instead (the same ones, moved), the vortex's sides kept."""
-        return ObstacleField(obstacles, self.params, self._sides, self.floor_m)
+        """These obstacles instead (the same ones, moved), the vortex's memory kept."""
+        return ObstacleField(obstacles, self.params, self.memory, self.floor_m)
 
     def with_others(self, others: tuple[Obstacle, ...]) -> ObstacleField:
-        """These obstacles and some more (other vehicles, this period), the vortex's sides kept."""
-        return ObstacleField(self.obstacles + others, self.params, self._sides, self.floor_m)
+        """These obstacles and some more (other vehicles, this period), the vortex's memory kept."""
+        return ObstacleField(self.obstacles + others, self.params, self.memory, self.floor_m)
 
     def clearances(self, p: Vec3) -> list[tuple[float, Vec3]]:
         """Each obstacle's (rho, n) at p: its distance less its margin, and its outward normal."""
@@ -345,21 +367,25 @@ class ObstacleField:
         return stoppable_m_s(room, pp.react_s, pp.brake_m_s2)
 
     def shape(self, p: Vec3, vc: Vec3, wanted: Vec3, target: Vec3, v: Vec3 | None = None,
-              speed_limit_m_s: float | None = None) -> tuple[Vec3, Avoidance]:
+              speed_limit_m_s: float | None = None, t_s: float | None = None) -> tuple[Vec3, Avoidance]:
         """V_C with the repulsion and the vortex added (``wanted``: V_T + V, ``target``: p_T, ``v``: the
         vehicle's measured velocity, all ENU), then filtered; and what each part did.
 
         ``speed_limit_m_s``: the horizontal speed the law's output keeps V_C's direction within (the paper's
         eqs. 17-18 scale |V_Cr| down to 1 m/s). The field's V_C is scaled to it *before* the filter: scaled
-        after, a large V_C along an obstacle would shrink the filter's retreat from it with the rest."""
+        after, a large V_C along an obstacle would shrink the filter's retreat from it with the rest.
+        ``t_s``: the time (s), for the lasting stall's timer (None, or no ``v``: no timer)."""
         if not self.obstacles:
             return vc, NO_AVOIDANCE
         pp, near = self.params, self.clearances(p)
+        sides = self.memory.sides
+        if t_s is not None and v is not None:
+            self._watch_stall(t_s, p, v, target)
         rep, vor = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
         for i, ((rho, n), ob) in enumerate(zip(near, self.obstacles, strict=True)):
             reach = getattr(ob, "reach_m", None) or pp.influence_m
             if rho >= reach:
-                self._sides.pop(i, None)
+                sides.pop(i, None)
                 continue
             if rho > 0:
                 push = min(pp.gain_m3_s * (1.0 / rho - 1.0 / reach) / (rho * rho), pp.max_repulsion_m_s)
@@ -370,8 +396,8 @@ class ObstacleField:
             h = math.hypot(n[0], n[1])
             if pp.vortex and blocked > 0 and h > 1e-6:
                 t = (-n[1] / h, n[0] / h, 0.0)  # counter-clockwise about the obstacle, seen from above
-                side = self._sides.get(i) or self._side(t, p, target, vc)
-                self._sides[i] = side
+                side = sides.get(i) or self._side(t, p, target, vc)
+                sides[i] = side
                 w = min(1.0, max(0.0, 1.0 - rho / reach))
                 vor = _axpy(vor, side * w * blocked, t)
         raw = _axpy(_axpy(vc, 1.0, rep), 1.0, vor)
@@ -380,6 +406,22 @@ class ObstacleField:
             raw = (raw[0] * speed_limit_m_s / h, raw[1] * speed_limit_m_s / h, raw[2])
         safe = self.filter(near, raw, v, p, asked_down_m_s=-vc[2])
         return safe, Avoidance(rep, vor, _axpy(safe, -1.0, raw), min(rho for rho, _ in near))
+
+    def _watch_stall(self, t_s: float, p: Vec3, v: Vec3, target: Vec3) -> None:
+        """A lasting stall against the vortex (point 2): its sides forgotten, to be chosen again this call
+        from where the target is now; the timer starts again."""
+        pp, mem = self.params, self.memory
+        stalled = (bool(mem.sides) and math.hypot(v[0], v[1]) < pp.stall_speed_m_s
+                   and math.hypot(target[0] - p[0], target[1] - p[1]) > pp.stall_far_m
+                   and self.clearance_m(target) >= 0.0)  # a target inside a margin: its nearest point is right
+        if not stalled:
+            mem.stalled_since_s = None
+        elif mem.stalled_since_s is None or t_s < mem.stalled_since_s:
+            mem.stalled_since_s = t_s
+        elif t_s - mem.stalled_since_s >= pp.stall_s:
+            mem.sides.clear()
+            mem.stalled_since_s = t_s
+            mem.rechosen += 1
 
     @staticmethod
     def _side(t: Vec3, p: Vec3, target: Vec3, vc: Vec3) -> float:

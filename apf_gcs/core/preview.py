@@ -222,7 +222,8 @@ class PreviewLaw:
         params, scales, fence = self.params, self.scales, self.fence
         v, saturated, in_dead_zone = attraction(drone_enu_m, ref.position_enu_m, params)
         vc = _add(ref.velocity_enu_m_s, v)  # eq. 14 on the reference
-        vc, avoidance = shaped(drone_enu_m, vc, ref.position_enu_m, fence, self.obstacles, drone_vel_enu_m_s)
+        vc, avoidance = shaped(drone_enu_m, vc, ref.position_enu_m, fence, self.obstacles, drone_vel_enu_m_s,
+                               t_s=t_s)
         a_ref = ref.accel_enu_m_s2
         if avoidance is not None:  # nothing fed forward toward a near obstacle either
             a_ref = self.obstacles.limit_accel(drone_enu_m, a_ref)  # type: ignore[union-attr]
@@ -281,7 +282,7 @@ class TrackingLaw:
             p, v, outside = fence.clamp(p, v)  # tracked at the fence's edge
         if self.preview is None:
             return track(drone_enu_m, yaw_enu_rad, p, v, self.params, self.scales, fence, self.obstacles,
-                         drone_vel_enu_m_s), outside
+                         drone_vel_enu_m_s, t_s), outside
         ref = (self.preview.known(lookahead) if lookahead is not None
                else self.preview.estimated(t_s, target_enu_m, target_vel_enu_m_s))
         if fence is not None:

@@ -132,6 +132,38 @@ def test_that_a_target_straight_behind_a_wall_is_reached_round_it_and_without_th
             assert not len(reached)
 
 
+def test_that_only_a_lasting_stall_chooses_the_vortexs_side_again():
+    """A wall east-west of the vehicle (x = 0.5 m beyond it): the vortex's side, chosen with the target to
+    the north-east, pushes north along the wall; the target has gone round to the south."""
+    field = ObstacleField((box((1.0, -5.0, 0.0), (1.5, 5.0, 4.0), margin_m=0.3),), avoid_params_for("ardrone"))
+    p, still = (0.4, 0.0, 1.5), (0.0, 0.0, 0.0)
+    east = (1.0, 0.0, 0.0)  # what the attraction wants: into the wall
+
+    def vortex_north(t_s, target, v=still):
+        _, seen = field.shape(p, east, east, target, v, t_s=t_s)
+        return seen.vortex_enu_m_s[1] > 0
+
+    assert vortex_north(0.0, (3.0, 2.0, 1.5))  # the target to the north-east: round the north end
+    south = (3.0, -2.0, 1.5)
+    assert all(vortex_north(t, south) for t in np.arange(0.05, 2.95, 0.05))  # hysteresis: kept while it stalls
+    assert vortex_north(3.0, south, v=(0.0, 0.3, 0.0))  # moving: no stall, the timer starts again
+    assert all(vortex_north(t, south) for t in np.arange(3.05, 6.0, 0.05))  # 2.95 s still: not yet
+    assert not vortex_north(6.1, south)  # 3 s still: chosen again, toward the target
+    assert field.memory.rechosen == 1
+    inside = ObstacleField(field.obstacles, field.params)  # a target inside the margin: its nearest point is right
+    for t in np.arange(0.0, 10.0, 0.05):
+        inside.shape(p, east, east, (1.2 if t else 3.0, 2.0 if not t else -2.0, 1.5), still, t_s=float(t))
+    assert inside.memory.rechosen == 0
+
+
+def test_that_a_vehicle_held_against_a_no_fly_zone_by_a_stale_vortex_side_goes_round_it():
+    """Seed 1208 of the sweep (the AR Drone's paper law, velocity output): the side was chosen while the
+    target drove past on the east; it then stopped to the west, and the vehicle stood 26 s at the zone's
+    north-east edge until the lasting stall chose the side again."""
+    verdict = judge(scene(1208))
+    assert verdict.config == ("ardrone", "paper", "velocity") and verdict.ok, verdict
+
+
 def test_the_mission_files_obstacles_and_their_one_line_errors():
     base = {"start_m": [0, 0, 1], "path": []}
     doc = {**base, "obstacles": [{"cylinder": {"center_m": [1, 2], "radius_m": 0.5}},
