@@ -18,6 +18,13 @@ on its own link, all in one event loop (``tools/formation_live.py``). The hub is
   watchdog) stops the target where it is: the others hold their slots, the lost one stays an obstacle
   where it was last seen, and after ``hold_s`` of vehicle time the others end with their end action
   (``FormationBroken``, exit 13). Nobody flies into the gap.
+* **A feed's target** (``feed``: a local positioning feed, motion capture or another MAVLink system, in
+  the world frame) instead of the mission's: the slots are about its newest sample, the heading frame
+  follows its measured course (``Formation``'s rate-limited follower: no path is known ahead, so no
+  look-ahead either), and a stale feed gives no sample, so that every flight holds as a single flight
+  does and ends with "target lost" (exit 6) after ``--target-lost-end``. A vehicle lost stops the slots
+  about where the target was then. The mission file still gives the slots, the obstacles and, for the
+  bundled simulators, where the vehicles boot (about its start).
 
 Clock-free: every method takes the wall time it is asked at (``now``), as the machine does.
 """
@@ -85,7 +92,8 @@ class FormationHub:
     alt_offset_m: float = 0.0
     hold_s: float = 10.0  # after a loss, the others hold their slots this long (vehicle s), then end
     reference: Vec3 | None = None  # the world (mission) frame's geodetic origin; None: vehicle 1's origin
-    duration_s: float | None = None  # the formation's mission time (default the mission's duration)
+    duration_s: float | None = None  # the formation's mission time (default the mission's; a feed's: none)
+    feed: object | None = None  # a feed's target source (its samples in the world frame); None: the mission's
     members: list[Member] = field(default_factory=list)
     stats: Counter = field(default_factory=Counter)
 
@@ -106,6 +114,9 @@ class FormationHub:
         # the course on a grid of COURSE_GRID_S: it turns by 45 deg/s at most, 0.45 deg in one
         self.course = KnownCourse(lambda t: self.traj.at(t)[0], self.params, grid_s=COURSE_GRID_S)
         self._latest_s = 0.0  # the latest mission time asked for
+        self._held_target: Vec3 | None = None  # a feed's target where it was when a vehicle was lost
+        self._homed = False  # the feed converts global positions about the world frame's origin
+        self._stale = False  # the feed's target had no fresh sample when last asked
 
     # --- the clock ---------------------------------------------------------------------
     def mission_time_s(self, now: float) -> float:
@@ -122,8 +133,9 @@ class FormationHub:
         return self.t0_mono is not None and self.frozen_s is None
 
     def complete(self, now: float) -> bool:
-        """The mission's duration is flown (and nobody was lost)."""
-        duration = self.duration_s if self.duration_s is not None else self.traj.duration_s
+        """The mission's duration is flown (and nobody was lost); a feed's target has none but --duration."""
+        duration = self.duration_s if self.duration_s is not None else (
+            math.inf if self.feed is not None else self.traj.duration_s)
         return self.running and self.mission_time_s(now) >= duration
 
     # --- the frames ----------------------------------------------------------------------
@@ -154,13 +166,34 @@ class FormationHub:
         return m.last_seen
 
     # --- the slots -----------------------------------------------------------------------
-    def _target(self, t_s: float) -> tuple[Vec3, Vec3]:
-        p, v = self.traj.at(t_s)
-        return (p[0], p[1], p[2] + self.alt_offset_m), (v if self.running else ZERO)
+    def _target(self, t_s: float, now: float) -> tuple[Vec3, Vec3] | None:
+        """The target (world frame) at mission time t_s, wall time now; None: a feed's, and it is stale."""
+        fed, v = self._fed(now) if self.feed is not None else self.traj.at(t_s)
+        if fed is None:
+            return None
+        return (fed[0], fed[1], fed[2] + self.alt_offset_m), (v if self.running else ZERO)
 
-    def turn_rate(self, t_s: float) -> float:
+    def _fed(self, now: float) -> tuple[Vec3 | None, Vec3]:
+        """A feed's newest sample, carried forward (world frame); where it was at a loss; (None, 0): stale."""
+        self._stale = False
+        if self._held_target is not None:
+            return self._held_target, ZERO
+        if not self._homed and self.reference is not None and hasattr(self.feed, "set_home"):
+            self.feed.set_home(*self.reference)  # global positions (MAVLink) about the world frame's origin
+            self._homed = True
+        s = self.feed.sample(0.0, now)  # type: ignore[attr-defined]
+        if s is None:
+            self.stats["target_stale"] += 1
+            self._stale = True
+            return None, ZERO
+        return s.position_enu_m, s.velocity_enu_m_s
+
+    def turn_rate(self, t_s: float) -> float | None:
         """The known course's rate at t_s (rad/s), over +-TURN_SPAN_S: the heading frame's, for the slots'
-        velocities (their omega x r), whenever the flights happen to ask; 0 while the target waits."""
+        velocities (their omega x r), whenever the flights happen to ask; 0 while the target waits; None for a
+        feed's target (the formation follows its measured course)."""
+        if self.feed is not None:
+            return None
         if not self.running:
             return 0.0
         return frames.wrap_pi(self.course(t_s + TURN_SPAN_S) - self.course(t_s - TURN_SPAN_S)) / (2 * TURN_SPAN_S)
@@ -176,11 +209,12 @@ class FormationHub:
             if 0 <= since_s < AIM_PERIOD_S:
                 return made
         states = [self._world(m) for m in self.members]
-        if any(s is None for s in states):
+        if any(s is None for s in states) or (target_now := self._target(t, now)) is None:
             return None
-        target, vel = self._target(t)
+        target, vel = target_now
         positions = [s[0] for s in states]  # type: ignore[index]
-        aims = self.formation.update(t, target, vel, positions, self.course(t), self.turn_rate(t))
+        course = self.course(t) if self.feed is None else None
+        aims = self.formation.update(t, target, vel, positions, course, self.turn_rate(t))
         if not self.running:  # the target waits at its start, or where it stopped: the slots are still
             aims = [(p, ZERO) for p, _ in aims]
         nearest = min((math.dist(a, b) for i, a in enumerate(positions) for b in positions[i + 1:]), default=math.inf)
@@ -195,6 +229,8 @@ class FormationHub:
         """Vehicle i's target now, in its own frame, with the other vehicles as its moving obstacles."""
         m = self.members[i]
         aims, o = self.aims(now), self._origin(m)
+        if aims is None and self._stale:
+            return None  # a stale feed: the flight's own reaction to a lost target (it holds, then ends)
         if aims is None or o is None:
             self.stats["waiting_for_positions"] += 1
             return self._hold_here(m)
@@ -214,10 +250,10 @@ class FormationHub:
 
     def lookahead(self, i: int, now: float, dt_s: float) -> tuple[Vec3, Vec3]:
         """Vehicle i's slot dt_s ahead (the preview law's): on the known path while the target moves,
-        where it is while it waits."""
+        where it is while it waits (a mission's target only: a feed's future is not known)."""
         o = self._origin(self.members[i]) or ZERO
         t = self.mission_time_s(now) + (dt_s if self.running else 0.0)
-        target, vel = self._target(t)
+        target, vel = self._target(t, now)  # type: ignore[misc]
         k = self.formation.assignment[i] if self.formation.assignment is not None else i
         p = slot_point(target, self.course(t), self.slots_m[k], self.params.frame)
         return (p[0] - o[0], p[1] - o[1], p[2] - o[2]), vel
@@ -232,6 +268,8 @@ class FormationHub:
                 self.stats["vehicles_lost"] += 1
                 if self.frozen_s is None:
                     self.frozen_s, self.lost_at_mono = self.mission_time_s(now), now
+                    if self.feed is not None and self._aims is not None:  # the slots stay about it, still
+                        self._held_target = self._fed(now)[0] or None
         if self.t0_mono is None and self.frozen_s is None and all(tracking):
             if all(self._origin(m) is not None for m in self.members):
                 self.t0_mono = now
@@ -255,7 +293,8 @@ class FormationHub:
                 "reassignments": self.formation.reassignments,
                 "lost": [{"vehicle": m.index + 1, "why": m.lost} for m in self.lost],
                 "origins_enu_m": [m.origin_enu_m for m in self.members],
-                "formation_stats": dict(self.stats)}
+                "formation_stats": dict(self.stats),
+                **({"target_stats": dict(self.feed.stats)} if self.feed is not None else {})}  # type: ignore[attr-defined]
 
 
 class SlotTarget:
@@ -272,8 +311,13 @@ class SlotTarget:
         self._now = now_mono_s
         return self.hub.sample(self.index, now_mono_s)
 
-    def lookahead(self, vehicle_time_s: float, dt_s: float) -> tuple[Vec3, Vec3]:
+    @property
+    def lookahead(self):
+        """The slot ahead on the mission's known path (the preview law's); None for a feed's target."""
+        return None if self.hub.feed is not None else self._lookahead
+
+    def _lookahead(self, vehicle_time_s: float, dt_s: float) -> tuple[Vec3, Vec3]:
         return self.hub.lookahead(self.index, self._now, dt_s)
 
-    async def run(self) -> None:  # nothing to receive: the hub is fed by the flights
+    async def run(self) -> None:  # nothing to receive: the hub is fed by the flights (and a feed's own run)
         return None

@@ -17,6 +17,7 @@ with their end action); 12 when a margin was entered; otherwise a vehicle's own 
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import math
 import signal
@@ -28,8 +29,8 @@ from typing import TYPE_CHECKING, Any
 
 from apf_gcs import __version__
 from apf_gcs.core import frames, options
-from apf_gcs.core.errors import ApfError, ConfigError, FormationBroken, ObstacleMarginEntered
-from apf_gcs.flight.specs import MissionSpec
+from apf_gcs.core.errors import ApfError, ConfigError, FormationBroken, ObstacleMarginEntered, TargetLost
+from apf_gcs.flight.specs import MavlinkSpec, MissionSpec
 
 from .config import FlyOptions, elsewhere
 from .summary import json_safe, margin_entered, write_json
@@ -107,6 +108,8 @@ async def formation_command(argv: list[str]) -> int:
     from apf_gcs.core.mission import load_mission
     from apf_gcs.flight.formation import FormationHub
 
+    from .live import feed_source, flight_target
+
     mission, urls, sysids, hold_s, rest = split_vehicles(argv)
     if mission is None:
         raise ConfigError("apf-gcs formation MISSION: a mission file (or a packaged mission's name) with a "
@@ -132,8 +135,7 @@ async def formation_command(argv: list[str]) -> int:
         raise ConfigError(f"--sysids names {len(sysids)} system ids for {n} vehicles")
     if opts.end_action == "land-on-target":
         raise ConfigError("--end land-on-target: a formation has no pad to land on (--end hold or land)")
-    if not isinstance(opts.target, MissionSpec) or opts.target_sysid:
-        raise ConfigError("--target: a formation flies its mission's target (a feed's is not supported yet)")
+    spec = flight_target(opts)
     if opts.pose.pose_source is not None:
         raise ConfigError("--vehicle-pose: a formation flies vehicles with their own position (not supported yet)")
     ids = sysids or ([opts.vehicle_sysid] * n if urls else list(range(1, n + 1)))
@@ -141,8 +143,9 @@ async def formation_command(argv: list[str]) -> int:
                        duration_s=opts.duration_s)
     started = time.strftime("%Y%m%d-%H%M%S")
     log_dir = (opts.log_dir or Path("runs") / f"{traj.name}-formation-{started}").resolve()
-    flights = [Vehicle(k, replace(opts, connect=urls[k] if urls else None, vehicle_sysid=ids[k]), hub, log_dir, traj)
-               for k in range(n)]
+    heard = frozenset({spec.sysid} if isinstance(spec, MavlinkSpec) else ())  # a MAVLink target: on vehicle 1's link
+    flights = [Vehicle(k, replace(opts, connect=urls[k] if urls else None, vehicle_sysid=ids[k]), hub, log_dir, traj,
+                       heard if k == 0 else frozenset()) for k in range(n)]
     base = {"mission": traj.name, "log_dir": str(log_dir), "version": __version__, "started": started,
             "vehicles": n, "config": options.for_summary(opts)}
     write_json(log_dir / "summary.json", {**base, "end_reason": "connecting", "exit_code": None})
@@ -150,6 +153,8 @@ async def formation_command(argv: list[str]) -> int:
     try:
         for v, home in zip(flights, homes, strict=True):
             await v.open(home)
+        if not isinstance(spec, MissionSpec):
+            hub.feed = feed_source(spec, flights[0].link, opts)
         codes = await conduct(hub, flights, lambda: write_json(
             log_dir / "summary.json", {**base, "end_reason": "in flight", "exit_code": None, **hub.summary()}))
     finally:
@@ -172,12 +177,14 @@ async def formation_command(argv: list[str]) -> int:
 class Vehicle:
     """One vehicle of the formation: its options, link, session and (bundled) simulator."""
 
-    def __init__(self, index: int, opts: FlyOptions, hub, log_dir: Path, traj) -> None:
+    def __init__(self, index: int, opts: FlyOptions, hub, log_dir: Path, traj,
+                 heard: frozenset[int] = frozenset()) -> None:
         from apf_gcs.core.obstacles import avoid_params_for
 
         from .live import flight_config
 
         self.index, self.opts, self.hub, self.traj = index, opts, hub, traj
+        self.heard = set(heard)  # other systems its link is to hear (a MAVLink target)
         self.log_dir = log_dir / f"vehicle-{index + 1}"
         slot_z = hub.slots_m[index][2] if len(hub.slots_m[index]) > 2 else 0.0
         takeoff = opts.takeoff_alt_m or max(0.3, traj.start_m[2] + opts.alt_offset_m + slot_z)
@@ -203,7 +210,7 @@ class Vehicle:
         key = link_key(self.opts)
         url = self.opts.connect or "udpin:127.0.0.1:0"
         self.link = link = await Link.open(url, tlog_path=self.log_dir / "flight.tlog",
-                                           wanted_sysids={self.cfg.vehicle_sysid}, signing_key=key)
+                                           wanted_sysids={self.cfg.vehicle_sysid} | self.heard, signing_key=key)
         target = SlotTarget(self.hub, self.index)
         self.session = s = Session(link, self.cfg, target, None, csv_path=self.log_dir / f"{self.traj.name}.csv",
                                    quiet=True, status_line=False, signals=False)
@@ -299,9 +306,14 @@ async def conduct(hub, vehicles: list[Vehicle], progress=lambda: None) -> list[i
         finally:
             done.add(k)
 
+    feed = asyncio.ensure_future(hub.feed.run()) if hub.feed is not None else None  # a feed's target: receive
     try:
         await asyncio.gather(conductor(), *(one(k, v) for k, v in enumerate(vehicles)))
     finally:
+        if feed is not None:
+            feed.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await feed
         for sig in (signal.SIGINT, signal.SIGTERM):
             loop.remove_signal_handler(sig)
     return [v.code for v in vehicles]
@@ -324,7 +336,11 @@ def formation_summary(hub, vehicles: list[Vehicle], codes: list[int], base: dict
     fs = hub.summary()
     lost = hub.lost
     error: str | None
-    if lost:
+    if lost and hub.feed is not None and all(str(m.lost).startswith("target lost") for m in lost):
+        # the feed's target was lost: every vehicle held and ended as a single flight does (exit 6)
+        reason, code = "target lost", TargetLost.exit_code
+        error = "; ".join(f"{m.name}: {m.lost}" for m in lost)
+    elif lost:
         reason = "formation broken: " + "; ".join(f"{m.name}: {m.lost}" for m in lost)
         code, error = FormationBroken.exit_code, reason
     elif fs["inside_separation_s"] > 0:

@@ -119,23 +119,28 @@ def end_action(opts: FlyOptions) -> str:
     return opts.end_action
 
 
-def target_source(spec, traj, link, opts: FlyOptions, cfg):
+def feed_source(spec, link, opts: FlyOptions):
+    """A feed's target source (``--target lps:/mocap:/mavlink:``), fresh for --target-timeout; ``link``: the
+    one a MAVLink target is heard on."""
     from apf_gcs.flight.config import wall_timeout_s
-    from apf_gcs.flight.targets import AbovePad, LpsTarget, MavlinkTarget, MissionTarget, Offset, TargetSource
+    from apf_gcs.flight.targets import LpsTarget, MavlinkTarget
 
-    timeout = wall_timeout_s(cfg.target_timeout_s, opts.speedup)
-    if isinstance(spec, MissionSpec):
-        base: TargetSource = MissionTarget(traj)
-    elif isinstance(spec, LpsSpec):
-        base = LpsTarget(spec.host, spec.port, timeout, allow_from=opts.lps_from, clock_rate=opts.speedup,
+    timeout = wall_timeout_s(opts.target_timeout_s, opts.speedup)
+    if isinstance(spec, LpsSpec):
+        return LpsTarget(spec.host, spec.port, timeout, allow_from=opts.lps_from, clock_rate=opts.speedup,
                          frame=opts.pose.pose_frame)
-    elif isinstance(spec, MocapSpec):
+    if isinstance(spec, MocapSpec):
         from apf_gcs.flight.pose import MocapFeed
 
-        base = MocapFeed(spec.system, spec.host, spec.body, timeout, clock_rate=opts.speedup,
+        return MocapFeed(spec.system, spec.host, spec.body, timeout, clock_rate=opts.speedup,
                          frame=opts.pose.pose_frame)
-    else:
-        base = MavlinkTarget(link, spec.sysid, timeout, prefer=opts.target_message, clock_rate=opts.speedup)
+    return MavlinkTarget(link, spec.sysid, timeout, prefer=opts.target_message, clock_rate=opts.speedup)
+
+
+def target_source(spec, traj, link, opts: FlyOptions, cfg):
+    from apf_gcs.flight.targets import AbovePad, MissionTarget, Offset, TargetSource
+
+    base: TargetSource = MissionTarget(traj) if isinstance(spec, MissionSpec) else feed_source(spec, link, opts)
     if opts.alt_offset_m:
         base = Offset(base, (0.0, 0.0, opts.alt_offset_m))
     return AbovePad(base, cfg.landing.approach_m) if cfg.end_action == "land-on-target" else base

@@ -8,10 +8,11 @@ two vehicles in that frame and in the simulators' truth (SIM_STATE, HIL_STATE_QU
 nearer than the minimum separation (the goal: 0).
 
     python benchmarks/studies/formation.py [--runs 3] [--kind ardupilot|px4|both] [--duration S]
-    python benchmarks/studies/formation.py --pole [--runs 3]
+    python benchmarks/studies/formation.py --pole [--runs 3] [--kind ardupilot|px4|both]
 
 ``--pole``: the three ArduCopters on the circle with a pole on its path (``missions/circle_pole_three.yaml``:
-the middle slot drives through it), each flight paired with one of the same mission without the pole. Per
+the middle slot drives through it), the two PX4 SIHs on ``circle_pole_two.yaml`` (the first slot drives
+through it), each flight paired with one of the same mission without the pole. Per
 vehicle: the nearest it came to the pole's margin in the world frame (its CSV's position plus its origin:
 the estimate; the simulator's truth for the nearest of all), and its slot RMS while its slot was
 ``AWAY_M`` clear of the margin, with the pole and without it (issue 21: within 10 %).
@@ -34,6 +35,7 @@ from apf_gcs.testing.obstacle_flights import AWAY_M, rms_away
 from apf_gcs.testing.procs import MISSION_DIR, SITL_ALT_OFFSET_M, sitl_missing
 
 CASES = {"ardupilot": ("figure_eight_three", [11, 12, 13], 5), "px4": ("figure_eight_two", [3, 4], 1)}
+POLE_CASES = {"ardupilot": ("circle_pole_three", [11, 12, 13], 5), "px4": ("circle_pole_two", [3, 4], 1)}
 
 
 def main() -> None:
@@ -41,17 +43,19 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--kind", choices=("ardupilot", "px4", "both"), default="both")
     ap.add_argument("--duration", type=float, default=None, help="of each mission (default its own: 200 s)")
-    ap.add_argument("--pole", action="store_true", help="the circle with a pole, with and without it (ArduCopter)")
+    ap.add_argument("--pole", action="store_true", help="the circle with a pole, with and without it")
     a = ap.parse_args()
     t0 = time.monotonic()
+    kinds = ("ardupilot", "px4") if a.kind == "both" else (a.kind,)
     if a.pole:
-        pole(a.runs)
+        for kind in kinds:
+            pole(kind, a.runs)
         print(f"({time.monotonic() - t0:.0f} s)")
         return
     print("| autopilot | mission | run | exit | slot RMS per vehicle [m] | slot max [m] | nearest two: estimate "
           "(truth) [m] | time nearer than 1 m [s] |")
     print("|---|---|---|---|---|---|---|---|")
-    for kind in (("ardupilot", "px4") if a.kind == "both" else (a.kind,)):
+    for kind in kinds:
         if (missing := sitl_missing(kind)) is not None:
             print(f"{kind}: skipped: {missing}")
             continue
@@ -93,10 +97,11 @@ def per_vehicle(log_dir: Path, summary: dict, mission: str, field: ObstacleField
     return out
 
 
-def pole(runs: int) -> None:
-    name, instances, speedup = "circle_pole_three", [11, 12, 13], 5
-    if (missing := sitl_missing("ardupilot")) is not None:
-        raise SystemExit(f"formation: {missing}")
+def pole(kind: str, runs: int) -> None:
+    name, instances, speedup = POLE_CASES[kind]
+    if (missing := sitl_missing(kind)) is not None:
+        print(f"{kind}: skipped: {missing}")
+        return
     path = MISSION_DIR / f"{name}.yaml"
     traj = load_mission(path)
     field = ObstacleField(traj.obstacles)
@@ -105,6 +110,7 @@ def pole(runs: int) -> None:
     doc.pop("obstacles")
     bare = bare_dir / f"{name}.yaml"  # the same name: its CSVs are found alike
     bare.write_text(yaml.safe_dump(doc))
+    print(f"\n{kind} (speed-up {speedup}), {name}\n")
     print(f"| run | exit (with / without) | nearest to the pole's margin per vehicle, estimate [m] | truth, nearest "
           f"[m] | time nearer than 1 m [s] | slot RMS {AWAY_M:g} m clear of it, with / without [m] | ratio |")
     print("|---|---|---|---|---|---|---|")
@@ -112,8 +118,7 @@ def pole(runs: int) -> None:
         flights = []
         for m in (path, bare):
             tmp = Path(tempfile.mkdtemp(prefix="formation-pole-"))
-            f = fly_formation("ardupilot", m, instances, speedup, tmp, "--alt-offset",
-                              str(SITL_ALT_OFFSET_M["ardupilot"]))
+            f = fly_formation(kind, m, instances, speedup, tmp, "--alt-offset", str(SITL_ALT_OFFSET_M[kind]))
             flights.append((f, tmp, per_vehicle(tmp, f.summary, name, field, traj.start_delay_s)))
         (w, wdir, wv), (b, bdir, bv) = flights
         near = ", ".join(f"{x[0]:.2f}" for x in wv)

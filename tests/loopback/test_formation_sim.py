@@ -5,6 +5,7 @@ loops on the two cores its setpoints came late (a slot RMS of 1.9 m); at 2 the t
 
 import csv
 import json
+import math
 import os
 import signal
 import time
@@ -117,3 +118,38 @@ def test_the_missions_obstacle_is_where_the_mission_puts_it_for_every_vehicle_an
         assert min(in_world) >= 0.0 and v["inside_margin_s"] == 0.0, (k, min(in_world), v)
         nearest.append(min(in_world))
     assert nearest.index(min(nearest)) == 1 and nearest[1] < 0.7, nearest  # vehicle 2 went round the pole
+
+
+def test_three_vehicles_about_a_local_positioning_feeds_target_hold_when_it_goes_silent_then_end_exit_6(tmp_path):
+    # The target is a feed's (examples/lps_sender.py streams the mission's point, as a ground robot's
+    # positioning would, in the world frame): the slots are about its samples, the heading frame follows
+    # its measured course. The sender stops at 70 s of its clock: every vehicle holds, then ends as a
+    # single flight does ("target lost", exit 6), in the air with its end action
+    import subprocess
+    import sys
+
+    from apf_gcs.testing.procs import ROOT, free_udp_port
+
+    port = free_udp_port()
+    proc = gcs("formation", MISSION, "--target", f"lps:127.0.0.1:{port}", "--speedup", SPEEDUP, "--end", "hold",
+               "--target-lost-end", "5", log_dir=tmp_path)
+    sender = subprocess.Popen([sys.executable, str(ROOT / "examples" / "lps_sender.py"), "--port", str(port),
+                               "--mission", MISSION, "--speedup", SPEEDUP, "--duration", "70"])
+    try:
+        out, err = proc.communicate(timeout=240)
+    finally:
+        sender.kill()
+        sender.wait()
+    s = json.loads(out.strip().splitlines()[-1])
+    assert proc.returncode == 6 and s["exit_code"] == 6 and s["end_reason"] == "target lost", (s.get("error"), err)
+    assert s["min_separation_m"] >= 1.0 and s["inside_separation_s"] == 0.0, s
+    assert all(r is not None and r <= 0.4 for r in s["slot_rms_m"]), s["slot_rms_m"]
+    assert s["target_stats"]["accepted"] > 500 and s["reassignments"] >= 0, s["target_stats"]
+    for k in (1, 2, 3):
+        v = read(tmp_path / f"vehicle-{k}" / "summary.json")
+        assert v["exit_code"] == 6 and v["end_reason"] == "target lost", v["end_reason"]
+        assert v["final_armed"] is True and v["final_mode"] == "BRAKE", (v["final_mode"], v["final_armed"])
+        rows = list(csv.DictReader((tmp_path / f"vehicle-{k}" / "figure_eight_three.csv").open()))
+        # it flew the figure eight with the target (its slot moved over 10 m), not only where it took off
+        path = [(float(r["target_e_m"]), float(r["target_n_m"])) for r in rows]
+        assert sum(math.dist(a, b) for a, b in zip(path[:-1], path[1:], strict=True)) > 10.0

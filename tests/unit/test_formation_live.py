@@ -100,6 +100,51 @@ def test_the_separation_log_counts_the_time_two_vehicles_were_nearer_than_the_mi
     assert s["min_separation_m"] == pytest.approx(0.5, abs=1e-6) and s["inside_separation_s"] == pytest.approx(1.0)
 
 
+class StandInFeed:
+    """A feed's target source: fresh while ``p`` is set (world frame), as the stream asks it."""
+
+    name = "lps"
+
+    def __init__(self):
+        self.p, self.v, self.stats, self.homes = None, (0.0, 0.0, 0.0), {"accepted": 0}, []
+
+    def sample(self, vehicle_time_s, now_mono_s):
+        from apf_gcs.flight.targets import TargetSample
+
+        return None if self.p is None else TargetSample(self.p, self.v)
+
+    def set_home(self, lat_deg, lon_deg, alt_m):
+        self.homes.append((lat_deg, lon_deg, alt_m))
+
+
+def test_a_feeds_target_the_slots_follow_its_samples_and_course_without_a_look_ahead_and_stale_is_no_sample():
+    h = hub()
+    h.feed = feed = StandInFeed()
+    assert h.sample(0, now=1.0) is None  # no sample yet: the flight's own target-lost reaction (it holds)
+    feed.p, feed.v = (10.0, -2.0, 1.0), (0.0, 1.0, 0.0)  # heading north
+    h.watch(2.0, [True, True], [None, None])
+    s2 = h.sample(1, now=3.0)  # the slot (0, 3) ENU about the feed's target, in vehicle 2's frame (origin (1, 4))
+    assert s2.position_enu_m == pytest.approx((10.0 - 1.0, 1.0 - 4.0, 1.0), abs=1e-6)
+    assert s2.velocity_enu_m_s == pytest.approx((0.0, 1.0, 0.0))
+    assert feed.homes == [HOME]  # global positions (a MAVLink target) about the world frame's origin
+    assert SlotTarget(h, 0).lookahead is None  # its future is not known: the preview law estimates
+    assert not h.complete(1e6)  # no duration but --duration's
+    feed.p = None
+    assert h.sample(0, now=3.5) is None and h.summary()["target_stats"] == {"accepted": 0}
+
+
+def test_a_lost_vehicle_holds_the_slots_about_where_the_feeds_target_was():
+    h = hub()
+    h.feed = feed = StandInFeed()
+    feed.p, feed.v = (5.0, 0.0, 1.0), (1.0, 0.0, 0.0)
+    h.watch(0.0, [True, True], [None, None])
+    h.sample(0, now=1.0)
+    h.watch(1.5, [True, True], [None, "link lost"])
+    feed.p = (9.0, 0.0, 1.0)  # the target drives on; the formation does not
+    held = h.sample(0, now=2.0)
+    assert held.position_enu_m == pytest.approx((5.0, 0.0, 1.0)) and held.velocity_enu_m_s == (0.0, 0.0, 0.0)
+
+
 @pytest.mark.parametrize(("args", "says"), [
     ([], "a mission file"),
     (["circle"], "no formation: block"),
@@ -110,7 +155,7 @@ def test_the_separation_log_counts_the_time_two_vehicles_were_nearer_than_the_mi
     (["figure_eight_three", "--formation-hold", "nan"], "--formation-hold: seconds >= 0"),
     (["figure_eight_three", "--end", "land-on-target"], "no pad to land on"),
     (["figure_eight_three", "--connect"], "--connect needs a value"),
-    (["figure_eight_three", "--target", "lps:127.0.0.1:15000"], "flies its mission's target"),
+    (["figure_eight_three", "--target", "mavlink:2", "--target-sysid", "3"], "give the MAVLink target's sysid once"),
     (["figure_eight_three", "--vehicle-pose", "lps:127.0.0.1:15001"], "--vehicle-pose: a formation"),
 ])
 def test_bad_formation_input_is_a_one_line_error(capsys, args, says):
