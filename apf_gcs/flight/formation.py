@@ -253,7 +253,9 @@ class FormationHub:
         where it is while it waits (a mission's target only: a feed's future is not known)."""
         o = self._origin(self.members[i]) or ZERO
         t = self.mission_time_s(now) + (dt_s if self.running else 0.0)
-        target, vel = self._target(t, now)  # type: ignore[misc]
+        known = self._target(t, now)
+        assert known is not None  # (a mission's target: its path is known at every time)
+        target, vel = known
         k = self.formation.assignment[i] if self.formation.assignment is not None else i
         p = slot_point(target, self.course(t), self.slots_m[k], self.params.frame)
         return (p[0] - o[0], p[1] - o[1], p[2] - o[2]), vel
@@ -269,7 +271,7 @@ class FormationHub:
                 if self.frozen_s is None:
                     self.frozen_s, self.lost_at_mono = self.mission_time_s(now), now
                     if self.feed is not None and self._aims is not None:  # the slots stay about it, still
-                        self._held_target = self._fed(now)[0] or None
+                        self._held_target = self._fed(now)[0]
         if self.t0_mono is None and self.frozen_s is None and all(tracking):
             if all(self._origin(m) is not None for m in self.members):
                 self.t0_mono = now
