@@ -15,7 +15,9 @@ tracks its slot's point with the ordinary law (the slot's point is the target of
   corner of the path turns the slots over a second or two, not at once), and held while the
   target is slower than ``heading_min_speed_m_s``. A mission's course is known ahead: the frame
   is then the chord of its path over +-``course_chord_s`` (a corner or the figure eight's change
-  of turn spread over that), and the preview law looks ahead along the slot's own known path.
+  of turn spread over that), and the preview law looks ahead along the slot's own known path. A
+  measured course lags the target's by its velocity estimate's lag: ``course_lead_s`` turns the
+  frame on by the turn rate times that lag (a slot 2 m out trails by 2 m x omega x lag otherwise).
 * **Separation.** Every other vehicle is an obstacle to each (``obstacles.Sphere`` about its
   position, its margin ``min_separation_m``, its reach ``reach_m``, ``share`` 0.5, moving at its
   measured velocity): the repulsion and the safety filter of ``obstacles.py`` keep them apart.
@@ -172,12 +174,14 @@ class Formation:
 
     def update(self, t_s: float, target_enu_m: Vec3, target_vel_enu_m_s: Vec3,
                vehicles_enu_m: list[Vec3], known_course_rad: float | None = None,
-               known_turn_rate_rad_s: float | None = None) -> list[tuple[Vec3, Vec3]]:
+               known_turn_rate_rad_s: float | None = None, course_lead_s: float = 0.0) -> list[tuple[Vec3, Vec3]]:
         """Each vehicle's target this period: its slot's point and velocity (ENU). ``known_course_rad``: a
         mission's course now, from its known path: the heading frame is then the course itself (the
         preview law's look-ahead, along the same known path, smooths its turns), not a rate-limited
         follower of the sampled velocity; ``known_turn_rate_rad_s``: that course's rate, if known (else
-        from the last update's course: right for updates a fixed period apart, as offline)."""
+        from the last update's course: right for updates a fixed period apart, as offline);
+        ``course_lead_s``: without a known course, the sampled velocity's lag (s): the slots are placed
+        that far on along the frame's turn (module docstring)."""
         if known_course_rad is not None and self.params.frame == "heading":
             last_t, last_h = self._last_t, self.heading_rad
             self.heading_rad, self._last_t = known_course_rad, t_s
@@ -189,7 +193,9 @@ class Formation:
         else:
             self._turn(t_s, target_vel_enu_m_s)
         assert self.heading_rad is not None
-        points = self.points(target_enu_m)
+        lead = self.turn_rate_rad_s * course_lead_s if known_course_rad is None else 0.0
+        slot_heading = wrap_pi(self.heading_rad + lead)
+        points = self.points(target_enu_m, slot_heading)
         turned = (abs(wrap_pi(self.heading_rad - self.assigned_at_rad)) if self.assigned_at_rad is not None
                   else math.inf)
         turning = self.params.frame == "heading" and turned > math.radians(self.params.reassign_turn_deg)
@@ -197,5 +203,5 @@ class Formation:
             new = assign(vehicles_enu_m, points)
             self.reassignments += self.assignment is not None and new != self.assignment
             self.assignment, self.assigned_at_rad = new, self.heading_rad
-        return [(points[k], slot_velocity(target_vel_enu_m_s, self.heading_rad, self.turn_rate_rad_s,
+        return [(points[k], slot_velocity(target_vel_enu_m_s, slot_heading, self.turn_rate_rad_s,
                                           self.slots_m[k], self.params.frame)) for k in self.assignment]

@@ -188,6 +188,12 @@ class FormationHub:
             return None, ZERO
         return s.position_enu_m, s.velocity_enu_m_s
 
+    def _course_lead_s(self) -> float:
+        """How far a feed's measured course lags (s): its velocity estimate's time constant (the finite
+        difference's half a sample is small beside it); 0 where the feed gives its velocity, or a mission's."""
+        est = getattr(self.feed, "est", None)
+        return 0.0 if est is None or est.given_v is not None else est.tau_s
+
     def turn_rate(self, t_s: float) -> float | None:
         """The known course's rate at t_s (rad/s), over +-TURN_SPAN_S: the heading frame's, for the slots'
         velocities (their omega x r), whenever the flights happen to ask; 0 while the target waits; None for a
@@ -214,7 +220,7 @@ class FormationHub:
         target, vel = target_now
         positions = [s[0] for s in states]  # type: ignore[index]
         course = self.course(t) if self.feed is None else None
-        aims = self.formation.update(t, target, vel, positions, course, self.turn_rate(t))
+        aims = self.formation.update(t, target, vel, positions, course, self.turn_rate(t), self._course_lead_s())
         if not self.running:  # the target waits at its start, or where it stopped: the slots are still
             aims = [(p, ZERO) for p, _ in aims]
         nearest = min((math.dist(a, b) for i, a in enumerate(positions) for b in positions[i + 1:]), default=math.inf)

@@ -51,6 +51,30 @@ def test_that_the_slots_are_reassigned_when_the_target_turns_round():
     assert f.assignment == [1, 0] and f.reassignments == 1  # the lead slot is now west: the west vehicle's
 
 
+def test_that_a_measured_course_led_by_its_estimates_lag_keeps_an_outer_slot_on_its_circle():
+    """A target on a 2 m circle at 0.7 m/s, its velocity estimated from 20 Hz samples (a feed's
+    VelocityEstimator, 0.3 s): the slot 2 m to its right should stay on the 4 m circle. Followed as
+    measured it trails by about 2 m x omega x 0.3 s; led by the 0.3 s, by little."""
+    from apf_gcs.flight.targets import VelocityEstimator
+
+    omega, r = 0.35, 2.0
+    errors = {}
+    for lead in (0.0, 0.3):
+        f, est = Formation([(0.0, -2.0, 0.0)], FormationParams()), VelocityEstimator(0.3)
+        worst = 0.0
+        for k in range(400):
+            t = k * 0.05
+            a = omega * t
+            p = (r * math.cos(a), r * math.sin(a), 1.0)
+            est.add(t, p)
+            (point, _), = f.update(t, p, est.velocity, [(0.0, 0.0, 1.0)], course_lead_s=lead)
+            if t > 5.0:  # the estimate and the frame have settled
+                exact = slot_point(p, a + math.pi / 2, (0.0, -2.0, 0.0), "heading")  # on the course's tangent
+                worst = max(worst, math.dist(point, exact))
+        errors[lead] = worst
+    assert errors[0.0] > 0.15 and errors[0.3] < errors[0.0] / 3, errors
+
+
 def test_that_another_vehicle_is_an_obstacle_whose_closing_speed_is_shared():
     params = FormationParams(min_separation_m=1.0)
     others = neighbours(0, [((0.0, 0.0, 1.0), (0.0, 0.0, 0.0)), ((3.0, 0.0, 1.0), (1.0, 0.0, 0.0)), None], params)
