@@ -40,6 +40,7 @@ from .frames import Vec3, body_flu_to_world_enu, wrap_pi
 from .obstacles import Sphere
 
 FRAMES = ("heading", "enu")
+TURN_RATE_TAU_S = 0.5  # a measured course's turn rate, smoothed over this (s)
 
 
 @dataclass(frozen=True, slots=True)
@@ -166,7 +167,11 @@ class Formation:
         step = math.radians(self.params.turn_rate_deg_s) * dt
         turn = max(-step, min(step, wrap_pi(course - self.heading_rad)))
         self.heading_rad = wrap_pi(self.heading_rad + turn)
-        self.turn_rate_rad_s = turn / dt
+        # the rate smoothed: a sampled course moves in steps, one per sample, and the live hub's updates
+        # fall between them, so turn / dt alone jumps from 0 to several times the rate (and the slots'
+        # omega x r and the course's lead with it: the outer slots of a live feed's formation shook by 0.6 m)
+        a = 1.0 - math.exp(-dt / TURN_RATE_TAU_S)
+        self.turn_rate_rad_s += a * (turn / dt - self.turn_rate_rad_s)
 
     def points(self, target_enu_m: Vec3, heading_rad: float | None = None) -> list[Vec3]:
         h = self.heading_rad if heading_rad is None else heading_rad

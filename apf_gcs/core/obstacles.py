@@ -23,13 +23,10 @@ vehicle to the obstacle's surface, less its margin) and outward unit normal n_i:
    with t_i the horizontal unit tangent (z x n_i, normalised) and s_i = +-1
    the side of the obstacle the target is on, kept (hysteresis) while the
    vehicle stays inside rho_0, so that it does not chatter at the middle.
-   A side chosen while the target was on the other side can hold the vehicle
-   still against the obstacle once the target has gone round (the vortex and
-   the attraction's pull along the obstacle cancel): a **lasting stall**, the
-   vehicle slower than ``stall_speed_m_s`` for ``stall_s`` with a reachable
-   target over ``stall_far_m`` away, chooses every side again from where the
-   target is now (a timer, not one slow moment: a lagging vehicle that slows
-   at a reversal would swing in on a side changed there).
+   A side chosen with the target on the other side can hold the vehicle still
+   once the target has gone round: a **lasting stall** (``AvoidParams.stall_*``)
+   chooses every side again from where the target is now (a timer: one slow
+   moment at a reversal is not a stall).
 3. **The safety filter** (the rule; the field is a preference): on the final
    V_C, the speed toward each obstacle, -V_C . n_i, is at most what the
    vehicle could still stop from in the room left, rho_i - buffer, after
@@ -250,10 +247,8 @@ class AvoidParams:
     buffer_m: the filter keeps this much room inside the margin's edge, m (its aim: lag overshoots).
     react_s, brake_m_s2: the vehicle's stopping, for the filter: this long at its speed, then braking.
     retreat_gain_1_s: inside the buffer, the speed away per metre in it, 1/s.
-    excess_gain: a vehicle measured faster toward an obstacle than its bound is asked for the bound less
-        this many times the excess (its velocity loop lags, or the wind pushes it).
-    stall_s, stall_speed_m_s, stall_far_m: a lasting stall (point 2): this long slower than this, a reachable
-        target farther than this, and the vortex's sides are chosen again.
+    excess_gain: measured faster toward an obstacle than its bound: asked for the bound less this x the excess.
+    stall_s, stall_speed_m_s, stall_far_m: a lasting stall (point 2): so long, slower, a reachable target farther.
     """
 
     influence_m: float = 0.7
@@ -321,12 +316,11 @@ def _axpy(a: Vec3, k: float, b: Vec3) -> Vec3:
 
 @dataclass
 class VortexMemory:
-    """What the vortex keeps over one flight or run: the side chosen about each obstacle (by its index), and
-    since when the vehicle has stalled (point 2 of the module docstring; None: it is not stalled)."""
+    """The vortex's over a flight: each obstacle's side (by index), since when it stalled, how often re-chosen."""
 
     sides: dict[int, float] = field(default_factory=dict)
     stalled_since_s: float | None = None
-    rechosen: int = 0  # how many lasting stalls chose the sides again
+    rechosen: int = 0
 
 
 @dataclass
@@ -374,7 +368,7 @@ class ObstacleField:
         ``speed_limit_m_s``: the horizontal speed the law's output keeps V_C's direction within (the paper's
         eqs. 17-18 scale |V_Cr| down to 1 m/s). The field's V_C is scaled to it *before* the filter: scaled
         after, a large V_C along an obstacle would shrink the filter's retreat from it with the rest.
-        ``t_s``: the time (s), for the lasting stall's timer (None, or no ``v``: no timer)."""
+        ``t_s``: the time (s), for the lasting stall's timer (None, or no ``v``: none)."""
         if not self.obstacles:
             return vc, NO_AVOIDANCE
         pp, near = self.params, self.clearances(p)
@@ -408,20 +402,16 @@ class ObstacleField:
         return safe, Avoidance(rep, vor, _axpy(safe, -1.0, raw), min(rho for rho, _ in near))
 
     def _watch_stall(self, t_s: float, p: Vec3, v: Vec3, target: Vec3) -> None:
-        """A lasting stall against the vortex (point 2): its sides forgotten, to be chosen again this call
-        from where the target is now; the timer starts again."""
+        """A lasting stall (point 2): the sides forgotten, chosen again this call; the timer starts again."""
         pp, mem = self.params, self.memory
         stalled = (bool(mem.sides) and math.hypot(v[0], v[1]) < pp.stall_speed_m_s
                    and math.hypot(target[0] - p[0], target[1] - p[1]) > pp.stall_far_m
                    and self.clearance_m(target) >= 0.0)  # a target inside a margin: its nearest point is right
-        if not stalled:
-            mem.stalled_since_s = None
-        elif mem.stalled_since_s is None or t_s < mem.stalled_since_s:
-            mem.stalled_since_s = t_s
+        if not stalled or mem.stalled_since_s is None or t_s < mem.stalled_since_s:
+            mem.stalled_since_s = t_s if stalled else None
         elif t_s - mem.stalled_since_s >= pp.stall_s:
             mem.sides.clear()
-            mem.stalled_since_s = t_s
-            mem.rechosen += 1
+            mem.stalled_since_s, mem.rechosen = t_s, mem.rechosen + 1
 
     @staticmethod
     def _side(t: Vec3, p: Vec3, target: Vec3, vc: Vec3) -> float:
@@ -445,12 +435,10 @@ class ObstacleField:
 
     def filter(self, near: list[tuple[float, Vec3]], vc: Vec3, v: Vec3 | None = None,
                p: Vec3 | None = None, asked_down_m_s: float | None = None) -> Vec3:
-        """Point 3 of the module docstring, on each obstacle's (rho, n); with the measured velocity v,
-        a vehicle already faster toward an obstacle than its bound is asked to take the excess back.
-        With its position p, the ground is one more bound: the filter adds no speed down toward it
-        beyond what the ground leaves room for, so a retreat from an obstacle above goes round, not
-        into the ground (a descent the law asked for itself, ``asked_down_m_s``, a landing's, is left
-        as it is; by default V_C's own)."""
+        """Point 3 of the module docstring on each obstacle's (rho, n); with the measured velocity v, an
+        excess toward an obstacle is taken back. With p, the ground is one more bound (no speed down added
+        beyond its room: a retreat from above goes round, not into it), except a descent the law asked
+        for itself (``asked_down_m_s``, a landing's; by default V_C's own)."""
         ground = []
         if p is not None and self.floor_m is not None:
             room = self.approach_limit_m_s(p[2] - self.floor_m + self.params.buffer_m)
@@ -508,8 +496,5 @@ def clearance_record(t_s, positions_enu_m, obstacles: tuple[Obstacle, ...]) -> d
     margin, m; < 0 inside one) and the time spent inside a margin (s, each sample for its own period)."""
     field = ObstacleField(tuple(obstacles))
     rho = [field.clearance_m(tuple(p)) for p in positions_enu_m]
-    inside = 0.0
-    for k in range(1, len(rho)):
-        if rho[k] < 0:
-            inside += float(t_s[k] - t_s[k - 1])
+    inside = sum(float(t_s[k] - t_s[k - 1]) for k in range(1, len(rho)) if rho[k] < 0)
     return {"min_clearance_m": min(rho, default=math.inf), "inside_margin_s": inside}

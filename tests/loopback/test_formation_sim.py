@@ -143,8 +143,8 @@ def test_three_vehicles_about_a_local_positioning_feeds_target_hold_when_it_goes
     s = json.loads(out.strip().splitlines()[-1])
     assert proc.returncode == 6 and s["exit_code"] == 6 and s["end_reason"] == "target lost", (s.get("error"), err)
     assert s["min_separation_m"] >= 1.0 and s["inside_separation_s"] == 0.0, s
-    # the heading frame on the measured course, led by its estimate's lag (0.15, 0.08, 0.14 m beside a sweep on
-    # both cores; not led, the outer two 0.33 and 0.28)
+    # the heading frame on the measured course, led by its estimate's lag, its turn rate smoothed (0.14, 0.06,
+    # 0.08 m; not led, the outer two 0.33 and 0.28; led on the raw rate, 0.67 and 0.58 once)
     assert all(r is not None and r <= 0.3 for r in s["slot_rms_m"]), s["slot_rms_m"]
     assert s["target_stats"]["accepted"] > 500 and s["reassignments"] >= 0, s["target_stats"]
     for k in (1, 2, 3):
