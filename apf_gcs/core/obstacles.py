@@ -316,7 +316,7 @@ def _axpy(a: Vec3, k: float, b: Vec3) -> Vec3:
 
 @dataclass
 class VortexMemory:
-    """The vortex's over a flight: each obstacle's side (by index), since when it stalled, how often re-chosen."""
+    """What the vortex keeps: each obstacle's side (by index), since when it stalled, how often re-chosen."""
 
     sides: dict[int, float] = field(default_factory=dict)
     stalled_since_s: float | None = None
