@@ -261,7 +261,7 @@ class Flight:
             if hb.system_status == mavlink.MAV_STATE_CRITICAL:
                 why += " (its failsafe: MAV_STATE_CRITICAL)"
             self.taken_over(why, now)
-        elif self.armed_seen and not hb.armed and self.current.armed_matters:
+        elif self.armed_seen and not hb.armed and self.current.armed_matters and not self.current.disarmed(now):
             self.taken_over("the vehicle was disarmed", now)
 
     def _check_link(self, now: float) -> None:

@@ -25,6 +25,7 @@ from apf_gcs.mavlink.dialect import mavlink, px4_custom_mode
 from apf_gcs.flight.targets import TargetSample
 
 ACCEPTED, DENIED, FAILED = mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_DENIED, mavlink.MAV_RESULT_FAILED
+LOST = -1  # what an ``on_command`` hook returns for a command that never arrives: no effect, no ACK
 
 
 class StillTarget:
@@ -69,6 +70,8 @@ class FakeVehicle:
         self.velocity_bias_enu = (0.0, 0.0, 0.0)  # the reported velocity's error (PX4's SIH drifts like this)
         self.time_jump_s = 0.0
         self.landed_at: float | None = None
+        self.disarm_delay_s: float | None = None  # armed and idle on the ground this long: it disarms (DISARM_DELAY)
+        self._idle_since: float | None = None
         self.wind_enu = (0.0, 0.0, 0.0)  # m/s the vehicle is pushed by, whatever it is told (it cannot beat it)
         self.obeys_setpoints = True  # False: a stuck output (setpoints ACKed by nothing, ignored)
         self.battery_drain_pct_s = 0.0  # %/s while armed (0: a full battery that never drains)
@@ -154,7 +157,8 @@ class FakeVehicle:
     def act(self, a) -> int | None:
         self.sent.append((self.t, a))
         if isinstance(a, SendCommand):
-            return self.command(a)
+            res = self.command(a)
+            return None if res == LOST else res
         if isinstance(a, SendParamRead):
             if a.name in self.params:
                 self._param_answers.append(a.name)
@@ -234,6 +238,17 @@ class FakeVehicle:
 
             if descending and self.armed and landing:
                 self.armed = False  # touched down in LAND (or at the end of RTL): disarm
+        self._auto_disarm()
+
+    def _auto_disarm(self) -> None:
+        """ArduCopter's DISARM_DELAY, PX4's COM_DISARM_PRFLT: armed, idle on the ground, for too long."""
+        delay = self.disarm_delay_s
+        if delay is None or not self.armed or self.pos[2] > 0.0 or self.climbing_to is not None:
+            self._idle_since = None
+        elif self._idle_since is None:
+            self._idle_since = self.t
+        elif self.t - self._idle_since >= delay:
+            self.armed, self._idle_since = False, None
 
 
 def fly(flight: Flight, vehicle: FakeVehicle, speedup: float, max_wall_s: float = 600.0,

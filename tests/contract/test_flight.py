@@ -7,10 +7,11 @@ import math
 import pytest
 
 from apf_gcs.mavlink.autopilots import ARDUPILOT, PX4
-from apf_gcs.core.errors import CommandRejected, ConfigError, LinkTimeout, PilotTookOver, TargetLost, VehicleNotReady
+from apf_gcs.core.errors import (CommandRejected, ConfigError, LinkTimeout, PilotTookOver, TakeoffFailed, TargetLost,
+                                 VehicleNotReady)
 from apf_gcs.flight.machine import Flight, Phase, Say, SendCommand, SendHeartbeat, SendVelocity
 from apf_gcs.mavlink.dialect import mavlink
-from apf_gcs.testing.fakevehicle import FAILED, FakeVehicle, StillTarget, config, fly
+from apf_gcs.testing.fakevehicle import FAILED, LOST, FakeVehicle, StillTarget, config, fly
 
 
 def commands(vehicle, name=None):
@@ -208,6 +209,63 @@ def test_that_ten_of_ten_flights_start_and_finish_on_a_lossy_link(autopilot, los
         resends += sum(1 for _, a in commands(v) if a.confirmation > 0)
     assert outcomes == [("mission complete", 0)] * 10
     assert resends > 0  # the loss was real: commands were sent again
+
+
+def takeoffs_lost(n):
+    """An on_command hook: the first ``n`` NAV_TAKEOFFs never arrive (a lossy link's run of bad luck)."""
+    lost = []
+
+    def hook(vehicle, a):
+        if a.command == mavlink.MAV_CMD_NAV_TAKEOFF and len(lost) < n:
+            lost.append(vehicle.t)
+            return LOST
+        return None
+    return hook, lost
+
+
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+def test_that_an_auto_disarm_on_the_ground_before_the_take_off_is_armed_again(autopilot):
+    # ArduCopter's DISARM_DELAY (PX4's COM_DISARM_PRFLT) is 10 s: the resend after a lost NAV_TAKEOFF
+    # comes 7 s of vehicle time later at speed-up 10, so two lost ones outlast it (CI saw that on the
+    # 20 %-loss loopback flight). The vehicle sat disarmed on the ground: arming again is safe.
+    v = FakeVehicle(autopilot)
+    v.disarm_delay_s = 10.0
+    v.on_command, lost = takeoffs_lost(2)
+    f = fly(Flight(config(), StillTarget()), v, speedup=10)
+    assert f.outcome.reason == "mission complete" and f.outcome.exit_code == 0, f.outcome
+    arms = [t for t, a in commands(v, "ARM") if a.params[0] == 1]
+    if autopilot == "ardupilot":
+        assert len(lost) == 2 and f.stats["rearms_after_auto_disarm"] == 1
+        assert len(arms) == 2 and arms[1] > lost[1]
+        assert [a.text for _, a in v.sent if isinstance(a, Say) and "disarmed itself" in a.text] == [
+            "warning: the vehicle disarmed itself on the ground before its take-off; arming again"]
+    else:  # PX4 takes off on setpoints, at once: nothing to lose, no idle time on the ground
+        assert lost == [] and f.stats["rearms_after_auto_disarm"] == 0 and len(arms) == 1
+
+
+def test_that_a_take_off_that_never_gets_through_is_a_failed_take_off_on_a_disarmed_vehicle():
+    v = FakeVehicle("ardupilot")
+    v.disarm_delay_s = 10.0
+    v.on_command, lost = takeoffs_lost(1000)
+    f = fly(Flight(config(), StillTarget()), v, speedup=10)
+    assert isinstance(f.outcome.error, TakeoffFailed) and f.outcome.exit_code == 4, f.outcome
+    assert "disarmed itself on the ground 3 times" in str(f.outcome.error)
+    assert f.stats["rearms_after_auto_disarm"] == 2 and not v.armed and v.pos[2] == 0.0
+    assert len([a for _, a in commands(v, "ARM") if a.params[0] == 1]) == 3
+
+
+def test_that_a_disarm_in_the_climb_is_still_a_takeover():
+    v = FakeVehicle("ardupilot")
+
+    def disarm_in_the_climb(flight, vehicle):  # a pilot's kill switch, half-way up; never ends the run itself
+        if vehicle.climbing_to is not None and vehicle.pos[2] > 0.5 and vehicle.armed:
+            vehicle.armed = False
+        return False
+
+    f = fly(Flight(config(takeoff_alt_m=2.0), StillTarget((0.5, 0.5, 2.0))), v, speedup=10,
+            until=disarm_in_the_climb)
+    assert isinstance(f.outcome.error, PilotTookOver) and "was disarmed" in str(f.outcome.error), f.outcome
+    assert f.stats["rearms_after_auto_disarm"] == 0
 
 
 def stall_once(wall_s, after_setpoints=50):

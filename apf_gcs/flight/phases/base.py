@@ -61,6 +61,11 @@ class Step:
     def step(self, now: float) -> None:
         """Advance as far as what has been seen allows."""
 
+    def disarmed(self, now: float) -> bool:
+        """The HEARTBEAT shows the vehicle disarmed while ``armed_matters``: does this phase
+        take it in its stride (True), or is it someone else's doing, a takeover (False)?"""
+        return False
+
     def setpoint(self, t_ms: int, now: float) -> None:
         """A setpoint is due (only called when ``streams``)."""
         self.f.stream.hold(t_ms)

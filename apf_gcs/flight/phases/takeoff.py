@@ -2,14 +2,22 @@
 lost), or PX4's offboard climb on setpoints (no NAV_TAKEOFF in OFFBOARD). The
 take-off point is home: the fence is centred on it. A climb too slow to reach
 the altitude in alt / 0.3 m/s + 20 s of vehicle time is a failed take-off
-(exit 4), not a lost link."""
+(exit 4), not a lost link.
+
+An autopilot disarms itself when it sits armed on the ground too long
+(ArduCopter's DISARM_DELAY, PX4's COM_DISARM_PRFLT: 10 s). A lossy link can
+delay the take-off that long; a disarm before the vehicle has left the ground
+is therefore that, and the flight arms again (``REARMS`` times at most), where a
+disarm once it climbs is a takeover."""
 
 from __future__ import annotations
 
 from apf_gcs.core.errors import LinkTimeout, TakeoffFailed
 from apf_gcs.mavlink.dialect import mavlink
 
+from ..actions import Say
 from ..commands import Transaction, TxState
+from .arm import Arm
 from .base import Phase, Step
 
 
@@ -18,6 +26,7 @@ class TakeOff(Step):
     watches_link = True
     setup = True
     armed_matters = True
+    REARMS = 2  # auto-disarms on the ground taken in the flight's stride
 
     def enter(self, now: float) -> None:
         f = self.f
@@ -45,6 +54,24 @@ class TakeOff(Step):
             self.f.stream.climb(t_ms, self.f.cfg.takeoff_alt_m, self.xy)
         else:
             self.f.stream.hold(t_ms)
+
+    def disarmed(self, now: float) -> bool:
+        """The autopilot's auto-disarm on the ground (module docstring): arm again, or,
+        after ``REARMS`` of them, a failed take-off (exit 4) on a vehicle left disarmed."""
+        f = self.f
+        if self.leaving_ground():
+            return False  # a disarm in the climb is someone else's doing
+        f.airborne, f.pending = False, None
+        if f.stats["rearms_after_auto_disarm"] >= self.REARMS:
+            exc = TakeoffFailed(f"the vehicle disarmed itself on the ground {self.REARMS + 1} times before its "
+                                "take-off (its auto-disarm: the take-off command did not get through in time)")
+            f.finish(str(exc), exc, now)
+            return True
+        f.stats["rearms_after_auto_disarm"] += 1
+        f.outbox.append(Say("warning: the vehicle disarmed itself on the ground before its take-off; arming again",
+                            True))
+        f.goto(Arm(f), now)
+        return True
 
     def leaving_ground(self) -> bool:
         p = self.f.v.position_enu_m
