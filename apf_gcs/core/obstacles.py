@@ -282,7 +282,7 @@ DEFAULT_AVOID = AvoidParams()
 # from the obstacle nearer what it was (ArduCopter SITL, circle_pole: 1.07-1.22 of the obstacle-free RMS
 # in three flights with these, 1.31-1.45 with the AR Drone's; benchmarks/studies/obstacles.py)
 VEHICLE_AVOID = {
-    "ardrone": {"react_s": 1.5, "brake_m_s2": 0.8, "influence_m": 1.5, "gain_m3_s": 0.5},
+    "ardrone": {"react_s": 1.5, "brake_m_s2": 0.8, "influence_m": 1.5, "gain_m3_s": 0.5, "excess_gain": 3.0},
     "multirotor": {"react_s": 0.6, "brake_m_s2": 1.5, "influence_m": 0.7, "gain_m3_s": 0.15},
 }
 

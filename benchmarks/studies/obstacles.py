@@ -43,19 +43,23 @@ def one(seed: int) -> Verdict:
     return judge(scene(seed))
 
 
-def sweep(runs: int, pool, first_seed: int) -> None:
+def sweep(runs: int, pool, first_seed: int, models: set[str] | None = None) -> None:
+    """Judge seeds first_seed.. (``models``: only the scenes of those models; a change to one model's
+    parameters leaves the others' verdicts as they were, and the sweep's time is saved)."""
     t0 = time.perf_counter()
+    seeds = [s for s in range(first_seed, first_seed + runs) if models is None or scene(s).config[0] in models]
     done = [0]
 
     def progress() -> None:
         done[0] += 1
         if done[0] % 500 == 0:
-            print(f"  {done[0]} of {runs}", file=sys.stderr, flush=True)
+            print(f"  {done[0]} of {len(seeds)}", file=sys.stderr, flush=True)
 
-    verdicts = pool.map(list(range(first_seed, first_seed + runs)), progress, fn=one)
+    verdicts = pool.map(seeds, progress, fn=one)
     wall = time.perf_counter() - t0
-    print(f"\n{runs} random scenes (seeds {first_seed}..{first_seed + runs - 1}), {pool.workers} workers, "
-          f"{wall:.0f} s ({wall / runs * pool.workers:.2f} s per run per worker)\n")
+    which = f", the {', '.join(sorted(models))} scenes" if models is not None else ""
+    print(f"\n{len(seeds)} random scenes (seeds {first_seed}..{first_seed + runs - 1}{which}), {pool.workers} "
+          f"workers, {wall:.0f} s ({wall / max(1, len(seeds)) * pool.workers:.2f} s per run per worker)\n")
     print("| configuration | runs | margin crossed | trapped > 10 s | smallest clearance (m) | median RMS (m) |")
     print("|---|---|---|---|---|---|")
     by = collections.defaultdict(list)
@@ -120,15 +124,20 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=0, help="random scenes to judge (the goal: 10000)")
     ap.add_argument("--first-seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--models", default=None, help="judge only these models' scenes (comma-separated: "
+                    f"{', '.join(sorted({c[0] for c in CONFIGS}))}; default: all)")
     ap.add_argument("--dask", default=None, help="a Dask scheduler's address (tcp://HOST:8786)")
     ap.add_argument("--pole", action="store_true", help="circle_pole offline, with and without its pole")
     ap.add_argument("--sitl", action="store_true", help="circle_pole on ArduCopter SITL and PX4 SIH")
     ap.add_argument("--autopilots", default="ardupilot,px4")
     args = ap.parse_args()
+    models = set(args.models.split(",")) if args.models else None
+    if models is not None and not models <= {c[0] for c in CONFIGS}:
+        ap.error(f"--models: unknown model in {args.models!r} (known: {', '.join(sorted({c[0] for c in CONFIGS}))})")
     if args.runs:
         pool = DaskPool(args.dask) if args.dask else LocalPool(args.workers)
         try:
-            sweep(args.runs, pool, args.first_seed)
+            sweep(args.runs, pool, args.first_seed, models)
         finally:
             pool.close()
     if args.pole:
