@@ -275,12 +275,12 @@ class AvoidParams:
 
 
 DEFAULT_AVOID = AvoidParams()
-# per vehicle: the stopping the filter assumes, and the field's reach and gain. The AR Drone's speed
-# follows its tilt with a 1.5-2.2 s lag (ardrone-model.md) and the paper's law tilts it by at most a third:
-# it stops late, and a longer, stronger field turns it earlier. A multirotor under an autopilot's velocity
-# loop stops about as ArduCopter's and PX4's defaults do; a short, soft field leaves its tracking away
-# from the obstacle nearer what it was (ArduCopter SITL, circle_pole: 1.07-1.22 of the obstacle-free RMS
-# in three flights with these, 1.31-1.45 with the AR Drone's; benchmarks/studies/obstacles.py)
+# per vehicle: the filter's stopping and excess gain, the field's reach and gain. The AR Drone's speed follows
+# its tilt with a 1.5-2.2 s lag (ardrone-model.md): it stops late, a longer, stronger field turns it earlier, and
+# the wind's push toward a margin is taken back 3x (1x crossed margins by up to 0.18 m in 0.65-0.87 m/s: 5 of
+# 10,000 sweep runs). A multirotor under an autopilot's velocity loop stops about as ArduCopter's and PX4's
+# defaults do; a short, soft field leaves its tracking away from the obstacle nearer what it was (ArduCopter
+# SITL, circle_pole: 1.07-1.22 of the obstacle-free RMS, 1.31-1.45 with the AR Drone's; studies/obstacles.py)
 VEHICLE_AVOID = {
     "ardrone": {"react_s": 1.5, "brake_m_s2": 0.8, "influence_m": 1.5, "gain_m3_s": 0.5, "excess_gain": 3.0},
     "multirotor": {"react_s": 0.6, "brake_m_s2": 1.5, "influence_m": 0.7, "gain_m3_s": 0.15},

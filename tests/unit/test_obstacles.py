@@ -164,6 +164,18 @@ def test_that_a_vehicle_held_against_a_no_fly_zone_by_a_stale_vortex_side_goes_r
     assert verdict.config == ("ardrone", "paper", "velocity") and verdict.ok, verdict
 
 
+@pytest.mark.parametrize("seed", [8604, 5679])
+def test_that_the_ar_drone_takes_back_a_winds_push_toward_a_margin_and_is_not_held_on_the_ground(seed):
+    """The 10,000-run sweep's worst wind crossing (8604: the paper law's velocity output in 0.84 m/s of
+    wind, 0.18 m inside a margin for 4.7 s) and its one trap (5679: on the ground under a sphere for
+    27 s), both with the filter taking back the measured excess once (excess_gain 1); at the AR Drone's
+    3 each keeps its margin and gets away."""
+    s = scene(seed)
+    verdict = judge(s)
+    assert verdict.config[0] == "ardrone" and verdict.ok, verdict
+    assert not judge(s, avoid_params_for("ardrone", {"excess_gain": 1.0})).ok
+
+
 def test_the_mission_files_obstacles_and_their_one_line_errors():
     base = {"start_m": [0, 0, 1], "path": []}
     doc = {**base, "obstacles": [{"cylinder": {"center_m": [1, 2], "radius_m": 0.5}},
