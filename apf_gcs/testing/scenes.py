@@ -34,7 +34,8 @@ CONFIGS = (  # (model, law, output): what real vehicles and the bundled AR Drone
 # filter's bound on the measured speed takes back in part (0.5 m/s of wind crossed margins by 0.2 m); it
 # is the paper's indoor configuration, and its scenes have none. The AR Drone's velocity output and
 # preview law rotate their speed with the body as they yaw (the identified model) and crossed margins by
-# 0.1-0.4 m in 1.4-2.3 m/s of wind, none in 1 m/s. The multirotor holds in 2.5 m/s
+# 0.1-0.4 m in 1.4-2.3 m/s of wind; in 1 m/s the velocity output crossed 5 of 2,446 with the filter's
+# excess gain 1, none with the AR Drone's 3 (the 10,000-run sweep, docs/obstacles.md). The multirotor holds in 2.5 m/s
 MAX_WIND_M_S = {("ardrone", "paper", "attitude"): 0.0, ("ardrone", "paper", "velocity"): 1.0,
                 ("ardrone", "preview", "attitude"): 1.0, ("rigid-body", "preview", "attitude"): 2.5}
 TRAPPED_ERROR_M = 1.0  # trapped: this far from a reachable target ...
