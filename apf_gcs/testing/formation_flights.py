@@ -51,9 +51,26 @@ class FormationFlight:
     err: str = ""
     truth_min_separation_m: float = math.inf  # the simulators' own positions: the nearest two, airborne
     truth_samples: int = 0
-    # the nearest any airborne vehicle's truth came to a margin of the mission's obstacles (m; < 0: inside),
-    # in the world frame about vehicle 1's home (ArduCopter's origin is its home; PX4's is within its GPS)
-    truth_min_clearance_m: float = math.inf
+    # per vehicle, the nearest its truth came to a margin of the mission's obstacles while airborne (m; < 0:
+    # inside), in the world frame about vehicle 1's home (ArduCopter's origin is its home; PX4's is within its GPS)
+    truth_clearance_m: list[float] = field(default_factory=list)
+    # per vehicle, its truth less its estimate (LOCAL_POSITION_NED, received within 30 ms of the truth) in
+    # the world frame, (east, north) m, airborne: what its own position was off by (see estimate_error_m)
+    truth_less_estimate_m: list[list[tuple[float, float]]] = field(default_factory=list)
+
+    @property
+    def truth_min_clearance_m(self) -> float:
+        return min(self.truth_clearance_m, default=math.inf)
+
+    def estimate_error_m(self, summary: dict) -> list[tuple[float, float]]:
+        """Per vehicle, the horizontal RMS and largest error of its position estimate against the truth,
+        m; its local origin placed in the world frame where the formation's summary says it was."""
+        out = []
+        for k, samples in enumerate(self.truth_less_estimate_m):
+            o = (summary.get("origins_enu_m") or [None] * (k + 1))[k] or (0.0, 0.0)
+            d = [math.hypot(e - o[0], n - o[1]) for e, n in samples]
+            out.append((math.sqrt(sum(x * x for x in d) / len(d)), max(d)) if d else (math.nan, math.nan))
+        return out
 
 
 def fly_formation(kind: str, mission: Path, instances: list[int], speedup: int, log_dir: Path,
@@ -78,9 +95,12 @@ def fly_formation(kind: str, mission: Path, instances: list[int], speedup: int, 
         for o in observers:
             stack.callback(o.close)
 
-        def newest(k: int):
+        def newest(k: int, name: str = msg):
             o = observers[k] if kind == "ardupilot" else observers[0]
-            return (o.last if o.sysid == ids[k] else o.others[ids[k]]).get(msg)
+            return (o.last if o.sysid == ids[k] else o.others[ids[k]]).get(name)
+
+        def arrived_s(k: int, name: str) -> float:
+            return (observers[k] if kind == "ardupilot" else observers[0]).rx_s.get((ids[k], name), -math.inf)
 
         def airborne(k: int) -> bool:
             o = observers[k] if kind == "ardupilot" else observers[0]
@@ -92,6 +112,8 @@ def fly_formation(kind: str, mission: Path, instances: list[int], speedup: int, 
                "--sysids", ",".join(str(i) for i in ids), "--speedup", str(speedup),
                "--log-dir", str(log_dir), "--quiet", "--json", *args]
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        clear = [math.inf] * len(ids)
+        out.truth_less_estimate_m = [[] for _ in ids]
         requested = time.monotonic() - 10.0
         deadline = time.monotonic() + timeout_s
         while proc.poll() is None:
@@ -101,7 +123,8 @@ def fly_formation(kind: str, mission: Path, instances: list[int], speedup: int, 
             if time.monotonic() - requested > 5.0:  # (again: a SITL that booted late did not hear the first)
                 requested = time.monotonic()
                 for k, i in enumerate(ids):
-                    (observers[k] if kind == "ardupilot" else observers[0]).request(msg, 20, sysid=i)
+                    for name in (msg, "LOCAL_POSITION_NED"):
+                        (observers[k] if kind == "ardupilot" else observers[0]).request(name, 20, sysid=i)
             truth = [newest(k) for k in range(len(ids))]
             if all(t is not None for t in truth) and all(airborne(k) for k in range(len(ids))):
                 p = [truth_of(kind, t)[:2] for t in truth]
@@ -109,12 +132,18 @@ def fly_formation(kind: str, mission: Path, instances: list[int], speedup: int, 
                            for i, a in enumerate(p) for b in p[i + 1:])
                 out.truth_min_separation_m = min(out.truth_min_separation_m, near)
                 out.truth_samples += 1
-                for a in p if obstacles.obstacles else ():
+                for k, a in enumerate(p):
                     n, e, _ = frames.geodetic_to_ned(a[0], a[1], 0.0, spots[0][0], spots[0][1], 0.0)
-                    up = 1.5  # the obstacles of these missions are vertical: any height between floor and ceiling
-                    out.truth_min_clearance_m = min(out.truth_min_clearance_m, obstacles.clearance_m((e, n, up)))
+                    if obstacles.obstacles:
+                        up = 1.5  # the obstacles of these missions are vertical: any height between floor and ceiling
+                        clear[k] = min(clear[k], obstacles.clearance_m((e, n, up)))
+                    local = newest(k, "LOCAL_POSITION_NED")
+                    if local is not None and abs(arrived_s(k, msg) - arrived_s(k, "LOCAL_POSITION_NED")) < 0.03:
+                        est_e, est_n = frames.ned_to_enu((local.x, local.y, local.z))[:2]
+                        out.truth_less_estimate_m[k].append((e - est_e, n - est_n))
             time.sleep(0.02)
         stdout, out.err = proc.communicate(timeout=30)
+        out.truth_clearance_m = clear if obstacles.obstacles else []
         if proc.returncode != 0:  # what each autopilot said and logged, kept beside apf-gcs's logs
             for k, s in enumerate(sitls):
                 keep = log_dir / f"sitl-{k + 1}"

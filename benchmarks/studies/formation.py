@@ -14,7 +14,7 @@ nearer than the minimum separation (the goal: 0).
 the middle slot drives through it), the two PX4 SIHs on ``circle_pole_two.yaml`` (the first slot drives
 through it), each flight paired with one of the same mission without the pole. Per
 vehicle: the nearest it came to the pole's margin in the world frame (its CSV's position plus its origin:
-the estimate; the simulator's truth for the nearest of all), and its slot RMS while its slot was
+the estimate; and the simulator's truth), how far its estimate was off the truth, and its slot RMS while its slot was
 ``AWAY_M`` clear of the margin, with the pole and without it (issue 21: within 10 %).
 """
 
@@ -111,9 +111,10 @@ def pole(kind: str, runs: int) -> None:
     bare = bare_dir / f"{name}.yaml"  # the same name: its CSVs are found alike
     bare.write_text(yaml.safe_dump(doc))
     print(f"\n{kind} (speed-up {speedup}), {name}\n")
-    print(f"| run | exit (with / without) | nearest to the pole's margin per vehicle, estimate [m] | truth, nearest "
-          f"[m] | time nearer than 1 m [s] | slot RMS {AWAY_M:g} m clear of it, with / without [m] | ratio |")
-    print("|---|---|---|---|---|---|---|")
+    print(f"| run | exit (with / without) | nearest to the pole's margin per vehicle, estimate [m] | the same, truth "
+          f"[m] | estimate's error, RMS / max [m] | time nearer than 1 m [s] | slot RMS {AWAY_M:g} m clear of it, "
+          f"with / without [m] | ratio |")
+    print("|---|---|---|---|---|---|---|---|")
     for run in range(runs):
         flights = []
         for m in (path, bare):
@@ -124,7 +125,9 @@ def pole(kind: str, runs: int) -> None:
         near = ", ".join(f"{x[0]:.2f}" for x in wv)
         rms = ", ".join(f"{x[1]:.3f} / {y[1]:.3f}" for x, y in zip(wv, bv, strict=True))
         ratio = ", ".join(f"{x[1] / y[1]:.2f}" for x, y in zip(wv, bv, strict=True))
-        print(f"| {run + 1} | {w.rc} / {b.rc} | {near} | {w.truth_min_clearance_m:.2f} | "
+        truth = ", ".join(f"{x:.2f}" for x in w.truth_clearance_m)
+        error = ", ".join(f"{r:.2f} / {m:.2f}" for r, m in w.estimate_error_m(w.summary))
+        print(f"| {run + 1} | {w.rc} / {b.rc} | {near} | {truth} | {error} | "
               f"{w.summary.get('inside_separation_s', float('nan')):g} | {rms} | {ratio} |", flush=True)
         for f, tmp, _ in flights:
             if f.rc != 0:
