@@ -13,6 +13,7 @@ from apf_gcs.mavlink.autopilots import ARDUPILOT, PX4
 from apf_gcs.mavlink.dialect import mavutil
 from apf_gcs.mavlink.peers import signing_timestamp_now
 from apf_gcs.testing.procs import MISSION_DIR, SITL_MISSIONS, TRACK_S, finish, gcs, offline_metrics, wait_for_rows
+from apf_gcs.testing.relay import Relay, TakeOffsLostUntilAutoDisarm
 from apf_gcs.testing.sitl import Observer, flown, start
 
 pytestmark = [pytest.mark.sitl, pytest.mark.integration]
@@ -153,6 +154,22 @@ def test_an_ardupilot_that_never_gets_a_position_is_never_armed(tmp_path, need_s
     assert rc == 4, err
     assert "not ready after 90 s: waiting for a position estimate (LOCAL_POSITION_NED)" in err
     assert summary["end_reason"] == "VehicleNotReady" and not armed_seen
+
+
+def test_an_arducopter_that_disarms_itself_while_its_take_off_is_lost_is_armed_again_and_flies(tmp_path, need_sitl):
+    """A lossy link holds NAV_TAKEOFF back past DISARM_DELAY (10 s armed on the ground): ArduCopter disarms
+    itself, and apf-gcs arms it again, as it does on apf-sim (a CI run's 20 %-loss flight once ended 'pilot
+    took over' there). Every take-off is lost until the vehicle has disarmed itself."""
+    need_sitl("ardupilot")
+    losses = TakeOffsLostUntilAutoDisarm()
+    with start("ardupilot", 5, instance=5) as sitl, Relay(sitl.connect, losses) as relay:
+        rc, summary, err = finish(gcs("--connect", relay.connect, "--mission", str(MISSION_DIR / "circle.yaml"),
+                                      "--speedup", "5", "--duration", "30", log_dir=tmp_path), timeout_s=180)
+    assert losses.auto_disarmed and losses.lost >= 2, vars(losses)
+    assert rc == 0 and summary["end_reason"] == "mission complete", err
+    assert summary["flight_stats"]["rearms_after_auto_disarm"] == 1
+    assert "disarmed itself on the ground before its take-off; arming again" in err
+    assert summary["final_armed"] is True and summary["rms_error_m"] < 0.1  # it flew the mission, tracking
 
 
 def test_mavlink2_signing_interoperates_with_ardupilot(tmp_path, need_sitl):

@@ -1,0 +1,107 @@
+"""A MAVLink relay for TCP links (ArduCopter SITL's SERIALn) that may lose chosen messages: a link that
+loses exactly what a test needs lost, where the fault proxy (``apf-faultproxy``, UDP) loses at random.
+
+    with start("ardupilot", 5, 7) as sitl, Relay(sitl.connect, LoseUntil(...)) as relay:
+        gcs("--connect", relay.connect, ...)
+"""
+
+from __future__ import annotations
+
+import contextlib
+import socket
+import threading
+
+from apf_gcs.mavlink.dialect import mavlink
+
+
+class Losses:
+    """What the relay loses: ``lose(m)`` for each message toward the vehicle (True: never delivered);
+    ``seen(m)`` for each message from it."""
+
+    def lose(self, m) -> bool:
+        return False
+
+    def seen(self, m) -> None:
+        pass
+
+
+class TakeOffsLostUntilAutoDisarm(Losses):
+    """Every MAV_CMD_NAV_TAKEOFF toward the vehicle is lost until it has disarmed itself once after
+    arming: a lossy link holding the take-off back past the autopilot's DISARM_DELAY, however fast the
+    simulator runs."""
+
+    def __init__(self) -> None:
+        self.lost = 0
+        self.armed_seen = self.auto_disarmed = False
+
+    def lose(self, m) -> bool:
+        if m.get_type() == "COMMAND_LONG" and m.command == mavlink.MAV_CMD_NAV_TAKEOFF and not self.auto_disarmed:
+            self.lost += 1
+            return True
+        return False
+
+    def seen(self, m) -> None:
+        if m.get_type() != "HEARTBEAT" or m.get_srcComponent() != 1:
+            return
+        armed = bool(m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+        self.auto_disarmed |= self.armed_seen and not armed
+        self.armed_seen |= armed
+
+
+class Relay:
+    """Listens on 127.0.0.1 (``connect``: the URL to give apf-gcs) and relays one client to ``upstream``
+    (``tcp:HOST:PORT``), message by message, both ways, losing what ``losses`` says."""
+
+    def __init__(self, upstream: str, losses: Losses) -> None:
+        _, host, port = upstream.split(":")
+        self.upstream, self.losses = (host, int(port)), losses
+        self._listener = socket.create_server(("127.0.0.1", 0))
+        self.connect = f"tcp:127.0.0.1:{self._listener.getsockname()[1]}"
+        self._socks: list[socket.socket] = []
+        self._thread = threading.Thread(target=self._serve, daemon=True, name="relay")
+
+    def __enter__(self) -> Relay:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for s in (self._listener, *self._socks):
+            with contextlib.suppress(OSError):
+                s.shutdown(socket.SHUT_RDWR)
+            s.close()
+        self._thread.join(2)
+
+    def _serve(self) -> None:
+        try:
+            client, _ = self._listener.accept()
+            vehicle = socket.create_connection(self.upstream, timeout=10)
+        except OSError:
+            return  # closed before a client came
+        vehicle.settimeout(None)
+        self._socks += [client, vehicle]
+        threading.Thread(target=self._pump, args=(vehicle, client, self.losses.seen, None), daemon=True).start()
+        self._pump(client, vehicle, None, self.losses.lose)
+
+    @staticmethod
+    def _pump(src: socket.socket, dst: socket.socket, seen, lose) -> None:
+        parser = mavlink.MAVLink(None)
+        parser.robust_parsing = True  # a byte that is no message is skipped, as an autopilot skips it
+        while True:
+            try:
+                data = src.recv(65536)
+            except OSError:
+                return
+            if not data:
+                return
+            out = bytearray()
+            for m in parser.parse_buffer(data) or ():
+                if m.get_type() == "BAD_DATA":
+                    continue
+                if seen is not None:
+                    seen(m)
+                if lose is None or not lose(m):
+                    out += m.get_msgbuf()
+            try:
+                dst.sendall(out)
+            except OSError:
+                return
