@@ -65,10 +65,10 @@ class FormationFlight:
     def estimate_error_m(self, summary: dict) -> list[tuple[float, float]]:
         """Per vehicle, the horizontal RMS and largest error of its position estimate against the truth,
         m; its local origin placed in the world frame where the formation's summary says it was."""
-        out = []
+        origins, out = summary.get("origins_enu_m") or [], []
         for k, samples in enumerate(self.truth_less_estimate_m):
-            o = (summary.get("origins_enu_m") or [None] * (k + 1))[k] or (0.0, 0.0)
-            d = [math.hypot(e - o[0], n - o[1]) for e, n in samples]
+            o = origins[k] if k < len(origins) else None
+            d = [math.hypot(e - o[0], n - o[1]) for e, n in samples] if o is not None else []
             out.append((math.sqrt(sum(x * x for x in d) / len(d)), max(d)) if d else (math.nan, math.nan))
         return out
 
