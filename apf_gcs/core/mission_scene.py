@@ -23,12 +23,13 @@ from __future__ import annotations
 import math
 
 from .formation import FRAMES, FormationParams
-from .obstacles import Obstacle, Sphere, box, cylinder, no_fly
+from .obstacles import NON_NEGATIVE_AVOID, Obstacle, Sphere, box, cylinder, no_fly
 
 MAX_OBSTACLES = 200
 MAX_SLOTS = 64
 FORMATION_KEYS = {"slots_m", "frame", "min_separation_m"}
-AVOIDANCE_KEYS = {"influence_m", "gain_m3_s", "max_repulsion_m_s", "buffer_m"}  # the vehicle's stopping stays its own
+# the vehicle's stopping stays its own
+AVOIDANCE_KEYS = {"influence_m", "gain_m3_s", "max_repulsion_m_s", "buffer_m", "accuracy_pad", "accuracy_pad_max_m"}
 MAX_VERTICES = 200
 COMMON = {"margin_m", "name"}
 KINDS = {
@@ -109,9 +110,11 @@ def parse_formation(ck, doc) -> tuple[list, FormationParams] | None:
 
 
 def parse_avoidance(ck, doc) -> dict[str, float]:
-    """The mission's ``avoidance`` overrides of the field's gains (each a number > 0; buffer_m >= 0)."""
+    """The mission's ``avoidance`` overrides of the field's gains (each a number > 0; buffer_m and the
+    accuracy pad's >= 0)."""
     if doc is None:
         return {}
     ck.mapping(doc, "avoidance", set(), AVOIDANCE_KEYS)
-    return {k: ck.number(v, f"avoidance.{k}", positive=k != "buffer_m", non_negative=k == "buffer_m")
+    return {k: ck.number(v, f"avoidance.{k}", positive=k not in NON_NEGATIVE_AVOID,
+                         non_negative=k in NON_NEGATIVE_AVOID)
             for k, v in doc.items()}

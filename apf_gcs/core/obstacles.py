@@ -249,6 +249,8 @@ class AvoidParams:
     retreat_gain_1_s: inside the buffer, the speed away per metre in it, 1/s.
     excess_gain: measured faster toward an obstacle than its bound: asked for the bound less this x the excess.
     stall_s, stall_speed_m_s, stall_far_m: a lasting stall (point 2): so long, slower, a reachable target farther.
+    accuracy_pad, accuracy_pad_max_m: the world's margins grow by this many times the position estimate's own
+      horizontal accuracy (PX4's ESTIMATOR_STATUS.pos_horiz_accuracy), at most by this much, m (0: not).
     """
 
     influence_m: float = 0.7
@@ -263,6 +265,8 @@ class AvoidParams:
     stall_s: float = 3.0
     stall_speed_m_s: float = 0.2
     stall_far_m: float = 1.0
+    accuracy_pad: float = 2.0
+    accuracy_pad_max_m: float = 1.0
 
     def __post_init__(self) -> None:
         for name in ("influence_m", "gain_m3_s", "max_repulsion_m_s", "react_s", "brake_m_s2", "retreat_gain_1_s",
@@ -270,8 +274,19 @@ class AvoidParams:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-        if not (math.isfinite(self.buffer_m) and self.buffer_m >= 0):
-            raise ValueError(f"buffer_m must be a finite number >= 0, got {self.buffer_m!r}")
+        for name in NON_NEGATIVE_AVOID:
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+
+    def pad_m(self, horiz_accuracy_m: float) -> float:
+        """How far the world's margins grow for an estimate this accurate (m; NaN, not reported: 0)."""
+        if not math.isfinite(horiz_accuracy_m):
+            return 0.0
+        return min(self.accuracy_pad * max(0.0, horiz_accuracy_m), self.accuracy_pad_max_m)
+
+
+NON_NEGATIVE_AVOID = ("buffer_m", "accuracy_pad", "accuracy_pad_max_m")  # the others are > 0
 
 
 DEFAULT_AVOID = AvoidParams()
@@ -300,7 +315,7 @@ class Avoidance:
     repulsion_enu_m_s: Vec3
     vortex_enu_m_s: Vec3
     filtered_enu_m_s: Vec3  # what the safety filter removed (its correction, added)
-    clearance_m: float  # the smallest rho (distance less the margin) of any obstacle; inf without any
+    clearance_m: float  # the smallest distance less the margin (not its pad) of any obstacle; inf without any
 
 
 NO_AVOIDANCE = Avoidance((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), math.inf)
@@ -325,31 +340,44 @@ class VortexMemory:
 
 @dataclass
 class ObstacleField:
-    """The obstacles of one flight or run, and the vortex's memory."""
+    """The obstacles of one flight or run, and the vortex's memory.
+
+    ``pad_m``: the world's margins grow by this much (the position estimate's uncertainty, AvoidParams.pad_m):
+    the field and the filter keep the grown margins, the clearance reported is to the margin itself. The
+    world's obstacles are the first ``world_count`` (None: all); the rest are other vehicles (``with_others``),
+    whose positions are estimates too, so not padded."""
 
     obstacles: tuple[Obstacle, ...]
     params: AvoidParams = DEFAULT_AVOID
     memory: VortexMemory = field(default_factory=VortexMemory)
     floor_m: float | None = 0.0  # the ground (ENU up, m): the filter never sends the vehicle through it
+    pad_m: float = 0.0
+    world_count: int | None = None
 
     def with_obstacles(self, obstacles: tuple[Obstacle, ...]) -> ObstacleField:
         """These obstacles instead (the same ones, moved), the vortex's memory kept."""
-        return ObstacleField(obstacles, self.params, self.memory, self.floor_m)
+        return ObstacleField(obstacles, self.params, self.memory, self.floor_m, self.pad_m)
 
     def with_others(self, others: tuple[Obstacle, ...]) -> ObstacleField:
         """These obstacles and some more (other vehicles, this period), the vortex's memory kept."""
-        return ObstacleField(self.obstacles + others, self.params, self.memory, self.floor_m)
+        return ObstacleField(self.obstacles + others, self.params, self.memory, self.floor_m, self.pad_m,
+                             len(self.obstacles))
+
+    def _pads(self) -> list[float]:
+        world = len(self.obstacles) if self.world_count is None else self.world_count
+        return [self.pad_m if i < world else 0.0 for i in range(len(self.obstacles))]
 
     def clearances(self, p: Vec3) -> list[tuple[float, Vec3]]:
-        """Each obstacle's (rho, n) at p: its distance less its margin, and its outward normal."""
+        """Each obstacle's (rho, n) at p: its distance less its margin (grown by the pad), and its outward
+        normal."""
         out = []
-        for ob in self.obstacles:
+        for ob, pad in zip(self.obstacles, self._pads(), strict=True):
             d, n = ob.clearance(p)
-            out.append((d - ob.margin_m, n))
+            out.append((d - ob.margin_m - pad, n))
         return out
 
     def clearance_m(self, p: Vec3) -> float:
-        """The smallest rho at p (< 0: inside a margin); inf without obstacles."""
+        """The smallest rho at p (< 0: inside a margin, grown by the pad); inf without obstacles."""
         return min((rho for rho, _ in self.clearances(p)), default=math.inf)
 
     def approach_limit_m_s(self, rho_m: float) -> float:
@@ -399,7 +427,8 @@ class ObstacleField:
         if speed_limit_m_s is not None and h > speed_limit_m_s:
             raw = (raw[0] * speed_limit_m_s / h, raw[1] * speed_limit_m_s / h, raw[2])
         safe = self.filter(near, raw, v, p, asked_down_m_s=-vc[2])
-        return safe, Avoidance(rep, vor, _axpy(safe, -1.0, raw), min(rho for rho, _ in near))
+        to_margin = min(rho + pad for (rho, _), pad in zip(near, self._pads(), strict=True))
+        return safe, Avoidance(rep, vor, _axpy(safe, -1.0, raw), to_margin)
 
     def _watch_stall(self, t_s: float, p: Vec3, v: Vec3, target: Vec3) -> None:
         """A lasting stall (point 2): the sides forgotten, chosen again this call; the timer starts again."""

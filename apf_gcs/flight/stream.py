@@ -123,25 +123,28 @@ def output_for(cfg: FlightConfig, profile: Profile, params: dict) -> Output:
 class Clearances:
     """What the obstacles' field and filter did in one flight: the vehicle's smallest clearance (its
     distance to the nearest margin, m; < 0 inside one), the time it spent inside a margin (vehicle s),
-    and the setpoints the filter changed."""
+    the setpoints the filter changed, and the largest pad the estimate's accuracy added to the margins (m)."""
 
     min_clearance_m: float = math.inf
     inside_margin_s: float = 0.0
     filtered_setpoints: int = 0
     setpoints: int = 0
+    max_pad_m: float = 0.0
     _last_t_s: float | None = None
 
-    def add(self, t_s: float, a: Avoidance) -> None:
+    def add(self, t_s: float, a: Avoidance, pad_m: float = 0.0) -> None:
         if a.clearance_m < 0 and self._last_t_s is not None and 0 < t_s - self._last_t_s <= 1.0:
             self.inside_margin_s += t_s - self._last_t_s
         self._last_t_s = t_s
         self.min_clearance_m = min(self.min_clearance_m, a.clearance_m)
         self.setpoints += 1
         self.filtered_setpoints += any(abs(c) > 1e-9 for c in a.filtered_enu_m_s)
+        self.max_pad_m = max(self.max_pad_m, pad_m)
 
     def summary(self) -> dict:
         return {"min_clearance_m": self.min_clearance_m, "inside_margin_s": round(self.inside_margin_s, 3),
-                "filtered_setpoints": self.filtered_setpoints, "setpoints": self.setpoints}
+                "filtered_setpoints": self.filtered_setpoints, "setpoints": self.setpoints,
+                "max_pad_m": round(self.max_pad_m, 3)}
 
 
 class SetpointStream:
@@ -241,6 +244,9 @@ class SetpointStream:
         assert pos is not None and yaw is not None
         t_s = t_ms / 1000.0
         self._place_mission_obstacles(sample.mission_origin_enu_m)
+        pad_m = 0.0
+        if self._field is not None:  # the estimate's uncertainty grows the margins, this period
+            pad_m = self._field.pad_m = self._field.params.pad_m(v.horiz_accuracy_m)
         self._with_others(sample.others)
         out, outside = self.law(t_s, pos, v.steer_velocity_enu_m_s, yaw, sample.position_enu_m,
                                 sample.velocity_enu_m_s, (lambda dt: lookahead(t_s, dt)) if lookahead else None)
@@ -253,7 +259,7 @@ class SetpointStream:
         self.emit(LogRow(row + [t_ms] + sent, v.position_rx_s))
         self.last_error_m = row[-1]
         if out.avoidance is not None:
-            self.obstacles.add(t_s, out.avoidance)
+            self.obstacles.add(t_s, out.avoidance, pad_m if self.mission_obstacles else 0.0)
         self._ticks_ms.append(t_ms)
         if len(self._ticks_ms) > 1 and self._ticks_ms[-1] > self._ticks_ms[0]:
             self.loop_hz = (len(self._ticks_ms) - 1) / ((self._ticks_ms[-1] - self._ticks_ms[0]) / 1000.0)

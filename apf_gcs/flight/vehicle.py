@@ -61,6 +61,7 @@ class VehicleState:
     battery_pct: float = -1.0  # the charge left, 0..100 (-1: not reported)
     battery_v: float = math.nan
     estimator_ok: bool | None = None  # None: the vehicle sends no estimator status
+    horiz_accuracy_m: float = math.nan  # the estimator's own horizontal accuracy, m (NaN: not reported)
     landed_state: int = 0
     time_boot_ms: int | None = None  # of the newest accepted LOCAL_POSITION_NED
     position_enu_m: Vec3 | None = None
@@ -112,6 +113,11 @@ class VehicleState:
             return Seen.BATTERY
         elif isinstance(ev, tm.EstimatorStatus):
             self.estimator_ok = ev.position_ok
+            accuracy = ev.horiz_accuracy_m
+            if accuracy is not None and math.isfinite(accuracy) and accuracy >= 0:
+                self.horiz_accuracy_m = accuracy
+            elif accuracy is not None:
+                self.stats["rejected_accuracy"] += 1  # the last good one is kept
         elif isinstance(ev, tm.LandedState):
             self.landed_state = ev.landed_state
         elif isinstance(ev, tm.StatusText):

@@ -63,7 +63,7 @@ def decode(msg) -> tm.Event | None:
     if kind == "EKF_STATUS_REPORT":
         return tm.EstimatorStatus(bool(msg.flags & EKF_POSITION_OK) and not msg.flags & EKF_NO_POSITION)
     if kind == "ESTIMATOR_STATUS":
-        return tm.EstimatorStatus(bool(msg.flags & ESTIMATOR_POSITION_OK))
+        return tm.EstimatorStatus(bool(msg.flags & ESTIMATOR_POSITION_OK), float(msg.pos_horiz_accuracy))
     if kind == "EXTENDED_SYS_STATE":
         return tm.LandedState(msg.landed_state)
     if kind == "STATUSTEXT":

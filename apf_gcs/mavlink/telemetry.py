@@ -40,10 +40,13 @@ class Battery:
 
 @dataclass(frozen=True, slots=True)
 class EstimatorStatus:
-    """EKF_STATUS_REPORT (ArduPilot) or ESTIMATOR_STATUS (PX4), reduced to:
-    does the estimator have an absolute horizontal position?"""
+    """EKF_STATUS_REPORT (ArduPilot) or ESTIMATOR_STATUS (PX4), reduced to: does the estimator have an
+    absolute horizontal position, and how accurate does it say it is?"""
 
     position_ok: bool
+    # ESTIMATOR_STATUS.pos_horiz_accuracy, m, as sent (None: not sent; EKF_STATUS_REPORT's variance is a
+    # test ratio, not metres)
+    horiz_accuracy_m: float | None = None
 
 
 @dataclass(frozen=True, slots=True)

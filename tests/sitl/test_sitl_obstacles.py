@@ -11,20 +11,25 @@ from apf_gcs.testing.obstacle_flights import fly
 pytestmark = [pytest.mark.sitl, pytest.mark.integration]
 SPEEDUP = {"ardupilot": 10, "px4": 5}
 INSTANCE = 9
-# PX4 SIH's estimate is 0.2-0.3 m off its truth with GPS (its README): the margin is held in the
-# estimate, so the truth may come that much nearer
-ESTIMATE_OFF_M = {"ardupilot": 0.1, "px4": 0.35}
+# PX4 SIH's estimate is 0.26-0.31 m RMS off its truth (its README), and its ESTIMATOR_STATUS says so
+# (pos_horiz_accuracy 0.28-0.30 m in flight): the margin grows by twice that, and the truth keeps the margin
+# itself (flown: 0.41-0.94 m clear; with the pad off, 0.03-0.14 m inside, 3 of 3). ArduCopter reports no
+# accuracy in metres: no pad (its estimate is 0.02-0.03 m off)
+PADDED = {"ardupilot": False, "px4": True}
 
 
 @pytest.mark.parametrize("kind", ["ardupilot", "px4"])
 def test_that_the_vehicle_goes_round_a_pole_on_the_circle_and_keeps_its_margin_in_the_truth(tmp_path, kind,
                                                                                              need_sitl):
+    """The margin grown by the estimate's own accuracy where the autopilot reports it (PX4) is kept in the
+    truth; away from the pole, the tracking is what it was."""
     need_sitl(kind)
     f = fly(kind, tmp_path, "circle_pole", SPEEDUP[kind], INSTANCE, "--duration", "60")
     assert f.rc == 0 and f.summary["end_reason"] == "mission complete", f.err
     seen = f.summary["obstacles"]
     assert seen["filtered_setpoints"] > 0, seen  # the target drove through the pole twice
     assert seen["min_clearance_m"] >= 0.0 and seen["inside_margin_s"] == 0.0, seen
-    assert f.truth_clearance_m >= -ESTIMATE_OFF_M[kind], f.truth_clearance_m
+    assert f.truth_clearance_m >= 0.0, f.truth_clearance_m
+    assert (seen["max_pad_m"] >= 0.3) if PADDED[kind] else (seen["max_pad_m"] == 0.0), seen
     assert len(f.truth_enu_m) > 100
     assert f.rms_away_m < 0.3, f.rms_away_m  # away from the pole it tracks (obstacle-free: 0.02-0.09 m)

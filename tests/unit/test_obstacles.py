@@ -17,6 +17,7 @@ from numpy.testing import assert_allclose
 
 from apf_gcs.core.errors import MissionError
 from apf_gcs.core.fence import stoppable_m_s
+from apf_gcs.core.formation import FormationParams, neighbours
 from apf_gcs.core.mission import compile_mission
 from apf_gcs.core.obstacles import (AvoidParams, ObstacleField, Sphere, avoid_params_for, box, cylinder, no_fly,
                                     translated)
@@ -107,6 +108,49 @@ def test_the_filter_bound_is_what_a_vehicle_stops_from_and_inside_the_buffer_a_r
     # 2 m east of the margin, flying west at 3 m/s: what is left westward is the bound
     out = field.limit((1.0 + 0.5 + 2.0, 0.0, 1.0), (-3.0, 0.7, 0.0))
     assert out == pytest.approx((-field.approach_limit_m_s(2.0), 0.7, 0.0))
+
+
+def test_that_the_estimates_accuracy_grows_the_worlds_margins_and_not_the_other_vehicles():
+    pp = AvoidParams()  # 2x the reported accuracy, at most 1 m; not reported: none
+    assert (pp.pad_m(math.nan), pp.pad_m(0.285), pp.pad_m(14.1)) == (0.0, pytest.approx(0.57), 1.0)
+    assert AvoidParams(accuracy_pad=0.0).pad_m(0.3) == 0.0
+    pole = cylinder((0.0, 0.0), 0.3, margin_m=0.5)
+    field = ObstacleField((pole,), pp, pad_m=0.4)
+    p, vc = (0.3 + 0.5 + 0.2, 0.0, 1.0), (-1.0, 0.3, 0.0)  # 0.2 m outside the margin, flying at it
+    assert field.clearance_m(p) == pytest.approx(-0.2)  # inside the grown margin
+    out, seen = field.shape(p, vc, vc, (-5.0, 0.0, 1.0))
+    assert out[0] > 0.0  # so it backs off, where the margin alone lets it come on
+    assert ObstacleField((pole,), pp).limit(p, vc)[0] < 0.0
+    assert seen.clearance_m == pytest.approx(0.2)  # reported to the margin itself, not the grown one
+    # another vehicle's sphere joins the world's pole: the pole is padded, the vehicle is not
+    other = neighbours(1, [((0.0, 3.0, 1.0), (0.0, 0.0, 0.0)), None], FormationParams(min_separation_m=1.0))
+    both = field.with_others(other)
+    at = (0.0, 3.0 - 1.3, 1.0)
+    assert [rho for rho, _ in both.clearances(at)] == pytest.approx([1.7 - 0.8 - 0.4, 0.3 - 1e-3])
+    assert both.pad_m == 0.4 and field.with_obstacles((pole,)).pad_m == 0.4
+
+
+def test_that_px4s_reported_accuracy_reaches_the_vehicle_state_and_a_bad_one_is_counted_not_kept():
+    from apf_gcs.flight.vehicle import VehicleState
+    from apf_gcs.mavlink.decode import decode
+    from apf_gcs.mavlink.dialect import mavlink as m2
+
+    def status(accuracy):  # ESTIMATOR_STATUS as PX4 SIH sent it in flight (flags 895, 0.285 m)
+        return decode(m2.MAVLink_estimator_status_message(0, 895, 0.1, 0.1, 0.1, 0.0, 0.0, 0.0, accuracy, 0.5))
+
+    v = VehicleState()
+    v.compid = 1
+    assert math.isnan(v.horiz_accuracy_m)
+    v.update(status(0.285), 1, 0.0)
+    assert v.horiz_accuracy_m == pytest.approx(0.285) and v.estimator_ok is True
+    for bad in (math.nan, math.inf, -1.0):
+        v.update(status(bad), 1, 0.0)
+    assert v.horiz_accuracy_m == pytest.approx(0.285) and v.stats["rejected_accuracy"] == 3
+    # ArduPilot's EKF_STATUS_REPORT gives test ratios, not metres: no accuracy, nothing counted
+    ekf = decode(m2.MAVLink_ekf_status_report_message(0x33F, 0.1, 0.4, 0.1, 0.1, 0.0))
+    assert ekf.horiz_accuracy_m is None
+    v.update(ekf, 1, 0.0)
+    assert v.horiz_accuracy_m == pytest.approx(0.285) and v.stats["rejected_accuracy"] == 3
 
 
 CLASSIC_TRAP = {"name": "trap", "start_m": [0, 0, 1.5], "drone_start_m": [0, 0, 1.5], "duration_s": 40,
@@ -205,7 +249,11 @@ def test_that_a_missions_avoidance_overrides_the_fields_gains_and_nothing_else()
     avoid = avoid_params_for("multirotor", traj.avoidance)
     assert (avoid.influence_m, avoid.gain_m3_s) == (2.0, 0.3)
     assert (avoid.react_s, avoid.brake_m_s2) == (avoid_params_for("multirotor").react_s, 1.5)  # its own stopping
+    unpadded = avoid_params_for("multirotor", compile_mission({**base, "avoidance": {"accuracy_pad": 0}}).avoidance)
+    assert unpadded.accuracy_pad == 0.0 and unpadded.pad_m(0.3) == 0.0
     for bad, where in [({"influence_m": -1}, "avoidance.influence_m: must be > 0"),
+                       ({"accuracy_pad": -1}, "avoidance.accuracy_pad: must be >= 0"),
+                       ({"accuracy_pad_max_m": float("nan")}, "avoidance.accuracy_pad_max_m"),
                        ({"react_s": 3}, "avoidance.react_s: unknown key")]:
         with pytest.raises(MissionError) as e:
             compile_mission({**base, "avoidance": bad})
