@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .frames import Vec3, body_flu_to_world_enu, wrap_pi
-from .obstacles import Sphere
+from .shapes import Sphere
 
 FRAMES = ("heading", "enu")
 TURN_RATE_TAU_S = 0.5  # a measured course's turn rate, smoothed over this (s)

@@ -52,7 +52,7 @@ from .errors import MissionError
 from .files import parse_yaml, read_bounded
 from .frames import Vec3
 from .mission_scene import parse_avoidance, parse_formation, parse_obstacles
-from .obstacles import Obstacle
+from .shapes import Obstacle
 
 MAX_MISSION_BYTES = 1 << 20
 MAX_RECORDED_BYTES = 50 << 20

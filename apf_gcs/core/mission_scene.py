@@ -23,7 +23,8 @@ from __future__ import annotations
 import math
 
 from .formation import FRAMES, FormationParams
-from .obstacles import NON_NEGATIVE_AVOID, Obstacle, Sphere, box, cylinder, no_fly
+from .obstacles import NON_NEGATIVE_AVOID
+from .shapes import Obstacle, Sphere, box, cylinder, no_fly
 
 MAX_OBSTACLES = 200
 MAX_SLOTS = 64

@@ -7,7 +7,8 @@ from dataclasses import dataclass
 from apf_gcs.core.airframe import MultirotorParams
 from apf_gcs.core.envelope import BatteryRule, WatchdogParams
 from apf_gcs.core.fence import Fence
-from apf_gcs.core.obstacles import AvoidParams, Obstacle, avoid_params_for
+from apf_gcs.core.obstacles import AvoidParams, avoid_params_for
+from apf_gcs.core.shapes import Obstacle
 from apf_gcs.core.landing import LandingParams
 from apf_gcs.core.law import LawParams, VehicleScales
 from apf_gcs.core.preview import PreviewParams

@@ -28,7 +28,8 @@ from apf_gcs.core.fence import Fence
 from apf_gcs.core.frames import Vec3
 from apf_gcs.core.law import LawOutput
 from apf_gcs.core.metrics import log_row
-from apf_gcs.core.obstacles import Avoidance, ObstacleField, translated
+from apf_gcs.core.obstacles import Avoidance, ObstacleField
+from apf_gcs.core.shapes import translated
 from apf_gcs.core.preview import TrackingLaw
 from apf_gcs.mavlink.autopilots import Profile
 

@@ -9,6 +9,7 @@ and nobody's crosses another's."""
 from __future__ import annotations
 
 import contextlib
+import csv
 import json
 import math
 import shutil
@@ -74,9 +75,10 @@ class FormationFlight:
 
 
 def fly_formation(kind: str, mission: Path, instances: list[int], speedup: int, log_dir: Path,
-                  *args: str, timeout_s: float = 600.0) -> FormationFlight:
+                  *args: str, timeout_s: float = 600.0, during=None) -> FormationFlight:
     """One formation flight on fresh SITLs, the simulators' truth followed throughout (ArduPilot: an
-    observer on each SERIAL0, apf-gcs on SERIAL1; PX4: one observer on the GCS port all instances send to)."""
+    observer on each SERIAL0, apf-gcs on SERIAL1; PX4: one observer on the GCS port all instances send to).
+    ``during()``: called as the flight goes, every 20 ms (a test's own doings: a feed it stops)."""
     spots = homes(kind, mission)
     if len(spots) != len(instances):
         raise ValueError(f"{mission} has {len(spots)} slots, {len(instances)} instances given")
@@ -141,6 +143,8 @@ def fly_formation(kind: str, mission: Path, instances: list[int], speedup: int, 
                     if local is not None and abs(arrived_s(k, msg) - arrived_s(k, "LOCAL_POSITION_NED")) < 0.03:
                         est_e, est_n = frames.ned_to_enu((local.x, local.y, local.z))[:2]
                         out.truth_less_estimate_m[k].append((e - est_e, n - est_n))
+            if during is not None:
+                during()
             time.sleep(0.02)
         stdout, out.err = proc.communicate(timeout=30)
         out.truth_clearance_m = clear if obstacles.obstacles else []
@@ -156,6 +160,19 @@ def fly_formation(kind: str, mission: Path, instances: list[int], speedup: int, 
     lines = stdout.strip().splitlines()
     out.rc, out.summary = proc.returncode, (json.loads(lines[-1]) if lines else {})
     return out
+
+
+def tracking_s(csv_path: Path) -> float:
+    """The newest mission time of a flight's streamed CSV (0 before it tracks, or before the file is there)."""
+    try:
+        with csv_path.open() as f:
+            rows = list(csv.reader(f))
+    except OSError:
+        return 0.0
+    try:
+        return float(rows[-1][0]) if len(rows) > 1 else 0.0
+    except (ValueError, IndexError):
+        return 0.0  # a row half written
 
 
 def spread_m(summary: dict) -> float:

@@ -14,7 +14,8 @@ import numpy as np
 
 from apf_gcs.core import frames
 from apf_gcs.core.mission import load_mission
-from apf_gcs.core.obstacles import ObstacleField, translated
+from apf_gcs.core.obstacles import ObstacleField
+from apf_gcs.core.shapes import translated
 
 from .mocap import truth_of
 from .procs import MISSION_DIR, SITL_ALT_OFFSET_M, finish, gcs

@@ -88,7 +88,7 @@ def flight_target(opts: FlyOptions):
 def flight_config(opts: FlyOptions, takeoff_alt_m: float, obstacles: tuple = (), avoid_gains: dict | None = None):
     """The flight machine's configuration from the command's options (``obstacles``: the mission's, in its
     own frame: lifted here by --alt-offset, as its path is; ``avoid_gains``: its ``avoidance``)."""
-    from apf_gcs.core.obstacles import translated
+    from apf_gcs.core.shapes import translated
     from apf_gcs.flight.config import FlightConfig
 
     law = opts.law

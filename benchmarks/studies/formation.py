@@ -29,7 +29,8 @@ from pathlib import Path
 import yaml
 
 from apf_gcs.core.mission import load_mission
-from apf_gcs.core.obstacles import ObstacleField, translated
+from apf_gcs.core.obstacles import ObstacleField
+from apf_gcs.core.shapes import translated
 from apf_gcs.testing.formation_flights import fly_formation
 from apf_gcs.testing.obstacle_flights import AWAY_M, rms_away
 from apf_gcs.testing.procs import MISSION_DIR, SITL_ALT_OFFSET_M, sitl_missing

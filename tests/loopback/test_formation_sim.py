@@ -12,6 +12,7 @@ import time
 
 import pytest
 
+from apf_gcs.testing.formation_flights import tracking_s
 from apf_gcs.testing.procs import MISSION_DIR, gcs
 
 pytestmark = pytest.mark.integration
@@ -54,15 +55,6 @@ def sim_pid(log_dir):
             if b"apf_sim" in cmd and key.encode() in cmd:
                 return int(pid)
     return None
-
-
-def tracking_s(csv_path):
-    """The newest mission time of a flight's streamed CSV (0 before it tracks)."""
-    try:
-        rows = list(csv.reader(csv_path.open()))
-    except OSError:
-        return 0.0
-    return float(rows[-1][0]) if len(rows) > 1 else 0.0
 
 
 def test_a_vehicle_lost_in_flight_makes_the_others_hold_their_slots_then_end_exit_13(tmp_path):

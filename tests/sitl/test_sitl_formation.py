@@ -3,6 +3,10 @@ home (so its own local frame: apf-gcs aligns them from their HOME_POSITIONs), on
 flying them all. Judged by the formation's summary (its world frame) and by the simulators' own truth:
 the nearest two vehicles, airborne. The whole 200 s missions: benchmarks/studies/formation.py."""
 
+import csv
+import json
+import math
+
 import pytest
 
 from apf_gcs.testing.formation_flights import fly_formation, spread_m
@@ -42,3 +46,50 @@ def test_a_formation_flies_the_figure_eight_keeping_every_vehicle_apart_in_the_t
     assert all(len(x) > 100 for x in f.truth_less_estimate_m) and all(rms <= ESTIMATE_RMS_M[kind] for rms, _ in errors)
     if kind == "ardupilot":  # the issue's goal is 0.15 m on the whole mission (the study); a busy machine flies worse
         assert all(r is not None and r <= 0.25 for r in s["slot_rms_m"]), s["slot_rms_m"]
+
+
+def test_three_arducopters_follow_a_feeds_target_and_hold_when_it_goes_silent_then_end_exit_6(tmp_path, need_sitl,
+                                                                                             udp_port):
+    """A ground robot's positioning, as examples/lps_sender.py streams the mission's point (world frame, 20
+    samples/s of its clock): the slots about its samples, the heading frame on its measured course. Once
+    vehicle 1 has tracked 30 s the feed stops: every vehicle holds in its slot, then ends "target lost"."""
+    import subprocess
+    import sys
+
+    from apf_gcs.testing.formation_flights import tracking_s
+    from apf_gcs.testing.procs import ROOT
+
+    need_sitl("ardupilot")
+    mission = MISSION_DIR / "figure_eight_three.yaml"
+    speedup = SPEEDUP["ardupilot"]
+    sender = subprocess.Popen([sys.executable, str(ROOT / "examples" / "lps_sender.py"), "--port", str(udp_port),
+                               "--mission", str(mission), "--speedup", str(speedup), "--duration", "100000"])
+    stopped_at_s = []
+
+    def stop_the_feed_once_tracked():
+        if not stopped_at_s and tracking_s(tmp_path / "vehicle-1" / "figure_eight_three.csv") >= 30.0:
+            sender.kill()
+            stopped_at_s.append(tracking_s(tmp_path / "vehicle-1" / "figure_eight_three.csv"))
+
+    try:
+        f = fly_formation("ardupilot", mission, [14, 15, 16], speedup, tmp_path,
+                          "--target", f"lps:127.0.0.1:{udp_port}", "--end", "hold", "--target-lost-end", "5",
+                          "--alt-offset", str(SITL_ALT_OFFSET_M["ardupilot"]), during=stop_the_feed_once_tracked)
+    finally:
+        sender.kill()
+        sender.wait()
+    s = f.summary
+    assert stopped_at_s, "vehicle 1 never tracked 30 s of the feed"
+    assert f.rc == 6 and s["end_reason"] == "target lost", (s.get("error"), f.err)
+    assert [v["exit_code"] for v in s["per_vehicle"]] == [6, 6, 6] and s["lost"] == [], s["per_vehicle"]
+    assert s["target_stats"]["accepted"] > 200, s["target_stats"]
+    assert s["min_separation_m"] >= 1.0 and s["inside_separation_s"] == 0.0, s
+    assert f.truth_samples > 100 and f.truth_min_separation_m >= 0.8, (f.truth_samples, f.truth_min_separation_m)
+    # about a feed, without the mission's look-ahead: loopback's 0.06-0.14 m (apf-sim), a looser bound here
+    assert all(r is not None and r <= 0.4 for r in s["slot_rms_m"]), s["slot_rms_m"]
+    for k in (1, 2, 3):
+        v = json.loads((tmp_path / f"vehicle-{k}" / "summary.json").read_text())
+        assert v["end_reason"] == "target lost" and v["final_armed"] is True, (v["end_reason"], v["final_armed"])
+        rows = list(csv.DictReader((tmp_path / f"vehicle-{k}" / "figure_eight_three.csv").open()))
+        path = [(float(r["target_e_m"]), float(r["target_n_m"])) for r in rows]
+        assert sum(math.dist(a, b) for a, b in zip(path[:-1], path[1:], strict=True)) > 10.0  # it flew the eight

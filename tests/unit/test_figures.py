@@ -34,7 +34,7 @@ def test_that_a_run_repeating_an_earlier_one_says_so():
 def test_that_the_obstacles_are_drawn_in_the_plan_at_the_flights_height(tmp_path):
     import matplotlib
 
-    from apf_gcs.core.obstacles import Sphere, cylinder
+    from apf_gcs.core.shapes import Sphere, cylinder
 
     t, target, drones, labels = runs()
     obstacles = (cylinder((0.0, 0.0), 0.3), Sphere((0.0, 0.0, 9.0), 0.5, name="above the flight"))

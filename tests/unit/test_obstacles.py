@@ -19,8 +19,8 @@ from apf_gcs.core.errors import MissionError
 from apf_gcs.core.fence import stoppable_m_s
 from apf_gcs.core.formation import FormationParams, neighbours
 from apf_gcs.core.mission import compile_mission
-from apf_gcs.core.obstacles import (AvoidParams, ObstacleField, Sphere, avoid_params_for, box, cylinder, no_fly,
-                                    translated)
+from apf_gcs.core.obstacles import AvoidParams, ObstacleField, avoid_params_for
+from apf_gcs.core.shapes import Sphere, box, cylinder, no_fly, translated
 from apf_gcs.testing.scenes import judge, scene
 from apf_gcs.tools.offline import simulate
 
