@@ -190,7 +190,10 @@ class Telemetry:
         flags = (mavlink.ESTIMATOR_ATTITUDE | mavlink.ESTIMATOR_VELOCITY_HORIZ | mavlink.ESTIMATOR_VELOCITY_VERT
                  | mavlink.ESTIMATOR_POS_VERT_ABS | (mavlink.ESTIMATOR_POS_HORIZ_REL | mavlink.ESTIMATOR_POS_HORIZ_ABS
                                                      if ok else mavlink.ESTIMATOR_CONST_POS_MODE))
-        self.mav.estimator_status_send(int(self.vehicle.t_s * 1e6), flags, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.0, 0.0)
+        # its accuracy as PX4's EKF gives it (sqrt of the north and east variances): here the noise it adds
+        sd = self.vehicle.p("SIM_POS_NOISE")
+        self.mav.estimator_status_send(int(self.vehicle.t_s * 1e6), flags, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1,
+                                       math.sqrt(2.0) * sd, sd)
 
     def send_ekf_status_report(self) -> None:
         flags = EKF_FLAGS_POSITION if self.vehicle.ekf_ok else EKF_FLAGS_NO_POSITION

@@ -104,6 +104,17 @@ def test_px4_identity_modes_and_offboard_rules():
         assert sim.command(ARM, 0) == ACCEPTED
 
 
+def test_px4s_estimator_status_says_how_far_off_the_position_may_be_as_sih_does():
+    # PX4 SIH: pos_horiz_accuracy 0.28-0.30 m in flight, its estimate 0.26-0.31 m RMS off its truth; apf-sim's
+    # estimate is off by its own SIM_POS_NOISE on each axis, so sqrt(2) of it horizontally
+    with running_sim("--speedup", "10", "--autopilot", "px4", "--param", "SIM_POS_NOISE=0.2") as sim:
+        status = sim.recv("ESTIMATOR_STATUS", 10.0)
+        assert status.pos_horiz_accuracy == pytest.approx(0.2 * 2 ** 0.5, rel=1e-6)
+        assert status.pos_vert_accuracy == pytest.approx(0.2, rel=1e-6)
+    with running_sim("--speedup", "10", "--autopilot", "px4") as sim:
+        assert sim.recv("ESTIMATOR_STATUS", 10.0).pos_horiz_accuracy == 0.0  # no noise, no error
+
+
 def stream(sim, vn, ve, vd, seconds_sim, speedup=10):
     """Setpoints for ``seconds_sim`` of the simulator's own clock (its LOCAL_POSITION_NED time), so
     that a loaded machine changes the wall time it takes, not what the vehicle does in it."""
