@@ -269,6 +269,10 @@ async def conduct(hub, vehicles: list[Vehicle], progress=lambda: None) -> list[i
         loop.add_signal_handler(sig, stop.set)
     done: set[int] = set()
 
+    def watch(now: float) -> None:
+        ended = [None if k in hub.ended_by_formation else v.ended for k, v in enumerate(vehicles)]
+        hub.watch(now, [v.tracking for v in vehicles], ended)
+
     async def conductor() -> None:
         next_progress = time.monotonic()
         while len(done) < len(vehicles):
@@ -276,8 +280,7 @@ async def conduct(hub, vehicles: list[Vehicle], progress=lambda: None) -> list[i
             if now >= next_progress:
                 next_progress = now + SUMMARY_WALL_S
                 progress()
-            ended = [None if k in hub.ended_by_formation else v.ended for k, v in enumerate(vehicles)]
-            hub.watch(now, [v.tracking for v in vehicles], ended)
+            watch(now)
             why: tuple[str, ApfError | None] | None = None
             if stop.is_set():
                 why = ("interrupted", None)
@@ -299,6 +302,7 @@ async def conduct(hub, vehicles: list[Vehicle], progress=lambda: None) -> list[i
                             f.finish(why[0], why[1], now)
                         v.session.execute()
             await asyncio.sleep(CONDUCT_S)
+        watch(time.monotonic())  # the last to end may all have ended within one period: seen ending too
 
     async def one(k: int, v: Vehicle) -> int:
         try:

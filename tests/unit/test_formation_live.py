@@ -4,6 +4,7 @@ vehicle's slot in its own frame with the others as its obstacles, and the target
 
 from __future__ import annotations
 
+import asyncio
 import math
 from types import SimpleNamespace
 
@@ -88,6 +89,33 @@ def test_a_lost_vehicle_stops_the_target_and_the_others_hold_for_hold_s():
     assert not h.held_long_enough(7.9) and h.held_long_enough(8.0)  # 10 s of the vehicles' at 2x
     assert not h.complete(1000.0)
     assert h.summary()["lost"] == [{"vehicle": 2, "why": "link lost"}]
+
+
+class EndsAtOnce:
+    """A stand-in for formation_live.Vehicle whose flight ends with ``why`` as soon as it runs."""
+
+    def __init__(self, why: str, code: int) -> None:
+        self.why, self.code, self.tracking = why, code, True
+        self.ended: str | None = None
+        self.session = SimpleNamespace(flight=SimpleNamespace(ending=None, outcome=None))
+
+    async def run(self) -> int:
+        await asyncio.sleep(0)
+        self.ended = self.why
+        self.session.flight.outcome = self.why
+        return self.code
+
+
+def test_vehicles_that_all_end_between_two_looks_of_the_conductor_are_seen_ending():
+    # a feed's target lost: each flight holds, then ends "target lost" on its own timer, and on a loaded
+    # machine all of them within one of the conductor's periods (CI saw it on ArduCopter SITL): the
+    # formation still knows why each ended, so it ends "target lost" and not as vehicle 1's failure
+    from apf_gcs.tools.formation_live import conduct
+
+    h = hub()
+    vehicles = [EndsAtOnce("target lost (no fresh target sample for 5 s)", 6) for _ in h.members]
+    assert asyncio.run(conduct(h, vehicles)) == [6, 6]
+    assert [m.lost for m in h.members] == ["target lost (no fresh target sample for 5 s)"] * 2
 
 
 def test_the_separation_log_counts_the_time_two_vehicles_were_nearer_than_the_minimum():
