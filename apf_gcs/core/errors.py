@@ -148,3 +148,10 @@ class FormationBroken(EnvelopeError):
     slots about the stopped target, then ended with their end action (``action``)."""
 
     exit_code = 13
+
+
+class ScheduleSlipped(ApfError):
+    """The control schedule slipped past its bound (too many late periods, or one gap as long as the
+    autopilot's own timeout): the vehicle was flown, but the flight is no measurement (``flight/schedule.py``)."""
+
+    exit_code = 14

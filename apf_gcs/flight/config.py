@@ -66,6 +66,15 @@ class FlightConfig:
     watchdog: WatchdogParams | None = WatchdogParams()
     battery: BatteryRule = BatteryRule()
     fence_action: str = "hold"
+    # the speed limit on every setpoint (core.limits; flight/stream.py's speed_limits): None each, the vehicle's own
+    max_speed_m_s: float | None = None  # horizontal
+    max_vertical_m_s: float | None = None  # up and down
+    max_accel_m_s2: float | None = None  # of the horizontal command
+    indoor: bool = False  # on --vehicle-pose: the limits no faster than an indoor flight's
+    # the schedule's bounds (flight/schedule.py): the fraction of control periods late, the longest gap between
+    # setpoints (vehicle s; None: the autopilot's own setpoint timeout, as read)
+    max_late: float = 0.2
+    max_gap_s: float | None = None
     choice: str = ""  # the first line of a flight: which law and output, and why
 
     def wall(self, vehicle_s: float) -> float:

@@ -31,8 +31,7 @@ import math
 from collections import Counter
 
 from apf_gcs.core.errors import (ApfError, CommandRejected, EnvelopeError, Interrupted, LinkTimeout, PilotTookOver,
-                                 PoseLost,
-                                 TakeoffFailed, TargetLost)
+                                 PoseLost, ScheduleSlipped, TakeoffFailed, TargetLost)
 from apf_gcs.core.fence import Fence
 from apf_gcs.core.landing import Landing
 from apf_gcs.mavlink import telemetry as tm
@@ -55,6 +54,7 @@ from .phases.prestream import Prestream
 from .phases.ready import Ready
 from .phases.takeoff import TakeOff
 from .phases.track import Track
+from .schedule import Schedule
 from .stream import SetpointStream
 from .vehicle import Seen, VehicleState
 
@@ -81,6 +81,7 @@ class Flight:
         self.profile: Profile | None = PROFILES.get(cfg.autopilot)
         self.outbox: list[Action] = []
         self.stream = SetpointStream(cfg, self.v, self.outbox_append, self.stats)
+        self.schedule = Schedule(1.0 / cfg.rate_hz, cfg.speedup, cfg.max_late, cfg.max_gap_s)
         self.outcome: Outcome | None = None
         self.current: Step = Identify(self)
         self.pending: Transaction | None = None  # the one command in flight: ACKs go to it
@@ -246,6 +247,11 @@ class Flight:
             self.guard.on_pose(now)
         self._step(now)
 
+    def sent(self, time_boot_ms: int, dropped: int = 0) -> None:
+        """The adapter sent the setpoint of this vehicle time, and dropped ``dropped`` before it: for the schedule."""
+        if self.track_t0_ms is not None and self.ending is None:
+            self.schedule.sent(time_boot_ms, dropped)
+
     def take_outbox(self) -> list[Action]:
         out, self.outbox = self.outbox, []
         return out
@@ -277,8 +283,11 @@ class Flight:
         if self.ending is not None or not self.current.streams:
             return
         t_ms = self.stream.due()
-        if t_ms is not None:
-            self.current.setpoint(t_ms, now)
+        if t_ms is None:
+            return
+        if self.current.guarded and self.schedule.braking(t_ms, now):  # after a stall of ours: stop first
+            return self.stream.hold(t_ms)
+        self.current.setpoint(t_ms, now)
 
     # --- the plan ------------------------------------------------------------------------
     def _step(self, now: float) -> None:
@@ -303,8 +312,10 @@ class Flight:
         kind = type(self.current)
         rest = self.PLAN[self.PLAN.index(kind) + 1:] if kind in self.PLAN else ()
         nxt = next((k for k in rest if k.applies(self)), None)
-        if nxt is None:
-            return self.finish("mission complete", None, now)
+        if nxt is None:  # the end; flown, but no measurement if the schedule slipped
+            slipped = self.schedule.slipped(self.ap.setpoint_timeout_s(self.v.params))
+            error = ScheduleSlipped(slipped) if slipped else None
+            return self.finish("schedule slipped" if error else "mission complete", error, now)
         self.goto(nxt(self), now)
 
     # --- the end -----------------------------------------------------------------------
@@ -362,6 +373,8 @@ def end_reason(reason: str, error: ApfError | None, airborne: bool) -> str:
         return "interrupted"
     if isinstance(error, TakeoffFailed):
         return "take-off failed"
+    if isinstance(error, ScheduleSlipped):
+        return "schedule slipped"
     if isinstance(error, EnvelopeError):
         return str(error)  # the rule's own words: "fence breached: ...", "diverging: ..."
     if error is not None and not isinstance(error, TargetLost):

@@ -66,6 +66,7 @@ class Session:
         self.figure_format = "png"
         self._done = asyncio.Event()
         self._flushed_vehicle_ms = -math.inf
+        self._dropped = 0  # setpoints dropped since the last one sent (the schedule's)
 
     @property
     def stats(self):
@@ -103,14 +104,19 @@ class Session:
         for a in actions:
             if newest_setpoint_only and isinstance(a, SETPOINTS) and a.time_boot_ms < newest_ms:
                 f.stats["setpoints_superseded"] += 1  # computed from an older position of the same read
+                self._dropped += 1
                 sent = 0.0
             elif isinstance(a, SendVelocity):
                 self.link.setpoints.velocity_ned(sysid, a.time_boot_ms, a.velocity_ned_m_s, a.yaw_rate_ned_rad_s,
                                                  compid)
                 sent = 1.0
+                f.sent(a.time_boot_ms, self._dropped)
+                self._dropped = 0
             elif isinstance(a, SendAttitude):
                 self.link.setpoints.attitude(sysid, a.time_boot_ms, a.q_wxyz, a.body_yaw_rate_rad_s, a.thrust, compid)
                 sent = 1.0
+                f.sent(a.time_boot_ms, self._dropped)
+                self._dropped = 0
             elif isinstance(a, LogRow):
                 tx = time.monotonic()
                 self.rows.append(a.values + [sent, (tx - a.rx_mono_s) * 1000.0, tx])

@@ -20,13 +20,14 @@ from __future__ import annotations
 import math
 from collections import Counter, deque
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import astuple, dataclass, replace
 
 from apf_gcs.core import frames
 from apf_gcs.core.airframe import MultirotorParams, MultirotorStage, for_law
 from apf_gcs.core.fence import Fence
 from apf_gcs.core.frames import Vec3
-from apf_gcs.core.law import LawOutput
+from apf_gcs.core.law import Commands, LawOutput
+from apf_gcs.core.limits import CommandLimiter, SpeedLimits
 from apf_gcs.core.metrics import log_row
 from apf_gcs.core.obstacles import Avoidance, ObstacleField
 from apf_gcs.core.shapes import translated
@@ -52,41 +53,64 @@ def level_attitude(t_ms: int, yaw_enu_rad: float | None) -> SendAttitude:
     return SendAttitude(t_ms, q, 0.0, 0.5)
 
 
+def filtered(out: LawOutput) -> bool:
+    """Did the obstacles' safety filter change this V_C? Its correction then goes out whole, unramped."""
+    a = out.avoidance
+    return a is not None and any(abs(c) > 1e-9 for c in a.filtered_enu_m_s)
+
+
 class VelocityOutput:
-    """V_C as a velocity setpoint (the law's velocity form: eqs. 17-19's limits)."""
+    """V_C as a velocity setpoint (the law's velocity form: eqs. 17-19's limits), within the speed and
+    acceleration limit."""
+
+    def __init__(self, limit: CommandLimiter) -> None:
+        self.limit = limit
 
     def hold(self, t_ms: int, v: VehicleState) -> Action:
         return SendVelocity(t_ms, (0.0, 0.0, 0.0), 0.0)
 
     def send(self, t_ms: int, out: LawOutput, v: VehicleState, yaw: float) -> tuple[Action, list[float]]:
         sp = out.velocity
-        v_ned, rate = frames.enu_to_ned(sp.velocity_enu_m_s), frames.yaw_rate_enu_to_ned(sp.yaw_rate_enu_rad_s)
+        v_enu = self.limit(t_ms / 1000.0, sp.velocity_enu_m_s, ramp=not filtered(out))
+        v_ned, rate = frames.enu_to_ned(v_enu), frames.yaw_rate_enu_to_ned(sp.yaw_rate_enu_rad_s)
         return SendVelocity(t_ms, v_ned, rate), [*v_ned, rate, NAN, NAN, NAN, NAN]
 
 
 class PaperAttitudeOutput:
     """The paper's four commands as an attitude setpoint: a tilt per unit command, the yaw rate,
-    and the vertical command as ArduPilot's climb-rate thrust (0.5 + 0.5 V_h)."""
+    and the vertical command as ArduPilot's climb-rate thrust (0.5 + 0.5 V_h).
 
-    def __init__(self, cfg: FlightConfig) -> None:
-        self.scales = cfg.scales
+    The AR Drone's tilt is a speed (eqs. 17-18: a full pitch flies 3.78 m/s forward, a full roll 2.88 m/s
+    left), so the speed limit caps the speed the commands stand for; their acceleration is the model's own
+    drag response (at most D S, about 2.5 m/s^2), not ramped."""
+
+    def __init__(self, cfg: FlightConfig, limit: CommandLimiter) -> None:
+        self.scales, self.limit = cfg.scales, limit
 
     def hold(self, t_ms: int, v: VehicleState) -> Action:
         return level_attitude(t_ms, v.yaw_enu_rad)
 
     def send(self, t_ms: int, out: LawOutput, v: VehicleState, yaw: float) -> tuple[Action, list[float]]:
-        c, s = out.commands, self.scales
+        c, s = self.limited(out.commands), self.scales
         roll, pitch = frames.tilt_flu_to_mavlink(c.roll * s.roll_angle_rad, c.pitch * s.pitch_angle_rad)
         yaw_ned = frames.yaw_enu_to_ned(yaw)
         q = frames.euler_to_quaternion(roll, pitch, yaw_ned)
         rate, thrust = frames.yaw_rate_enu_to_ned(c.yaw_rate * s.yaw_rate_rad_s), 0.5 + 0.5 * c.vertical
         return SendAttitude(t_ms, q, rate, thrust), [NAN, NAN, NAN, rate, roll, pitch, yaw_ned, thrust]
 
+    def limited(self, c: Commands) -> Commands:
+        """The commands scaled down to the speeds the limit allows (the body frame's speeds: FLU)."""
+        s = self.scales
+        wanted = (c.pitch * s.pitch_speed_m_s, c.roll * s.roll_speed_m_s, c.vertical * s.climb_speed_m_s)
+        fwd, left, up = self.limit.cap(wanted)
+        return Commands(left / s.roll_speed_m_s, fwd / s.pitch_speed_m_s, c.yaw_rate, up / s.climb_speed_m_s)
+
 
 class MultirotorAttitudeOutput:
     """V_C through the multirotor stage's velocity loop; a hold brakes to V_C = 0 with it."""
 
-    def __init__(self, cfg: FlightConfig, profile: Profile, params: dict) -> None:
+    def __init__(self, cfg: FlightConfig, profile: Profile, params: dict, limit: CommandLimiter) -> None:
+        self.limit = limit
         mp = multirotor_params(cfg)
         up, down = (params.get(n) for n in CLIMB_PARAMS)
         if profile.attitude_thrust == "climb-rate":
@@ -102,9 +126,12 @@ class MultirotorAttitudeOutput:
         return SendAttitude(t_ms, sp.q_wxyz, 0.0, sp.thrust)
 
     def send(self, t_ms: int, out: LawOutput, v: VehicleState, yaw: float) -> tuple[Action, list[float]]:
-        c = out.commands
-        a = self.stage.step(t_ms / 1000.0, out.v_cmd_enu_m_s, v.steer_velocity_enu_m_s, yaw,
-                            c.yaw_rate * self.scales.yaw_rate_rad_s, out.accel_ff_enu_m_s2)
+        c, t_s = out.commands, t_ms / 1000.0
+        v_cmd = self.limit(t_s, out.v_cmd_enu_m_s, ramp=not filtered(out))
+        # a command the limit changed is followed on its own derivative (at most the ramp's), not the law's
+        accel_ff = out.accel_ff_enu_m_s2 if v_cmd == out.v_cmd_enu_m_s else None
+        a = self.stage.step(t_s, v_cmd, v.steer_velocity_enu_m_s, yaw, c.yaw_rate * self.scales.yaw_rate_rad_s,
+                            accel_ff)
         return SendAttitude(t_ms, a.q_wxyz, a.yaw_rate_rad_s, a.thrust), [
             NAN, NAN, NAN, a.yaw_rate_rad_s, a.roll_rad, a.pitch_rad, a.yaw_rad, a.thrust]
 
@@ -112,12 +139,42 @@ class MultirotorAttitudeOutput:
 Output = VelocityOutput | PaperAttitudeOutput | MultirotorAttitudeOutput
 
 
-def output_for(cfg: FlightConfig, profile: Profile, params: dict) -> Output:
+def output_for(cfg: FlightConfig, profile: Profile, params: dict, limit: CommandLimiter) -> Output:
     if cfg.output == "velocity":
-        return VelocityOutput()
+        return VelocityOutput(limit)
     if cfg.airframe_for == "multirotor":
-        return MultirotorAttitudeOutput(cfg, profile, params)
-    return PaperAttitudeOutput(cfg)
+        return MultirotorAttitudeOutput(cfg, profile, params, limit)
+    return PaperAttitudeOutput(cfg, limit)
+
+
+# the bundled AR Drone's own limits (ardrone-model.md): its largest horizontal speed (a full pitch and roll,
+# hypot(3.78, 2.88)), its climb rate, and the acceleration of a full pitch command (D S = 0.665 x 3.78)
+ARDRONE_LIMITS = SpeedLimits(4.75, 0.885, 0.885, 2.5)
+# a vehicle of --connect that did not answer the parameter reads: a cautious multirotor's
+FALLBACK_LIMITS = SpeedLimits(5.0, 2.5, 1.5, 2.5)
+INDOOR_LIMITS = SpeedLimits(2.0, 1.0, 1.0, 2.5)  # --vehicle-pose: a room, not a field
+
+
+def speed_limits(cfg: FlightConfig, profile: Profile, params: dict) -> tuple[SpeedLimits, str]:
+    """The flight's speed limits and where they came from: each as given (--max-speed, --max-vertical-speed,
+    --max-accel), else the vehicle's own (the bundled AR Drone's model; an autopilot's navigation
+    parameters, read at start), no faster indoors (--vehicle-pose) than INDOOR_LIMITS."""
+    if cfg.bundled_sim:
+        own, source = ARDRONE_LIMITS, "the AR Drone model's"
+    else:
+        read = profile.navigation_limits(params)
+        own = SpeedLimits(*(r if r is not None else f for r, f in zip(read, astuple(FALLBACK_LIMITS), strict=True)))
+        names = [n for n, r in zip(profile.limit_params, read, strict=True) if r is not None]
+        source = f"the autopilot's {', '.join(names)}" if names else "a cautious default (the autopilot's unread)"
+        if len(names) < len(read) and names:
+            source += " (the rest a cautious default)"
+    if cfg.indoor:
+        own = SpeedLimits(*(min(a, b) for a, b in zip(astuple(own), astuple(INDOOR_LIMITS), strict=True)))
+        source += ", held to an indoor flight's"
+    given = (cfg.max_speed_m_s, cfg.max_vertical_m_s, cfg.max_vertical_m_s, cfg.max_accel_m_s2)
+    if any(g is not None for g in given):
+        source += "; as given where given"
+    return SpeedLimits(*(g if g is not None else o for g, o in zip(given, astuple(own), strict=True))), source
 
 
 @dataclass
@@ -163,6 +220,8 @@ class SetpointStream:
         self.obstacles = Clearances()
         self.loop_hz = 0.0
         self._ticks_ms: deque[int] = deque(maxlen=21)
+        self.limiter: CommandLimiter | None = None  # from tracking on
+        self.limits_source = ""
 
     def due(self) -> int | None:
         """The vehicle time of a position that calls for a setpoint now, or None (too soon, or none)."""
@@ -181,8 +240,11 @@ class SetpointStream:
         """The schedule starts again from the next position."""
         self._due_ms = None
 
-    def start_tracking(self, profile: Profile, fence: Fence | None) -> None:
-        self.output = output_for(self.cfg, profile, self.v.params)
+    def start_tracking(self, profile: Profile, fence: Fence | None, t_ms: int) -> None:
+        limits, self.limits_source = speed_limits(self.cfg, profile, self.v.params)
+        self.limiter = CommandLimiter(limits)
+        self.limiter.reset(t_ms / 1000.0, self.v.velocity_enu_m_s)  # the ramp starts from how it flies now
+        self.output = output_for(self.cfg, profile, self.v.params, self.limiter)
         field = ObstacleField(self.cfg.obstacles, self.cfg.avoid_params) if self.cfg.obstacles else None
         self.law = TrackingLaw(self.cfg.law_name, self.cfg.law, self.cfg.preview, self.cfg.scales, fence, field)
         self._field = field
@@ -217,6 +279,8 @@ class SetpointStream:
         else:
             self.emit(level_attitude(t_ms, self.v.yaw_enu_rad))
         self.stats["hold_setpoints"] += 1
+        if self.limiter is not None:  # what comes after a stop ramps from how the vehicle flies then
+            self.limiter.reset(t_ms / 1000.0, self.v.velocity_enu_m_s)
 
     def held_for_stale_attitude(self, t_ms: int) -> bool:
         """Without a yaw of this moment (eq. 15 needs it) a hold goes out instead, counted; True if it did."""

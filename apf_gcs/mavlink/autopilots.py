@@ -66,6 +66,11 @@ class Profile:
     # the horizontal speed limit of velocity setpoints, m/s: PX4's MPC_XY_VEL_MAX holds them to it (a 6 m/s
     # setpoint flew 1.5 m/s with it at 2); ArduCopter's GUIDED has none (with WPNAV_SPEED at 2 m/s, 6 flew 6)
     speed_param: str | None = None
+    # the autopilot's own navigation limits, which a flight's speed limit defaults to (flight/stream.py): the
+    # horizontal speed, the climb and descent rates, the horizontal acceleration; in the parameters' units,
+    # ``limit_scale`` of them a metre (ArduPilot's are cm/s and cm/s^2)
+    limit_params: tuple[str, str, str, str] = ("", "", "", "")
+    limit_scale: float = 1.0
     # what flying on an external position (--vehicle-pose) needs set (docs/indoors.md, docs/params/)
     extnav_params: tuple[NavParam, ...] = ()
 
@@ -88,6 +93,23 @@ class Profile:
     def speed_limit_m_s(self, params: dict) -> float | None:
         value = params.get(self.speed_param) if self.speed_param is not None else None
         return value if value is not None and value > 0 else None
+
+    def setpoint_timeout_s(self, params: dict) -> float | None:
+        """The autopilot's own setpoint timeout (GUID_TIMEOUT, COM_OF_LOSS_T) as read, vehicle s; None unread."""
+        value: object = params.get(self.setpoint_timeout_param)
+        if isinstance(value, (int, float)) and 0 < value < float("inf"):
+            return float(value)
+        return None
+
+    def navigation_limits(self, params: dict) -> tuple[float | None, ...]:
+        """(horizontal m/s, up m/s, down m/s, accel m/s^2) from the parameters read: None where one was not read
+        or is not a positive number."""
+        def si(name: str) -> float | None:
+            value: object = params.get(name)
+            if isinstance(value, (int, float)) and 0 < value < float("inf"):
+                return float(value) * self.limit_scale
+            return None
+        return tuple(si(name) for name in self.limit_params)
 
     def mode_number(self, name: str) -> int:
         """custom_mode of a mode name."""
@@ -118,6 +140,7 @@ ARDUPILOT = Profile(
     name="ArduPilot", autopilot_id=mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, tracking_mode="GUIDED", hold_mode="BRAKE",
     land_mode="LAND", takeoff_by_command=True, stream_before_mode=False, attitude_thrust="climb-rate",
     setpoint_timeout_param="GUID_TIMEOUT", failsafe_params=("GUID_TIMEOUT", "FS_GCS_ENABLE", "DISARM_DELAY"),
+    limit_params=("WPNAV_SPEED", "WPNAV_SPEED_UP", "WPNAV_SPEED_DN", "WPNAV_ACCEL"), limit_scale=0.01,
     extnav_params=(NavParam("VISO_TYPE", (1,), means="1 (MAVLink: VISION_POSITION_ESTIMATE)"),
                    NavParam("EK3_SRC1_POSXY", (6,), means="6 (ExternalNav)"),
                    NavParam("EK3_SRC1_VELXY", (0, 6), means="6 (ExternalNav) or 0"),
@@ -128,6 +151,7 @@ PX4 = Profile(
     land_mode="LAND", takeoff_by_command=False, stream_before_mode=True, attitude_thrust="collective",
     setpoint_timeout_param="COM_OF_LOSS_T", failsafe_params=("COM_OF_LOSS_T", "COM_OBL_RC_ACT", "NAV_DLL_ACT"),
     fence_params=("GF_ACTION", "GF_MAX_HOR_DIST", "GF_MAX_VER_DIST"), speed_param="MPC_XY_VEL_MAX",
+    limit_params=("MPC_XY_VEL_MAX", "MPC_Z_VEL_MAX_UP", "MPC_Z_VEL_MAX_DN", "MPC_ACC_HOR"),
     extnav_params=(NavParam("EKF2_EV_CTRL", bits=3, means="with bits 0 and 1 (horizontal and vertical position)"),
                    NavParam("EKF2_HGT_REF", (1, 3), means="3 (vision) or 1 (baro)")),
 )

@@ -278,7 +278,7 @@ def fly(flight: Flight, vehicle: FakeVehicle, speedup: float, max_wall_s: float 
             now += stall_s
             for ev, compid in backlog:
                 flight.handle(ev, vehicle.sysid, compid, now)
-            pump(flight, vehicle, now)
+            pump(flight, vehicle, now, newest_setpoint_only=True)
         for _ in range(steps):
             vehicle.physics(vehicle_dt)
             k += 1
@@ -294,8 +294,20 @@ def fly(flight: Flight, vehicle: FakeVehicle, speedup: float, max_wall_s: float 
     return flight
 
 
-def pump(flight: Flight, vehicle: FakeVehicle, now: float, kept=lambda: True) -> None:
-    for a in flight.take_outbox():
+def pump(flight: Flight, vehicle: FakeVehicle, now: float, kept=lambda: True, newest_setpoint_only=False) -> None:
+    """The machine's actions carried out, as the adapter does (``newest_setpoint_only``: a backlog's, of which
+    only the newest setpoint goes out, the rest dropped), each lost with the link's ``kept``."""
+    actions = flight.take_outbox()
+    setpoints = [a for a in actions if isinstance(a, (SendVelocity, SendAttitude))]
+    newest_ms = max((a.time_boot_ms for a in setpoints), default=0)
+    dropped = 0
+    for a in actions:
+        if isinstance(a, (SendVelocity, SendAttitude)):
+            if newest_setpoint_only and a.time_boot_ms < newest_ms:
+                dropped += 1
+                continue
+            flight.sent(a.time_boot_ms, dropped)  # as the adapter tells it of each setpoint that went out
+            dropped = 0
         if not kept():
             continue  # lost on the way to the vehicle
         res = vehicle.act(a)

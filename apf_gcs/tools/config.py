@@ -30,6 +30,8 @@ from apf_gcs.core.preview import LAWS, PreviewParams
 from apf_gcs.core.frames import POSE_FRAMES
 from apf_gcs.flight.specs import MissionSpec, PoseSpec, TargetSpec, parse_pose, parse_target
 
+from .limit_options import LimitOptions
+
 
 def _sender(text: str) -> tuple[str, int | None]:
     """IP[:PORT]: the only sender a feed accepts."""
@@ -364,6 +366,7 @@ class FlyOptions:
     stage: StageOptions = group(StageOptions, "attitude output stage (--airframe multirotor)")
     fence: FenceOptions = group(FenceOptions, "the fence")
     envelope: EnvelopeOptions = group(EnvelopeOptions, "the safety envelope")
+    limits: LimitOptions = group(LimitOptions, "the speed limit and the schedule")
     landing: LandingOptions = group(LandingOptions, "landing on the target")
     pose: PoseOptions = group(PoseOptions, "the vehicle's own pose (no GPS)")
     law: LawOptions = group(LawOptions, "tracking law (Kownacki 2024)")

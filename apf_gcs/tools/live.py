@@ -50,10 +50,13 @@ async def fly_command(argv: list[str]) -> int:
     if opts.json:
         print(json.dumps(json_safe(summary), allow_nan=False))
     elif "rms_error_m" in summary:
+        sched = summary.get("schedule") or {}
+        late = f", {sched['late_periods']} of {sched['periods']} periods late" if sched.get("periods") else ""
+        caveat = " (not a measurement: the schedule slipped)" if summary["end_reason"] == "schedule slipped" else ""
         print(f"{name}: {summary['end_reason']}; RMS {summary['rms_error_m']:.3f} m, p95 "
               f"{summary['p95_error_m']:.3f} m, max {summary['max_error_m']:.3f} m over "
-              f"{summary['duration_s']:.0f} s (from {summary['window_from_s']:g} s of tracking); "
-              f"{summary['setpoints']} setpoints\n  logs in {log_dir}")
+              f"{summary['duration_s']:.0f} s (from {summary['window_from_s']:g} s of tracking){caveat}; "
+              f"{summary['setpoints']} setpoints{late}\n  logs in {log_dir}")
     else:
         print(f"{name}: {summary['end_reason']}; logs in {log_dir}")
     return code
@@ -94,7 +97,7 @@ def flight_config(opts: FlyOptions, takeoff_alt_m: float, obstacles: tuple = (),
     law = opts.law
     name, output, why = opts.law_and_output()
     choice = f"law {name}, {output} output: {why}"
-    env = opts.envelope
+    env, lim = opts.envelope, opts.limits
     return FlightConfig(
         law=law.params(), scales=law.scales(), law_name=name, preview=opts.stage.preview(law, name),
         output=output, airframe=opts.airframe, bundled_sim=not opts.connect,
@@ -106,6 +109,8 @@ def flight_config(opts: FlyOptions, takeoff_alt_m: float, obstacles: tuple = (),
         fence=opts.fence.fence(), velocity_blend_s=opts.velocity_blend_s, fence_margin_m=env.fence_margin_m,
         watchdog=env.watchdog(), battery=env.battery(), fence_action=env.fence_action, choice=choice,
         landing=opts.landing.params(), pose_timeout_s=opts.pose.pose_timeout_s,
+        max_speed_m_s=lim.max_speed_m_s, max_vertical_m_s=lim.max_vertical_m_s, max_accel_m_s2=lim.max_accel_m_s2,
+        indoor=opts.pose.pose_source is not None, max_late=lim.max_late, max_gap_s=lim.max_gap_s,
         obstacles=tuple(translated(ob, (0.0, 0.0, opts.alt_offset_m)) for ob in obstacles), avoid_gains=avoid_gains)
 
 

@@ -143,7 +143,7 @@ class _Feed:
 def _law_at(target, t_s, drone_enu_m, drone_vel_enu_m_s, yaw_enu_rad):
     """The law's output in a flight's setpoint stream, tracking ``target`` from this state."""
     f = Flight(FlightConfig(law_name="preview"), target, 100.0)
-    f.stream.start_tracking(ARDUPILOT, None)
+    f.stream.start_tracking(ARDUPILOT, None, 0)
     f.v.position_enu_m, f.v.steer_velocity_enu_m_s, f.v.yaw_enu_rad = drone_enu_m, drone_vel_enu_m_s, yaw_enu_rad
     return f.stream.track(int(t_s * 1000), t_s, target.sample(t_s, 0.0), getattr(target, "lookahead", None))
 

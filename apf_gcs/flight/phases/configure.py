@@ -54,9 +54,13 @@ class Configure(Step):
 
 
 def ask_envelope_params(f) -> None:
-    """The autopilot's own fence and speed limit, for the envelope's warnings: asked without waiting
-    (flight/guard.py reads the answers when they come)."""
-    for name in (*f.ap.fence_params, *([f.ap.speed_param] if f.ap.speed_param else [])):
+    """The autopilot's own fence, speed limit and navigation limits, for the envelope's warnings and the
+    flight's speed limit: asked without waiting (flight/guard.py and flight/stream.py read the answers when
+    they come)."""
+    ap = f.ap
+    names = dict.fromkeys((*ap.fence_params, *([ap.speed_param] if ap.speed_param else []), *ap.limit_params,
+                           ap.setpoint_timeout_param))
+    for name in names:
         if name not in f.v.params:
             f.outbox.append(SendParamRead(name))
 

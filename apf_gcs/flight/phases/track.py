@@ -19,6 +19,7 @@ class Track(Step):
 
     def enter(self, now: float) -> None:
         self.f.stream.restart()
+        self.f.schedule.restart()
         self.f.guard.start()
         self.lost_since_ms: int | None = None
 
@@ -32,7 +33,7 @@ class Track(Step):
             return
         if f.track_t0_ms is None:
             f.track_t0_ms = t_ms
-            f.stream.start_tracking(f.ap, f.fence)
+            f.stream.start_tracking(f.ap, f.fence, t_ms)
             if hasattr(f.target, "start"):
                 f.target.start(t_ms / 1000.0)
         mission_t = (t_ms - f.track_t0_ms) / 1000.0

@@ -1,0 +1,109 @@
+"""The control schedule as the vehicle lives it: how often a setpoint was late, the longest time it flew
+on an old one, and the stalls of our own loop, all in vehicle time.
+
+A real autopilot does not wait for us. When this process stalls (a busy CPU, a blocked write, a long
+garbage collection), the vehicle flies on its last setpoint: a velocity it keeps, or an attitude it holds,
+which on a multirotor is an acceleration. Two things follow here:
+
+* **Judged, sent by sent.** The session tells the machine each setpoint that went out
+  (``Flight.sent``), with its vehicle time and how many it dropped before it (computed from a backlog of
+  positions read at once, each replaced by a newer one). A gap longer than 1.5 periods over which
+  setpoints were dropped is a late period of ours; a gap with nothing dropped is the link's (no position
+  came: a lossy link, counted by the link), and only its length is judged. The summary
+  gives the periods, the late ones, and the longest gap beside the autopilot's own setpoint timeout
+  (GUID_TIMEOUT, COM_OF_LOSS_T). A flight whose schedule slipped (more than ``max_late`` of its periods
+  late, or one gap as long as ``max_gap_s``) is not a measurement: it ends "schedule slipped" (exit 14),
+  never "mission complete".
+* **A stall ends in a brake.** A setpoint computed more than STALL_S of vehicle time (the wall clock
+  times the speed-up) after the one before follows a stall: it and the rest of the backlog read at once
+  with it, and BRAKE_S after them, are stops on the measured velocity (the output stage's hold), so the
+  vehicle never resumes a stale plan; the speed limit's ramp starts again from how it flies then.
+
+Pure: times in, verdicts out.
+"""
+
+from __future__ import annotations
+
+import math
+
+STALL_S = 0.5  # vehicle seconds between two computed setpoints that make a stall of our own loop
+BRAKE_S = 0.1  # vehicle seconds of stops after a stall's backlog
+BACKLOG_WALL_S = 0.02  # wall seconds after a stall's first message in which the rest of its backlog is read
+LATE_FACTOR = 1.5  # a gap longer than this many periods makes a late period
+
+
+class Schedule:
+    """One flight's schedule, from tracking on: ``period_s`` the control period, ``speedup`` the vehicle's
+    time over wall time."""
+
+    def __init__(self, period_s: float, speedup: float, max_late: float, max_gap_s: float | None) -> None:
+        self.period_s, self.speedup = period_s, speedup
+        self.max_late, self.max_gap_s = max_late, max_gap_s
+        self.periods = 0  # gaps between setpoints sent
+        self.late = 0
+        self.longest_gap_s = 0.0
+        self.stalls = 0
+        self.longest_stall_s = 0.0
+        self.brakes = 0
+        self._last_sent_ms: int | None = None
+        self._last_computed: tuple[int, float] | None = None  # (vehicle ms, wall s)
+        self._stall_wall_s = -math.inf
+        self._brake_until_ms = -math.inf
+
+    # --- what went out -------------------------------------------------------------------
+    def sent(self, t_ms: int, dropped: int = 0) -> None:
+        """A setpoint computed at vehicle time ``t_ms`` went out, ``dropped`` setpoints computed since the last
+        one not."""
+        last, self._last_sent_ms = self._last_sent_ms, t_ms
+        if last is None or t_ms <= last:
+            return
+        gap_s = (t_ms - last) / 1000.0
+        self.periods += 1
+        self.late += gap_s > LATE_FACTOR * self.period_s and dropped > 0
+        self.longest_gap_s = max(self.longest_gap_s, gap_s)
+
+    def restart(self) -> None:
+        """The gap before the next setpoint is no one's (tracking begins after the take-off's holds)."""
+        self._last_sent_ms = None
+
+    # --- stalls --------------------------------------------------------------------------
+    def braking(self, t_ms: int, now: float) -> bool:
+        """Must the setpoint of vehicle time ``t_ms``, computed at wall time ``now``, be a stop?"""
+        last, self._last_computed = self._last_computed, (t_ms, now)
+        if last is not None:
+            stalled_s = (now - last[1]) * self.speedup
+            if stalled_s > STALL_S:
+                self.stalls += 1
+                self.longest_stall_s = max(self.longest_stall_s, stalled_s)
+                self._stall_wall_s = now
+        if now - self._stall_wall_s <= BACKLOG_WALL_S:
+            self._brake_until_ms = t_ms + 1000.0 * BRAKE_S
+        if t_ms <= self._brake_until_ms:
+            self.brakes += 1
+            return True
+        return False
+
+    # --- the verdict ---------------------------------------------------------------------
+    @property
+    def late_fraction(self) -> float:
+        return self.late / self.periods if self.periods else 0.0
+
+    def slipped(self, autopilot_timeout_s: float | None = None) -> str | None:
+        """Why this flight's schedule is not a measurement's, or None (the longest gap's bound: ``max_gap_s``,
+        or else the autopilot's own setpoint timeout)."""
+        bound = self.max_gap_s if self.max_gap_s is not None else autopilot_timeout_s
+        if bound is not None and self.longest_gap_s >= bound:
+            whose = "" if self.max_gap_s is not None else ", the autopilot's setpoint timeout"
+            return (f"schedule slipped: the vehicle flew {self.longest_gap_s:.2f} s on one setpoint (bound "
+                    f"{bound:g} s{whose})")
+        if self.late_fraction > self.max_late:
+            return (f"schedule slipped: {self.late} of {self.periods} control periods late "
+                    f"({100 * self.late_fraction:.0f} %, bound {100 * self.max_late:g} %)")
+        return None
+
+    def summary(self, autopilot_timeout_s: float | None) -> dict:
+        max_gap_s = self.max_gap_s if self.max_gap_s is not None else autopilot_timeout_s
+        return {"periods": self.periods, "late_periods": self.late, "late_fraction": round(self.late_fraction, 4),
+                "longest_gap_s": round(self.longest_gap_s, 3), "autopilot_timeout_s": autopilot_timeout_s,
+                "max_gap_s": max_gap_s, "max_late": self.max_late, "stalls": self.stalls,
+                "longest_stall_s": round(self.longest_stall_s, 3), "stall_brakes": self.brakes}
