@@ -52,6 +52,12 @@ class SendParamRead:
 
 
 @dataclass(frozen=True, slots=True)
+class SendParamSet:
+    name: str  # PARAM_SET by name (a float); the vehicle answers with the PARAM_VALUE it now holds
+    value: float
+
+
+@dataclass(frozen=True, slots=True)
 class LogRow:
     values: list[float]  # LOG_COLUMNS, vehicle_time_ms, then SETPOINT_COLUMNS
     rx_mono_s: float  # when the position that made it arrived
@@ -63,7 +69,7 @@ class Say:
     warning: bool = False  # warnings are shown even with --quiet
 
 
-Action = SendCommand | SendVelocity | SendAttitude | SendHeartbeat | SendParamRead | LogRow | Say
+Action = SendCommand | SendVelocity | SendAttitude | SendHeartbeat | SendParamRead | SendParamSet | LogRow | Say
 SETPOINTS = (SendVelocity, SendAttitude)
 
 

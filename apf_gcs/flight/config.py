@@ -75,11 +75,22 @@ class FlightConfig:
     # setpoints (vehicle s; None: the autopilot's own setpoint timeout, as read)
     max_late: float = 0.2
     max_gap_s: float | None = None
+    # attitude output's failsafe (phases/failsafes.py): the autopilot's setpoint timeout at most this (vehicle s,
+    # times the speed-up above 1), set to it with --set-failsafe-params
+    failsafe_timeout_s: float = 0.5
+    set_failsafe_params: bool = False
     choice: str = ""  # the first line of a flight: which law and output, and why
 
     def wall(self, vehicle_s: float) -> float:
         """A vehicle-time span as a wall timeout at this flight's speed-up."""
         return wall_timeout_s(vehicle_s, self.speedup)
+
+    @property
+    def failsafe_bound_s(self) -> float:
+        """The longest setpoint timeout attitude output flies on, vehicle s: --failsafe-timeout of wall time at
+        this speed-up (SITL at N runs N vehicle seconds a wall second, and PX4's start-up scripts scale its own
+        COM_OF_LOSS_T so: a loaded machine's stall is wall time)."""
+        return self.failsafe_timeout_s * max(1.0, self.speedup)
 
     @property
     def avoid_params(self) -> AvoidParams:

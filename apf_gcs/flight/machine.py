@@ -39,7 +39,7 @@ from apf_gcs.mavlink.autopilots import ARDUPILOT, PROFILES, Profile
 from apf_gcs.mavlink.dialect import mavlink
 
 from .actions import (SETPOINT_COLUMNS, Action, LogRow, Outcome, Say, SendAttitude, SendCommand, SendHeartbeat,
-                      SendParamRead, SendVelocity)
+                      SendParamRead, SendParamSet, SendVelocity)
 from .commands import Transaction, TxState
 from .config import WALL_FLOOR_S, FlightConfig, wall_timeout_s
 from .phases.arm import Arm
@@ -48,6 +48,7 @@ from .phases.configure import Configure
 from .phases.connect import Identify
 from .guard import Guard
 from .phases.end import END_PHASES, Disarm, EndHold
+from .phases.failsafes import Failsafes
 from .phases.land_on_target import LandOnTarget
 from .phases.mode import SwitchMode
 from .phases.prestream import Prestream
@@ -59,14 +60,15 @@ from .stream import SetpointStream
 from .vehicle import Seen, VehicleState
 
 __all__ = ["Flight", "FlightConfig", "Phase", "Outcome", "SETPOINT_COLUMNS", "WALL_FLOOR_S", "wall_timeout_s",
-           "SendCommand", "SendVelocity", "SendAttitude", "SendHeartbeat", "SendParamRead", "LogRow", "Say"]
+           "SendCommand", "SendVelocity", "SendAttitude", "SendHeartbeat", "SendParamRead",
+           "SendParamSet", "LogRow", "Say"]
 
 
 class Flight:
     """One flight, from the first heartbeat to the end action."""
 
-    PLAN: tuple[type[Step], ...] = (Identify, Configure, Ready, Prestream, SwitchMode, Arm, TakeOff, Track,
-                                       LandOnTarget)
+    PLAN: tuple[type[Step], ...] = (Identify, Configure, Failsafes, Ready, Prestream, SwitchMode, Arm, TakeOff,
+                                    Track, LandOnTarget)
 
     def __init__(self, cfg: FlightConfig, target, trajectory_duration_s: float | None = None, pose=None) -> None:
         self.cfg, self.target = cfg, target

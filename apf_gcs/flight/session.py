@@ -28,7 +28,7 @@ from apf_gcs.mavlink import link as L
 from apf_gcs.mavlink.decode import decode
 
 from .actions import (SETPOINT_COLUMNS, SETPOINTS, LogRow, Outcome, Say, SendAttitude, SendCommand, SendHeartbeat,
-                      SendParamRead, SendVelocity)
+                      SendParamRead, SendParamSet, SendVelocity)
 from .config import FlightConfig
 from .machine import Flight, Phase
 from .pose import PoseForwarder
@@ -130,6 +130,8 @@ class Session:
                 self.link.heartbeat()
             elif isinstance(a, SendParamRead):
                 self.link.params.request(sysid, compid, a.name)
+            elif isinstance(a, SendParamSet):
+                self.link.params.set(sysid, compid, a.name, a.value)
             elif isinstance(a, Say):
                 if a.warning or not self.quiet:
                     self._print_line(f"apf-gcs: {a.text}")

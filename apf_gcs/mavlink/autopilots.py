@@ -68,7 +68,9 @@ class Profile:
     speed_param: str | None = None
     # the autopilot's own navigation limits, which a flight's speed limit defaults to (flight/stream.py): the
     # horizontal speed, the climb and descent rates, the horizontal acceleration; in the parameters' units,
-    # ``limit_scale`` of them a metre (ArduPilot's are cm/s and cm/s^2)
+    # ``limit_scale`` of them a metre (ArduPilot's are cm/s and cm/s^2). ArduCopter's horizontal one is
+    # LOIT_SPEED, the fastest it lets a pilot fly under position control (GUIDED's velocity setpoints are
+    # capped by neither it nor WPNAV_SPEED, which is AUTO's cruise speed)
     limit_params: tuple[str, str, str, str] = ("", "", "", "")
     limit_scale: float = 1.0
     # what flying on an external position (--vehicle-pose) needs set (docs/indoors.md, docs/params/)
@@ -140,7 +142,7 @@ ARDUPILOT = Profile(
     name="ArduPilot", autopilot_id=mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, tracking_mode="GUIDED", hold_mode="BRAKE",
     land_mode="LAND", takeoff_by_command=True, stream_before_mode=False, attitude_thrust="climb-rate",
     setpoint_timeout_param="GUID_TIMEOUT", failsafe_params=("GUID_TIMEOUT", "FS_GCS_ENABLE", "DISARM_DELAY"),
-    limit_params=("WPNAV_SPEED", "WPNAV_SPEED_UP", "WPNAV_SPEED_DN", "WPNAV_ACCEL"), limit_scale=0.01,
+    limit_params=("LOIT_SPEED", "WPNAV_SPEED_UP", "WPNAV_SPEED_DN", "WPNAV_ACCEL"), limit_scale=0.01,
     extnav_params=(NavParam("VISO_TYPE", (1,), means="1 (MAVLink: VISION_POSITION_ESTIMATE)"),
                    NavParam("EK3_SRC1_POSXY", (6,), means="6 (ExternalNav)"),
                    NavParam("EK3_SRC1_VELXY", (0, 6), means="6 (ExternalNav) or 0"),

@@ -20,7 +20,7 @@ from dataclasses import replace
 from apf_gcs.mavlink import telemetry as tm
 from apf_gcs.mavlink.autopilots import ARDUPILOT, PX4
 from apf_gcs.flight.machine import (Flight, FlightConfig, Phase, SendAttitude, SendCommand, SendHeartbeat,
-                                   SendParamRead, SendVelocity)
+                                   SendParamRead, SendParamSet, SendVelocity)
 from apf_gcs.mavlink.dialect import mavlink, px4_custom_mode
 from apf_gcs.flight.targets import TargetSample
 
@@ -76,7 +76,9 @@ class FakeVehicle:
         self.obeys_setpoints = True  # False: a stuck output (setpoints ACKed by nothing, ignored)
         self.battery_drain_pct_s = 0.0  # %/s while armed (0: a full battery that never drains)
         self.battery_pct = 100.0
-        self.params: dict[str, float] = {}  # what a PARAM_REQUEST_READ is answered with
+        # what a PARAM_REQUEST_READ is answered with (and a PARAM_SET changes): the setpoint timeout as the real
+        # autopilot's default (its physics below uses it)
+        self.params: dict[str, float] = {"COM_OF_LOSS_T": 1.0} if self.px4 else {"GUID_TIMEOUT": 3.0}
         self.fence_status: tm.FenceStatus | None = None  # its own fence's FENCE_STATUS, each second
         # a moving deck, as ArduPilot's ship simulator has: vehicle time -> its centre (E, N) and velocity; a
         # vehicle on the ground within deck_radius_m of the centre moves with it
@@ -159,7 +161,9 @@ class FakeVehicle:
         if isinstance(a, SendCommand):
             res = self.command(a)
             return None if res == LOST else res
-        if isinstance(a, SendParamRead):
+        if isinstance(a, SendParamSet):
+            self.params[a.name] = a.value
+        if isinstance(a, (SendParamRead, SendParamSet)):
             if a.name in self.params:
                 self._param_answers.append(a.name)
             return None
@@ -199,12 +203,13 @@ class FakeVehicle:
         self.t += dt
         if self.armed:
             self.battery_pct = max(0.0, self.battery_pct - self.battery_drain_pct_s * dt)
-        if self.px4 and self.mode == PX4.mode_number("OFFBOARD") and self.t - self.last_setpoint_t > 1.0:
+        timeout_s = self.params.get("COM_OF_LOSS_T" if self.px4 else "GUID_TIMEOUT", 1.0 if self.px4 else 3.0)
+        if self.px4 and self.mode == PX4.mode_number("OFFBOARD") and self.t - self.last_setpoint_t > timeout_s:
             self.mode, self.critical = PX4.mode_number("POSCTL"), True  # COM_OF_LOSS_T failsafe
             self.vel = [0.0, 0.0, 0.0]
             self.statustext.append("Failsafe activated")
         tracking = self.mode == self.profile.mode_number(self.profile.tracking_mode)
-        if not self.px4 and tracking and self.t - self.last_setpoint_t > 3.0:
+        if not self.px4 and tracking and self.t - self.last_setpoint_t > timeout_s:
             self.vel = [0.0, 0.0, 0.0]  # ArduPilot's GUID_TIMEOUT: without setpoints it stops
         landing = self.mode == self.profile.mode_number(self.profile.land_mode)
         if self.mode == self.profile.mode_number(self.profile.rtl_mode) and self.armed:  # home at 1 m/s, then down

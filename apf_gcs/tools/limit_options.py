@@ -15,7 +15,7 @@ class LimitOptions:
     max_speed_m_s: float | None = option("--max-speed", None, "the largest horizontal speed any setpoint asks "
                                          "for, in velocity and attitude output alike (the summary's limits say "
                                          "how often it bit)", parse=number(minimum=0.1), unit="m/s",
-                                         default_doc="the vehicle's own: ArduPilot's WPNAV_SPEED, PX4's "
+                                         default_doc="the vehicle's own: ArduPilot's LOIT_SPEED, PX4's "
                                                      "MPC_XY_VEL_MAX, the bundled AR Drone's 4.75; at most 2 "
                                                      "with --vehicle-pose")
     max_vertical_m_s: float | None = option("--max-vertical-speed", None, "the largest climb or descent rate any "
@@ -36,3 +36,11 @@ class LimitOptions:
                                      parse=number(minimum=0.05), unit="s",
                                      default_doc="the autopilot's own setpoint timeout, GUID_TIMEOUT or "
                                                  "COM_OF_LOSS_T, as read")
+    failsafe_timeout_s: float = option("--failsafe-timeout", 0.5, "attitude output flies only on an autopilot "
+                                       "whose setpoint timeout (GUID_TIMEOUT, COM_OF_LOSS_T) is at most this "
+                                       "(at a speed-up N, N times as many vehicle seconds: the same wall time), "
+                                       "so that a stalled stream leaves the vehicle tilted no longer",
+                                       parse=in_range(0.1, 60.0, "s"), unit="s")
+    set_failsafe_params: bool = option("--set-failsafe-params", False, "attitude output: set the autopilot's "
+                                       "setpoint timeout to --failsafe-timeout where it is longer (without it, "
+                                       "such a vehicle is refused, exit 4)", switch=True)

@@ -289,11 +289,12 @@ def test_that_after_a_stall_of_its_own_the_backlog_is_read_before_any_verdict():
     assert isinstance(f.outcome.error, PilotTookOver) and f.outcome.exit_code == 5, f.outcome
     assert "(its failsafe: MAV_STATE_CRITICAL)" in str(f.outcome.error)
     # ArduPilot's GUIDED has no such failsafe: the flight goes on to the end, and the yaw, read from
-    # the backlog just after each position, was never taken for stale
+    # the backlog just after each position, was never taken for stale; but 10 s on one setpoint is past
+    # GUID_TIMEOUT: the schedule slipped, and the end says so instead of "mission complete"
     v = FakeVehicle("ardupilot")
     f = fly(Flight(config(), StillTarget()), v, speedup=10, stall=stall_once(1.0))
-    assert f.outcome.reason == "mission complete" and f.outcome.exit_code == 0, f.outcome
-    assert f.stats["stale_attitude_holds"] == 0
+    assert f.outcome.reason == "schedule slipped" and f.outcome.exit_code == 14, f.outcome
+    assert f.tracking_time_s >= 20.0 and f.stats["stale_attitude_holds"] == 0
 
 
 def test_that_a_lost_link_in_flight_is_exit_3_and_asks_for_the_hold():

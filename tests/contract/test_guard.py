@@ -249,4 +249,6 @@ def test_that_a_stall_of_our_own_is_no_divergence_and_the_track_resumes():
     v = Fake("ardupilot")
     f = fly(Flight(config(duration_s=80.0, fence=Fence(radius_m=100.0)), MovingTarget(0.7)), v, speedup=10,
             stall=stall)
-    assert done and f.outcome.reason == "mission complete" and f.outcome.exit_code == 0, f.outcome
+    # tracked to the end, no verdict of the watchdog's; but 30 s on one setpoint is no measurement (exit 14)
+    assert done and f.outcome.reason == "schedule slipped" and f.outcome.exit_code == 14, f.outcome
+    assert f.tracking_time_s >= 80.0

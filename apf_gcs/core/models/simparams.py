@@ -29,6 +29,8 @@ def default_params() -> dict[str, Param]:
         "LAND_DISARM_S": Param(2.0, 0.0, 30.0, "s after touchdown in LAND before disarming"),
         "WPNAV_SPEED": Param(100.0, 10.0, 370.0, "horizontal speed cap of hold, brake and take-off, cm/s (as "
                              "ArduCopter's; its GUIDED velocity setpoints are not capped by it, nor are these)"),
+        "LOIT_SPEED": Param(1250.0, 20.0, 3500.0, "the fastest a pilot flies in LOITER, cm/s, as ArduCopter's (its "
+                            "default): apf-gcs's speed limit defaults to it; the AR Drone's own top speed is 4.75 m/s"),
         "SIM_WIND_SPD": Param(0.0, 0.0, 10.0, "steady wind speed, m/s"),
         "SIM_WIND_DIR": Param(0.0, 0.0, 360.0, "direction the wind blows from, deg clockwise from north"),
         "SIM_WIND_GUST": Param(0.0, 0.0, 5.0, "gust strength (std of a 2 s Gauss-Markov process), m/s"),

@@ -1,0 +1,61 @@
+"""Failsafes: attitude output only goes out to an autopilot whose own fallback catches a stalled stream
+quickly.
+
+A held attitude is an acceleration on a multirotor: if this process stalls (a busy CPU, a blocked write),
+the vehicle keeps its last tilt until the autopilot's setpoint timeout (ArduPilot's GUID_TIMEOUT, which then
+levels it; PX4's COM_OF_LOSS_T, which then fails safe to a hold). ArduCopter's default of 3 s at a 20 degree
+tilt is 10 m/s gained. So before anything else the timeout is read. At most ``cfg.failsafe_bound_s`` (0.5 s
+by default; in SITL at a speed-up N, N times that: the same wall time, as PX4's own start-up scripts scale
+COM_OF_LOSS_T), it is flown. Above it, ``--set-failsafe-params`` sets it to the bound (confirmed by the
+PARAM_VALUE that answers the PARAM_SET); without that flag the flight is refused (exit 4) with a line that
+names the parameter and its value. Velocity output needs none of this: a held velocity is a velocity."""
+
+from __future__ import annotations
+
+from apf_gcs.core.errors import VehicleNotReady
+
+from ..actions import Say, SendParamRead, SendParamSet
+from .base import Phase, Step
+
+READ_S = 10.0  # vehicle seconds to read (and to set) the timeout before giving up
+
+
+class Failsafes(Step):
+    phase = Phase.CONFIGURING
+    setup = True
+
+    @classmethod
+    def applies(cls, flight) -> bool:
+        return flight.cfg.output == "attitude"
+
+    def enter(self, now: float) -> None:
+        f = self.f
+        self.name = f.ap.setpoint_timeout_param
+        self.detail = f"{self.name} (attitude output's failsafe)"
+        self.deadline_s = now + f.wall(READ_S)
+        self.next_send_s = now
+        self.asked_to_set = False
+
+    def step(self, now: float) -> None:
+        f, name = self.f, self.name
+        bound = f.cfg.failsafe_bound_s
+        value = f.ap.setpoint_timeout_s(f.v.params)
+        if value is not None and value <= bound + 1e-6:
+            if self.asked_to_set:
+                f.outbox.append(Say(f"{name} set to {value:g} s (it was more than {bound:g} s)"))
+            return f.advance(now)
+        if value is not None and not f.cfg.set_failsafe_params:
+            raise VehicleNotReady(f"attitude output needs {name} at most {bound:g} s, so that a stalled setpoint "
+                                  f"stream leaves the vehicle tilted no longer; it is {value:g} s: set it, or give "
+                                  "--set-failsafe-params (or fly --output velocity)")
+        if now >= self.deadline_s:
+            what = "set" if self.asked_to_set else "read"
+            raise VehicleNotReady(f"could not {what} {name} in {READ_S:g} s: attitude output is flown only on a "
+                                  f"known setpoint timeout (--output velocity needs none)")
+        if now >= self.next_send_s:
+            self.next_send_s = now + f.wall(1.0)
+            if value is None:
+                f.outbox.append(SendParamRead(name))
+            else:
+                self.asked_to_set = True
+                f.outbox.append(SendParamSet(name, bound))

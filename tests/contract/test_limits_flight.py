@@ -1,0 +1,181 @@
+"""The speed limit and the schedule in flight: against the scripted ArduPilot and PX4 on a virtual clock."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from apf_gcs.core.errors import ScheduleSlipped, VehicleNotReady
+from apf_gcs.core.limits import SpeedLimits
+from apf_gcs.flight.machine import Flight, Phase, Say, SendAttitude, SendVelocity
+from apf_gcs.flight.stream import ARDRONE_LIMITS, FALLBACK_LIMITS, speed_limits
+from apf_gcs.mavlink.autopilots import ARDUPILOT, PX4
+from apf_gcs.testing.fakevehicle import FakeVehicle, StillTarget, config, fly
+from apf_gcs.flight.targets import TargetSample
+
+
+class EastwardTarget:
+    """A target that flies east at ``speed`` m/s from (1, 0.4, 1.2) from its first sample on: a step of V_T."""
+
+    name = "eastward"
+
+    def __init__(self, speed: float) -> None:
+        self.speed, self.t0, self.stats = speed, None, {}
+
+    def sample(self, vehicle_time_s, now_mono_s):
+        self.t0 = vehicle_time_s if self.t0 is None else self.t0
+        return TargetSample((1.0 + self.speed * (vehicle_time_s - self.t0), 0.4, 1.2), (self.speed, 0.0, 0.0))
+
+
+def velocity_setpoints(v: FakeVehicle) -> list[tuple[float, tuple[float, float, float]]]:
+    return [(t, a.velocity_ned_m_s) for t, a in v.sent if isinstance(a, SendVelocity)]
+
+
+def test_that_no_velocity_setpoint_is_faster_than_max_speed_and_the_summary_says_it_bit():
+    v = FakeVehicle("ardupilot")
+    f = fly(Flight(config(max_speed_m_s=1.5, law_name="preview", law=config().law.__class__(vcr_limit_m_s=5.0)),
+                   EastwardTarget(3.0)), v, speedup=10)
+    speeds = [math.hypot(n, e) for _, (n, e, _) in velocity_setpoints(v)]
+    assert max(speeds) <= 1.5 + 1e-9 and max(speeds) > 1.49  # it bit, and held the limit
+    s = f.stream.limiter.summary()
+    assert s["max_speed_m_s"] == 1.5 and s["speed_limited"] > 100
+    assert f.outcome.exit_code in (0, 8)  # (a 3 m/s target flown at 1.5 falls behind: the watchdog may end it)
+
+
+def test_that_a_target_that_starts_at_3_m_s_is_followed_on_a_ramp_not_a_step():
+    v = FakeVehicle("ardupilot")
+    f = fly(Flight(config(max_accel_m_s2=1.0, law_name="preview", law=config().law.__class__(vcr_limit_m_s=5.0)),
+                   EastwardTarget(3.0)), v, speedup=10)
+    t0 = f.track_t0_ms / 1000.0
+    sp = [(t, ve) for t, ve in velocity_setpoints(v) if t0 <= t < t0 + 19.9]  # (the end's stops are stops)
+    steps = [math.hypot(b[0] - a[0], b[1] - a[1]) / (tb - ta) for (ta, a), (tb, b) in zip(sp, sp[1:], strict=False)
+             if tb > ta]
+    assert max(steps) <= 1.0 * 1.05  # 1 m/s^2 (the fake's clock steps 10 ms: dt is read within that)
+    assert f.stream.limiter.accel_limited > 20
+
+
+@pytest.mark.parametrize("kind, params, limits, named", [
+    ("ardupilot", {"LOIT_SPEED": 120.0, "WPNAV_SPEED_UP": 100.0, "WPNAV_SPEED_DN": 50.0, "WPNAV_ACCEL": 150.0},
+     SpeedLimits(1.2, 1.0, 0.5, 1.5), "LOIT_SPEED, WPNAV_SPEED_UP, WPNAV_SPEED_DN, WPNAV_ACCEL"),
+    ("px4", {"MPC_XY_VEL_MAX": 4.0, "MPC_Z_VEL_MAX_UP": 2.0, "MPC_Z_VEL_MAX_DN": 1.0, "MPC_ACC_HOR": 3.0},
+     SpeedLimits(4.0, 2.0, 1.0, 3.0), "MPC_XY_VEL_MAX, MPC_Z_VEL_MAX_UP, MPC_Z_VEL_MAX_DN, MPC_ACC_HOR"),
+])
+def test_that_the_default_limits_are_the_autopilots_own_as_read_at_start(kind, params, limits, named):
+    v = FakeVehicle(kind)
+    v.params.update(params)
+    f = fly(Flight(config(takeoff_alt_m=2.0), StillTarget((1.0, 0.4, 2.0))), v, speedup=10)
+    assert f.outcome.exit_code == 0, f.outcome
+    assert f.stream.limiter.limits == limits
+    assert f.stream.limits_source == f"the autopilot's {named}"
+
+
+def test_that_unread_limits_are_a_cautious_default_indoors_tighter_and_a_flag_wins():
+    assert speed_limits(config(), ARDUPILOT, {}) == (FALLBACK_LIMITS, "a cautious default (the autopilot's unread)")
+    assert speed_limits(config(bundled_sim=True), ARDUPILOT, {})[0] == ARDRONE_LIMITS
+    indoor, why = speed_limits(config(indoor=True), PX4, {"MPC_XY_VEL_MAX": 12.0, "NAN": math.nan})
+    assert indoor.horizontal_m_s == 2.0 and "indoor" in why
+    given, why = speed_limits(config(indoor=True, max_speed_m_s=3.0, max_vertical_m_s=0.4), PX4,
+                              {"MPC_Z_VEL_MAX_UP": -1.0})  # a bad value read is not a limit
+    assert (given.horizontal_m_s, given.up_m_s, given.down_m_s) == (3.0, 0.4, 0.4) and "as given" in why
+
+
+def world_accel(q_wxyz) -> tuple[float, float]:
+    """The east and north acceleration an attitude setpoint stands for on a drag-free multirotor (written out
+    here from the quaternion, as the fake vehicle does: an independent check of the frames)."""
+    w, x, y, z = q_wxyz
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    yaw_ned = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    forward, right = -9.80665 * math.tan(pitch), 9.80665 * math.tan(roll)
+    east = forward * math.sin(yaw_ned) + right * math.cos(yaw_ned)
+    return east, forward * math.cos(yaw_ned) - right * math.sin(yaw_ned)
+
+
+def stall_after(wall_s: float, after_setpoints: int = 100):
+    done: list[bool] = []
+
+    def stall(flight, vehicle):
+        if not done and flight.phase is Phase.TRACKING and flight.stats["setpoints"] >= after_setpoints:
+            done.append(True)
+            vehicle.stall_ended_t = vehicle.t + wall_s * 10.0  # speed-up 10
+            return wall_s
+        return 0.0
+    return stall
+
+
+def test_that_the_first_attitude_sent_after_a_stall_brakes_against_the_measured_velocity():
+    # attitude output on a drag-free multirotor: the last tilt accelerates it for the whole stall (2 s
+    # of vehicle time, inside GUID_TIMEOUT's 3 s); what comes after the stall must stop it, not resume
+    v = FakeVehicle("ardupilot")
+    v.params["GUID_TIMEOUT"] = 3.0
+    v.stall_ended_t = math.inf
+    f = fly(Flight(config(output="attitude", law_name="preview", duration_s=40.0), EastwardTarget(1.0)), v,
+            speedup=10, stall=stall_after(0.2))
+    first = next(a for t, a in v.sent if isinstance(a, SendAttitude) and t >= v.stall_ended_t - 1e-9)
+    a_e, a_n = world_accel(first.q_wxyz)
+    assert a_e < -2.0 and abs(a_n) < 0.5  # it flew east at about 1 m/s: the first setpoint stops that
+    sched = f.schedule.summary(3.0)
+    assert sched["stalls"] == 1 and sched["stall_brakes"] >= 2 and 1.9 <= sched["longest_stall_s"] <= 2.2
+    assert 1.9 <= sched["longest_gap_s"] < 3.0 and f.outcome.exit_code == 0, f.outcome  # within the bound
+
+
+def test_that_a_gap_as_long_as_the_autopilots_timeout_ends_schedule_slipped_not_mission_complete():
+    v = FakeVehicle("ardupilot")
+    v.params["GUID_TIMEOUT"] = 3.0
+    v.stall_ended_t = math.inf
+    f = fly(Flight(config(duration_s=40.0), StillTarget()), v, speedup=10, stall=stall_after(0.5))
+    assert isinstance(f.outcome.error, ScheduleSlipped) and f.outcome.exit_code == 14, f.outcome
+    assert f.outcome.reason == "schedule slipped"
+    assert str(f.outcome.error).startswith("schedule slipped: the vehicle flew 5.0")
+    assert "(bound 3 s, the autopilot's setpoint timeout)" in str(f.outcome.error)
+    assert v.armed and v.mode == v.profile.mode_number("BRAKE")  # and then held, as any end
+
+
+def test_that_a_starved_run_says_how_late_it_was_and_is_no_measurement():
+    v = FakeVehicle("px4")
+
+    def starved(flight, vehicle):  # 100 ms of every 110 ms of wall time lost: each read is a backlog of 4
+        return 0.1 if flight.phase is Phase.TRACKING else 0.0
+
+    f = fly(Flight(config(takeoff_alt_m=2.0, speedup=2.0), StillTarget((1.0, 0.4, 2.0))), v, speedup=2,
+            stall=starved)
+    assert isinstance(f.outcome.error, ScheduleSlipped) and f.outcome.exit_code == 14, f.outcome
+    sched = f.schedule.summary(None)
+    assert sched["late_fraction"] > 0.2 and sched["periods"] > 100
+    assert f"{sched['late_periods']} of {sched['periods']} control periods late" in str(f.outcome.error)
+
+
+@pytest.mark.parametrize("kind, name, default", [("ardupilot", "GUID_TIMEOUT", 3.0), ("px4", "COM_OF_LOSS_T", 1.0)])
+def test_that_attitude_output_is_refused_on_a_slow_setpoint_timeout_naming_it_and_its_value(kind, name, default):
+    v = FakeVehicle(kind)
+    f = fly(Flight(config(output="attitude", speedup=1.0, takeoff_alt_m=2.0), StillTarget()), v, speedup=1)
+    assert isinstance(f.outcome.error, VehicleNotReady) and f.outcome.exit_code == 4, f.outcome
+    assert str(f.outcome.error) == (f"attitude output needs {name} at most 0.5 s, so that a stalled setpoint stream "
+                                    f"leaves the vehicle tilted no longer; it is {default:g} s: set it, or give "
+                                    "--set-failsafe-params (or fly --output velocity)")
+    assert not v.armed and v.params[name] == default  # nothing was changed, nothing armed
+
+
+@pytest.mark.parametrize("kind, name", [("ardupilot", "GUID_TIMEOUT"), ("px4", "COM_OF_LOSS_T")])
+def test_that_set_failsafe_params_sets_the_timeout_to_the_bound_and_flies(kind, name):
+    v = FakeVehicle(kind)
+    f = fly(Flight(config(output="attitude", speedup=1.0, takeoff_alt_m=2.0, duration_s=5.0,
+                          set_failsafe_params=True), StillTarget((1.0, 0.4, 2.0))), v, speedup=1)
+    assert f.outcome.exit_code == 0, f.outcome
+    assert v.params[name] == 0.5
+    assert f"{name} set to 0.5 s (it was more than 0.5 s)" in [a.text for _, a in v.sent if isinstance(a, Say)]
+
+
+def test_that_a_timeout_that_cannot_be_read_is_no_attitude_output():
+    v = FakeVehicle("ardupilot")
+    v.params.clear()  # it answers no PARAM_REQUEST_READ for it
+    f = fly(Flight(config(output="attitude"), StillTarget()), v, speedup=10)
+    assert isinstance(f.outcome.error, VehicleNotReady) and "could not read GUID_TIMEOUT" in str(f.outcome.error)
+
+
+def test_that_at_a_speed_up_the_bound_is_the_same_wall_time_and_velocity_output_needs_none():
+    assert (config(speedup=10.0).failsafe_bound_s, config(speedup=1.0).failsafe_bound_s) == (5.0, 0.5)
+    v = FakeVehicle("ardupilot")
+    f = fly(Flight(config(speedup=1.0, duration_s=3.0), StillTarget()), v, speedup=1)  # velocity: GUID_TIMEOUT 3
+    assert f.outcome.exit_code == 0 and v.params["GUID_TIMEOUT"] == 3.0, f.outcome

@@ -1,0 +1,97 @@
+"""The speed and acceleration limit on every command (core/limits.py), and the schedule's judgement of
+what went out (flight/schedule.py)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from numpy.testing import assert_allclose
+
+from apf_gcs.core.limits import CommandLimiter, SpeedLimits, capped
+from apf_gcs.flight.schedule import BRAKE_S, Schedule
+
+
+def test_that_the_cap_keeps_the_horizontal_direction_and_clips_each_vertical_way():
+    lim = SpeedLimits(horizontal_m_s=2.0, up_m_s=1.0, down_m_s=0.5)
+    v, changed = capped((3.0, -4.0, 2.0), lim)  # 5 m/s east-south-east, climbing at 2
+    assert changed
+    assert_allclose(v, (1.2, -1.6, 1.0))  # 2 m/s along (0.6, -0.8)
+    assert capped((0.0, 0.0, -3.0), lim) == ((0.0, 0.0, -0.5), True)
+    assert capped((1.0, 1.0, 0.2), lim) == ((1.0, 1.0, 0.2), False)
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, math.nan])
+def test_that_a_limit_must_be_a_positive_number(bad):
+    with pytest.raises(ValueError, match="horizontal_m_s must be a number > 0"):
+        SpeedLimits(horizontal_m_s=bad)
+
+
+def test_that_a_step_of_the_command_is_ramped_at_the_acceleration_limit_from_the_measured_velocity():
+    lim = CommandLimiter(SpeedLimits(horizontal_m_s=10.0, accel_m_s2=2.0))
+    lim.reset(0.0, (0.5, 0.0, 0.0))  # flying east at 0.5 m/s when tracking begins
+    out = [lim(0.05 * k, (0.0, 3.0, 0.0)) for k in range(1, 60)]  # the target wants 3 m/s north at once
+    steps = [math.dist(a[:2], b[:2]) for a, b in zip([(0.5, 0.0, 0.0)] + out, out, strict=False)]
+    assert max(steps) <= 2.0 * 0.05 + 1e-12  # never more than a_max dt between two commands
+    assert_allclose(out[-1], (0.0, 3.0, 0.0), atol=1e-12)  # and it gets there (|dv| 3.04 m/s in 1.52 s)
+    first_reached = next(k for k, v in enumerate(out, 1) if math.dist(v, (0.0, 3.0, 0.0)) < 1e-9)
+    assert first_reached == math.ceil(math.hypot(0.5, 3.0) / (2.0 * 0.05))
+    assert lim.accel_limited == first_reached - 1 and lim.speed_limited == 0 and lim.commands == 59
+
+
+def test_that_a_filtered_command_goes_out_unramped_and_a_long_gap_starts_afresh():
+    lim = CommandLimiter(SpeedLimits(accel_m_s2=1.0))
+    lim.reset(0.0, (0.0, 0.0, 0.0))
+    assert lim(0.05, (0.0, -2.0, 0.0), ramp=False) == (0.0, -2.0, 0.0)  # the safety filter's correction
+    assert lim(5.0, (4.0, 0.0, 0.0)) == (4.0, 0.0, 0.0)  # 5 s later: nothing to ramp from
+    assert lim.accel_limited == 0
+
+
+def test_that_the_summary_counts_what_bit():
+    lim = CommandLimiter(SpeedLimits(horizontal_m_s=1.0, accel_m_s2=100.0))
+    lim.reset(0.0, None)
+    lim(0.05, (3.0, 0.0, 0.0))
+    lim(0.10, (0.5, 0.0, 0.0))
+    s = lim.summary()
+    assert (s["commands"], s["speed_limited"], s["accel_limited"]) == (2, 1, 0)
+    assert (s["max_speed_m_s"], s["max_up_m_s"]) == (1.0, None)  # JSON has no infinity
+
+
+def test_that_the_schedule_counts_late_periods_only_where_setpoints_were_dropped():
+    s = Schedule(0.05, 10.0, max_late=0.2, max_gap_s=None)
+    for t in range(0, 1000, 50):
+        s.sent(t)
+    s.sent(1200)  # a position lost on the link: a gap, but none of ours
+    s.sent(1500, dropped=5)  # a backlog read at once: ours
+    assert (s.periods, s.late, s.longest_gap_s) == (21, 1, 0.3)
+    assert s.slipped() is None
+    assert s.slipped(autopilot_timeout_s=0.3) == ("schedule slipped: the vehicle flew 0.30 s on one setpoint "
+                                                  "(bound 0.3 s, the autopilot's setpoint timeout)")
+    for t in (1550, 1650, 1750):  # on time, then two 100 ms gaps over dropped setpoints
+        s.sent(t, dropped=1)
+    assert (s.periods, s.late, s.slipped()) == (24, 3, None)  # 12.5 % late
+
+
+def test_that_the_late_fraction_past_its_bound_is_a_slipped_schedule():
+    s = Schedule(0.05, 10.0, max_late=0.1, max_gap_s=None)
+    for k in range(100):
+        s.sent(100 * k, dropped=1)  # every other period dropped
+    assert s.late == 99 and s.slipped() == "schedule slipped: 99 of 99 control periods late (100 %, bound 10 %)"
+
+
+def test_that_a_stall_of_the_loop_brakes_its_backlog_and_then_a_little_more():
+    s = Schedule(0.05, 10.0, max_late=0.2, max_gap_s=None)
+    now, t = 100.0, 0
+    for _ in range(20):  # on time: 50 ms of vehicle time, 5 ms of wall time apart
+        assert not s.braking(t, now)
+        t, now = t + 50, now + 0.005
+    now += 1.0  # the process stops for a wall second: 10 s of vehicle time
+    backlog = [s.braking(t + 50 * k, now + 1e-4 * k) for k in range(200)]
+    assert all(backlog) and s.stalls == 1 and s.longest_stall_s == pytest.approx(10.0, abs=0.1)
+    t, now = t + 50 * 200, now + 0.03  # the backlog is read; the next positions come one by one
+    after = []
+    for _ in range(5):
+        after.append(s.braking(t, now))
+        t, now = t + 50, now + 0.005
+    assert after == [True, True, False, False, False]  # BRAKE_S (0.1 s) after the backlog's newest
+    assert BRAKE_S == 0.1 and s.brakes == 202
