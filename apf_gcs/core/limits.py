@@ -9,10 +9,14 @@ out, whatever produced it:
 * the horizontal speed at most ``horizontal_m_s`` (the direction kept: a
   scaled-down command still points where the law and the safety filter want);
 * the vertical speed within ``up_m_s`` and ``down_m_s``;
-* the horizontal command changing by at most ``accel_m_s2`` per second, so
-  that a mission which starts moving, a slot's heading frame that turns, or a
-  corner of V_T ramps the command instead of stepping it. The ramp starts from
-  the vehicle's measured velocity when tracking begins and after a stall of the
+* the feed-forward (eq. 14's V_T: the target's velocity, or a formation
+  slot's, which a turning heading frame swings) changing by at most
+  ``accel_m_s2`` per second horizontally, so that a mission which starts
+  moving, a corner of V_T, or a slot's frame that turns ramps the command
+  instead of stepping it. The gradient's pull V is not ramped: it closes the
+  loop on the position, and slowing it is lag (a ramp on the whole V_C flew the
+  rectangle at 0.277 m RMS against 0.195). The ramp starts from the vehicle's
+  measured velocity when tracking begins, after a stop and after a stall of the
   control loop (:meth:`CommandLimiter.reset`), never from a stale command.
 
 The vertical axis is only capped: an altitude step is already spread by the
@@ -73,52 +77,45 @@ def capped(v_enu_m_s: Vec3, limits: SpeedLimits) -> tuple[Vec3, bool]:
 
 
 class CommandLimiter:
-    """The limit of one flight's commands, with the last command's memory for the ramp, and counters of
-    how often each part bit (``summary``)."""
+    """The limit of one flight's commands: the feed-forward's ramp (with the last one's memory) and the speed
+    cap on what goes out, with counters of how often each bit (``summary``)."""
 
     def __init__(self, limits: SpeedLimits) -> None:
         self.limits = limits
-        self._last: tuple[float, float, float] | None = None  # (t s, east m/s, north m/s) of the last command
+        self._last: tuple[float, float, float] | None = None  # (t s, east m/s, north m/s) of the last feed-forward
         self.commands = 0
         self.speed_limited = 0
         self.accel_limited = 0
 
     def reset(self, t_s: float, measured_enu_m_s: Vec3 | None) -> None:
-        """The ramp starts again from the measured velocity (tracking begins; a stall of the loop ended)."""
+        """The ramp starts again from the measured velocity (tracking begins; a stop; a stall of the loop)."""
         self._last = (t_s, measured_enu_m_s[0], measured_enu_m_s[1]) if measured_enu_m_s is not None else None
 
-    def cap(self, v: Vec3) -> Vec3:
-        """Only the speed limits, counted (a command that is a speed in another frame: the horizontal norm
-        and the vertical part are the same in any frame that shares the vertical axis)."""
-        out, limited = capped(v, self.limits)
-        self.commands += 1
-        self.speed_limited += limited
-        return out
-
-    def __call__(self, t_s: float, v_enu_m_s: Vec3, ramp: bool = True) -> Vec3:
-        """The velocity to command at ``t_s``: capped, then ramped from the last command unless ``ramp`` is
-        False (the obstacles' filter changed it this period: its correction goes out whole)."""
-        (e, n, u), limited = capped(v_enu_m_s, self.limits)
-        self.commands += 1
-        last = self._last
-        a_max = self.limits.accel_m_s2
-        if ramp and last is not None and math.isfinite(a_max):
+    def feed_forward(self, t_s: float, v_enu_m_s: Vec3) -> Vec3:
+        """The target's (or a slot's) velocity as it is fed forward at ``t_s`` (eq. 14's V_T): its horizontal
+        part changing by at most ``accel_m_s2`` a second. The gradient's pull V, which closes the loop on the
+        position, is added to it whole: only what the target does is ramped, never the correction."""
+        e, n, u = v_enu_m_s
+        last, a_max = self._last, self.limits.accel_m_s2
+        if last is not None and math.isfinite(a_max):
             dt = t_s - last[0]
-            if 0.0 < dt <= MAX_RAMP_DT_S:
+            if 0.0 <= dt <= MAX_RAMP_DT_S:
                 de, dn = e - last[1], n - last[2]
                 step, allowed = math.hypot(de, dn), a_max * dt
                 if step > allowed:
                     k = allowed / step
                     e, n = last[1] + de * k, last[2] + dn * k
                     self.accel_limited += 1
-            elif dt <= 0.0:  # the same moment again: no change allowed
-                if math.hypot(e - last[1], n - last[2]) > 1e-12:
-                    e, n = last[1], last[2]
-                    self.accel_limited += 1
-                t_s = last[0]
-        self.speed_limited += limited
         self._last = (t_s, e, n)
         return (e, n, u)
+
+    def cap(self, v: Vec3) -> Vec3:
+        """The speed limits on a command that goes out, counted. The horizontal norm and the vertical part are
+        the same in any frame that shares the vertical axis (ENU, or a body frame's FLU speeds)."""
+        out, limited = capped(v, self.limits)
+        self.commands += 1
+        self.speed_limited += limited
+        return out
 
     def summary(self) -> dict:
         lim = self.limits

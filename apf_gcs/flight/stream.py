@@ -53,15 +53,8 @@ def level_attitude(t_ms: int, yaw_enu_rad: float | None) -> SendAttitude:
     return SendAttitude(t_ms, q, 0.0, 0.5)
 
 
-def filtered(out: LawOutput) -> bool:
-    """Did the obstacles' safety filter change this V_C? Its correction then goes out whole, unramped."""
-    a = out.avoidance
-    return a is not None and any(abs(c) > 1e-9 for c in a.filtered_enu_m_s)
-
-
 class VelocityOutput:
-    """V_C as a velocity setpoint (the law's velocity form: eqs. 17-19's limits), within the speed and
-    acceleration limit."""
+    """V_C as a velocity setpoint (the law's velocity form: eqs. 17-19's limits), within the speed limit."""
 
     def __init__(self, limit: CommandLimiter) -> None:
         self.limit = limit
@@ -71,7 +64,7 @@ class VelocityOutput:
 
     def send(self, t_ms: int, out: LawOutput, v: VehicleState, yaw: float) -> tuple[Action, list[float]]:
         sp = out.velocity
-        v_enu = self.limit(t_ms / 1000.0, sp.velocity_enu_m_s, ramp=not filtered(out))
+        v_enu = self.limit.cap(sp.velocity_enu_m_s)
         v_ned, rate = frames.enu_to_ned(v_enu), frames.yaw_rate_enu_to_ned(sp.yaw_rate_enu_rad_s)
         return SendVelocity(t_ms, v_ned, rate), [*v_ned, rate, NAN, NAN, NAN, NAN]
 
@@ -127,8 +120,8 @@ class MultirotorAttitudeOutput:
 
     def send(self, t_ms: int, out: LawOutput, v: VehicleState, yaw: float) -> tuple[Action, list[float]]:
         c, t_s = out.commands, t_ms / 1000.0
-        v_cmd = self.limit(t_s, out.v_cmd_enu_m_s, ramp=not filtered(out))
-        # a command the limit changed is followed on its own derivative (at most the ramp's), not the law's
+        v_cmd = self.limit.cap(out.v_cmd_enu_m_s)
+        # a command held to the speed limit is followed on its own derivative, not the law's acceleration
         accel_ff = out.accel_ff_enu_m_s2 if v_cmd == out.v_cmd_enu_m_s else None
         a = self.stage.step(t_s, v_cmd, v.steer_velocity_enu_m_s, yaw, c.yaw_rate * self.scales.yaw_rate_rad_s,
                             accel_ff)
@@ -148,8 +141,10 @@ def output_for(cfg: FlightConfig, profile: Profile, params: dict, limit: Command
 
 
 # the bundled AR Drone's own limits (ardrone-model.md): its largest horizontal speed (a full pitch and roll,
-# hypot(3.78, 2.88)), its climb rate, and the acceleration of a full pitch command (D S = 0.665 x 3.78)
-ARDRONE_LIMITS = SpeedLimits(4.75, 0.885, 0.885, 2.5)
+# hypot(3.78, 2.88)) and climb rate; no ramp: its speed follows a command through its drag (a first-order lag
+# of 1.5-2.2 s), so a step of V_T is never more than D dV of acceleration, and ramping it only adds lag (the
+# rectangle flew 0.227 m RMS with a 4.2 m/s^2 ramp, 0.196 without)
+ARDRONE_LIMITS = SpeedLimits(4.75, 0.885, 0.885, math.inf)
 # a vehicle of --connect that did not answer the parameter reads: a cautious multirotor's
 FALLBACK_LIMITS = SpeedLimits(5.0, 2.5, 1.5, 2.5)
 INDOOR_LIMITS = SpeedLimits(2.0, 1.0, 1.0, 2.5)  # --vehicle-pose: a room, not a field
@@ -313,8 +308,10 @@ class SetpointStream:
         if self._field is not None:  # the estimate's uncertainty grows the margins, this period
             pad_m = self._field.pad_m = self._field.params.pad_m(v.horiz_accuracy_m)
         self._with_others(sample.others)
-        out, outside = self.law(t_s, pos, v.steer_velocity_enu_m_s, yaw, sample.position_enu_m,
-                                sample.velocity_enu_m_s, (lambda dt: lookahead(t_s, dt)) if lookahead else None)
+        assert self.limiter is not None
+        v_target = self.limiter.feed_forward(t_s, sample.velocity_enu_m_s)  # V_T, ramped
+        out, outside = self.law(t_s, pos, v.steer_velocity_enu_m_s, yaw, sample.position_enu_m, v_target,
+                                (lambda dt: lookahead(t_s, dt)) if lookahead else None)
         if self.law.fence is not None:
             self.stats["target_outside_fence"] += outside  # tracked at the fence's edge
         action, sent = self.output.send(t_ms, out, v, yaw)

@@ -110,7 +110,7 @@ def fly_formation(kind: str, mission: Path, instances: list[int], speedup: int, 
             return hb is not None and bool(hb.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
 
         connects = [x for s in sitls for x in ("--connect", s.connect)]
-        cmd = [sys.executable, "-m", "apf_gcs", "formation", str(mission), *connects,
+        cmd = [sys.executable, "-m", "apf_gcs", "formation", str(mission), *connects, *sitls[0].failsafe_flags,
                "--sysids", ",".join(str(i) for i in ids), "--speedup", str(speedup),
                "--log-dir", str(log_dir), "--quiet", "--json", *args]
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

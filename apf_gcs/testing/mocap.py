@@ -150,7 +150,7 @@ def fly_indoors(kind: str, tmp_path: Path, udp_port: int, speedup: int, instance
             obs.request("LOCAL_POSITION_NED", 10)  # the estimate, on this link too (ArduPilot's rates are per link)
             mocap = MocapStandin(obs, kind, udp_port if not gps else free_udp_port(), speedup, **standin)
             pose = () if gps else ("--vehicle-pose", f"lps:127.0.0.1:{udp_port}", f"--pose-origin={ORIGIN[kind]}")
-            flight = gcs("--connect", sitl.connect, "--sysid", str(sitl.sysid), "--mission",
+            flight = gcs("--connect", sitl.connect, *sitl.failsafe_flags, "--sysid", str(sitl.sysid), "--mission",
                          str(MISSION_DIR / f"{mission}.yaml"), "--speedup", str(speedup), "--alt-offset",
                          str(SITL_ALT_OFFSET_M[kind]), *pose, *flags, log_dir=tmp_path)
             out.apart_m, stopped_at = [], None

@@ -50,7 +50,7 @@ def fly(kind: str, tmp_path: Path, mission: str, speedup: int, instance: int, *f
             obs.request(TRUTH_MESSAGE[kind], 20)
             obs.wait(lambda o: TRUTH_MESSAGE[kind] in o.last, 30, f"the simulator's truth ({TRUTH_MESSAGE[kind]})")
             lat0, lon0, alt0, _ = truth_of(kind, obs.last[TRUTH_MESSAGE[kind]])
-            flight = gcs("--connect", sitl.connect, "--sysid", str(sitl.sysid), "--mission",
+            flight = gcs("--connect", sitl.connect, *sitl.failsafe_flags, "--sysid", str(sitl.sysid), "--mission",
                          str(MISSION_DIR / f"{mission}.yaml"), "--speedup", str(speedup), "--alt-offset", str(lift),
                          *flags, log_dir=tmp_path)
             deadline, last = time.monotonic() + 300 + 1000 / speedup, None

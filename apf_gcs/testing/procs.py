@@ -166,7 +166,8 @@ def fly_sitl(kind: str, mission: Path, speedup: int, flags: tuple[str, ...],
     with start(kind, speedup, instance=instance) as sitl, tempfile.TemporaryDirectory() as tmp:
         logs = str(log_dir) if log_dir is not None else tmp
         t0 = time.monotonic()
-        r = subprocess.run([sys.executable, "-m", "apf_gcs", "--connect", sitl.connect, "--sysid", str(sitl.sysid),
+        r = subprocess.run([sys.executable, "-m", "apf_gcs", "--connect", sitl.connect, *sitl.failsafe_flags,
+                            "--sysid", str(sitl.sysid),
                             "--mission", str(mission), "--speedup", str(speedup), "--alt-offset", str(alt_offset_m),
                             *flags, "--log-dir", logs, "--quiet", "--json"], capture_output=True, text=True,
                            timeout=600)

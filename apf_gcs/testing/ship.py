@@ -103,7 +103,8 @@ def land_on_ship(log_dir: Path, speed_m_s: float, deck_m: float, speedup: float,
             obs.wait(lambda o: "HEARTBEAT" in o.last, 30, "a heartbeat")
             judge = ShipJudge(obs, speedup)
             obs.request("GLOBAL_POSITION_INT", 20)  # the height that ``below`` waits for, at the truth's rate
-            flight = gcs("--connect", sitl.connect, "--target", f"mavlink:{SHIP_SYSID}", "--end", "land-on-target",
+            flight = gcs("--connect", sitl.connect, *sitl.failsafe_flags,
+                         "--target", f"mavlink:{SHIP_SYSID}", "--end", "land-on-target",
                          "--pad-radius", str(deck_m), "--duration", str(duration_s), "--speedup", str(speedup),
                          *flags, log_dir=log_dir)
             obs.wait(lambda o: flight.poll() is not None or (

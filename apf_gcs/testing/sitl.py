@@ -62,6 +62,14 @@ class Sitl:
         self.sysid = sysid  # PX4's instance N is system N + 1
 
     @property
+    def failsafe_flags(self) -> tuple[str, ...]:
+        """What attitude output needs of this autopilot (flight/phases/failsafes.py), as a user gives it:
+        ArduCopter's GUID_TIMEOUT (3 s) set to the bound; PX4 SITL's COM_OF_LOSS_T kept, which its start-up
+        scripts scale to a wall second at any speed-up (the bound is raised to that wall second: at half of it a
+        loaded machine's stall of our process would be PX4's failsafe, and this tier is no test of the machine)."""
+        return ("--set-failsafe-params",) if self.kind == "ardupilot" else ("--failsafe-timeout", "1")
+
+    @property
     def workdir(self) -> Path | None:
         """The SITL's own working folder (each start.sh makes one: ArduPilot's eeprom.bin and logs/, PX4's
         rootfs), as it printed it."""

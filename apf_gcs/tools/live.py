@@ -111,7 +111,8 @@ def flight_config(opts: FlyOptions, takeoff_alt_m: float, obstacles: tuple = (),
         landing=opts.landing.params(), pose_timeout_s=opts.pose.pose_timeout_s,
         max_speed_m_s=lim.max_speed_m_s, max_vertical_m_s=lim.max_vertical_m_s, max_accel_m_s2=lim.max_accel_m_s2,
         indoor=opts.pose.pose_source is not None, max_late=lim.max_late, max_gap_s=lim.max_gap_s,
-        failsafe_timeout_s=lim.failsafe_timeout_s, set_failsafe_params=lim.set_failsafe_params,
+        # (the bundled simulator is apf-gcs's own: its timeout is set as any other of its settings)
+        failsafe_timeout_s=lim.failsafe_timeout_s, set_failsafe_params=lim.set_failsafe_params or not opts.connect,
         obstacles=tuple(translated(ob, (0.0, 0.0, opts.alt_offset_m)) for ob in obstacles), avoid_gains=avoid_gains)
 
 

@@ -38,7 +38,9 @@ def one_run(rate: float, seconds: float, output: str) -> dict:
                              "--start-yaw", "90", "--param", "SIM_BOOT_S=0", "--param", "SIM_PREARM_S=0",
                              "--param", "SIM_EKF_S=0"],
                             stderr=subprocess.DEVNULL)
-    gcs = subprocess.Popen([sys.executable, "-m", "apf_gcs", "--connect", f"udpin:127.0.0.1:{port}", "--mission",
+    gcs = subprocess.Popen([sys.executable, "-m", "apf_gcs", "--connect", f"udpin:127.0.0.1:{port}",
+                            "--set-failsafe-params",
+                            "--mission",
                             str(MISSION_DIR / "circle.yaml"), "--rate", str(rate), "--duration", str(seconds),
                             "--output", output, "--log-dir", str(logs), "--quiet"], stdout=subprocess.DEVNULL)
     samples = []

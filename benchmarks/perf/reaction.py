@@ -26,7 +26,8 @@ def link_loss(speedup: float) -> float:
     port = free_udp_port()
     with tempfile.TemporaryDirectory() as tmp:
         vehicle = sim("--mavlink", f"udpout:127.0.0.1:{port}", "--speedup", f"{speedup:g}")
-        flight = gcs("--connect", f"udpin:127.0.0.1:{port}", "--mission", str(MISSION_DIR / "circle.yaml"),
+        flight = gcs("--connect", f"udpin:127.0.0.1:{port}", "--set-failsafe-params",
+                     "--mission", str(MISSION_DIR / "circle.yaml"),
                      "--speedup", f"{speedup:g}", log_dir=Path(tmp))
         wait_for_rows(Path(tmp) / "circle.csv", 20, flight)
         vehicle.kill()

@@ -52,7 +52,9 @@ def flight(a, strangers: bool) -> dict:
                             f"{a.speedup:g}"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     stop, sent = threading.Event(), []
     with tempfile.TemporaryDirectory() as logs:
-        gcs = subprocess.Popen([sys.executable, "-m", "apf_gcs", "--connect", f"udpin:127.0.0.1:{port}", "--mission",
+        gcs = subprocess.Popen([sys.executable, "-m", "apf_gcs", "--connect", f"udpin:127.0.0.1:{port}",
+                                "--set-failsafe-params",
+                                "--mission",
                                 str(MISSION_DIR / "circle.yaml"), "--speedup", f"{a.speedup:g}", "--duration",
                                 f"{a.duration:g}", "--log-dir", logs, "--quiet", "--json"],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

@@ -65,7 +65,8 @@ def fly_ship(speed_m_s: float, speedup: int, flags: tuple[str, ...]) -> tuple[di
     (centred there) is 100 m, not the default 50 m, which the far side of the circle reaches."""
     params = {"SIM_SHIP_ENABLE": 1, "SIM_SHIP_SPEED": speed_m_s, "SIM_SHIP_PSIZE": 40}
     with start("ardupilot", speedup, instance=0, params=params) as sitl, tempfile.TemporaryDirectory() as logs:
-        r = subprocess.run([sys.executable, "-m", "apf_gcs", "--connect", sitl.connect, "--target", "mavlink:17",
+        r = subprocess.run([sys.executable, "-m", "apf_gcs", "--connect", sitl.connect, *sitl.failsafe_flags,
+                            "--target", "mavlink:17",
                             "--speedup", str(speedup), "--duration", "120", "--metrics-from", "20",
                             "--fence-radius", "100", *flags,
                             "--log-dir", logs, "--quiet", "--json"], capture_output=True, text=True, timeout=600)

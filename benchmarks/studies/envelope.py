@@ -59,7 +59,8 @@ def ardupilot(name: str, flags: tuple[str, ...]) -> None:
         try:
             obs.wait(lambda o: "HEARTBEAT" in o.last, 30, "a heartbeat")
             truth = Truth(obs, "ardupilot")
-            flight = gcs("--connect", sitl.connect, "--mission", str(MISSION_DIR / "rectangle.yaml"), "--speedup",
+            flight = gcs("--connect", sitl.connect, *sitl.failsafe_flags,
+                         "--mission", str(MISSION_DIR / "rectangle.yaml"), "--speedup",
                          "10", "--tilt-max", "1", "--fence-radius", "15", "--duration", "120", *flags,
                          log_dir=Path(logs))
             truth.follow(lambda: flight.poll() is not None, timeout_s=300)

@@ -115,7 +115,8 @@ def live(law: str, scenario: str, speedup: int) -> dict | str:
                              stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     try:
         assert proxy.stdout is not None and proxy.stdout.readline().startswith("faultproxy: ready")
-        return _gcs([*base, "--connect", f"udpout:127.0.0.1:{proxy_port}", "--airframe", "ardrone",
+        return _gcs([*base, "--connect", f"udpout:127.0.0.1:{proxy_port}", "--set-failsafe-params",
+                     "--airframe", "ardrone",
                      "--speedup", str(slow)])
     finally:
         for p in (proxy, sim):

@@ -36,6 +36,8 @@ def fly(mission: Path, speedup: float, duration: float, faults: list[str], seed:
     try:
         with tempfile.TemporaryDirectory() as logs:
             r = subprocess.run([sys.executable, "-m", "apf_gcs", "--connect", f"udpout:127.0.0.1:{proxy_port}",
+                                "--set-failsafe-params",
+                                
                                 "--paper", "--mission", str(mission), "--speedup", f"{speedup:g}",
                                 "--duration", f"{duration:g}",
                                 "--log-dir", logs, "--quiet", "--json"], capture_output=True, text=True, timeout=900)

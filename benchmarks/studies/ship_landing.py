@@ -128,7 +128,8 @@ def px4_pad(runs: int, speedup: int) -> None:
     for _ in range(runs):
         with tempfile.TemporaryDirectory() as tmp:
             rc, s, err = flown("px4", speedup, 2, lambda sitl, tmp=tmp: finish(gcs(
-                "--connect", sitl.connect, "--sysid", str(sitl.sysid), "--mission", str(MISSION_DIR / "pad.yaml"),
+                "--connect", sitl.connect, *sitl.failsafe_flags,
+                "--sysid", str(sitl.sysid), "--mission", str(MISSION_DIR / "pad.yaml"),
                 "--end", "land-on-target", "--speedup", str(speedup), log_dir=Path(tmp)), timeout_s=300))
         results.append((rc, s.get("end_reason", err[-200:]), (s.get("landing") or {})))
     landed = [r for r in results if r[0] == 0 and r[2].get("result") == "landed"]

@@ -43,16 +43,21 @@ def test_that_no_velocity_setpoint_is_faster_than_max_speed_and_the_summary_says
     assert f.outcome.exit_code in (0, 8)  # (a 3 m/s target flown at 1.5 falls behind: the watchdog may end it)
 
 
-def test_that_a_target_that_starts_at_3_m_s_is_followed_on_a_ramp_not_a_step():
-    v = FakeVehicle("ardupilot")
-    f = fly(Flight(config(max_accel_m_s2=1.0, law_name="preview", law=config().law.__class__(vcr_limit_m_s=5.0)),
-                   EastwardTarget(3.0)), v, speedup=10)
-    t0 = f.track_t0_ms / 1000.0
-    sp = [(t, ve) for t, ve in velocity_setpoints(v) if t0 <= t < t0 + 19.9]  # (the end's stops are stops)
-    steps = [math.hypot(b[0] - a[0], b[1] - a[1]) / (tb - ta) for (ta, a), (tb, b) in zip(sp, sp[1:], strict=False)
-             if tb > ta]
-    assert max(steps) <= 1.0 * 1.05  # 1 m/s^2 (the fake's clock steps 10 ms: dt is read within that)
-    assert f.stream.limiter.accel_limited > 20
+def test_that_a_target_that_starts_at_3_m_s_is_fed_forward_on_a_ramp_not_a_step():
+    def first_second(max_accel):
+        v = FakeVehicle("ardupilot")
+        law = config().law.__class__(vcr_limit_m_s=10.0)
+        f = fly(Flight(config(max_accel_m_s2=max_accel, law=law, duration_s=5.0), EastwardTarget(3.0)), v, speedup=10)
+        t0 = f.track_t0_ms / 1000.0
+        return [e for t, (n, e, d) in velocity_setpoints(v) if t0 <= t < t0 + 1.0], f.stream.limiter
+
+    ramped, limiter = first_second(1.0)
+    stepped, _ = first_second(1000.0)
+    # the gradient's pull toward the target 1 m east and 0.4 m north is 2 m/s east at once, in both; V_T's
+    # 3 m/s comes at once only without the ramp, and at 1 m/s^2 (0.05 m/s a period) with it
+    assert stepped[0] > 4.5 and ramped[0] < 2.2
+    assert all(b - a < 0.3 for a, b in zip(ramped, ramped[1:], strict=False))
+    assert limiter.accel_limited >= 19 and limiter.limits.accel_m_s2 == 1.0
 
 
 @pytest.mark.parametrize("kind, params, limits, named", [

@@ -34,7 +34,8 @@ def fly_against(apf_sim, tmp_path, sim_params: tuple[str, ...], *flags: str):
     port = free_udp_port()
     params = [a for p in sim_params for a in ("--param", p)]
     sim = apf_sim("--speedup", SPEEDUP, "--out", f"udpout:127.0.0.1:{port}", *params)
-    flight = gcs("--connect", f"udpin:127.0.0.1:{port}", "--mission", "rectangle", "--speedup", SPEEDUP, *flags,
+    flight = gcs("--connect", f"udpin:127.0.0.1:{port}", "--set-failsafe-params",
+                 "--mission", "rectangle", "--speedup", SPEEDUP, *flags,
                  log_dir=tmp_path)
     rc, summary, err = finish(flight, timeout_s=180)
     return sim, rc, summary, err

@@ -124,7 +124,8 @@ def test_a_second_vehicle_is_tracked_over_mavlink(tmp_path):
                  f"udpout:127.0.0.1:{port}", "--speedup", "10")
     vehicle = sim("--sysid", "1", "--mavlink", f"udpout:127.0.0.1:{port}", "--speedup", "10")
     try:
-        rc, summary, err = finish(gcs("--connect", f"udpin:127.0.0.1:{port}", "--target", "mavlink:2",
+        rc, summary, err = finish(gcs("--connect", f"udpin:127.0.0.1:{port}", "--set-failsafe-params",
+                                      "--target", "mavlink:2",
                                       "--speedup", "10", "--duration", "60", "--metrics-from", "15",
                                       log_dir=tmp_path))
     finally:
@@ -172,7 +173,8 @@ def test_a_pilot_taking_over_stops_apf_gcs_commanding(tmp_path, takeover):
     vehicle = sim("--mavlink", f"udpin:127.0.0.1:{port}", "--speedup", "10", "--param", "SIM_RC_THR=1500")
     pilot = connect(f"udpout:127.0.0.1:{port}", source_system=254)
     try:
-        flight = gcs("--connect", f"udpout:127.0.0.1:{port}", "--mission", str(MISSION_DIR / "circle.yaml"),
+        flight = gcs("--connect", f"udpout:127.0.0.1:{port}", "--set-failsafe-params",
+                     "--mission", str(MISSION_DIR / "circle.yaml"),
                      "--speedup", "10", log_dir=tmp_path)
         pilot.mav.heartbeat_send(6, 8, 0, 0, 0)
         wait_for_rows(tmp_path / "circle.csv", 20, flight)  # tracking is under way
@@ -207,7 +209,8 @@ def test_a_pilot_taking_over_stops_apf_gcs_commanding(tmp_path, takeover):
 def test_link_loss_ends_the_flight_with_exit_3_and_logs(tmp_path):
     port = free_udp_port()
     vehicle = sim("--mavlink", f"udpout:127.0.0.1:{port}", "--speedup", "10")
-    flight = gcs("--connect", f"udpin:127.0.0.1:{port}", "--mission", str(MISSION_DIR / "circle.yaml"),
+    flight = gcs("--connect", f"udpin:127.0.0.1:{port}", "--set-failsafe-params",
+                 "--mission", str(MISSION_DIR / "circle.yaml"),
                  "--speedup", "10", log_dir=tmp_path)
     wait_for_rows(tmp_path / "circle.csv", 20, flight)  # tracking, in the air
     vehicle.kill()
@@ -401,7 +404,8 @@ def test_a_flight_starts_and_finishes_through_a_lossy_delayed_link(tmp_path):
     proxy = fault_proxy(proxy_port, sim_port, "--loss", "0.2", "--delay-ms", "100", "--jitter-ms", "50",
                         "--seed", "1")
     try:
-        rc, summary, err = finish(gcs("--connect", f"udpout:127.0.0.1:{proxy_port}", "--mission",
+        rc, summary, err = finish(gcs("--connect", f"udpout:127.0.0.1:{proxy_port}", "--set-failsafe-params",
+                                      "--mission",
                                       str(MISSION_DIR / "circle.yaml"), "--speedup", "3", "--duration", "20",
                                       log_dir=tmp_path), timeout_s=240)
     finally:
@@ -441,7 +445,7 @@ def test_the_rigid_body_simulator_flies_like_the_offline_rigid_body(tmp_path, ou
     vehicle = sim("--mavlink", f"udpin:127.0.0.1:{port}", "--speedup", "10", "--model", "rigid-body")
     try:
         # 80 s: two of the rectangle's corners and the altitude step at 60 s
-        rc, summary, err = finish(gcs("--connect", f"udpout:127.0.0.1:{port}", "--mission",
+        rc, summary, err = finish(gcs("--connect", f"udpout:127.0.0.1:{port}", "--set-failsafe-params", "--mission",
                                       str(MISSION_DIR / "rectangle.yaml"), "--speedup", "10", "--output", output,
                                       "--law", law, "--duration", "80", log_dir=tmp_path), timeout_s=180)
     finally:

@@ -32,7 +32,8 @@ def fly(tmp_path, *gcs_flags, autopilot="ardupilot", stop_after_rows=None, sim_p
     try:
         obs.wait(lambda o: "HEARTBEAT" in o.last, 10, "apf-sim's heartbeat")
         mocap = MocapStandin(obs, "ardupilot", pose_port, SPEEDUP)  # SIM_STATE in either flavour
-        flight = gcs("--connect", f"udpout:127.0.0.1:{port}", "--mission", str(MISSION_DIR / "circle.yaml"),
+        flight = gcs("--connect", f"udpout:127.0.0.1:{port}", "--set-failsafe-params",
+                     "--mission", str(MISSION_DIR / "circle.yaml"),
                      "--speedup", str(SPEEDUP), "--vehicle-pose", f"lps:127.0.0.1:{pose_port}", *gcs_flags,
                      log_dir=tmp_path)
         apart, stopped = [], False
@@ -78,7 +79,7 @@ def test_apf_sim_refuses_to_arm_without_the_pose_and_apf_gcs_says_what_it_waits_
                   "--param", "SIM_PREARM_S=1", "--param", "SIM_BOOT_S=0.5")
     try:
         # a pose feed that nobody sends to: no position estimate, and apf-gcs names both
-        rc, summary, err = finish(gcs("--connect", f"udpout:127.0.0.1:{port}", "--mission",
+        rc, summary, err = finish(gcs("--connect", f"udpout:127.0.0.1:{port}", "--set-failsafe-params", "--mission",
                                       str(MISSION_DIR / "circle.yaml"), "--speedup", str(SPEEDUP), "--vehicle-pose",
                                       f"lps:127.0.0.1:{free_udp_port()}", "--ready-timeout", "20", log_dir=tmp_path))
     finally:

@@ -175,7 +175,7 @@ def test_apf_gcs_flies_the_px4_emulation_end_to_end(tmp_path):
     port = free_udp_port()
     vehicle = sim("--autopilot", "px4", "--mavlink", f"udpout:127.0.0.1:{port}", "--speedup", "10")
     try:
-        rc, summary, err = finish(gcs("--connect", f"udpin:127.0.0.1:{port}", "--mission",
+        rc, summary, err = finish(gcs("--connect", f"udpin:127.0.0.1:{port}", "--set-failsafe-params", "--mission",
                                       str(MISSION_DIR / "circle.yaml"), "--speedup", "10", "--alt-offset", "2.5",
                                       "--duration", "40", "--end", "land", log_dir=tmp_path))
     finally:

@@ -25,7 +25,8 @@ ENVELOPE_STATS = ("fence_breach", "diverged", "battery_land", "autopilot_fence",
 
 
 def fly_on(sitl, kind, tmp_path, *extra, mission="circle", timeout_s=180):
-    return gcs("--connect", sitl.connect, "--sysid", str(sitl.sysid), "--mission", str(MISSION_DIR / f"{mission}.yaml"),
+    return gcs("--connect", sitl.connect, *sitl.failsafe_flags,
+               "--sysid", str(sitl.sysid), "--mission", str(MISSION_DIR / f"{mission}.yaml"),
                "--speedup", str(sitl.speedup), "--alt-offset", str(ALT_OFFSET[kind]), *extra, log_dir=tmp_path)
 
 
@@ -163,7 +164,8 @@ def test_an_arducopter_that_disarms_itself_while_its_take_off_is_lost_is_armed_a
     need_sitl("ardupilot")
     losses = TakeOffsLostUntilAutoDisarm()
     with start("ardupilot", 5, instance=5) as sitl, Relay(sitl.connect, losses) as relay:
-        rc, summary, err = finish(gcs("--connect", relay.connect, "--mission", str(MISSION_DIR / "circle.yaml"),
+        rc, summary, err = finish(gcs("--connect", relay.connect, *sitl.failsafe_flags,
+                                      "--mission", str(MISSION_DIR / "circle.yaml"),
                                       "--speedup", "5", "--duration", "30", log_dir=tmp_path), timeout_s=180)
     assert losses.auto_disarmed and losses.lost >= 2, vars(losses)
     assert rc == 0 and summary["end_reason"] == "mission complete", err
@@ -186,7 +188,8 @@ def test_mavlink2_signing_interoperates_with_ardupilot(tmp_path, need_sitl):
             obs.wait(lambda o: o.last["HEARTBEAT"].get_msgbuf()[2] & mavutil.mavlink.MAVLINK_IFLAG_SIGNED, 30,
                      "a signed heartbeat")
             serial2 = sitl.connect.rsplit(":", 1)[0] + f":{int(sitl.connect.rsplit(':', 1)[1]) + 1}"
-            rc, summary, err = finish(gcs("--connect", serial2, "--mission", str(MISSION_DIR / "circle.yaml"),
+            rc, summary, err = finish(gcs("--connect", serial2, *sitl.failsafe_flags,
+                                          "--mission", str(MISSION_DIR / "circle.yaml"),
                                           "--speedup", "10", "--ready-timeout", "20", "--duration", "5",
                                           log_dir=tmp_path / "unsigned"), timeout_s=120)
             assert rc == 4 and not obs.armed_ever and ARDUPILOT.mode_number("GUIDED") not in obs.modes, err

@@ -20,7 +20,7 @@ ALT_OFFSET = {"ardupilot": 0.0, "px4": 2.5}
 
 
 def fly(sitl, kind, tmp_path, *flags, mission="rectangle"):
-    return gcs("--connect", sitl.connect, "--sysid", str(sitl.sysid), "--mission",
+    return gcs("--connect", sitl.connect, *sitl.failsafe_flags, "--sysid", str(sitl.sysid), "--mission",
                str(MISSION_DIR / f"{mission}.yaml"), "--speedup", str(sitl.speedup), "--alt-offset",
                str(ALT_OFFSET[kind]), *flags, log_dir=tmp_path)
 

@@ -69,7 +69,8 @@ def test_check_shows_whether_the_autopilot_is_set_up_for_an_external_position(tm
             obs.wait(lambda o: "HEARTBEAT" in o.last, 30, "a heartbeat")
             mocap = MocapStandin(obs, kind, udp_port, SPEEDUP)
             try:
-                rc, summary, err = finish(gcs("--connect", sitl.connect, "--sysid", str(sitl.sysid), "--check",
+                rc, summary, err = finish(gcs("--connect", sitl.connect, *sitl.failsafe_flags,
+                                              "--sysid", str(sitl.sysid), "--check",
                                               "--vehicle-pose", f"lps:127.0.0.1:{udp_port}",
                                               f"--pose-origin={ORIGIN[kind]}", log_dir=tmp_path), timeout_s=120)
             finally:
@@ -82,7 +83,8 @@ def test_check_shows_whether_the_autopilot_is_set_up_for_an_external_position(tm
     assert rows["vehicle pose"]["state"] == "ok", rows["vehicle pose"]  # the EKF took what --check forwarded
     assert not armed
     with start(kind, SPEEDUP, INSTANCE) as sitl:
-        rc, summary, err = finish(gcs("--connect", sitl.connect, "--sysid", str(sitl.sysid), "--check",
+        rc, summary, err = finish(gcs("--connect", sitl.connect, *sitl.failsafe_flags,
+                                      "--sysid", str(sitl.sysid), "--check",
                                       "--vehicle-pose", f"lps:127.0.0.1:{udp_port}", log_dir=tmp_path), timeout_s=120)
     rows = {r["item"]: r for r in summary["rows"]}
     assert rc == 4 and rows["external navigation"]["state"] == "NOT READY", rows["external navigation"]

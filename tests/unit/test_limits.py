@@ -27,31 +27,33 @@ def test_that_a_limit_must_be_a_positive_number(bad):
         SpeedLimits(horizontal_m_s=bad)
 
 
-def test_that_a_step_of_the_command_is_ramped_at_the_acceleration_limit_from_the_measured_velocity():
+def test_that_a_step_of_the_feed_forward_is_ramped_at_the_acceleration_limit_from_the_measured_velocity():
     lim = CommandLimiter(SpeedLimits(horizontal_m_s=10.0, accel_m_s2=2.0))
     lim.reset(0.0, (0.5, 0.0, 0.0))  # flying east at 0.5 m/s when tracking begins
-    out = [lim(0.05 * k, (0.0, 3.0, 0.0)) for k in range(1, 60)]  # the target wants 3 m/s north at once
+    out = [lim.feed_forward(0.05 * k, (0.0, 3.0, 0.2)) for k in range(1, 60)]  # the target: 3 m/s north at once
     steps = [math.dist(a[:2], b[:2]) for a, b in zip([(0.5, 0.0, 0.0)] + out, out, strict=False)]
-    assert max(steps) <= 2.0 * 0.05 + 1e-12  # never more than a_max dt between two commands
-    assert_allclose(out[-1], (0.0, 3.0, 0.0), atol=1e-12)  # and it gets there (|dv| 3.04 m/s in 1.52 s)
-    first_reached = next(k for k, v in enumerate(out, 1) if math.dist(v, (0.0, 3.0, 0.0)) < 1e-9)
+    assert max(steps) <= 2.0 * 0.05 + 1e-12  # never more than a_max dt between two periods
+    assert_allclose(out[-1], (0.0, 3.0, 0.2), atol=1e-12)  # and it gets there (|dv| 3.04 m/s in 1.52 s)
+    first_reached = next(k for k, v in enumerate(out, 1) if math.dist(v, (0.0, 3.0, 0.2)) < 1e-9)
     assert first_reached == math.ceil(math.hypot(0.5, 3.0) / (2.0 * 0.05))
-    assert lim.accel_limited == first_reached - 1 and lim.speed_limited == 0 and lim.commands == 59
+    assert all(v[2] == 0.2 for v in out)  # the vertical part is not ramped
+    assert lim.accel_limited == first_reached - 1 and lim.speed_limited == 0
 
 
-def test_that_a_filtered_command_goes_out_unramped_and_a_long_gap_starts_afresh():
+def test_that_a_long_gap_starts_the_ramp_afresh_and_the_same_moment_allows_no_change():
     lim = CommandLimiter(SpeedLimits(accel_m_s2=1.0))
     lim.reset(0.0, (0.0, 0.0, 0.0))
-    assert lim(0.05, (0.0, -2.0, 0.0), ramp=False) == (0.0, -2.0, 0.0)  # the safety filter's correction
-    assert lim(5.0, (4.0, 0.0, 0.0)) == (4.0, 0.0, 0.0)  # 5 s later: nothing to ramp from
-    assert lim.accel_limited == 0
+    assert lim.feed_forward(0.0, (0.0, -2.0, 0.0)) == (0.0, 0.0, 0.0)  # no time has passed: no change
+    assert lim.feed_forward(5.0, (4.0, 0.0, 0.0)) == (4.0, 0.0, 0.0)  # 5 s later: nothing to ramp from
+    lim.reset(6.0, None)  # (no measured velocity: nothing to ramp from either)
+    assert lim.feed_forward(6.05, (0.0, 3.0, 0.0)) == (0.0, 3.0, 0.0)
 
 
 def test_that_the_summary_counts_what_bit():
     lim = CommandLimiter(SpeedLimits(horizontal_m_s=1.0, accel_m_s2=100.0))
     lim.reset(0.0, None)
-    lim(0.05, (3.0, 0.0, 0.0))
-    lim(0.10, (0.5, 0.0, 0.0))
+    lim.cap((3.0, 0.0, 0.0))
+    lim.cap((0.5, 0.0, 0.0))
     s = lim.summary()
     assert (s["commands"], s["speed_limited"], s["accel_limited"]) == (2, 1, 0)
     assert (s["max_speed_m_s"], s["max_up_m_s"]) == (1.0, None)  # JSON has no infinity
