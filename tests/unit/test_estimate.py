@@ -1,0 +1,85 @@
+"""The estimate's watchers (core/estimate.py): jumps it cannot have flown, and the pose it was given."""
+
+from __future__ import annotations
+
+import pytest
+from numpy.testing import assert_allclose
+
+from apf_gcs.core import frames
+from apf_gcs.core.estimate import JumpDetector, PoseAgreement
+
+
+def eastward(k: int) -> tuple[float, tuple[float, float, float], tuple[float, float, float]]:
+    """Sample k of a vehicle flying east at 1 m/s, 1.5 m up, 20 Hz."""
+    t = 0.05 * k
+    return t, (1.0 * t, 2.0, 1.5), (1.0, 0.0, 0.0)
+
+
+def test_that_a_step_the_velocity_cannot_explain_is_a_jump_once_the_next_sample_confirms_it():
+    d = JumpDetector()
+    for k in range(50):
+        assert d.add(*eastward(k)) == (True, None)
+    t, p, v = eastward(50)
+    assert d.add(t, (p[0], p[1] + 20.0, p[2]), v) == (False, None)  # the first off the track: held back
+    t, p, v = eastward(51)
+    accepted, jump = d.add(t, (p[0], p[1] + 20.0, p[2]), v)  # the second agrees with it: a jump
+    assert accepted
+    assert_allclose(jump, (0.0, 20.0, 0.0), atol=1e-9)  # north 20 m, as the relay put it
+    for k in range(52, 60):
+        t, p, v = eastward(k)
+        assert d.add(t, (p[0], p[1] + 20.0, p[2]), v) == (True, None)  # the new track, no more jumps
+
+
+def test_that_one_sample_off_the_track_is_an_outlier_dropped_not_a_jump():
+    d = JumpDetector()
+    for k in range(20):
+        d.add(*eastward(k))
+    t, p, v = eastward(20)
+    assert d.add(t, (p[0] - 3.0, p[1], p[2]), v) == (False, None)
+    assert d.add(*eastward(21)) == (True, None)
+
+
+@pytest.mark.parametrize("dt_s, off_m, jump", [(0.05, 0.49, False), (0.05, 0.6, True), (1.0, 5.4, False)])
+def test_that_the_bound_is_half_a_metre_plus_what_an_acceleration_explains(dt_s, off_m, jump):
+    d = JumpDetector()
+    d.add(0.0, (0.0, 0.0, 0.0), (1.0, 0.0, 0.0))
+    accepted, _ = d.add(dt_s, (1.0 * dt_s + off_m, 0.0, 0.0), (1.0, 0.0, 0.0))
+    assert accepted is not jump  # 0.5 m + 5 dt^2: a long gap allows more (5.5 m after 1 s)
+
+
+# issue 33's flight (ArduCopter SITL, a pose 1 s late): wall s at speed-up 5, the pose sent and the estimate
+# received nearest in time, NED x, y metres
+LATE_FEED = [(3.22, (0.01, -0.00), (0.40, 0.40)), (3.81, (1.93, 1.93), (1.13, 1.03)),
+             (4.40, (-5.13, -5.41), (-1.44, -1.06)), (4.72, (-4.94, -8.80), (1.46, 1.31)),
+             (5.61, (-11.37, -25.95), (0.50, 0.54)), (5.91, (-14.94, -34.47), (-12.53, -28.54)),
+             (7.44, (-38.58, -68.98), (-31.99, -63.38))]
+
+
+def test_that_the_late_feeds_flight_would_have_braked_by_3_9_s():
+    watch = PoseAgreement(agree_m=0.5, agree_s=0.3, recover_s=2.0)
+    verdicts = []
+    for wall_s, (px, py), (ex, ey) in LATE_FEED:
+        t = wall_s * 5.0  # vehicle time
+        watch.sent(t, frames.ned_to_enu((px, py, -1.0)))
+        verdicts.append((wall_s, watch.compare(t, frames.ned_to_enu((ex, ey, -1.0)))))
+    # the take-off's 0.6 m starts the clock; by the next pair (3.81 s: 1.2 m, 2.95 s of vehicle time on) it acts
+    first = next(w for w, v in verdicts if v is not None)
+    assert verdicts[0] == (3.22, None) and first == 3.81 <= 3.9
+    s = watch.summary()
+    assert s["compared"] == 7 and s["max_m"] == pytest.approx(29.0, abs=0.05)
+    assert watch.last[0] == pytest.approx(8.7, abs=0.1)  # (the table rounds each coordinate)
+
+
+def test_that_the_estimate_is_compared_with_the_pose_interpolated_at_its_own_time():
+    watch = PoseAgreement(agree_m=0.5, agree_s=0.3, recover_s=2.0)
+    for k in range(100):  # poses of a vehicle flying east at 2 m/s, forwarded at 20 Hz for 5 s
+        watch.sent(0.05 * k, (2.0 * 0.05 * k, 0.0, 1.0))
+    # an estimate 0.2 s behind the newest pose (the EKF's delay) is where the pose was then: no disagreement
+    assert watch.pose_at(1.725) == pytest.approx((3.45, 0.0, 1.0))
+    assert watch.compare(1.75, (3.5, 0.1, 1.0)) is None and watch.last[0] == pytest.approx(0.1)
+    assert watch.pose_at(-0.1) is None and watch.pose_at(6.0) is None  # nothing known then
+    for t in (1.8, 1.9, 2.0, 2.1):  # the estimate freezes while the vehicle flies on
+        verdict = watch.compare(t, (3.5, 0.0, 1.0))
+    assert verdict is None  # 0.1 ... 0.7 m apart: beyond 0.5 m only since 2.1 s
+    assert watch.compare(2.35, (3.5, 0.0, 1.0)) is None and watch.compare(2.45, (3.5, 0.0, 1.0)) == "brake"
+    assert watch.compare(4.45, (3.5, 0.0, 1.0)) == "land" and watch.agreed_for(4.45) == 0.0
