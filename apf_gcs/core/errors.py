@@ -155,3 +155,20 @@ class ScheduleSlipped(ApfError):
     autopilot's own timeout): the vehicle was flown, but the flight is no measurement (``flight/schedule.py``)."""
 
     exit_code = 14
+
+
+class EstimateJumped(EnvelopeError):
+    """The autopilot's position estimate jumped again and again (``flight/estimate_watch.py``): the track ends
+    with ``--fence-action``."""
+
+    exit_code = 15
+
+
+class PoseDisagrees(EnvelopeError):
+    """On ``--vehicle-pose``, the autopilot's estimate stayed away from the pose it was given (a late or bad
+    feed, an estimator that does not take it): the vehicle lands."""
+
+    exit_code = 16
+
+    def __init__(self, text: str) -> None:
+        super().__init__(text, "land")

@@ -67,7 +67,7 @@ class Readiness:
     at a time ``now`` (monotonic s)."""
 
     def __init__(self, sysid: int, compid: int | None = None, battery: BatteryRule = BatteryRule(),
-                 fence: Fence | None = None, pose=None, speedup: float = 1.0, pose_agree_m: float = 0.3) -> None:
+                 fence: Fence | None = None, pose=None, speedup: float = 1.0, pose_agree_m: float = 0.5) -> None:
         self.sysid, self.speedup = sysid, speedup
         # --vehicle-pose: its feed (forwarded while the check listens); the autopilot must take it
         self.pose, self.pose_agree_m = pose, pose_agree_m

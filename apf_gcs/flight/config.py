@@ -50,7 +50,12 @@ class FlightConfig:
     target_timeout_s: float = 1.0
     target_lost_end_s: float = 10.0
     pose_timeout_s: float = 0.5  # --vehicle-pose: no sample this long in flight is a lost pose (the vehicle lands)
-    pose_agree_m: float = 0.3  # before arming: the estimate within this of the pose feed (the EKF took it)
+    # --vehicle-pose: the estimate within pose_agree_m of the pose for pose_agree_s before arming (the EKF took it);
+    # in flight, apart that long brakes, and pose_recover_s more lands (flight/estimate_watch.py)
+    pose_agree_m: float = 0.5
+    pose_agree_s: float = 0.5
+    pose_recover_s: float = 2.0
+    jump_quiet_s: float = 2.0  # vehicle s braked after a jump of the estimate
     prestream_s: float = 1.0  # PX4: setpoints streamed before OFFBOARD is asked for
     command_attempts: int = 6  # sends of one command before giving up (timeouts grow 1.5x); before
     # take-off: until ready_timeout_s

@@ -40,6 +40,7 @@ from apf_gcs.mavlink.autopilots import is_failsafe
 from apf_gcs.mavlink.dialect import mavlink
 
 from .actions import Say
+from .estimate_watch import EstimateWatch
 from .phases.base import Phase
 
 if TYPE_CHECKING:
@@ -62,6 +63,7 @@ class Guard:
         self._autopilot_fence: tuple[float, str] | None = None  # (wall s, what) of its own fence's newest breach
         self._last_eval: tuple[float, float] | None = None  # (vehicle s, wall s) of the last law evaluation
         self.farthest_m = 0.0  # the vehicle's largest horizontal distance from the take-off point, from take-off on
+        self.estimate = EstimateWatch(flight)  # its jumps, and its agreement with --vehicle-pose
 
     @property
     def active(self) -> bool:
@@ -115,6 +117,9 @@ class Guard:
 
     def on_position(self, now: float) -> None:
         v = self.f.v
+        self.estimate.on_position(self.active, now)
+        if self.f.ending is not None:
+            return
         if self.f.home_xy_m is not None and v.position_enu_m is not None:
             self.farthest_m = max(self.farthest_m, math.dist(v.position_enu_m[:2], self.f.home_xy_m))
         if not self.active or self.vehicle_fence is None or v.position_enu_m is None:
@@ -193,6 +198,8 @@ class Guard:
     def on_statustext(self, now: float) -> None:
         """A failsafe's STATUSTEXT comes before the HEARTBEAT that shows what it did: it is judged there."""
         f = self.f
+        if f.v.statustext:
+            self.estimate.on_statustext(self.active, f.v.statustext[-1][1], now)
         if self.active and f.v.statustext and is_failsafe(f.v.statustext[-1][1]):
             self._failsafe_said = f.v.statustext[-1][1]
 

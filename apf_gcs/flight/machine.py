@@ -287,7 +287,8 @@ class Flight:
         t_ms = self.stream.due()
         if t_ms is None:
             return
-        if self.current.guarded and self.schedule.braking(t_ms, now):  # after a stall of ours: stop first
+        # after a stall of ours, a jump of the estimate, a pose it does not follow: stop first
+        if self.current.guarded and (self.schedule.braking(t_ms, now) or self.guard.estimate.braking(t_ms)):
             return self.stream.hold(t_ms)
         self.current.setpoint(t_ms, now)
 

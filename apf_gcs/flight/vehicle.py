@@ -5,8 +5,14 @@ It pins the autopilot's component (the first HEARTBEAT of an autopilot, or the
 one ``--target-compid`` names; a ground station's, a companion computer's, a
 gimbal's or a camera's never count), and keeps the newest of everything, in
 the world frame ENU. Positions pass the outlier filters first: a sample that
-is not finite, older than the last, from a clock that jumped, or implying more
-than MAX_SPEED_M_S is rejected and counted.
+is not finite, older than the last, or from a clock that jumped is rejected and
+counted. A step of the estimate that its velocity cannot explain
+(``core.estimate.JumpDetector``) is held back one sample: alone it is an
+outlier (rejected, counted); confirmed by the next it is a jump, recorded in
+``jumps``, and once ``rereference`` is set (in flight, on the autopilot's own
+position) its offset is taken out of every position after it, so that the
+flight's frame (its target, mission and fence) stays where it was about the
+vehicle.
 """
 
 from __future__ import annotations
@@ -18,12 +24,12 @@ from dataclasses import dataclass, field
 
 from apf_gcs.core import frames
 from apf_gcs.core.airframe import VelocityBlend
+from apf_gcs.core.estimate import JumpDetector
 from apf_gcs.core.frames import Vec3
 from apf_gcs.mavlink import telemetry as tm
 from apf_gcs.mavlink.autopilots import version_text
 from apf_gcs.mavlink.dialect import mavlink
 
-MAX_SPEED_M_S = 30.0  # a vehicle position implying more than this is a bad sample
 MAX_PARAMS = 2000  # PARAM_VALUEs kept (ArduCopter has about 1,300 parameters)
 NOT_AUTOPILOTS = {mavlink.MAV_TYPE_GCS, mavlink.MAV_TYPE_ONBOARD_CONTROLLER}
 
@@ -78,9 +84,13 @@ class VehicleState:
     params: dict = field(default_factory=dict)
     fence_status: tm.FenceStatus | None = None  # the autopilot's own fence, if it reports one
     last_ack: tm.CommandAck | None = None
+    rereference: bool = False  # take the estimate's jumps out of its positions (the flight sets it when airborne)
+    frame_offset_enu_m: Vec3 = (0.0, 0.0, 0.0)  # the jumps taken out so far (what the estimate reads less this)
+    jumps: list = field(default_factory=list)  # (time_boot_ms, offset ENU m, taken out?) of each jump
 
     def __post_init__(self) -> None:
         self._blend = VelocityBlend(self.velocity_blend_s)
+        self._jumps = JumpDetector()
 
     @property
     def last_text(self) -> str:
@@ -164,7 +174,7 @@ class VehicleState:
         if not all(math.isfinite(x) for x in (*ev.position_ned_m, *ev.velocity_ned_m_s)):
             self.stats["rejected_position_non_finite"] += 1
             return Seen.NOTHING
-        pos = frames.ned_to_enu(ev.position_ned_m)
+        raw = frames.ned_to_enu(ev.position_ned_m)
         if self.time_boot_ms is not None:
             dt_s = (ev.time_boot_ms - self.time_boot_ms) / 1000.0
             if dt_s <= 0:
@@ -174,12 +184,22 @@ class VehicleState:
             if dt_s > (now - self.position_rx_s) * self.speedup * 3.0 + 1.0:
                 self.stats["rejected_position_time_jump"] += 1
                 return Seen.NOTHING
-            if self.position_enu_m is not None and math.dist(pos, self.position_enu_m) > MAX_SPEED_M_S * dt_s + 0.5:
-                self.stats["rejected_position_jump"] += 1
-                return Seen.NOTHING
+        velocity = frames.ned_to_enu(ev.velocity_ned_m_s)
+        accepted, jump = self._jumps.add(ev.time_boot_ms / 1000.0, raw, velocity)
+        if not accepted:
+            self.stats["rejected_position_jump"] += 1  # off the track: an outlier, unless the next confirms it
+            return Seen.NOTHING
+        if jump is not None:
+            self.stats["estimate_jumps"] += 1
+            self.jumps.append((ev.time_boot_ms, jump, self.rereference))
+            if self.rereference:
+                o = self.frame_offset_enu_m
+                self.frame_offset_enu_m = (o[0] + jump[0], o[1] + jump[1], o[2] + jump[2])
+        o = self.frame_offset_enu_m
+        pos = (raw[0] - o[0], raw[1] - o[1], raw[2] - o[2])
         self.time_boot_ms = ev.time_boot_ms
         self.position_enu_m = pos
-        self.velocity_enu_m_s = frames.ned_to_enu(ev.velocity_ned_m_s)
+        self.velocity_enu_m_s = velocity
         self.steer_velocity_enu_m_s = self._blend.add(ev.time_boot_ms / 1000.0, pos, self.velocity_enu_m_s)
         self.position_rx_s = now
         self.stats["positions"] += 1

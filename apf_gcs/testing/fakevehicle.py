@@ -85,6 +85,8 @@ class FakeVehicle:
         self.deck = None
         self.deck_radius_m = 0.5
         self._param_answers: list[str] = []
+        # what its estimator reports for where it truly is (t s, ENU m) -> ENU m: the truth, unless a test says
+        self.estimate_of = lambda t, pos: pos
 
     # --- what it says ---------------------------------------------------------------
     def status(self) -> int:
@@ -109,7 +111,8 @@ class FakeVehicle:
         if k % 5 == 0 and self.telemetry_on:
             ms = int(round((self.t + self.time_jump_s) * 1000))
             if self.t >= self.boot_s + self.ekf_s:
-                n, e, d = self.pos[1], self.pos[0], -self.pos[2]
+                est = self.estimate_of(self.t, tuple(self.pos))
+                n, e, d = est[1], est[0], -est[2]
                 if self.positions_nan:
                     n = math.nan
                 ve, vn, vu = (x + b for x, b in zip(self.vel, self.velocity_bias_enu, strict=True))

@@ -108,7 +108,8 @@ def flight_config(opts: FlyOptions, takeoff_alt_m: float, obstacles: tuple = (),
         target_timeout_s=opts.target_timeout_s, target_lost_end_s=opts.target_lost_end_s,
         fence=opts.fence.fence(), velocity_blend_s=opts.velocity_blend_s, fence_margin_m=env.fence_margin_m,
         watchdog=env.watchdog(), battery=env.battery(), fence_action=env.fence_action, choice=choice,
-        landing=opts.landing.params(), pose_timeout_s=opts.pose.pose_timeout_s,
+        landing=opts.landing.params(), pose_timeout_s=opts.pose.pose_timeout_s, pose_agree_m=opts.pose.pose_agree_m,
+        pose_agree_s=opts.pose.pose_agree_s, pose_recover_s=opts.pose.pose_recover_s,
         max_speed_m_s=lim.max_speed_m_s, max_vertical_m_s=lim.max_vertical_m_s, max_accel_m_s2=lim.max_accel_m_s2,
         indoor=opts.pose.pose_source is not None, max_late=lim.max_late, max_gap_s=lim.max_gap_s,
         # (the bundled simulator is apf-gcs's own: its timeout is set as any other of its settings)
@@ -286,8 +287,8 @@ async def check_command(opts: FlyOptions) -> int:
             sim = start_bundled_sim(link.local_port or 0, opts.vehicle_sysid, None, opts.speedup,
                                     list(opts.sim_param), log_dir, key)
         held_to = Readiness(opts.vehicle_sysid, opts.vehicle_compid, opts.envelope.battery(), opts.fence.fence(),
-                            pose=pose_source(opts, flight_target(opts)),
-                            speedup=opts.speedup)
+                            pose=pose_source(opts, flight_target(opts)), speedup=opts.speedup,
+                            pose_agree_m=opts.pose.pose_agree_m)
         readiness = await check(link, opts.vehicle_sysid, opts.vehicle_compid, opts.rate_hz, CHECK_LISTEN_S,
                                 opts.heartbeat_timeout_s, held_to, opts.pose.pose_origin)
     except ApfError as exc:

@@ -37,6 +37,7 @@ def progress_summary(session: Session, name: str) -> dict[str, Any]:
             "flight_stats": dict(f.stats), "target_stats": dict(session.target.stats),
             "link_stats": dict(session.link.stats), **station_stats(session.link),
             **({"pose_stats": dict(session.pose.feed.stats)} if session.pose is not None else {}),
+            "estimate": f.guard.estimate.summary(),
             "schedule": f.schedule.summary(f.profile.setpoint_timeout_s(f.v.params) if f.profile else None),
             **({"limits": {**f.stream.limiter.summary(), "source": f.stream.limits_source}}
                if f.stream.limiter is not None else {}),

@@ -127,11 +127,11 @@ def test_that_external_navigation_is_shown_and_needed_only_with_a_vehicle_pose()
     indoor = {k: v for k, v in indoor_params("ardupilot").items() if k in GPS_NAV}
     r = ready_vehicle(external_pose=True, nav=indoor)
     assert states(r)["external navigation"][0] == OK and r.ready(NOW, 20.0)
-    # the pose itself: forwarded while the check listens, and taken by the estimate (within 0.3 m), or not
+    # the pose itself: forwarded while the check listens, and taken by the estimate (within 0.5 m), or not
     assert states(r)["vehicle pose"] == (OK, "east 0.00, north 0.00, up 0.00 m; its estimate 0.00 m from it")
-    far = ready_vehicle(external_pose=True, nav=indoor, pose=Pose((0.5, 0.0, 0.0)))
-    assert states(far)["vehicle pose"] == (NOT_READY, "east 0.50, north 0.00, up 0.00 m; its estimate 0.50 m from "
-                                                      "it (at most 0.3 m: the EKF has not taken it)")
+    far = ready_vehicle(external_pose=True, nav=indoor, pose=Pose((0.6, 0.0, 0.0)))
+    assert states(far)["vehicle pose"] == (NOT_READY, "east 0.60, north 0.00, up 0.00 m; its estimate 0.60 m from "
+                                                      "it (at most 0.5 m: the EKF has not taken it)")
     silent = ready_vehicle(external_pose=True, nav=indoor, pose=Pose(None))
     assert states(silent)["vehicle pose"] == (NOT_READY, "no sample from --vehicle-pose") and not silent.ready(NOW, 20)
     # not answered: not ready with a pose, said either way

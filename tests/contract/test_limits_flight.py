@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from apf_gcs.core.errors import ScheduleSlipped, VehicleNotReady
+from apf_gcs.core.errors import EstimateJumped, ScheduleSlipped, VehicleNotReady
 from apf_gcs.core.limits import SpeedLimits
 from apf_gcs.flight.machine import Flight, Phase, Say, SendAttitude, SendVelocity
 from apf_gcs.flight.stream import ARDRONE_LIMITS, FALLBACK_LIMITS, speed_limits
@@ -184,3 +184,66 @@ def test_that_at_a_speed_up_the_bound_is_the_same_wall_time_and_velocity_output_
     v = FakeVehicle("ardupilot")
     f = fly(Flight(config(speedup=1.0, duration_s=3.0), StillTarget()), v, speedup=1)  # velocity: GUID_TIMEOUT 3
     assert f.outcome.exit_code == 0 and v.params["GUID_TIMEOUT"] == 3.0, f.outcome
+
+
+def test_that_a_jump_of_the_estimate_brakes_re_references_and_tracks_on():
+    # a relay's 20 m offset of LOCAL_POSITION_NED mid-track: the vehicle never flies to the target 20 m off
+    v = FakeVehicle("ardupilot")
+    jump_at, where = [], []
+
+    def offset(t, pos):
+        if not jump_at and v.armed and v.pos[2] > 0.9 and t > 30.0:
+            jump_at.append(t)
+            where.append(tuple(v.pos))
+        return (pos[0], pos[1] + 20.0, pos[2]) if jump_at else pos
+
+    v.estimate_of = offset
+    f = fly(Flight(config(duration_s=40.0), EastwardTarget(0.3)), v, speedup=10)
+    assert jump_at and f.outcome.exit_code == 0, f.outcome
+    assert f.stats["estimate_jumps"] == 1 and f.stats["estimate_jump_brakes"] == 1
+    assert f.v.frame_offset_enu_m == pytest.approx((0.0, 20.0, 0.0), abs=1e-6)
+    assert abs(v.pos[1] - where[0][1]) < 1.0  # in the truth it never went north after the phantom
+    assert "warning: the position estimate jumped 20.00 m (its frame re-referenced): braking for 2 s" in [
+        a.text for _, a in v.sent if isinstance(a, Say)]
+
+
+def test_that_an_estimate_that_keeps_jumping_ends_the_track_with_its_own_exit_code():
+    v = FakeVehicle("ardupilot")
+    v.estimate_of = lambda t, pos: (pos[0] + 5.0 * (int(t / 4.0) % 2) * (t > 25.0), pos[1], pos[2])  # 5 m, every 4 s
+    f = fly(Flight(config(duration_s=60.0), StillTarget()), v, speedup=10)
+    assert isinstance(f.outcome.error, EstimateJumped) and f.outcome.exit_code == 15, f.outcome
+    assert str(f.outcome.error).startswith("estimate jumping: the position estimate jumped 5.00 m")
+    assert v.mode == v.profile.mode_number("BRAKE")  # --fence-action hold
+
+
+def test_that_an_estimate_that_freezes_while_the_pose_moves_brakes_then_lands_quoting_both():
+    from apf_gcs.core.errors import PoseDisagrees
+
+    v = FakeVehicle("ardupilot")
+    frozen: list = []
+
+    def freeze(t, pos):  # the autopilot's estimate stops following the pose it is given
+        if not frozen and v.armed and v.pos[2] > 0.9 and t > 25.0:
+            frozen.append(pos)
+        return frozen[0] if frozen else pos
+
+    v.estimate_of = freeze
+    f = fly(Flight(config(duration_s=60.0, end_action="land"), EastwardTarget(0.5), pose=TruePose(v)), v, speedup=10)
+    assert isinstance(f.outcome.error, PoseDisagrees) and f.outcome.exit_code == 16, f.outcome
+    assert f.stats["pose_disagreement_brakes"] > 0
+    assert "pose and estimate disagree: the pose at (" in str(f.outcome.error) and "apart for over 2.5 s" in str(
+        f.outcome.error)
+    assert not v.armed and v.pos[2] == 0.0  # landed
+    s = f.guard.estimate.summary()["pose_agreement"]
+    assert s["max_m"] > 0.5 and s["median_m"] < 0.05
+
+
+class TruePose:
+    """A pose feed at the vehicle's true position, fresh always (the machine's view of --vehicle-pose)."""
+
+    def __init__(self, vehicle: FakeVehicle) -> None:
+        self.vehicle, self.last_rx_mono_s = vehicle, 0.0
+
+    def sample(self, vehicle_time_s, now_mono_s):
+        self.last_rx_mono_s = now_mono_s
+        return TargetSample(tuple(self.vehicle.pos), tuple(self.vehicle.vel))

@@ -96,7 +96,8 @@ def test_that_the_flight_arms_only_once_the_estimate_has_taken_the_pose():
     pose = Pose(v, offset=(0.8, 0.0, 0.0))  # the EKF has not taken it: 0.8 m apart
     f = fly(Flight(config(ready_timeout_s=20.0), StillTarget(), pose=pose), v, speedup=10)
     assert f.outcome.exit_code == 4 and not v.armed
-    assert "the estimate to take the external pose (now 0.80 m from it, at most 0.3 m)" in str(f.outcome.error)
+    assert ("the estimate to take the external pose (now 0.80 m from it, at most 0.5 m for 0.5 s)"
+            in str(f.outcome.error))
     v = FakeVehicle("ardupilot")
     f = fly(Flight(config(), StillTarget(), pose=Pose(v)), v, speedup=10)
     assert f.outcome.exit_code == 0 and f.outcome.reason == "mission complete"

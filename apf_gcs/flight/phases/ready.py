@@ -2,13 +2,13 @@
 (LOCAL_POSITION_NED flowing; the estimator's flags where it sends them) and an
 ATTITUDE, within ``ready_timeout_s`` (exit 4 naming what is missing). On an
 external pose (``--vehicle-pose``) also a fresh pose sample, and the estimate
-within ``pose_agree_m`` of it: the autopilot's EKF took it. Only then
+within ``pose_agree_m`` of the pose forwarded at its own vehicle time for
+``pose_agree_s`` (``core.estimate.PoseAgreement``): the autopilot's EKF took
+it, and a feed late by more than the EKF allows shows here. Only then
 is a mode asked for, so ArduCopter's revert to STABILIZE at the end of its boot
 can never catch it."""
 
 from __future__ import annotations
-
-import math
 
 from apf_gcs.core.errors import VehicleNotReady
 from apf_gcs.mavlink.dialect import mavlink
@@ -59,11 +59,12 @@ class Ready(Step):
         pose = f.pose.sample(f.vehicle_time_s(now), now)
         if pose is None:
             return ["the vehicle's pose from --vehicle-pose"]
-        est = f.v.position_enu_m
-        if est is None or now - f.v.position_rx_s > f.wall(1.0):
+        est, watch = f.v.position_enu_m, f.guard.estimate.agreement
+        if est is None or now - f.v.position_rx_s > f.wall(1.0) or watch is None or f.v.time_boot_ms is None:
             return []  # (the position estimate's own line says so)
-        apart = math.dist(est, pose.position_enu_m)
-        if apart > f.cfg.pose_agree_m:
-            return [f"the estimate to take the external pose (now {apart:.2f} m from it, at most "
-                    f"{f.cfg.pose_agree_m:g} m)"]
+        cfg = f.cfg
+        if watch.last is None or watch.agreed_for(f.v.time_boot_ms / 1000.0) < cfg.pose_agree_s:
+            apart = f"now {watch.last[0]:.2f} m from it" if watch.last is not None else "not yet compared"
+            return [f"the estimate to take the external pose ({apart}, at most {cfg.pose_agree_m:g} m for "
+                    f"{cfg.pose_agree_s:g} s)"]
         return []

@@ -44,6 +44,7 @@ class TakeOff(Step):
         else:
             f.pending = None
             f.airborne = True  # PX4 spools up and climbs on our setpoints from now on
+            f.v.rereference = f.pose is None  # its jumps are taken out (on a pose, the pose's frame is the world)
 
     @property
     def streams(self) -> bool:
@@ -84,6 +85,7 @@ class TakeOff(Step):
             if not self._commanded(now):
                 return
             f.airborne = True
+            f.v.rereference = f.pose is None
         alt = f.cfg.takeoff_alt_m
         if f.v.position_enu_m is None or f.v.time_boot_ms is None:
             return

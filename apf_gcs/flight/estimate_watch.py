@@ -1,0 +1,110 @@
+"""The envelope's rules on the autopilot's own position estimate, in flight (``core.estimate``):
+
+* **a jump** (a step its velocity cannot explain: an EKF reset, a lane switch, a glitch; found in
+  ``VehicleState``, which re-references the flight's frame by it), or the autopilot's own word of a reset
+  (ArduPilot's "EKF3 lane switch" and "reset" STATUSTEXTs): the flight brakes, on stops of the output stage
+  (zero velocity, or a level brake on the measured velocity), for ``jump_quiet_s`` of vehicle time without
+  another, then tracks again. JUMPS_TO_END of them within JUMP_WINDOW_S end the track (exit 15) with
+  ``--fence-action``: an estimate that keeps jumping is not one to fly on;
+* **a pose the estimate does not follow** (``--vehicle-pose``): apart by more than ``pose_agree_m`` for
+  ``pose_agree_s``, the flight brakes while they stay apart; apart for ``pose_recover_s`` more, it lands
+  (exit 16), quoting both positions. The same comparison is what arming waits for (``phases/ready.py``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from typing import TYPE_CHECKING
+
+from apf_gcs.core.errors import EstimateJumped, PoseDisagrees
+from apf_gcs.core.estimate import PoseAgreement
+from apf_gcs.core.frames import Vec3
+
+from .actions import Say
+
+if TYPE_CHECKING:
+    from .machine import Flight
+
+JUMPS_TO_END = 3
+JUMP_WINDOW_S = 30.0  # vehicle seconds
+RESET_WORDS = ("lane switch", "reset")  # an EKF's STATUSTEXT of its own reset (with "ekf" in it)
+
+
+def _show(p: Vec3) -> str:
+    return f"({p[0]:.2f}, {p[1]:.2f})"
+
+
+class EstimateWatch:
+    """One flight's watch on its estimate; ``guard.Guard`` feeds it and asks it whether to brake."""
+
+    def __init__(self, flight: Flight) -> None:
+        self.f = flight
+        cfg = flight.cfg
+        self.agreement = (PoseAgreement(cfg.pose_agree_m, cfg.pose_agree_s, cfg.pose_recover_s)
+                          if flight.pose is not None else None)
+        self._brake_until_ms = -math.inf
+        self._jumps_seen = 0
+        self._events_ms: deque[int] = deque(maxlen=JUMPS_TO_END)
+
+    def braking(self, t_ms: int) -> bool:
+        """Must the setpoint of vehicle time ``t_ms`` be a stop?"""
+        return t_ms <= self._brake_until_ms
+
+    def on_position(self, active: bool, now: float) -> None:
+        """A new position: a jump it confirmed; the pose against it. Acts only while ``active`` (tracking)."""
+        f, v = self.f, self.f.v
+        t_ms = v.time_boot_ms
+        if t_ms is None or v.position_enu_m is None:
+            return
+        if len(v.jumps) > self._jumps_seen:
+            self._jumps_seen = len(v.jumps)
+            _, jump, taken_out = v.jumps[-1]
+            if active:
+                size = math.sqrt(sum(c * c for c in jump))
+                how = "its frame re-referenced" if taken_out else "the pose's frame kept"
+                self.jumped(t_ms, f"the position estimate jumped {size:.2f} m ({how})", now)
+        if self.agreement is None:
+            return
+        # the pose as forwarded now (the feed's newest sample, each forwarded as it came), at the vehicle's time
+        # now; the estimate compared with the pose of its own time_boot_ms
+        pose = f.pose.sample(f.vehicle_time_s(now), now)
+        if pose is not None:
+            self.agreement.sent(f.vehicle_time_s(now), pose.position_enu_m)
+        verdict = self.agreement.compare(t_ms / 1000.0, v.position_enu_m)
+        if not active or verdict is None:
+            return
+        apart, pose, est = self.agreement.last  # type: ignore[misc]
+        if verdict == "brake":
+            f.stats["pose_disagreement_brakes"] += 1
+            self._brake_until_ms = t_ms + 1000.0 / f.cfg.rate_hz  # until they agree again
+            return
+        text = (f"pose and estimate disagree: the pose at {_show(pose)}, the estimate at {_show(est)} (ENU m), "
+                f"{apart:.2f} m apart for over {f.cfg.pose_agree_s + f.cfg.pose_recover_s:g} s: landing")
+        f.stats["pose_disagreed"] += 1
+        f.finish(text, PoseDisagrees(text), now)
+
+    def on_statustext(self, active: bool, text: str, now: float) -> None:
+        low = text.lower()
+        if active and "ekf" in low and any(w in low for w in RESET_WORDS) and self.f.v.time_boot_ms is not None:
+            self.jumped(self.f.v.time_boot_ms, f"the autopilot reset its estimate ({text})", now)
+
+    def jumped(self, t_ms: int, what: str, now: float) -> None:
+        f = self.f
+        f.stats["estimate_jump_brakes"] += 1
+        self._brake_until_ms = t_ms + 1000.0 * f.cfg.jump_quiet_s
+        self._events_ms.append(t_ms)
+        ev = self._events_ms
+        if len(ev) == JUMPS_TO_END and ev[-1] - ev[0] <= 1000.0 * JUMP_WINDOW_S:
+            text = f"estimate jumping: {what}, the {JUMPS_TO_END}rd time in {(ev[-1] - ev[0]) / 1000.0:.1f} s"
+            return f.finish(text, EstimateJumped(text, f.cfg.fence_action), now)
+        f.outbox.append(Say(f"warning: {what}: braking for {f.cfg.jump_quiet_s:g} s", True))
+
+    def summary(self) -> dict:
+        v = self.f.v
+        out: dict = {"jumps": [{"time_boot_ms": t, "offset_enu_m": [round(c, 3) for c in j], "re_referenced": r}
+                               for t, j, r in v.jumps[:20]],
+                     "frame_offset_enu_m": [round(c, 3) for c in v.frame_offset_enu_m]}
+        if self.agreement is not None:
+            out["pose_agreement"] = self.agreement.summary()
+        return out
