@@ -1,5 +1,6 @@
-"""A MAVLink relay for TCP links (ArduCopter SITL's SERIALn) that may lose chosen messages: a link that
-loses exactly what a test needs lost, where the fault proxy (``apf-faultproxy``, UDP) loses at random.
+"""A MAVLink relay for TCP links (ArduCopter SITL's SERIALn) that may lose or alter chosen messages: a link
+that loses exactly what a test needs lost (or, from the vehicle, says what a test needs said), where the
+fault proxy (``apf-faultproxy``, UDP) loses at random.
 
     with start("ardupilot", 5, 7) as sitl, Relay(sitl.connect, LoseUntil(...)) as relay:
         gcs("--connect", relay.connect, ...)
@@ -16,13 +17,39 @@ from apf_gcs.mavlink.dialect import mavlink
 
 class Losses:
     """What the relay loses: ``lose(m)`` for each message toward the vehicle (True: never delivered);
-    ``seen(m)`` for each message from it."""
+    ``seen(m)`` for each message from it, which may return the bytes to deliver instead (None: as it is)."""
 
     def lose(self, m) -> bool:
         return False
 
-    def seen(self, m) -> None:
-        pass
+    def seen(self, m) -> bytes | None:
+        return None
+
+
+def repacked(m, **fields) -> bytes:
+    """A message from the vehicle with some fields changed, packed again as it sent it (its system,
+    component and sequence number; MAVLink 2, unsigned)."""
+    enc = mavlink.MAVLink(None, srcSystem=m.get_srcSystem(), srcComponent=m.get_srcComponent())
+    enc.seq = m.get_seq()
+    for name, value in fields.items():
+        setattr(m, name, value)
+    return bytes(m.pack(enc))
+
+
+class PositionOffset(Losses):
+    """From ``on`` (set by the test) every LOCAL_POSITION_NED from the vehicle reads ``north_m`` further north:
+    a step of its estimate that the vehicle never flew (an EKF reset, a glitch), as apf-gcs sees it."""
+
+    def __init__(self, north_m: float) -> None:
+        self.north_m, self.on, self.altered = north_m, False, 0
+        self.first_ms: int | None = None  # the vehicle time of the first one altered
+
+    def seen(self, m) -> bytes | None:
+        if not self.on or m.get_type() != "LOCAL_POSITION_NED":
+            return None
+        self.altered += 1
+        self.first_ms = m.time_boot_ms if self.first_ms is None else self.first_ms
+        return repacked(m, x=m.x + self.north_m)
 
 
 class TakeOffsLostUntilAutoDisarm(Losses):
@@ -40,12 +67,13 @@ class TakeOffsLostUntilAutoDisarm(Losses):
             return True
         return False
 
-    def seen(self, m) -> None:
+    def seen(self, m) -> bytes | None:
         if m.get_type() != "HEARTBEAT" or m.get_srcComponent() != 1:
-            return
+            return None
         armed = bool(m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
         self.auto_disarmed |= self.armed_seen and not armed
         self.armed_seen |= armed
+        return None
 
 
 class Relay:
@@ -97,10 +125,9 @@ class Relay:
             for m in parser.parse_buffer(data) or ():
                 if m.get_type() == "BAD_DATA":
                     continue
-                if seen is not None:
-                    seen(m)
+                instead = seen(m) if seen is not None else None
                 if lose is None or not lose(m):
-                    out += m.get_msgbuf()
+                    out += instead if instead is not None else m.get_msgbuf()
             try:
                 dst.sendall(out)
             except OSError:
