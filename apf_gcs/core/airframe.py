@@ -36,6 +36,23 @@ from .frames import Vec3
 
 G_M_S2 = 9.80665
 AIRFRAMES = ("ardrone", "multirotor")
+# what the speed gains after an acceleration is asked of it: the attitude's lag and the velocity's reply (on
+# ArduCopter SITL a velocity loop capped at 1.5 m/s flew 1.87 m/s in the truth without it, 1.60 with 0.4 s)
+GOVERNOR_LAG_S = 0.7
+
+
+def governed(a_en: tuple[float, float], v_en: tuple[float, float], limit_m_s: float) -> tuple[float, float]:
+    """The horizontal acceleration (ENU m/s^2) with its part along the velocity held to what keeps the speed,
+    one lag ahead, within ``limit_m_s``: an acceleration along it only while the speed has room, and a brake
+    once beyond it. Across the velocity (a turn) it is left as it is."""
+    speed = math.hypot(v_en[0], v_en[1])
+    if speed < 1e-6:
+        return a_en
+    ue, un = v_en[0] / speed, v_en[1] / speed
+    along, allowed = a_en[0] * ue + a_en[1] * un, (limit_m_s - speed) / GOVERNOR_LAG_S
+    if along <= allowed:
+        return a_en
+    return a_en[0] - (along - allowed) * ue, a_en[1] - (along - allowed) * un
 
 
 @dataclass(frozen=True, slots=True)
@@ -159,6 +176,7 @@ class MultirotorStage:
         self._last: tuple[float, Vec3] | None = None  # (t_s, V_C)
         self._accel_ff: Vec3 = (0.0, 0.0, 0.0)
         self._integral = (0.0, 0.0)  # of the horizontal velocity error, as an acceleration (ENU)
+        self.speed_limit_m_s: float | None = None  # a flight's speed limit, held by ``governed``
 
     def step(self, t_s: float, vc_enu_m_s: Vec3, v_enu_m_s: Vec3, yaw_enu_rad: float,
              yaw_rate_enu_rad_s: float, accel_ff_enu_m_s2: Vec3 | None = None) -> AttitudeSetpoint:
@@ -184,6 +202,8 @@ class MultirotorStage:
             self._integral = (i_e * i_max / i_len, i_n * i_max / i_len) if i_len > i_max else (i_e, i_n)
         a_e = p.k_v_1_s * err_e + ff[0] + self._integral[0]
         a_n = p.k_v_1_s * err_n + ff[1] + self._integral[1]
+        if self.speed_limit_m_s is not None:
+            a_e, a_n = governed((a_e, a_n), (v_enu_m_s[0], v_enu_m_s[1]), self.speed_limit_m_s)
         norm = math.hypot(a_e, a_n)
         if norm > a_max:
             a_e, a_n = a_e * a_max / norm, a_n * a_max / norm

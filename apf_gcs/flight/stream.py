@@ -110,6 +110,8 @@ class MultirotorAttitudeOutput:
             mp = replace(mp, climb_up_m_s=up / 100.0 if up and up > 0 else mp.climb_up_m_s,
                          climb_down_m_s=down / 100.0 if down and down > 0 else mp.climb_down_m_s)
         self.stage = MultirotorStage(mp, profile.attitude_thrust, 1.0 / cfg.rate_hz)
+        if math.isfinite(limit.limits.horizontal_m_s):  # the speed, and not only the command, held to it
+            self.stage.speed_limit_m_s = limit.limits.horizontal_m_s
         self.scales = cfg.scales
 
     def hold(self, t_ms: int, v: VehicleState) -> Action:

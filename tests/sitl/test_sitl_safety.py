@@ -149,9 +149,10 @@ def test_a_20_m_step_of_the_estimate_is_braked_in_place_re_referenced_and_flown_
     assert offset.altered > 100 and offset.first_ms is not None
     brake = truth.between(offset.first_ms, offset.first_ms + 2000.0)  # the brake's 2 s (vehicle)
     moved = np.hypot(brake[:, 1] - brake[0, 1], brake[:, 2] - brake[0, 2]).max()
-    fastest = truth.between(0, math.inf)[:, 3].max()
+    rows = truth.between(0, math.inf)
+    fastest = rows[:, 3].max()
     print(f"the jump: moved {moved:.2f} m in the brake, fastest {fastest:.2f} m/s; exit {rc}; "
-          f"{summary.get('estimate')}")
+          f"{summary.get('estimate')}; {summary.get('limits')}")
     assert moved <= 1.0 and fastest <= MAX_SPEED
     assert rc == 0 and summary["end_reason"] == "mission complete", err
     assert summary["flight_stats"]["estimate_jumps"] == 1

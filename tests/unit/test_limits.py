@@ -97,3 +97,17 @@ def test_that_a_stall_of_the_loop_brakes_its_backlog_and_then_a_little_more():
         t, now = t + 50, now + 0.005
     assert after == [True, True, False, False, False]  # BRAKE_S (0.1 s) after the backlog's newest
     assert BRAKE_S == 0.1 and s.brakes == 202
+
+
+def test_that_the_governor_holds_the_acceleration_along_the_velocity_to_the_room_left():
+    from apf_gcs.core.airframe import GOVERNOR_LAG_S, governed
+
+    # flying north-east at 1.4 m/s under a 1.5 m/s limit: 0.1 m/s of room, 0.25 m/s^2 along it, no more
+    v = (1.4 / 2 ** 0.5, 1.4 / 2 ** 0.5)
+    a = governed((3.0, 3.0), v, 1.5)
+    assert_allclose(a, (0.1 / GOVERNOR_LAG_S / 2 ** 0.5,) * 2, atol=1e-12)
+    # across the velocity (a turn) untouched; below the limit with room, untouched; beyond it, a brake
+    assert_allclose(governed((-2.0, 2.0), v, 1.5), (-2.0, 2.0), atol=1e-12)
+    assert governed((1.0, 0.0), (0.5, 0.0), 1.5) == (1.0, 0.0)
+    assert governed((0.0, 0.0), (0.0, 2.0), 1.5)[1] == pytest.approx(-0.5 / GOVERNOR_LAG_S)
+    assert governed((5.0, 5.0), (0.0, 0.0), 1.5) == (5.0, 5.0)  # at rest: no direction to hold
