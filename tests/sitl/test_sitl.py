@@ -77,7 +77,7 @@ def test_the_papers_configuration_is_one_flag_away_and_flies_like_the_offline_lo
     assert summary["rms_error_m"] <= 1.6 * offline, (summary["rms_error_m"], offline)
 
 
-def test_ardupilot_stops_on_guid_timeout_when_the_stream_stalls_and_apf_gcs_resumes(tmp_path, need_sitl):
+def test_ardupilot_stops_on_guid_timeout_when_the_stream_stalls_and_apf_gcs_resumes_and_says_it_slipped(tmp_path, need_sitl):
     need_sitl("ardupilot")
     with start("ardupilot", 10, instance=2, observer=True) as sitl:
         obs = Observer(sitl.observer_url)
@@ -99,8 +99,11 @@ def test_ardupilot_stops_on_guid_timeout_when_the_stream_stalls_and_apf_gcs_resu
         finally:
             obs.close()
     assert speed < 0.15, speed  # it stopped by itself, in GUIDED
-    assert rc == 0, err  # and tracked again once the stream came back
-    assert summary["end_reason"] == "mission complete"
+    # and tracked again once the stream came back, to the mission's end; but it flew past GUID_TIMEOUT on one
+    # setpoint, so the run is no measurement: "schedule slipped", never "mission complete"
+    assert rc == 14 and summary["end_reason"] == "schedule slipped", err
+    assert "schedule slipped: the vehicle flew " in err and "(bound 3 s, the autopilot's setpoint timeout)" in err
+    assert summary["schedule"]["stalls"] == 1 and summary["setpoints"] >= 0.9 * 120 * 20
 
 
 def test_px4s_offboard_failsafe_ends_the_flight_as_a_takeover(tmp_path, need_sitl):
