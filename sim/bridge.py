@@ -28,6 +28,7 @@ from apf_gcs.mavlink.peers import DatagramPeers, count_refusal, enable_signing
 from apf_gcs.mavlink.stations import Stations
 
 from .extnav import ExternalNav
+from .lockstep import Lockstep
 from .params import ParamServer
 from .ship import Ship
 from .telemetry import Home, Telemetry
@@ -78,6 +79,7 @@ class Bridge:
         self._handlers = {name[3:].upper(): getattr(obj, name) for obj in (self, self.param_server, self.extnav)
                           for name in dir(obj) if name.startswith("on_")}
         self.watchdog: Callable[[], bool] | None = None  # checked once a wall second; False stops the loop
+        self.lockstep: Lockstep | None = None  # --lockstep: each step waits for the controller (sim/lockstep.py)
 
     # --- connection ---------------------------------------------------------------
     def open(self) -> None:
@@ -103,6 +105,10 @@ class Bridge:
     # --- the loop -----------------------------------------------------------------
     def run(self, duration_s: float | None = None) -> None:
         """Pace physics and telemetry until ``stopping`` (or sim time reaches duration_s)."""
+        if self.lockstep is not None:
+            self.lockstep.run(duration_s)
+            if self.lockstep.on or self.stopping:
+                return
         dt = self.vehicle.dt_s
         wall_step = dt / self.speedup
         wall0 = time.monotonic()
@@ -278,6 +284,8 @@ class Bridge:
     def on_timesync(self, msg) -> None:
         if msg.tc1 == 0:  # a request: answer with our time, in ns
             self.mav.timesync_send(int(self.vehicle.t_s * 1e9), msg.ts1)
+        elif self.lockstep is not None:  # an answer: the controller's, to our step's hand-over
+            self.lockstep.answered(msg.ts1)
 
     # --- setpoints --------------------------------------------------------------------
     def refuse_setpoint(self, why: str) -> None:

@@ -20,7 +20,7 @@ import sys
 from dataclasses import dataclass
 
 from apf_gcs.core import options
-from apf_gcs.core.argtypes import in_range, mavlink_id, number
+from apf_gcs.core.argtypes import in_range, mavlink_id, number, show_speedup, speedup_or_max
 from apf_gcs.core.options import option
 
 from .autopilots import AUTOPILOTS
@@ -56,7 +56,15 @@ class SimOptions:
                           "udp:, tcpin:, tcp:)")
     sysid: int = option("--sysid", 1, "its MAVLink system id", parse=mavlink_id)
     compid: int = option("--compid", 1, "its MAVLink component id", parse=mavlink_id)
-    speedup: float = option("--speedup", 1.0, "sim time runs this many times faster", parse=in_range(0.01, 1000.0))
+    speedup: float = option("--speedup", 1.0, "sim time runs this many times faster (with --lockstep: at most; "
+                            "max: as fast as the controller answers)", parse=speedup_or_max, show=show_speedup)
+    lockstep: bool = option("--lockstep", False, "each physics step whose telemetry went out waits (at most "
+                            "--lockstep-timeout) for the controller's answer to its TIMESYNC: the controller sets the "
+                            "pace, and the same flight is flown however busy the machine (docs/simulator.md)",
+                            switch=True)
+    lockstep_timeout_s: float = option("--lockstep-timeout", 1.0, "the longest wait for the controller's answer, "
+                                       "in wall seconds; then the step goes on with the last setpoint, counted",
+                                       parse=in_range(0.01, 60.0, "s"), unit="s")
     autopilot: str = option("--autopilot", "ardupilot", "which autopilot to behave as (modes, boot, arming, "
                             "failsafes, thrust)", choices=AUTOPILOTS)
     seed: int = option("--seed", 0, "seed of the wind and noise generators", parse=int)
@@ -145,6 +153,10 @@ def main(argv: list[str] | None = None) -> int:
         bridge = make_bridge(vehicle, opts.mavlink, sysid=opts.sysid, compid=opts.compid, speedup=opts.speedup,
                              home=Home(*opts.home) if opts.home else Home(), signing_key=key,
                              sysid_enforce=opts.sysid_enforce, gcs_sysid=opts.gcs_sysid, stations=stations)
+        if opts.lockstep:
+            from .lockstep import Lockstep
+
+            bridge.lockstep = Lockstep(bridge, opts.lockstep_timeout_s)
         bridge.open()
     except OSError as exc:  # the address in use, or not ours to bind: name it
         print(f"apf-sim: error: cannot open {opts.mavlink}: {exc.strerror or exc}", file=sys.stderr)

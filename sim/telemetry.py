@@ -92,7 +92,11 @@ class Telemetry:
             self.intervals[name] = max(interval_us * 1e-6, self.vehicle.dt_s)
         else:
             return Result.DENIED, f"Interval: {interval_us} us is not valid"
-        self.next_due[name] = self.vehicle.t_s
+        interval = self.intervals[name]
+        # on the grid of its interval: streams of one rate go out in the same physics steps (in lockstep, one
+        # hand-over each; sim/lockstep.py)
+        t = self.vehicle.t_s
+        self.next_due[name] = math.ceil(t / interval - 1e-9) * interval if interval else t
         return Result.ACCEPTED, ""
 
     def data_stream(self, stream_id: int, start: bool, rate_hz: float) -> bool:

@@ -124,3 +124,15 @@ def connection_string(text: str) -> str:
     if not port.isdigit() or not 0 <= int(port) <= 65535:
         raise bad(f"the port {port!r} is not in 0..65535")
     return f"{kind}:{host}:{int(port)}"
+
+
+def speedup_or_max(text: str) -> float:
+    """An argparse type: a speed-up in 0.01..1000, or ``max`` (``math.inf``: as fast as the cores allow, for a
+    simulator in lockstep)."""
+    if text.strip().lower() == "max":
+        return math.inf
+    return in_range(0.01, 1000.0)(text)
+
+
+def show_speedup(value: float) -> str:
+    return "max" if math.isinf(value) else f"{value:g}"

@@ -39,6 +39,7 @@ __all__ = ["LIVE_COLUMNS", "Session"]
 # sp_sent: 1 if the setpoint went out, 0 if a newer one of the same read replaced it
 LIVE_COLUMNS = LOG_COLUMNS + ("vehicle_time_ms", *SETPOINT_COLUMNS, "sp_sent", "rx_to_tx_ms", "tx_mono_s")
 TICK_S = 0.02  # wall seconds between the machine's ticks
+LOCKSTEP_STUCK_WALL_S = 10.0  # in lockstep, a simulator that hands over no step for this long has stopped
 FLUSH_VEHICLE_MS = 1000.0  # the CSV and .tlog are flushed every vehicle second (and every LOG_WALL_S)
 LOG_WALL_S = 0.5
 SUMMARY_WALL_S = 2.0  # the summary so far is rewritten this often (a kill -9 leaves it)
@@ -50,7 +51,8 @@ class Session:
 
     def __init__(self, link: L.Link, cfg: FlightConfig, target, trajectory_duration_s: float | None = None,
                  csv_path: Path | None = None, status_line: bool = True, quiet: bool = False, pose=None,
-                 pose_origin: tuple[float, float, float] = (0.0, 0.0, 0.0), signals: bool = True) -> None:
+                 pose_origin: tuple[float, float, float] = (0.0, 0.0, 0.0), signals: bool = True,
+                 lockstep: bool = False) -> None:
         self.link, self.cfg, self.target = link, cfg, target
         self.signals = signals  # Ctrl-C and SIGTERM end this flight (False: its caller handles them, a formation)
         self.flight = Flight(cfg, target, trajectory_duration_s, pose=pose)
@@ -67,6 +69,14 @@ class Session:
         self._done = asyncio.Event()
         self._flushed_vehicle_ms = -math.inf
         self._dropped = 0  # setpoints dropped since the last one sent (the schedule's)
+        # lockstep with the bundled simulator (apf_sim's sim/lockstep.py): each of its steps ends in a TIMESYNC
+        # request, answered once what the machine made of that step has gone out. The machine's clock is then the
+        # vehicle's (the newest step's time): every timeout runs in vehicle time, and nothing depends on how
+        # busy this machine is (its configuration's speed-up is 1)
+        self.lockstep = lockstep
+        self._handovers: list[int] = []  # ts1 of the steps to answer
+        self._vclock_s = 0.0
+        self._vclock_wall_s = time.monotonic()
 
     @property
     def stats(self):
@@ -77,13 +87,22 @@ class Session:
         return self.flight.outcome.reason if self.flight.outcome is not None else "not started"
 
     # --- driving the machine ---------------------------------------------------------
+    def now(self, wall_s: float) -> float:
+        """The machine's clock: the wall's, or in lockstep the vehicle's."""
+        return self._vclock_s if self.lockstep else wall_s
+
     def on_message(self, r: L.Received) -> None:
         """A listener on the reader: every message of the vehicle's system, decoded."""
         if r.sysid != self.cfg.vehicle_sysid:
             return
+        if self.lockstep and r.msg.get_type() == "TIMESYNC" and r.msg.tc1 == 0:  # a step handed over
+            self._handovers.append(r.msg.ts1)
+            self._vclock_s, self._vclock_wall_s = r.msg.ts1 / 1e9, r.rx_mono_s
+            self.flight.tick(self._vclock_s)  # the step's time passes here, never between two steps
+            return
         ev = decode(r.msg)
         if ev is not None:
-            self.flight.handle(ev, r.sysid, r.compid, r.rx_mono_s)
+            self.flight.handle(ev, r.sysid, r.compid, self.now(r.rx_mono_s))
 
     def on_batch_end(self) -> None:
         """The messages of one wake-up are in: act, with one setpoint, the newest."""
@@ -119,7 +138,10 @@ class Session:
                 self._dropped = 0
             elif isinstance(a, LogRow):
                 tx = time.monotonic()
-                self.rows.append(a.values + [sent, (tx - a.rx_mono_s) * 1000.0, tx])
+                # (in lockstep the vehicle waits for each setpoint: the wall's latency is no part of the flight,
+                # and 0 keeps the CSV the same from run to run)
+                self.rows.append(a.values + ([sent, 0.0, 0.0] if self.lockstep else
+                                             [sent, (tx - a.rx_mono_s) * 1000.0, tx]))
                 vehicle_ms = a.values[len(LOG_COLUMNS)]
                 if vehicle_ms - self._flushed_vehicle_ms >= FLUSH_VEHICLE_MS:  # at any speed-up
                     self._flushed_vehicle_ms = vehicle_ms
@@ -135,21 +157,27 @@ class Session:
             elif isinstance(a, Say):
                 if a.warning or not self.quiet:
                     self._print_line(f"apf-gcs: {a.text}")
+        for ts1 in self._handovers:  # after what the machine made of the step: the simulator takes the next
+            self.link.timesync_answer(ts1)
+        self._handovers.clear()
         if f.phase is Phase.DONE:
             self._done.set()
 
     async def ticker(self) -> None:
         f = self.flight
-        f.start(time.monotonic())
+        f.start(self.now(time.monotonic()))
         self.execute()
         while not self._done.is_set():
             if (reason := self.peer_gone()) is not None:
                 f.abort(SimulatorExited(reason))
+            elif self.lockstep and time.monotonic() - self._vclock_wall_s > LOCKSTEP_STUCK_WALL_S:
+                f.abort(SimulatorExited(f"the simulator handed over no step for {LOCKSTEP_STUCK_WALL_S:g} s"))
             else:
                 # judge timeouts on the newest data: after a stall of this process the
                 # socket holds what the vehicle sent meanwhile (the reader may not have run yet)
                 self.link.drain(limit=DRAIN_BEFORE_TICK)
-                f.tick(time.monotonic())
+                if not self.lockstep:  # (in lockstep the machine's time passes with each step handed over)
+                    f.tick(time.monotonic())
             self.execute()
             try:
                 await asyncio.wait_for(self._done.wait(), TICK_S)

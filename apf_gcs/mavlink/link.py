@@ -333,6 +333,10 @@ class Link:
     def heartbeat(self) -> None:
         self.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE)
 
+    def timesync_answer(self, ts1_ns: int) -> None:
+        """TIMESYNC's answer to a request whose ts1 was ``ts1_ns``: our clock in tc1 (ns), its ts1 echoed."""
+        self.mav.timesync_send(max(1, time.monotonic_ns()), ts1_ns)
+
 
 class Commands:
     """COMMAND_LONG; its COMMAND_ACK comes back through the reader like any message."""

@@ -9,6 +9,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from apf_gcs.core.argtypes import show_speedup
+
 
 # where a formation's bundled simulators are placed about (lat, lon, alt MSL): ArduPilot SITL's CMAC, as
 # apf-sim's own default home (this package does not import the simulator's)
@@ -17,12 +19,14 @@ BUNDLED_HOME = (-35.363261, 149.165230, 584.0)
 
 def start_bundled_sim(port: int, sysid: int, traj, speedup: float, sim_params: list[str], log_dir: Path,
                       key: bytes | None = None, home: tuple[float, float, float] | None = None,
-                      model: str | None = None):
+                      model: str | None = None, lockstep: bool = False):
     """apf-sim sending to our port, its drone where the mission's drone starts, signing with ``key``;
     ``home``: its own (lat, lon, alt MSL), the origin of its local frame (a formation's vehicles each have one);
-    ``model``: what flies (apf-sim's --model; default its AR Drone)."""
+    ``model``: what flies (apf-sim's --model; default its AR Drone); ``lockstep``: each of its steps waits for
+    our answer (``--speedup`` then a cap, ``inf`` none)."""
     start = traj.drone_start_m if traj else (0.0, 0.0, 0.0)
-    cmd = [sys.executable, "-m", "apf_sim", "--mavlink", f"udpout:127.0.0.1:{port}", "--speedup", f"{speedup:g}",
+    cmd = [sys.executable, "-m", "apf_sim", "--mavlink", f"udpout:127.0.0.1:{port}", "--speedup", show_speedup(speedup),
+           *(["--lockstep"] if lockstep else []),
            "--sysid", str(sysid), "--start-at", ",".join(f"{x:g}" for x in start),
            "--start-yaw", "90",  # facing east: ENU yaw 0, as the offline loop starts
            "--exit-with-parent"]

@@ -20,7 +20,7 @@ from pathlib import Path
 from apf_gcs.core.airframe import MultirotorParams, for_law
 from apf_gcs.core.envelope import BatteryRule, WatchdogParams
 from apf_gcs.core.landing import LandingParams
-from apf_gcs.core.argtypes import connection_string, in_range, mavlink_id, number
+from apf_gcs.core.argtypes import connection_string, in_range, mavlink_id, number, show_speedup, speedup_or_max
 from apf_gcs.core.errors import ConfigError
 from apf_gcs.core.fence import Fence
 from apf_gcs.core.law import LawParams, VehicleScales
@@ -280,8 +280,9 @@ class FlyOptions:
                                                                  "--target-timeout")
     target_message: str = option("--target-message", "auto", "what a MAVLink target is followed from",
                                  choices=("auto", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "FOLLOW_TARGET"))
-    speedup: float = option("--speedup", 1.0, "bundled sim: run this many times faster; with --connect: the "
-                            "vehicle's own speed-up (SITL), for timeouts", parse=in_range(0.01, 1000.0))
+    speedup: float = option("--speedup", 1.0, "bundled sim: at most this many times faster, in lockstep (max: as "
+                            "fast as the cores allow); with --connect: the vehicle's own speed-up (SITL), for "
+                            "timeouts", parse=speedup_or_max, show=show_speedup)
     autopilot: str = option("--autopilot", "auto", "the vehicle's autopilot (auto: from its HEARTBEAT; another "
                             "autopilot is an error)", choices=("auto", "ardupilot", "px4"))
     output: str | None = _output("attitude on a vehicle of --connect, velocity on the bundled AR Drone (and with "

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import gc
 import json
+import math
 import secrets
 import sys
 import time
@@ -197,6 +198,12 @@ async def run_flight(opts: FlyOptions) -> tuple[int, dict]:
     pose = pose_source(opts, spec)  # (a bad one is an error before anything is opened or said)
     cfg = flight_config(opts, takeoff, traj.obstacles if traj is not None else (),
                         traj.avoidance if traj is not None else None)
+    lockstep = opts.connect is None  # the bundled simulator waits for us: the machine runs on its clock
+    if lockstep:
+        cfg = replace(cfg, speedup=1.0)
+    elif math.isinf(opts.speedup):
+        raise ConfigError("--speedup max is for the bundled simulator, in lockstep: with --connect give the "
+                          "vehicle's own speed-up")
     url = opts.connect or "udpin:127.0.0.1:0"
     wanted = {cfg.vehicle_sysid} | ({spec.sysid} if isinstance(spec, MavlinkSpec) else set())
     key = link_key(opts)
@@ -219,7 +226,7 @@ async def run_flight(opts: FlyOptions) -> tuple[int, dict]:
     target = target_source(spec, traj, link, opts, cfg)
     session = Session(link, cfg, target, traj.duration_s if traj is not None else None,
                       csv_path=log_dir / f"{name}.csv", quiet=opts.quiet, pose=pose,
-                      pose_origin=opts.pose.pose_origin)
+                      pose_origin=opts.pose.pose_origin, lockstep=lockstep)
     session.figure_format = opts.figure_format
     session.progress = lambda: write_json(summary_path, {**base, **progress_summary(session, name), "exit_code": None})
     sim = None
@@ -229,7 +236,8 @@ async def run_flight(opts: FlyOptions) -> tuple[int, dict]:
             port = link.local_port
             if port is None:
                 raise ConfigError(f"cannot tell which port {url} bound for the bundled simulator")
-            sim = start_bundled_sim(port, cfg.vehicle_sysid, traj, opts.speedup, list(opts.sim_param), log_dir, key)
+            sim = start_bundled_sim(port, cfg.vehicle_sysid, traj, opts.speedup, list(opts.sim_param), log_dir, key,
+                                    lockstep=True)
             session.peer_gone = lambda: sim_exit_reason(sim, log_dir / "apf-sim.log")
         gc.freeze()  # the imported modules are permanent: spare the control loop full GC passes (~26 ms)
         try:

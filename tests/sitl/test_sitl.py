@@ -77,7 +77,7 @@ def test_the_papers_configuration_is_one_flag_away_and_flies_like_the_offline_lo
     assert summary["rms_error_m"] <= 1.6 * offline, (summary["rms_error_m"], offline)
 
 
-def test_ardupilot_stops_on_guid_timeout_when_the_stream_stalls_and_apf_gcs_resumes_and_says_it_slipped(tmp_path, need_sitl):
+def test_ardupilot_stops_on_guid_timeout_when_the_stream_stalls_and_apf_gcs_resumes_slipped(tmp_path, need_sitl):
     need_sitl("ardupilot")
     with start("ardupilot", 10, instance=2, observer=True) as sitl:
         obs = Observer(sitl.observer_url)
