@@ -34,7 +34,7 @@ from apf_gcs.core.shapes import translated
 from apf_gcs.core.preview import TrackingLaw
 from apf_gcs.mavlink.autopilots import Profile
 
-from .actions import Action, LogRow, SendAttitude, SendVelocity
+from .actions import Action, LogRow, Say, SendAttitude, SendVelocity
 from .config import FlightConfig
 from .vehicle import VehicleState
 
@@ -239,6 +239,7 @@ class SetpointStream:
 
     def start_tracking(self, profile: Profile, fence: Fence | None, t_ms: int) -> None:
         limits, self.limits_source = speed_limits(self.cfg, profile, self.v.params)
+        self.emit(Say(f"limits: {limits.describe()} ({self.limits_source})"))
         self.limiter = CommandLimiter(limits)
         self.limiter.reset(t_ms / 1000.0, self.v.velocity_enu_m_s)  # the ramp starts from how it flies now
         self.output = output_for(self.cfg, profile, self.v.params, self.limiter)

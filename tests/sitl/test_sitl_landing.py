@@ -54,7 +54,8 @@ def fly_px4_pad(tmp_path, source: str, udp_port: int):
                                    "--speedup", str(PX4_SPEEDUP), "--rate", "30", "--duration", "2000"])
     try:
         return flown("px4", PX4_SPEEDUP, 2, lambda sitl: finish(gcs(
-            "--connect", sitl.connect, "--sysid", str(sitl.sysid), *target, "--end", "land-on-target",
+            "--connect", sitl.connect, *sitl.failsafe_flags, "--sysid", str(sitl.sysid), *target, "--end",
+            "land-on-target",
             "--speedup", str(PX4_SPEEDUP), log_dir=tmp_path), timeout_s=300))
     finally:
         if sender is not None:
