@@ -153,6 +153,8 @@ def main(argv: list[str] | None = None) -> int:
         bridge = make_bridge(vehicle, opts.mavlink, sysid=opts.sysid, compid=opts.compid, speedup=opts.speedup,
                              home=Home(*opts.home) if opts.home else Home(), signing_key=key,
                              sysid_enforce=opts.sysid_enforce, gcs_sysid=opts.gcs_sysid, stations=stations)
+        if math.isinf(opts.speedup) and not opts.lockstep:
+            raise ValueError("--speedup max needs --lockstep (the controller then sets the pace)")
         if opts.lockstep:
             from .lockstep import Lockstep
 

@@ -189,6 +189,9 @@ class Vehicle:
         slot_z = hub.slots_m[index][2] if len(hub.slots_m[index]) > 2 else 0.0
         takeoff = opts.takeoff_alt_m or max(0.3, traj.start_m[2] + opts.alt_offset_m + slot_z)
         # the hub ends the track (the mission's time is the formation's), so no duration of its own
+        if math.isinf(opts.speedup):
+            raise ConfigError("--speedup max is for one flight's bundled simulator, in lockstep; a formation's "
+                              "simulators pace themselves: give a number")
         cfg = replace(flight_config(opts, takeoff, traj.obstacles, traj.avoidance), duration_s=math.inf)
         if opts.connect is None:  # the bundled rigid body stops as a multirotor does, not as the AR Drone
             cfg = replace(cfg, avoid=avoid_params_for("multirotor", traj.avoidance))

@@ -198,12 +198,14 @@ async def run_flight(opts: FlyOptions) -> tuple[int, dict]:
     pose = pose_source(opts, spec)  # (a bad one is an error before anything is opened or said)
     cfg = flight_config(opts, takeoff, traj.obstacles if traj is not None else (),
                         traj.avoidance if traj is not None else None)
-    lockstep = opts.connect is None  # the bundled simulator waits for us: the machine runs on its clock
+    # the bundled simulator waits for us, and the machine runs on its clock; not about a feed (lps:, mocap:,
+    # mavlink:, or --vehicle-pose), whose sender keeps the wall's
+    lockstep = opts.connect is None and isinstance(spec, MissionSpec) and pose is None
     if lockstep:
         cfg = replace(cfg, speedup=1.0)
     elif math.isinf(opts.speedup):
-        raise ConfigError("--speedup max is for the bundled simulator, in lockstep: with --connect give the "
-                          "vehicle's own speed-up")
+        raise ConfigError("--speedup max is for the bundled simulator in lockstep (about a mission's target): "
+                          "give a number")
     url = opts.connect or "udpin:127.0.0.1:0"
     wanted = {cfg.vehicle_sysid} | ({spec.sysid} if isinstance(spec, MavlinkSpec) else set())
     key = link_key(opts)
@@ -237,7 +239,7 @@ async def run_flight(opts: FlyOptions) -> tuple[int, dict]:
             if port is None:
                 raise ConfigError(f"cannot tell which port {url} bound for the bundled simulator")
             sim = start_bundled_sim(port, cfg.vehicle_sysid, traj, opts.speedup, list(opts.sim_param), log_dir, key,
-                                    lockstep=True)
+                                    lockstep=lockstep)
             session.peer_gone = lambda: sim_exit_reason(sim, log_dir / "apf-sim.log")
         gc.freeze()  # the imported modules are permanent: spare the control loop full GC passes (~26 ms)
         try:
