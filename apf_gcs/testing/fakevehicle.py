@@ -41,6 +41,21 @@ class StillTarget:
         return None if self.lost else TargetSample(self.p, (0.0, 0.0, 0.0))
 
 
+class MovingTarget:
+    """A target flying east at ``speed`` m/s from (1, 0.4, 1.2), from its first sample on: a step of V_T."""
+
+    name = "moving"
+
+    def __init__(self, speed: float) -> None:
+        self.speed, self.t0 = speed, None
+        self.stats: dict[str, int] = {}
+
+    def sample(self, vehicle_time_s, now_mono_s):
+        self.t0 = vehicle_time_s if self.t0 is None else self.t0
+        dt = vehicle_time_s - self.t0
+        return TargetSample((1.0 + self.speed * dt, 0.4, 1.2), (self.speed, 0.0, 0.0))
+
+
 class FakeVehicle:
     def __init__(self, autopilot: str = "ardupilot", *, boot_s: float = 2.0, prearm_s: float = 5.0,
                  ekf_s: float = 8.0, sysid: int = 1, compid: int = 1) -> None:

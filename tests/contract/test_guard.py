@@ -14,7 +14,7 @@ from apf_gcs.core.errors import BatteryLow, FenceBreached, PilotTookOver, Tracki
 from apf_gcs.core.fence import Fence
 from apf_gcs.flight.machine import Flight, Say, SendCommand
 from apf_gcs.mavlink.dialect import mavlink
-from apf_gcs.testing.fakevehicle import FakeVehicle, StillTarget, config, fly
+from apf_gcs.testing.fakevehicle import FakeVehicle, MovingTarget, StillTarget, config, fly
 
 
 def modes_asked(vehicle) -> list[str]:
@@ -23,22 +23,6 @@ def modes_asked(vehicle) -> list[str]:
 
 def said(vehicle) -> list[str]:
     return [a.text for _, a in vehicle.sent if isinstance(a, Say)]
-
-
-class MovingTarget:
-    """A target flying east at ``speed`` m/s from (1, 0.4, 1.2), from the first sample on."""
-
-    name = "moving"
-
-    def __init__(self, speed: float) -> None:
-        self.speed, self.t0, self.stats = speed, None, {}
-
-    def sample(self, vehicle_time_s, now_mono_s):
-        from apf_gcs.flight.targets import TargetSample
-
-        self.t0 = vehicle_time_s if self.t0 is None else self.t0
-        dt = vehicle_time_s - self.t0
-        return TargetSample((1.0 + self.speed * dt, 0.4, 1.2), (self.speed, 0.0, 0.0))
 
 
 WINDY = dict(fence=Fence(radius_m=20.0), duration_s=200.0)

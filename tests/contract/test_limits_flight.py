@@ -11,21 +11,8 @@ from apf_gcs.core.limits import SpeedLimits
 from apf_gcs.flight.machine import Flight, Phase, Say, SendAttitude, SendVelocity
 from apf_gcs.flight.stream import ARDRONE_LIMITS, FALLBACK_LIMITS, speed_limits
 from apf_gcs.mavlink.autopilots import ARDUPILOT, PX4
-from apf_gcs.testing.fakevehicle import FakeVehicle, StillTarget, config, fly
+from apf_gcs.testing.fakevehicle import FakeVehicle, MovingTarget, StillTarget, config, fly
 from apf_gcs.flight.targets import TargetSample
-
-
-class EastwardTarget:
-    """A target that flies east at ``speed`` m/s from (1, 0.4, 1.2) from its first sample on: a step of V_T."""
-
-    name = "eastward"
-
-    def __init__(self, speed: float) -> None:
-        self.speed, self.t0, self.stats = speed, None, {}
-
-    def sample(self, vehicle_time_s, now_mono_s):
-        self.t0 = vehicle_time_s if self.t0 is None else self.t0
-        return TargetSample((1.0 + self.speed * (vehicle_time_s - self.t0), 0.4, 1.2), (self.speed, 0.0, 0.0))
 
 
 def velocity_setpoints(v: FakeVehicle) -> list[tuple[float, tuple[float, float, float]]]:
@@ -35,7 +22,7 @@ def velocity_setpoints(v: FakeVehicle) -> list[tuple[float, tuple[float, float, 
 def test_that_no_velocity_setpoint_is_faster_than_max_speed_and_the_summary_says_it_bit():
     v = FakeVehicle("ardupilot")
     f = fly(Flight(config(max_speed_m_s=1.5, law_name="preview", law=config().law.__class__(vcr_limit_m_s=5.0)),
-                   EastwardTarget(3.0)), v, speedup=10)
+                   MovingTarget(3.0)), v, speedup=10)
     speeds = [math.hypot(n, e) for _, (n, e, _) in velocity_setpoints(v)]
     assert max(speeds) <= 1.5 + 1e-9 and max(speeds) > 1.49  # it bit, and held the limit
     s = f.stream.limiter.summary()
@@ -47,7 +34,7 @@ def test_that_a_target_that_starts_at_3_m_s_is_fed_forward_on_a_ramp_not_a_step(
     def first_second(max_accel):
         v = FakeVehicle("ardupilot")
         law = config().law.__class__(vcr_limit_m_s=10.0)
-        f = fly(Flight(config(max_accel_m_s2=max_accel, law=law, duration_s=5.0), EastwardTarget(3.0)), v, speedup=10)
+        f = fly(Flight(config(max_accel_m_s2=max_accel, law=law, duration_s=5.0), MovingTarget(3.0)), v, speedup=10)
         t0 = f.track_t0_ms / 1000.0
         return [e for t, (n, e, d) in velocity_setpoints(v) if t0 <= t < t0 + 1.0], f.stream.limiter
 
@@ -115,7 +102,7 @@ def test_that_the_first_attitude_sent_after_a_stall_brakes_against_the_measured_
     v = FakeVehicle("ardupilot")
     v.params["GUID_TIMEOUT"] = 3.0
     v.stall_ended_t = math.inf
-    f = fly(Flight(config(output="attitude", law_name="preview", duration_s=40.0), EastwardTarget(1.0)), v,
+    f = fly(Flight(config(output="attitude", law_name="preview", duration_s=40.0), MovingTarget(1.0)), v,
             speedup=10, stall=stall_after(0.2))
     first = next(a for t, a in v.sent if isinstance(a, SendAttitude) and t >= v.stall_ended_t - 1e-9)
     a_e, a_n = world_accel(first.q_wxyz)
@@ -198,7 +185,7 @@ def test_that_a_jump_of_the_estimate_brakes_re_references_and_tracks_on():
         return (pos[0], pos[1] + 20.0, pos[2]) if jump_at else pos
 
     v.estimate_of = offset
-    f = fly(Flight(config(duration_s=40.0), EastwardTarget(0.3)), v, speedup=10)
+    f = fly(Flight(config(duration_s=40.0), MovingTarget(0.3)), v, speedup=10)
     assert jump_at and f.outcome.exit_code == 0, f.outcome
     assert f.stats["estimate_jumps"] == 1 and f.stats["estimate_jump_brakes"] == 1
     assert f.v.frame_offset_enu_m == pytest.approx((0.0, 20.0, 0.0), abs=1e-6)
@@ -228,7 +215,7 @@ def test_that_an_estimate_that_freezes_while_the_pose_moves_brakes_then_lands_qu
         return frozen[0] if frozen else pos
 
     v.estimate_of = freeze
-    f = fly(Flight(config(duration_s=60.0, end_action="land"), EastwardTarget(0.5), pose=TruePose(v)), v, speedup=10)
+    f = fly(Flight(config(duration_s=60.0, end_action="land"), MovingTarget(0.5), pose=TruePose(v)), v, speedup=10)
     assert isinstance(f.outcome.error, PoseDisagrees) and f.outcome.exit_code == 16, f.outcome
     assert f.stats["pose_disagreement_brakes"] > 0
     assert "pose and estimate disagree: the pose at (" in str(f.outcome.error) and "apart for over 2.5 s" in str(
