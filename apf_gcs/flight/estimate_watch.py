@@ -57,8 +57,8 @@ class EstimateWatch:
         t_ms = v.time_boot_ms
         if t_ms is None or v.position_enu_m is None:
             return
-        if len(v.jumps) > self._jumps_seen:
-            self._jumps_seen = len(v.jumps)
+        if v.stats["estimate_jumps"] > self._jumps_seen:
+            self._jumps_seen = v.stats["estimate_jumps"]
             _, jump, taken_out = v.jumps[-1]
             if active:
                 size = math.sqrt(sum(c * c for c in jump))
@@ -103,7 +103,7 @@ class EstimateWatch:
     def summary(self) -> dict:
         v = self.f.v
         out: dict = {"jumps": [{"time_boot_ms": t, "offset_enu_m": [round(c, 3) for c in j], "re_referenced": r}
-                               for t, j, r in v.jumps[:20]],
+                               for t, j, r in list(v.jumps)[-20:]],
                      "frame_offset_enu_m": [round(c, 3) for c in v.frame_offset_enu_m]}
         if self.agreement is not None:
             out["pose_agreement"] = self.agreement.summary()

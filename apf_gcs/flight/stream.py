@@ -145,7 +145,7 @@ def output_for(cfg: FlightConfig, profile: Profile, params: dict, limit: Command
 # the bundled AR Drone's own limits (ardrone-model.md): its largest horizontal speed (a full pitch and roll,
 # hypot(3.78, 2.88)) and climb rate; no ramp: its speed follows a command through its drag (a first-order lag
 # of 1.5-2.2 s), so a step of V_T is never more than D dV of acceleration, and ramping it only adds lag (the
-# rectangle flew 0.227 m RMS with a 4.2 m/s^2 ramp, 0.196 without)
+# rectangle flew 0.249 m RMS with its feed-forward ramped at 2.5 m/s^2, 0.196 without)
 ARDRONE_LIMITS = SpeedLimits(4.75, 0.885, 0.885, math.inf)
 # a vehicle of --connect that did not answer the parameter reads: a cautious multirotor's
 FALLBACK_LIMITS = SpeedLimits(5.0, 2.5, 1.5, 2.5)

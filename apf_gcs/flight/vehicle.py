@@ -86,7 +86,8 @@ class VehicleState:
     last_ack: tm.CommandAck | None = None
     rereference: bool = False  # take the estimate's jumps out of its positions (the flight sets it when airborne)
     frame_offset_enu_m: Vec3 = (0.0, 0.0, 0.0)  # the jumps taken out so far (what the estimate reads less this)
-    jumps: list = field(default_factory=list)  # (time_boot_ms, offset ENU m, taken out?) of each jump
+    # (time_boot_ms, offset ENU m, taken out?) of the newest jumps (stats' estimate_jumps counts them all)
+    jumps: deque = field(default_factory=lambda: deque(maxlen=50))
 
     def __post_init__(self) -> None:
         self._blend = VelocityBlend(self.velocity_blend_s)
