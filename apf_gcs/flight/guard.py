@@ -118,8 +118,6 @@ class Guard:
     def on_position(self, now: float) -> None:
         v = self.f.v
         self.estimate.on_position(self.active, now)
-        if self.f.ending is not None:
-            return
         if self.f.home_xy_m is not None and v.position_enu_m is not None:
             self.farthest_m = max(self.farthest_m, math.dist(v.position_enu_m[:2], self.f.home_xy_m))
         if not self.active or self.vehicle_fence is None or v.position_enu_m is None:
