@@ -3,6 +3,7 @@ flight, quiet or beside a busy loop; and a standalone apf-sim in lockstep waits 
 
 from __future__ import annotations
 
+import contextlib
 import json
 import subprocess
 import sys
@@ -37,3 +38,23 @@ def test_the_same_command_flies_the_same_flight_quiet_and_beside_a_busy_loop(tmp
     sim_stats = (tmp_path / "quiet" / "apf-sim.log").read_text().splitlines()[-1]
     stats = json.loads(sim_stats.split("stats ", 1)[1])
     assert stats["lockstep_exchanges"] > 1000 and stats.get("lockstep_unanswered", 0) == 0
+
+
+def test_a_simulator_that_stops_handing_over_steps_ends_the_flight_as_a_lost_link(tmp_path):
+    import os
+    import signal
+
+    from apf_gcs.testing.procs import wait_for_rows
+
+    flight = gcs("--mission", str(MISSION_DIR / "circle.yaml"), "--speedup", "10", log_dir=tmp_path)
+    wait_for_rows(tmp_path / "circle.csv", 50, flight)
+    with open(f"/proc/{flight.pid}/task/{flight.pid}/children") as f:
+        (child,) = [int(p) for p in f.read().split()]
+    os.kill(child, signal.SIGSTOP)  # alive, and silent: no step is handed over
+    try:
+        rc, summary, err = finish(flight, timeout_s=60)
+    finally:
+        with contextlib.suppress(ProcessLookupError):  # (apf-gcs stops its simulator as it ends)
+            os.kill(child, signal.SIGCONT)
+    assert rc == 3 and summary["end_reason"] == "link lost", err
+    assert "the simulator handed over no step for 10 s" in err  # (wall time: the vehicle's clock stopped with it)
