@@ -18,6 +18,7 @@ from ..actions import Say, SendParamRead, SendParamSet
 from .base import Phase, Step
 
 READ_S = 10.0  # vehicle seconds to read (and to set) the timeout before giving up
+READ_WALL_S = 3.0  # and never less than this of wall time (a lossy link, a loaded machine at a high speed-up)
 
 
 class Failsafes(Step):
@@ -32,7 +33,7 @@ class Failsafes(Step):
         f = self.f
         self.name = f.ap.setpoint_timeout_param
         self.detail = f"{self.name} (attitude output's failsafe)"
-        self.deadline_s = now + f.wall(READ_S)
+        self.deadline_s = now + max(f.wall(READ_S), READ_WALL_S)
         self.next_send_s = now
         self.asked_to_set = False
 
@@ -50,8 +51,8 @@ class Failsafes(Step):
                                   "--set-failsafe-params (or fly --output velocity)")
         if now >= self.deadline_s:
             what = "set" if self.asked_to_set else "read"
-            raise VehicleNotReady(f"could not {what} {name} in {READ_S:g} s: attitude output is flown only on a "
-                                  f"known setpoint timeout (--output velocity needs none)")
+            raise VehicleNotReady(f"could not {what} {name}: attitude output is flown only on a known setpoint "
+                                  "timeout (--output velocity needs none)")
         if now >= self.next_send_s:
             self.next_send_s = now + f.wall(1.0)
             if value is None:
