@@ -130,3 +130,26 @@ def test_that_the_pose_options_read_back_as_given():
                 "--pose-origin=-35.5,149.25,580", "--pose-timeout", "1.5", "--target", "lps:0.0.0.0:5006")
     assert str(o.pose.pose_source) == "mocap:optitrack:192.168.1.10:drone" and o.pose.pose_frame == "yup"
     assert o.pose.pose_origin == (-35.5, 149.25, 580.0) and o.pose.pose_timeout_s == 1.5
+
+
+@pytest.mark.parametrize(("argv", "names"), [
+    (("--max-speed", "nan"), "--max-speed"), (("--max-speed", "0"), "--max-speed"),
+    (("--max-vertical-speed", "-1"), "--max-vertical-speed"), (("--max-accel", "inf"), "--max-accel"),
+    (("--max-late", "1.5"), "--max-late"), (("--max-gap", "0"), "--max-gap"),
+    (("--failsafe-timeout", "nan"), "--failsafe-timeout"), (("--speedup", "maximum"), "--speedup"),
+    (("--speedup", "inf"), "--speedup"), (("--pose-agree-m", "0"), "--pose-agree-m"),
+    (("--pose-agree-s", "inf"), "--pose-agree-s"), (("--pose-recover-s", "-2"), "--pose-recover-s")])
+def test_that_a_bad_limit_schedule_or_agreement_option_is_one_line_naming_it(argv, names, capsys):
+    with pytest.raises(SystemExit) as exc:
+        resolve(FlyOptions, *argv)
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and names in err and err.count("\n") == 1, err
+
+
+def test_that_the_limit_options_read_back_as_given_and_max_is_a_speed_up():
+    import math
+
+    o = resolve(FlyOptions, "--max-speed", "2.5", "--max-accel", "1", "--max-late", "0.1", "--set-failsafe-params",
+                "--speedup", "max")
+    assert (o.limits.max_speed_m_s, o.limits.max_accel_m_s2, o.limits.max_late) == (2.5, 1.0, 0.1)
+    assert o.limits.set_failsafe_params and math.isinf(o.speedup)
