@@ -12,7 +12,8 @@ Two rules, both pure (times in vehicle seconds, positions ENU metres):
 * :class:`PoseAgreement`: with ``--vehicle-pose`` apf-gcs holds both the pose it forwarded and the estimate
   that came back. The estimate lags the pose by the estimator's delay, so each estimate is compared with the
   pose interpolated at the estimate's own vehicle time (the poses are kept by the vehicle time at which they
-  were forwarded). Horizontally only: ArduPilot's documented set-up takes the height from its barometer.
+  were forwarded). Horizontally, but in the take-off's climb in three dimensions (ArduPilot's documented
+  set-up takes the height from its barometer, which may drift from the pose's over a flight).
   Apart by more than ``agree_m`` for ``agree_s`` is a disagreement (the flight brakes); for ``recover_s`` more,
   a lasting one (the flight lands: the autopilot is flying on something that is not where the vehicle is).
   The distances are kept for the summary (median, p95, max).
@@ -105,13 +106,15 @@ class PoseAgreement:
         a, b = self._poses[i - 1], self._poses[i]
         return (a[0] + k * (b[0] - a[0]), a[1] + k * (b[1] - a[1]), a[2] + k * (b[2] - a[2]))
 
-    def compare(self, t_s: float, estimate: Vec3) -> str | None:
+    def compare(self, t_s: float, estimate: Vec3, vertical: bool = False) -> str | None:
         """The estimate of vehicle time ``t_s``: None while they agree (or there is no pose to compare with),
-        "brake" apart for ``agree_s``, "land" for ``recover_s`` more."""
+        "brake" apart for ``agree_s``, "land" for ``recover_s`` more. ``vertical``: in three dimensions (a
+        take-off's climb, where a late pose lags the estimate by the climb rate times its delay)."""
         pose = self.pose_at(t_s)
         if pose is None:
             return None
-        apart = math.hypot(estimate[0] - pose[0], estimate[1] - pose[1])
+        dz = estimate[2] - pose[2] if vertical else 0.0
+        apart = math.sqrt((estimate[0] - pose[0]) ** 2 + (estimate[1] - pose[1]) ** 2 + dz * dz)
         self.apart_m.append(apart)
         self.last = (apart, pose, estimate)
         if apart <= self.agree_m:

@@ -8,7 +8,9 @@
   ``--fence-action``: an estimate that keeps jumping is not one to fly on;
 * **a pose the estimate does not follow** (``--vehicle-pose``): apart by more than ``pose_agree_m`` for
   ``pose_agree_s``, the flight brakes while they stay apart; apart for ``pose_recover_s`` more, it lands
-  (exit 16), quoting both positions. The same comparison is what arming waits for (``phases/ready.py``).
+  (exit 16), quoting both positions. In the take-off, which the autopilot flies by itself, there is no brake:
+  apart for ``pose_agree_s`` lands (a feed late by more than the estimator allows shows there first). The
+  same comparison is what arming waits for (``phases/ready.py``).
 """
 
 from __future__ import annotations
@@ -71,16 +73,18 @@ class EstimateWatch:
         pose = f.pose.sample(f.vehicle_time_s(now), now)
         if pose is not None:
             self.agreement.sent(f.vehicle_time_s(now), pose.position_enu_m)
-        verdict = self.agreement.compare(t_ms / 1000.0, v.position_enu_m)
-        if not active or verdict is None:
+        climbing = f.airborne and not active and f.ending is None and not f.current.ending  # the take-off's
+        verdict = self.agreement.compare(t_ms / 1000.0, v.position_enu_m, vertical=climbing)
+        if verdict is None or not (active or climbing):
             return
         apart, pose, est = self.agreement.last  # type: ignore[misc]
-        if verdict == "brake":
+        if verdict == "brake" and not climbing:  # (a take-off flies itself: there is no brake but a landing)
             f.stats["pose_disagreement_brakes"] += 1
             self._brake_until_ms = t_ms + 1000.0 / f.cfg.rate_hz  # until they agree again
             return
+        held_s = f.cfg.pose_agree_s if climbing and verdict == "brake" else f.cfg.pose_agree_s + f.cfg.pose_recover_s
         text = (f"pose and estimate disagree: the pose at {_show(pose)}, the estimate at {_show(est)} (ENU m), "
-                f"{apart:.2f} m apart for over {f.cfg.pose_agree_s + f.cfg.pose_recover_s:g} s: landing")
+                f"{apart:.2f} m apart for over {held_s:g} s{' in the take-off' if climbing else ''}: landing")
         f.stats["pose_disagreed"] += 1
         f.finish(text, PoseDisagrees(text), now)
 

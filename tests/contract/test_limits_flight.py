@@ -234,3 +234,21 @@ class TruePose:
     def sample(self, vehicle_time_s, now_mono_s):
         self.last_rx_mono_s = now_mono_s
         return TargetSample(tuple(self.vehicle.pos), tuple(self.vehicle.vel))
+
+
+def test_that_a_pose_the_estimate_leaves_in_the_take_off_lands_it_there():
+    from apf_gcs.core.errors import PoseDisagrees
+
+    v = FakeVehicle("ardupilot")
+
+    class LatePose(TruePose):  # the pose lags: once climbing, 1 m east of where the estimate (the truth) is
+        def sample(self, vehicle_time_s, now_mono_s):
+            s = super().sample(vehicle_time_s, now_mono_s)
+            east = 1.0 if 0.3 < self.vehicle.pos[2] else 0.0
+            return TargetSample((s.position_enu_m[0] + east, *s.position_enu_m[1:]), s.velocity_enu_m_s)
+
+    f = fly(Flight(config(takeoff_alt_m=3.0, end_action="land"), StillTarget((1.0, 0.4, 3.0)), pose=LatePose(v)), v,
+            speedup=10)
+    assert isinstance(f.outcome.error, PoseDisagrees) and f.outcome.exit_code == 16, f.outcome
+    assert "apart for over 0.5 s in the take-off: landing" in str(f.outcome.error)
+    assert f.track_t0_ms is None and not v.armed  # never tracked; landed
