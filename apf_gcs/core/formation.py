@@ -23,7 +23,8 @@ tracks its slot's point with the ordinary law (the slot's point is the target of
   measured velocity): the repulsion and the safety filter of ``obstacles.py`` keep them apart.
   The filter bounds the speed relative to the other vehicle, and each takes half of the closing
   speed the pair may have: two vehicles flying side by side are not slowed, two closing are
-  each turned away by half.
+  each turned away by half. A vehicle that does not run the filter (taking off, landing, lost)
+  leaves the whole bound to the one that does (``share`` 1).
 
 Pure, except for the assignment and the heading, which :class:`Formation` keeps for a run.
 """
@@ -132,9 +133,16 @@ def assign(vehicles_enu_m: list[Vec3], slots_enu_m: list[Vec3]) -> list[int]:
     return out
 
 
-def neighbours(i: int, states: Sequence[tuple[Vec3, Vec3] | None], params: FormationParams) -> tuple[Sphere, ...]:
-    """Vehicle i's obstacles for the separation: every other vehicle whose (position, velocity) is known."""
-    return tuple(Sphere(s[0], 1e-3, params.min_separation_m, name=f"vehicle {j + 1}", share=0.5,
+def neighbours(i: int, states: Sequence[tuple[Vec3, Vec3] | None], params: FormationParams,
+               cooperating: Sequence[bool] | None = None, pads_m: Sequence[float] | None = None) -> tuple[Sphere, ...]:
+    """Vehicle i's obstacles for the separation: every other vehicle whose (position, velocity) is known.
+
+    ``cooperating[j]``: vehicle j runs the same filter now (it tracks), so each of the pair keeps half of
+    the closing speed the pair may have (``share`` 0.5); one that does not (it takes off, lands, or is
+    lost: its autopilot flies it, or nobody does) leaves it all to vehicle i (share 1). Default: all do.
+    ``pads_m[j]``: the pair's margin grows by this (m: the two estimates' uncertainty), default 0."""
+    return tuple(Sphere(s[0], 1e-3, params.min_separation_m + (pads_m[j] if pads_m is not None else 0.0),
+                        name=f"vehicle {j + 1}", share=0.5 if cooperating is None or cooperating[j] else 1.0,
                         reach_m=params.reach_m, velocity_enu_m_s=s[1])
                  for j, s in enumerate(states) if j != i and s is not None)
 

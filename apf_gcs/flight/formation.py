@@ -14,6 +14,9 @@ on its own link, all in one event loop (``tools/formation_live.py``). The hub is
 * **Slots and separation** are ``core.formation``'s: the assignment, the heading frame, and every other
   vehicle an obstacle to each (a moving sphere, its margin the minimum separation), handed to each
   flight with its target sample (``TargetSample.others``), so its field and safety filter keep clear.
+  Each other vehicle is where its newest position says, carried on by its velocity for the time since
+  it arrived; the pair's margin grows by their estimates' reported accuracy; and a vehicle whose track
+  is not running (it takes off, or has ended) leaves the whole closing bound to the one that is.
 * **A vehicle lost** (its flight ended before the formation's: a lost link, a takeover, its fence, its
   watchdog) stops the target where it is: the others hold their slots, the lost one stays an obstacle
   where it was last seen, and after ``hold_s`` of vehicle time the others end with their end action
@@ -46,6 +49,8 @@ ZERO: Vec3 = (0.0, 0.0, 0.0)
 AIM_PERIOD_S = 0.02  # the slots are made again after this much mission time (s; vehicle s while it waits)
 TURN_SPAN_S = 0.1  # the known course's rate is taken over +-this (s)
 COURSE_GRID_S = 0.01  # the known course's grid (s)
+MAX_CARRY_S = 0.5  # another vehicle's newest position is carried on by its velocity for at most this (vehicle s)
+MAX_PAD_M = 1.0  # the separation's margin grows by the two estimates' accuracy, at most this much (m)
 
 
 @dataclass
@@ -103,6 +108,8 @@ class FormationHub:
         # the first setpoint's period (a stall that long lost PX4's offboard signal: it failed safe)
         assign([(0.0, 0.0, 0.0)], [(0.0, 0.0, 0.0)])
         self.members = [Member(i) for i in range(len(self.slots_m))]
+        # who runs the separation filter now (its track runs): the others leave it all to those that do
+        self.cooperating = [False] * len(self.members)
         self.t0_mono: float | None = None  # the mission's time 0, wall
         self.frozen_s: float | None = None  # the mission time the target stopped at (a vehicle lost)
         self.lost_at_mono: float | None = None
@@ -242,10 +249,30 @@ class FormationHub:
             return self._hold_here(m)
         p, v = aims[i]
         ahead = self.mission_time_s(now) - self._aims[0] if self._aims is not None else 0.0  # since they were made
-        states = [self._world(x) for x in self.members]
+        states = [self._seen_now(x, now) for x in self.members]
         local = [None if s is None else ((s[0][0] - o[0], s[0][1] - o[1], s[0][2] - o[2]), s[1]) for s in states]
+        others = neighbours(i, local, self.params, self.cooperating, [self._pad_m(m, x) for x in self.members])
         return TargetSample(tuple(a + b * ahead - c for a, b, c in zip(p, v, o, strict=True)),  # type: ignore[arg-type]
-                            v, others=neighbours(i, local, self.params), mission_origin_enu_m=(-o[0], -o[1], -o[2]))
+                            v, others=others, mission_origin_enu_m=(-o[0], -o[1], -o[2]))
+
+    def _seen_now(self, m: Member, now: float) -> tuple[Vec3, Vec3] | None:
+        """Member m's position now (world frame): its newest, carried on by its velocity for the time since it
+        arrived (vehicle s, at most MAX_CARRY_S: an older one is a lost link's, where it was last seen)."""
+        seen = self._world(m)
+        rx = getattr(getattr(m.flight, "v", None), "position_rx_s", None)
+        if seen is None or rx is None:
+            return seen
+        age = (now - rx) * self.speedup
+        if not 0.0 < age <= MAX_CARRY_S:
+            return seen
+        (p, v) = seen
+        return (p[0] + v[0] * age, p[1] + v[1] * age, p[2] + v[2] * age), v
+
+    def _pad_m(self, m: Member, other: Member) -> float:
+        """How far the pair's margin grows: their estimates' reported accuracies, taken as independent (m)."""
+        acc = [getattr(getattr(x.flight, "v", None), "horiz_accuracy_m", math.nan) for x in (m, other)]
+        acc = [a if isinstance(a, float) and math.isfinite(a) and a > 0 else 0.0 for a in acc]
+        return min(math.hypot(*acc), MAX_PAD_M)
 
     def _hold_here(self, m: Member) -> TargetSample | None:
         """Before every position is known: the vehicle holds where it is (no slot yet to fly to)."""
@@ -270,6 +297,7 @@ class FormationHub:
     def watch(self, now: float, tracking: list[bool], ended: list[str | None]) -> None:
         """Each vehicle's state: tracking (its track began), ended (why its flight ended, or None).
         Starts the clock once all track; a vehicle that ended before the formation stops the target."""
+        self.cooperating = [t and why is None for t, why in zip(tracking, ended, strict=True)]
         for m, why in zip(self.members, ended, strict=True):
             if why is not None and m.lost is None and not self.complete(now):
                 m.lost = why

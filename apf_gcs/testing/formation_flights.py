@@ -32,17 +32,20 @@ from .sitl import TRUTH_MESSAGE, Observer, start
 HOMES = {"ardupilot": (-35.363261, 149.165230, 584.0), "px4": (47.3977432, 8.5455942, 489.4)}
 
 
-def homes(kind: str, mission: Path) -> list[tuple[float, float, float]]:
-    traj = load_mission(mission)
-    assert traj.formation is not None
-    slots, params = traj.formation
-    (lat, lon, alt), target = HOMES[kind], traj.at(0.0)[0]
-    first = slot_point(target, 0.0, tuple(slots[0]), params.frame)
-    out = []
-    for s in slots:
-        e, n, _ = slot_point(target, 0.0, tuple(s), params.frame)
-        out.append(frames.ned_to_geodetic((n - first[1], e - first[0], 0.0), lat, lon, alt))
-    return out
+def homes(kind: str, mission: Path,
+          offsets_enu_m: list[tuple[float, float]] | None = None) -> list[tuple[float, float, float]]:
+    """Each vehicle's home (lat, lon, alt): ``offsets_enu_m`` (east, north m) from the autopilot's usual one,
+    or by default where each slot is from slot 1 as the mission starts (the module docstring)."""
+    (lat, lon, alt) = HOMES[kind]
+    if offsets_enu_m is None:
+        traj = load_mission(mission)
+        assert traj.formation is not None
+        slots, params = traj.formation
+        target = traj.at(0.0)[0]
+        first = slot_point(target, 0.0, tuple(slots[0]), params.frame)
+        points = [slot_point(target, 0.0, tuple(s), params.frame) for s in slots]
+        offsets_enu_m = [(e - first[0], n - first[1]) for e, n, _ in points]
+    return [frames.ned_to_geodetic((n, e, 0.0), lat, lon, alt) for e, n in offsets_enu_m]
 
 
 @dataclass
@@ -75,11 +78,13 @@ class FormationFlight:
 
 
 def fly_formation(kind: str, mission: Path, instances: list[int], speedup: int, log_dir: Path,
-                  *args: str, timeout_s: float = 600.0, during=None) -> FormationFlight:
+                  *args: str, timeout_s: float = 600.0, during=None,
+                  home_offsets_enu_m: list[tuple[float, float]] | None = None) -> FormationFlight:
     """One formation flight on fresh SITLs, the simulators' truth followed throughout (ArduPilot: an
     observer on each SERIAL0, apf-gcs on SERIAL1; PX4: one observer on the GCS port all instances send to).
-    ``during()``: called as the flight goes, every 20 ms (a test's own doings: a feed it stops)."""
-    spots = homes(kind, mission)
+    ``during()``: called as the flight goes, every 20 ms (a test's own doings: a feed it stops);
+    ``home_offsets_enu_m``: the homes, (east, north) m from vehicle 1's (default: ``homes``')."""
+    spots = homes(kind, mission, home_offsets_enu_m)
     if len(spots) != len(instances):
         raise ValueError(f"{mission} has {len(spots)} slots, {len(instances)} instances given")
     out, msg = FormationFlight(), TRUTH_MESSAGE[kind]

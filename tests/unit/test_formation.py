@@ -131,3 +131,22 @@ def test_that_in_random_formations_no_two_vehicles_come_nearer_than_the_minimum(
                              duration_s=30.0)
     summary = res.summary()
     assert summary["inside_separation_s"] == 0.0 and summary["min_separation_m"] >= 1.0, (seed, n, frame, summary)
+
+
+@settings(max_examples=RANDOM_FORMATIONS, deadline=None, derandomize=True)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_that_formations_assembling_from_their_homes_and_turning_sharp_corners_keep_the_minimum(seed):
+    """Issue 32's offline half: the homes in a line along the course or across it, closer together than the
+    slots, scattered, or under the slots; a polyline turning 60-150 deg at every corner (testing.formation_scenes:
+    ``benchmarks/studies/formation_sweep.py`` flies 10,000 of them)."""
+    from apf_gcs.testing.formation_scenes import corners, formation_scene, judge_formation
+
+    s = formation_scene(seed)
+    path = s.doc["path"][0]["polyline"]["points_m"]
+    headings = [math.atan2(b[1] - a[1], b[0] - a[0]) for a, b in zip(path[:-1], path[1:], strict=True)]
+    turns = [abs(math.degrees(math.remainder(b - a, 2 * math.pi))) for a, b in zip(headings[:-1], headings[1:],
+                                                                                   strict=True)]
+    assert turns and all(60 - 1e-6 <= x <= 150 + 1e-6 for x in turns), turns  # the scene is what it says
+    assert corners(np.random.default_rng(seed), 3)[0] == [0.0, 0.0]
+    v = judge_formation(s)
+    assert v.ok, v

@@ -64,6 +64,27 @@ def test_each_vehicle_gets_its_slot_in_its_own_frame_with_the_other_as_its_obsta
     assert h.sample(0, now=100.0).mission_origin_enu_m == pytest.approx((0.0, 0.0, 0.0))
 
 
+def test_the_other_vehicle_is_carried_on_by_its_velocity_padded_by_accuracy_and_shares_only_while_it_tracks():
+    h = hub(speedup=2.0)
+    v1, v2 = h.members[0].flight.v, h.members[1].flight.v
+    v1.position_rx_s, v2.position_rx_s = 100.0, 99.9  # vehicle 2's newest position is 0.1 s old: 0.2 s of its own
+    v2.steer_velocity_enu_m_s = (1.0, -2.0, 0.0)
+    v1.horiz_accuracy_m, v2.horiz_accuracy_m = 0.3, 0.4
+    (other,) = h.sample(0, now=100.0).others
+    # it was at (1, 4) in the world frame (vehicle 1's), and has flown on 0.2 s at (1, -2) m/s since
+    assert other.center_m == pytest.approx((1.2, 3.6, 0.0), abs=1e-6)
+    assert other.margin_m == pytest.approx(1.0 + 0.5)  # the two accuracies, independent: hypot(0.3, 0.4)
+    assert other.share == 1.0  # vehicle 2 is not tracking (it takes off): vehicle 1 keeps all the bound
+    h.watch(100.0, [True, True], [None, None])
+    assert h.sample(0, now=100.0).others[0].share == 0.5  # both track: each keeps half
+    h.watch(100.0, [True, True], [None, "link lost"])
+    assert h.sample(0, now=100.0).others[0].share == 1.0
+    v2.position_rx_s = 99.0  # 2 s of vehicle time old: a lost link's, where it was last seen (not carried on)
+    assert h.sample(0, now=100.0).others[0].center_m == pytest.approx((1.0, 4.0, 0.0), abs=1e-6)
+    v1.horiz_accuracy_m, v2.horiz_accuracy_m = math.nan, 5.0  # not reported, and at most MAX_PAD_M
+    assert h.sample(0, now=100.0).others[0].margin_m == pytest.approx(2.0)
+
+
 def test_the_clock_starts_once_every_vehicle_tracks_and_runs_at_the_speed_up():
     h = hub(speedup=4.0)
     h.watch(10.0, [True, False], [None, None])
