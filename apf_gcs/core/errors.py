@@ -172,3 +172,44 @@ class PoseDisagrees(EnvelopeError):
 
     def __init__(self, text: str) -> None:
         super().__init__(text, "land")
+
+
+# Every exit status of apf-gcs and apf-sim, and what it means: docs/reference.md's table is made from this
+# (python -m apf_gcs.testing.reference --write), and a test keeps each error class's exit_code in it.
+EXIT_CODES: dict[int, str] = {
+    0: "the job was done: the mission tracked to its end, then the end action (hold, or land until disarmed); "
+       "with `--end land-on-target`, touched down on the target and disarmed",
+    1: "an error of apf-gcs's own with no more specific code (a file it could not write, a failure it did not "
+       "foresee): one line saying what; the end action was carried out first if it was flying",
+    2: "a bad flag, parameter file or mission (one line naming it)",
+    3: "no vehicle: none at the connection, no heartbeat, or the link lost in flight (or the bundled simulator "
+       "exited, or its lockstep stuck)",
+    4: "the vehicle refused a command, did not become ready in time, did not climb to the take-off altitude, or "
+       "its setpoint timeout is too long for attitude output",
+    5: "someone else took over: a mode change (a pilot, a ground station, the autopilot's own failsafe or fence), "
+       "a disarm, or the autopilot's failsafe announced (MAV_STATE_CRITICAL, its STATUSTEXT)",
+    6: "the target was lost for `--target-lost-end`",
+    7: "the vehicle breached the fence (or its stopping point would have), or the autopilot's own fence reported "
+       "a breach it did not act on: `--fence-action` was carried out ([the envelope](safety.md))",
+    8: "the tracking diverged (the watchdog): `--fence-action` was carried out",
+    9: "the battery went below `--battery-land`: the vehicle landed (with `--end land-on-target`: it lands on the "
+       "target instead, and the landing's own code stands)",
+    10: "a landing on the target failed (no attempt left, no gate at the approach height, the pad stopped "
+        "reporting, or no disarm after touchdown): the vehicle holds ([landing](landing.md))",
+    11: "the vehicle's own pose (`--vehicle-pose`) stopped in flight for `--pose-timeout`: the vehicle landed "
+        "where it was ([indoors](indoors.md))",
+    12: "the vehicle was inside an obstacle's margin at some time of the flight (its estimate; the safety filter "
+        "flew it out and the flight went on to its end), or, offline, a run was (`apf-gcs simulate`; for a "
+        "formation, offline or live, two vehicles nearer than the separation) ([obstacles](obstacles.md))",
+    13: "`apf-gcs formation`: a vehicle was lost (its link, a takeover, its own envelope, a failed take-off); the "
+        "others held their slots about the stopped target for `--formation-hold`, then ended with their end "
+        "action ([formations](formations.md))",
+    14: "the schedule slipped: too many late control periods, or one gap between setpoints as long as the "
+        "autopilot's own setpoint timeout (`--max-late`, `--max-gap`): flown to the end, but not a measurement "
+        "([safety](safety.md))",
+    15: "the position estimate kept jumping (three jumps in 30 s): `--fence-action` was carried out",
+    16: "on `--vehicle-pose`, the estimate stayed away from the pose it was given: the vehicle landed "
+        "([indoors](indoors.md))",
+    130: "interrupted (Ctrl-C, SIGTERM): the end action was carried out first",
+}
+

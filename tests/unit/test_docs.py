@@ -31,3 +31,16 @@ def test_that_every_test_the_safety_page_names_exists():
     for path in (ROOT / "tests").rglob("test_*.py"):
         defined |= set(re.findall(r"^def (test_\w+)", path.read_text(encoding="utf-8"), re.M))
     assert len(named) >= 20 and named <= defined, sorted(named - defined)
+
+
+def test_that_the_exit_code_table_is_the_one_made_from_errors_and_names_every_error_class():
+    import inspect
+
+    from apf_gcs.core import errors
+    from apf_gcs.testing.reference import EXIT_BEGIN, EXIT_END, exit_codes_reference
+
+    assert in_doc(DOC.read_text(encoding="utf-8"), EXIT_BEGIN, EXIT_END) == exit_codes_reference(), \
+        "docs/reference.md is stale: python -m apf_gcs.testing.reference --write"
+    codes = {cls.exit_code for _, cls in inspect.getmembers(errors, inspect.isclass)
+             if issubclass(cls, errors.ApfError)}
+    assert codes <= set(errors.EXIT_CODES), sorted(codes - set(errors.EXIT_CODES))
