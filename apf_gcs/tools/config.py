@@ -297,9 +297,10 @@ class FlyOptions:
     alt_offset_m: float = option("--alt-offset", 0.0, "lift the target (of any kind) and the take-off (PX4's height "
                                  "estimate wanders: fly its missions 2.5 m up)", parse=number(minimum=None), unit="m")
     end_action: str = option("--end", "hold", "at the end: hold (ArduPilot's BRAKE, which holds without a pilot's "
-                             "sticks; PX4's AUTO.LOITER), land (until disarmed) or land-on-target (descend onto the "
-                             "moving target, the pad, and touch down on it: docs/landing.md)",
-                             choices=("hold", "land", "land-on-target"))
+                             "sticks; PX4's AUTO.LOITER), land (until disarmed), rtl (the autopilot's return to "
+                             "launch: RTL, AUTO.RTL; done once the mode is shown) or land-on-target (descend onto "
+                             "the moving target, the pad, and touch down on it: docs/landing.md)",
+                             choices=("hold", "land", "rtl", "land-on-target"))
     vehicle_sysid: int = option("--sysid", 1, "the vehicle's system id", parse=mavlink_id)
     vehicle_compid: int | None = option("--target-compid", None, "the autopilot's component id", parse=mavlink_id,
                                         default_doc="the first component whose HEARTBEAT is an autopilot's")
@@ -388,7 +389,7 @@ class SimulateOptions(OfflineOptions):
                              "what touches down on it) for --land-after, then land on it, with the rigid-body "
                              "model and the flight's landing (docs/landing.md); exit 10 if it does not land. "
                              "none, hold and land (a flight's ends, as its params file has them): the mission "
-                             "to its end", choices=("none", "hold", "land", "land-on-target"))
+                             "to its end", choices=("none", "hold", "land", "rtl", "land-on-target"))
     land_after_s: float = option("--land-after", 20.0, "with --end land-on-target: the track before the landing",
                                  parse=number(), unit="s")
     pad_latency_s: float = option("--pad-latency", 0.0, "with --end land-on-target: how late the pad's samples "

@@ -367,6 +367,14 @@ def test_that_land_waits_for_the_disarm():
     assert commands(v, "DO_SET_MODE(LAND)")
 
 
+@pytest.mark.parametrize("kind", ["ardupilot", "px4"])
+def test_that_end_rtl_hands_the_vehicle_to_the_autopilots_return_to_launch(kind):
+    v = FakeVehicle(kind)
+    f = fly(Flight(config(end_action="rtl"), StillTarget()), v, speedup=10)
+    assert f.outcome.exit_code == 0 and f.outcome.reason == "mission complete", f.outcome
+    assert v.armed and v.mode == v.profile.mode_number(v.profile.rtl_mode)
+
+
 @pytest.mark.parametrize("fault", ["nan", "time_jump"])
 def test_that_bad_positions_are_rejected_counted_and_end_as_a_lost_link(fault):
     v = FakeVehicle("ardupilot")
