@@ -43,7 +43,7 @@ from apf_gcs.core.formation import Formation, FormationParams, KnownCourse, assi
 from apf_gcs.core.frames import Vec3
 from apf_gcs.core.mission import Trajectory
 
-from .targets import TargetSample
+from .targets import LookAhead, TargetBase, TargetSample, TargetSource
 
 ZERO: Vec3 = (0.0, 0.0, 0.0)
 AIM_PERIOD_S = 0.02  # the slots are made again after this much mission time (s; vehicle s while it waits)
@@ -98,7 +98,7 @@ class FormationHub:
     hold_s: float = 10.0  # after a loss, the others hold their slots this long (vehicle s), then end
     reference: Vec3 | None = None  # the world (mission) frame's geodetic origin; None: vehicle 1's origin
     duration_s: float | None = None  # the formation's mission time (default the mission's; a feed's: none)
-    feed: object | None = None  # a feed's target source (its samples in the world frame); None: the mission's
+    feed: TargetSource | None = None  # a feed's target source (its samples in the world frame); None: the mission's
     members: list[Member] = field(default_factory=list)
     stats: Counter = field(default_factory=Counter)
 
@@ -183,12 +183,13 @@ class FormationHub:
     def _fed(self, now: float) -> tuple[Vec3 | None, Vec3]:
         """A feed's newest sample, carried forward (world frame); where it was at a loss; (None, 0): stale."""
         self._stale = False
+        assert self.feed is not None
         if self._held_target is not None:
             return self._held_target, ZERO
-        if not self._homed and self.reference is not None and hasattr(self.feed, "set_home"):
+        if not self._homed and self.reference is not None:
             self.feed.set_home(*self.reference)  # global positions (MAVLink) about the world frame's origin
             self._homed = True
-        s = self.feed.sample(0.0, now)  # type: ignore[attr-defined]
+        s = self.feed.sample(0.0, now)
         if s is None:
             self.stats["target_stale"] += 1
             self._stale = True
@@ -330,17 +331,18 @@ class FormationHub:
                 "lost": [{"vehicle": m.index + 1, "why": m.lost} for m in self.lost],
                 "origins_enu_m": [m.origin_enu_m for m in self.members],
                 "formation_stats": dict(self.stats),
-                **({"target_stats": dict(self.feed.stats)} if self.feed is not None else {})}  # type: ignore[attr-defined]
+                **({"target_stats": dict(self.feed.stats)} if self.feed is not None else {})}
 
 
-class SlotTarget:
-    """Vehicle i's target source: its slot of the hub's formation (a flight's ``TargetSource``)."""
+class SlotTarget(TargetBase):
+    """Vehicle i's target source: its slot of the hub's formation (a flight's ``TargetSource``); nothing to
+    receive: the hub is fed by the flights (and a feed's own run)."""
 
     name = "formation"
 
     def __init__(self, hub: FormationHub, index: int) -> None:
+        super().__init__()
         self.hub, self.index = hub, index
-        self.stats: Counter[str] = Counter()
         self._now = 0.0  # the wall time of the last sample: the look-ahead that follows it is from then
 
     def sample(self, vehicle_time_s: float, now_mono_s: float) -> TargetSample | None:
@@ -348,12 +350,9 @@ class SlotTarget:
         return self.hub.sample(self.index, now_mono_s)
 
     @property
-    def lookahead(self):
+    def lookahead(self) -> LookAhead | None:
         """The slot ahead on the mission's known path (the preview law's); None for a feed's target."""
-        return None if self.hub.feed is not None else self._lookahead
+        return None if self.hub.feed is not None else self._ahead
 
-    def _lookahead(self, vehicle_time_s: float, dt_s: float) -> tuple[Vec3, Vec3]:
+    def _ahead(self, vehicle_time_s: float, dt_s: float) -> tuple[Vec3, Vec3]:
         return self.hub.lookahead(self.index, self._now, dt_s)
-
-    async def run(self) -> None:  # nothing to receive: the hub is fed by the flights (and a feed's own run)
-        return None

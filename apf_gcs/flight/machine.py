@@ -57,6 +57,7 @@ from .phases.takeoff import TakeOff
 from .phases.track import Track
 from .schedule import Schedule
 from .stream import SetpointStream
+from .targets import TargetSource
 from .vehicle import Seen, VehicleState
 
 __all__ = ["Flight", "FlightConfig", "Phase", "Outcome", "SETPOINT_COLUMNS", "WALL_FLOOR_S", "wall_timeout_s",
@@ -70,10 +71,10 @@ class Flight:
     PLAN: tuple[type[Step], ...] = (Identify, Configure, Failsafes, Ready, Prestream, SwitchMode, Arm, TakeOff,
                                     Track, LandOnTarget)
 
-    def __init__(self, cfg: FlightConfig, target, trajectory_duration_s: float | None = None, pose=None) -> None:
+    def __init__(self, cfg: FlightConfig, target: TargetSource, trajectory_duration_s: float | None = None, pose=None):
         self.cfg, self.target = cfg, target
         self.pose = pose  # the vehicle's own pose feed (--vehicle-pose: flight/pose.py), or None: it has its own
-        self.pad = getattr(target, "pad", target)  # what a landing on the target lands on (targets.AbovePad)
+        self.pad = target.pad  # what a landing on the target lands on (targets.AbovePad)
         self.landing: Landing | None = None  # from a landing on the target's start
         self.duration_s = cfg.duration_s if cfg.duration_s is not None else (
             trajectory_duration_s if trajectory_duration_s is not None else math.inf)
@@ -225,7 +226,7 @@ class Flight:
                 self.stats["stray_acks"] += 1
             else:
                 tx.acked(ev.result)
-        elif seen is Seen.HOME and hasattr(self.target, "set_home") and self.v.home is not None:
+        elif seen is Seen.HOME and self.v.home is not None:
             h = self.v.home
             self.target.set_home(h.lat_deg, h.lon_deg, h.alt_m)
         self._step(now)

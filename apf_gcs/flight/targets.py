@@ -53,15 +53,82 @@ class TargetSample:
     mission_origin_enu_m: Vec3 = (0.0, 0.0, 0.0)
 
 
-class MissionTarget:
+LookAhead = Callable[[float, float], tuple[Vec3, Vec3]]  # (vehicle_time_s, dt_s) -> the point dt_s on, its velocity
+
+
+class TargetSource(Protocol):
+    """What a flight asks of a target source: the whole contract of one (subclass :class:`TargetBase`,
+    which gives every member but ``sample`` a default)."""
+
+    name: str  # what the summary and the status line call it
+    stats: Counter  # what it accepted, rejected and why (the summary's target_stats)
+
+    @property
+    def lookahead(self) -> LookAhead | None:
+        """Its future where known (a mission's, for the preview law); None: not known (a feed's)."""
+        ...
+
+    @property
+    def pad(self) -> TargetSource:
+        """What a landing on the target lands on (itself, but for :class:`AbovePad`)."""
+        ...
+
+    def sample(self, vehicle_time_s: float, now_mono_s: float) -> TargetSample | None:
+        """The target now (the flight's ENU frame), or None when nothing fresh is known (the target is lost)."""
+        ...
+
+    def start(self, vehicle_time_s: float) -> None:
+        """Tracking begins at this vehicle time (a mission's time 0)."""
+        ...
+
+    def set_home(self, lat_deg: float, lon_deg: float, alt_m: float) -> None:
+        """The follower's home, for a source that converts global positions about it."""
+        ...
+
+    async def run(self) -> None:
+        """Receive, for as long as the flight runs (a mission's: nothing to receive)."""
+        ...
+
+
+class TargetBase:
+    """The defaults of :class:`TargetSource`: no look-ahead, nothing to start, to home or to receive, and
+    itself the pad. A new source subclasses this and gives ``sample`` (and ``name``)."""
+
+    name = "target"
+
+    def __init__(self) -> None:
+        self.stats: Counter[str] = Counter()
+
+    @property
+    def lookahead(self) -> LookAhead | None:
+        return None
+
+    @property
+    def pad(self) -> TargetSource:
+        return self
+
+    def sample(self, vehicle_time_s: float, now_mono_s: float) -> TargetSample | None:
+        raise NotImplementedError
+
+    def start(self, vehicle_time_s: float) -> None:
+        return None
+
+    def set_home(self, lat_deg: float, lon_deg: float, alt_m: float) -> None:
+        return None
+
+    async def run(self) -> None:
+        return None
+
+
+class MissionTarget(TargetBase):
     """The mission's virtual point; mission time 0 is ``start(vehicle_time_s)``."""
 
     name = "mission"
 
     def __init__(self, traj: Trajectory) -> None:
+        super().__init__()
         self.traj = traj
         self.t0_s: float | None = None
-        self.stats: Counter[str] = Counter()
 
     def start(self, vehicle_time_s: float) -> None:
         self.t0_s = vehicle_time_s
@@ -73,40 +140,27 @@ class MissionTarget:
         pos, vel = self.traj.at(self.mission_time_s(vehicle_time_s))
         return TargetSample(pos, vel)
 
-    def lookahead(self, vehicle_time_s: float, dt_s: float) -> tuple[Vec3, Vec3]:
+    def _ahead(self, vehicle_time_s: float, dt_s: float) -> tuple[Vec3, Vec3]:
         """The point dt_s from now (either way): a mission's future is known (the preview law)."""
         return self.traj.at(self.mission_time_s(vehicle_time_s) + dt_s)
 
-    async def run(self) -> None:  # nothing to receive
-        return None
+    @property
+    def lookahead(self) -> LookAhead | None:
+        return self._ahead
 
 
-class TargetSource(Protocol):
-    """What the flight asks of a target source."""
-
-    name: str
-    stats: Counter
-
-    def sample(self, vehicle_time_s: float, now_mono_s: float) -> TargetSample | None: ...
-
-    async def run(self) -> None: ...
-
-
-class Offset:
+class Offset(TargetBase):
     """Another target source, shifted by a constant ENU offset (``--alt-offset``)."""
 
-    def __init__(self, inner, offset_enu_m: Vec3) -> None:
+    def __init__(self, inner: TargetSource, offset_enu_m: Vec3) -> None:
         self.inner, self.offset_enu_m = inner, offset_enu_m
         self.name, self.stats = inner.name, inner.stats
 
     def start(self, vehicle_time_s: float) -> None:
-        if hasattr(self.inner, "start"):
-            self.inner.start(vehicle_time_s)
+        self.inner.start(vehicle_time_s)
 
     def set_home(self, lat_deg: float, lon_deg: float, alt_m: float) -> None:
-        """The follower's home, for an inner source that converts global positions about it."""
-        if hasattr(self.inner, "set_home"):
-            self.inner.set_home(lat_deg, lon_deg, alt_m)
+        self.inner.set_home(lat_deg, lon_deg, alt_m)
 
     def sample(self, vehicle_time_s: float, now_mono_s: float) -> TargetSample | None:
         s = self.inner.sample(vehicle_time_s, now_mono_s)
@@ -116,9 +170,11 @@ class Offset:
         return TargetSample((p[0] + o[0], p[1] + o[1], p[2] + o[2]), s.velocity_enu_m_s, s.age_s)
 
     @property
-    def lookahead(self):
-        """The inner source's look-ahead, shifted (AttributeError if it has none, as a feed)."""
+    def lookahead(self) -> LookAhead | None:
+        """The inner source's look-ahead, shifted (None if it has none, as a feed)."""
         inner, o = self.inner.lookahead, self.offset_enu_m
+        if inner is None:
+            return None
 
         def at(vehicle_time_s: float, dt_s: float) -> tuple[Vec3, Vec3]:
             p, v = inner(vehicle_time_s, dt_s)
@@ -133,9 +189,13 @@ class AbovePad(Offset):
     """The pad (another target source) tracked at a height above it: the approach of a landing on the
     target, whose landing then uses ``pad`` itself."""
 
-    def __init__(self, pad, height_m: float) -> None:
+    def __init__(self, pad: TargetSource, height_m: float) -> None:
         super().__init__(pad, (0.0, 0.0, height_m))
-        self.pad = pad
+        self._pad = pad
+
+    @property
+    def pad(self) -> TargetSource:
+        return self._pad
 
 
 class VelocityEstimator:
@@ -183,17 +243,18 @@ class VelocityEstimator:
         return self.given_v if self.given_v is not None else self.v
 
 
-class _FeedTarget:
-    """A target fed by timestamped samples; fresh for ``timeout_s`` of wall time."""
+class FeedTarget(TargetBase):
+    """The base of a target fed by timestamped samples, fresh for ``timeout_s`` of wall time: a new feed
+    subclasses this, receives in ``run`` and hands each sample to ``accept``."""
 
     name = "feed"
     PREDICT_MAX_S = 0.5
     clock_rate = 1.0  # the feed's seconds per wall second (a simulated sender's speed-up)
 
     def __init__(self, timeout_s: float, clock=time.monotonic) -> None:
+        super().__init__()
         self.timeout_s = timeout_s
         self.clock = clock  # when a sample came (monotonic s)
-        self.stats: Counter[str] = Counter()
         self.est = VelocityEstimator(stats=self.stats)
         self.last_rx_mono_s = -math.inf
 
@@ -214,7 +275,7 @@ class _FeedTarget:
                             max(0.0, now_mono_s - self.last_rx_mono_s) * self.clock_rate)
 
 
-class LpsTarget(_FeedTarget):
+class LpsTarget(FeedTarget):
     """An external local positioning feed: JSON-line or CSV datagrams over UDP.
 
     One sender at a time: the ``allow_from`` host (and port, if given), or else the first
@@ -356,7 +417,7 @@ class LpsTarget(_FeedTarget):
             transport.close()
 
 
-class MavlinkTarget(_FeedTarget):
+class MavlinkTarget(FeedTarget):
     """Another MAVLink system as the target, by sysid.
 
     LOCAL_POSITION_NED is used as it is: the target must share the follower's

@@ -22,33 +22,33 @@ from apf_gcs.mavlink.autopilots import ARDUPILOT, PX4
 from apf_gcs.flight.machine import (Flight, FlightConfig, Phase, SendAttitude, SendCommand, SendHeartbeat,
                                    SendParamRead, SendParamSet, SendVelocity)
 from apf_gcs.mavlink.dialect import mavlink, px4_custom_mode
-from apf_gcs.flight.targets import TargetSample
+from apf_gcs.flight.targets import TargetBase, TargetSample
 
 ACCEPTED, DENIED, FAILED = mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_DENIED, mavlink.MAV_RESULT_FAILED
 LOST = -1  # what an ``on_command`` hook returns for a command that never arrives: no effect, no ACK
 
 
-class StillTarget:
+class StillTarget(TargetBase):
     """A target that stands still at a point (or is lost when ``lost``)."""
 
     name = "still"
 
     def __init__(self, p=(1.0, 0.4, 1.2)) -> None:  # east 1 m, north 0.4 m, up 1.2 m: asymmetric
+        super().__init__()
         self.p, self.lost = p, False
-        self.stats: dict[str, int] = {}
 
     def sample(self, vehicle_time_s, now_mono_s):
         return None if self.lost else TargetSample(self.p, (0.0, 0.0, 0.0))
 
 
-class MovingTarget:
+class MovingTarget(TargetBase):
     """A target flying east at ``speed`` m/s from (1, 0.4, 1.2), from its first sample on: a step of V_T."""
 
     name = "moving"
 
     def __init__(self, speed: float) -> None:
+        super().__init__()
         self.speed, self.t0 = speed, None
-        self.stats: dict[str, int] = {}
 
     def sample(self, vehicle_time_s, now_mono_s):
         self.t0 = vehicle_time_s if self.t0 is None else self.t0

@@ -11,21 +11,21 @@ from apf_gcs.core.errors import LandingAborted
 from apf_gcs.core.landing import LandingParams
 from apf_gcs.flight.machine import Flight, SendCommand
 from apf_gcs.flight.phases.land_on_target import FORCE_DISARM
-from apf_gcs.flight.targets import AbovePad, TargetSample
+from apf_gcs.flight.targets import AbovePad, TargetBase, TargetSample
 from apf_gcs.mavlink.dialect import mavlink
 from apf_gcs.testing.fakevehicle import FakeVehicle, config, fly
 
 
-class Pad:
+class Pad(TargetBase):
     """A pad at ground level driving east from (1, 0.4) at ``speed`` m/s; ``lost_after_s`` of its own time
     it stops reporting; ``speed_up`` (when, to) changes its speed."""
 
     name = "pad"
 
     def __init__(self, speed: float, lost_after_s: float = math.inf, speed_up: tuple[float, float] | None = None):
+        super().__init__()
         self.speed, self.lost_after_s, self.speed_up = speed, lost_after_s, speed_up
         self.t0: float | None = None
-        self.stats: dict = {}
 
     def at(self, vehicle_time_s):
         """Its centre (E, N) and velocity: the fake vehicle's deck."""

@@ -14,6 +14,7 @@ from apf_gcs.core import frames
 from apf_gcs.core.formation import FormationParams
 from apf_gcs.core.mission import compile_mission
 from apf_gcs.flight.formation import FormationHub, SlotTarget
+from apf_gcs.flight.targets import TargetBase
 from apf_gcs.mavlink.telemetry import HomePosition
 from apf_gcs.tools.cli import main
 
@@ -149,7 +150,7 @@ def test_the_separation_log_counts_the_time_two_vehicles_were_nearer_than_the_mi
     assert s["min_separation_m"] == pytest.approx(0.5, abs=1e-6) and s["inside_separation_s"] == pytest.approx(1.0)
 
 
-class StandInFeed:
+class StandInFeed(TargetBase):
     """A feed's target source: fresh while ``p`` is set (world frame), as the stream asks it."""
 
     name = "lps"

@@ -16,7 +16,7 @@ from apf_gcs.core.mission import compile_mission, load_mission
 from apf_gcs.tools.offline import Disturbances, simulate
 from apf_gcs.core.preview import (AccelerationEstimator, PreviewLaw, PreviewParams, Reference, ardrone_tilt_commands,
                                   lookahead_reference)
-from apf_gcs.flight.targets import MissionTarget, Offset, TargetSample
+from apf_gcs.flight.targets import MissionTarget, Offset, TargetBase, TargetSample
 
 MISSION_DIR = Path(__file__).resolve().parents[2] / "missions"
 PAPER_MISSIONS = ("rectangle", "triangle", "circle", "figure_eight")
@@ -128,13 +128,10 @@ def test_the_reference_is_kept_inside_the_fence():
     assert ref.velocity_enu_m_s[0] <= 0.0 and ref.accel_enu_m_s2 == (0.0, 0.0, 0.0)
 
 
-class _Feed:
+class _Feed(TargetBase):
     """A feed target: a sample, no look-ahead."""
 
     name = "feed"
-
-    def __init__(self):
-        self.stats = {}
 
     def sample(self, vehicle_time_s, now_mono_s):
         return TargetSample((vehicle_time_s, 0.0, 1.0), (1.0, 0.0, 0.0))
@@ -145,7 +142,7 @@ def _law_at(target, t_s, drone_enu_m, drone_vel_enu_m_s, yaw_enu_rad):
     f = Flight(FlightConfig(law_name="preview"), target, 100.0)
     f.stream.start_tracking(ARDUPILOT, None, 0)
     f.v.position_enu_m, f.v.steer_velocity_enu_m_s, f.v.yaw_enu_rad = drone_enu_m, drone_vel_enu_m_s, yaw_enu_rad
-    return f.stream.track(int(t_s * 1000), t_s, target.sample(t_s, 0.0), getattr(target, "lookahead", None))
+    return f.stream.track(int(t_s * 1000), t_s, target.sample(t_s, 0.0), target.lookahead)
 
 
 def test_a_flight_looks_ahead_on_a_mission_and_not_on_a_feed():
@@ -156,11 +153,10 @@ def test_a_flight_looks_ahead_on_a_mission_and_not_on_a_feed():
     out = _law_at(mission, 9.8, (9.8, 0.0, 3.5), (1.0, 0.0, 0.0), 0.0)
     assert out.v_target_enu_m_s[1] > 0.05  # the corner at 10 s is already being turned
     feed = _Feed()
-    assert getattr(feed, "lookahead", None) is None
+    assert feed.lookahead is None  # (TargetBase's: no future known)
     out = _law_at(feed, 9.8, (9.8, 0.0, 1.0), (1.0, 0.0, 0.0), 0.0)
     assert out.v_target_enu_m_s == (1.0, 0.0, 0.0)  # the sample's own velocity
-    with pytest.raises(AttributeError):
-        Offset(feed, (0.0, 0.0, 1.0)).lookahead  # noqa: B018
+    assert Offset(feed, (0.0, 0.0, 1.0)).lookahead is None  # shifted, a feed's is still none
 
 
 @pytest.fixture(scope="module")

@@ -34,8 +34,7 @@ class Track(Step):
         if f.track_t0_ms is None:
             f.track_t0_ms = t_ms
             f.stream.start_tracking(f.ap, f.fence, t_ms)
-            if hasattr(f.target, "start"):
-                f.target.start(t_ms / 1000.0)
+            f.target.start(t_ms / 1000.0)
         mission_t = (t_ms - f.track_t0_ms) / 1000.0
         if mission_t >= f.duration_s:
             return f.advance(now)
@@ -50,5 +49,5 @@ class Track(Step):
                 f.finish("target lost", exc, now)
             return
         self.lost_since_ms = None
-        out = f.stream.track(t_ms, mission_t, sample, getattr(f.target, "lookahead", None))
+        out = f.stream.track(t_ms, mission_t, sample, f.target.lookahead)
         f.guard.on_law(t_ms / 1000.0, out, sample.position_enu_m, sample.velocity_enu_m_s, now)
