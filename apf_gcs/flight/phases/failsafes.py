@@ -18,7 +18,8 @@ from ..actions import Say, SendParamRead, SendParamSet
 from .base import Phase, Step
 
 READ_S = 10.0  # vehicle seconds to read (and to set) the timeout before giving up
-READ_WALL_S = 3.0  # and never less than this of wall time (a lossy link, a loaded machine at a high speed-up)
+READ_WALL_S = 10.0  # and never less than this of wall time (a lossy link, a loaded machine at a high speed-up:
+# 3 s was too short once for the loopback flight through 20 % loss each way beside a busy suite)
 
 
 class Failsafes(Step):
