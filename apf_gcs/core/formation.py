@@ -54,7 +54,9 @@ class FormationParams:
     turn_rate_deg_s: the heading frame's largest turn rate.
     heading_min_speed_m_s: below this target speed the heading frame is held.
     course_chord_s: a known path's heading is its chord from t - this to t + this (offline 1.5 s left
-        0.13 m of slot RMS on the figure eight, 3 s 0.04 m: the change of turn spread wider)."""
+        0.13 m of slot RMS on the figure eight, 3 s 0.04 m: the change of turn spread wider).
+    max_slot_speed_m_s: a measured course (a feed's) turns the heading frame no faster than the outermost
+        slot can follow at this speed beside the target's (the vehicles' --max-speed), m/s; inf: no bound."""
 
     min_separation_m: float = 1.0
     reach_m: float = 0.5
@@ -63,6 +65,7 @@ class FormationParams:
     turn_rate_deg_s: float = 45.0
     heading_min_speed_m_s: float = 0.2
     course_chord_s: float = 3.0
+    max_slot_speed_m_s: float = math.inf
 
     def __post_init__(self) -> None:
         if self.frame not in FRAMES:
@@ -72,6 +75,8 @@ class FormationParams:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+        if not (isinstance(self.max_slot_speed_m_s, (int, float)) and self.max_slot_speed_m_s > 0):
+            raise ValueError(f"max_slot_speed_m_s must be a number > 0, got {self.max_slot_speed_m_s!r}")
 
 
 class KnownCourse:
@@ -172,7 +177,7 @@ class Formation:
         if speed < self.params.heading_min_speed_m_s or dt <= 0:
             self.turn_rate_rad_s = 0.0
             return
-        step = math.radians(self.params.turn_rate_deg_s) * dt
+        step = self.turn_rate_bound_rad_s(speed) * dt
         turn = max(-step, min(step, wrap_pi(course - self.heading_rad)))
         self.heading_rad = wrap_pi(self.heading_rad + turn)
         # the rate smoothed: a sampled course moves in steps, one per sample, and the live hub's updates
@@ -180,6 +185,15 @@ class Formation:
         # omega x r and the course's lead with it: the outer slots of a live feed's formation shook by 0.6 m)
         a = 1.0 - math.exp(-dt / TURN_RATE_TAU_S)
         self.turn_rate_rad_s += a * (turn / dt - self.turn_rate_rad_s)
+
+    def turn_rate_bound_rad_s(self, target_speed_m_s: float) -> float:
+        """The heading frame's largest turn rate: ``turn_rate_deg_s``, and no more than lets the outermost slot
+        (radius r) fly the turn's omega x r beside the target within ``max_slot_speed_m_s`` (rad/s)."""
+        bound = math.radians(self.params.turn_rate_deg_s)
+        reach = max((math.hypot(s[0], s[1]) for s in self.slots_m), default=0.0)
+        if reach > 0 and math.isfinite(self.params.max_slot_speed_m_s):
+            bound = min(bound, max(0.0, self.params.max_slot_speed_m_s - target_speed_m_s) / reach)
+        return bound
 
     def points(self, target_enu_m: Vec3, heading_rad: float | None = None) -> list[Vec3]:
         h = self.heading_rad if heading_rad is None else heading_rad

@@ -4,7 +4,7 @@ minimum separation).
 
 The scene's domain, which the property holds on: 2 to 5 slots at least 1.5 m apart within 4 m of the
 target, in the heading frame or ENU; the minimum separation 1.0 m; the homes (on the ground) in a line
-along the first leg, across it, closer together than the slots (1.2 m apart), scattered, or under the
+along the first leg, across it, closer together than the slots (1.2 m apart, the minimum 1.0 m), scattered, or under the
 slots; a polyline of 3 to 5 legs, 4 to 10 m each, turning 60 to 150 deg at every corner, at 0.3 to
 1.5 m/s. One seed, one scene, deterministic.
 """

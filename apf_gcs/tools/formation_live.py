@@ -31,6 +31,7 @@ from apf_gcs import __version__
 from apf_gcs.core import frames, options
 from apf_gcs.core.errors import ApfError, ConfigError, FormationBroken, ObstacleMarginEntered, TargetLost
 from apf_gcs.flight.specs import MavlinkSpec, MissionSpec
+from apf_gcs.flight.stream import FALLBACK_LIMITS
 
 from .config import FlyOptions, elsewhere
 from .summary import json_safe, margin_entered, write_json
@@ -139,6 +140,9 @@ async def formation_command(argv: list[str]) -> int:
     if opts.pose.pose_source is not None:
         raise ConfigError("--vehicle-pose: a formation flies vehicles with their own position (not supported yet)")
     ids = sysids or ([opts.vehicle_sysid] * n if urls else list(range(1, n + 1)))
+    # a feed's measured course turns the slots no faster than the outer slot can follow within --max-speed (or,
+    # not given, the cautious limit a flight takes from an autopilot that does not say its own)
+    params = replace(params, max_slot_speed_m_s=opts.limits.max_speed_m_s or FALLBACK_LIMITS.horizontal_m_s)
     hub = FormationHub(traj, [tuple(s) for s in slots], params, opts.speedup, opts.alt_offset_m, hold_s=hold_s,
                        duration_s=opts.duration_s)
     started = time.strftime("%Y%m%d-%H%M%S")

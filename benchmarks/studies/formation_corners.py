@@ -1,8 +1,9 @@
 """Formations that assemble from where they boot and turn sharp corners, on the real autopilots (issue 32).
 
 Each case is a formation (abreast, a wedge or a column), the homes it boots from (in a line along the
-first leg of the course, across it, or closer together than the slots) and a path with sharp turns (a
-10 x 6 m rectangle's 90 deg corners, or an 8 m triangle's 120 deg turns, at 0.8 m/s). The missions are
+first leg of the course, across it, or closer together than the slots: 1.5 m apart, the minimum 1.2) and
+a path with sharp turns (a 10 x 6 m rectangle's 90 deg corners, or an 8 m triangle's 120 deg turns, at
+0.8 m/s). The missions are
 written from ``MISSION`` below into a temporary folder. Three ArduCopter SITLs (speed-up 5) or two PX4
 SIHs (real time), each from a cold boot, one ``apf-gcs formation`` for all. Judged on the simulators'
 truth (SIM_STATE, HIL_STATE_QUATERNION): the nearest two vehicles, airborne, against the minimum
@@ -35,7 +36,7 @@ SHAPES = {  # slots in the heading frame (x along the course, y to its left), m
     "px4": {"abreast": [[0, 1.5], [0, -1.5]], "wedge": [[0, 0], [-1.5, -1.5]], "column": [[1.25, 0], [-1.25, 0]]},
 }
 HOMES = {  # (east, north) m from vehicle 1's home; the course's first leg runs east
-    "along": [(0, 0), (4, 0), (8, 0)], "across": [(0, 0), (0, 4), (0, 8)], "close": [(0, 0), (1.0, 0), (2.0, 0)],
+    "along": [(0, 0), (4, 0), (8, 0)], "across": [(0, 0), (0, 4), (0, 8)], "close": [(0, 0), (1.5, 0), (3.0, 0)],
 }
 PATHS = {
     "rectangle": [[12, 1.5], [12, 7.5], [2, 7.5], [2, 1.5]],  # 10 x 6 m, 90 deg corners: 32 m, 40 s a lap
@@ -46,11 +47,16 @@ INSTANCES = {"ardupilot": [11, 12, 13], "px4": [3, 4]}
 SPEEDUP = {"ardupilot": 5, "px4": 1}
 
 
-def mission(folder: Path, kind: str, shape: str, path: str) -> Path:
-    """The case's mission file: the path once round and then some (every corner turned at least once)."""
+def mission(folder: Path, kind: str, shape: str, path: str, start: tuple[float, float] | None = None) -> Path:
+    """The case's mission file: the path once round and then some (every corner turned at least once);
+    ``start``: the target's start (east, north m from vehicle 1's home), the path moved with it."""
     lap_s = {"rectangle": 40.0, "triangle": 30.0}[path]
+    x0, y0 = MISSION["start_m"][:2]
+    dx, dy = (start[0] - x0, start[1] - y0) if start is not None else (0.0, 0.0)
+    points = [[x + dx, y + dy] for x, y in PATHS[path]]
     doc = {"name": f"{path}_{shape}", "description": f"{shape} formation about a {path}", **MISSION,
-           "duration_s": MISSION["start_delay_s"] + lap_s + 5, "path": [{"polyline": {"points_m": PATHS[path]}}],
+           "start_m": [x0 + dx, y0 + dy, MISSION["start_m"][2]],
+           "duration_s": MISSION["start_delay_s"] + lap_s + 5, "path": [{"polyline": {"points_m": points}}],
            "formation": {"frame": "heading", "min_separation_m": MIN_SEPARATION_M, "slots_m": SHAPES[kind][shape]}}
     out = folder / f"{path}_{shape}.yaml"
     out.write_text(yaml.safe_dump(doc))
@@ -70,6 +76,8 @@ def main() -> None:
     ap.add_argument("--homes", default="along,across,close")
     ap.add_argument("--path", default="rectangle,triangle")
     ap.add_argument("--busy", type=int, default=0, help="busy loops beside the flights")
+    ap.add_argument("--start", default=None, help="the target's start, EAST,NORTH m from vehicle 1's home "
+                    f"(default {MISSION['start_m'][0]:g},{MISSION['start_m'][1]:g})")
     a = ap.parse_args()
     if (missing := sitl_missing(a.kind)) is not None:
         raise SystemExit(f"{a.kind}: {missing}")
@@ -87,7 +95,8 @@ def main() -> None:
         for shape in a.shape.split(","):
             for homes in a.homes.split(","):
                 for path in a.path.split(","):
-                    m = mission(folder, a.kind, shape, path)
+                    start = tuple(float(x) for x in a.start.split(",")) if a.start else None
+                    m = mission(folder, a.kind, shape, path, start)  # type: ignore[arg-type]
                     for run in range(a.runs):
                         tmp = Path(tempfile.mkdtemp(prefix=f"corners-{a.kind}-"))
                         f = fly_formation(a.kind, m, INSTANCES[a.kind], SPEEDUP[a.kind], tmp,

@@ -150,3 +150,18 @@ def test_that_formations_assembling_from_their_homes_and_turning_sharp_corners_k
     assert corners(np.random.default_rng(seed), 3)[0] == [0.0, 0.0]
     v = judge_formation(s)
     assert v.ok, v
+
+
+def test_that_a_measured_course_turns_the_frame_no_faster_than_the_outer_slot_can_follow_within_the_speed_limit():
+    # slots out to 4 m; the target at 1.5 m/s; the vehicles' limit 2 m/s: omega <= 0.5 / 4 = 0.125 rad/s
+    slow = Formation([(0.0, 4.0, 0.0), (0.0, -4.0, 0.0)], FormationParams(max_slot_speed_m_s=2.0))
+    free = Formation([(0.0, 4.0, 0.0), (0.0, -4.0, 0.0)], FormationParams())
+    assert slow.turn_rate_bound_rad_s(1.5) == pytest.approx(0.125)
+    assert free.turn_rate_bound_rad_s(1.5) == pytest.approx(math.radians(45.0))
+    assert slow.turn_rate_bound_rad_s(2.5) == 0.0  # the target alone is at the limit: the frame waits
+    for f in (slow, free):
+        f.update(0.0, (0.0, 0.0, 0.0), (1.5, 0.0, 0.0), [(0.0, 4.0, 0.0), (0.0, -4.0, 0.0)])
+        f.update(1.0, (1.5, 0.0, 0.0), (0.0, 1.5, 0.0), [(1.5, 4.0, 0.0), (1.5, -4.0, 0.0)])  # it turned north
+    assert slow.heading_rad == pytest.approx(0.125) and free.heading_rad == pytest.approx(math.radians(45.0))
+    with pytest.raises(ValueError, match="max_slot_speed_m_s"):
+        FormationParams(max_slot_speed_m_s=0.0)
