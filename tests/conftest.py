@@ -29,8 +29,12 @@ TIER_MARKS = {"loopback": ("integration",), "sitl": ("sitl", "integration")}
 
 def pytest_collection_modifyitems(config, items):
     for item in items:
-        for mark in TIER_MARKS.get(Path(str(item.fspath)).parent.name, ()):
+        tier = Path(str(item.fspath)).parent.name
+        for mark in TIER_MARKS.get(tier, ()):
             item.add_marker(getattr(pytest.mark, mark))
+        if tier == "sitl":  # under pytest-xdist's --dist loadgroup, one worker flies them all, one at a time:
+            # their SITL instances have fixed ports, and every PX4 instance sends to the one GCS port 14550
+            item.add_marker(pytest.mark.xdist_group("sitl"))
 
 
 @pytest.fixture()
