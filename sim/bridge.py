@@ -74,7 +74,9 @@ class Bridge:
         self.param_server = ParamServer(self)
         self.ship = Ship(vehicle, home)  # SIM_SHIP_ENABLE: a moving deck with its beacon
         # SIM_GPS_ENABLE 0: the estimator's position only from external navigation (ArduPilot: after an origin)
-        vehicle.extnav = self.extnav = ExternalNav(self, needs_origin=self.ESTIMATOR_MESSAGE == "EKF_STATUS_REPORT")
+        vehicle.extnav = self.extnav = ExternalNav(
+            vehicle, self.stats, self.statustext, lambda origin, t_us: self.mav.gps_global_origin_send(*origin, t_us),
+            needs_origin=self.ESTIMATOR_MESSAGE == "EKF_STATUS_REPORT")
         # built once: on_<type> for what comes in: the bridge's own, its parameter server's, its external nav's
         self._handlers = {name[3:].upper(): getattr(obj, name) for obj in (self, self.param_server, self.extnav)
                           for name in dir(obj) if name.startswith("on_")}

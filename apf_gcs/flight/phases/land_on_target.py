@@ -102,7 +102,7 @@ class LandOnTarget(Step):
 
     def _lookahead(self, g: Guidance):
         """A mission pad's known future, horizontally; the landing's own height and climb rate."""
-        ahead = getattr(self.f.pad, "lookahead", None) if g.track_pad else None
+        ahead = self.f.pad.lookahead if g.track_pad else None
         if ahead is None:
             return None
         z, vz = g.target_enu_m[2], g.target_vel_enu_m_s[2]
