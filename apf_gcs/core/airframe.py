@@ -33,6 +33,7 @@ from dataclasses import dataclass
 from . import frames
 from .argtypes import require_non_negative
 from .frames import Vec3
+from .kinds import LawName
 
 G_M_S2 = 9.80665
 AIRFRAMES = ("ardrone", "multirotor")
@@ -104,7 +105,7 @@ class MultirotorParams:
 def for_law(law: str, preview) -> MultirotorParams:
     """The stage's defaults for a law: the preview law's K_v (its feed-forward is the reference's
     acceleration; the paper's is the derivative of V_C, which a higher gain turns into an oscillation)."""
-    return MultirotorParams(k_v_1_s=preview.k_v_1_s) if law == "preview" else MultirotorParams()
+    return MultirotorParams(k_v_1_s=preview.k_v_1_s) if law == LawName.PREVIEW else MultirotorParams()
 
 
 class VelocityBlend:

@@ -67,6 +67,7 @@ from .fence import Fence
 from .frames import Vec3, world_enu_to_body_flu
 from .law import Commands, LawOutput, LawParams, VehicleScales, _clip1, attraction, commands_of, shaped, track
 from .obstacles import ObstacleField
+from .kinds import LawName
 
 LAWS = ("paper", "preview")
 WINDOW_POINTS = 8  # midpoint-rule points per half window (the integrals above)
@@ -259,7 +260,7 @@ class TrackingLaw:
             raise ValueError(f"law must be one of {', '.join(LAWS)}, got {name!r}")
         self.name, self.params, self.scales, self.fence = name, params, scales, fence
         self.obstacles = obstacles
-        self.preview = PreviewLaw(params, preview, scales, fence, obstacles) if name == "preview" else None
+        self.preview = PreviewLaw(params, preview, scales, fence, obstacles) if name == LawName.PREVIEW else None
 
     def set_obstacles(self, obstacles: ObstacleField | None) -> None:
         """Other obstacles from now on (a formation's: the other vehicles where they are now)."""
@@ -299,6 +300,6 @@ def fenced(ref: Reference, fence: Fence) -> Reference:
 def describe(law_name: str, params: LawParams, preview: PreviewParams) -> str:
     """The law and its parameters, for a figure's title."""
     paper = f"V_max {params.v_max_m_s:g} m/s, k_psi {params.k_yaw:g}, k_Vh {params.k_vh:g}"
-    if law_name == "paper":
+    if law_name == LawName.PAPER:
         return f"paper law ({paper}, R {params.dead_zone_m:g} m)"
     return f"preview law ({paper}, look-ahead {preview.lookahead_s:g} s, K_v {preview.k_v_1_s:g} 1/s)"

@@ -12,6 +12,7 @@ from apf_gcs.core.shapes import Obstacle
 from apf_gcs.core.landing import LandingParams
 from apf_gcs.core.law import LawParams, VehicleScales
 from apf_gcs.core.preview import PreviewParams
+from apf_gcs.core.kinds import Airframe, LawName, Output
 
 WALL_FLOOR_S = 0.5  # no wall-clock timeout is shorter: a loaded machine stalls that long
 
@@ -28,10 +29,10 @@ class FlightConfig:
 
     law: LawParams = LawParams()
     scales: VehicleScales = VehicleScales()
-    law_name: str = "paper"  # paper (eqs. 11-20) | preview (core.preview)
+    law_name: LawName = LawName.PAPER  # paper (eqs. 11-20) | preview (core.preview)
     preview: PreviewParams = PreviewParams()
-    output: str = "velocity"  # velocity | attitude
-    airframe: str = "auto"  # ardrone | multirotor | auto: see FlightConfig.airframe_for
+    output: Output = Output.VELOCITY  # velocity | attitude
+    airframe: Airframe = Airframe.AUTO  # ardrone | multirotor | auto: see FlightConfig.airframe_for
     multirotor: MultirotorParams | None = None  # None: the defaults, with the law's own K_v
     bundled_sim: bool = False  # the vehicle is the bundled apf-sim AR Drone (auto airframe: ardrone)
     rate_hz: float = 20.0
@@ -107,14 +108,14 @@ class FlightConfig:
     def law_speed_limit_m_s(self) -> float | None:
         """The horizontal speed the law's own output allows (eqs. 17-18's |V_Cr| limit), where it has one:
         velocity output, and the paper's attitude mapping. The multirotor stage's V_C is not capped."""
-        if self.output == "velocity" or self.airframe_for == "ardrone":
+        if self.output == Output.VELOCITY or self.airframe_for == Airframe.ARDRONE:
             return self.law.vcr_limit_m_s
         return None
 
     @property
-    def airframe_for(self) -> str:
+    def airframe_for(self) -> Airframe:
         """The output stage of attitude output: as configured, or for "auto" the paper's for the
         bundled AR Drone and the multirotor's for anything else."""
-        if self.airframe != "auto":
+        if self.airframe != Airframe.AUTO:
             return self.airframe
-        return "ardrone" if self.bundled_sim else "multirotor"
+        return Airframe.ARDRONE if self.bundled_sim else Airframe.MULTIROTOR

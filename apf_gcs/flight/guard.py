@@ -42,6 +42,7 @@ from apf_gcs.mavlink.dialect import mavlink
 from .actions import Say
 from .estimate_watch import EstimateWatch
 from .phases.base import Phase
+from apf_gcs.core.kinds import Output
 
 if TYPE_CHECKING:
     from .machine import Flight
@@ -157,7 +158,7 @@ class Guard:
         f = self.f
         speed = math.hypot(target_vel_enu_m_s[0], target_vel_enu_m_s[1])
         limits = [(f.cfg.law_speed_limit_m_s, "the law's |V_Cr(x,y)| limit, --vcr-limit")]
-        if f.cfg.output == "velocity" and f.profile is not None:
+        if f.cfg.output == Output.VELOCITY and f.profile is not None:
             limits.append((f.profile.speed_limit_m_s(f.v.params), f"the vehicle's {f.profile.speed_param}"))
         known = [(lim, why) for lim, why in limits if lim is not None]
         if not known:

@@ -37,6 +37,7 @@ from apf_gcs.mavlink.autopilots import Profile
 from .actions import Action, LogRow, Say, SendAttitude, SendVelocity
 from .config import FlightConfig
 from .vehicle import VehicleState
+from apf_gcs.core import kinds
 
 NAN = math.nan
 CLIMB_PARAMS = ("WPNAV_SPEED_UP", "WPNAV_SPEED_DN")  # ArduPilot, cm/s: what thrust 1 and 0 climb at
@@ -135,9 +136,9 @@ Output = VelocityOutput | PaperAttitudeOutput | MultirotorAttitudeOutput
 
 
 def output_for(cfg: FlightConfig, profile: Profile, params: dict, limit: CommandLimiter) -> Output:
-    if cfg.output == "velocity":
+    if cfg.output == kinds.Output.VELOCITY:
         return VelocityOutput(limit)
-    if cfg.airframe_for == "multirotor":
+    if cfg.airframe_for == kinds.Airframe.MULTIROTOR:
         return MultirotorAttitudeOutput(cfg, profile, params, limit)
     return PaperAttitudeOutput(cfg, limit)
 
@@ -272,7 +273,7 @@ class SetpointStream:
         """A stop: zero velocity, or a level attitude holding altitude (a multirotor brakes)."""
         if self.output is not None:
             self.emit(self.output.hold(t_ms, self.v))
-        elif self.cfg.output == "velocity":
+        elif self.cfg.output == kinds.Output.VELOCITY:
             self.emit(SendVelocity(t_ms, (0.0, 0.0, 0.0), 0.0))
         else:
             self.emit(level_attitude(t_ms, self.v.yaw_enu_rad))

@@ -15,6 +15,7 @@ from pathlib import Path
 
 from apf_gcs.core.argtypes import OneLineParser
 from apf_gcs.core.errors import ApfError
+from apf_gcs.core.kinds import Airframe, Output
 
 
 # --- simulate ------------------------------------------------------------------
@@ -79,8 +80,9 @@ def cmd_simulate(argv: list[str]) -> int:
     out = opts.out or Path("runs") / f"simulate-{traj.name}"
     output = opts.output or "attitude"
     vehicle = "AR Drone 2.0 model" if opts.model == "ardrone" else "rigid-body multirotor"
-    airframe = opts.airframe if opts.airframe != "auto" else ("ardrone" if opts.model == "ardrone" else "multirotor")
-    stage = "" if output == "velocity" else f" ({airframe})"
+    airframe = opts.airframe if opts.airframe != Airframe.AUTO else (
+        Airframe.ARDRONE if opts.model == "ardrone" else Airframe.MULTIROTOR)
+    stage = "" if output == Output.VELOCITY else f" ({airframe})"
     title = (f"{traj.name}: offline, {vehicle}, {output} output{stage}, "
              f"{describe(opts.law.name(), opts.law.params(), opts.stage.preview(opts.law, opts.law.name()))}")
     csv_path, png_path = write_run(out, traj.name, res.log, traj.start_delay_s, title, fmt=opts.figure_format,

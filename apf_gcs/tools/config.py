@@ -31,6 +31,7 @@ from apf_gcs.flight.specs import MissionSpec, TargetSpec, parse_target
 
 from .limit_options import LimitOptions
 from .pose_options import PoseOptions
+from apf_gcs.core.kinds import LawName
 
 
 def _sender(text: str) -> tuple[str, int | None]:
@@ -343,7 +344,7 @@ class FlyOptions:
         """(law, output, why): as given, or the defaults for this vehicle. The bundled AR Drone flies the
         paper's law in velocity output, as does --paper; any other vehicle the preview law in attitude
         output (docs/real-vehicles.md measures the pairs)."""
-        if self.paper and self.law.law == "preview":
+        if self.paper and self.law.law == LawName.PREVIEW:
             raise ConfigError("--paper flies the paper's law: give --paper or --law preview, not both")
         paper = self.paper or not self.connect
         law = self.law.law or ("paper" if paper else "preview")

@@ -23,6 +23,7 @@ from apf_gcs.core.obstacles import ObstacleField, avoid_params_for
 from apf_gcs.core.preview import PreviewParams, TrackingLaw
 
 from .offline import NO_DISTURBANCES, Disturbances, _substeps, _Wind, rigid_demand
+from apf_gcs.core.kinds import LawName
 
 
 @dataclass(frozen=True)
@@ -145,7 +146,7 @@ def simulate_formation_command(traj: Trajectory, opts, out_dir) -> int:
 
     assert traj.formation is not None
     slots, params = traj.formation
-    if opts.model != "rigid-body" or opts.law.name() != "preview":
+    if opts.model != "rigid-body" or opts.law.name() != LawName.PREVIEW:
         print("apf-gcs: note: a formation flies the rigid-body multirotor with the preview law (the real "
               "vehicles' configuration), whatever --model and --law say", file=sys.stderr)
     res = simulate_formation(traj, slots, params, opts.law.params(), opts.stage.preview(opts.law, "preview"),

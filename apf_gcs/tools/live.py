@@ -92,6 +92,7 @@ def flight_target(opts: FlyOptions):
 def flight_config(opts: FlyOptions, takeoff_alt_m: float, obstacles: tuple = (), avoid_gains: dict | None = None):
     """The flight machine's configuration from the command's options (``obstacles``: the mission's, in its
     own frame: lifted here by --alt-offset, as its path is; ``avoid_gains``: its ``avoidance``)."""
+    from apf_gcs.core.kinds import Airframe, LawName, Output
     from apf_gcs.core.shapes import translated
     from apf_gcs.flight.config import FlightConfig
 
@@ -100,8 +101,8 @@ def flight_config(opts: FlyOptions, takeoff_alt_m: float, obstacles: tuple = (),
     choice = f"law {name}, {output} output: {why}"
     env, lim = opts.envelope, opts.limits
     return FlightConfig(
-        law=law.params(), scales=law.scales(), law_name=name, preview=opts.stage.preview(law, name),
-        output=output, airframe=opts.airframe, bundled_sim=not opts.connect,
+        law=law.params(), scales=law.scales(), law_name=LawName(name), preview=opts.stage.preview(law, name),
+        output=Output(output), airframe=Airframe(opts.airframe), bundled_sim=not opts.connect,
         multirotor=opts.stage.multirotor(name), rate_hz=opts.rate_hz, takeoff_alt_m=takeoff_alt_m,
         end_action=end_action(opts), vehicle_sysid=opts.vehicle_sysid, vehicle_compid=opts.vehicle_compid,
         autopilot=opts.autopilot, duration_s=opts.duration_s, speedup=opts.speedup,

@@ -28,6 +28,7 @@ from apf_gcs.core.mission import Trajectory
 from apf_gcs.core.obstacles import AvoidParams, ObstacleField, avoid_params_for
 from apf_gcs.core.preview import PreviewParams, TrackingLaw
 from apf_gcs.flight.targets import VelocityEstimator
+from apf_gcs.core.kinds import Airframe, Output
 
 
 @dataclass(frozen=True)
@@ -169,11 +170,11 @@ def simulate(
     wind = _Wind(disturbances, model_step_s, rng)
     if model == "rigid-body":
         return _simulate_rigid_body(traj, tracker, control_period_s, model_step_s, output,
-                                    "multirotor" if airframe == "auto" else airframe,
+                                    Airframe.MULTIROTOR if airframe == Airframe.AUTO else airframe,
                                     multirotor or for_law(law, preview), wind)
     if model != "ardrone":
         raise ValueError(f"model must be 'ardrone' or 'rigid-body', got {model!r}")
-    if airframe == "multirotor":
+    if airframe == Airframe.MULTIROTOR:
         raise ValueError("the multirotor stage flies the rigid-body model (--model rigid-body); the AR Drone "
                          "model takes the paper's commands")
     sub = _substeps(control_period_s, model_step_s)
@@ -194,7 +195,7 @@ def simulate(
             rows.append(log_row(t, tgt, tgt_v, pos, vel, yaw, out))
             cmd[0] = out.commands.as_tuple()
             sp = out.velocity
-        if output == "attitude":
+        if output == Output.ATTITUDE:
             if not wind.on:
                 state = drone.advance(state, cmd, sub)
                 continue
@@ -258,14 +259,14 @@ def _simulate_rigid_body(traj: Trajectory, tracker: _Tracker, control_period_s: 
             out, tgt, tgt_v = tracker(t, pos, vel, yaw)
             rows.append(log_row(t, tgt, tgt_v, pos, vel, yaw, out))
             c, sp = out.commands, out.velocity
-            if airframe == "ardrone":  # eqs. 17-20 as the bundled AR Drone reads them: a tilt per unit command
+            if airframe == Airframe.ARDRONE:  # eqs. 17-20 as the bundled AR Drone reads them: a tilt per unit command
                 d = Demand(c.roll * scales.roll_angle_rad, c.pitch * scales.pitch_angle_rad,
                            c.yaw_rate * scales.yaw_rate_rad_s, c.vertical * scales.climb_speed_m_s)
             else:
                 d = demand(stage.step(t, out.v_cmd_enu_m_s, vel, yaw, c.yaw_rate * scales.yaw_rate_rad_s,
                                       out.accel_ff_enu_m_s2))
         assert d is not None and sp is not None
-        if output == "attitude":
+        if output == Output.ATTITUDE:
             for _ in range(sub):
                 state = advance(state, d)
             continue

@@ -10,6 +10,7 @@ from apf_gcs.mavlink.dialect import mavlink
 from ..actions import Say, SendParamRead
 from ..stream import CLIMB_PARAMS, multirotor_params
 from .base import Phase, Step
+from apf_gcs.core.kinds import Airframe, Output
 
 
 class Identify(Step):
@@ -38,7 +39,7 @@ class Identify(Step):
             f.profile = found
         f.outbox.append(Say(f"vehicle {f.cfg.vehicle_sysid}:{f.v.compid} is {f.ap.name} "
                             f"({autopilot_name(autopilot)}), mode {f.mode_name}"))
-        if f.cfg.output == "attitude":
+        if f.cfg.output == Output.ATTITUDE:
             self._attitude_output()
         if f.v.armed:
             raise VehicleNotReady("the vehicle is armed already: apf-gcs arms it itself, on the ground")
@@ -46,10 +47,10 @@ class Identify(Step):
 
     def _attitude_output(self) -> None:
         f = self.f
-        if f.airframe == "ardrone" and f.ap.attitude_thrust == "collective":
+        if f.airframe == Airframe.ARDRONE and f.ap.attitude_thrust == "collective":
             raise ConfigError(f"--airframe ardrone needs a climb-rate thrust; {f.ap.name} reads thrust as "
                               "collective thrust: fly it with --airframe multirotor or --output velocity")
-        if f.airframe == "ardrone":
+        if f.airframe == Airframe.ARDRONE:
             how = "the paper's eqs. 17-20 (a tilt is a speed)"
         else:
             mp, tau = multirotor_params(f.cfg), f.cfg.velocity_blend_s
@@ -62,7 +63,7 @@ class Identify(Step):
 
 def ask_climb_params(f) -> None:
     """WPNAV_SPEED_UP/DN, which scale a climb-rate thrust: needed by the multirotor stage only."""
-    if f.cfg.output != "attitude" or f.airframe != "multirotor" or f.ap.attitude_thrust != "climb-rate":
+    if f.cfg.output != Output.ATTITUDE or f.airframe != Airframe.MULTIROTOR or f.ap.attitude_thrust != "climb-rate":
         return
     for name in CLIMB_PARAMS:
         if name not in f.v.params:

@@ -16,6 +16,7 @@ from apf_gcs.core.errors import VehicleNotReady
 
 from ..actions import Say, SendParamRead, SendParamSet
 from .base import Phase, Step
+from apf_gcs.core.kinds import Output
 
 READ_S = 10.0  # vehicle seconds to read (and to set) the timeout before giving up
 READ_WALL_S = 10.0  # and never less than this of wall time (a lossy link, a loaded machine at a high speed-up:
@@ -28,7 +29,7 @@ class Failsafes(Step):
 
     @classmethod
     def applies(cls, flight) -> bool:
-        return flight.cfg.output == "attitude"
+        return flight.cfg.output == Output.ATTITUDE
 
     def enter(self, now: float) -> None:
         f = self.f
