@@ -174,14 +174,6 @@ class Flight:
         return self.v.last_text
 
     @property
-    def last_error_m(self) -> float:
-        return self.stream.last_error_m
-
-    @property
-    def loop_hz(self) -> float:
-        return self.stream.loop_hz
-
-    @property
     def airframe(self) -> str:
         return self.cfg.airframe_for
 
@@ -360,6 +352,10 @@ class Flight:
         self.outbox.append(Say(f"warning: end action {self.current.detail or self.cfg.end_action} failed: {exc}",
                                True))
         self.done()
+
+    def conclude(self, reason: str, error: ApfError | None) -> None:
+        """The end's verdict, decided by the phase that knows it (a landing: touched down, or aborted)."""
+        self.ending = (reason, error)
 
     def done(self) -> None:
         reason, error = self.ending if self.ending is not None else ("stopped", None)

@@ -215,7 +215,7 @@ class Session:
         elif f.detail:
             phase = f"{phase}: {f.detail}"
         alt = f"{f.altitude_m:5.2f} m" if f.altitude_m is not None else "  -  "
-        err = f"err {f.last_error_m:4.2f} m " if math.isfinite(f.last_error_m) else ""
+        err = f"err {f.stream.last_error_m:4.2f} m " if math.isfinite(f.stream.last_error_m) else ""
         text = f.last_text[:40]
         return (f"{f.mode_name:9} {'ARMED' if f.v.armed else 'disarmed':8} alt {alt} {err}{phase}"
                 + (f" | {text}" if text else ""))

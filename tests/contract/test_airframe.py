@@ -80,7 +80,7 @@ def test_that_px4_flies_attitude_output_as_a_multirotor_and_refuses_the_ardrone_
     v = FakeVehicle("px4")
     f = fly(Flight(config(output="attitude", takeoff_alt_m=2.0), StillTarget((0.5, 0.5, 2.0))), v, speedup=10)
     assert f.outcome.exit_code == 0 and f.airframe == "multirotor", f.outcome
-    assert f.last_error_m < 0.05  # the loop closed on the fake's drag-free dynamics: it reached the target
+    assert f.stream.last_error_m < 0.05  # the loop closed on the fake's drag-free dynamics: it reached the target
     thrusts = [a.thrust for _, a in v.sent if isinstance(a, SendAttitude)]
     assert thrusts and all(0.05 <= x <= 0.95 for x in thrusts)
     f = fly(Flight(config(output="attitude", airframe="ardrone"), StillTarget((0.5, 0.5, 1.0))),

@@ -133,7 +133,7 @@ class LandOnTarget(Step):
                             "vertically; disarming"))
         self.armed_matters = False  # the disarm is ours now
         f.watch_mode = None
-        f.ending = ("landed on the target", None)
+        f.conclude("landed on the target", None)
         self.disarm = f.ask("DISARM", mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, FORCE_DISARM, attempts=4)
         self.deadline_s = now + f.wall(DISARM_WAIT_S)
 
@@ -147,11 +147,11 @@ class LandOnTarget(Step):
             f.airborne = False
             if self.landing.failure is not None:  # down and disarmed, but off the pad: not a success
                 text = f"landing aborted: {self.landing.failure}"
-                f.ending = (text, LandingAborted(text))
+                f.conclude(text, LandingAborted(text))
             return f.done()
         if state is TxState.REFUSED or now >= self.deadline_s:
             why = (str(f.refused(self.disarm, now)) if state is TxState.REFUSED
                    else f"not shown within {DISARM_WAIT_S:g} s")
             text = f"landing aborted: touched down, but the disarm failed ({why})"
-            f.ending = (text, LandingAborted(text))  # not a success: the vehicle is still armed
+            f.conclude(text, LandingAborted(text))  # not a success: the vehicle is still armed
             f.end_failed(LinkTimeout("the vehicle to show itself disarmed after touchdown", DISARM_WAIT_S))
