@@ -89,6 +89,21 @@ def flight_target(opts: FlyOptions):
     return spec
 
 
+# FlightConfig's fields that an option of the same name does not give as it is: made from the options below
+MADE_FIELDS = frozenset({"law", "output", "airframe", "takeoff_alt_m", "end_action", "set_failsafe_params"})
+
+
+def copied_options(opts: FlyOptions) -> dict:
+    """The options (their groups' too) that FlightConfig has a field of the same name and meaning for, as
+    given: the rate, the ids, the timeouts, the limits, the schedule's and the pose's bounds..."""
+    from dataclasses import fields
+
+    from apf_gcs.flight.config import FlightConfig
+
+    own = {f.name for f in fields(FlightConfig)} - MADE_FIELDS
+    return {k: v for k, v in options.flat(opts).items() if k in own}
+
+
 def flight_config(opts: FlyOptions, takeoff_alt_m: float, obstacles: tuple = (), avoid_gains: dict | None = None):
     """The flight machine's configuration from the command's options (``obstacles``: the mission's, in its
     own frame: lifted here by --alt-offset, as its path is; ``avoid_gains``: its ``avoidance``)."""
@@ -98,24 +113,17 @@ def flight_config(opts: FlyOptions, takeoff_alt_m: float, obstacles: tuple = (),
 
     law = opts.law
     name, output, why = opts.law_and_output()
-    choice = f"law {name}, {output} output: {why}"
     env, lim = opts.envelope, opts.limits
     return FlightConfig(
+        **copied_options(opts),
         law=law.params(), scales=law.scales(), law_name=LawName(name), preview=opts.stage.preview(law, name),
         output=Output(output), airframe=Airframe(opts.airframe), bundled_sim=not opts.connect,
-        multirotor=opts.stage.multirotor(name), rate_hz=opts.rate_hz, takeoff_alt_m=takeoff_alt_m,
-        end_action=end_action(opts), vehicle_sysid=opts.vehicle_sysid, vehicle_compid=opts.vehicle_compid,
-        autopilot=opts.autopilot, duration_s=opts.duration_s, speedup=opts.speedup,
-        heartbeat_timeout_s=opts.heartbeat_timeout_s, ready_timeout_s=opts.ready_timeout_s,
-        target_timeout_s=opts.target_timeout_s, target_lost_end_s=opts.target_lost_end_s,
-        fence=opts.fence.fence(), velocity_blend_s=opts.velocity_blend_s, fence_margin_m=env.fence_margin_m,
-        watchdog=env.watchdog(), battery=env.battery(), fence_action=env.fence_action, choice=choice,
-        landing=opts.landing.params(), pose_timeout_s=opts.pose.pose_timeout_s, pose_agree_m=opts.pose.pose_agree_m,
-        pose_agree_s=opts.pose.pose_agree_s, pose_recover_s=opts.pose.pose_recover_s,
-        max_speed_m_s=lim.max_speed_m_s, max_vertical_m_s=lim.max_vertical_m_s, max_accel_m_s2=lim.max_accel_m_s2,
-        indoor=opts.pose.pose_source is not None, max_late=lim.max_late, max_gap_s=lim.max_gap_s,
+        multirotor=opts.stage.multirotor(name), takeoff_alt_m=takeoff_alt_m, end_action=end_action(opts),
+        fence=opts.fence.fence(), watchdog=env.watchdog(), battery=env.battery(),
+        choice=f"law {name}, {output} output: {why}", landing=opts.landing.params(),
+        indoor=opts.pose.pose_source is not None,
         # (the bundled simulator is apf-gcs's own: its timeout is set as any other of its settings)
-        failsafe_timeout_s=lim.failsafe_timeout_s, set_failsafe_params=lim.set_failsafe_params or not opts.connect,
+        set_failsafe_params=lim.set_failsafe_params or not opts.connect,
         obstacles=tuple(translated(ob, (0.0, 0.0, opts.alt_offset_m)) for ob in obstacles), avoid_gains=avoid_gains)
 
 

@@ -153,3 +153,30 @@ def test_that_the_limit_options_read_back_as_given_and_max_is_a_speed_up():
                 "--speedup", "max")
     assert (o.limits.max_speed_m_s, o.limits.max_accel_m_s2, o.limits.max_late) == (2.5, 1.0, 0.1)
     assert o.limits.set_failsafe_params and math.isinf(o.speedup)
+
+
+def test_that_every_flag_a_flight_config_shares_by_name_reaches_it_as_given():
+    """tools/live.py copies the options that FlightConfig has a field of the same name for; the others are
+    made (MADE_FIELDS). Every one of these flags, given a value that is not its default, reads back there."""
+    from apf_gcs.tools.live import MADE_FIELDS, build_parser, copied_options, flight_config
+
+    given = {"--rate": ("rate_hz", 25.0), "--sysid": ("vehicle_sysid", 3), "--target-compid": ("vehicle_compid", 7),
+             "--autopilot": ("autopilot", "px4"), "--duration": ("duration_s", 33.0), "--speedup": ("speedup", 4.0),
+             "--heartbeat-timeout": ("heartbeat_timeout_s", 7.0), "--ready-timeout": ("ready_timeout_s", 50.0),
+             "--target-timeout": ("target_timeout_s", 2.0), "--target-lost-end": ("target_lost_end_s", 4.0),
+             "--velocity-blend": ("velocity_blend_s", 0.2), "--fence-margin": ("fence_margin_m", 2.0),
+             "--fence-action": ("fence_action", "land"), "--pose-timeout": ("pose_timeout_s", 0.7),
+             "--pose-agree-m": ("pose_agree_m", 0.6), "--pose-agree-s": ("pose_agree_s", 0.8),
+             "--pose-recover-s": ("pose_recover_s", 3.0), "--max-speed": ("max_speed_m_s", 3.0),
+             "--max-vertical-speed": ("max_vertical_m_s", 1.0), "--max-accel": ("max_accel_m_s2", 2.0),
+             "--max-late": ("max_late", 0.3), "--max-gap": ("max_gap_s", 1.0),
+             "--failsafe-timeout": ("failsafe_timeout_s", 0.4)}
+    argv = ["--connect", "udpin:127.0.0.1:14540", "--mission", "circle"]
+    for flag, (_, value) in given.items():
+        argv += [flag, str(value)]
+    opts = options.resolve(FlyOptions, build_parser().parse_args(argv), "apf-gcs")
+    cfg = flight_config(opts, 1.5)
+    assert {name: getattr(cfg, name) for name, _ in given.values()} == dict(given.values())
+    assert {name for name, _ in given.values()} <= set(copied_options(opts))  # copied, not made
+    assert not MADE_FIELDS & set(copied_options(opts))
+    assert (cfg.law_name, cfg.output, cfg.takeoff_alt_m) == ("preview", "attitude", 1.5)  # made: a real vehicle's
