@@ -38,7 +38,6 @@ MULTICOPTERS = {mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_TYPE_HEXAROTOR, mavlink.
                 mavlink.MAV_TYPE_TRICOPTER, mavlink.MAV_TYPE_COAXIAL, mavlink.MAV_TYPE_DODECAROTOR,
                 mavlink.MAV_TYPE_DECAROTOR}
 MAV_TYPE_NAMES = {k: v.name.removeprefix("MAV_TYPE_") for k, v in mavlink.enums["MAV_TYPE"].items()}
-MAV_STATE_NAMES = {k: v.name.removeprefix("MAV_STATE_") for k, v in mavlink.enums["MAV_STATE"].items()}
 CHECK_LISTEN_S = 8.0  # wall seconds of listening, at most (it stops once everything is answered)
 OPTIONAL_WAIT_S = 3.0  # a parameter that is only shown is asked for this long (three times)
 POSITION_FRESH_S = 1.0  # vehicle-independent: a stream at >= 2 Hz has sent within this
@@ -132,24 +131,16 @@ class Readiness:
                                                     "ArduPilot and PX4"))
             return rows
         rows.append(Row("autopilot", OK, f"{p.name}{version}"))
-        status = MAV_STATE_NAMES.get(hb.system_status, str(hb.system_status))
-        rows.append(Row("system status", OK if hb.system_status == mavlink.MAV_STATE_STANDBY else NOT_READY,
-                        status + ("" if hb.system_status == mavlink.MAV_STATE_STANDBY else " (STANDBY needed)")))
+        status, prearm, position, estimator = (
+            Row(g.item, {True: OK, False: NOT_READY, None: INFO}[g.ok], g.shown)
+            for g in self.v.gates(now, POSITION_FRESH_S, p.estimator_message))
+        rows.append(status)
         rows.append(Row("disarmed", NOT_READY if hb.armed else OK,
                         "armed: apf-gcs arms the vehicle itself, on the ground" if hb.armed else "yes"))
         rows.append(Row("mode", INFO, f"{p.mode_name(hb.custom_mode)} now; the flight uses {p.tracking_mode}, "
                                       f"{p.hold_mode} and {p.land_mode}"))
-        rows.append(Row("pre-arm checks", {True: OK, False: NOT_READY, None: NOT_READY}[self.prearm_ok],
-                        {True: "passed (SYS_STATUS)", False: "failing (SYS_STATUS)" + self._why(),
-                         None: "no SYS_STATUS"}[self.prearm_ok]))
-        fresh = now - self.v.position_rx_s <= POSITION_FRESH_S
-        rows.append(Row("position estimate", OK if fresh else NOT_READY,
-                        "LOCAL_POSITION_NED flowing" if fresh else "no LOCAL_POSITION_NED"))
-        est = "EKF_STATUS_REPORT" if p.name == "ArduPilot" else "ESTIMATOR_STATUS"
-        est_ok, home = self.v.estimator_ok, self.v.home
-        rows.append(Row("estimator", {True: OK, False: NOT_READY, None: INFO}[est_ok],
-                        {True: f"absolute horizontal position ({est})", False: f"no absolute position ({est})",
-                         None: f"{est} not sent"}[est_ok]))
+        rows += [prearm, position, estimator]
+        home = self.v.home
         rows.append(Row("home", INFO, f"{home.lat_deg:.6f}, {home.lon_deg:.6f}, {home.alt_m:.1f} m"
                         if home else "not reported yet"))
         rows.append(self._battery_row())
@@ -226,9 +217,6 @@ class Readiness:
         return Row("vehicle pose", OK if ok else NOT_READY, text + f"; its estimate {apart:.2f} m from it"
                    + ("" if ok else f" (at most {self.pose_agree_m:g} m: the EKF has not taken it)"))
 
-    def _why(self) -> str:
-        return f": {self.v.prearm_text}" if self.v.prearm_text else ""
-
     def _param_row(self, name: str, p: Profile, rate_hz: float) -> Row:
         value = self.params.get(name)
         needed = name == p.setpoint_timeout_param
@@ -296,8 +284,7 @@ async def check(link: Link, sysid: int, compid: int | None, rate_hz: float, list
             link.commands.send(sysid, target, command, tuple(params) + (0.0,) * (7 - len(params)))
 
         for name, hz in (("SYS_STATUS", 2.0), ("LOCAL_POSITION_NED", rate_hz),
-                         ("EKF_STATUS_REPORT" if r.profile is not None and r.profile.name == "ArduPilot"
-                          else "ESTIMATOR_STATUS", 1.0)):
+                         (r.profile.estimator_message if r.profile is not None else "ESTIMATOR_STATUS", 1.0)):
             ask(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, message_id(name), 1e6 / hz)
         next_ask = 0.0
         while True:

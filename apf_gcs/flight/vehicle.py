@@ -32,6 +32,19 @@ from apf_gcs.mavlink.dialect import mavlink
 
 MAX_PARAMS = 2000  # PARAM_VALUEs kept (ArduCopter has about 1,300 parameters)
 NOT_AUTOPILOTS = {mavlink.MAV_TYPE_GCS, mavlink.MAV_TYPE_ONBOARD_CONTROLLER}
+MAV_STATE_NAMES = {k: v.name.removeprefix("MAV_STATE_") for k, v in mavlink.enums["MAV_STATE"].items()}
+
+
+@dataclass(frozen=True, slots=True)
+class Gate:
+    """One thing the vehicle must show before a flight asks for a mode (``VehicleState.gates``): ``item`` and
+    ``shown`` are --check's row; ``ok`` None: not reported, which stops nothing; ``wanted``: what the flight's
+    Ready phase says it waits for."""
+
+    item: str
+    ok: bool | None
+    shown: str
+    wanted: str
 
 
 class Seen(enum.Enum):
@@ -205,6 +218,27 @@ class VehicleState:
         self.position_rx_s = now
         self.stats["positions"] += 1
         return Seen.POSITION
+
+    def gates(self, now: float, fresh_wall_s: float, estimator: str) -> list[Gate]:
+        """Its readiness as shown so far: the system status, the pre-arm checks, a fresh position estimate (one
+        within ``fresh_wall_s``), the estimator's own word (``estimator``: the message that carries it). The
+        flight's Ready phase and ``--check`` both judge these."""
+        standby = self.system_status == mavlink.MAV_STATE_STANDBY
+        status = MAV_STATE_NAMES.get(self.system_status, str(self.system_status))
+        why = f": {self.prearm_text}" if self.prearm_text else ""
+        fresh = now - self.position_rx_s <= fresh_wall_s
+        est = self.estimator_ok
+        said = {True: f"absolute horizontal position ({estimator})", False: f"no absolute position ({estimator})",
+                None: f"{estimator} not sent"}[est]
+        return [
+            Gate("system status", standby, status + ("" if standby else " (STANDBY needed)"),
+                 f"system status STANDBY (now {status})"),
+            Gate("pre-arm checks", bool(self.prearm_ok), {True: "passed (SYS_STATUS)", False: "failing (SYS_STATUS)"
+                 + why, None: "no SYS_STATUS"}[self.prearm_ok], "the pre-arm checks (SYS_STATUS)"),
+            Gate("position estimate", fresh, "LOCAL_POSITION_NED flowing" if fresh else "no LOCAL_POSITION_NED",
+                 "a position estimate (LOCAL_POSITION_NED)"),
+            Gate("estimator", est, said, f"the estimator's position ({estimator})"),
+        ]
 
     def recent_text(self, now: float, within_wall_s: float) -> str:
         """What the vehicle said lately (STATUSTEXT), to explain a refusal."""

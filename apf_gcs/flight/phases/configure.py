@@ -3,7 +3,6 @@ the autopilot's version. All optional: a refusal or a silence is a warning."""
 
 from __future__ import annotations
 
-from apf_gcs.mavlink.autopilots import ARDUPILOT
 from apf_gcs.mavlink.dialect import mavlink
 
 from ..actions import Say, SendCommand, SendParamRead
@@ -20,7 +19,7 @@ class Configure(Step):
     def enter(self, now: float) -> None:
         f = self.f
         rate = f.cfg.rate_hz
-        estimator = "EKF_STATUS_REPORT" if f.profile is ARDUPILOT else "ESTIMATOR_STATUS"
+        estimator = f.ap.estimator_message
         self.queue: list[tuple[str, int, tuple[float, ...]]] = [
             (f"SET_MESSAGE_INTERVAL({name})", mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
              (getattr(mavlink, f"MAVLINK_MSG_ID_{name}"), 1e6 / hz))

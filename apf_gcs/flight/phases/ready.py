@@ -1,6 +1,7 @@
 """Ready: system_status STANDBY, the pre-arm bit of SYS_STATUS, a position estimate
-(LOCAL_POSITION_NED flowing; the estimator's flags where it sends them) and an
-ATTITUDE, within ``ready_timeout_s`` (exit 4 naming what is missing). On an
+(LOCAL_POSITION_NED flowing; the estimator's flags where it sends them: the gates of
+``VehicleState.gates``, which ``--check`` shows too) and an ATTITUDE, within
+``ready_timeout_s`` (exit 4 naming what is missing). On an
 external pose (``--vehicle-pose``) also a fresh pose sample, and the estimate
 within ``pose_agree_m`` of the pose forwarded at its own vehicle time for
 ``pose_agree_s`` (``core.estimate.PoseAgreement``): the autopilot's EKF took
@@ -11,11 +12,9 @@ can never catch it."""
 from __future__ import annotations
 
 from apf_gcs.core.errors import VehicleNotReady
-from apf_gcs.mavlink.dialect import mavlink
 
 from .base import Phase, Step
 
-MAV_STATE_NAMES = {k: v.name for k, v in mavlink.enums["MAV_STATE"].items()}
 
 
 class Ready(Step):
@@ -36,15 +35,8 @@ class Ready(Step):
 
     def not_ready(self, now: float) -> list[str]:
         """What the vehicle still lacks before apf-gcs may ask for a mode."""
-        v, missing = self.f.v, []
-        if v.system_status != mavlink.MAV_STATE_STANDBY:
-            missing.append(f"system status STANDBY (now {MAV_STATE_NAMES.get(v.system_status, v.system_status)})")
-        if not v.prearm_ok:
-            missing.append("the pre-arm checks (SYS_STATUS)")
-        if now - v.position_rx_s > self.f.wall(1.0):
-            missing.append("a position estimate (LOCAL_POSITION_NED)")
-        elif v.estimator_ok is False:
-            missing.append("the estimator's position (EKF)")
+        v = self.f.v
+        missing = [g.wanted for g in v.gates(now, self.f.wall(1.0), self.f.ap.estimator_message) if g.ok is False]
         if self.f.pose is not None:
             missing += self._pose(now)
         if now - v.attitude_rx_s > self.f.wall(1.0):
