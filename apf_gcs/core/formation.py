@@ -145,10 +145,11 @@ def neighbours(i: int, states: Sequence[tuple[Vec3, Vec3] | None], params: Forma
     ``cooperating[j]``: vehicle j runs the same filter now (it tracks), so each of the pair keeps half of
     the closing speed the pair may have (``share`` 0.5); one that does not (it takes off, lands, or is
     lost: its autopilot flies it, or nobody does) leaves it all to vehicle i (share 1). Default: all do.
-    ``pads_m[j]``: the pair's margin grows by this (m: the two estimates' uncertainty), default 0."""
-    return tuple(Sphere(s[0], 1e-3, params.min_separation_m + (pads_m[j] if pads_m is not None else 0.0),
-                        name=f"vehicle {j + 1}", share=0.5 if cooperating is None or cooperating[j] else 1.0,
-                        reach_m=params.reach_m, velocity_enu_m_s=s[1])
+    ``pads_m[j]``: the pair's margin grows by this for the field and the filter (m: the two estimates' uncertainty;
+    the clearance a flight reports stays to the minimum separation itself), default 0."""
+    return tuple(Sphere(s[0], 1e-3, params.min_separation_m, name=f"vehicle {j + 1}",
+                        share=0.5 if cooperating is None or cooperating[j] else 1.0, reach_m=params.reach_m,
+                        velocity_enu_m_s=s[1], pad_m=pads_m[j] if pads_m is not None else 0.0)
                  for j, s in enumerate(states) if j != i and s is not None)
 
 

@@ -169,7 +169,7 @@ class ObstacleField:
     ``pad_m``: the world's margins grow by this much (the position estimate's uncertainty, AvoidParams.pad_m):
     the field and the filter keep the grown margins, the clearance reported is to the margin itself. The
     world's obstacles are the first ``world_count`` (None: all); the rest are other vehicles (``with_others``),
-    whose positions are estimates too, so not padded."""
+    each padded by its own ``pad_m`` (the pair's two estimates' uncertainty: ``formation.neighbours``)."""
 
     obstacles: tuple[Obstacle, ...]
     params: AvoidParams = DEFAULT_AVOID
@@ -189,7 +189,7 @@ class ObstacleField:
 
     def _pads(self) -> list[float]:
         world = len(self.obstacles) if self.world_count is None else self.world_count
-        return [self.pad_m if i < world else 0.0 for i in range(len(self.obstacles))]
+        return [self.pad_m if i < world else getattr(ob, "pad_m", 0.0) for i, ob in enumerate(self.obstacles)]
 
     def clearances(self, p: Vec3) -> list[tuple[float, Vec3]]:
         """Each obstacle's (rho, n) at p: its distance less its margin (grown by the pad), and its outward

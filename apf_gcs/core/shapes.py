@@ -104,7 +104,9 @@ class Sphere:
     """``share``: the part of the filter's bound this vehicle may use: 1 for a still obstacle, 0.5 for
     another vehicle, which keeps away too (``formation.py``); ``reach_m``: its repulsion's reach, if not
     the field's (another vehicle's is short: its slot is near); ``velocity_enu_m_s``: another vehicle's,
-    whose closing speed, not our own speed, is what the filter bounds."""
+    whose closing speed, not our own speed, is what the filter bounds; ``pad_m``: another vehicle's margin
+    grows by this for the field and the filter (the two estimates' uncertainty), not for the clearance
+    reported, which stays to the margin itself (the minimum separation)."""
 
     center_m: Vec3
     radius_m: float
@@ -113,9 +115,12 @@ class Sphere:
     share: float = 1.0
     reach_m: float | None = None  # the repulsion's own reach (None: the field's influence_m)
     velocity_enu_m_s: Vec3 = (0.0, 0.0, 0.0)  # a moving obstacle's: the filter bounds the speed relative to it
+    pad_m: float = 0.0
 
     def __post_init__(self) -> None:
         _check(self.name, self.margin_m, radius_m=self.radius_m)
+        if not (math.isfinite(self.pad_m) and self.pad_m >= 0):
+            raise ValueError(f"obstacle {self.name}: pad_m must be a finite number >= 0, got {self.pad_m!r}")
         if not 0 < self.share <= 1:
             raise ValueError(f"obstacle {self.name}: share must be in (0, 1], got {self.share!r}")
 

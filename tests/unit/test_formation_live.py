@@ -74,7 +74,8 @@ def test_the_other_vehicle_is_carried_on_by_its_velocity_padded_by_accuracy_and_
     (other,) = h.sample(0, now=100.0).others
     # it was at (1, 4) in the world frame (vehicle 1's), and has flown on 0.2 s at (1, -2) m/s since
     assert other.center_m == pytest.approx((1.2, 3.6, 0.0), abs=1e-6)
-    assert other.margin_m == pytest.approx(1.0 + 0.5)  # the two accuracies, independent: hypot(0.3, 0.4)
+    # the minimum separation, grown for the filter by the two accuracies, independent: hypot(0.3, 0.4)
+    assert other.margin_m == 1.0 and other.pad_m == pytest.approx(0.5)
     assert other.share == 1.0  # vehicle 2 is not tracking (it takes off): vehicle 1 keeps all the bound
     h.watch(100.0, [True, True], [None, None])
     assert h.sample(0, now=100.0).others[0].share == 0.5  # both track: each keeps half
@@ -83,7 +84,7 @@ def test_the_other_vehicle_is_carried_on_by_its_velocity_padded_by_accuracy_and_
     v2.position_rx_s = 99.0  # 2 s of vehicle time old: a lost link's, where it was last seen (not carried on)
     assert h.sample(0, now=100.0).others[0].center_m == pytest.approx((1.0, 4.0, 0.0), abs=1e-6)
     v1.horiz_accuracy_m, v2.horiz_accuracy_m = math.nan, 5.0  # not reported, and at most MAX_PAD_M
-    assert h.sample(0, now=100.0).others[0].margin_m == pytest.approx(2.0)
+    assert h.sample(0, now=100.0).others[0].pad_m == pytest.approx(1.0)
 
 
 def test_the_clock_starts_once_every_vehicle_tracks_and_runs_at_the_speed_up():

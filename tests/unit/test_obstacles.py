@@ -284,3 +284,19 @@ def test_that_any_time_inside_a_margin_is_an_error_and_a_clear_record_is_not():
     assert margin_entered({"min_clearance_m": None, "inside_margin_s": 0.0}) is None  # no obstacle was ever near
     once = margin_entered({"min_clearance_m": -0.01, "inside_margin_s": 0.0})  # one sample inside: still an error
     assert once is not None and once.exit_code == 12 and "0.01 m in" in str(once)
+
+
+def test_another_vehicles_pad_grows_the_filters_margin_but_not_the_clearance_it_reports():
+    """A formation's neighbour (core.formation.neighbours): its margin is the minimum separation, grown by the
+    pair's estimate uncertainty (pad_m) for the field and the filter only. 1.3 m from it, with a 1.0 m minimum
+    and a 0.5 m pad, the vehicle is 0.3 m clear of the minimum (no margin entered: no exit 12), and yet
+    inside the grown margin the filter keeps, so it is sent away."""
+    other = Sphere((0.0, 0.0, 1.0), 1e-3, 1.0, name="vehicle 2", share=0.5, reach_m=0.5, pad_m=0.5)
+    f = ObstacleField(()).with_others((other,))
+    p = (1.3, 0.0, 1.0)
+    safe, what = f.shape(p, (-0.5, 0.0, 0.0), (-0.5, 0.0, 0.0), (-1.0, 0.0, 1.0), v=(0.0, 0.0, 0.0))
+    assert what.clearance_m == pytest.approx(0.3 - 1e-3, abs=1e-6)
+    assert safe[0] > 0.0  # toward it was asked; away is flown
+    assert f.clearance_m(p) == pytest.approx(-0.2 - 1e-3, abs=1e-6)  # the filter's own view: inside the grown one
+    with pytest.raises(ValueError, match="pad_m"):
+        Sphere((0.0, 0.0, 0.0), 0.1, 1.0, pad_m=math.nan)
