@@ -14,9 +14,19 @@ Two rules, both pure (times in vehicle seconds, positions ENU metres):
   pose interpolated at the estimate's own vehicle time (the poses are kept by the vehicle time at which they
   were forwarded). Horizontally, but in the take-off's climb in three dimensions (ArduPilot's documented
   set-up takes the height from its barometer, which may drift from the pose's over a flight).
-  Apart by more than ``agree_m`` for ``agree_s`` is a disagreement (the flight brakes); for ``recover_s`` more,
+  Apart by more than ``agree_m`` for ``agree_s`` (in flight, or by ``BRAKE_AT_ONCE`` times that at all: an
+  estimate left behind by a vehicle that flies on) is a disagreement (the flight brakes); for ``recover_s`` more,
   a lasting one (the flight lands: the autopilot is flying on something that is not where the vehicle is).
   The distances are kept for the summary (median, p95, max).
+* :class:`FeedDelay`: how late the pose is. An estimator fuses a pose as of its stated delay (ArduPilot's
+  VISO_DELAY_MS, PX4's EKF2_EV_DELAY), and between poses it flies on its IMU, so its estimate moves when the
+  vehicle moves. A pose that comes later than that shows the same motion later: the lag that lines the pose's
+  track up with the estimate's is the feed's delay. It is measured wherever the estimate moves (the take-off's
+  climb first, before the vehicle has gone anywhere on the late pose), by least squares over lags of 0 to
+  ``DELAY_SEARCH_S``; a lag beyond ``max_delay_s`` that explains the two tracks (``DELAY_FIT``) much better
+  than every lag within it, in ``DELAY_CONFIRM`` measurements in a row that agree, is a late feed (an estimate
+  that drifts on its own fits no lag, and one lag does not stay). Where the distance rule above needs the vehicle to
+  have flown (a feed late by 1 s is only speed x 1 s off), this one needs only a motion the estimate shows.
 """
 
 from __future__ import annotations
@@ -31,8 +41,19 @@ from .frames import Vec3
 
 JUMP_M = 0.5  # beyond what the velocity explains, in one step
 JUMP_ACCEL_M_S2 = 10.0  # what an acceleration may add to that over a longer step: 1/2 a dt^2
+BRAKE_AT_ONCE = 1.5  # in flight, apart by this many times agree_m brakes without waiting agree_s
 POSE_HISTORY = 400  # poses kept (20 s at 20 Hz)
 AGREEMENT_KEPT = 100_000  # distances kept for the summary
+DELAY_SEARCH_S = 1.2  # the lags tried, vehicle s
+DELAY_STEP_S = 0.02
+DELAY_WINDOW_S = 1.5  # of estimates, lined up with the pose at each lag
+DELAY_EVERY_S = 0.2  # between measurements
+DELAY_MOTION_M = 0.08  # the estimate's own spread (rms about its mean) that a window must show to say anything
+DELAY_BETTER = 0.5  # a late lag's misfit must be at most this fraction of the best acceptable lag's
+DELAY_FIT = 0.4  # ... and at most this (of the window's spread): the lag explains the two tracks
+DELAY_CONFIRM = 3  # late measurements in a row, within DELAY_AGREE_S of each other: a late feed
+DELAY_AGREE_S = 0.1
+DELAY_MIN_SAMPLES = 8
 
 
 class JumpDetector:
@@ -92,6 +113,10 @@ class PoseAgreement:
         self._times.append(t_s)
         self._poses.append(p)
 
+    def history(self) -> tuple[deque[float], deque[Vec3]]:
+        """The poses kept: their vehicle times, and their ENU positions."""
+        return self._times, self._poses
+
     def pose_at(self, t_s: float) -> Vec3 | None:
         """The pose at vehicle time ``t_s``, interpolated between the two forwarded about it; None outside the
         kept history (before the first, or more than a second after the newest)."""
@@ -108,7 +133,8 @@ class PoseAgreement:
 
     def compare(self, t_s: float, estimate: Vec3, vertical: bool = False) -> str | None:
         """The estimate of vehicle time ``t_s``: None while they agree (or there is no pose to compare with),
-        "brake" apart for ``agree_s``, "land" for ``recover_s`` more. ``vertical``: in three dimensions (a
+        "brake" apart for ``agree_s`` (or, not ``vertical``, by BRAKE_AT_ONCE x ``agree_m``), "land" for
+        ``recover_s`` more. ``vertical``: in three dimensions (a
         take-off's climb, where a late pose lags the estimate by the climb rate times its delay)."""
         pose = self.pose_at(t_s)
         if pose is None:
@@ -125,7 +151,8 @@ class PoseAgreement:
         since = self._apart_since = self._apart_since if self._apart_since is not None else t_s
         if t_s - since >= self.agree_s + self.recover_s:
             return "land"
-        return "brake" if t_s - since >= self.agree_s else None
+        at_once = not vertical and apart >= BRAKE_AT_ONCE * self.agree_m  # growing that fast is no noise
+        return "brake" if t_s - since >= self.agree_s or at_once else None
 
     def agreed_for(self, t_s: float) -> float:
         """How long (vehicle s) the estimate has agreed with the pose up to ``t_s`` (0 while apart, or before any
@@ -139,3 +166,99 @@ class PoseAgreement:
         return {"compared": int(len(d)), "median_m": round(float(np.median(d)), 4),
                 "p95_m": round(float(np.percentile(d, 95)), 4), "max_m": round(float(d.max()), 4),
                 "agree_m": self.agree_m, "agree_s": self.agree_s, "recover_s": self.recover_s}
+
+
+def _spread(x: np.ndarray) -> float:
+    """The rms distance of 3-D points from their mean."""
+    return float(np.sqrt(np.mean(np.sum((x - x.mean(axis=0)) ** 2, axis=1))))
+
+
+class FeedDelay:
+    """How late the pose is against the estimate (module docstring). ``add`` each estimate; ``measure`` with the
+    poses forwarded (vehicle times, ENU positions) gives the delay of the newest window, or None."""
+
+    def __init__(self, max_delay_s: float) -> None:
+        self.max_delay_s = max_delay_s
+        self._times: deque[float] = deque(maxlen=POSE_HISTORY)
+        self._estimates: deque[Vec3] = deque(maxlen=POSE_HISTORY)
+        self._next_s = -math.inf
+        self._late: deque[float | None] = deque(maxlen=DELAY_CONFIRM)  # the newest measurements' late lags
+        self.delays_s: deque[float] = deque(maxlen=AGREEMENT_KEPT)  # every measurement, for the summary
+        self.late_s: float | None = None  # the delay measured when the feed was found late
+
+    def add(self, t_s: float, estimate: Vec3) -> None:
+        if not self._times or t_s > self._times[-1]:
+            self._times.append(t_s)
+            self._estimates.append(estimate)
+
+    def _misfits(self, pose_t: np.ndarray, pose_p: np.ndarray) -> list[tuple[float, float]]:
+        """(lag, misfit) for each lag with a window that moved: the rms of the pose at t + lag less the estimate
+        at t, about their mean difference (a constant offset, such as a barometer's height, is no delay), over
+        the estimate's own spread. Every lag is tried on the same window of estimates."""
+        te, pe = np.asarray(self._times), np.asarray(self._estimates)
+        end = min(te[-1], pose_t[-1] - DELAY_SEARCH_S)  # one window for every lag: the newest that each can see
+        m = (te <= end) & (te >= end - DELAY_WINDOW_S) & (te >= pose_t[0])
+        if m.sum() < DELAY_MIN_SAMPLES:
+            return []
+        t, e = te[m], pe[m]
+        spread = _spread(e)
+        if spread < DELAY_MOTION_M:
+            return []
+        out = []
+        for lag in np.arange(0.0, DELAY_SEARCH_S + 1e-9, DELAY_STEP_S):
+            q = np.column_stack([np.interp(t + lag, pose_t, pose_p[:, k]) for k in range(3)])
+            out.append((float(lag), _spread(q - e) / spread))
+        return out
+
+    def measure(self, pose_t, pose_p) -> float | None:
+        """The pose's delay (vehicle s) behind the estimate in the newest window, at most every DELAY_EVERY_S;
+        None between measurements, without both poses and estimates, or where the estimate did not move."""
+        if len(self._times) < DELAY_MIN_SAMPLES or len(pose_t) < 2 or self._times[-1] < self._next_s:
+            return None
+        self._next_s = self._times[-1] + DELAY_EVERY_S
+        fits = self._misfits(np.asarray(pose_t, dtype=float), np.asarray(pose_p, dtype=float))
+        within = [f for lag, f in fits if lag <= self.max_delay_s]
+        beyond = [(f, lag) for lag, f in fits if lag > self.max_delay_s]
+        if not within:
+            return None
+        delay = min(fits, key=lambda lf: lf[1])[0]
+        self.delays_s.append(delay)
+        fit = min(beyond)[0] if beyond else math.inf
+        late = fit <= DELAY_FIT and fit <= DELAY_BETTER * min(within)
+        self._late.append(delay if late else None)
+        if len(self._late) == DELAY_CONFIRM and None not in self._late and self.late_s is None:
+            kept = [d for d in self._late if d is not None]
+            if max(kept) - min(kept) <= DELAY_AGREE_S:
+                self.late_s = delay
+        return delay
+
+    def judged(self) -> bool:
+        """Has it measured enough (DELAY_CONFIRM windows that moved) to have found a late feed?"""
+        return len(self._late) == DELAY_CONFIRM
+
+    def climb_lag(self, t_s: float, pose_up_m: float) -> float | None:
+        """How long before ``t_s`` the estimate was as high as the pose of ``t_s`` (vehicle s): in a climb, the
+        pose's lag read at once, before a window has moved enough to measure. None if the estimate was never as
+        low as that in the kept history; 0 if it is no higher now."""
+        te = np.asarray(self._times)
+        ze = np.asarray(self._estimates)[:, 2] if self._estimates else np.zeros(0)
+        upto = te <= t_s
+        te, ze = te[upto], ze[upto]
+        below = np.nonzero(ze <= pose_up_m)[0]
+        if not len(below):
+            return None
+        i = int(below[-1])
+        if i == len(ze) - 1:
+            return 0.0
+        t_at = te[i] + (pose_up_m - ze[i]) / (ze[i + 1] - ze[i]) * (te[i + 1] - te[i])
+        return float(t_s - t_at)
+
+    def summary(self) -> dict:
+        d = np.asarray(self.delays_s, dtype=float)
+        out: dict = {"measured": int(len(d)), "max_delay_s": self.max_delay_s}
+        if len(d):
+            out |= {"median_s": round(float(np.median(d)), 3), "max_s": round(float(d.max()), 3)}
+        if self.late_s is not None:
+            out["late_s"] = round(self.late_s, 3)
+
+        return out

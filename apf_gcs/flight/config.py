@@ -56,6 +56,7 @@ class FlightConfig:
     pose_agree_m: float = 0.5
     pose_agree_s: float = 0.5
     pose_recover_s: float = 2.0
+    pose_max_delay_s: float = 0.25  # --vehicle-pose: a pose later than this behind the estimate lands (vehicle s)
     jump_quiet_s: float = 2.0  # vehicle s braked after a jump of the estimate
     prestream_s: float = 1.0  # PX4: setpoints streamed before OFFBOARD is asked for
     command_attempts: int = 6  # sends of one command before giving up (timeouts grow 1.5x); before

@@ -9,8 +9,11 @@
 * **a pose the estimate does not follow** (``--vehicle-pose``): apart by more than ``pose_agree_m`` for
   ``pose_agree_s``, the flight brakes while they stay apart; apart for ``pose_recover_s`` more, it lands
   (exit 16), quoting both positions. In the take-off, which the autopilot flies by itself, there is no brake:
-  apart for ``pose_agree_s`` lands (a feed late by more than the estimator allows shows there first). The
-  same comparison is what arming waits for (``phases/ready.py``).
+  apart for ``pose_agree_s`` lands. The same comparison is what arming waits for (``phases/ready.py``);
+* **a late pose** (``--vehicle-pose``): the lag that lines the pose's track up with the estimate's, measured
+  wherever the estimate moves (``core.estimate.FeedDelay``), beyond ``pose_max_delay_s`` lands the vehicle
+  (exit 16) with the delay in the reason. The take-off's climb shows it first, before the vehicle has flown
+  anywhere on the late pose.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ from collections import deque
 from typing import TYPE_CHECKING
 
 from apf_gcs.core.errors import EstimateJumped, PoseDisagrees
-from apf_gcs.core.estimate import PoseAgreement
+from apf_gcs.core.estimate import FeedDelay, PoseAgreement
 from apf_gcs.core.frames import Vec3
 
 from .actions import Say
@@ -45,7 +48,9 @@ class EstimateWatch:
         cfg = flight.cfg
         self.agreement = (PoseAgreement(cfg.pose_agree_m, cfg.pose_agree_s, cfg.pose_recover_s)
                           if flight.pose is not None else None)
+        self.delay = FeedDelay(cfg.pose_max_delay_s) if flight.pose is not None else None
         self._brake_until_ms = -math.inf
+        self.first_pose_brake_ms: int | None = None  # the vehicle time the pose's disagreement first braked
         self._jumps_seen = 0
         self._events_ms: deque[int] = deque(maxlen=JUMPS_TO_END)
 
@@ -66,7 +71,7 @@ class EstimateWatch:
                 size = math.sqrt(sum(c * c for c in jump))
                 how = "its frame re-referenced" if taken_out else "the pose's frame kept"
                 self.jumped(t_ms, f"the position estimate jumped {size:.2f} m ({how})", now)
-        if self.agreement is None:
+        if self.agreement is None or self.delay is None:
             return
         # the pose as forwarded now (the feed's newest sample, each forwarded as it came), at the vehicle's time
         # now; the estimate compared with the pose of its own time_boot_ms
@@ -74,19 +79,43 @@ class EstimateWatch:
         if pose is not None:
             self.agreement.sent(f.vehicle_time_s(now), pose.position_enu_m)
         climbing = f.airborne and not active and f.ending is None and not f.current.ending  # the take-off's
+        if self._late(t_ms / 1000.0, v.position_enu_m, active or climbing, now):
+            return
         verdict = self.agreement.compare(t_ms / 1000.0, v.position_enu_m, vertical=climbing)
         if verdict is None or not (active or climbing):
             return
         apart, pose, est = self.agreement.last  # type: ignore[misc]
         if verdict == "brake" and not climbing:  # (a take-off flies itself: there is no brake but a landing)
             f.stats["pose_disagreement_brakes"] += 1
+            self.first_pose_brake_ms = t_ms if self.first_pose_brake_ms is None else self.first_pose_brake_ms
             self._brake_until_ms = t_ms + 1000.0 / f.cfg.rate_hz  # until they agree again
             return
         held_s = f.cfg.pose_agree_s if climbing and verdict == "brake" else f.cfg.pose_agree_s + f.cfg.pose_recover_s
+        why = ""
+        if climbing:  # a pose that lags the climb: say by how long (the window's measure needs longer)
+            lag = self.delay.climb_lag(t_ms / 1000.0, pose[2])
+            late = lag is not None and lag > self.delay.max_delay_s
+            why = f" in the take-off{f' (the pose lags the climb by {lag:.2f} s: a late feed)' if late else ''}"
         text = (f"pose and estimate disagree: the pose at {_show(pose)}, the estimate at {_show(est)} (ENU m), "
-                f"{apart:.2f} m apart for over {held_s:g} s{' in the take-off' if climbing else ''}: landing")
+                f"{apart:.2f} m apart for over {held_s:g} s{why}: landing")
         f.stats["pose_disagreed"] += 1
         f.finish(text, PoseDisagrees(text), now)
+
+    def _late(self, t_s: float, estimate: Vec3, flying: bool, now: float) -> bool:
+        """The pose's delay measured against this estimate; a late feed ends the flight (True)."""
+        delay = self.delay
+        assert delay is not None and self.agreement is not None
+        delay.add(t_s, estimate)
+        delay.measure(*self.agreement.history())
+        if delay.late_s is None or not flying:
+            return False
+        f = self.f
+        text = (f"pose feed late: the pose's track lags the estimate's by {delay.late_s:.2f} s, beyond the "
+                f"{delay.max_delay_s:g} s an estimator fuses (--pose-max-delay; its own delay parameter, "
+                f"VISO_DELAY_MS or EKF2_EV_DELAY, says how late it expects the pose): landing")
+        f.stats["pose_late"] += 1
+        f.finish(text, PoseDisagrees(text), now)
+        return True
 
     def on_statustext(self, active: bool, text: str, now: float) -> None:
         low = text.lower()
@@ -110,5 +139,7 @@ class EstimateWatch:
                                for t, j, r in list(v.jumps)[-20:]],
                      "frame_offset_enu_m": [round(c, 3) for c in v.frame_offset_enu_m]}
         if self.agreement is not None:
-            out["pose_agreement"] = self.agreement.summary()
+            out["pose_agreement"] = self.agreement.summary() | {"first_brake_ms": self.first_pose_brake_ms}
+        if self.delay is not None:
+            out["pose_delay"] = self.delay.summary()
         return out

@@ -14,19 +14,21 @@ in flight); ``truth_enu()`` is the truth in the same frame, for measuring.
 from __future__ import annotations
 
 import collections
+import contextlib
 import json
 import math
 import random
 import socket
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from apf_gcs.core import frames
 from apf_gcs.core.frames import Vec3
 
 from .procs import MISSION_DIR, SITL_ALT_OFFSET_M, finish, free_udp_port, gcs
+from .relay import Losses, Relay
 from .sitl import TRUTH_MESSAGE, Observer, start
 
 # where each simulator puts its vehicle: the estimator's origin, whose magnetic declination its compass needs
@@ -128,29 +130,38 @@ class Flown:
     summary: dict | None = None
     err: str = ""
     apart_m: list | None = None
+    apart_at_ms: list = field(default_factory=list)  # the vehicle time of each of apart_m
     disarmed_after_s: float | None = None  # wall seconds from the feed's stop to the vehicle's disarm
     truth_up_m: float | None = None  # the truth's height when it was disarmed
     modes: list | None = None
+    truth_enu_m: list = field(default_factory=list)  # the truth at each of apart_m
+    truth_from_home_m: float = 0.0  # the truth's farthest from where it took off, horizontally, in flight
 
 
 def fly_indoors(kind: str, tmp_path: Path, udp_port: int, speedup: int, instance: int, *flags: str,
                 mission: str = "circle", stop_after_rows: int | None = None, gps: bool = False,
-                params: dict[str, float] | None = None, **standin) -> Flown:
+                params: dict[str, float] | None = None, losses: Losses | None = None,
+                losses_after_rows: int = 0, params_with_losses: dict[str, float] | None = None, **standin) -> Flown:
     """One GPS-free flight from a cold boot, the pose from a MocapStandin (``standin``: its rate, noise,
     latency, loss); ``stop_after_rows``: the pose feed dies once the track has logged this many rows, and the
     vehicle is watched until it is disarmed. ``gps``: the same flight with the simulator's GPS and the stock
-    parameters, no pose feed (the stand-in still measures the truth). ``params``: set over the documented file."""
+    parameters, no pose feed (the stand-in still measures the truth). ``params``: set over the documented file.
+    ``losses``: apf-gcs's link runs through a :class:`~apf_gcs.testing.relay.Relay` (ArduPilot's TCP), whose
+    losses are switched on once the track has logged ``losses_after_rows`` rows, and ``params_with_losses`` set
+    then (for example the simulator's IMU biases, so that an estimate coasting on its IMU drifts)."""
     out = Flown()
     boot = None if gps else indoor_params(kind) | (params or {})
-    with start(kind, speedup, instance, observer=True, params=boot) as sitl:
+    with contextlib.ExitStack() as stack:
+        sitl = stack.enter_context(start(kind, speedup, instance, observer=True, params=boot))
+        connect = sitl.connect if losses is None else stack.enter_context(Relay(sitl.connect, losses)).connect
         obs = Observer(sitl.observer_url, sysid=sitl.sysid)
         mocap = None
         try:
             obs.wait(lambda o: "HEARTBEAT" in o.last, 30, "a heartbeat")
-            obs.request("LOCAL_POSITION_NED", 10)  # the estimate, on this link too (ArduPilot's rates are per link)
+            obs.request("LOCAL_POSITION_NED", 50)  # the estimate, on this link too (ArduPilot's rates are per link)
             mocap = MocapStandin(obs, kind, udp_port if not gps else free_udp_port(), speedup, **standin)
             pose = () if gps else ("--vehicle-pose", f"lps:127.0.0.1:{udp_port}", f"--pose-origin={ORIGIN[kind]}")
-            flight = gcs("--connect", sitl.connect, *sitl.failsafe_flags, "--sysid", str(sitl.sysid), "--mission",
+            flight = gcs("--connect", connect, *sitl.failsafe_flags, "--sysid", str(sitl.sysid), "--mission",
                          str(MISSION_DIR / f"{mission}.yaml"), "--speedup", str(speedup), "--alt-offset",
                          str(SITL_ALT_OFFSET_M[kind]), *pose, *flags, log_dir=tmp_path)
             out.apart_m, stopped_at = [], None
@@ -158,13 +169,21 @@ def fly_indoors(kind: str, tmp_path: Path, udp_port: int, speedup: int, instance
             while flight.poll() is None:
                 assert time.monotonic() < deadline, "the flight did not end"
                 lp = obs.last.get("LOCAL_POSITION_NED")
-                if lp is not None and obs.armed and -lp.z > 0.5 and stopped_at is None:
-                    e, n, _ = mocap.truth_enu()
+                truth = mocap.truth_enu()
+                if lp is not None and obs.armed and truth[2] > 0.2 and stopped_at is None:
+                    e, n, _ = truth
                     out.apart_m.append(math.hypot(lp.y - e, lp.x - n))
+                    out.apart_at_ms.append(lp.time_boot_ms)
+                    out.truth_from_home_m = max(out.truth_from_home_m, math.hypot(e, n))
+                    out.truth_enu_m.append(truth)
+                if losses is not None and not losses.on and rows(tmp_path, mission) >= losses_after_rows:
+                    losses.on = True
+                    for name, value in (params_with_losses or {}).items():
+                        obs.set_param(name, value)
                 if stop_after_rows is not None and stopped_at is None and rows(tmp_path, mission) >= stop_after_rows:
                     mocap.stop()
                     stopped_at = time.monotonic()
-                time.sleep(0.05)
+                time.sleep(0.01)
             out.rc, out.summary, out.err = finish(flight)
             if stopped_at is not None:
                 obs.wait(lambda o: not o.armed, 120, "the vehicle disarmed after its pose feed stopped")

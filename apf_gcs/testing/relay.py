@@ -17,7 +17,10 @@ from apf_gcs.mavlink.dialect import mavlink
 
 class Losses:
     """What the relay loses: ``lose(m)`` for each message toward the vehicle (True: never delivered);
-    ``seen(m)`` for each message from it, which may return the bytes to deliver instead (None: as it is)."""
+    ``seen(m)`` for each message from it, which may return the bytes to deliver instead (None: as it is).
+    ``on``: whether they act; a test may make them off, and switch them on mid-flight."""
+
+    on = True
 
     def lose(self, m) -> bool:
         return False
@@ -50,6 +53,34 @@ class PositionOffset(Losses):
         self.altered += 1
         self.first_ms = m.time_boot_ms if self.first_ms is None else self.first_ms
         return repacked(m, x=m.x + self.north_m)
+
+
+class VisionWithheld(Losses):
+    """From ``on`` (set by the test) every external-navigation message toward the vehicle is lost for
+    ``hold_ms`` of the vehicle's own time (read from what it sends): a positioning link that stops getting
+    through while apf-gcs still has the pose, so that the autopilot's estimate coasts on its IMU."""
+
+    MESSAGES = ("VISION_POSITION_ESTIMATE", "VISION_SPEED_ESTIMATE", "ODOMETRY", "ATT_POS_MOCAP")
+
+    def __init__(self, hold_ms: int) -> None:
+        self.hold_ms, self.on, self.lost = hold_ms, False, 0
+        self.first_ms: int | None = None  # the vehicle time the first was lost at
+        self.last_ms: int | None = None  # ... and the last
+        self._vehicle_ms = 0
+
+    def seen(self, m) -> bytes | None:
+        self._vehicle_ms = max(self._vehicle_ms, getattr(m, "time_boot_ms", 0) or 0)
+        return None
+
+    def lose(self, m) -> bool:
+        if not self.on or m.get_type() not in self.MESSAGES:
+            return False
+        self.first_ms = self._vehicle_ms if self.first_ms is None else self.first_ms
+        if self._vehicle_ms - self.first_ms > self.hold_ms:
+            return False
+        self.lost += 1
+        self.last_ms = self._vehicle_ms
+        return True
 
 
 class TakeOffsLostUntilAutoDisarm(Losses):

@@ -51,3 +51,7 @@ class PoseOptions:
                                  parse=in_range(0.05, 10.0, "s"), unit="s")
     pose_recover_s: float = option("--pose-recover-s", 2.0, "in flight, apart for this long after the brake: the "
                                    "vehicle lands (exit 16)", parse=in_range(0.1, 30.0, "s"), unit="s")
+    pose_max_delay_s: float = option("--pose-max-delay", 0.25, "in flight, the pose's track lagging the estimate's "
+                                     "by more than this (vehicle seconds; an estimator fuses a pose up to its own "
+                                     "delay parameter): the feed is late and the vehicle lands (exit 16)",
+                                     parse=in_range(0.05, 1.0, "s"), unit="s")

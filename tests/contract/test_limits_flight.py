@@ -252,3 +252,48 @@ def test_that_a_pose_the_estimate_leaves_in_the_take_off_lands_it_there():
     assert isinstance(f.outcome.error, PoseDisagrees) and f.outcome.exit_code == 16, f.outcome
     assert "apart for over 0.5 s in the take-off: landing" in str(f.outcome.error)
     assert f.track_t0_ms is None and not v.armed  # never tracked; landed
+
+
+@pytest.mark.parametrize(("climb_m", "said"), [
+    (0.4, "pose feed late: the pose's track lags the estimate's by 1.0"),  # the two tracks lined up
+    (1.0, "m apart for over 0.5 s in the take-off (the pose lags the climb by 1.0"),  # apart before that
+])
+def test_that_a_pose_feed_a_second_late_lands_in_the_take_off_naming_its_delay(climb_m, said):
+    from apf_gcs.core.errors import PoseDisagrees
+
+    v = FakeVehicle("ardupilot")
+
+    class LateFeed(TruePose):  # every sample is where the vehicle was 1 s of vehicle time before
+        def __init__(self, vehicle):
+            super().__init__(vehicle)
+            self.past: list = []
+
+        def sample(self, vehicle_time_s, now_mono_s):
+            self.last_rx_mono_s = now_mono_s
+            self.past.append((self.vehicle.t, tuple(self.vehicle.pos)))
+            then = [p for t, p in self.past if t <= self.vehicle.t - 1.0]
+            return TargetSample(then[-1] if then else self.past[0][1], (0.0, 0.0, 0.0))
+
+    f = fly(Flight(config(takeoff_alt_m=climb_m, end_action="land", duration_s=30.0), MovingTarget(0.5),
+                   pose=LateFeed(v)), v, speedup=10)
+    assert isinstance(f.outcome.error, PoseDisagrees) and f.outcome.exit_code == 16, f.outcome
+    assert said in str(f.outcome.error), f.outcome
+    assert f.track_t0_ms is None and not v.armed and v.pos[2] == 0.0  # it never tracked on the late pose: landed
+
+
+def test_that_a_fresh_pose_is_measured_on_the_climb_then_tracked_and_a_climb_too_small_to_measure_is_said():
+    from apf_gcs.flight.phases.takeoff import TakeOff
+
+    v = FakeVehicle("ardupilot")
+    f = fly(Flight(config(takeoff_alt_m=1.0, duration_s=20.0), MovingTarget(0.5), pose=TruePose(v)), v, speedup=10)
+    assert f.outcome.exit_code == 0, f.outcome
+    delay = f.guard.estimate.summary()["pose_delay"]
+    assert delay["measured"] >= 3 and delay["median_s"] <= 0.1 and "late_s" not in delay, delay
+    v = FakeVehicle("ardupilot")
+    f = fly(Flight(config(takeoff_alt_m=0.15, duration_s=20.0), StillTarget((0.0, 0.0, 0.15)), pose=TruePose(v)), v,
+            speedup=10)
+    said = [a.text for _, a in v.sent if isinstance(a, Say)]
+    assert f.outcome.exit_code == 0, f.outcome
+    assert f.guard.estimate.summary()["pose_delay"]["measured"] == 0
+    assert any(t.startswith(f"warning: the pose's delay behind the estimate was not measured in "
+                            f"{TakeOff.FEED_JUDGE_S:g} s at the altitude") for t in said), said

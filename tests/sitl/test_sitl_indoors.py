@@ -6,11 +6,14 @@ feed: 30 Hz, 5 mm of noise, 20 ms late. apf-gcs forwards it to the autopilot
 (``--vehicle-pose``), waits for the EKF to take it, arms and tracks; the
 vehicle is measured against the truth, not only against its estimate."""
 
+import re
+
 import numpy as np
 import pytest
 
 from apf_gcs.testing.mocap import ORIGIN, MocapStandin, fly_indoors, indoor_params
 from apf_gcs.testing.procs import finish, gcs
+from apf_gcs.testing.relay import VisionWithheld
 from apf_gcs.testing.sitl import Observer, start
 
 pytestmark = [pytest.mark.sitl, pytest.mark.integration]
@@ -89,3 +92,50 @@ def test_check_shows_whether_the_autopilot_is_set_up_for_an_external_position(tm
     rows = {r["item"]: r for r in summary["rows"]}
     assert rc == 4 and rows["external navigation"]["state"] == "NOT READY", rows["external navigation"]
     assert "not set up for an external position: set" in rows["external navigation"]["detail"]
+
+
+@pytest.mark.parametrize("kind", ["ardupilot", "px4"])
+def test_a_pose_feed_a_second_late_is_found_in_the_take_off_and_lands_before_the_vehicle_strays(tmp_path, kind,
+                                                                                                   need_sitl, udp_port):
+    # every sample of the stand-in 1 s late (a queue that holds them back). On the ground it agrees with the
+    # estimate, so the vehicle arms and climbs; the climb shows in the pose 1 s after the estimate, and apf-gcs
+    # lands it there, before it has flown anywhere on the late pose
+    need_sitl(kind)
+    f = fly_indoors(kind, tmp_path, udp_port, SPEEDUP, INSTANCE, "--duration", "60", latency_s=1.0)
+    print(f"{kind}: exit {f.rc}, {f.summary.get('end_reason')!r}; estimate from the truth: max "
+          f"{max(f.apart_m or [0]):.2f} m; the truth from home: {f.truth_from_home_m:.2f} m; "
+          f"{f.summary.get('estimate', {}).get('pose_delay')}")
+    # ArduCopter (its height from the barometer): the lag that lines the two tracks up; PX4 (its height from the
+    # pose, so that its estimate is held back too): the 3-D take-off rule first, naming the lag of the climb
+    reason = f.summary["end_reason"]
+    assert f.rc == 16, f.err
+    said = re.search(r"^pose feed late: the pose's track lags the estimate's by ([0-9.]+) s|"
+                     r"in the take-off \(the pose lags the climb by ([0-9.]+) s: a late feed\): landing$", reason)
+    assert said, reason
+    assert 0.5 <= float(said[1] or said[2]) <= 1.2, reason  # the feed's own delay, named
+    assert max(f.apart_m or [0.0]) < 1.0 and f.truth_from_home_m < 1.0, (max(f.apart_m), f.truth_from_home_m)
+
+
+def test_vision_withheld_from_the_autopilot_for_2_s_in_flight_is_braked_before_the_estimate_is_1_m_off(
+        tmp_path, need_sitl, udp_port):
+    # apf-gcs still has the pose, but the relay loses every VISION_POSITION_ESTIMATE toward ArduCopter for 2 s of
+    # its time, mid-circle, and its IMUs take a bias then (SITL's IMUs are otherwise too good to drift): its
+    # estimate coasts away on them. apf-gcs compares the two every period and brakes while they disagree
+    need_sitl("ardupilot")
+    losses = VisionWithheld(hold_ms=2000)
+    losses.on = False
+    bias = {f"SIM_ACC{i}_BIAS_{axis}": 0.5 for i in (1, 2, 3) for axis in "XY"}
+    f = fly_indoors("ardupilot", tmp_path, udp_port, SPEEDUP, INSTANCE, "--duration", "40", losses=losses,
+                    losses_after_rows=300, params_with_losses=bias)
+    agreement = f.summary.get("estimate", {}).get("pose_agreement", {})
+    brake_ms = agreement.get("first_brake_ms")
+    apart = np.asarray(f.apart_m)
+    at_ms = np.asarray(f.apart_at_ms)
+    before = apart[at_ms <= brake_ms] if brake_ms is not None else apart
+    print(f"exit {f.rc}, {f.summary.get('end_reason')!r}; lost {losses.lost} from {losses.first_ms} to "
+          f"{losses.last_ms} ms; the estimate from the truth: max {apart.max():.2f} m, before the brake at "
+          f"{brake_ms} ms {before.max():.2f} m; {agreement}")
+    assert losses.lost > 20 and losses.last_ms - losses.first_ms >= 1900, (losses.lost, losses.first_ms)
+    assert apart.max() > 0.5, "the estimate never drifted: nothing was tested"
+    assert brake_ms is not None and before.max() < 1.0, (brake_ms, before.max())
+    assert f.rc in (0, 16), f.err

@@ -6,7 +6,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from apf_gcs.core import frames
-from apf_gcs.core.estimate import JumpDetector, PoseAgreement
+from apf_gcs.core.estimate import FeedDelay, JumpDetector, PoseAgreement
 
 
 def eastward(k: int) -> tuple[float, tuple[float, float, float], tuple[float, float, float]]:
@@ -81,5 +81,74 @@ def test_that_the_estimate_is_compared_with_the_pose_interpolated_at_its_own_tim
     for t in (1.8, 1.9, 2.0, 2.1):  # the estimate freezes while the vehicle flies on
         verdict = watch.compare(t, (3.5, 0.0, 1.0))
     assert verdict is None  # 0.1 ... 0.7 m apart: beyond 0.5 m only since 2.1 s
-    assert watch.compare(2.35, (3.5, 0.0, 1.0)) is None and watch.compare(2.45, (3.5, 0.0, 1.0)) == "brake"
+    assert watch.compare(2.15, (3.5, 0.0, 1.0)) == "brake"  # 0.8 m: past 1.5 x 0.5 m, at once
     assert watch.compare(4.45, (3.5, 0.0, 1.0)) == "land" and watch.agreed_for(4.45) == 0.0
+
+
+def test_that_a_steady_disagreement_brakes_after_agree_s_in_flight_but_in_the_climb_never_at_once():
+    watch = PoseAgreement(agree_m=0.5, agree_s=0.3, recover_s=2.0)
+    for k in range(100):
+        watch.sent(0.05 * k, (0.0, 0.0, 1.0))
+    assert [watch.compare(t, (0.6, 0.0, 1.0)) for t in (1.0, 1.2, 1.3)] == [None, None, "brake"]  # 0.6 m
+    climb = PoseAgreement(agree_m=0.5, agree_s=0.3, recover_s=2.0)
+    for k in range(100):
+        climb.sent(0.05 * k, (0.0, 0.0, 0.0))
+    assert [climb.compare(t, (0.0, 0.0, 1.0), vertical=True) for t in (1.0, 1.2, 1.3)] == [None, None, "brake"]
+
+
+def climb_then_east(t: float) -> tuple[float, float, float]:
+    """A take-off's 0.5 m climb from 2 s (0.6 s long), then east at 0.5 m/s from 4 s: ENU m."""
+    return (0.5 * max(0.0, t - 4.0), 0.0, 0.5 * min(1.0, max(0.0, (t - 2.0) / 0.6)))
+
+
+def measured(delay_s: float, estimate_of=climb_then_east, seconds: float = 8.0) -> tuple[FeedDelay, float | None]:
+    """A FeedDelay fed 20 Hz estimates of the truth (``estimate_of``) and the poses forwarded with them, each the
+    truth ``delay_s`` before, with 5 mm of noise; and the vehicle time at which it found the feed late."""
+    import numpy as np
+
+    rng = np.random.default_rng(1)
+    fd, found, times, poses = FeedDelay(max_delay_s=0.25), None, [], []
+    for k in range(int(20 * seconds)):
+        t = 0.05 * k
+        times.append(t)
+        poses.append(tuple(c + rng.normal(0.0, 0.005) for c in climb_then_east(t - delay_s)))
+        fd.add(t, estimate_of(t))
+        fd.measure(times, poses)
+        found = t if found is None and fd.late_s is not None else found
+    return fd, found
+
+
+@pytest.mark.parametrize("delay_s", [0.3, 0.5, 1.0])
+def test_that_a_pose_later_than_an_estimator_fuses_is_found_late_in_the_take_offs_climb(delay_s):
+    fd, found = measured(delay_s)
+    assert fd.late_s == pytest.approx(delay_s, abs=0.05)
+    assert found is not None and found < 4.5  # from the climb (2-2.6 s) alone, before the vehicle went anywhere
+    assert fd.summary()["median_s"] == pytest.approx(delay_s, abs=0.05)
+
+
+@pytest.mark.parametrize("delay_s", [0.0, 0.02, 0.1, 0.2])
+def test_that_a_pose_within_the_estimators_delay_is_measured_and_not_late(delay_s):
+    fd, found = measured(delay_s)
+    assert found is None and fd.late_s is None
+    assert fd.summary()["median_s"] == pytest.approx(delay_s, abs=0.03)
+
+
+def test_that_an_offset_height_is_no_delay_and_a_still_vehicle_says_nothing():
+    fd, _ = measured(0.02, estimate_of=lambda t: (climb_then_east(t)[0], 0.0, climb_then_east(t)[2] + 0.7))
+    assert fd.late_s is None and fd.summary()["median_s"] == pytest.approx(0.02, abs=0.03)  # a barometer's 0.7 m
+    still, _ = measured(1.0, estimate_of=lambda t: (0.0, 0.0, 0.0), seconds=1.9)  # on the ground: no motion
+    assert still.summary()["measured"] == 0 and still.late_s is None
+
+
+def test_that_an_estimate_that_freezes_is_no_late_feed():
+    fd, _ = measured(0.02, estimate_of=lambda t: climb_then_east(min(t, 5.0)))  # it stops following the pose
+    assert fd.late_s is None
+
+
+def test_that_a_climb_seen_late_in_the_pose_gives_its_lag_at_once():
+    fd = FeedDelay(max_delay_s=0.25)
+    for k in range(60):  # the estimate climbs 0.5 m from 2 s to 2.6 s (20 Hz)
+        fd.add(0.05 * k, climb_then_east(0.05 * k))
+    assert fd.climb_lag(2.95, climb_then_east(2.95 - 0.8)[2]) == pytest.approx(0.8, abs=0.01)  # the pose 0.8 s late
+    assert fd.climb_lag(2.95, 0.6) == 0.0  # higher than the estimate: no lag
+    assert fd.climb_lag(2.95, -0.1) is None  # lower than it ever was

@@ -8,7 +8,12 @@ An autopilot disarms itself when it sits armed on the ground too long
 (ArduCopter's DISARM_DELAY, PX4's COM_DISARM_PRFLT: 10 s). A lossy link can
 delay the take-off that long; a disarm before the vehicle has left the ground
 is therefore that, and the flight arms again (``REARMS`` times at most), where a
-disarm once it climbs is a takeover."""
+disarm once it climbs is a takeover.
+
+On ``--vehicle-pose`` the climb is the feed's test: the vehicle holds at the
+altitude until the pose's delay behind the estimate has been measured on the
+climb (``core.estimate.FeedDelay``; a late feed lands it there), for
+``FEED_JUDGE_S`` of vehicle time at most, before it tracks on that pose."""
 
 from __future__ import annotations
 
@@ -27,6 +32,7 @@ class TakeOff(Step):
     setup = True
     armed_matters = True
     REARMS = 2  # auto-disarms on the ground taken in the flight's stride
+    FEED_JUDGE_S = 5.0  # vehicle s held at the altitude for the pose's delay to be measured on the climb
 
     def enter(self, now: float) -> None:
         f = self.f
@@ -37,6 +43,7 @@ class TakeOff(Step):
         f.home_xy_m = self.xy
         self.z0_m = p[2]
         self.refusal_wait_s: float | None = None
+        self.at_alt_s: float | None = None  # vehicle time it reached the altitude
         f.fence = f.cfg.fence.at(p[0], p[1]) if f.cfg.fence is not None else None  # home: here
         self.tx: Transaction | None = None
         if f.ap.takeoff_by_command:
@@ -92,10 +99,25 @@ class TakeOff(Step):
         if self.deadline_ms is None:
             self.deadline_ms = f.v.time_boot_ms + (alt / 0.3 + 20.0) * 1000.0
         if f.v.position_enu_m[2] >= alt - (0.05 if f.ap.takeoff_by_command else 0.15):
-            f.advance(now)
+            if not self._feed_unjudged(f.v.time_boot_ms / 1000.0):
+                f.advance(now)
         elif f.v.time_boot_ms > self.deadline_ms:  # a slow climb is not a lost link
             raise TakeoffFailed(f"the vehicle did not climb to {alt:g} m within {alt / 0.3 + 20.0:g} s "
                                 f"(it is at {f.v.position_enu_m[2]:.2f} m)")
+
+    def _feed_unjudged(self, t_s: float) -> bool:
+        """Must the vehicle hold at the altitude for the pose's delay to be measured (module docstring)?"""
+        delay = self.f.guard.estimate.delay
+        if delay is None or delay.judged():
+            return False
+        if self.at_alt_s is None:
+            self.at_alt_s, self.detail = t_s, "holding: the pose's delay measured on the climb"
+        if t_s - self.at_alt_s < self.FEED_JUDGE_S:
+            return True
+        self.f.outbox.append(Say(f"warning: the pose's delay behind the estimate was not measured in "
+                                 f"{self.FEED_JUDGE_S:g} s at the altitude (the climb showed too little motion); "
+                                 "tracking on the pose unchecked for its delay", True))
+        return False
 
     def _commanded(self, now: float) -> bool:
         """Has the vehicle taken NAV_TAKEOFF (by its ACK, or by climbing)? Raises for a refusal or a silence."""
