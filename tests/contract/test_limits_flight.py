@@ -203,10 +203,11 @@ def test_that_an_estimate_that_keeps_jumping_ends_the_track_with_its_own_exit_co
     assert v.mode == v.profile.mode_number("BRAKE")  # --fence-action hold
 
 
-def test_that_an_estimate_that_freezes_while_the_pose_moves_brakes_then_lands_quoting_both():
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])  # (PX4: the pose goes out as ODOMETRY)
+def test_that_an_estimate_that_freezes_while_the_pose_moves_brakes_then_lands_quoting_both(autopilot):
     from apf_gcs.core.errors import PoseDisagrees
 
-    v = FakeVehicle("ardupilot")
+    v = FakeVehicle(autopilot)
     frozen: list = []
 
     def freeze(t, pos):  # the autopilot's estimate stops following the pose it is given

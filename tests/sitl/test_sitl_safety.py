@@ -96,7 +96,7 @@ def test_a_wall_second_stall_of_apf_gcs_mid_corner_in_attitude_output_is_no_fly_
             truth = TruthLog(obs, kind)
             flight = gcs("--connect", sitl.connect, "--set-failsafe-params", "--sysid", str(sitl.sysid),
                          "--mission", str(MISSION_DIR / "rectangle.yaml"), "--speedup", str(speedup),
-                         "--alt-offset", str(ALT_OFFSET[kind]), "--max-speed", str(MAX_SPEED), "--duration", "45",
+                         "--alt-offset", str(ALT_OFFSET[kind]), "--max-speed", str(MAX_SPEED), "--duration", "36",
                          log_dir=tmp_path)
             csv = tmp_path / "rectangle.csv"
             truth.record(lambda: csv.exists() or flight.poll() is not None, 240)
