@@ -18,8 +18,9 @@ more than RESET_JUMP_M from where the last one was heading, or the sender's
 clock restarting), so the estimator resets to it instead of rejecting it.
 
 SET_GPS_GLOBAL_ORIGIN (``--pose-origin``) goes out every ORIGIN_EVERY_S vehicle
-seconds until the vehicle reports its GPS_GLOBAL_ORIGIN: ArduPilot's EKF has no
-local position without one.
+seconds, from the first pose forwarded, until the vehicle reports its
+GPS_GLOBAL_ORIGIN: ArduPilot's EKF has no local position without one, and PX4's
+EKF2 given an origin before any pose takes its height wrongly (see keep_origin).
 
 What the flight does with the feed's freshness (wait for it before arming, land
 when it stops in flight) is the flight machine's: ``machine.Flight.pose``.
@@ -129,7 +130,9 @@ class PoseForwarder:
         """SET_GPS_GLOBAL_ORIGIN until the vehicle reports an origin (its GPS_GLOBAL_ORIGIN)."""
         with self.link.subscribe(("GPS_GLOBAL_ORIGIN",), self.sysid, maxsize=8) as sub:
             while not self.origin_known:
-                if self.vehicle.profile is not None:
+                # only once the pose flows: PX4's EKF2, given the origin before any external position, put its
+                # height that origin's altitude below the pose (489.4 m on PX4 SIH: never ready to arm)
+                if self.vehicle.profile is not None and self.stats["pose_sent"] > 0:
                     self.link.external_nav.origin(self.sysid, *self.origin)
                     self.stats["pose_origin_sent"] += 1
                 try:

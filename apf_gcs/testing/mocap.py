@@ -200,3 +200,55 @@ def fly_indoors(kind: str, tmp_path: Path, udp_port: int, speedup: int, instance
 def rows(tmp_path: Path, mission: str) -> int:
     path = tmp_path / f"{mission}.csv"
     return path.read_text().count("\n") - 1 if path.exists() else 0
+
+
+@dataclass
+class StandinFlown:
+    """A GPS-free flight on the second stand-in (``lps_standin``): apf-gcs's exit, summary and stderr, and the
+    estimate's horizontal distance from the truth, airborne, each estimate paired with the newest truth."""
+
+    rc: int
+    summary: dict
+    err: str
+    apart_m: list
+    standin_rc: int | None
+
+
+def fly_on_standin(kind: str, tmp_path: Path, udp_port: int, speedup: int, instance: int, *flags: str,
+                   mission: str = "circle", standin: tuple[str, ...] = ()) -> StandinFlown:
+    """One GPS-free flight from a cold boot, the pose from the second stand-in's own process on its own link
+    (ArduPilot: SERIAL1, apf-gcs having SERIAL0; PX4: the GCS link), in Motive's axes (``--pose-frame yup``).
+    ``standin``: its flags (``--rate``, ``--latency``, ``--noise``, ``--burst``, ``--no-attitude``)."""
+    import subprocess
+    import sys
+
+    log = tmp_path / "standin.jsonl"
+    with start(kind, speedup, instance, params=indoor_params(kind)) as sitl:
+        truth_url = (f"tcp:127.0.0.1:{5760 + 10 * instance + 2}" if kind == "ardupilot"
+                     else "udpin:127.0.0.1:14550")
+        flight = gcs("--connect", sitl.connect, *sitl.failsafe_flags, "--sysid", str(sitl.sysid), "--mission",
+                     str(MISSION_DIR / f"{mission}.yaml"), "--speedup", str(speedup), "--alt-offset",
+                     str(SITL_ALT_OFFSET_M[kind]), "--vehicle-pose", f"lps:127.0.0.1:{udp_port}",
+                     "--pose-frame", "yup", f"--pose-origin={ORIGIN[kind]}", *flags, log_dir=tmp_path)
+        proc = subprocess.Popen([sys.executable, "-m", "apf_gcs.testing.lps_standin", "--truth", truth_url,
+                                 "--kind", kind, "--target-system", str(sitl.sysid), "--to",
+                                 f"127.0.0.1:{udp_port}", "--speedup", str(speedup), "--log", str(log), *standin],
+                                stdout=subprocess.DEVNULL, stderr=(tmp_path / "standin.err").open("w"))
+        try:
+            rc, summary, err = finish(flight, timeout_s=400 + 1000 / speedup)
+        finally:
+            proc.terminate()
+            try:
+                standin_rc: int | None = proc.wait(10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                standin_rc = None
+    apart, truth = [], None
+    for line in log.read_text().splitlines() if log.exists() else ():
+        rec = json.loads(line)
+        if "truth" in rec:
+            truth = rec["truth"]
+        elif truth is not None and truth[2] > 0.2:
+            est = rec["estimate"]
+            apart.append(math.hypot(est[0] - truth[0], est[1] - truth[1]))
+    return StandinFlown(rc, summary, err, apart, standin_rc)

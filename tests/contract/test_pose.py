@@ -76,6 +76,43 @@ def test_that_samples_before_the_vehicle_is_known_are_counted_not_sent():
     assert sent == [] and fwd.stats["pose_before_heartbeat"] == 1
 
 
+def test_that_the_origin_goes_out_only_once_the_pose_flows_and_until_the_vehicle_reports_one():
+    # PX4's EKF2 given SET_GPS_GLOBAL_ORIGIN before any ODOMETRY put its height the origin's altitude below the
+    # pose (489.4 m on PX4 SIH, whose origin is 489.4 m up), and was never ready to arm
+    import contextlib
+
+    from apf_gcs.core.errors import LinkTimeout
+
+    fwd, feed, sent = forwarder(PX4)
+    answered = asyncio.Event()
+
+    class Sub:
+        async def get(self, timeout_s):
+            if answered.is_set():
+                return "GPS_GLOBAL_ORIGIN"
+            await asyncio.sleep(0.01)
+            raise LinkTimeout("GPS_GLOBAL_ORIGIN", timeout_s)
+
+    fwd.link.subscribe = lambda *a, **k: contextlib.nullcontext(Sub())
+
+    async def run():
+        task = asyncio.ensure_future(fwd.keep_origin())
+        await asyncio.sleep(0.1)
+        assert [n for n, _ in sent] == []  # no pose yet: no origin
+        feed.feed(b"1.0,1.0,2.0,3.0", now_mono_s=0.0)
+        await asyncio.sleep(0.1)
+        origins = [a for n, a in sent if n == "origin"]
+        assert origins and origins[0] == (1, 47.0, 8.0, 400.0), sent  # sent again until answered
+        answered.set()
+        await asyncio.sleep(0.1)
+        n = len(sent)
+        await asyncio.sleep(0.1)
+        assert fwd.origin_known and len(sent) == n  # answered: no more
+        task.cancel()
+
+    asyncio.run(run())
+
+
 class Pose:
     """A pose feed for the machine: fresh until ``lost``, at the vehicle's own position (or ``offset`` from it)."""
 
