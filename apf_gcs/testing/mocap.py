@@ -212,6 +212,31 @@ class StandinFlown:
     err: str
     apart_m: list
     standin_rc: int | None
+    truth_rms_m: float | None = None  # the target's horizontal distance from the truth, RMS over the track
+
+
+def truth_rms_m(csv_path: Path, truth: list[tuple[float, float, float]], from_s: float = 0.0) -> float | None:
+    """The target's horizontal distance from the truth over a flight's CSV rows, RMS: each row's target against
+    the truth interpolated at the wall time its position came in (``tx_mono_s`` less ``rx_to_tx_ms``; the
+    stand-in's truth log is on the same monotonic clock). ``truth``: (wall s, east m, north m), in the pose's
+    frame, the flight's own. ``from_s``: the rows from this track time on (the summary's ``window_from_s``, as its
+    own RMS)."""
+    import csv as csvlib
+
+    import numpy as np
+
+    if not csv_path.exists() or len(truth) < 2:
+        return None
+    with csv_path.open() as fh:
+        rows = [(float(r["tx_mono_s"]) - float(r["rx_to_tx_ms"]) / 1000.0, float(r["target_e_m"]),
+                 float(r["target_n_m"])) for r in csvlib.DictReader(fh) if float(r["t_s"]) >= from_s]
+    tr = np.asarray(truth)
+    t = np.asarray([r[0] for r in rows if tr[0, 0] <= r[0] <= tr[-1, 0]])
+    if not len(t):
+        return None
+    target = np.asarray([r[1:] for r in rows if tr[0, 0] <= r[0] <= tr[-1, 0]])
+    e, n = np.interp(t, tr[:, 0], tr[:, 1]), np.interp(t, tr[:, 0], tr[:, 2])
+    return float(np.sqrt(np.mean((target[:, 0] - e) ** 2 + (target[:, 1] - n) ** 2)))
 
 
 def fly_on_standin(kind: str, tmp_path: Path, udp_port: int, speedup: int, instance: int, *flags: str,
@@ -243,12 +268,14 @@ def fly_on_standin(kind: str, tmp_path: Path, udp_port: int, speedup: int, insta
             except subprocess.TimeoutExpired:
                 proc.kill()
                 standin_rc = None
-    apart, truth = [], None
+    apart, truth, truths = [], None, []
     for line in log.read_text().splitlines() if log.exists() else ():
         rec = json.loads(line)
         if "truth" in rec:
             truth = rec["truth"]
+            truths.append((rec["wall_s"], truth[0], truth[1]))
         elif truth is not None and truth[2] > 0.2:
             est = rec["estimate"]
             apart.append(math.hypot(est[0] - truth[0], est[1] - truth[1]))
-    return StandinFlown(rc, summary, err, apart, standin_rc)
+    window = (summary or {}).get("window_from_s", 0.0)
+    return StandinFlown(rc, summary, err, apart, standin_rc, truth_rms_m(tmp_path / f"{mission}.csv", truths, window))
