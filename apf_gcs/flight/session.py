@@ -77,6 +77,8 @@ class Session:
         self._handovers: list[int] = []  # ts1 of the steps to answer
         self._vclock_s = 0.0
         self._vclock_wall_s = time.monotonic()
+        self._handed = False  # a step was handed over
+        self.barrier = None  # a formation's (flight/barrier.py): it answers the steps, all simulators together
 
     @property
     def stats(self):
@@ -97,7 +99,7 @@ class Session:
             return
         if self.lockstep and r.msg.get_type() == "TIMESYNC" and r.msg.tc1 == 0:  # a step handed over
             self._handovers.append(r.msg.ts1)
-            self._vclock_s, self._vclock_wall_s = r.msg.ts1 / 1e9, r.rx_mono_s
+            self._vclock_s, self._vclock_wall_s, self._handed = r.msg.ts1 / 1e9, r.rx_mono_s, True
             self.flight.tick(self._vclock_s)  # the step's time passes here, never between two steps
             return
         ev = decode(r.msg)
@@ -157,11 +159,35 @@ class Session:
             elif isinstance(a, Say):
                 if a.warning or not self.quiet:
                     self._print_line(f"apf-gcs: {a.text}")
-        for ts1 in self._handovers:  # after what the machine made of the step: the simulator takes the next
-            self.link.timesync_answer(ts1)
-        self._handovers.clear()
+        if self.barrier is not None:  # after what the machine made of the step: the simulator takes the next
+            self.barrier.release()
+        else:
+            self.answer_through(math.inf)
         if f.phase is Phase.DONE:
             self._done.set()
+
+    # --- lockstep, as a formation's barrier sees it (flight/barrier.py: Stepped) ---------------
+    @property
+    def vehicle_clock_s(self) -> float | None:
+        return self._vclock_s if self._handed else None
+
+    @property
+    def last_handover_wall_s(self) -> float:
+        return self._vclock_wall_s
+
+    @property
+    def flying(self) -> bool:
+        return self.lockstep and not self._done.is_set() and self.flight.phase is not Phase.DONE
+
+    def answer_through(self, t_s: float) -> None:
+        """Answer every step handed over up to vehicle time ``t_s``: its simulator takes the next."""
+        keep = []
+        for ts1 in self._handovers:
+            if ts1 / 1e9 <= t_s:
+                self.link.timesync_answer(ts1)
+            else:
+                keep.append(ts1)
+        self._handovers = keep
 
     async def ticker(self) -> None:
         f = self.flight

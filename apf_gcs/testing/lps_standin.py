@@ -26,7 +26,7 @@ import signal
 import socket
 import time
 
-from pymavlink import mavutil
+from apf_gcs.mavlink.dialect import connect, mavutil
 
 EARTH_RADIUS_M = 6_378_137.0  # WGS-84's equatorial radius: a flat earth about the origin, metres
 TRUTH = {"ardupilot": "SIM_STATE", "px4": "HIL_STATE_QUATERNION"}
@@ -115,7 +115,7 @@ class Standin:
 
     def run(self) -> None:
         a = self.args
-        conn = mavutil.mavlink_connection(a.truth, source_system=a.source_system, dialect="common", retries=30)
+        conn = connect(a.truth, source_system=a.source_system, retries=30)
         asked = -math.inf
         end = time.monotonic() + a.duration
         try:

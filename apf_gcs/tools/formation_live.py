@@ -107,6 +107,7 @@ def bundled_homes(hub, n: int) -> list[tuple[float, float, float]]:
 async def formation_command(argv: list[str]) -> int:
     """The command line's formation: parse, fly every vehicle, summarise; returns the exit code."""
     from apf_gcs.core.mission import load_mission
+    from apf_gcs.flight.barrier import StepBarrier
     from apf_gcs.flight.formation import FormationHub
 
     from .live import feed_source, flight_target
@@ -143,13 +144,19 @@ async def formation_command(argv: list[str]) -> int:
     # a feed's measured course turns the slots no faster than the outer slot can follow within --max-speed (or,
     # not given, the cautious limit a flight takes from an autopilot that does not say its own)
     params = replace(params, max_slot_speed_m_s=opts.limits.max_speed_m_s or FALLBACK_LIMITS.horizontal_m_s)
-    hub = FormationHub(traj, [tuple(s) for s in slots], params, opts.speedup, opts.alt_offset_m, hold_s=hold_s,
-                       duration_s=opts.duration_s)
+    # the bundled simulators about a mission step together, in lockstep, and the hub runs on their clock; about a
+    # feed (whose sender keeps the wall's), or on --connect, each vehicle keeps its own pace
+    barrier = StepBarrier() if not urls and isinstance(spec, MissionSpec) else None
+    if barrier is None and math.isinf(opts.speedup):
+        raise ConfigError("--speedup max is for the bundled simulators in lockstep (about a mission's target): "
+                          "give a number")
+    hub = FormationHub(traj, [tuple(s) for s in slots], params, 1.0 if barrier else opts.speedup,
+                       opts.alt_offset_m, hold_s=hold_s, duration_s=opts.duration_s)
     started = time.strftime("%Y%m%d-%H%M%S")
     log_dir = (opts.log_dir or Path("runs") / f"{traj.name}-formation-{started}").resolve()
     heard = frozenset({spec.sysid} if isinstance(spec, MavlinkSpec) else ())  # a MAVLink target: on vehicle 1's link
     flights = [Vehicle(k, replace(opts, connect=urls[k] if urls else None, vehicle_sysid=ids[k]), hub, log_dir, traj,
-                       heard if k == 0 else frozenset()) for k in range(n)]
+                       heard if k == 0 else frozenset(), barrier) for k in range(n)]
     base = {"mission": traj.name, "log_dir": str(log_dir), "version": __version__, "started": started,
             "vehicles": n, "config": options.for_summary(opts)}
     write_json(log_dir / "summary.json", {**base, "end_reason": "connecting", "exit_code": None})
@@ -160,7 +167,8 @@ async def formation_command(argv: list[str]) -> int:
         if not isinstance(spec, MissionSpec):
             hub.feed = feed_source(spec, flights[0].link, opts)
         codes = await conduct(hub, flights, lambda: write_json(
-            log_dir / "summary.json", {**base, "end_reason": "in flight", "exit_code": None, **hub.summary()}))
+            log_dir / "summary.json", {**base, "end_reason": "in flight", "exit_code": None, **hub.summary()}),
+            clock=(lambda: barrier.clock_s) if barrier is not None else time.monotonic)
     finally:
         for v in flights:
             v.close()
@@ -182,7 +190,7 @@ class Vehicle:
     """One vehicle of the formation: its options, link, session and (bundled) simulator."""
 
     def __init__(self, index: int, opts: FlyOptions, hub, log_dir: Path, traj,
-                 heard: frozenset[int] = frozenset()) -> None:
+                 heard: frozenset[int] = frozenset(), barrier=None) -> None:
         from apf_gcs.core.obstacles import avoid_params_for
 
         from .live import flight_config
@@ -193,10 +201,11 @@ class Vehicle:
         slot_z = hub.slots_m[index][2] if len(hub.slots_m[index]) > 2 else 0.0
         takeoff = opts.takeoff_alt_m or max(0.3, traj.start_m[2] + opts.alt_offset_m + slot_z)
         # the hub ends the track (the mission's time is the formation's), so no duration of its own
-        if math.isinf(opts.speedup):
-            raise ConfigError("--speedup max is for one flight's bundled simulator, in lockstep; a formation's "
-                              "simulators pace themselves: give a number")
         cfg = replace(flight_config(opts, takeoff, traj.obstacles, traj.avoidance), duration_s=math.inf)
+        self.lockstep = barrier is not None  # its bundled simulator waits for it, stepping with the others
+        self.barrier = barrier
+        if self.lockstep:
+            cfg = replace(cfg, speedup=1.0)  # (its machine runs on the vehicle's clock)
         if opts.connect is None:  # the bundled rigid body stops as a multirotor does, not as the AR Drone
             cfg = replace(cfg, avoid=avoid_params_for("multirotor", traj.avoidance))
         self.cfg = cfg
@@ -220,14 +229,17 @@ class Vehicle:
                                            wanted_sysids={self.cfg.vehicle_sysid} | self.heard, signing_key=key)
         target = SlotTarget(self.hub, self.index)
         self.session = s = Session(link, self.cfg, target, None, csv_path=self.log_dir / f"{self.traj.name}.csv",
-                                   quiet=True, status_line=False, signals=False)
+                                   quiet=True, status_line=False, signals=False, lockstep=self.lockstep)
+        if self.barrier is not None:
+            s.barrier = self.barrier
+            self.barrier.join(s)
         self.hub.members[self.index].flight = s.flight
         summary_path, name = self.log_dir / "summary.json", self.traj.name
         s.progress = lambda: write_json(summary_path, {**progress_summary(s, name), "exit_code": None})
         if self.opts.connect is None:
             self.sim = start_bundled_sim(link.local_port or 0, self.cfg.vehicle_sysid, None, self.opts.speedup,
                                          list(self.opts.sim_param), self.log_dir, key, home=home,
-                                         model=BUNDLED_MODEL)
+                                         model=BUNDLED_MODEL, lockstep=self.lockstep)
             sim, logf = self.sim, self.log_dir / "apf-sim.log"
             s.peer_gone = lambda: sim_exit_reason(sim, logf)
 
@@ -267,9 +279,10 @@ class Vehicle:
         return self.session is not None and self.session.flight.track_t0_ms is not None
 
 
-async def conduct(hub, vehicles: list[Vehicle], progress=lambda: None) -> list[int]:
+async def conduct(hub, vehicles: list[Vehicle], progress=lambda: None, clock=time.monotonic) -> list[int]:
     """Fly every vehicle; start the formation's clock, end it at the mission's end, hold it on a loss.
-    ``progress()`` writes the formation's summary so far (every SUMMARY_WALL_S)."""
+    ``progress()`` writes the formation's summary so far (every SUMMARY_WALL_S); ``clock()``: the formation's
+    time (the wall's; in lockstep the barrier's, the slowest vehicle's)."""
     loop = asyncio.get_running_loop()
     stop = asyncio.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
@@ -283,9 +296,9 @@ async def conduct(hub, vehicles: list[Vehicle], progress=lambda: None) -> list[i
     async def conductor() -> None:
         next_progress = time.monotonic()
         while len(done) < len(vehicles):
-            now = time.monotonic()
-            if now >= next_progress:
-                next_progress = now + SUMMARY_WALL_S
+            now = clock()
+            if time.monotonic() >= next_progress:
+                next_progress = time.monotonic() + SUMMARY_WALL_S
                 progress()
             watch(now)
             why: tuple[str, ApfError | None] | None = None
@@ -309,7 +322,7 @@ async def conduct(hub, vehicles: list[Vehicle], progress=lambda: None) -> list[i
                             f.finish(why[0], why[1], now)
                         v.session.execute()
             await asyncio.sleep(CONDUCT_S)
-        watch(time.monotonic())  # the last to end may all have ended within one period: seen ending too
+        watch(clock())  # the last to end may all have ended within one period: seen ending too
 
     async def one(k: int, v: Vehicle) -> int:
         try:

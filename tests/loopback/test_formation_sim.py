@@ -1,7 +1,9 @@
 """``apf-gcs formation`` against three bundled apf-sims, one link each, each booted under its slot with its
 own home (its own local frame, as three vehicles are): the hub must put them in one frame to keep them
-apart. Speed-up 2: one apf-gcs process flies all three beside three simulators, and at 5 with two busy
-loops on the two cores its setpoints came late (a slot RMS of 1.9 m); at 2 the tests pass so."""
+apart. About a mission the three step together in lockstep (flight/barrier.py), at ``--speedup max``. About a
+feed, whose sender keeps the wall's clock, they pace themselves at speed-up 2: one apf-gcs process flies all
+three beside three simulators, and at 5 with two busy loops on the two cores its setpoints came late (a slot
+RMS of 1.9 m)."""
 
 import csv
 import json
@@ -17,7 +19,8 @@ from apf_gcs.testing.procs import MISSION_DIR, gcs
 
 pytestmark = pytest.mark.integration
 MISSION = str(MISSION_DIR / "figure_eight_three.yaml")  # abreast, 2 m apart, the outer two cross at the turns
-SPEEDUP = "2"
+SPEEDUP = "max"  # in lockstep
+FEED_SPEEDUP = "2"  # paced by the wall
 
 
 def read(path):
@@ -123,10 +126,10 @@ def test_three_vehicles_about_a_local_positioning_feeds_target_hold_when_it_goes
     from apf_gcs.testing.procs import ROOT, free_udp_port
 
     port = free_udp_port()
-    proc = gcs("formation", MISSION, "--target", f"lps:127.0.0.1:{port}", "--speedup", SPEEDUP, "--end", "hold",
+    proc = gcs("formation", MISSION, "--target", f"lps:127.0.0.1:{port}", "--speedup", FEED_SPEEDUP, "--end", "hold",
                "--target-lost-end", "5", log_dir=tmp_path)
     sender = subprocess.Popen([sys.executable, str(ROOT / "examples" / "lps_sender.py"), "--port", str(port),
-                               "--mission", MISSION, "--speedup", SPEEDUP, "--duration", "70"])
+                               "--mission", MISSION, "--speedup", FEED_SPEEDUP, "--duration", "70"])
     try:
         out, err = proc.communicate(timeout=240)
     finally:
