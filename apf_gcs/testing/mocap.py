@@ -240,15 +240,17 @@ def truth_rms_m(csv_path: Path, truth: list[tuple[float, float, float]], from_s:
 
 
 def fly_on_standin(kind: str, tmp_path: Path, udp_port: int, speedup: int, instance: int, *flags: str,
-                   mission: str = "circle", standin: tuple[str, ...] = ()) -> StandinFlown:
+                   mission: str = "circle", standin: tuple[str, ...] = (),
+                   params: dict[str, float] | None = None) -> StandinFlown:
     """One GPS-free flight from a cold boot, the pose from the second stand-in's own process on its own link
     (ArduPilot: SERIAL1, apf-gcs having SERIAL0; PX4: the GCS link), in Motive's axes (``--pose-frame yup``).
-    ``standin``: its flags (``--rate``, ``--latency``, ``--noise``, ``--burst``, ``--no-attitude``)."""
+    ``standin``: its flags (``--rate``, ``--latency``, ``--noise``, ``--burst``, ``--no-attitude``); ``params``:
+    set over the documented file."""
     import subprocess
     import sys
 
     log = tmp_path / "standin.jsonl"
-    with start(kind, speedup, instance, params=indoor_params(kind)) as sitl:
+    with start(kind, speedup, instance, params=indoor_params(kind) | (params or {})) as sitl:
         truth_url = (f"tcp:127.0.0.1:{5760 + 10 * instance + 2}" if kind == "ardupilot"
                      else "udpin:127.0.0.1:14550")
         flight = gcs("--connect", sitl.connect, *sitl.failsafe_flags, "--sysid", str(sitl.sysid), "--mission",

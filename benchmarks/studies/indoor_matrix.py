@@ -14,7 +14,7 @@ the estimate); the estimate's median distance from the truth. A corner passes a 
 at most ``--goal`` (0.15 m).
 
     python benchmarks/studies/indoor_matrix.py [--kinds ardupilot,px4] [--runs N] [--corners 0,5,...]
-        [--first] [--speedup 5] [--duration 50]
+        [--first] [--speedup 5] [--duration 50] [--param NAME=VALUE ...]
 """
 
 from __future__ import annotations
@@ -48,18 +48,20 @@ def label(c: dict) -> str:
     return ", ".join(parts)
 
 
-def fly(kind: str, c: dict, first: bool, speedup: int, duration: float, seed: int) -> dict:
+def fly(kind: str, c: dict, first: bool, speedup: int, duration: float, seed: int, params: dict) -> dict:
     flags = ("--duration", str(duration))
     with tempfile.TemporaryDirectory(prefix="apf-matrix-") as tmp:
         if first:
-            f = fly_indoors(kind, Path(tmp), free_udp_port(), speedup, INSTANCE, *flags, seed=seed, **c)
+            f = fly_indoors(kind, Path(tmp), free_udp_port(), speedup, INSTANCE, *flags, seed=seed, params=params,
+                            **c)
             summary = f.summary or {}
             rms_truth = None  # (the first stand-in's truth is paired by arrival: see apart)
             apart = f.apart_m or []
         else:
             standin = ("--latency", str(c["latency_s"]), "--rate", str(c["rate_hz"]), "--noise", str(c["noise_m"]),
                        "--burst", str(c["burst"]), "--seed", str(seed), *(() if c["attitude"] else ("--no-attitude",)))
-            g = fly_on_standin(kind, Path(tmp), free_udp_port(), speedup, INSTANCE, *flags, standin=standin)
+            g = fly_on_standin(kind, Path(tmp), free_udp_port(), speedup, INSTANCE, *flags, standin=standin,
+                               params=params)
             f, summary, rms_truth, apart = g, g.summary or {}, g.truth_rms_m, g.apart_m
     return {"rc": f.rc, "end": summary.get("end_reason"), "rms": summary.get("rms_error_m"),
             "rms_truth": rms_truth, "apart_median": statistics.median(apart) if apart else None}
@@ -74,7 +76,10 @@ def main() -> int:
     p.add_argument("--speedup", type=int, default=5)
     p.add_argument("--duration", type=float, default=50.0)
     p.add_argument("--goal", type=float, default=0.15)
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="an autopilot parameter over the documented file (repeatable)")
     a = p.parse_args()
+    params = {k: float(v) for k, v in (x.split("=", 1) for x in a.param)}
     all_corners = corners(a.first)
     chosen = [int(i) for i in a.corners.split(",")] if a.corners else range(len(all_corners))
     print(f"| autopilot | # | feed | runs at exit 0 and truth RMS <= {a.goal:g} m | truth RMS (worst) | apf-gcs RMS "
@@ -88,7 +93,7 @@ def main() -> int:
         for i in chosen:
             c = all_corners[i]
             t0 = time.monotonic()
-            runs = [fly(kind, c, a.first, a.speedup, a.duration, seed) for seed in range(a.runs)]
+            runs = [fly(kind, c, a.first, a.speedup, a.duration, seed, params) for seed in range(a.runs)]
             truth = [r["rms_truth"] if r["rms_truth"] is not None else r["rms"] for r in runs]
             ok = sum(r["rc"] == 0 and t is not None and t <= a.goal for r, t in zip(runs, truth, strict=True))
             failed += ok < len(runs)
