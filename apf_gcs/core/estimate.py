@@ -183,6 +183,7 @@ class FeedDelay:
         self._estimates: deque[Vec3] = deque(maxlen=POSE_HISTORY)
         self._next_s = -math.inf
         self._late: deque[float | None] = deque(maxlen=DELAY_CONFIRM)  # the newest measurements' late lags
+        self._fresh: deque[bool] = deque(maxlen=DELAY_CONFIRM)  # ... and whether each found it fresh
         self.delays_s: deque[float] = deque(maxlen=AGREEMENT_KEPT)  # every measurement, for the summary
         self.late_s: float | None = None  # the delay measured when the feed was found late
 
@@ -226,6 +227,7 @@ class FeedDelay:
         fit = min(beyond)[0] if beyond else math.inf
         late = fit <= DELAY_FIT and fit <= DELAY_BETTER * min(within)
         self._late.append(delay if late else None)
+        self._fresh.append(not late and min(within) <= DELAY_FIT)  # a lag within the bound explains the tracks
         if len(self._late) == DELAY_CONFIRM and None not in self._late and self.late_s is None:
             kept = [d for d in self._late if d is not None]
             if max(kept) - min(kept) <= DELAY_AGREE_S:
@@ -233,8 +235,14 @@ class FeedDelay:
         return delay
 
     def judged(self) -> bool:
-        """Has it measured enough (DELAY_CONFIRM windows that moved) to have found a late feed?"""
-        return len(self._late) == DELAY_CONFIRM
+        """Is the feed known fresh (DELAY_CONFIRM measurements in a row that a lag within the bound explains) or
+        late? A feed whose windows moved but fit no lag is neither: ``unclear``."""
+        return self.late_s is not None or (len(self._fresh) == DELAY_CONFIRM and all(self._fresh))
+
+    @property
+    def unclear(self) -> bool:
+        """It measured, but neither found the feed fresh nor late (the two tracks line up at no lag)."""
+        return bool(self.delays_s) and not self.judged()
 
     def climb_lag(self, t_s: float, pose_up_m: float) -> float | None:
         """How long before ``t_s`` the estimate was as high as the pose of ``t_s`` (vehicle s): in a climb, the

@@ -79,6 +79,11 @@ class Session:
         self._vclock_wall_s = time.monotonic()
         self._handed = False  # a step was handed over
         self.barrier = None  # a formation's (flight/barrier.py): it answers the steps, all simulators together
+        # a recording's channel (tools/recording.py): each row, each line said, and the scene (the mission's path,
+        # ENU m, the fence and the obstacles) once the track begins; it only queues them, off the control path
+        self.recorder = None
+        self.scene_path: list = []
+        self._scene_sent = False
 
     @property
     def stats(self):
@@ -142,8 +147,13 @@ class Session:
                 tx = time.monotonic()
                 # (in lockstep the vehicle waits for each setpoint: the wall's latency is no part of the flight,
                 # and 0 keeps the CSV the same from run to run)
-                self.rows.append(a.values + ([sent, 0.0, 0.0] if self.lockstep else
-                                             [sent, (tx - a.rx_mono_s) * 1000.0, tx]))
+                row = a.values + ([sent, 0.0, 0.0] if self.lockstep else [sent, (tx - a.rx_mono_s) * 1000.0, tx])
+                self.rows.append(row)
+                if self.recorder is not None:
+                    if not self._scene_sent:  # the track began: home, and the fence about it, are known
+                        self._scene_sent = True
+                        self.recorder.scene(self.scene_path, f.fence, f.cfg.obstacles)
+                    self.recorder.row(LIVE_COLUMNS, row)
                 vehicle_ms = a.values[len(LOG_COLUMNS)]
                 if vehicle_ms - self._flushed_vehicle_ms >= FLUSH_VEHICLE_MS:  # at any speed-up
                     self._flushed_vehicle_ms = vehicle_ms
@@ -159,6 +169,8 @@ class Session:
             elif isinstance(a, Say):
                 if a.warning or not self.quiet:
                     self._print_line(f"apf-gcs: {a.text}")
+                if self.recorder is not None:
+                    self.recorder.event(a.text)
         if self.barrier is not None:  # after what the machine made of the step: the simulator takes the next
             self.barrier.release()
         else:

@@ -35,6 +35,7 @@ from .sitl import TRUTH_MESSAGE, Observer, start
 ORIGIN = {"ardupilot": "-35.363261,149.16523,584", "px4": "47.3977432,8.5455942,489.4"}
 # the parameter files docs/indoors.md gives, read by the tests so the tested files are the documented ones
 PARAM_FILES = {"ardupilot": "ardupilot-indoors.parm", "px4": "px4-indoors.params"}
+LAND_MODE = {"ardupilot": 9, "px4": 100925440}  # HEARTBEAT custom_mode: LAND, AUTO.LAND
 SIM_GPS_OFF = {"ardupilot": {"SIM_GPS1_ENABLE": 0.0}, "px4": {"SENS_EN_GPSSIM": 0.0}}  # the simulator's GPS, off
 
 
@@ -136,6 +137,9 @@ class Flown:
     modes: list | None = None
     truth_enu_m: list = field(default_factory=list)  # the truth at each of apart_m
     truth_from_home_m: float = 0.0  # the truth's farthest from where it took off, horizontally, in flight
+    # when the vehicle was first in its landing mode (the flight's end, or the autopilot's): the estimate's
+    # farthest from the truth until then, and the truth's from home
+    at_land: tuple[float, float] | None = None
 
 
 def fly_indoors(kind: str, tmp_path: Path, udp_port: int, speedup: int, instance: int, *flags: str,
@@ -176,6 +180,8 @@ def fly_indoors(kind: str, tmp_path: Path, udp_port: int, speedup: int, instance
                     out.apart_at_ms.append(lp.time_boot_ms)
                     out.truth_from_home_m = max(out.truth_from_home_m, math.hypot(e, n))
                     out.truth_enu_m.append(truth)
+                if out.at_land is None and obs.last["HEARTBEAT"].custom_mode == LAND_MODE[kind] and out.apart_m:
+                    out.at_land = (max(out.apart_m), out.truth_from_home_m)
                 if losses is not None and not losses.on and rows(tmp_path, mission) >= losses_after_rows:
                     losses.on = True
                     for name, value in (params_with_losses or {}).items():

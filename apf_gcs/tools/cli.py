@@ -143,9 +143,16 @@ def cmd_tune(argv: list[str]) -> int:
     return tune_main(argv)
 
 
+def cmd_view(argv: list[str]) -> int:
+    from .replay import cmd_view as view
+
+    return view(argv)
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    commands = {"simulate": cmd_simulate, "paper": cmd_paper, "missions": cmd_missions, "tune": cmd_tune}
+    commands = {"simulate": cmd_simulate, "paper": cmd_paper, "missions": cmd_missions, "tune": cmd_tune,
+                "view": cmd_view}
     try:
         if argv and argv[0] in commands:
             return commands[argv[0]](argv[1:])

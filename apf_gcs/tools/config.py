@@ -324,6 +324,10 @@ class FlyOptions:
     sim_param: tuple[str, ...] = option("--sim-param", (), "a bundled-sim parameter NAME=VALUE (wind, noise, "
                                         "start-up timings), repeatable", parse=_sim_param, repeatable=True)
     figure_format: str = _figure_format()
+    view: str = option("--view", "none", "watch the flight live in Rerun's viewer: web (served from this machine, the "
+                       "URL printed) or native (Rerun's own window); every log folder gets flight.rrd either way "
+                       "(pip install 'apf-gcs[view]')", choices=("none", "web", "native"))
+    view_bind: str = option("--view-bind", "127.0.0.1", "the address --view web serves on (0.0.0.0: every one)")
     check: bool = option("--check", False, "connect, print what is ready and what is not (pre-arm, estimator, mode, "
                          "failsafe parameters) and exit 0 if ready, else 4; never arms or changes a mode", switch=True)
     json: bool = _json()

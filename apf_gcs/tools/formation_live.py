@@ -110,7 +110,7 @@ async def formation_command(argv: list[str]) -> int:
     from apf_gcs.flight.barrier import StepBarrier
     from apf_gcs.flight.formation import FormationHub
 
-    from .live import feed_source, flight_target
+    from .live import feed_source, flight_target, open_recording
 
     mission, urls, sysids, hold_s, rest = split_vehicles(argv)
     if mission is None:
@@ -155,8 +155,9 @@ async def formation_command(argv: list[str]) -> int:
     started = time.strftime("%Y%m%d-%H%M%S")
     log_dir = (opts.log_dir or Path("runs") / f"{traj.name}-formation-{started}").resolve()
     heard = frozenset({spec.sysid} if isinstance(spec, MavlinkSpec) else ())  # a MAVLink target: on vehicle 1's link
+    recording = open_recording(opts.view, opts.view_bind, log_dir, f"{traj.name}-formation")
     flights = [Vehicle(k, replace(opts, connect=urls[k] if urls else None, vehicle_sysid=ids[k]), hub, log_dir, traj,
-                       heard if k == 0 else frozenset(), barrier) for k in range(n)]
+                       heard if k == 0 else frozenset(), barrier, recording) for k in range(n)]
     base = {"mission": traj.name, "log_dir": str(log_dir), "version": __version__, "started": started,
             "vehicles": n, "config": options.for_summary(opts)}
     write_json(log_dir / "summary.json", {**base, "end_reason": "connecting", "exit_code": None})
@@ -172,7 +173,9 @@ async def formation_command(argv: list[str]) -> int:
     finally:
         for v in flights:
             v.close()
+    recorded = recording.close() if recording is not None else None
     summary = formation_summary(hub, flights, codes, base)
+    summary["recording"] = recorded or {"rrd": None, "why": "no Rerun: pip install 'apf-gcs[view]'"}
     write_json(log_dir / "summary.json", summary)
     if opts.json:
         print(json.dumps(json_safe(summary), allow_nan=False))
@@ -190,7 +193,7 @@ class Vehicle:
     """One vehicle of the formation: its options, link, session and (bundled) simulator."""
 
     def __init__(self, index: int, opts: FlyOptions, hub, log_dir: Path, traj,
-                 heard: frozenset[int] = frozenset(), barrier=None) -> None:
+                 heard: frozenset[int] = frozenset(), barrier=None, recording=None) -> None:
         from apf_gcs.core.obstacles import avoid_params_for
 
         from .live import flight_config
@@ -204,6 +207,7 @@ class Vehicle:
         cfg = replace(flight_config(opts, takeoff, traj.obstacles, traj.avoidance), duration_s=math.inf)
         self.lockstep = barrier is not None  # its bundled simulator waits for it, stepping with the others
         self.barrier = barrier
+        self.recording = recording  # the formation's (tools/recording.py): this vehicle's channel in it
         if self.lockstep:
             cfg = replace(cfg, speedup=1.0)  # (its machine runs on the vehicle's clock)
         if opts.connect is None:  # the bundled rigid body stops as a multirotor does, not as the AR Drone
@@ -233,6 +237,9 @@ class Vehicle:
         if self.barrier is not None:
             s.barrier = self.barrier
             self.barrier.join(s)
+        if self.recording is not None:  # in the world frame: this vehicle's origin in it, once the hub knows it
+            member = self.hub.members[self.index]
+            s.recorder = self.recording.channel(f"vehicle-{self.index + 1}", lambda: member.origin_enu_m)
         self.hub.members[self.index].flight = s.flight
         summary_path, name = self.log_dir / "summary.json", self.traj.name
         s.progress = lambda: write_json(summary_path, {**progress_summary(s, name), "exit_code": None})

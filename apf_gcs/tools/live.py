@@ -27,6 +27,7 @@ from apf_gcs.mavlink.peers import signing_key
 
 from .bundled import sim_exit_reason, start_bundled_sim, stop_process
 from .config import FlyOptions, elsewhere
+from .recording import INSTALL, Recording, available
 from .summary import json_safe, margin_entered, write_json
 
 DESCRIPTION = ("Make a copter follow a moving target with the APF law of Kownacki (2024). Subcommands: "
@@ -205,6 +206,8 @@ async def run_flight(opts: FlyOptions) -> tuple[int, dict]:
     lift = opts.alt_offset_m + (opts.landing.approach_m if on_pad else 0.0)
     takeoff = opts.takeoff_alt_m or max(0.3, start_z + lift)
     pose = pose_source(opts, spec)  # (a bad one is an error before anything is opened or said)
+    if opts.view != "none" and not available():
+        raise ConfigError(f"--view {opts.view} needs Rerun's viewer: {INSTALL}")
     cfg = flight_config(opts, takeoff, traj.obstacles if traj is not None else (),
                         traj.avoidance if traj is not None else None)
     # the bundled simulator waits for us, and the machine runs on its clock; not about a feed (lps:, mocap:,
@@ -239,6 +242,10 @@ async def run_flight(opts: FlyOptions) -> tuple[int, dict]:
                       csv_path=log_dir / f"{name}.csv", quiet=opts.quiet, pose=pose,
                       pose_origin=opts.pose.pose_origin, lockstep=lockstep)
     session.figure_format = opts.figure_format
+    recording = open_recording(opts.view, opts.view_bind, log_dir, name, quiet=opts.quiet)
+    if recording is not None:
+        session.recorder = recording.channel()
+        session.scene_path = mission_path(traj, opts.alt_offset_m) if isinstance(spec, MissionSpec) else []
     session.progress = lambda: write_json(summary_path, {**base, **progress_summary(session, name), "exit_code": None})
     sim = None
     code = 0
@@ -265,17 +272,41 @@ async def run_flight(opts: FlyOptions) -> tuple[int, dict]:
         link.close()
         if sim is not None:
             stop_process(sim)
+    recorded = recording.close() if recording is not None else None
     if opts.metrics_from_s is not None:
         metrics_from = opts.metrics_from_s
     else:
         metrics_from = traj.start_delay_s if traj is not None and isinstance(spec, MissionSpec) else 0.0
     summary = write_logs(session, log_dir, name, metrics_from)
+    summary["recording"] = recorded or {"rrd": None, "why": f"no Rerun: {INSTALL}"}
     if code == 0 and (entered := margin_entered(summary.get("obstacles"))) is not None:
         print(f"apf-gcs: error: {entered}", file=sys.stderr)  # the job was not done safely: no success
         code, summary["error"] = entered.exit_code, str(entered)
     summary.update(exit_code=code, **base)
     write_json(summary_path, summary)
     return code, summary
+
+
+def open_recording(view: str, bind: str, log_dir: Path, name: str, quiet: bool = False):
+    """The flight's Rerun recording (``tools/recording.py``): flight.rrd in the log folder, and the live viewer of
+    ``--view``; None without the ``view`` extra (and then ``--view`` is a one-line error)."""
+    if not available():
+        if view != "none":
+            raise ConfigError(f"--view {view} needs Rerun's viewer: {INSTALL}")
+        return None
+    log_dir.mkdir(parents=True, exist_ok=True)
+    recording = Recording(log_dir / "flight.rrd", view, bind, name=f"{name}-{log_dir.name}")
+    if recording.url is not None:
+        print(f"apf-gcs: the live view: {recording.url}", file=sys.stderr)
+    return recording
+
+
+def mission_path(traj, alt_offset_m: float, step_s: float = 0.25) -> list:
+    """The mission's path in the flight's frame (ENU m, the altitude offset added), for the view."""
+    if traj is None:
+        return []
+    return [(p[0], p[1], p[2] + alt_offset_m) for p in (traj.at(k * step_s)[0]
+                                                          for k in range(int(traj.duration_s / step_s) + 1))]
 
 
 def link_key(opts: FlyOptions) -> bytes | None:

@@ -255,16 +255,17 @@ def test_that_a_pose_the_estimate_leaves_in_the_take_off_lands_it_there():
     assert f.track_t0_ms is None and not v.armed  # never tracked; landed
 
 
-@pytest.mark.parametrize(("climb_m", "said"), [
-    (0.4, "pose feed late: the pose's track lags the estimate's by 1.0"),  # the two tracks lined up
-    (1.0, "m apart for over 0.5 s in the take-off (the pose lags the climb by 1.0"),  # apart before that
+@pytest.mark.parametrize(("climb_m", "late_s", "said"), [
+    (0.4, 1.0, "pose feed late: the pose's track lags the estimate's by 1.0"),  # the two tracks lined up
+    (1.0, 1.0, "m apart for over 0.5 s in the take-off (the pose lags the climb by 1.0"),  # apart before that
+    (0.4, 3.0, "pose feed unclear: the pose's track did not line up with the estimate's at any lag of 0 to 1.2 s"),
 ])
-def test_that_a_pose_feed_a_second_late_lands_in_the_take_off_naming_its_delay(climb_m, said):
+def test_that_a_pose_feed_a_second_late_lands_in_the_take_off_naming_its_delay(climb_m, late_s, said):
     from apf_gcs.core.errors import PoseDisagrees
 
     v = FakeVehicle("ardupilot")
 
-    class LateFeed(TruePose):  # every sample is where the vehicle was 1 s of vehicle time before
+    class LateFeed(TruePose):  # every sample is where the vehicle was late_s of vehicle time before
         def __init__(self, vehicle):
             super().__init__(vehicle)
             self.past: list = []
@@ -272,7 +273,7 @@ def test_that_a_pose_feed_a_second_late_lands_in_the_take_off_naming_its_delay(c
         def sample(self, vehicle_time_s, now_mono_s):
             self.last_rx_mono_s = now_mono_s
             self.past.append((self.vehicle.t, tuple(self.vehicle.pos)))
-            then = [p for t, p in self.past if t <= self.vehicle.t - 1.0]
+            then = [p for t, p in self.past if t <= self.vehicle.t - late_s]
             return TargetSample(then[-1] if then else self.past[0][1], (0.0, 0.0, 0.0))
 
     f = fly(Flight(config(takeoff_alt_m=climb_m, end_action="land", duration_s=30.0), MovingTarget(0.5),

@@ -11,7 +11,7 @@ import re
 import numpy as np
 import pytest
 
-from apf_gcs.testing.mocap import ORIGIN, MocapStandin, fly_indoors, indoor_params
+from apf_gcs.testing.mocap import ORIGIN, MocapStandin, fly_indoors, fly_on_standin, indoor_params
 from apf_gcs.testing.procs import finish, gcs
 from apf_gcs.testing.relay import VisionWithheld
 from apf_gcs.testing.sitl import Observer, start
@@ -102,18 +102,22 @@ def test_a_pose_feed_a_second_late_is_found_in_the_take_off_and_lands_before_the
     # lands it there, before it has flown anywhere on the late pose
     need_sitl(kind)
     f = fly_indoors(kind, tmp_path, udp_port, SPEEDUP, INSTANCE, "--duration", "60", latency_s=1.0)
-    print(f"{kind}: exit {f.rc}, {f.summary.get('end_reason')!r}; estimate from the truth: max "
-          f"{max(f.apart_m or [0]):.2f} m; the truth from home: {f.truth_from_home_m:.2f} m; "
-          f"{f.summary.get('estimate', {}).get('pose_delay')}")
+    print(f"{kind}: exit {f.rc}, {f.summary.get('end_reason')!r}; until the landing, the estimate from the truth "
+          f"and the truth from home: {f.at_land}; in all, {max(f.apart_m or [0]):.2f} m and "
+          f"{f.truth_from_home_m:.2f} m; {f.summary.get('estimate', {}).get('pose_delay')}")
     # ArduCopter (its height from the barometer): the lag that lines the two tracks up; PX4 (its height from the
     # pose, so that its estimate is held back too): the 3-D take-off rule first, naming the lag of the climb
     reason = f.summary["end_reason"]
     assert f.rc == 16, f.err
     said = re.search(r"^pose feed late: the pose's track lags the estimate's by ([0-9.]+) s|"
-                     r"in the take-off \(the pose lags the climb by ([0-9.]+) s: a late feed\): landing$", reason)
+                     r"in the take-off \(the pose lags the climb by ([0-9.]+) s: a late feed\): landing$|"
+                     r"^pose and estimate disagree: .* in the take-off: landing$", reason)
     assert said, reason
-    assert 0.5 <= float(said[1] or said[2]) <= 1.2, reason  # the feed's own delay, named
-    assert max(f.apart_m or [0.0]) < 1.0 and f.truth_from_home_m < 1.0, (max(f.apart_m), f.truth_from_home_m)
+    if kind == "ardupilot":  # the feed's own delay, named (PX4's estimate takes its height from the late pose
+        # too, so that the two tracks lag each other less: in the take-off the distance rule may act first)
+        assert said[1] is not None and 0.8 <= float(said[1]) <= 1.2, reason
+    # when it was sent to land, the estimate had been within 1 m of the truth, and the vehicle within 1 m of home
+    assert f.at_land is not None and f.at_land[0] < 1.0 and f.at_land[1] < 1.0, f.at_land
 
 
 def test_vision_withheld_from_the_autopilot_for_2_s_in_flight_is_braked_before_the_estimate_is_1_m_off(
@@ -139,3 +143,26 @@ def test_vision_withheld_from_the_autopilot_for_2_s_in_flight_is_braked_before_t
     assert apart.max() > 0.5, "the estimate never drifted: nothing was tested"
     assert brake_ms is not None and before.max() < 1.0, (brake_ms, before.max())
     assert f.rc in (0, 16), f.err
+
+
+# the second stand-in (its own process and link, Motive's y-up axes), at a hard corner of the feed matrix that
+# each autopilot holds (benchmarks/studies/indoor_matrix.py): ArduCopter, a late, slow, noisy feed in bursts with
+# no attitude (truth RMS 0.023-0.038 m over those corners); PX4 SIH, whose estimate is itself 0.07-0.17 m from
+# its truth and which takes no bursts, a steady noisy one (0.12-0.14 m)
+STANDIN_CORNER = {"ardupilot": ("--latency", "0.05", "--rate", "20", "--noise", "0.01", "--burst", "3",
+                                "--no-attitude"),
+                  "px4": ("--latency", "0.01", "--rate", "120", "--noise", "0.01", "--no-attitude")}
+TRUTH_RMS_M = {"ardupilot": 0.15, "px4": 0.25}
+
+
+@pytest.mark.parametrize("kind", ["ardupilot", "px4"])
+def test_a_second_positioning_system_in_y_up_axes_flies_the_circle_measured_on_the_truth(tmp_path, kind,
+                                                                                          need_sitl, udp_port):
+    need_sitl(kind)
+    f = fly_on_standin(kind, tmp_path, udp_port, SPEEDUP, INSTANCE, "--duration", "50", standin=STANDIN_CORNER[kind])
+    print(f"{kind}: exit {f.rc}; truth RMS {f.truth_rms_m}; apf-gcs RMS {f.summary.get('rms_error_m')}; "
+          f"estimate from the truth median {np.median(f.apart_m) if f.apart_m else None}")
+    assert f.rc == 0 and f.summary["end_reason"] == "mission complete", f.err
+    assert f.summary["pose_stats"]["accepted"] > 100 and f.standin_rc == 0
+    assert f.truth_rms_m is not None and f.truth_rms_m <= TRUTH_RMS_M[kind], f.truth_rms_m
+    assert len(f.apart_m) > 100 and np.median(f.apart_m) < 0.2, np.median(f.apart_m)

@@ -12,12 +12,15 @@ disarm once it climbs is a takeover.
 
 On ``--vehicle-pose`` the climb is the feed's test: the vehicle holds at the
 altitude until the pose's delay behind the estimate has been measured on the
-climb (``core.estimate.FeedDelay``; a late feed lands it there), for
-``FEED_JUDGE_S`` of vehicle time at most, before it tracks on that pose."""
+climb (``core.estimate.FeedDelay``: fresh, or late, which lands it there), for
+``FEED_JUDGE_S`` of vehicle time at most, before it tracks on that pose. A
+climb whose pose lines up with the estimate at no lag lands it too (exit 16);
+one too small to measure is said, and the flight goes on."""
 
 from __future__ import annotations
 
-from apf_gcs.core.errors import LinkTimeout, TakeoffFailed
+from apf_gcs.core.errors import LinkTimeout, PoseDisagrees, TakeoffFailed
+from apf_gcs.core.estimate import DELAY_SEARCH_S
 from apf_gcs.mavlink.dialect import mavlink
 
 from ..actions import Say
@@ -114,6 +117,11 @@ class TakeOff(Step):
             self.at_alt_s, self.detail = t_s, "holding: the pose's delay measured on the climb"
         if t_s - self.at_alt_s < self.FEED_JUDGE_S:
             return True
+        if delay.unclear:  # the climb moved, but the pose's track lines up with the estimate's at no lag
+            text = (f"pose feed unclear: the pose's track did not line up with the estimate's at any lag of 0 to "
+                    f"{DELAY_SEARCH_S:g} s on the climb (the best, {delay.delays_s[-1]:.2f} s, fits it no better than "
+                    f"others): landing")
+            raise PoseDisagrees(text)
         self.f.outbox.append(Say(f"warning: the pose's delay behind the estimate was not measured in "
                                  f"{self.FEED_JUDGE_S:g} s at the altitude (the climb showed too little motion); "
                                  "tracking on the pose unchecked for its delay", True))

@@ -1,0 +1,230 @@
+"""A flight as it flies, in Rerun's viewer: ``flight.rrd`` in every log folder, and ``--view web|native`` live.
+
+**Off the control path.** The session hands each CSV row and each line it says to a ``Channel``, which only
+puts them on a bounded queue; one worker thread logs them to Rerun (``rerun-sdk``, the ``view`` extra). A full
+queue drops the frame and counts it (``dropped``), never a setpoint.
+
+**What it shows** (ENU metres in the flight's world frame, on the ``vehicle_time`` timeline; a formation's
+vehicles each under their own ``world/vehicle-N``):
+
+* ``world/vehicle``: where it is, turned to its yaw (a box the size of a small quadrotor); ``world/trail``:
+  the last TRAIL_S seconds of it; ``world/velocity``: the field's command V_C from the vehicle;
+* ``world/target``: the target (or the formation slot) now; ``world/path``: the mission's path, static;
+* ``world/fence``: the fence about home; ``world/obstacles``: each obstacle as its margin (a sphere or a
+  pole of radius + margin; a wall's outline);
+* ``plots/error_m``, ``plots/speed_m_s``, ``plots/height_m``, ``plots/setpoints_hz``;
+* ``events``: every line the flight says (phases, modes, warnings, the end reason).
+
+``--view web`` serves the recording from this machine (a Rerun relay and the bundled web viewer, no internet:
+the URL is printed); ``--view native`` starts Rerun's own viewer. Without the extra, ``--view`` is a one-line
+error, and the log folder has no ``flight.rrd`` (the summary says so).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import queue
+import socket
+import threading
+from collections import deque
+from pathlib import Path
+
+INSTALL = "pip install 'apf-gcs[view]'"
+QUEUE_FRAMES = 2000  # rows and lines waiting for the worker; beyond, a frame is dropped
+TRAIL_S = 20.0  # vehicle seconds of trail
+RATE_WINDOW_S = 1.0  # the setpoint rate is counted over this much vehicle time
+BODY_HALF_M = (0.25, 0.25, 0.06)  # a small quadrotor's box
+SHOWN_HEIGHT_M = 10.0  # an obstacle or fence without a top is drawn this high
+
+
+def available() -> bool:
+    try:
+        import rerun  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def free_tcp_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+class Recording:
+    """One Rerun recording (a flight's, or a formation's), its sinks and its worker."""
+
+    def __init__(self, rrd_path: Path | None, view: str = "none", bind: str = "127.0.0.1",
+                 grpc_port: int | None = None, web_port: int | None = None, name: str = "apf-gcs",
+                 block: bool = False) -> None:
+        import rerun as rr
+
+        self.rr = rr
+        self.rec = rr.RecordingStream("apf-gcs", recording_id=name)
+        self.url: str | None = None
+        sinks: list = [rr.FileSink(str(rrd_path))] if rrd_path is not None else []
+        if view in ("web", "native"):
+            port = grpc_port or free_tcp_port()
+            relay = rr.RelayServerSink(bind, port, server_memory_limit="512MiB")
+            sinks.append(relay)
+            uri = f"rerun+http://{bind}:{port}/relay"
+            if view == "web":
+                web = web_port or free_tcp_port()
+                rr.serve_web_viewer(bind_ip=bind, web_port=web, open_browser=False, connect_to=uri)
+                self.url = f"http://{bind}:{web}/?url={uri}"
+            else:
+                rr.spawn(connect=False, recording=self.rec)
+                self.url = uri
+        self.rec.set_sinks(*sinks, default_blueprint=self.blueprint())
+        self.queue: queue.Queue = queue.Queue(maxsize=QUEUE_FRAMES)
+        self.block = block  # a replay waits for the worker; a flight never does
+        self.dropped = self.logged = 0
+        self._worker = threading.Thread(target=self._work, name="rerun-recording", daemon=True)
+        self._worker.start()
+
+    def blueprint(self):
+        import rerun.blueprint as rrb
+
+        return rrb.Blueprint(rrb.Horizontal(rrb.Spatial3DView(origin="/world", name="the flight"),
+                                            rrb.Vertical(rrb.TimeSeriesView(origin="/plots", name="error, speed"),
+                                                         rrb.TextLogView(origin="/events", name="events")),
+                                            column_shares=[3, 2]), collapse_panels=True)
+
+    def channel(self, prefix: str = "", origin=lambda: (0.0, 0.0, 0.0)) -> Channel:
+        """A vehicle's part; ``origin()``: where its local frame's origin is in the world's (a formation's
+        vehicles each fly in their own), read as each row is logged."""
+        return Channel(self, prefix, origin)
+
+    def put(self, item: tuple) -> None:
+        try:
+            self.queue.put(item, block=self.block)
+        except queue.Full:
+            self.dropped += 1
+
+    def _work(self) -> None:
+        while True:
+            item = self.queue.get()
+            if item is None:
+                return
+            channel, kind, payload = item
+            try:
+                getattr(channel, f"_log_{kind}")(payload)
+                self.logged += 1
+            except Exception:  # noqa: BLE001 (a viewer's failure is never the flight's)
+                self.dropped += 1
+
+    def close(self) -> dict:
+        """Log what is queued, flush the file, and say what was logged and dropped."""
+        with contextlib.suppress(queue.Full):
+            self.queue.put(None, timeout=5.0)
+        self._worker.join(10.0)
+        with contextlib.suppress(Exception):
+            self.rec.flush(timeout_sec=5.0)
+        if not self.url:  # (a viewer's relay lives as long as the recording: keep it for the process's life)
+            with contextlib.suppress(Exception):
+                self.rec.disconnect()  # flight.rrd's footer: it is complete
+        return {"logged": self.logged, "dropped": self.dropped, "url": self.url}
+
+
+class Channel:
+    """One vehicle's part of a recording: what the session calls (``row``, ``event``, ``scene``), queued."""
+
+    def __init__(self, recording: Recording, prefix: str, origin=lambda: (0.0, 0.0, 0.0)) -> None:
+        self.recording, self.rr, self.rec, self.origin = recording, recording.rr, recording.rec, origin
+        self.world = f"world/{prefix}" if prefix else "world"
+        self.plots = f"plots/{prefix}" if prefix else "plots"
+        self.events = f"events/{prefix}" if prefix else "events"
+        self.columns: dict[str, int] = {}
+        self.trail: deque[tuple[float, tuple[float, float, float]]] = deque()
+        self.sent: deque[float] = deque()  # vehicle times of the setpoints sent within RATE_WINDOW_S
+        self.t_s = 0.0
+
+    # what the session calls (its thread): queue only
+    def row(self, columns: tuple[str, ...], values: list) -> None:
+        self.recording.put((self, "row", (columns, values)))
+
+    def event(self, text: str) -> None:
+        self.recording.put((self, "event", text))
+
+    def scene(self, path_enu_m: list, fence, obstacles: tuple) -> None:
+        self.recording.put((self, "scene", (path_enu_m, fence, obstacles)))
+
+    # the worker's
+    def _log_row(self, payload) -> None:
+        rr, rec = self.rr, self.rec
+        columns, values = payload
+        if not self.columns:
+            self.columns = {name: k for k, name in enumerate(columns)}
+        c = self.columns
+
+        def v(name: str) -> float:
+            return float(values[c[name]])
+
+        t = v("vehicle_time_ms") / 1000.0
+        self.t_s = t
+        rec.set_time("vehicle_time", duration=t)
+        o = self.origin() or (0.0, 0.0, 0.0)
+        p = (v("drone_e_m") + o[0], v("drone_n_m") + o[1], v("drone_u_m") + o[2])
+        yaw = v("drone_yaw_enu_rad")
+        rec.log(f"{self.world}/vehicle", rr.Transform3D(translation=p, rotation=rr.RotationAxisAngle(
+            axis=(0.0, 0.0, 1.0), radians=yaw if math.isfinite(yaw) else 0.0)))
+        rec.log(f"{self.world}/vehicle/body", rr.Boxes3D(half_sizes=[BODY_HALF_M], colors=[(60, 140, 255)]))
+        self.trail.append((t, p))
+        while self.trail and self.trail[0][0] < t - TRAIL_S:
+            self.trail.popleft()
+        rec.log(f"{self.world}/trail", rr.LineStrips3D([[q for _, q in self.trail]], colors=[(60, 140, 255)]))
+        target = (v("target_e_m") + o[0], v("target_n_m") + o[1], v("target_u_m") + o[2])
+        rec.log(f"{self.world}/target", rr.Points3D([target], radii=[0.08], colors=[(255, 80, 60)]))
+        vc = (v("vc_e_m_s"), v("vc_n_m_s"), v("vc_u_m_s"))
+        if all(math.isfinite(x) for x in vc):
+            rec.log(f"{self.world}/velocity", rr.Arrows3D(origins=[p], vectors=[vc], colors=[(80, 220, 120)]))
+        speed = math.sqrt(v("drone_ve_m_s") ** 2 + v("drone_vn_m_s") ** 2 + v("drone_vu_m_s") ** 2)
+        if v("sp_sent") > 0:
+            self.sent.append(t)
+        while self.sent and self.sent[0] < t - RATE_WINDOW_S:
+            self.sent.popleft()
+        for name, value in (("error_m", v("error_m")), ("speed_m_s", speed), ("height_m", p[2]),
+                            ("setpoints_hz", len(self.sent) / RATE_WINDOW_S)):
+            if math.isfinite(value):
+                rec.log(f"{self.plots}/{name}", rr.Scalars(value))
+
+    def _log_event(self, text: str) -> None:
+        self.rec.set_time("vehicle_time", duration=self.t_s)
+        level = "WARN" if text.startswith(("warning", "error")) or "warning:" in text else "INFO"
+        self.rec.log(self.events, self.rr.TextLog(text, level=level))
+
+    def _log_scene(self, payload) -> None:
+        rr, rec = self.rr, self.rec
+        path, fence, obstacles = payload
+        if path:
+            rec.log(f"{self.world}/path", rr.LineStrips3D([path], colors=[(255, 170, 60)], radii=[0.01]), static=True)
+        if fence is not None:
+            rec.log(f"{self.world}/fence", rr.LineStrips3D(fence_outline(fence), colors=[(200, 60, 60)]), static=True)
+        grey = [(160, 160, 160, 120)]
+        for k, ob in enumerate(obstacles):
+            entity = f"{self.world}/obstacles/{k}"
+            if hasattr(ob, "center_m"):  # a sphere: its margin's
+                r = ob.radius_m + ob.margin_m
+                rec.log(entity, rr.Ellipsoids3D(centers=[tuple(ob.center_m)], half_sizes=[(r, r, r)], colors=grey),
+                        static=True)
+                continue
+            floor = max(ob.floor_m, 0.0)
+            ceiling = min(ob.ceiling_m, floor + SHOWN_HEIGHT_M)
+            fp = ob.footprint
+            if hasattr(fp, "radius_m"):  # a pole: a cylinder of its radius and margin
+                rec.log(entity, rr.Cylinders3D(lengths=[ceiling - floor], radii=[fp.radius_m + ob.margin_m],
+                                               centers=[(fp.center_e_m, fp.center_n_m, (floor + ceiling) / 2)],
+                                               colors=grey), static=True)
+            else:  # a wall or a block: its outline, at its floor and its top
+                ring = [*fp.vertices_m, fp.vertices_m[0]]
+                rec.log(entity, rr.LineStrips3D([[(x, y, z) for x, y in ring] for z in (floor, ceiling)],
+                                                colors=grey), static=True)
+
+
+def fence_outline(fence) -> list:
+    """The fence's floor and ceiling outlines (a circle of its radius about its centre), as line strips."""
+    n = 64
+    ring = [(fence.center_e_m + fence.radius_m * math.cos(2 * math.pi * k / n),
+             fence.center_n_m + fence.radius_m * math.sin(2 * math.pi * k / n)) for k in range(n + 1)]
+    return [[(x, y, z) for x, y in ring] for z in (fence.alt_min_m, min(fence.alt_max_m, SHOWN_HEIGHT_M))]

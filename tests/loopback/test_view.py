@@ -1,0 +1,74 @@
+"""Seeing a flight (tools/recording.py, tools/replay.py): every flight's log folder holds flight.rrd with the
+vehicle's pose for every CSV row; --view web serves Rerun's web viewer while it flies; apf-gcs view replays a
+log folder, a CSV or a tlog into a recording that Rerun's own reader reads back."""
+
+import re
+import subprocess
+import sys
+import urllib.request
+from collections import Counter
+
+import pytest
+
+from apf_gcs.testing.procs import MISSION_DIR, finish, gcs
+
+pytestmark = pytest.mark.integration
+pytest.importorskip("rerun", reason="the view extra (rerun-sdk) is not installed: pip install '.[view]'")
+
+
+def rows_per_entity(path) -> Counter:
+    from rerun.chunk import RrdReader
+
+    counts: Counter = Counter()
+    for chunk in RrdReader(path).stream().to_chunks():
+        counts[str(chunk.entity_path)] += chunk.num_rows
+    return counts
+
+
+def csv_rows(path) -> int:
+    return path.read_text().count("\n") - 1
+
+
+def test_a_flight_with_view_web_serves_the_viewer_and_its_rrd_has_every_rows_pose(tmp_path):
+    proc = gcs("--mission", str(MISSION_DIR / "circle.yaml"), "--speedup", "4", "--duration", "25", "--view", "web",
+               log_dir=tmp_path)
+    url = None
+    for line in proc.stderr:  # the URL is said before the flight takes off
+        if (m := re.search(r"the live view: (http://\S+)", line)) is not None:
+            url = m[1]
+            break
+    assert url is not None, "no URL said"
+    page = urllib.request.urlopen(url.split("?")[0], timeout=10).read().decode(errors="replace")
+    assert "<html" in page.lower() and "rerun" in page.lower(), page[:200]  # Rerun's web viewer, from here
+    rc, summary, err = finish(proc)
+    assert rc == 0, err
+    assert summary["recording"]["dropped"] == 0 and summary["recording"]["url"] == url
+    counts = rows_per_entity(tmp_path / "flight.rrd")
+    rows = csv_rows(tmp_path / "circle.csv")
+    assert rows > 100 and counts["/world/vehicle"] == rows and counts["/world/target"] == rows, (rows, counts)
+    assert counts["/world/path"] == 1 and counts["/world/fence"] == 1 and counts["/events"] >= 2
+
+
+def test_view_replays_a_log_folders_csv_and_a_tlog(tmp_path):
+    rc, summary, err = finish(gcs("--mission", str(MISSION_DIR / "rectangle.yaml"), "--speedup", "max", "--duration",
+                                  "30", log_dir=tmp_path / "flight"))
+    assert rc == 0, err
+    rows = csv_rows(tmp_path / "flight" / "rectangle.csv")
+
+    def view(*args):
+        r = subprocess.run([sys.executable, "-m", "apf_gcs", "view", *args], capture_output=True, text=True,
+                           timeout=120)
+        assert r.returncode == 0, r.stderr
+        return r.stdout
+
+    out = view(str(tmp_path / "flight" / "rectangle.csv"), "--out", str(tmp_path / "csv.rrd"))
+    assert f"{rows} rows of" in out
+    assert rows_per_entity(tmp_path / "csv.rrd")["/world/vehicle"] == rows
+    out = view(str(tmp_path / "flight" / "flight.tlog"), "--out", str(tmp_path / "tlog.rrd"))
+    counts = rows_per_entity(tmp_path / "tlog.rrd")
+    assert counts["/world/vehicle"] > rows and counts["/world/setpoint"] >= rows, counts  # the vehicle's 50 Hz
+    assert "LOCAL_POSITION_NED" in out and "SET_POSITION_TARGET_LOCAL_NED" in out
+    r = subprocess.run([sys.executable, "-m", "apf_gcs", "view", str(tmp_path / "nothing.tlog")], capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 2 and r.stderr.strip().splitlines() == [f"apf-gcs: error: {tmp_path / 'nothing.tlog'}: "
+                                                                     "no such file or folder"]

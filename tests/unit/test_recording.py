@@ -1,0 +1,74 @@
+"""The flight's Rerun recording (tools/recording.py): what a flight's rows, lines and scene become in
+flight.rrd, read back with Rerun's own reader; a full queue drops frames, never blocks; --view without the
+extra is a one-line error."""
+
+import math
+from collections import Counter
+
+import pytest
+
+from apf_gcs.core.errors import ConfigError
+from apf_gcs.core.fence import Fence
+from apf_gcs.core.shapes import Circle, Extrusion, Sphere
+from apf_gcs.flight.session import LIVE_COLUMNS
+from apf_gcs.tools import live, recording
+
+rerun = pytest.importorskip("rerun", reason="the view extra (rerun-sdk) is not installed: pip install '.[view]'")
+
+
+def rows_per_entity(path) -> Counter:
+    from rerun.chunk import RrdReader
+
+    counts: Counter = Counter()
+    for chunk in RrdReader(path).store().stream().to_chunks():
+        counts[str(chunk.entity_path)] += chunk.num_rows
+    return counts
+
+
+def a_row(k: int) -> list:
+    values = dict.fromkeys(LIVE_COLUMNS, 0.0)
+    values.update(vehicle_time_ms=1000.0 + 50.0 * k, drone_e_m=0.1 * k, drone_n_m=2.0, drone_u_m=1.5,
+                  drone_ve_m_s=2.0, target_e_m=0.1 * k + 0.3, target_n_m=2.0, target_u_m=1.5, vc_e_m_s=1.0,
+                  error_m=0.3, sp_sent=1.0, drone_yaw_enu_rad=math.nan if k == 3 else 0.5)
+    return [values[c] for c in LIVE_COLUMNS]
+
+
+def test_that_a_flights_rows_lines_and_scene_are_in_its_rrd(tmp_path):
+    rec = recording.Recording(tmp_path / "flight.rrd", name="test")
+    ch = rec.channel()
+    ch.scene([(0.0, 0.0, 1.0), (1.0, 0.0, 1.0)], Fence(radius_m=10.0).at(1.0, 2.0),
+             (Sphere((3.0, 0.0, 1.0), 0.5), Extrusion(Circle(0.0, 5.0, 0.2), ceiling_m=3.0)))
+    for k in range(40):
+        ch.row(LIVE_COLUMNS, a_row(k))
+    ch.event("tracking")
+    ch.event("warning: the pose's delay ...")
+    said = rec.close()
+    assert said["logged"] == 43 and said["dropped"] == 0
+    counts = rows_per_entity(tmp_path / "flight.rrd")
+    for entity in ("/world/vehicle", "/world/target", "/world/trail", "/world/velocity", "/plots/error_m",
+                   "/plots/speed_m_s", "/plots/height_m", "/plots/setpoints_hz"):
+        assert counts[entity] == 40, (entity, counts)
+    assert counts["/events"] == 2
+    for entity in ("/world/path", "/world/fence", "/world/obstacles/0", "/world/obstacles/1"):
+        assert counts[entity] == 1, (entity, counts)
+
+
+def test_that_a_full_queue_drops_frames_and_counts_them(tmp_path, monkeypatch):
+    monkeypatch.setattr(recording, "QUEUE_FRAMES", 5)
+    rec = recording.Recording(None, name="full")
+    ch = rec.channel()
+    blocked = __import__("threading").Event()
+    rec.put((ch, "event", "first"))  # the worker takes it, then waits on the lock below
+    monkeypatch.setattr(ch, "_log_event", lambda text: blocked.wait(5.0))
+    for k in range(50):
+        ch.event(f"line {k}")
+    assert rec.dropped >= 40  # never a wait: the session's thread goes on
+    blocked.set()
+    assert rec.close()["dropped"] >= 40
+
+
+def test_that_view_without_the_extra_is_a_one_line_error_naming_the_install(tmp_path, monkeypatch):
+    monkeypatch.setattr(live, "available", lambda: False)
+    with pytest.raises(ConfigError, match=r"^--view web needs Rerun's viewer: pip install 'apf-gcs\[view\]'$"):
+        live.open_recording("web", "127.0.0.1", tmp_path, "circle")
+    assert live.open_recording("none", "127.0.0.1", tmp_path, "circle") is None  # no viewer asked: no recording
