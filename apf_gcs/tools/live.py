@@ -295,7 +295,8 @@ def open_recording(view: str, bind: str, log_dir: Path, name: str, quiet: bool =
             raise ConfigError(f"--view {view} needs Rerun's viewer: {INSTALL}")
         return None
     log_dir.mkdir(parents=True, exist_ok=True)
-    recording = Recording(log_dir / "flight.rrd", view, bind, name=f"{name}-{log_dir.name}")
+    recording = Recording(log_dir / "flight.rrd", view, bind, name=f"{name}-{log_dir.name}",
+                          mcap_path=log_dir / "flight.mcap")
     if recording.url is not None:
         print(f"apf-gcs: the live view: {recording.url}", file=sys.stderr)
     return recording

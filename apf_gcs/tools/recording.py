@@ -35,6 +35,7 @@ QUEUE_FRAMES = 2000  # rows and lines waiting for the worker; beyond, a frame is
 TRAIL_S = 20.0  # vehicle seconds of trail
 RATE_WINDOW_S = 1.0  # the setpoint rate is counted over this much vehicle time
 BODY_HALF_M = (0.25, 0.25, 0.06)  # a small quadrotor's box
+SCALARS = ("error_m", "speed_m_s", "height_m", "setpoints_hz")
 SHOWN_HEIGHT_M = 10.0  # an obstacle or fence without a top is drawn this high
 
 
@@ -46,10 +47,69 @@ def available() -> bool:
     return True
 
 
+def foxglove_available() -> bool:
+    try:
+        import foxglove  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
 def free_tcp_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
+
+
+class McapLog:
+    """The same flight in Foxglove's schemas (``foxglove-sdk``), in ``flight.mcap``: each vehicle's pose
+    (PoseInFrame, frame ``world``), its target (Point3InFrame), its scalars (one JSON message a row) and its lines
+    (Log), stamped in vehicle time."""
+
+    def __init__(self, path: Path) -> None:
+        import foxglove
+        from foxglove import channels
+
+        self.fg, self.channels = foxglove, channels
+        self.ctx = foxglove.Context()
+        self.writer = foxglove.open_mcap(str(path), allow_overwrite=True, context=self.ctx)
+        self._open: dict[str, object] = {}
+
+    def _channel(self, topic: str, kind: str):
+        if topic not in self._open:
+            if kind == "scalars":
+                schema = {"type": "object", "properties": {n: {"type": "number"} for n in SCALARS}}
+                self._open[topic] = self.fg.Channel(topic, schema=schema, context=self.ctx)
+            else:
+                self._open[topic] = getattr(self.channels, f"{kind}Channel")(topic, context=self.ctx)
+        return self._open[topic]
+
+    def row(self, prefix: str, t_s: float, p, yaw: float, target, scalars: dict) -> None:
+        from foxglove import messages as m
+
+        ns = int(t_s * 1e9)
+        stamp = m.Timestamp(sec=ns // 1_000_000_000, nsec=ns % 1_000_000_000)
+        half = 0.5 * (yaw if math.isfinite(yaw) else 0.0)
+        pose = m.Pose(position=m.Vector3(x=p[0], y=p[1], z=p[2]),
+                      orientation=m.Quaternion(x=0.0, y=0.0, z=math.sin(half), w=math.cos(half)))
+        self._channel(f"/{prefix}/pose", "PoseInFrame").log(m.PoseInFrame(timestamp=stamp, frame_id="world",
+                                                                        pose=pose), log_time=ns)
+        self._channel(f"/{prefix}/target", "Point3InFrame").log(m.Point3InFrame(
+            timestamp=stamp, frame_id="world", point=m.Point3(x=target[0], y=target[1], z=target[2])), log_time=ns)
+        self._channel(f"/{prefix}/scalars", "scalars").log({k: v for k, v in scalars.items() if math.isfinite(v)},
+                                                          log_time=ns)
+
+    def event(self, prefix: str, t_s: float, text: str, warning: bool) -> None:
+        from foxglove import messages as m
+
+        ns = int(t_s * 1e9)
+        self._channel(f"/{prefix}/events", "Log").log(m.Log(
+            timestamp=m.Timestamp(sec=ns // 1_000_000_000, nsec=ns % 1_000_000_000),
+            level=m.LogLevel.Warning if warning else m.LogLevel.Info, message=text, name="apf-gcs", file="",
+            line=0), log_time=ns)
+
+    def close(self) -> None:
+        self.writer.close()
 
 
 class Recording:
@@ -57,7 +117,7 @@ class Recording:
 
     def __init__(self, rrd_path: Path | None, view: str = "none", bind: str = "127.0.0.1",
                  grpc_port: int | None = None, web_port: int | None = None, name: str = "apf-gcs",
-                 block: bool = False) -> None:
+                 block: bool = False, mcap_path: Path | None = None) -> None:
         import rerun as rr
 
         self.rr = rr
@@ -77,6 +137,7 @@ class Recording:
                 rr.spawn(connect=False, recording=self.rec)
                 self.url = uri
         self.rec.set_sinks(*sinks, default_blueprint=self.blueprint())
+        self.mcap = McapLog(mcap_path) if mcap_path is not None and foxglove_available() else None
         self.queue: queue.Queue = queue.Queue(maxsize=QUEUE_FRAMES)
         self.block = block  # a replay waits for the worker; a flight never does
         self.dropped = self.logged = 0
@@ -121,6 +182,9 @@ class Recording:
         self._worker.join(10.0)
         with contextlib.suppress(Exception):
             self.rec.flush(timeout_sec=5.0)
+        if self.mcap is not None:
+            with contextlib.suppress(Exception):
+                self.mcap.close()
         if not self.url:  # (a viewer's relay lives as long as the recording: keep it for the process's life)
             with contextlib.suppress(Exception):
                 self.rec.disconnect()  # flight.rrd's footer: it is complete
@@ -132,6 +196,7 @@ class Channel:
 
     def __init__(self, recording: Recording, prefix: str, origin=lambda: (0.0, 0.0, 0.0)) -> None:
         self.recording, self.rr, self.rec, self.origin = recording, recording.rr, recording.rec, origin
+        self.name = prefix or "vehicle"  # its MCAP topics' prefix
         self.world = f"world/{prefix}" if prefix else "world"
         self.plots = f"plots/{prefix}" if prefix else "plots"
         self.events = f"events/{prefix}" if prefix else "events"
@@ -184,15 +249,20 @@ class Channel:
             self.sent.append(t)
         while self.sent and self.sent[0] < t - RATE_WINDOW_S:
             self.sent.popleft()
-        for name, value in (("error_m", v("error_m")), ("speed_m_s", speed), ("height_m", p[2]),
-                            ("setpoints_hz", len(self.sent) / RATE_WINDOW_S)):
+        scalars = {"error_m": v("error_m"), "speed_m_s": speed, "height_m": p[2],
+                   "setpoints_hz": len(self.sent) / RATE_WINDOW_S}
+        for name, value in scalars.items():
             if math.isfinite(value):
                 rec.log(f"{self.plots}/{name}", rr.Scalars(value))
+        if (mcap := self.recording.mcap) is not None:
+            mcap.row(self.name, t, p, yaw, target, scalars)
 
     def _log_event(self, text: str) -> None:
         self.rec.set_time("vehicle_time", duration=self.t_s)
-        level = "WARN" if text.startswith(("warning", "error")) or "warning:" in text else "INFO"
-        self.rec.log(self.events, self.rr.TextLog(text, level=level))
+        warning = text.startswith(("warning", "error")) or "warning:" in text
+        self.rec.log(self.events, self.rr.TextLog(text, level="WARN" if warning else "INFO"))
+        if (mcap := self.recording.mcap) is not None:
+            mcap.event(self.name, self.t_s, text, warning)
 
     def _log_scene(self, payload) -> None:
         rr, rec = self.rr, self.rec

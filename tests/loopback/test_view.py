@@ -1,5 +1,5 @@
-"""Seeing a flight (tools/recording.py, tools/replay.py): every flight's log folder holds flight.rrd with the
-vehicle's pose for every CSV row; --view web serves Rerun's web viewer while it flies; apf-gcs view replays a
+"""Seeing a flight (tools/recording.py, tools/replay.py): every flight's log folder holds flight.rrd and
+flight.mcap with the vehicle's pose for every CSV row; --view web serves Rerun's web viewer while it flies; apf-gcs view replays a
 log folder, a CSV or a tlog into a recording that Rerun's own reader reads back."""
 
 import re
@@ -47,6 +47,11 @@ def test_a_flight_with_view_web_serves_the_viewer_and_its_rrd_has_every_rows_pos
     rows = csv_rows(tmp_path / "circle.csv")
     assert rows > 100 and counts["/world/vehicle"] == rows and counts["/world/target"] == rows, (rows, counts)
     assert counts["/world/path"] == 1 and counts["/world/fence"] == 1 and counts["/events"] >= 2
+    from mcap.reader import make_reader
+
+    with open(tmp_path / "flight.mcap", "rb") as fh:
+        topics = Counter(channel.topic for _, channel, _ in make_reader(fh).iter_messages())
+    assert topics["/vehicle/pose"] == rows and topics["/vehicle/target"] == rows, (rows, topics)
 
 
 def test_view_replays_a_log_folders_csv_and_a_tlog(tmp_path):

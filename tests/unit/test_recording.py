@@ -33,8 +33,16 @@ def a_row(k: int) -> list:
     return [values[c] for c in LIVE_COLUMNS]
 
 
-def test_that_a_flights_rows_lines_and_scene_are_in_its_rrd(tmp_path):
-    rec = recording.Recording(tmp_path / "flight.rrd", name="test")
+def messages_per_topic(path) -> Counter:
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as fh:
+        return Counter(channel.topic for _, channel, _ in make_reader(fh).iter_messages())
+
+
+def test_that_a_flights_rows_lines_and_scene_are_in_its_rrd_and_its_mcap(tmp_path):
+    pytest.importorskip("foxglove", reason="the view extra (foxglove-sdk) is not installed: pip install '.[view]'")
+    rec = recording.Recording(tmp_path / "flight.rrd", name="test", mcap_path=tmp_path / "flight.mcap")
     ch = rec.channel()
     ch.scene([(0.0, 0.0, 1.0), (1.0, 0.0, 1.0)], Fence(radius_m=10.0).at(1.0, 2.0),
              (Sphere((3.0, 0.0, 1.0), 0.5), Extrusion(Circle(0.0, 5.0, 0.2), ceiling_m=3.0)))
@@ -51,6 +59,8 @@ def test_that_a_flights_rows_lines_and_scene_are_in_its_rrd(tmp_path):
     assert counts["/events"] == 2
     for entity in ("/world/path", "/world/fence", "/world/obstacles/0", "/world/obstacles/1"):
         assert counts[entity] == 1, (entity, counts)
+    topics = messages_per_topic(tmp_path / "flight.mcap")  # Foxglove's schemas, read with the mcap package
+    assert topics == {"/vehicle/pose": 40, "/vehicle/target": 40, "/vehicle/scalars": 40, "/vehicle/events": 2}
 
 
 def test_that_a_full_queue_drops_frames_and_counts_them(tmp_path, monkeypatch):
