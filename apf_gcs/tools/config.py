@@ -328,6 +328,8 @@ class FlyOptions:
                        "URL printed) or native (Rerun's own window); every log folder gets flight.rrd either way "
                        "(pip install 'apf-gcs[view]')", choices=("none", "web", "native"))
     view_bind: str = option("--view-bind", "127.0.0.1", "the address --view web serves on (0.0.0.0: every one)")
+    no_record: bool = option("--no-record", False, "no flight.rrd or flight.mcap in the log folder (with the view "
+                             "extra installed, every flight writes them)", switch=True)
     check: bool = option("--check", False, "connect, print what is ready and what is not (pre-arm, estimator, mode, "
                          "failsafe parameters) and exit 0 if ready, else 4; never arms or changes a mode", switch=True)
     json: bool = _json()

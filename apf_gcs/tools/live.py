@@ -242,7 +242,8 @@ async def run_flight(opts: FlyOptions) -> tuple[int, dict]:
                       csv_path=log_dir / f"{name}.csv", quiet=opts.quiet, pose=pose,
                       pose_origin=opts.pose.pose_origin, lockstep=lockstep)
     session.figure_format = opts.figure_format
-    recording = open_recording(opts.view, opts.view_bind, log_dir, name, quiet=opts.quiet)
+    recording = (open_recording(opts.view, opts.view_bind, log_dir, name, quiet=opts.quiet)
+                 if not (opts.no_record and opts.view == "none") else None)
     if recording is not None:
         session.recorder = recording.channel()
         session.scene_path = mission_path(traj, opts.alt_offset_m) if isinstance(spec, MissionSpec) else []

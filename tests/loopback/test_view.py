@@ -1,6 +1,6 @@
 """Seeing a flight (tools/recording.py, tools/replay.py): every flight's log folder holds flight.rrd and
-flight.mcap with the vehicle's pose for every CSV row; --view web serves Rerun's web viewer while it flies; apf-gcs view replays a
-log folder, a CSV or a tlog into a recording that Rerun's own reader reads back."""
+flight.mcap with the vehicle's pose for every CSV row; --view web serves Rerun's web viewer while it flies;
+apf-gcs view replays a log folder, a CSV or a tlog into a recording that Rerun's own reader reads back."""
 
 import re
 import subprocess
