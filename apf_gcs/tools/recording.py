@@ -8,7 +8,7 @@ queue drops the frame and counts it (``dropped``), never a setpoint.
 vehicles each under their own ``world/vehicle-N``):
 
 * ``world/vehicle``: where it is, turned to its yaw (a box the size of a small quadrotor); ``world/trail``:
-  the last TRAIL_S seconds of it; ``world/velocity``: the field's command V_C from the vehicle;
+  the last TRAIL_S seconds of it (a point every TRAIL_STEP_S, logged every TRAIL_EVERY_S); ``world/velocity``: the field's command V_C from the vehicle;
 * ``world/target``: the target (or the formation slot) now; ``world/path``: the mission's path, static;
 * ``world/fence``: the fence about home; ``world/obstacles``: each obstacle as its margin (a sphere or a
   pole of radius + margin; a wall's outline);
@@ -31,8 +31,10 @@ from collections import deque
 from pathlib import Path
 
 INSTALL = "pip install 'apf-gcs[view]'"
-QUEUE_FRAMES = 2000  # rows and lines waiting for the worker; beyond, a frame is dropped
+QUEUE_FRAMES = 500  # rows and lines waiting for the worker (25 s of a 20 Hz flight); beyond, a frame is dropped
 TRAIL_S = 20.0  # vehicle seconds of trail
+TRAIL_STEP_S = 0.25  # between its points
+TRAIL_EVERY_S = 0.5  # between the strips logged
 RATE_WINDOW_S = 1.0  # the setpoint rate is counted over this much vehicle time
 BODY_HALF_M = (0.25, 0.25, 0.06)  # a small quadrotor's box
 SCALARS = ("error_m", "speed_m_s", "height_m", "setpoints_hz")
@@ -204,6 +206,7 @@ class Channel:
         self.trail: deque[tuple[float, tuple[float, float, float]]] = deque()
         self.sent: deque[float] = deque()  # vehicle times of the setpoints sent within RATE_WINDOW_S
         self.t_s = 0.0
+        self._next_trail_s = -math.inf
 
     # what the session calls (its thread): queue only
     def row(self, columns: tuple[str, ...], values: list) -> None:
@@ -235,10 +238,14 @@ class Channel:
         rec.log(f"{self.world}/vehicle", rr.Transform3D(translation=p, rotation=rr.RotationAxisAngle(
             axis=(0.0, 0.0, 1.0), radians=yaw if math.isfinite(yaw) else 0.0)))
         rec.log(f"{self.world}/vehicle/body", rr.Boxes3D(half_sizes=[BODY_HALF_M], colors=[(60, 140, 255)]))
-        self.trail.append((t, p))
+        if not self.trail or t - self.trail[-1][0] >= TRAIL_STEP_S:
+            self.trail.append((t, p))
         while self.trail and self.trail[0][0] < t - TRAIL_S:
             self.trail.popleft()
-        rec.log(f"{self.world}/trail", rr.LineStrips3D([[q for _, q in self.trail]], colors=[(60, 140, 255)]))
+        if t >= self._next_trail_s:  # (the whole strip, twice a second: a recording's size stays a row's)
+            self._next_trail_s = t + TRAIL_EVERY_S
+            rec.log(f"{self.world}/trail", rr.LineStrips3D([[q for _, q in self.trail] + [p]],
+                                                           colors=[(60, 140, 255)]))
         target = (v("target_e_m") + o[0], v("target_n_m") + o[1], v("target_u_m") + o[2])
         rec.log(f"{self.world}/target", rr.Points3D([target], radii=[0.08], colors=[(255, 80, 60)]))
         vc = (v("vc_e_m_s"), v("vc_n_m_s"), v("vc_u_m_s"))

@@ -53,7 +53,8 @@ def test_that_a_flights_rows_lines_and_scene_are_in_its_rrd_and_its_mcap(tmp_pat
     said = rec.close()
     assert said["logged"] == 43 and said["dropped"] == 0
     counts = rows_per_entity(tmp_path / "flight.rrd")
-    for entity in ("/world/vehicle", "/world/target", "/world/trail", "/world/velocity", "/plots/error_m",
+    assert counts["/world/trail"] == 4  # twice a vehicle second, over 2 s
+    for entity in ("/world/vehicle", "/world/target", "/world/velocity", "/plots/error_m",
                    "/plots/speed_m_s", "/plots/height_m", "/plots/setpoints_hz"):
         assert counts[entity] == 40, (entity, counts)
     assert counts["/events"] == 2
