@@ -34,7 +34,8 @@ def fly(extra: tuple[str, ...], duration: float) -> dict:
                                 "--speedup", "1", "--param", "SIM_EKF_S=1"], stdout=subprocess.DEVNULL,
                                stderr=subprocess.DEVNULL)
         cmd = [sys.executable, "-m", "apf_gcs", "--connect", f"udpin:127.0.0.1:{port}", "--mission", "circle",
-               "--rate", "50", "--duration", str(duration), "--log-dir", tmp, "--quiet", "--json", *extra]
+               "--rate", "50", "--duration", str(duration), "--set-failsafe-params", "--log-dir", tmp, "--quiet",
+               "--json", *extra]
         t0 = time.monotonic()
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
         ps = psutil.Process(proc.pid)
