@@ -94,8 +94,14 @@ class EstimateWatch:
         why = ""
         if climbing:  # a pose that lags the climb: say by how long (the window's measure needs longer)
             lag = self.delay.climb_lag(t_ms / 1000.0, pose[2])
-            late = lag is not None and lag > self.delay.max_delay_s
-            why = f" in the take-off{f' (the pose lags the climb by {lag:.2f} s: a late feed)' if late else ''}"
+            newest = self.delay.delays_s[-1] if self.delay.delays_s else None
+            if lag is not None and lag > self.delay.max_delay_s:
+                why = f" in the take-off (the pose lags the climb by {lag:.2f} s: a late feed)"
+            elif newest is not None and newest > self.delay.max_delay_s:  # (an estimator that takes its height
+                # from the late pose lags with it: the climb's own lag is less, the tracks' still shows)
+                why = f" in the take-off (the pose's track lags the estimate's by {newest:.2f} s: a late feed)"
+            else:
+                why = " in the take-off"
         text = (f"pose and estimate disagree: the pose at {_show(pose)}, the estimate at {_show(est)} (ENU m), "
                 f"{apart:.2f} m apart for over {held_s:g} s{why}: landing")
         f.stats["pose_disagreed"] += 1

@@ -8,7 +8,8 @@ queue drops the frame and counts it (``dropped``), never a setpoint.
 vehicles each under their own ``world/vehicle-N``):
 
 * ``world/vehicle``: where it is, turned to its yaw (a box the size of a small quadrotor); ``world/trail``:
-  the last TRAIL_S seconds of it (a point every TRAIL_STEP_S, logged every TRAIL_EVERY_S); ``world/velocity``: the field's command V_C from the vehicle;
+  the last TRAIL_S seconds of it (a point every TRAIL_STEP_S, logged every TRAIL_EVERY_S);
+  ``world/velocity``: the field's command V_C from the vehicle;
 * ``world/target``: the target (or the formation slot) now; ``world/path``: the mission's path, static;
 * ``world/fence``: the fence about home; ``world/obstacles``: each obstacle as its margin (a sphere or a
   pole of radius + margin; a wall's outline);

@@ -110,8 +110,8 @@ def test_a_pose_feed_a_second_late_is_found_in_the_take_off_and_lands_before_the
     reason = f.summary["end_reason"]
     assert f.rc == 16, f.err
     said = re.search(r"^pose feed late: the pose's track lags the estimate's by ([0-9.]+) s|"
-                     r"in the take-off \(the pose lags the climb by ([0-9.]+) s: a late feed\): landing$|"
-                     r"^pose and estimate disagree: .* in the take-off: landing$", reason)
+                     r"in the take-off \(the pose (?:lags the climb|'s track lags the estimate's) by ([0-9.]+) s: a "
+                     r"late feed\): landing$|^pose and estimate disagree: .* in the take-off: landing$", reason)
     assert said, reason
     if kind == "ardupilot":  # the feed's own delay, named (PX4's estimate takes its height from the late pose
         # too, so that the two tracks lag each other less: in the take-off the distance rule may act first)
