@@ -48,6 +48,7 @@ if TYPE_CHECKING:
     from .machine import Flight
 
 FAILSAFE_TEXT_S = 5.0  # vehicle seconds: the STATUSTEXTs that explain a takeover
+FENCE_ACT_S = 1.0  # vehicle seconds an autopilot has to act on its own fence's breach before it "did not act"
 
 
 class Guard:
@@ -222,6 +223,8 @@ class Guard:
             return
         if fence:
             assert self._autopilot_fence is not None
+            if now - self._autopilot_fence[0] < self.f.wall(FENCE_ACT_S):
+                return  # ArduCopter's report of the breach may come a heartbeat before its FENCE_ACTION shows
             text = f"fence breached: the autopilot's, {self._autopilot_fence[1]} (it did not act)"
             f.stats["autopilot_fence_breaches"] += 1
             f.finish(text, FenceBreached(text, f.cfg.fence_action), now)
