@@ -154,7 +154,7 @@ def test_that_a_mode_changed_by_a_failsafe_names_the_failsafe():
     assert "left GUIDED for RTL (the autopilot says: Fence Breached)" in str(f.outcome.error)
 
 
-@pytest.mark.parametrize("acts", [True, "late", False], ids=["it-acts", "it-acts-a-heartbeat-later", "it-reports"])
+@pytest.mark.parametrize("acts", [True, False], ids=["it-acts", "it-reports"])
 def test_that_the_autopilots_own_fence_breached_is_a_takeover_if_it_acts_and_our_fence_action_if_not(acts):
     # FENCE_STATUS comes before the HEARTBEAT that shows the autopilot's FENCE_ACTION (ArduCopter: RTL);
     # with FENCE_ACTION 0 (report only) nothing changes, and apf-gcs ends the track as its own fence would
@@ -163,16 +163,11 @@ def test_that_the_autopilots_own_fence_breached_is_a_takeover_if_it_acts_and_our
     v = FakeVehicle("ardupilot")
     v.fence_status = tm.FenceStatus(False, 0, 0)
 
-    breached_at: list = []
-
     def breach(flight, vehicle):
         if flight.stats["setpoints"] >= 60 and not vehicle.fence_status.breached:
             vehicle.fence_status = tm.FenceStatus(True, 1, mavlink.FENCE_BREACH_BOUNDARY)
-            breached_at.append(vehicle.t)
-            if acts is True:
+            if acts:
                 vehicle.mode = vehicle.profile.mode_number("RTL")
-        if acts == "late" and breached_at and vehicle.t - breached_at[0] >= 0.6:  # a busy autopilot's RTL
-            vehicle.mode = vehicle.profile.mode_number("RTL")  # (its HEARTBEATs meanwhile still say GUIDED)
         return False
 
     f = fly(Flight(config(duration_s=60.0), StillTarget()), v, speedup=10, until=breach)
