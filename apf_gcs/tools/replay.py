@@ -137,6 +137,10 @@ def cmd_view(argv: list[str]) -> int:
     if rec.url is not None:
         print(f"apf-gcs: the view: {rec.url}", flush=True)
     if kind == "rrd":
+        with path.open("rb") as fh:
+            if not fh.read(4).startswith(b"RRF"):  # (Rerun's FourCC; its importer would only log the error)
+                rec.close()
+                raise ConfigError(f"{path}: not a Rerun recording")
         rec.rec.log_file_from_path(path)
         what = f"{path}"
     elif kind == "csv":

@@ -83,3 +83,19 @@ def test_that_view_without_the_extra_is_a_one_line_error_naming_the_install(tmp_
     with pytest.raises(ConfigError, match=r"^--view web needs Rerun's viewer: pip install 'apf-gcs\[view\]'$"):
         live.open_recording("web", "127.0.0.1", tmp_path, "circle")
     assert live.open_recording("none", "127.0.0.1", tmp_path, "circle") is None  # no viewer asked: no recording
+
+
+@pytest.mark.parametrize(("name", "data", "said"), [
+    ("g.tlog", bytes(range(256)) * 20, "no LOCAL_POSITION_NED in this tlog: nothing to show"),
+    ("g.csv", b"a,b\n1,2\n", "not a flight's CSV (its header lacks apf-gcs's columns)"),
+    ("g.rrd", b"\x42\xdc\xfe\xb1" * 100, "not a Rerun recording"),
+    ("g.txt", b"hello", "not a .rrd, .csv or .tlog"),
+])
+def test_that_view_of_a_file_that_is_no_flight_is_a_one_line_error(tmp_path, name, data, said):
+    from apf_gcs.tools import replay
+
+    path = tmp_path / name
+    path.write_bytes(data)
+    with pytest.raises(ConfigError) as exc:
+        replay.cmd_view([str(path), "--out", str(tmp_path / "out.rrd")])
+    assert str(exc.value) == f"{path}: {said}"
