@@ -19,6 +19,7 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
@@ -44,6 +45,16 @@ FLUSH_VEHICLE_MS = 1000.0  # the CSV and .tlog are flushed every vehicle second 
 LOG_WALL_S = 0.5
 SUMMARY_WALL_S = 2.0  # the summary so far is rewritten this often (a kill -9 leaves it)
 DRAIN_BEFORE_TICK = 20_000  # messages read before a tick judges timeouts: a full UDP buffer, and bounded
+
+
+class Recorder(Protocol):
+    """What the session hands a recording (tools/recording.py's Channel): it only queues them."""
+
+    def row(self, columns: tuple[str, ...], values: list) -> None: ...
+
+    def event(self, text: str) -> None: ...
+
+    def scene(self, path_enu_m: list, fence, obstacles: tuple) -> None: ...
 
 
 class Session:
@@ -81,7 +92,7 @@ class Session:
         self.barrier = None  # a formation's (flight/barrier.py): it answers the steps, all simulators together
         # a recording's channel (tools/recording.py): each row, each line said, and the scene (the mission's path,
         # ENU m, the fence and the obstacles) once the track begins; it only queues them, off the control path
-        self.recorder = None
+        self.recorder: Recorder | None = None
         self.scene_path: list = []
         self._scene_sent = False
 

@@ -31,6 +31,8 @@ import threading
 from collections import deque
 from pathlib import Path
 
+from apf_gcs.core import frames
+
 INSTALL = "pip install 'apf-gcs[view]'"
 QUEUE_FRAMES = 500  # rows and lines waiting for the worker (25 s of a 20 Hz flight); beyond, a frame is dropped
 TRAIL_S = 20.0  # vehicle seconds of trail
@@ -92,9 +94,8 @@ class McapLog:
 
         ns = int(t_s * 1e9)
         stamp = m.Timestamp(sec=ns // 1_000_000_000, nsec=ns % 1_000_000_000)
-        half = 0.5 * (yaw if math.isfinite(yaw) else 0.0)
-        pose = m.Pose(position=m.Vector3(x=p[0], y=p[1], z=p[2]),
-                      orientation=m.Quaternion(x=0.0, y=0.0, z=math.sin(half), w=math.cos(half)))
+        qw, qx, qy, qz = frames.euler_to_quaternion(0.0, 0.0, yaw if math.isfinite(yaw) else 0.0)  # about up
+        pose = m.Pose(position=m.Vector3(x=p[0], y=p[1], z=p[2]), orientation=m.Quaternion(x=qx, y=qy, z=qz, w=qw))
         self._channel(f"/{prefix}/pose", "PoseInFrame").log(m.PoseInFrame(timestamp=stamp, frame_id="world",
                                                                         pose=pose), log_time=ns)
         self._channel(f"/{prefix}/target", "Point3InFrame").log(m.Point3InFrame(
