@@ -97,6 +97,3 @@ class Fence:
         vu = max(vu, -toward_wall_limit(p[2] - self.alt_min_m))
         return (ve, vn, vu)
 
-    def contains(self, p: Vec3, margin_m: float = 0.0) -> bool:
-        r = math.hypot(p[0] - self.center_e_m, p[1] - self.center_n_m)
-        return r <= self.radius_m + margin_m and self.alt_min_m - margin_m <= p[2] <= self.alt_max_m + margin_m

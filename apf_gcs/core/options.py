@@ -21,7 +21,7 @@ import argparse
 import dataclasses
 import math
 from collections.abc import Callable, Iterator, Mapping
-from dataclasses import dataclass, field, fields, is_dataclass
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -275,6 +275,3 @@ def markdown_table(cls: type) -> str:
         rows.append(f"| {name} | `{leaf.key}` | {default} | {o.unit} | {meaning}{choice} |")
     return "\n".join(rows)
 
-
-def is_options(obj: Any) -> bool:
-    return is_dataclass(obj) and any("opt" in f.metadata or "group" in f.metadata for f in fields(obj))

@@ -15,12 +15,6 @@ from .frames import Vec3
 Vec2 = tuple[float, float]
 
 
-class Footprint(Protocol):
-    def signed_distance(self, e_m: float, n_m: float) -> tuple[float, Vec2]:
-        """(the signed distance to the outline, m: < 0 inside; the outward unit normal)."""
-        ...
-
-
 @dataclass(frozen=True, slots=True)
 class Circle:
     center_e_m: float
