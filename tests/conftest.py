@@ -32,11 +32,10 @@ def pytest_collection_modifyitems(config, items):
         tier = Path(str(item.fspath)).parent.name
         for mark in TIER_MARKS.get(tier, ()):
             item.add_marker(getattr(pytest.mark, mark))
-        if tier == "sitl":  # under pytest-xdist's --dist loadgroup, one worker flies each autopilot's, one at a
-            # time: their SITL instances have fixed ports, and every PX4 instance sends to the one GCS port 14550.
-            # ArduPilot's (TCP, 5760 + 10 x instance) and PX4's (UDP) share no port, so the two may fly at once
-            kind = "px4" if "px4" in item.nodeid.lower() else "ardupilot"
-            item.add_marker(pytest.mark.xdist_group(f"sitl-{kind}"))
+        if tier == "sitl":  # under pytest-xdist's --dist loadgroup, one worker flies them all, one at a time:
+            # their SITL instances have fixed ports, and every PX4 instance sends to the one GCS port 14550. (Two
+            # groups, ArduPilot's and PX4's, on three workers took 8 min, but a loaded machine failed 5 of them)
+            item.add_marker(pytest.mark.xdist_group("sitl"))
 
 
 @pytest.fixture()

@@ -131,7 +131,12 @@ class PoseForwarder:
         with self.link.subscribe(("GPS_GLOBAL_ORIGIN",), self.sysid, maxsize=8) as sub:
             while not self.origin_known:
                 # only once the pose flows: PX4's EKF2, given the origin before any external position, put its
-                # height that origin's altitude below the pose (489.4 m on PX4 SIH: never ready to arm)
+                # height that origin's altitude below the pose (489.4 m on PX4 SIH: never ready to arm). And never
+                # once armed: an origin given again in flight moved its estimate as far (the reply lost on a busy
+                # link), so an unanswered origin stops with the arming, counted
+                if self.vehicle.v.armed:
+                    self.stats["pose_origin_unanswered"] += 1
+                    break
                 if self.vehicle.profile is not None and self.stats["pose_sent"] > 0:
                     self.link.external_nav.origin(self.sysid, *self.origin)
                     self.stats["pose_origin_sent"] += 1

@@ -259,14 +259,21 @@ def fly_on_standin(kind: str, tmp_path: Path, udp_port: int, speedup: int, insta
     with start(kind, speedup, instance, params=indoor_params(kind) | (params or {})) as sitl:
         truth_url = (f"tcp:127.0.0.1:{5760 + 10 * instance + 2}" if kind == "ardupilot"
                      else "udpin:127.0.0.1:14550")
-        flight = gcs("--connect", sitl.connect, *sitl.failsafe_flags, "--sysid", str(sitl.sysid), "--mission",
-                     str(MISSION_DIR / f"{mission}.yaml"), "--speedup", str(speedup), "--alt-offset",
-                     str(SITL_ALT_OFFSET_M[kind]), "--vehicle-pose", f"lps:127.0.0.1:{udp_port}",
-                     "--pose-frame", "yup", f"--pose-origin={ORIGIN[kind]}", *flags, log_dir=tmp_path)
+        # the positioning system streams before apf-gcs starts, as the first stand-in's does (on PX4 the origin
+        # goes with the first poses: docs/indoors.md); ArduPilot runs once apf-gcs has its SERIAL0
         proc = subprocess.Popen([sys.executable, "-m", "apf_gcs.testing.lps_standin", "--truth", truth_url,
                                  "--kind", kind, "--target-system", str(sitl.sysid), "--to",
                                  f"127.0.0.1:{udp_port}", "--speedup", str(speedup), "--log", str(log), *standin],
                                 stdout=subprocess.DEVNULL, stderr=(tmp_path / "standin.err").open("w"))
+        if kind == "px4":
+            deadline = time.monotonic() + 30
+            while not (log.exists() and '"truth"' in log.read_text()):
+                assert time.monotonic() < deadline and proc.poll() is None, "the stand-in never read the truth"
+                time.sleep(0.05)
+        flight = gcs("--connect", sitl.connect, *sitl.failsafe_flags, "--sysid", str(sitl.sysid), "--mission",
+                     str(MISSION_DIR / f"{mission}.yaml"), "--speedup", str(speedup), "--alt-offset",
+                     str(SITL_ALT_OFFSET_M[kind]), "--vehicle-pose", f"lps:127.0.0.1:{udp_port}",
+                     "--pose-frame", "yup", f"--pose-origin={ORIGIN[kind]}", *flags, log_dir=tmp_path)
         try:
             rc, summary, err = finish(flight, timeout_s=400 + 1000 / speedup)
         finally:

@@ -32,7 +32,8 @@ class Nav:
 def forwarder(profile, frame="enu"):
     feed = LpsTarget("127.0.0.1", 0, 1.0, frame=frame)
     link = SimpleNamespace(external_nav=Nav())
-    flight = SimpleNamespace(profile=profile, v=SimpleNamespace(compid=1, yaw_enu_rad=0.25), stats=Counter())
+    flight = SimpleNamespace(profile=profile, v=SimpleNamespace(compid=1, yaw_enu_rad=0.25, armed=False),
+                             stats=Counter())
     return PoseForwarder(feed, link, flight, 1, 1.0, (47.0, 8.0, 400.0)), feed, link.external_nav.sent
 
 
@@ -108,6 +109,36 @@ def test_that_the_origin_goes_out_only_once_the_pose_flows_and_until_the_vehicle
         n = len(sent)
         await asyncio.sleep(0.1)
         assert fwd.origin_known and len(sent) == n  # answered: no more
+        task.cancel()
+
+    asyncio.run(run())
+
+
+def test_that_an_unanswered_origin_is_never_given_again_once_armed():
+    # PX4's EKF2, given the origin again in flight (its answer lost on a busy link), moved its estimate 489 m
+    import contextlib
+
+    from apf_gcs.core.errors import LinkTimeout
+
+    fwd, feed, sent = forwarder(PX4)
+
+    class Sub:
+        async def get(self, timeout_s):
+            await asyncio.sleep(0.01)
+            raise LinkTimeout("GPS_GLOBAL_ORIGIN", timeout_s)  # never answered
+
+    fwd.link.subscribe = lambda *a, **k: contextlib.nullcontext(Sub())
+
+    async def run():
+        task = asyncio.ensure_future(fwd.keep_origin())
+        feed.feed(b"1.0,1.0,2.0,3.0", now_mono_s=0.0)
+        await asyncio.sleep(0.1)
+        assert [n for n, _ in sent].count("origin") >= 2  # again and again, before arming
+        fwd.vehicle.v.armed = True
+        await asyncio.sleep(0.05)
+        n = len(sent)
+        await asyncio.sleep(0.1)
+        assert len(sent) == n and fwd.stats["pose_origin_unanswered"] == 1
         task.cancel()
 
     asyncio.run(run())
