@@ -132,8 +132,8 @@ class PoseForwarder:
             while not self.origin_known:
                 # only once the pose flows: PX4's EKF2, given the origin before any external position, put its
                 # height that origin's altitude below the pose (489.4 m on PX4 SIH: never ready to arm). And never
-                # once armed: an origin given again in flight moved its estimate as far (the reply lost on a busy
-                # link), so an unanswered origin stops with the arming, counted
+                # once armed: on a busy machine PX4's estimate jumped as far in flight, which an origin given again
+                # then (its answer lost) would do; an unanswered origin stops with the arming, counted
                 if self.vehicle.v.armed:
                     self.stats["pose_origin_unanswered"] += 1
                     break
