@@ -205,11 +205,13 @@ class FeedDelay:
         spread = _spread(e)
         if spread < DELAY_MOTION_M:
             return []
-        out = []
-        for lag in np.arange(0.0, DELAY_SEARCH_S + 1e-9, DELAY_STEP_S):
-            q = np.column_stack([np.interp(t + lag, pose_t, pose_p[:, k]) for k in range(3)])
-            out.append((float(lag), _spread(q - e) / spread))
-        return out
+        lags = np.arange(0.0, DELAY_SEARCH_S + 1e-9, DELAY_STEP_S)
+        at = (t[None, :] + lags[:, None]).ravel()  # every lag's times at once: three interpolations, not 3 a lag
+        q = np.stack([np.interp(at, pose_t, pose_p[:, k]) for k in range(3)], axis=-1).reshape(len(lags), len(t), 3)
+        d = q - e[None, :, :]
+        d -= d.mean(axis=1, keepdims=True)
+        misfit = np.sqrt(np.mean(np.sum(d * d, axis=2), axis=1)) / spread
+        return [(float(lag), float(m)) for lag, m in zip(lags, misfit, strict=True)]
 
     def measure(self, pose_t, pose_p) -> float | None:
         """The pose's delay (vehicle s) behind the estimate in the newest window, at most every DELAY_EVERY_S;
