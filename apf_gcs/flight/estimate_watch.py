@@ -116,6 +116,8 @@ class EstimateWatch:
         if delay.late_s is None or not flying:
             return False
         f = self.f
+        if f.stats["pose_late"]:
+            return True  # (said once: the flight is ending)
         text = (f"pose feed late: the pose's track lags the estimate's by {delay.late_s:.2f} s, beyond the "
                 f"{delay.max_delay_s:g} s an estimator fuses (--pose-max-delay; its own delay parameter, "
                 f"VISO_DELAY_MS or EKF2_EV_DELAY, says how late it expects the pose): landing")

@@ -281,6 +281,7 @@ def test_that_a_pose_feed_a_second_late_lands_in_the_take_off_naming_its_delay(c
     assert isinstance(f.outcome.error, PoseDisagrees) and f.outcome.exit_code == 16, f.outcome
     assert said in str(f.outcome.error), f.outcome
     assert f.track_t0_ms is None and not v.armed and v.pos[2] == 0.0  # it never tracked on the late pose: landed
+    assert f.stats["pose_late"] == (1 if said.startswith("pose feed late") else 0)  # said once
 
 
 def test_that_a_fresh_pose_is_measured_on_the_climb_then_tracked_and_a_climb_too_small_to_measure_is_said():
