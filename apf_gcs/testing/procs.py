@@ -48,12 +48,15 @@ def cpu_s(pid: int) -> float | None:
 QUICK_EKF = "SIM_EKF_S=2"  # apf-gcs --sim-param, apf-sim --param
 
 
-def gcs(*args: str, log_dir: Path, timeout_s: float = 120.0, **popen) -> subprocess.Popen:
+def gcs(*args: str, log_dir: Path, timeout_s: float = 120.0, record: bool = False, **popen) -> subprocess.Popen:
     """apf-gcs with these arguments; the bundled simulator (no --connect) with QUICK_EKF unless an
-    argument sets SIM_EKF_S itself."""
+    argument sets SIM_EKF_S itself. Without ``record`` (or ``--view``), ``--no-record``: the suite's flights
+    measure the control loop as it was, and the recording has its own tests (tests/*/test_recording.py,
+    test_view.py) and benchmark (benchmarks/perf/view_overhead.py)."""
     quick = () if "--connect" in args or any(a.startswith("SIM_EKF_S=") for a in args) else ("--sim-param", QUICK_EKF)
-    return subprocess.Popen([sys.executable, "-m", "apf_gcs", *args, *quick, "--log-dir", str(log_dir), "--quiet",
-                             "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **popen)
+    quiet_view = () if record or "--view" in args else ("--no-record",)
+    return subprocess.Popen([sys.executable, "-m", "apf_gcs", *args, *quick, *quiet_view, "--log-dir", str(log_dir),
+                             "--quiet", "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **popen)
 
 
 def finish(proc: subprocess.Popen, timeout_s: float = 120.0) -> tuple[int, dict, str]:

@@ -361,9 +361,9 @@ def test_soak_a_long_flight_keeps_its_schedule_and_its_memory(tmp_path):
     mission = tmp_path / "soak.yaml"
     mission.write_text(f"start_m: [0.5, 0.5, 1.0]\nstart_delay_s: 5\nduration_s: {SOAK_S}\nrepeat: {SOAK_S // 300}\n"
                        "path:\n  - figure_eight: {center_m: [0.5, 0.5], radius_m: 2.0, turns: 10}\n")
-    # --no-record: the control loop's own memory (Rerun's recording, imported, adds about 80 MB and grows by a
-    # few MB a wall minute, slowing: docs/viewing.md)
-    flight = gcs("--mission", str(mission), "--speedup", str(SOAK_SPEEDUP), "--no-record", log_dir=tmp_path / "logs")
+    # (gcs() flies it --no-record: the control loop's own memory. Rerun's recording, imported, adds about 80 MB and
+    # grows by a few MB a wall minute, slowing: docs/viewing.md)
+    flight = gcs("--mission", str(mission), "--speedup", str(SOAK_SPEEDUP), log_dir=tmp_path / "logs")
     rss = []
     while flight.poll() is None:
         if (r := rss_mb(flight.pid)) is not None:

@@ -56,7 +56,7 @@ def test_a_flight_with_view_web_serves_the_viewer_and_its_rrd_has_every_rows_pos
 
 def test_view_replays_a_log_folders_csv_and_a_tlog(tmp_path):
     rc, summary, err = finish(gcs("--mission", str(MISSION_DIR / "rectangle.yaml"), "--speedup", "max", "--duration",
-                                  "30", log_dir=tmp_path / "flight"))
+                                  "30", log_dir=tmp_path / "flight", record=True))
     assert rc == 0, err
     rows = csv_rows(tmp_path / "flight" / "rectangle.csv")
 
@@ -66,6 +66,9 @@ def test_view_replays_a_log_folders_csv_and_a_tlog(tmp_path):
         assert r.returncode == 0, r.stderr
         return r.stdout
 
+    assert rows_per_entity(tmp_path / "flight" / "flight.rrd")["/world/vehicle"] == rows  # recorded as it flew
+    out = view(str(tmp_path / "flight"), "--out", str(tmp_path / "folder.rrd"))  # the folder: its flight.rrd
+    assert str(tmp_path / "flight" / "flight.rrd") in out
     out = view(str(tmp_path / "flight" / "rectangle.csv"), "--out", str(tmp_path / "csv.rrd"))
     assert f"{rows} rows of" in out
     assert rows_per_entity(tmp_path / "csv.rrd")["/world/vehicle"] == rows
