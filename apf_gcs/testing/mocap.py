@@ -135,7 +135,6 @@ class Flown:
     disarmed_after_s: float | None = None  # wall seconds from the feed's stop to the vehicle's disarm
     truth_up_m: float | None = None  # the truth's height when it was disarmed
     modes: list | None = None
-    truth_enu_m: list = field(default_factory=list)  # the truth at each of apart_m
     truth_from_home_m: float = 0.0  # the truth's farthest from where it took off, horizontally, in flight
     # when the vehicle was first in its landing mode (the flight's end, or the autopilot's): the estimate's
     # farthest from the truth until then, and the truth's from home
@@ -179,7 +178,6 @@ def fly_indoors(kind: str, tmp_path: Path, udp_port: int, speedup: int, instance
                     out.apart_m.append(math.hypot(lp.y - e, lp.x - n))
                     out.apart_at_ms.append(lp.time_boot_ms)
                     out.truth_from_home_m = max(out.truth_from_home_m, math.hypot(e, n))
-                    out.truth_enu_m.append(truth)
                 if out.at_land is None and obs.last["HEARTBEAT"].custom_mode == LAND_MODE[kind] and out.apart_m:
                     out.at_land = (max(out.apart_m), out.truth_from_home_m)
                 if losses is not None and not losses.on and rows(tmp_path, mission) >= losses_after_rows:

@@ -242,7 +242,7 @@ async def run_flight(opts: FlyOptions) -> tuple[int, dict]:
                       csv_path=log_dir / f"{name}.csv", quiet=opts.quiet, pose=pose,
                       pose_origin=opts.pose.pose_origin, lockstep=lockstep)
     session.figure_format = opts.figure_format
-    recording = (open_recording(opts.view, opts.view_bind, log_dir, name, quiet=opts.quiet)
+    recording = (open_recording(opts.view, opts.view_bind, log_dir, name)
                  if not (opts.no_record and opts.view == "none") else None)
     if recording is not None:
         session.recorder = recording.channel()
@@ -288,7 +288,7 @@ async def run_flight(opts: FlyOptions) -> tuple[int, dict]:
     return code, summary
 
 
-def open_recording(view: str, bind: str, log_dir: Path, name: str, quiet: bool = False):
+def open_recording(view: str, bind: str, log_dir: Path, name: str):
     """The flight's Rerun recording (``tools/recording.py``): flight.rrd in the log folder, and the live viewer of
     ``--view``; None without the ``view`` extra (and then ``--view`` is a one-line error)."""
     if not available():
