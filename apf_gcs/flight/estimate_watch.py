@@ -13,7 +13,10 @@
 * **a late pose** (``--vehicle-pose``): the lag that lines the pose's track up with the estimate's, measured
   wherever the estimate moves (``core.estimate.FeedDelay``), beyond ``pose_max_delay_s`` lands the vehicle
   (exit 16) with the delay in the reason. The take-off's climb shows it first, before the vehicle has flown
-  anywhere on the late pose.
+  anywhere on the late pose;
+* **a fence breach of the estimate alone** (``--vehicle-pose``): the estimate beyond the vehicle's fence while
+  the pose is inside ends the flight as a disagreement (exit 16), not as a breach (PX4, its height from
+  vision, reset its height by the barometer's 489 m above sea level when the vision came back after 2 s).
 """
 
 from __future__ import annotations
@@ -38,6 +41,10 @@ RESET_WORDS = ("lane switch", "reset")  # an EKF's STATUSTEXT of its own reset (
 
 def _show(p: Vec3) -> str:
     return f"({p[0]:.2f}, {p[1]:.2f})"
+
+
+def _show3(p: Vec3) -> str:
+    return f"({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f})"
 
 
 class EstimateWatch:
@@ -106,6 +113,32 @@ class EstimateWatch:
                 f"{apart:.2f} m apart for over {held_s:g} s{why}: landing")
         f.stats["pose_disagreed"] += 1
         f.finish(text, PoseDisagrees(text), now)
+
+    def concluded(self, reason: str, error):
+        """The flight's end as said, with what the delay watch found after a disagreement ended it: a feed found
+        late in the landing that the take-off's disagreement began (PX4, its height from the late pose too, lags
+        with it, so that the distance rule acts before the tracks have lined up) names its delay there too."""
+        late_s = self.delay.late_s if self.delay is not None else None
+        if not isinstance(error, PoseDisagrees) or late_s is None or "late" in reason:
+            return reason, error
+        text = f"{reason} (the pose's track then found to lag the estimate's by {late_s:.2f} s: a late feed)"
+        return text, PoseDisagrees(text)
+
+    def breach_is_the_estimates(self, fence, breach_text: str, now: float) -> bool:
+        """A breach of the vehicle's fence by the estimate while the pose of the estimate's own time is inside
+        it: what left is the estimate (a reset, a drift), not the vehicle. The flight ends as a disagreement
+        (exit 16; True), in words that say so, where a breach would have named the estimate's place as the
+        vehicle's."""
+        if self.agreement is None or self.agreement.last is None:
+            return False
+        _, pose, est = self.agreement.last
+        if fence.check(pose, (0.0, 0.0, 0.0)) is not None:
+            return False
+        text = (f"pose and estimate disagree: the estimate at {_show3(est)} is beyond the fence ({breach_text}), "
+                f"the pose at {_show3(pose)} inside it (ENU m): landing")
+        self.f.stats["pose_disagreed"] += 1
+        self.f.finish(text, PoseDisagrees(text), now)
+        return True
 
     def _late(self, t_s: float, estimate: Vec3, flying: bool, now: float) -> bool:
         """The pose's delay measured against this estimate; a late feed ends the flight (True)."""

@@ -5,7 +5,9 @@ While tracking (and only then: on the ground and in the end's phases nothing
 here acts):
 
 * the vehicle's fence, on every position: a breach or a predicted one ends the
-  track (exit 7) with ``--fence-action`` (hold, land or rtl);
+  track (exit 7) with ``--fence-action`` (hold, land or rtl). On
+  ``--vehicle-pose``, a breach by the estimate alone, the pose inside, is the
+  estimate's: a disagreement (exit 16, ``estimate_watch``);
 * the divergence watchdog, on every law evaluation, against the tracked point
   (the target kept inside the fence): a divergence ends the track (exit 8),
   with the same action;
@@ -125,7 +127,7 @@ class Guard:
         if not self.active or self.vehicle_fence is None or v.position_enu_m is None:
             return
         breach = self.vehicle_fence.check(v.position_enu_m, v.velocity_enu_m_s)
-        if breach is not None:
+        if breach is not None and not self.estimate.breach_is_the_estimates(self.vehicle_fence, breach.text, now):
             self.f.stats[f"fence_breach_{breach.where}" + ("_predicted" if breach.predicted else "")] += 1
             self.f.finish(breach.text, FenceBreached(breach.text, self.f.cfg.fence_action), now)
 

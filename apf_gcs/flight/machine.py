@@ -358,7 +358,7 @@ class Flight:
         self.ending = (reason, error)
 
     def done(self) -> None:
-        reason, error = self.ending if self.ending is not None else ("stopped", None)
+        reason, error = self.guard.estimate.concluded(*(self.ending if self.ending is not None else ("stopped", None)))
         self.outcome = Outcome(reason, error)
         self.pending = None
 

@@ -149,14 +149,18 @@ def fly_indoors(kind: str, tmp_path: Path, udp_port: int, speedup: int, instance
     latency, loss); ``stop_after_rows``: the pose feed dies once the track has logged this many rows, and the
     vehicle is watched until it is disarmed. ``gps``: the same flight with the simulator's GPS and the stock
     parameters, no pose feed (the stand-in still measures the truth). ``params``: set over the documented file.
-    ``losses``: apf-gcs's link runs through a :class:`~apf_gcs.testing.relay.Relay` (ArduPilot's TCP), whose
+    ``losses``: apf-gcs's link runs through a :func:`~apf_gcs.testing.relay.Relay` (TCP or UDP), whose
     losses are switched on once the track has logged ``losses_after_rows`` rows, and ``params_with_losses`` set
     then (for example the simulator's IMU biases, so that an estimate coasting on its IMU drifts)."""
     out = Flown()
     boot = None if gps else indoor_params(kind) | (params or {})
     with contextlib.ExitStack() as stack:
         sitl = stack.enter_context(start(kind, speedup, instance, observer=True, params=boot))
-        connect = sitl.connect if losses is None else stack.enter_context(Relay(sitl.connect, losses)).connect
+        connect = sitl.connect
+        if losses is not None:
+            relay = Relay(sitl.connect, losses)
+            stack.enter_context(relay)
+            connect = relay.connect
         obs = Observer(sitl.observer_url, sysid=sitl.sysid)
         mocap = None
         try:

@@ -1,6 +1,6 @@
-"""A MAVLink relay for TCP links (ArduCopter SITL's SERIALn) that may lose or alter chosen messages: a link
-that loses exactly what a test needs lost (or, from the vehicle, says what a test needs said), where the
-fault proxy (``apf-faultproxy``, UDP) loses at random.
+"""A MAVLink relay that may lose or alter chosen messages: a link that loses exactly what a test needs lost
+(or, from the vehicle, says what a test needs said), where the fault proxy (``apf-faultproxy``, UDP) loses at
+random. Over TCP (ArduCopter SITL's SERIALn) or UDP (PX4 SITL's offboard link, ``udpin:``):
 
     with start("ardupilot", 5, 7) as sitl, Relay(sitl.connect, LoseUntil(...)) as relay:
         gcs("--connect", relay.connect, ...)
@@ -13,6 +13,8 @@ import socket
 import threading
 
 from apf_gcs.mavlink.dialect import mavlink
+
+from .procs import free_udp_port
 
 
 class Losses:
@@ -107,7 +109,36 @@ class TakeOffsLostUntilAutoDisarm(Losses):
         return None
 
 
-class Relay:
+def filtered(parser, data: bytes, seen, lose) -> bytes:
+    """The messages in ``data`` that go on, each as ``seen`` says it (None: as it came), less those ``lose``
+    loses; bytes that are no message are dropped, as an autopilot skips them."""
+    out = bytearray()
+    for m in parser.parse_buffer(data) or ():
+        if m.get_type() == "BAD_DATA":
+            continue
+        instead = seen(m) if seen is not None else None
+        if lose is None or not lose(m):
+            out += instead if instead is not None else m.get_msgbuf()
+    return bytes(out)
+
+
+def _parser():
+    parser = mavlink.MAVLink(None)
+    parser.robust_parsing = True
+    return parser
+
+
+def Relay(upstream: str, losses: Losses) -> TcpRelay | UdpRelay:  # noqa: N802 (a factory that reads as the class)
+    """The relay for ``upstream``'s kind of link: ``tcp:HOST:PORT`` or ``udpin:HOST:PORT``."""
+    kind = upstream.split(":")[0]
+    if kind == "tcp":
+        return TcpRelay(upstream, losses)
+    if kind == "udpin":
+        return UdpRelay(upstream, losses)
+    raise ValueError(f"a relay takes tcp:HOST:PORT or udpin:HOST:PORT, not {upstream!r}")
+
+
+class TcpRelay:
     """Listens on 127.0.0.1 (``connect``: the URL to give apf-gcs) and relays one client to ``upstream``
     (``tcp:HOST:PORT``), message by message, both ways, losing what ``losses`` says."""
 
@@ -119,7 +150,7 @@ class Relay:
         self._socks: list[socket.socket] = []
         self._thread = threading.Thread(target=self._serve, daemon=True, name="relay")
 
-    def __enter__(self) -> Relay:
+    def __enter__(self) -> TcpRelay:
         self._thread.start()
         return self
 
@@ -143,8 +174,7 @@ class Relay:
 
     @staticmethod
     def _pump(src: socket.socket, dst: socket.socket, seen, lose) -> None:
-        parser = mavlink.MAVLink(None)
-        parser.robust_parsing = True  # a byte that is no message is skipped, as an autopilot skips it
+        parser = _parser()
         while True:
             try:
                 data = src.recv(65536)
@@ -152,14 +182,68 @@ class Relay:
                 return
             if not data:
                 return
-            out = bytearray()
-            for m in parser.parse_buffer(data) or ():
-                if m.get_type() == "BAD_DATA":
-                    continue
-                instead = seen(m) if seen is not None else None
-                if lose is None or not lose(m):
-                    out += instead if instead is not None else m.get_msgbuf()
             try:
-                dst.sendall(out)
+                dst.sendall(filtered(parser, data, seen, lose))
+            except OSError:
+                return
+
+
+class UdpRelay:
+    """Takes the place of the program ``udpin:HOST:PORT`` names (PX4 sends its offboard link there) and relays
+    each datagram to apf-gcs listening on ``connect`` (``udpin:127.0.0.1:P``), and apf-gcs's back to where the
+    vehicle sent from, losing what ``losses`` says. The vehicle's datagrams before apf-gcs listens are lost, as
+    they are to a program not yet started."""
+
+    def __init__(self, upstream: str, losses: Losses) -> None:
+        _, host, port = upstream.split(":")
+        self.losses = losses
+        self._vehicle_side = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._vehicle_side.bind((host, int(port)))
+        self._client_side = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._client_side.bind(("127.0.0.1", 0))
+        self._client = ("127.0.0.1", free_udp_port())
+        self.connect = f"udpin:{self._client[0]}:{self._client[1]}"
+        self._vehicle: tuple[str, int] | None = None
+        self._closed = False
+        self._threads = [threading.Thread(target=self._from_vehicle, daemon=True, name="relay-up"),
+                         threading.Thread(target=self._from_client, daemon=True, name="relay-down")]
+
+    def __enter__(self) -> UdpRelay:
+        for t in self._threads:
+            t.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._closed = True
+        for s in (self._vehicle_side, self._client_side):
+            with contextlib.suppress(OSError):
+                s.shutdown(socket.SHUT_RDWR)
+            s.close()
+        for t in self._threads:
+            t.join(2)
+
+    def _from_vehicle(self) -> None:
+        parser = _parser()
+        while not self._closed:
+            try:
+                data, self._vehicle = self._vehicle_side.recvfrom(65536)
+                out = filtered(parser, data, self.losses.seen, None)
+                if out:
+                    self._client_side.sendto(out, self._client)
+            except ConnectionRefusedError:
+                continue  # apf-gcs not listening yet (or any more): the datagram is lost
+            except OSError:
+                return
+
+    def _from_client(self) -> None:
+        parser = _parser()
+        while not self._closed:
+            try:
+                data, _ = self._client_side.recvfrom(65536)
+                out = filtered(parser, data, None, self.losses.lose)
+                if out and self._vehicle is not None:
+                    self._vehicle_side.sendto(out, self._vehicle)
+            except ConnectionRefusedError:
+                continue
             except OSError:
                 return

@@ -6,6 +6,7 @@ import math
 
 import pytest
 
+from apf_gcs.core.fence import Fence
 from apf_gcs.core.errors import EstimateJumped, ScheduleSlipped, VehicleNotReady
 from apf_gcs.core.limits import SpeedLimits
 from apf_gcs.flight.machine import Flight, Phase, Say, SendAttitude, SendVelocity
@@ -226,6 +227,32 @@ def test_that_an_estimate_that_freezes_while_the_pose_moves_brakes_then_lands_qu
     assert s["max_m"] > 0.5 and s["median_m"] < 0.05
 
 
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+def test_that_an_estimate_beyond_the_fence_with_the_pose_inside_is_a_disagreement_not_a_breach(autopilot):
+    # PX4 SITL, its height from vision: the vision back after 2 s withheld, its height reset by 489 m (the
+    # barometer's above the sea): the estimate "left" through the floor, the vehicle did not
+    from apf_gcs.core.errors import PoseDisagrees
+
+    v = FakeVehicle(autopilot)
+    reset: list = []
+
+    def height_reset(t, pos):
+        if not reset and v.armed and v.pos[2] > 0.9 and t > 25.0:
+            reset.append(t)
+        return (pos[0], pos[1], pos[2] - 489.0) if reset else pos
+
+    v.estimate_of = height_reset
+    f = fly(Flight(config(duration_s=60.0, end_action="land", fence=Fence()), MovingTarget(0.5), pose=TruePose(v)), v,
+            speedup=10)
+    assert reset and isinstance(f.outcome.error, PoseDisagrees) and f.outcome.exit_code == 16, f.outcome
+    said = str(f.outcome.error)
+    assert said.startswith("pose and estimate disagree: the estimate at ("), said
+    assert "is beyond the fence (fence breached: " in said and "the floor is" in said, said
+    assert said.endswith("inside it (ENU m): landing"), said
+    assert not any(k.startswith("fence_breach") for k in f.stats), f.stats
+    assert not v.armed and v.pos[2] == 0.0  # landed
+
+
 class TruePose:
     """A pose feed at the vehicle's true position, fresh always (the machine's view of --vehicle-pose)."""
 
@@ -282,6 +309,26 @@ def test_that_a_pose_feed_a_second_late_lands_in_the_take_off_naming_its_delay(c
     assert said in str(f.outcome.error), f.outcome
     assert f.track_t0_ms is None and not v.armed and v.pos[2] == 0.0  # it never tracked on the late pose: landed
     assert f.stats["pose_late"] == (1 if said.startswith("pose feed late") else 0)  # said once
+
+
+def test_that_a_disagreement_in_the_take_off_names_the_delay_found_in_its_landing():
+    # PX4 SITL, its height from the late pose too: the distance rule acted before the tracks had lined up, and
+    # the landing's descent lined them up at 1.06 s. The end names it; other ends are as they were said
+    from apf_gcs.core.errors import FenceBreached, PoseDisagrees
+
+    v = FakeVehicle("px4")
+    watch = Flight(config(), StillTarget(), pose=TruePose(v)).guard.estimate
+    said = "pose and estimate disagree: the pose at (0, 0), the estimate at (0, 0) (ENU m), 0.97 m apart " \
+           "for over 0.5 s in the take-off: landing"
+    assert watch.concluded(said, PoseDisagrees(said))[0] == said  # nothing found late: as said
+    watch.delay.late_s = 1.06
+    reason, error = watch.concluded(said, PoseDisagrees(said))
+    assert reason == str(error) == said + " (the pose's track then found to lag the estimate's by 1.06 s: a late feed)"
+    assert isinstance(error, PoseDisagrees)
+    named = said.replace("take-off:", "take-off (the pose lags the climb by 1.10 s: a late feed):")
+    assert watch.concluded(named, PoseDisagrees(named))[0] == named  # named already
+    fence = FenceBreached("fence breached: 20.3 m from home", "land")
+    assert watch.concluded("fence breached: 20.3 m from home", fence) == ("fence breached: 20.3 m from home", fence)
 
 
 def test_that_a_fresh_pose_is_measured_on_the_climb_then_tracked_and_a_climb_too_small_to_measure_is_said():

@@ -106,16 +106,19 @@ def test_a_pose_feed_a_second_late_is_found_in_the_take_off_and_lands_before_the
           f"and the truth from home: {f.at_land}; in all, {max(f.apart_m or [0]):.2f} m and "
           f"{f.truth_from_home_m:.2f} m; {f.summary.get('estimate', {}).get('pose_delay')}")
     # ArduCopter (its height from the barometer): the lag that lines the two tracks up; PX4 (its height from the
-    # pose, so that its estimate is held back too): the 3-D take-off rule first, naming the lag of the climb
+    # pose, so that its estimate is held back too): the 3-D take-off rule first, naming the lag of the climb, or
+    # the tracks' lag found then or in the landing it began. Either way the feed's delay is named
     reason = f.summary["end_reason"]
     assert f.rc == 16, f.err
     said = re.search(r"^pose feed late: the pose's track lags the estimate's by ([0-9.]+) s|"
                      r"in the take-off \(the pose (?:lags the climb|'s track lags the estimate's) by ([0-9.]+) s: a "
-                     r"late feed\): landing$|^pose and estimate disagree: .* in the take-off: landing$", reason)
+                     r"late feed\): landing$|^pose and estimate disagree: .* in the take-off: landing \(the pose's "
+                     r"track then found to lag the estimate's by ([0-9.]+) s: a late feed\)$", reason)
     assert said, reason
-    if kind == "ardupilot":  # the feed's own delay, named (PX4's estimate takes its height from the late pose
-        # too, so that the two tracks lag each other less: in the take-off the distance rule may act first)
-        assert said[1] is not None and 0.8 <= float(said[1]) <= 1.2, reason
+    delay_s = float(next(g for g in said.groups() if g is not None))
+    assert 0.8 <= delay_s <= 1.2, reason
+    if kind == "ardupilot":  # the tracks lined up on the climb, before any distance rule acted
+        assert said[1] is not None, reason
     # when it was sent to land, the estimate had been within 1 m of the truth (the issue's bound); on ArduCopter,
     # which is caught on the climb, the vehicle was within 1 m of home too. (PX4, its height from the late pose,
     # wanders as it climbs: 0.2-1.2 m from home when sent to land, the most on a loaded machine)
@@ -124,23 +127,29 @@ def test_a_pose_feed_a_second_late_is_found_in_the_take_off_and_lands_before_the
         assert f.at_land[1] < 1.0, f.at_land
 
 
+# a bias on the simulated accelerometers once the vision is withheld (SITL's IMUs are otherwise too good to
+# drift): ArduCopter's SIM_ACCn_BIAS; PX4's accelerometer calibration offset, which SIH's IMU is read through
+IMU_BIAS = {"ardupilot": {f"SIM_ACC{i}_BIAS_{axis}": 0.5 for i in (1, 2, 3) for axis in "XY"},
+            "px4": {f"CAL_ACC0_{axis}OFF": 0.5 for axis in "XY"}}
+
+
+@pytest.mark.parametrize("kind", ["ardupilot", "px4"])
 def test_vision_withheld_from_the_autopilot_for_2_s_in_flight_is_braked_before_the_estimate_is_1_m_off(
-        tmp_path, need_sitl, udp_port):
-    # apf-gcs still has the pose, but the relay loses every VISION_POSITION_ESTIMATE toward ArduCopter for 2 s of
-    # its time, mid-circle, and its IMUs take a bias then (SITL's IMUs are otherwise too good to drift): its
-    # estimate coasts away on them. apf-gcs compares the two every period and brakes while they disagree
-    need_sitl("ardupilot")
+        tmp_path, kind, need_sitl, udp_port):
+    # apf-gcs still has the pose, but the relay loses every vision message toward the autopilot for 2 s of its
+    # time, mid-circle, and its IMU takes a bias then: its estimate coasts away on it. apf-gcs compares the two
+    # every period and brakes while they disagree
+    need_sitl(kind)
     losses = VisionWithheld(hold_ms=2000)
     losses.on = False
-    bias = {f"SIM_ACC{i}_BIAS_{axis}": 0.5 for i in (1, 2, 3) for axis in "XY"}
-    f = fly_indoors("ardupilot", tmp_path, udp_port, SPEEDUP, INSTANCE, "--duration", "40", losses=losses,
-                    losses_after_rows=300, params_with_losses=bias)
+    f = fly_indoors(kind, tmp_path, udp_port, SPEEDUP, INSTANCE, "--duration", "40", losses=losses,
+                    losses_after_rows=300, params_with_losses=IMU_BIAS[kind])
     agreement = f.summary.get("estimate", {}).get("pose_agreement", {})
     brake_ms = agreement.get("first_brake_ms")
     apart = np.asarray(f.apart_m)
     at_ms = np.asarray(f.apart_at_ms)
     before = apart[at_ms <= brake_ms] if brake_ms is not None else apart
-    print(f"exit {f.rc}, {f.summary.get('end_reason')!r}; lost {losses.lost} from {losses.first_ms} to "
+    print(f"{kind}: exit {f.rc}, {f.summary.get('end_reason')!r}; lost {losses.lost} from {losses.first_ms} to "
           f"{losses.last_ms} ms; the estimate from the truth: max {apart.max():.2f} m, before the brake at "
           f"{brake_ms} ms {before.max():.2f} m; {agreement}")
     assert losses.lost > 20 and losses.last_ms - losses.first_ms >= 1900, (losses.lost, losses.first_ms)
