@@ -93,6 +93,7 @@ class Session:
         # a recording's channel (tools/recording.py): each row, each line said, and the scene (the mission's path,
         # ENU m, the fence and the obstacles) once the track begins; it only queues them, off the control path
         self.recorder: Recorder | None = None
+        self._shown = ("", "")  # the phase and the mode the recording last showed
         self.scene_path: list = []
         self._scene_sent = False
 
@@ -182,12 +183,25 @@ class Session:
                     self._print_line(f"apf-gcs: {a.text}")
                 if self.recorder is not None:
                     self.recorder.event(a.text)
+        if self.recorder is not None:
+            self._record_changes()
         if self.barrier is not None:  # after what the machine made of the step: the simulator takes the next
             self.barrier.release()
         else:
             self.answer_through(math.inf)
         if f.phase is Phase.DONE:
             self._done.set()
+
+    def _record_changes(self) -> None:
+        """The recording's events beside what was said: each new phase and autopilot mode, and the end."""
+        f, recorder = self.flight, self.recorder
+        assert recorder is not None
+        shown = (f.phase.value, f.mode_name)
+        if shown[0] != self._shown[0]:
+            recorder.event(f"phase: {shown[0]}" if f.phase is not Phase.DONE else f"the end: {self.end_reason}")
+        if shown[1] != self._shown[1] and shown[1] not in ("", "-"):  # ("-": no mode heard yet)
+            recorder.event(f"mode: {shown[1]}")
+        self._shown = shown
 
     # --- lockstep, as a formation's barrier sees it (flight/barrier.py: Stepped) ---------------
     @property

@@ -42,6 +42,7 @@ RATE_WINDOW_S = 1.0  # the setpoint rate is counted over this much vehicle time
 BODY_HALF_M = (0.25, 0.25, 0.06)  # a small quadrotor's box
 SCALARS = ("error_m", "speed_m_s", "height_m", "setpoints_hz")
 SHOWN_HEIGHT_M = 10.0  # an obstacle or fence without a top is drawn this high
+EYE_ENU_M, LOOK_AT_ENU_M = (-7.0, -9.0, 6.0), (1.0, 0.0, 0.5)  # where the 3-D view opens: the flight, not the fence
 
 
 def available() -> bool:
@@ -151,7 +152,8 @@ class Recording:
     def blueprint(self):
         import rerun.blueprint as rrb
 
-        return rrb.Blueprint(rrb.Horizontal(rrb.Spatial3DView(origin="/world", name="the flight"),
+        eye = rrb.EyeControls3D(position=EYE_ENU_M, look_target=LOOK_AT_ENU_M)  # the take-off's neighbourhood
+        return rrb.Blueprint(rrb.Horizontal(rrb.Spatial3DView(origin="/world", name="the flight", eye_controls=eye),
                                             rrb.Vertical(rrb.TimeSeriesView(origin="/plots", name="error, speed"),
                                                          rrb.TextLogView(origin="/events", name="events")),
                                             column_shares=[3, 2]), collapse_panels=True)

@@ -25,6 +25,20 @@ def rows_per_entity(path) -> Counter:
     return counts
 
 
+def event_texts(path) -> list[str]:
+    """The text of every event (Rerun's TextLog) of a recording, as its own reader gives it back."""
+    from rerun.chunk import RrdReader
+
+    texts: list[str] = []
+    for chunk in RrdReader(path).stream().to_chunks():
+        if str(chunk.entity_path) == "/events":
+            rb = chunk.to_record_batch()
+            for name in rb.schema.names:
+                if name.endswith("TextLog:text"):
+                    texts += [t for row in rb.column(name).to_pylist() for t in row]
+    return texts
+
+
 def csv_rows(path) -> int:
     return path.read_text().count("\n") - 1
 
@@ -47,6 +61,8 @@ def test_a_flight_with_view_web_serves_the_viewer_and_its_rrd_has_every_rows_pos
     rows = csv_rows(tmp_path / "circle.csv")
     assert rows > 100 and counts["/world/vehicle"] == rows and counts["/world/target"] == rows, (rows, counts)
     assert counts["/world/path"] == 1 and counts["/world/fence"] == 1 and counts["/events"] >= 2
+    events = event_texts(tmp_path / "flight.rrd")  # what was said, the phases and modes, and the end
+    assert {"phase: taking off", "phase: tracking", "mode: GUIDED", "the end: mission complete"} <= set(events), events
     from mcap.reader import make_reader
 
     with open(tmp_path / "flight.mcap", "rb") as fh:
