@@ -135,6 +135,29 @@ def quaternion_to_euler(q: tuple[float, float, float, float]) -> tuple[float, fl
     return roll, pitch, yaw
 
 
+def quaternion_multiply(a: tuple[float, float, float, float],
+                        b: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
+    """The rotation ``b`` then ``a`` (Hamilton product a * b, both (w, x, y, z))."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw)
+
+
+# NED -> ENU is the rotation that takes north to east's place: 180 deg about the axis (1, 1, 0)/sqrt 2; FLU ->
+# FRD is 180 deg about forward (x). As quaternions (w, x, y, z): those rotations' own
+_ENU_FROM_NED = (0.0, math.sqrt(0.5), math.sqrt(0.5), 0.0)
+_FRD_FROM_FLU = (0.0, 1.0, 0.0, 0.0)
+
+
+def attitude_ned_frd_to_enu_flu(roll_rad: float, pitch_rad: float,
+                                yaw_rad: float) -> tuple[float, float, float, float]:
+    """MAVLink's attitude (Z-Y-X Euler of body FRD in NED) as the unit quaternion (w, x, y, z) of body FLU in
+    ENU: what a viewer in the world frame draws."""
+    q_ned_frd = euler_to_quaternion(roll_rad, pitch_rad, yaw_rad)
+    return quaternion_multiply(quaternion_multiply(_ENU_FROM_NED, q_ned_frd), _FRD_FROM_FLU)
+
+
 # --- geodetic <-> local NED (flat earth about home, good to a few km) ---------
 
 EARTH_RADIUS_M = 6378137.0

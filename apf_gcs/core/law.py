@@ -148,10 +148,12 @@ def attraction(drone_enu_m: Vec3, target_enu_m: Vec3, params: LawParams) -> tupl
         # V is zero: return +0.0 so that V_T + V keeps V_T's exact value (a
         # -0.0 would flip atan2 of a zero course from 0 to pi in eq. 20).
         return (0.0, 0.0, 0.0), grad_len > 0.0, False
+    # (+ 0.0: a component of zero offset is +0.0, never -0.0, which V_T + V would carry into atan2 of a zero
+    # course in eq. 20, as above; track_batch does the same)
     if grad_len <= params.v_max_m_s:  # eq. 13, first branch: V = -grad U
-        return (-2.0 * dx, -2.0 * dy, -2.0 * dz), False, False
+        return (-2.0 * dx + 0.0, -2.0 * dy + 0.0, -2.0 * dz + 0.0), False, False
     scale = params.v_max_m_s / grad_len  # eq. 13, second branch
-    return (-2.0 * dx * scale, -2.0 * dy * scale, -2.0 * dz * scale), True, False
+    return (-2.0 * dx * scale + 0.0, -2.0 * dy * scale + 0.0, -2.0 * dz * scale + 0.0), True, False
 
 
 def track(

@@ -39,6 +39,9 @@ __all__ = ["LIVE_COLUMNS", "Session"]
 
 # sp_sent: 1 if the setpoint went out, 0 if a newer one of the same read replaced it
 LIVE_COLUMNS = LOG_COLUMNS + ("vehicle_time_ms", *SETPOINT_COLUMNS, "sp_sent", "rx_to_tx_ms", "tx_mono_s")
+# the recording's rows: the CSV's, and what only a viewer shows (the measured tilt, MAVLink's roll and pitch of
+# body FRD in NED; the battery, -1 where unknown)
+RECORDED_COLUMNS = LIVE_COLUMNS + ("roll_frd_rad", "pitch_frd_rad", "battery_pct")
 TICK_S = 0.02  # wall seconds between the machine's ticks
 LOCKSTEP_STUCK_WALL_S = 10.0  # in lockstep, a simulator that hands over no step for this long has stopped
 FLUSH_VEHICLE_MS = 1000.0  # the CSV and .tlog are flushed every vehicle second (and every LOG_WALL_S)
@@ -54,7 +57,7 @@ class Recorder(Protocol):
 
     def event(self, text: str) -> None: ...
 
-    def scene(self, path_enu_m: list, fence, obstacles: tuple) -> None: ...
+    def scene(self, path_enu_m: list, fence, obstacles: tuple, landing=None) -> None: ...
 
 
 class Session:
@@ -164,8 +167,9 @@ class Session:
                 if self.recorder is not None:
                     if not self._scene_sent:  # the track began: home, and the fence about it, are known
                         self._scene_sent = True
-                        self.recorder.scene(self.scene_path, f.fence, f.cfg.obstacles)
-                    self.recorder.row(LIVE_COLUMNS, row)
+                        self.recorder.scene(self.scene_path, f.fence, f.cfg.obstacles,
+                                            f.cfg.landing if f.cfg.end_action == "land-on-target" else None)
+                    self.recorder.row(RECORDED_COLUMNS, [*row, *f.v.tilt_rad, f.v.battery_pct])
                 vehicle_ms = a.values[len(LOG_COLUMNS)]
                 if vehicle_ms - self._flushed_vehicle_ms >= FLUSH_VEHICLE_MS:  # at any speed-up
                     self._flushed_vehicle_ms = vehicle_ms

@@ -88,6 +88,7 @@ class VehicleState:
     steer_velocity_enu_m_s: Vec3 = (0.0, 0.0, 0.0)  # what the velocity loops close on: VelocityBlend
     position_rx_s: float = -math.inf
     yaw_enu_rad: float | None = None
+    tilt_rad: tuple[float, float] = (math.nan, math.nan)  # MAVLink's roll and pitch (FRD in NED), for the view
     attitude_rx_s: float = -math.inf
     attitude_time_boot_ms: int | None = None  # the vehicle's time of the yaw in hand
     home: tm.HomePosition | None = None
@@ -124,6 +125,7 @@ class VehicleState:
                 self.stats["rejected_attitude"] += 1
                 return Seen.NOTHING
             self.yaw_enu_rad = frames.yaw_ned_to_enu(ev.yaw_ned_rad)
+            self.tilt_rad = (ev.roll_rad, ev.pitch_rad)
             self.attitude_rx_s, self.attitude_time_boot_ms = now, ev.time_boot_ms
         elif isinstance(ev, tm.SysStatus):
             self.prearm_ok = ev.prearm_ok

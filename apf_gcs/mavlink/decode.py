@@ -50,7 +50,7 @@ def decode(msg) -> tm.Event | None:
         p, v, _ = local_position(msg)
         return tm.LocalPosition(msg.time_boot_ms, p, v)
     if kind == "ATTITUDE":
-        return tm.Attitude(msg.time_boot_ms, msg.yaw)
+        return tm.Attitude(msg.time_boot_ms, msg.yaw, msg.roll, msg.pitch)
     if kind == "HEARTBEAT":
         return tm.Heartbeat(msg.type, msg.autopilot, msg.custom_mode, bool(msg.base_mode & ARMED_FLAG),
                             msg.system_status)

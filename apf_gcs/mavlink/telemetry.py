@@ -60,6 +60,8 @@ class LocalPosition:
 class Attitude:
     time_boot_ms: int
     yaw_ned_rad: float
+    roll_rad: float  # (Z-Y-X Euler angles of body FRD in NED, as MAVLink's ATTITUDE gives them)
+    pitch_rad: float
 
 
 @dataclass(frozen=True, slots=True)

@@ -132,7 +132,7 @@ class FakeVehicle:
                     n = math.nan
                 ve, vn, vu = (x + b for x, b in zip(self.vel, self.velocity_bias_enu, strict=True))
                 out.append((tm.LocalPosition(ms, (n, e, d), (vn, ve, -vu)), self.compid))
-            out.append((tm.Attitude(ms, self.yaw_ned), self.compid))
+            out.append((tm.Attitude(ms, self.yaw_ned, 0.0, 0.0), self.compid))  # (level: no tilt modelled)
         for text in self.statustext:
             out.append((tm.StatusText(4, text), self.compid))
         self.statustext = []

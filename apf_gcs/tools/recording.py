@@ -40,7 +40,8 @@ TRAIL_STEP_S = 0.25  # between its points
 TRAIL_EVERY_S = 0.5  # between the strips logged
 RATE_WINDOW_S = 1.0  # the setpoint rate is counted over this much vehicle time
 BODY_HALF_M = (0.25, 0.25, 0.06)  # a small quadrotor's box
-SCALARS = ("error_m", "speed_m_s", "height_m", "setpoints_hz")
+SCALARS = ("error_m", "speed_m_s", "height_m", "setpoints_hz", "battery_pct")
+GATE_RINGS = 6  # the landing gate's cone, drawn as this many rings (and the pad's) up to the approach height
 SHOWN_HEIGHT_M = 10.0  # an obstacle or fence without a top is drawn this high
 EYE_ENU_M, LOOK_AT_ENU_M = (-7.0, -9.0, 6.0), (1.0, 0.0, 0.5)  # where the 3-D view opens: the flight, not the fence
 
@@ -210,6 +211,7 @@ class Channel:
         self.trail: deque[tuple[float, tuple[float, float, float]]] = deque()
         self.sent: deque[float] = deque()  # vehicle times of the setpoints sent within RATE_WINDOW_S
         self.t_s = 0.0
+        self.landing = False  # the scene has a pad (a flight that ends on the target)
         self._next_trail_s = -math.inf
 
     # what the session calls (its thread): queue only
@@ -219,8 +221,10 @@ class Channel:
     def event(self, text: str) -> None:
         self.recording.put((self, "event", text))
 
-    def scene(self, path_enu_m: list, fence, obstacles: tuple) -> None:
-        self.recording.put((self, "scene", (path_enu_m, fence, obstacles)))
+    def scene(self, path_enu_m: list, fence, obstacles: tuple, landing=None) -> None:
+        """The static scene: the mission's path, the fence, the obstacles, and with ``landing`` (a flight that
+        ends on the target: its ``LandingParams``) the pad and its gate, which then move with the target."""
+        self.recording.put((self, "scene", (path_enu_m, fence, obstacles, landing)))
 
     # the worker's
     def _log_row(self, payload) -> None:
@@ -239,8 +243,13 @@ class Channel:
         o = self.origin() or (0.0, 0.0, 0.0)
         p = (v("drone_e_m") + o[0], v("drone_n_m") + o[1], v("drone_u_m") + o[2])
         yaw = v("drone_yaw_enu_rad")
-        rec.log(f"{self.world}/vehicle", rr.Transform3D(translation=p, rotation=rr.RotationAxisAngle(
-            axis=(0.0, 0.0, 1.0), radians=yaw if math.isfinite(yaw) else 0.0)))
+        tilt = (v("roll_frd_rad"), v("pitch_frd_rad")) if "roll_frd_rad" in c else (math.nan, math.nan)
+        if all(math.isfinite(x) for x in (*tilt, yaw)):  # the measured attitude (a live flight's)
+            w, x, y, z = frames.attitude_ned_frd_to_enu_flu(*tilt, frames.yaw_enu_to_ned(yaw))
+            rotation: object = rr.Quaternion(xyzw=(x, y, z, w))
+        else:  # the heading alone (a CSV's row)
+            rotation = rr.RotationAxisAngle(axis=(0.0, 0.0, 1.0), radians=yaw if math.isfinite(yaw) else 0.0)
+        rec.log(f"{self.world}/vehicle", rr.Transform3D(translation=p, rotation=rotation))
         rec.log(f"{self.world}/vehicle/body", rr.Boxes3D(half_sizes=[BODY_HALF_M], colors=[(60, 140, 255)]))
         if not self.trail or t - self.trail[-1][0] >= TRAIL_STEP_S:
             self.trail.append((t, p))
@@ -252,6 +261,8 @@ class Channel:
                                                            colors=[(60, 140, 255)]))
         target = (v("target_e_m") + o[0], v("target_n_m") + o[1], v("target_u_m") + o[2])
         rec.log(f"{self.world}/target", rr.Points3D([target], radii=[0.08], colors=[(255, 80, 60)]))
+        if self.landing:  # the pad (and its gate) under the target, on the ground
+            rec.log(f"{self.world}/pad", rr.Transform3D(translation=(target[0], target[1], o[2])))
         vc = (v("vc_e_m_s"), v("vc_n_m_s"), v("vc_u_m_s"))
         if all(math.isfinite(x) for x in vc):
             rec.log(f"{self.world}/velocity", rr.Arrows3D(origins=[p], vectors=[vc], colors=[(80, 220, 120)]))
@@ -262,6 +273,8 @@ class Channel:
             self.sent.popleft()
         scalars = {"error_m": v("error_m"), "speed_m_s": speed, "height_m": p[2],
                    "setpoints_hz": len(self.sent) / RATE_WINDOW_S}
+        if "battery_pct" in c and v("battery_pct") >= 0.0:
+            scalars["battery_pct"] = v("battery_pct")
         for name, value in scalars.items():
             if math.isfinite(value):
                 rec.log(f"{self.plots}/{name}", rr.Scalars(value))
@@ -277,7 +290,14 @@ class Channel:
 
     def _log_scene(self, payload) -> None:
         rr, rec = self.rr, self.rec
-        path, fence, obstacles = payload
+        path, fence, obstacles, landing = payload
+        if landing is not None:
+            self.landing = True
+            rec.log(f"{self.world}/pad/deck", rr.LineStrips3D([ring_m(landing.pad_radius_m, 0.0)],
+                                                              colors=[(255, 170, 60)], radii=[0.02]), static=True)
+            heights = [landing.approach_m * k / GATE_RINGS for k in range(GATE_RINGS + 1)]
+            rec.log(f"{self.world}/pad/gate", rr.LineStrips3D([ring_m(landing.cone_m(h), h) for h in heights],
+                                                              colors=[(120, 200, 120, 160)]), static=True)
         if path:
             rec.log(f"{self.world}/path", rr.LineStrips3D([path], colors=[(255, 170, 60)], radii=[0.01]), static=True)
         if fence is not None:
@@ -301,6 +321,12 @@ class Channel:
                 ring = [*fp.vertices_m, fp.vertices_m[0]]
                 rec.log(entity, rr.LineStrips3D([[(x, y, z) for x, y in ring] for z in (floor, ceiling)],
                                                 colors=grey), static=True)
+
+
+def ring_m(radius_m: float, up_m: float, n: int = 48) -> list:
+    """A horizontal circle about the origin, as a line strip."""
+    return [(radius_m * math.cos(2 * math.pi * k / n), radius_m * math.sin(2 * math.pi * k / n), up_m)
+            for k in range(n + 1)]
 
 
 def fence_outline(fence) -> list:

@@ -83,3 +83,21 @@ def test_quaternions_agree_with_scipy_and_pymavlink(roll, pitch, yaw):
     # a nose-up pitch in FRD/NED points the body's x axis up (negative down): MAVLink's sign
     x_axis_ned = Rotation.from_quat(q, scalar_first=True).apply([1.0, 0.0, 0.0])
     assert np.sign(x_axis_ned[2]) == -np.sign(pitch) or pitch == 0.0
+
+
+def test_mavlinks_attitude_as_the_body_flu_quaternion_in_enu_on_asymmetric_cases():
+    rot = frames._rotate
+    # facing east (NED yaw 90 deg), nose up 0.3 rad: the nose points east and up, the left side north
+    q = frames.attitude_ned_frd_to_enu_flu(0.0, 0.3, math.pi / 2)
+    assert_allclose(rot(q, (1.0, 0.0, 0.0)), (math.cos(0.3), 0.0, math.sin(0.3)), atol=1e-12)
+    assert_allclose(rot(q, (0.0, 1.0, 0.0)), (0.0, 1.0, 0.0), atol=1e-12)
+    # facing north, right side down 0.2 rad: the left side points west and up, the nose north
+    q = frames.attitude_ned_frd_to_enu_flu(0.2, 0.0, 0.0)
+    assert_allclose(rot(q, (0.0, 1.0, 0.0)), (-math.cos(0.2), 0.0, math.sin(0.2)), atol=1e-12)
+    assert_allclose(rot(q, (1.0, 0.0, 0.0)), (0.0, 1.0, 0.0), atol=1e-12)
+    # any attitude: each body axis, FLU in ENU, is the FRD axis in NED converted
+    r, p, y = 0.1, -0.25, 2.0
+    q, q_ned = frames.attitude_ned_frd_to_enu_flu(r, p, y), frames.euler_to_quaternion(r, p, y)
+    for v in ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)):
+        assert_allclose(rot(q, v), frames.ned_to_enu(rot(q_ned, frames.flu_to_frd(v))), atol=1e-12)
+    assert abs(sum(c * c for c in q) - 1.0) < 1e-12

@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
@@ -143,6 +143,10 @@ def test_infinite_dead_zone_is_exactly_v_max_zero(p, psi, t, vt):
 
 @settings(max_examples=100, deadline=None)
 @given(st.lists(st.tuples(vec, yaw, vec, speed, params), min_size=1, max_size=8))
+# found by Hypothesis: the target straight above, the target's velocity -0.0 east. The scalar law's V was -0.0 east
+# too, so that V_T + V stayed -0.0 and atan2 of the zero course gave pi (a full yaw command) where the batch gave 0
+@example([((0.0, 0.0, 0.0), 0.0, (0.0, 0.0, 1.0), (-0.0, 0.0, 0.0),
+           LawParams(v_max_m_s=1.0, dead_zone_m=0.0, k_yaw=1.0, k_vh=0.0, vcr_limit_m_s=0.0))])
 def test_batch_law_equals_scalar_law(cases):
     p = np.array([c[0] for c in cases])
     psi = np.array([c[1] for c in cases])

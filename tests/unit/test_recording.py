@@ -99,3 +99,31 @@ def test_that_view_of_a_file_that_is_no_flight_is_a_one_line_error(tmp_path, nam
     with pytest.raises(ConfigError) as exc:
         replay.cmd_view([str(path), "--out", str(tmp_path / "out.rrd")])
     assert str(exc.value) == f"{path}: {said}"
+
+
+def test_that_a_landings_rows_show_the_measured_attitude_the_battery_and_the_pad_with_its_gate(tmp_path):
+    from rerun.chunk import RrdReader
+
+    from apf_gcs.core import frames
+    from apf_gcs.core.landing import LandingParams
+    from apf_gcs.flight.session import RECORDED_COLUMNS
+
+    rec = recording.Recording(tmp_path / "flight.rrd", name="landing")
+    ch = rec.channel()
+    ch.scene([], Fence(radius_m=10.0), (), LandingParams(pad_radius_m=0.75))
+    for k in range(20):  # facing north-east (ENU yaw 45 deg), right side down 0.1 rad, nose up 0.2 rad
+        row = dict(zip(LIVE_COLUMNS, a_row(k), strict=True)) | {"drone_yaw_enu_rad": math.pi / 4}
+        ch.row(RECORDED_COLUMNS, [row[c] for c in LIVE_COLUMNS] + [0.1, 0.2, 80.0 - k])
+    assert rec.close()["dropped"] == 0
+    counts = rows_per_entity(tmp_path / "flight.rrd")
+    assert counts["/world/pad/deck"] == 1 and counts["/world/pad/gate"] == 1, counts
+    assert counts["/world/pad"] == 20 and counts["/plots/battery_pct"] == 20, counts
+    want = frames.attitude_ned_frd_to_enu_flu(0.1, 0.2, frames.yaw_enu_to_ned(math.pi / 4))
+    for chunk in RrdReader(tmp_path / "flight.rrd").stream().to_chunks():
+        if str(chunk.entity_path) == "/world/vehicle":
+            rb = chunk.to_record_batch()
+            q = rb.column("Transform3D:quaternion").to_pylist()[0][0]  # Rerun's (x, y, z, w)
+            assert q == pytest.approx([want[1], want[2], want[3], want[0]], abs=1e-6), q
+            break
+    else:
+        raise AssertionError("no /world/vehicle in the recording")
