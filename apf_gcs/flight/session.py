@@ -55,7 +55,7 @@ class Recorder(Protocol):
 
     def row(self, columns: tuple[str, ...], values: list) -> None: ...
 
-    def event(self, text: str) -> None: ...
+    def event(self, text: str, t_s: float | None = None) -> None: ...
 
     def scene(self, path_enu_m: list, fence, obstacles: tuple, landing=None) -> None: ...
 
@@ -186,7 +186,7 @@ class Session:
                 if a.warning or not self.quiet:
                     self._print_line(f"apf-gcs: {a.text}")
                 if self.recorder is not None:
-                    self.recorder.event(a.text)
+                    self.recorder.event(a.text, self._vehicle_s())
         if self.recorder is not None:
             self._record_changes()
         if self.barrier is not None:  # after what the machine made of the step: the simulator takes the next
@@ -196,15 +196,21 @@ class Session:
         if f.phase is Phase.DONE:
             self._done.set()
 
+    def _vehicle_s(self) -> float | None:
+        """The vehicle's time now, as the recording's rows stamp it (None before any position)."""
+        t_ms = self.flight.v.time_boot_ms
+        return t_ms / 1000.0 if t_ms is not None else None
+
     def _record_changes(self) -> None:
         """The recording's events beside what was said: each new phase and autopilot mode, and the end."""
         f, recorder = self.flight, self.recorder
         assert recorder is not None
         shown = (f.phase.value, f.mode_name)
         if shown[0] != self._shown[0]:
-            recorder.event(f"phase: {shown[0]}" if f.phase is not Phase.DONE else f"the end: {self.end_reason}")
+            recorder.event(f"phase: {shown[0]}" if f.phase is not Phase.DONE else f"the end: {self.end_reason}",
+                           self._vehicle_s())
         if shown[1] != self._shown[1] and shown[1] not in ("", "-"):  # ("-": no mode heard yet)
-            recorder.event(f"mode: {shown[1]}")
+            recorder.event(f"mode: {shown[1]}", self._vehicle_s())
         self._shown = shown
 
     # --- lockstep, as a formation's barrier sees it (flight/barrier.py: Stepped) ---------------

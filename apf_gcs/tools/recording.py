@@ -7,14 +7,15 @@ queue drops the frame and counts it (``dropped``), never a setpoint.
 **What it shows** (ENU metres in the flight's world frame, on the ``vehicle_time`` timeline; a formation's
 vehicles each under their own ``world/vehicle-N``):
 
-* ``world/vehicle``: where it is, turned to its yaw (a box the size of a small quadrotor); ``world/trail``:
+* ``world/vehicle``: where it is, in its measured attitude (a box the size of a small quadrotor); ``world/trail``:
   the last TRAIL_S seconds of it (a point every TRAIL_STEP_S, logged every TRAIL_EVERY_S);
   ``world/velocity``: the field's command V_C from the vehicle;
 * ``world/target``: the target (or the formation slot) now; ``world/path``: the mission's path, static;
 * ``world/fence``: the fence about home; ``world/obstacles``: each obstacle as its margin (a sphere or a
   pole of radius + margin; a wall's outline);
-* ``plots/error_m``, ``plots/speed_m_s``, ``plots/height_m``, ``plots/setpoints_hz``;
-* ``events``: every line the flight says (phases, modes, warnings, the end reason).
+* ``world/pad``: on ``--end land-on-target``, the pad and the landing gate's cone, under the target;
+* ``plots/error_m``, ``plots/speed_m_s``, ``plots/height_m``; ``status/setpoints_hz``, ``status/battery_pct``;
+* ``events``: every line the flight says, each phase and autopilot mode, and the end reason.
 
 ``--view web`` serves the recording from this machine (a Rerun relay and the bundled web viewer, no internet:
 the URL is printed); ``--view native`` starts Rerun's own viewer. Without the extra, ``--view`` is a one-line
@@ -41,6 +42,7 @@ TRAIL_EVERY_S = 0.5  # between the strips logged
 RATE_WINDOW_S = 1.0  # the setpoint rate is counted over this much vehicle time
 BODY_HALF_M = (0.25, 0.25, 0.06)  # a small quadrotor's box
 SCALARS = ("error_m", "speed_m_s", "height_m", "setpoints_hz", "battery_pct")
+STATUS = ("setpoints_hz", "battery_pct")  # the link's and the vehicle's state: a plot of their own, beside the tracking
 GATE_RINGS = 6  # the landing gate's cone, drawn as this many rings (and the pad's) up to the approach height
 SHOWN_HEIGHT_M = 10.0  # an obstacle or fence without a top is drawn this high
 EYE_ENU_M, LOOK_AT_ENU_M = (-7.0, -9.0, 6.0), (1.0, 0.0, 0.5)  # where the 3-D view opens: the flight, not the fence
@@ -154,10 +156,11 @@ class Recording:
         import rerun.blueprint as rrb
 
         eye = rrb.EyeControls3D(position=EYE_ENU_M, look_target=LOOK_AT_ENU_M)  # the take-off's neighbourhood
-        return rrb.Blueprint(rrb.Horizontal(rrb.Spatial3DView(origin="/world", name="the flight", eye_controls=eye),
-                                            rrb.Vertical(rrb.TimeSeriesView(origin="/plots", name="error, speed"),
-                                                         rrb.TextLogView(origin="/events", name="events")),
-                                            column_shares=[3, 2]), collapse_panels=True)
+        scene = rrb.Spatial3DView(origin="/world", name="the flight", eye_controls=eye)
+        side = rrb.Vertical(rrb.TimeSeriesView(origin="/plots", name="error, speed, height"),
+                            rrb.TimeSeriesView(origin="/status", name="setpoints, battery"),
+                            rrb.TextLogView(origin="/events", name="events"), row_shares=[2, 1, 2])
+        return rrb.Blueprint(rrb.Horizontal(scene, side, column_shares=[3, 2]), collapse_panels=True)
 
     def channel(self, prefix: str = "", origin=lambda: (0.0, 0.0, 0.0)) -> Channel:
         """A vehicle's part; ``origin()``: where its local frame's origin is in the world's (a formation's
@@ -206,6 +209,7 @@ class Channel:
         self.name = prefix or "vehicle"  # its MCAP topics' prefix
         self.world = f"world/{prefix}" if prefix else "world"
         self.plots = f"plots/{prefix}" if prefix else "plots"
+        self.status = f"status/{prefix}" if prefix else "status"
         self.events = f"events/{prefix}" if prefix else "events"
         self.columns: dict[str, int] = {}
         self.trail: deque[tuple[float, tuple[float, float, float]]] = deque()
@@ -218,8 +222,9 @@ class Channel:
     def row(self, columns: tuple[str, ...], values: list) -> None:
         self.recording.put((self, "row", (columns, values)))
 
-    def event(self, text: str) -> None:
-        self.recording.put((self, "event", text))
+    def event(self, text: str, t_s: float | None = None) -> None:
+        """A line of the flight at vehicle time ``t_s`` (None: the newest row's)."""
+        self.recording.put((self, "event", (text, t_s)))
 
     def scene(self, path_enu_m: list, fence, obstacles: tuple, landing=None) -> None:
         """The static scene: the mission's path, the fence, the obstacles, and with ``landing`` (a flight that
@@ -277,16 +282,18 @@ class Channel:
             scalars["battery_pct"] = v("battery_pct")
         for name, value in scalars.items():
             if math.isfinite(value):
-                rec.log(f"{self.plots}/{name}", rr.Scalars(value))
+                rec.log(f"{self.status if name in STATUS else self.plots}/{name}", rr.Scalars(value))
         if (mcap := self.recording.mcap) is not None:
             mcap.row(self.name, t, p, yaw, target, scalars)
 
-    def _log_event(self, text: str) -> None:
-        self.rec.set_time("vehicle_time", duration=self.t_s)
+    def _log_event(self, payload) -> None:
+        text, t_s = payload
+        t_s = self.t_s if t_s is None else t_s
+        self.rec.set_time("vehicle_time", duration=t_s)
         warning = text.startswith(("warning", "error")) or "warning:" in text
         self.rec.log(self.events, self.rr.TextLog(text, level="WARN" if warning else "INFO"))
         if (mcap := self.recording.mcap) is not None:
-            mcap.event(self.name, self.t_s, text, warning)
+            mcap.event(self.name, t_s, text, warning)
 
     def _log_scene(self, payload) -> None:
         rr, rec = self.rr, self.rec

@@ -77,7 +77,8 @@ def test_headless_chromium_shows_the_flight_that_view_web_serves(tmp_path, fligh
             page.wait_for_selector("canvas", timeout=60_000)  # the viewer's WebAssembly app started
             while reader.is_alive() and time.monotonic() < deadline + 300:  # the flight's stream, as it comes
                 png = page.screenshot()
-                shots.append((coloured_pixels(png), png))
+                if proc.poll() is None:  # (one taken after the flight's end shows the viewer's lost connection)
+                    shots.append((coloured_pixels(png), png))
                 page.wait_for_timeout(1000)
         finally:
             browser.close()

@@ -115,8 +115,8 @@ def test_a_pose_feed_a_second_late_is_found_in_the_take_off_and_lands_before_the
                      r"late feed\): landing$|^pose and estimate disagree: .* in the take-off: landing \(the pose's "
                      r"track then found to lag the estimate's by ([0-9.]+) s: a late feed\)$", reason)
     assert said, reason
-    delay_s = float(next(g for g in said.groups() if g is not None))
-    assert 0.8 <= delay_s <= 1.2, reason
+    delay_s = float(next(g for g in said.groups() if g is not None))  # (1.02 on ArduCopter; PX4's climb lag
+    assert 0.8 <= delay_s <= 1.5, reason  # 1.07-1.27 s: the climb's lag adds the estimate's own to the feed's)
     if kind == "ardupilot":  # the tracks lined up on the climb, before any distance rule acted
         assert said[1] is not None, reason
     # when it was sent to land, the estimate had been within 1 m of the truth (the issue's bound); on ArduCopter,

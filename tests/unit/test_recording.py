@@ -55,7 +55,7 @@ def test_that_a_flights_rows_lines_and_scene_are_in_its_rrd_and_its_mcap(tmp_pat
     counts = rows_per_entity(tmp_path / "flight.rrd")
     assert counts["/world/trail"] == 4  # twice a vehicle second, over 2 s
     for entity in ("/world/vehicle", "/world/target", "/world/velocity", "/plots/error_m",
-                   "/plots/speed_m_s", "/plots/height_m", "/plots/setpoints_hz"):
+                   "/plots/speed_m_s", "/plots/height_m", "/status/setpoints_hz"):
         assert counts[entity] == 40, (entity, counts)
     assert counts["/events"] == 2
     for entity in ("/world/path", "/world/fence", "/world/obstacles/0", "/world/obstacles/1"):
@@ -70,7 +70,7 @@ def test_that_a_full_queue_drops_frames_and_counts_them(tmp_path, monkeypatch):
     ch = rec.channel()
     blocked = __import__("threading").Event()
     rec.put((ch, "event", "first"))  # the worker takes it, then waits on the lock below
-    monkeypatch.setattr(ch, "_log_event", lambda text: blocked.wait(5.0))
+    monkeypatch.setattr(ch, "_log_event", lambda payload: blocked.wait(5.0))
     for k in range(50):
         ch.event(f"line {k}")
     assert rec.dropped >= 40  # never a wait: the session's thread goes on
@@ -117,7 +117,7 @@ def test_that_a_landings_rows_show_the_measured_attitude_the_battery_and_the_pad
     assert rec.close()["dropped"] == 0
     counts = rows_per_entity(tmp_path / "flight.rrd")
     assert counts["/world/pad/deck"] == 1 and counts["/world/pad/gate"] == 1, counts
-    assert counts["/world/pad"] == 20 and counts["/plots/battery_pct"] == 20, counts
+    assert counts["/world/pad"] == 20 and counts["/status/battery_pct"] == 20, counts
     want = frames.attitude_ned_frd_to_enu_flu(0.1, 0.2, frames.yaw_enu_to_ned(math.pi / 4))
     for chunk in RrdReader(tmp_path / "flight.rrd").stream().to_chunks():
         if str(chunk.entity_path) == "/world/vehicle":
