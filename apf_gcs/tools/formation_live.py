@@ -155,7 +155,7 @@ async def formation_command(argv: list[str]) -> int:
     started = time.strftime("%Y%m%d-%H%M%S")
     log_dir = (opts.log_dir or Path("runs") / f"{traj.name}-formation-{started}").resolve()
     heard = frozenset({spec.sysid} if isinstance(spec, MavlinkSpec) else ())  # a MAVLink target: on vehicle 1's link
-    recording = (open_recording(opts.view, opts.view_bind, log_dir, f"{traj.name}-formation")
+    recording = (open_recording(opts.view, opts.view_bind, log_dir, f"{traj.name}-formation", barrier is not None)
                  if not (opts.no_record and opts.view == "none") else None)
     flights = [Vehicle(k, replace(opts, connect=urls[k] if urls else None, vehicle_sysid=ids[k]), hub, log_dir, traj,
                        heard if k == 0 else frozenset(), barrier, recording) for k in range(n)]

@@ -242,7 +242,7 @@ async def run_flight(opts: FlyOptions) -> tuple[int, dict]:
                       csv_path=log_dir / f"{name}.csv", quiet=opts.quiet, pose=pose,
                       pose_origin=opts.pose.pose_origin, lockstep=lockstep)
     session.figure_format = opts.figure_format
-    recording = (open_recording(opts.view, opts.view_bind, log_dir, name)
+    recording = (open_recording(opts.view, opts.view_bind, log_dir, name, lockstep)
                  if not (opts.no_record and opts.view == "none") else None)
     if recording is not None:
         session.recorder = recording.channel()
@@ -288,15 +288,16 @@ async def run_flight(opts: FlyOptions) -> tuple[int, dict]:
     return code, summary
 
 
-def open_recording(view: str, bind: str, log_dir: Path, name: str):
+def open_recording(view: str, bind: str, log_dir: Path, name: str, lockstep: bool = False):
     """The flight's Rerun recording (``tools/recording.py``): flight.rrd in the log folder, and the live viewer of
-    ``--view``; None without the ``view`` extra (and then ``--view`` is a one-line error)."""
+    ``--view``; None without the ``view`` extra (and then ``--view`` is a one-line error). ``lockstep``: the
+    flight's simulator waits for it, so the recording may wait for its worker too, and keeps every frame."""
     if not available():
         if view != "none":
             raise ConfigError(f"--view {view} needs Rerun's viewer: {INSTALL}")
         return None
     log_dir.mkdir(parents=True, exist_ok=True)
-    recording = Recording(log_dir / "flight.rrd", view, bind, name=f"{name}-{log_dir.name}",
+    recording = Recording(log_dir / "flight.rrd", view, bind, name=f"{name}-{log_dir.name}", block=lockstep,
                           mcap_path=log_dir / "flight.mcap")
     if recording.url is not None:
         print(f"apf-gcs: the live view: {recording.url}", file=sys.stderr)

@@ -35,6 +35,10 @@ from pathlib import Path
 from apf_gcs.core import frames
 
 INSTALL = "pip install 'apf-gcs[view]'"
+# what the viewer's relay keeps of the stream for a viewer that connects late (the oldest goes first; a viewer
+# connected from the start has every frame, and flight.rrd the whole flight): apf-gcs's memory stays bounded
+RELAY_MEMORY = "64MiB"
+BLOCK_S = 5.0  # the longest a waiting recording waits for room on its queue (then the frame is dropped, counted)
 QUEUE_FRAMES = 500  # rows and lines waiting for the worker (25 s of a 20 Hz flight); beyond, a frame is dropped
 TRAIL_S = 20.0  # vehicle seconds of trail
 TRAIL_STEP_S = 0.25  # between its points
@@ -134,7 +138,7 @@ class Recording:
         sinks: list = [rr.FileSink(str(rrd_path))] if rrd_path is not None else []
         if view in ("web", "native"):
             port = grpc_port or free_tcp_port()
-            relay = rr.RelayServerSink(bind, port, server_memory_limit="512MiB")
+            relay = rr.RelayServerSink(bind, port, server_memory_limit=RELAY_MEMORY)
             sinks.append(relay)
             uri = f"rerun+http://{bind}:{port}/relay"
             if view == "web":
@@ -147,7 +151,9 @@ class Recording:
         self.rec.set_sinks(*sinks, default_blueprint=self.blueprint())
         self.mcap = McapLog(mcap_path) if mcap_path is not None and foxglove_available() else None
         self.queue: queue.Queue = queue.Queue(maxsize=QUEUE_FRAMES)
-        self.block = block  # a replay waits for the worker; a flight never does
+        # a replay, and a flight in lockstep (its simulator waits for it: nothing is late for the wait), wait for
+        # the worker, at most BLOCK_S; a flight that a real vehicle paces never does
+        self.block = block
         self.dropped = self.logged = 0
         self._worker = threading.Thread(target=self._work, name="rerun-recording", daemon=True)
         self._worker.start()
@@ -169,7 +175,7 @@ class Recording:
 
     def put(self, item: tuple) -> None:
         try:
-            self.queue.put(item, block=self.block)
+            self.queue.put(item, block=self.block, timeout=BLOCK_S if self.block else None)
         except queue.Full:
             self.dropped += 1
 

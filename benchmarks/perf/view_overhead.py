@@ -73,7 +73,14 @@ def fly(extra: tuple[str, ...], duration: float) -> dict:
                                 text=True)
         stop, shown = threading.Event(), []
         if browser:
-            url = next(m[1] for line in proc.stderr if (m := re.search(r"the live view: (http://\S+)", line)))
+            said = []
+            for line in proc.stderr:
+                said.append(line)
+                if (m := re.search(r"the live view: (http://\S+)", line)) is not None:
+                    url = m[1]
+                    break
+            else:
+                raise SystemExit(f"apf-gcs said no live view URL: {''.join(said[-5:])}")
             threading.Thread(target=lambda: [None for _ in proc.stderr], daemon=True).start()  # drained
             viewer = threading.Thread(target=browse, args=(url, stop, shown), daemon=True)
             viewer.start()
@@ -130,11 +137,14 @@ def main() -> int:
     p.add_argument("--duration", type=float, default=60.0)
     p.add_argument("--repeats", type=int, default=1)
     p.add_argument("--no-formation", action="store_true", help="the single flights only")
+    p.add_argument("--cases", nargs="*", help="only the single flights whose names contain one of these words")
     a = p.parse_args()
     print("| case | exit | setpoints sent | latency p99 (ms) | apf-gcs CPU, % of a core (median) | peak RSS (MB) | "
           "frames dropped | RMS |")
     print("|---|---|---|---|---|---|---|---|")
     for name, extra in CASES.items():
+        if a.cases and not any(w in name for w in a.cases):
+            continue
         runs = [fly(extra, a.duration) for _ in range(a.repeats)]
         r = runs[0]
         print(f"| {name} | {r['rc']} | {r['sent']} | {r['p99_ms']:.2f} | "

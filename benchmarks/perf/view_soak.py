@@ -43,6 +43,7 @@ def main() -> int:
         while proc.poll() is None:
             try:
                 samples.append((time.monotonic() - t0, ps.memory_info().rss / 2**20))
+                print(f"{samples[-1][0]:.0f} s: {samples[-1][1]:.0f} MB", file=sys.stderr, flush=True)
             except psutil.Error:
                 break
             time.sleep(args.every)

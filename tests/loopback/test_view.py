@@ -96,3 +96,16 @@ def test_view_replays_a_log_folders_csv_and_a_tlog(tmp_path):
                        text=True, timeout=60)
     assert r.returncode == 2 and r.stderr.strip().splitlines() == [f"apf-gcs: error: {tmp_path / 'nothing.tlog'}: "
                                                                      "no such file or folder"]
+
+
+def test_a_formation_in_lockstep_at_max_records_every_row_of_every_vehicle(tmp_path):
+    # the bundled simulators wait for apf-gcs, so the recording may wait for its worker: no frame is dropped
+    # however fast the formation flies (a flight that a real vehicle paces drops frames instead, never setpoints)
+    rc, summary, err = finish(gcs("formation", "figure_eight_three", "--speedup", "max", "--duration", "30",
+                                  log_dir=tmp_path, record=True), timeout_s=300)
+    assert rc == 0, err
+    assert summary["recording"]["dropped"] == 0, summary["recording"]
+    counts = rows_per_entity(tmp_path / "flight.rrd")
+    for k in (1, 2, 3):
+        rows = csv_rows(tmp_path / f"vehicle-{k}" / "figure_eight_three.csv")
+        assert rows > 500 and counts[f"/world/vehicle-{k}/vehicle"] == rows, (k, rows, counts)
