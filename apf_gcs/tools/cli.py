@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 from apf_gcs.core.argtypes import OneLineParser
-from apf_gcs.core.errors import ApfError
+from apf_gcs.core.errors import ApfError, ConfigError
 from apf_gcs.core.kinds import Airframe, Output
 
 
@@ -67,6 +67,11 @@ def cmd_simulate(argv: list[str]) -> int:
         print(f"apf-gcs: note: {note}", file=sys.stderr)
     assert opts.mission is not None  # a positional argument: argparse asked for it
     traj = load_mission(opts.mission)
+    from .recording import INSTALL, available
+
+    if opts.view != "none" and (not available() or opts.end_action == "land-on-target" or traj.formation):
+        raise ConfigError(f"--view {opts.view} needs Rerun's viewer: {INSTALL}" if not available() else
+                          f"--view {opts.view}: a single run's (not a landing's or a formation's, yet)")
     if opts.end_action == "land-on-target":
         return simulate_landing(traj, opts)
     if traj.formation is not None:
@@ -93,6 +98,14 @@ def cmd_simulate(argv: list[str]) -> int:
         DRONE_COLS = [COL["drone_e_m"], COL["drone_n_m"], COL["drone_u_m"]]  # noqa: N806
         summary["obstacles"] = {"count": len(traj.obstacles), "ignored": bool(opts.ignore_obstacles),
                                 **clearance_record(res.log[:, COL["t_s"]], res.log[:, DRONE_COLS], traj.obstacles)}
+    if available():  # the run as a recording, as a flight's (docs/viewing.md)
+        from .live import mission_path
+        from .replay import cmd_view, record_offline
+
+        rrd = record_offline(out, traj.name, res.log, mission_path(traj, 0.0), traj.obstacles)
+        summary["recording"] = str(rrd.resolve())
+        if opts.view != "none":
+            cmd_view([str(rrd), "--view", opts.view, "--view-bind", opts.view_bind])
     if (warning := window_warning(res.metrics, traj.start_delay_s)) is not None:
         print(f"apf-gcs: warning: {warning}", file=sys.stderr)
     if opts.json:

@@ -252,6 +252,16 @@ def _figure_format():
     return option("--format", "png", "the figure's file format", choices=("png", "svg", "pdf"))
 
 
+def _view(what: str):
+    return option("--view", "none", f"watch {what} in Rerun's viewer: web (served from this machine, the URL "
+                  "printed) or native (Rerun's own window); every log folder gets flight.rrd either way (pip "
+                  "install 'apf-gcs[view]')", choices=("none", "web", "native"))
+
+
+def _view_bind():
+    return option("--view-bind", "127.0.0.1", "the address --view web serves on (0.0.0.0: every one)")
+
+
 def _json():
     return option("--json", False, "print the summary as one JSON object at the end", switch=True)
 
@@ -324,10 +334,8 @@ class FlyOptions:
     sim_param: tuple[str, ...] = option("--sim-param", (), "a bundled-sim parameter NAME=VALUE (wind, noise, "
                                         "start-up timings), repeatable", parse=_sim_param, repeatable=True)
     figure_format: str = _figure_format()
-    view: str = option("--view", "none", "watch the flight live in Rerun's viewer: web (served from this machine, the "
-                       "URL printed) or native (Rerun's own window); every log folder gets flight.rrd either way "
-                       "(pip install 'apf-gcs[view]')", choices=("none", "web", "native"))
-    view_bind: str = option("--view-bind", "127.0.0.1", "the address --view web serves on (0.0.0.0: every one)")
+    view: str = _view("the flight live")
+    view_bind: str = _view_bind()
     no_record: bool = option("--no-record", False, "no flight.rrd or flight.mcap in the log folder (with the view "
                              "extra installed, every flight writes them)", switch=True)
     check: bool = option("--check", False, "connect, print what is ready and what is not (pre-arm, estimator, mode, "
@@ -405,6 +413,8 @@ class SimulateOptions(OfflineOptions):
     landing: LandingOptions = group(LandingOptions, "landing on the target")
     ignore_obstacles: bool = option("--ignore-obstacles", False, "fly as if the mission had no obstacles (a "
                                     "comparison; they are still drawn)", switch=True)
+    view: str = _view("the run, once flown,")
+    view_bind: str = _view_bind()
 
 
 @dataclass(frozen=True)

@@ -25,6 +25,7 @@ from pathlib import Path
 
 from apf_gcs.core import frames
 from apf_gcs.core.errors import ConfigError
+from apf_gcs.core.metrics import LOG_COLUMNS
 
 from .recording import INSTALL, Recording, available
 
@@ -81,6 +82,25 @@ def replay_csv(rec: Recording, path: Path) -> int:
     return n
 
 
+def record_offline(out: Path, name: str, log, path_enu_m: list, obstacles: tuple) -> Path:
+    """An offline run's log (``core.metrics.LOG_COLUMNS``, one row a control period) as ``flight.rrd`` and
+    ``flight.mcap`` in ``out``, stamped with the run's own time, as a flight's recording is; returns the .rrd."""
+    from apf_gcs.flight.session import LIVE_COLUMNS
+
+    rec = Recording(out / "flight.rrd", name=f"simulate-{name}-{out.name}", block=True,
+                    mcap_path=out / "flight.mcap")
+    ch = rec.channel()
+    ch.scene(path_enu_m, None, obstacles)
+    columns = (*LOG_COLUMNS, "vehicle_time_ms", "sp_sent")
+    for row in log:
+        ch.row(columns, [*row, 1000.0 * row[0], 1.0])
+    said = rec.close()
+    if said["dropped"]:
+        raise ConfigError(f"{out / 'flight.rrd'}: {said['dropped']} of the run's rows could not be recorded")
+    assert set(columns) <= set(LIVE_COLUMNS)
+    return out / "flight.rrd"
+
+
 def replay_tlog(rec: Recording, path: Path) -> Counter:
     """Log what a tlog holds (module docstring); returns the messages used, by type."""
     from apf_gcs.mavlink.dialect import connect
@@ -134,8 +154,6 @@ def cmd_view(argv: list[str]) -> int:
     kind, path = source(args.path)
     rec = Recording(args.out, "none" if args.out is not None else args.view, args.view_bind,
                     name=f"replay-{path.stem}", block=True)
-    if rec.url is not None:
-        print(f"apf-gcs: the view: {rec.url}", flush=True)
     if kind == "rrd":
         with path.open("rb") as fh:
             if not fh.read(4).startswith(b"RRF"):  # (Rerun's FourCC; its importer would only log the error)
@@ -150,11 +168,13 @@ def cmd_view(argv: list[str]) -> int:
         what = f"{sum(used.values())} messages of {path} ({', '.join(f'{n} {k}' for k, n in used.items())})"
     said = rec.close()
     print(f"apf-gcs view: {what}" + (f"; written to {args.out}" if args.out is not None else ""), flush=True)
-    if args.out is None and args.view == "web":
-        end = time.monotonic() + args.serve_s
-        try:
-            while time.monotonic() < end:
-                time.sleep(min(0.5, max(0.0, end - time.monotonic())))
-        except KeyboardInterrupt:
-            pass
+    serving = args.out is None and args.view == "web"
+    end = time.monotonic() + args.serve_s
+    try:
+        if rec.url is not None:  # (once all of it is in the viewer's relay: a viewer that connects now sees it all)
+            print(f"apf-gcs: the view: {rec.url}" + (" (Ctrl-C to stop)" if serving else ""), flush=True)
+        while serving and time.monotonic() < end:
+            time.sleep(min(0.5, max(0.0, end - time.monotonic())))
+    except KeyboardInterrupt:
+        pass
     return 0 if said["dropped"] == 0 else 1

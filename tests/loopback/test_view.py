@@ -109,3 +109,28 @@ def test_a_formation_in_lockstep_at_max_records_every_row_of_every_vehicle(tmp_p
     for k in (1, 2, 3):
         rows = csv_rows(tmp_path / f"vehicle-{k}" / "figure_eight_three.csv")
         assert rows > 500 and counts[f"/world/vehicle-{k}/vehicle"] == rows, (k, rows, counts)
+
+
+def test_simulate_records_its_run_and_view_web_serves_it_until_interrupted(tmp_path):
+    import signal
+
+    proc = subprocess.Popen([sys.executable, "-m", "apf_gcs", "simulate", "circle", "--out", str(tmp_path / "run"),
+                             "--view", "web"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    url = None
+    for line in proc.stdout:  # said once the run is flown and recorded
+        if (m := re.search(r"the view: (http://\S+)", line)) is not None:
+            url = m[1]
+            break
+    assert url is not None, proc.stderr.read()
+    page = urllib.request.urlopen(url.split("?")[0], timeout=10).read().decode(errors="replace")
+    assert "<html" in page.lower() and "rerun" in page.lower(), page[:200]
+    proc.send_signal(signal.SIGINT)  # serving until Ctrl-C
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err
+    rows = csv_rows(tmp_path / "run" / "circle.csv")
+    counts = rows_per_entity(tmp_path / "run" / "flight.rrd")
+    assert rows > 1000 and counts["/world/vehicle"] == rows and counts["/world/path"] == 1, (rows, counts)
+    r = subprocess.run([sys.executable, "-m", "apf_gcs", "simulate", "circle", "--end", "land-on-target", "--view",
+                        "web"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and r.stderr.strip().splitlines() == [
+        "apf-gcs: error: --view web: a single run's (not a landing's or a formation's, yet)"], r.stderr
