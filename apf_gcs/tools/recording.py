@@ -222,6 +222,7 @@ class Channel:
         self.sent: deque[float] = deque()  # vehicle times of the setpoints sent within RATE_WINDOW_S
         self.t_s = 0.0
         self.landing = False  # the scene has a pad (a flight that ends on the target)
+        self._body_logged = False
         self._next_trail_s = -math.inf
 
     # what the session calls (its thread): queue only
@@ -261,7 +262,10 @@ class Channel:
         else:  # the heading alone (a CSV's row)
             rotation = rr.RotationAxisAngle(axis=(0.0, 0.0, 1.0), radians=yaw if math.isfinite(yaw) else 0.0)
         rec.log(f"{self.world}/vehicle", rr.Transform3D(translation=p, rotation=rotation))
-        rec.log(f"{self.world}/vehicle/body", rr.Boxes3D(half_sizes=[BODY_HALF_M], colors=[(60, 140, 255)]))
+        if not self._body_logged:  # (the box moves with its parent's transform: logged once, static)
+            self._body_logged = True
+            rec.log(f"{self.world}/vehicle/body", rr.Boxes3D(half_sizes=[BODY_HALF_M], colors=[(60, 140, 255)]),
+                    static=True)
         if not self.trail or t - self.trail[-1][0] >= TRAIL_STEP_S:
             self.trail.append((t, p))
         while self.trail and self.trail[0][0] < t - TRAIL_S:
