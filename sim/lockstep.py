@@ -21,18 +21,37 @@ from __future__ import annotations
 
 import math
 import time
-from typing import TYPE_CHECKING
+from collections import Counter
+from typing import Any, Protocol
+from collections.abc import Callable
 
 from apf_gcs.mavlink.dialect import mavlink
 
-if TYPE_CHECKING:
-    from .bridge import Bridge
+
+class Stepped(Protocol):
+    """What lockstep takes of the simulator it paces (``bridge.Bridge`` is one): its vehicle, ship and
+    telemetry to step, its link to drain and wait on, and its counters."""
+
+    vehicle: Any  # .dt_s, .t_s, .step() -> a STATUSTEXT or None
+    ship: Any  # .step(dt)
+    telemetry: Any  # .stats["tx"], .send_due()
+    mav: Any  # the MAVLink encoder: .timesync_send, .total_packets_sent
+    speedup: float
+    stopping: bool
+    stats: Counter
+    watchdog: Callable[[], bool] | None
+
+    def statustext(self, text: str, severity: int) -> None: ...
+
+    def drain(self) -> None: ...
+
+    def wait_readable(self, timeout_s: float) -> None: ...
 
 MAX_EXCHANGES = 20  # of one step (each the answer to what the simulator said in the one before)
 
 
 class Lockstep:
-    def __init__(self, bridge: Bridge, timeout_s: float = 1.0, first_timeout_s: float = 30.0) -> None:
+    def __init__(self, bridge: Stepped, timeout_s: float = 1.0, first_timeout_s: float = 30.0) -> None:
         self.bridge, self.timeout_s, self.first_timeout_s = bridge, timeout_s, first_timeout_s
         self.on = True
         self.engaged = False  # the controller has answered once

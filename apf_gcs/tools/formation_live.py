@@ -112,6 +112,9 @@ async def formation_command(argv: list[str]) -> int:
 
     from .live import feed_source, flight_target, open_recording
 
+    parser = options.parser(FlyOptions, "apf-gcs formation", FORMATION_HELP, __version__)
+    if any(a in ("-h", "--help") for a in argv):
+        parser.parse_args(["--help"])  # (prints the formation's own flags, then every vehicle's; exits 0)
     mission, urls, sysids, hold_s, rest = split_vehicles(argv)
     if mission is None:
         raise ConfigError("apf-gcs formation MISSION: a mission file (or a packaged mission's name) with a "
@@ -120,7 +123,6 @@ async def formation_command(argv: list[str]) -> int:
         given = {a.partition("=")[0] for a in rest}
         rest = [*rest, *(x for k, v in BUNDLED_DEFAULTS if k not in given for x in (k, v))]
     notes: list[str] = []
-    parser = options.parser(FlyOptions, "apf-gcs formation", FORMATION_HELP, __version__)
     opts = options.resolve(FlyOptions, parser.parse_args([*rest, "--mission", mission]), "apf-gcs formation",
                            notes, elsewhere(FlyOptions))
     for note in notes:

@@ -44,3 +44,14 @@ def test_that_the_exit_code_table_is_the_one_made_from_errors_and_names_every_er
     codes = {cls.exit_code for _, cls in inspect.getmembers(errors, inspect.isclass)
              if issubclass(cls, errors.ApfError)}
     assert codes <= set(errors.EXIT_CODES), sorted(codes - set(errors.EXIT_CODES))
+
+
+def test_that_the_docs_hold_no_history_no_issues_ci_runs_dates_or_today():
+    # the pages say how things are; how they came to be is the commit log's
+    said = {}
+    for path in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
+        text = path.read_text(encoding="utf-8")
+        for pattern in (r"\bCI\b", r"\btoday\b", r"\b[Ii]ssues? #?\d+", r"\b20\d\d-[01]\d-[0-3]\d\b"):
+            if (m := re.search(pattern, text)) is not None:
+                said[path.name] = text[max(0, m.start() - 40):m.end() + 40]
+    assert not said, said

@@ -239,3 +239,12 @@ def test_the_hub_imports_the_assignment_before_any_flight_needs_it():
             "assert 'scipy.optimize' in sys.modules")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, done.stderr
+
+
+def test_formation_help_exits_0_and_names_its_own_flags(capsys):
+    with pytest.raises(SystemExit) as done:
+        main(["formation", "--help"])
+    assert done.value.code == 0
+    out = capsys.readouterr().out
+    assert out.startswith("usage: apf-gcs formation") and all(f in out for f in (
+        "MISSION", "--connect URL", "--sysids", "--formation-hold", "--duration", "--speedup"))
