@@ -8,7 +8,7 @@ import math
 import pytest
 
 from apf_gcs.mavlink.dialect import mavlink
-from apf_gcs.testing.procs import finish, free_udp_port, gcs
+from apf_gcs.testing.procs import MISSION_DIR, finish, free_udp_port, gcs
 
 SPEEDUP = "20"
 ARDUCOPTER_BRAKE = 17
@@ -89,3 +89,10 @@ def test_a_draining_battery_lands_it_with_exit_9(apf_sim, tmp_path):
     assert err.count("warning: battery at") == 1
     sim.wait("HEARTBEAT", lambda m: not m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED, timeout_s=60)  # landed
     assert -sim.position().z < 0.1
+
+
+def test_end_rtl_leaves_the_vehicle_returning_in_rtl_and_the_mission_a_success(tmp_path):
+    rc, summary, err = finish(gcs("--mission", str(MISSION_DIR / "circle.yaml"), "--speedup", "max", "--duration",
+                                  "20", "--end", "rtl", log_dir=tmp_path))
+    assert rc == 0 and summary["end_reason"] == "mission complete", err
+    assert summary["final_mode"] == "RTL"  # the autopilot's own return, flying home: apf-gcs commands no more
