@@ -38,6 +38,7 @@ INSTALL = "pip install 'apf-gcs[view]'"
 # what the viewer's relay keeps of the stream for a viewer that connects late (the oldest goes first; a viewer
 # connected from the start has every frame, and flight.rrd the whole flight): apf-gcs's memory stays bounded
 RELAY_MEMORY = "64MiB"
+LIVE_FLUSH_S, FILE_FLUSH_S = 0.2, 1.0  # seconds between the recording's batches (see Recording)
 BLOCK_S = 5.0  # the longest a waiting recording waits for room on its queue (then the frame is dropped, counted)
 QUEUE_FRAMES = 500  # rows and lines waiting for the worker (25 s of a 20 Hz flight); beyond, a frame is dropped
 TRAIL_S = 20.0  # vehicle seconds of trail
@@ -133,7 +134,12 @@ class Recording:
         import rerun as rr
 
         self.rr = rr
-        self.rec = rr.RecordingStream("apf-gcs", recording_id=name)
+        # the batcher's tick: each tick's rows of an entity are one chunk, and at a flight's 50 Hz the default
+        # (8 ms: a chunk a row) grew apf-gcs's memory by chunks it never gave back; a live viewer gets them
+        # every LIVE_FLUSH_S, a file every FILE_FLUSH_S
+        tick = LIVE_FLUSH_S if view in ("web", "native") else FILE_FLUSH_S
+        self.rec = rr.RecordingStream("apf-gcs", recording_id=name,
+                                      batcher_config=rr.ChunkBatcherConfig(flush_tick=tick))
         self.url: str | None = None
         sinks: list = [rr.FileSink(str(rrd_path))] if rrd_path is not None else []
         if view in ("web", "native"):
