@@ -24,21 +24,28 @@ error, and the log folder has no ``flight.rrd`` (the summary says so).
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import math
 import queue
 import socket
+import subprocess
+import sys
 import threading
+import time
 from collections import deque
 from pathlib import Path
 
 from apf_gcs.core import frames
+from apf_gcs.core.errors import ConfigError
 
 INSTALL = "pip install 'apf-gcs[view]'"
 # what the viewer's relay keeps of the stream for a viewer that connects late (the oldest goes first; a viewer
-# connected from the start has every frame, and flight.rrd the whole flight): apf-gcs's memory stays bounded
+# connected from the start has every frame, and flight.rrd the whole flight). --view web's relay is a process of
+# its own: its memory is not apf-gcs's (an in-process relay grew apf-gcs by 90 MB per 10 minutes, whatever this)
 RELAY_MEMORY = "64MiB"
 LIVE_FLUSH_S, FILE_FLUSH_S = 0.2, 1.0  # seconds between the recording's batches (see Recording)
+SERVER_START_S = 20.0  # the longest --view web waits for its viewer server to listen
 BLOCK_S = 5.0  # the longest a waiting recording waits for room on its queue (then the frame is dropped, counted)
 QUEUE_FRAMES = 500  # rows and lines waiting for the worker (25 s of a 20 Hz flight); beyond, a frame is dropped
 TRAIL_S = 20.0  # vehicle seconds of trail
@@ -73,6 +80,44 @@ def free_tcp_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
+
+
+# the viewer server's launcher: it asks the kernel to end it when apf-gcs ends (Linux's parent-death signal, which
+# an exec keeps), then becomes Rerun's own program
+LAUNCH = ("import ctypes, os, signal, sys\n"
+          "try:\n    ctypes.CDLL(None).prctl(1, signal.SIGTERM)\nexcept Exception:\n    pass\n"
+          "os.execv(sys.argv[1], sys.argv[1:])")
+
+
+def serve_web(bind: str, port: int, web_port: int) -> subprocess.Popen:
+    """Rerun's relay (gRPC on ``port``, keeping RELAY_MEMORY of the stream for late viewers) and its bundled web
+    viewer (HTTP on ``web_port``), as their own process, which ends with ours (at exit, or by the kernel if we
+    are killed). Returns once the relay listens, within SERVER_START_S."""
+    import rerun_cli  # type: ignore[import-untyped]
+
+    exe = str(Path(rerun_cli.__file__).parent / ("rerun.exe" if sys.platform.startswith("win") else "rerun"))
+    cmd = [exe, "--serve-web", "--bind", bind, "--port", str(port), "--web-viewer-port", str(web_port),
+           "--server-memory-limit", RELAY_MEMORY]
+    proc = subprocess.Popen([sys.executable, "-c", LAUNCH, *cmd], stdin=subprocess.DEVNULL,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    atexit.register(_stop, proc)
+    deadline = time.monotonic() + SERVER_START_S
+    while time.monotonic() < deadline and proc.poll() is None:
+        with contextlib.suppress(OSError), socket.create_connection((bind, port), timeout=0.5):
+            return proc
+        time.sleep(0.1)
+    _stop(proc)
+    raise ConfigError(f"--view web: Rerun's viewer server did not listen on {bind}:{port} within "
+                      f"{SERVER_START_S:g} s" + (f" (it exited {proc.returncode})" if proc.returncode else ""))
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(5)
+        except subprocess.TimeoutExpired:
+            proc.kill()
 
 
 class McapLog:
@@ -141,19 +186,19 @@ class Recording:
         self.rec = rr.RecordingStream("apf-gcs", recording_id=name,
                                       batcher_config=rr.ChunkBatcherConfig(flush_tick=tick))
         self.url: str | None = None
+        self.server: subprocess.Popen | None = None  # --view web's relay and viewer
         sinks: list = [rr.FileSink(str(rrd_path))] if rrd_path is not None else []
-        if view in ("web", "native"):
-            port = grpc_port or free_tcp_port()
-            relay = rr.RelayServerSink(bind, port, server_memory_limit=RELAY_MEMORY)
-            sinks.append(relay)
+        if view == "web":  # the relay and the web viewer in their own process: their memory and CPU are not ours
+            port, web = grpc_port or free_tcp_port(), web_port or free_tcp_port()
             uri = f"rerun+http://{bind}:{port}/relay"
-            if view == "web":
-                web = web_port or free_tcp_port()
-                rr.serve_web_viewer(bind_ip=bind, web_port=web, open_browser=False, connect_to=uri)
-                self.url = f"http://{bind}:{web}/?url={uri}"
-            else:
-                rr.spawn(connect=False, recording=self.rec)
-                self.url = uri
+            self.server = serve_web(bind, port, web)
+            sinks.append(rr.GrpcSink(url=uri))
+            self.url = f"http://{bind}:{web}/?url={uri}"
+        elif view == "native":
+            port = grpc_port or free_tcp_port()
+            sinks.append(rr.RelayServerSink(bind, port, server_memory_limit=RELAY_MEMORY))
+            rr.spawn(connect=False, recording=self.rec)
+            self.url = f"rerun+http://{bind}:{port}/relay"
         self.rec.set_sinks(*sinks, default_blueprint=self.blueprint())
         self.mcap = McapLog(mcap_path) if mcap_path is not None and foxglove_available() else None
         self.queue: queue.Queue = queue.Queue(maxsize=QUEUE_FRAMES)

@@ -68,39 +68,41 @@ def fly(extra: tuple[str, ...], duration: float) -> dict:
         cmd = [sys.executable, "-m", "apf_gcs", "--connect", f"udpin:127.0.0.1:{port}", "--mission", "circle",
                "--rate", "50", "--duration", str(duration), "--set-failsafe-params", "--log-dir", tmp, "--quiet",
                "--json", *extra]
-        t0 = time.monotonic()
-        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE if browser else subprocess.DEVNULL,
-                                text=True)
-        stop, shown = threading.Event(), []
-        if browser:
-            said = []
-            for line in proc.stderr:
-                said.append(line)
-                if (m := re.search(r"the live view: (http://\S+)", line)) is not None:
-                    url = m[1]
+        try:
+            t0 = time.monotonic()
+            proc = subprocess.Popen(cmd, stdout=subprocess.PIPE,
+                                    stderr=subprocess.PIPE if browser else subprocess.DEVNULL, text=True)
+            stop, shown = threading.Event(), []
+            if browser:
+                said = []
+                for line in proc.stderr:
+                    said.append(line)
+                    if (m := re.search(r"the live view: (http://\S+)", line)) is not None:
+                        url = m[1]
+                        break
+                else:
+                    raise SystemExit(f"apf-gcs said no live view URL: {''.join(said[-5:])}")
+                threading.Thread(target=lambda: [None for _ in proc.stderr], daemon=True).start()  # drained
+                viewer = threading.Thread(target=browse, args=(url, stop, shown), daemon=True)
+                viewer.start()
+            ps = psutil.Process(proc.pid)
+            cpu, rss = 0.0, 0
+            while proc.poll() is None:
+                try:
+                    t = ps.cpu_times()
+                    cpu, rss = t.user + t.system, max(rss, ps.memory_info().rss)
+                except psutil.Error:
                     break
-            else:
-                raise SystemExit(f"apf-gcs said no live view URL: {''.join(said[-5:])}")
-            threading.Thread(target=lambda: [None for _ in proc.stderr], daemon=True).start()  # drained
-            viewer = threading.Thread(target=browse, args=(url, stop, shown), daemon=True)
-            viewer.start()
-        ps = psutil.Process(proc.pid)
-        cpu, rss = 0.0, 0
-        while proc.poll() is None:
-            try:
-                t = ps.cpu_times()
-                cpu, rss = t.user + t.system, max(rss, ps.memory_info().rss)
-            except psutil.Error:
-                break
-            time.sleep(0.2)
-        out = proc.stdout.read() if proc.stdout is not None else ""
-        proc.wait()
-        wall = time.monotonic() - t0
-        stop.set()
-        if browser and not shown:
-            raise SystemExit("the browser never showed the viewer")
-        sim.terminate()
-        sim.wait(10)
+                time.sleep(0.2)
+            out = proc.stdout.read() if proc.stdout is not None else ""
+            proc.wait()
+            wall = time.monotonic() - t0
+            stop.set()
+            if browser and not shown:
+                raise SystemExit("the browser never showed the viewer")
+        finally:  # (the simulator never outlives the measurement)
+            sim.terminate()
+            sim.wait(10)
         s = json.loads(out.strip().splitlines()[-1])
     return {"rc": proc.returncode, "sent": s.get("setpoints_sent"), "cpu_pct": 100.0 * cpu / wall,
             "rss_mb": rss / 2**20, "p99_ms": s.get("latency_ms_p99"), "rms": s.get("rms_error_m"),
