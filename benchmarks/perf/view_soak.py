@@ -29,6 +29,7 @@ def main() -> int:
     from apf_gcs.testing.procs import free_udp_port
 
     samples: list[tuple[float, float]] = []
+    server: list[tuple[float, float]] = []  # --view web's viewer server (Rerun's relay, a process of its own)
     with tempfile.TemporaryDirectory(prefix="apf-soak-") as tmp:
         port = free_udp_port()
         sim = subprocess.Popen([sys.executable, "-m", "apf_sim", "--mavlink", f"udpout:127.0.0.1:{port}",
@@ -42,8 +43,12 @@ def main() -> int:
         ps, t0 = psutil.Process(proc.pid), time.monotonic()
         while proc.poll() is None:
             try:
-                samples.append((time.monotonic() - t0, ps.memory_info().rss / 2**20))
-                print(f"{samples[-1][0]:.0f} s: {samples[-1][1]:.0f} MB", file=sys.stderr, flush=True)
+                t = time.monotonic() - t0
+                samples.append((t, ps.memory_info().rss / 2**20))
+                relay = sum(c.memory_info().rss for c in ps.children(recursive=True) if "rerun" in c.name()) / 2**20
+                server.append((t, relay))
+                print(f"{t:.0f} s: {samples[-1][1]:.0f} MB, its viewer server {relay:.0f} MB", file=sys.stderr,
+                      flush=True)
             except psutil.Error:
                 break
             time.sleep(args.every)
@@ -55,10 +60,10 @@ def main() -> int:
     print(f"exit {proc.returncode}, {summary.get('end_reason')}; {summary.get('setpoints_sent')} setpoints, latency "
           f"p99 {summary.get('latency_ms_p99')} ms; {len(samples)} samples over {wall:.0f} s; recording "
           f"{summary.get('recording')}")
-    print("| wall s | RSS (MB) |\n|---|---|")
+    print("| wall s | apf-gcs RSS (MB) | its viewer server's RSS (MB) |\n|---|---|---|")
     for k in range(11):
-        t, rss = samples[min(len(samples) - 1, round(k * (len(samples) - 1) / 10))]
-        print(f"| {t:.0f} | {rss:.0f} |")
+        i = min(len(samples) - 1, round(k * (len(samples) - 1) / 10))
+        print(f"| {samples[i][0]:.0f} | {samples[i][1]:.0f} | {server[i][1]:.0f} |")
     half = [s for s in samples if s[0] >= wall / 2]
     if len(half) >= 2:
         per_10min = (half[-1][1] - half[0][1]) / (half[-1][0] - half[0][0]) * 600.0
