@@ -117,7 +117,7 @@ def fly_formation(kind: str, mission: Path, instances: list[int], speedup: int, 
         connects = [x for s in sitls for x in ("--connect", s.connect)]
         cmd = [sys.executable, "-m", "apf_gcs", "formation", str(mission), *connects, *sitls[0].failsafe_flags,
                "--sysids", ",".join(str(i) for i in ids), "--speedup", str(speedup),
-               "--log-dir", str(log_dir), "--quiet", "--json", *args]
+               "--log-dir", str(log_dir), "--quiet", "--json", "--no-record", *args]  # (as testing.procs.gcs flies)
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         clear = [math.inf] * len(ids)
         out.truth_less_estimate_m = [[] for _ in ids]

@@ -172,7 +172,8 @@ def fly_sitl(kind: str, mission: Path, speedup: int, flags: tuple[str, ...],
         r = subprocess.run([sys.executable, "-m", "apf_gcs", "--connect", sitl.connect, *sitl.failsafe_flags,
                             "--sysid", str(sitl.sysid),
                             "--mission", str(mission), "--speedup", str(speedup), "--alt-offset", str(alt_offset_m),
-                            *flags, "--log-dir", logs, "--quiet", "--json"], capture_output=True, text=True,
+                            *flags, "--log-dir", logs, "--quiet", "--json", "--no-record"], capture_output=True,
+                           text=True,
                            timeout=600)
         wall = time.monotonic() - t0
     if r.returncode != 0 and not (any_exit and r.stdout.strip()):
