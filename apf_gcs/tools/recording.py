@@ -399,7 +399,5 @@ def ring_m(radius_m: float, up_m: float, n: int = 48) -> list:
 
 def fence_outline(fence) -> list:
     """The fence's floor and ceiling outlines (a circle of its radius about its centre), as line strips."""
-    n = 64
-    ring = [(fence.center_e_m + fence.radius_m * math.cos(2 * math.pi * k / n),
-             fence.center_n_m + fence.radius_m * math.sin(2 * math.pi * k / n)) for k in range(n + 1)]
+    ring = [(fence.center_e_m + x, fence.center_n_m + y) for x, y, _ in ring_m(fence.radius_m, 0.0, 64)]
     return [[(x, y, z) for x, y in ring] for z in (fence.alt_min_m, min(fence.alt_max_m, SHOWN_HEIGHT_M))]
