@@ -107,7 +107,7 @@ def test_a_pose_feed_a_second_late_is_found_in_the_take_off_and_lands_before_the
           f"{f.truth_from_home_m:.2f} m; {f.summary.get('estimate', {}).get('pose_delay')}")
     # ArduCopter (its height from the barometer): the lag that lines the two tracks up, always. PX4 (its height from
     # the pose, so that its estimate is held back with it): the lag of the tracks, or the 3-D take-off rule first,
-    # naming the climb's lag, or the tracks' found in the landing it began; in about 1 run of 5 none of them was
+    # naming the climb's lag, or the tracks' found in the landing it began; in 2 runs of 12 none of them was
     # beyond the bound when it landed, and the reason names the distance alone
     reason = f.summary["end_reason"]
     assert f.rc == 16, f.err
