@@ -134,3 +134,32 @@ def test_simulate_records_its_run_and_view_web_serves_it_until_interrupted(tmp_p
                         "web"], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and r.stderr.strip().splitlines() == [
         "apf-gcs: error: --view web: a single run's (not a landing's or a formation's, yet)"], r.stderr
+
+
+def test_view_webs_server_ends_with_apf_gcs_even_when_it_is_killed(tmp_path):
+    import signal
+    import socket
+    import time
+
+    proc = gcs("--mission", str(MISSION_DIR / "circle.yaml"), "--speedup", "1", "--duration", "60", "--view", "web",
+               log_dir=tmp_path)
+    url = None
+    for line in proc.stderr:
+        if (m := re.search(r"the live view: (http://\S+)", line)) is not None:
+            url = m[1]
+            break
+    assert url is not None, "no URL said"
+    grpc_port = int(re.search(r"rerun\+http://[\d.]+:(\d+)/relay", url)[1])
+    with socket.create_connection(("127.0.0.1", grpc_port), timeout=5):
+        pass  # the viewer server listens, in its own process
+    proc.send_signal(signal.SIGKILL)  # no atexit: the kernel's parent-death signal must end it
+    proc.communicate(timeout=30)
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline:
+        try:
+            socket.create_connection(("127.0.0.1", grpc_port), timeout=1).close()
+        except OSError:
+            break  # gone
+        time.sleep(0.2)
+    else:
+        raise AssertionError(f"the viewer server on port {grpc_port} outlived a killed apf-gcs")
