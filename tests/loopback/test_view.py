@@ -152,14 +152,20 @@ def test_view_webs_server_ends_with_apf_gcs_even_when_it_is_killed(tmp_path):
     grpc_port = int(re.search(r"rerun\+http://[\d.]+:(\d+)/relay", url)[1])
     with socket.create_connection(("127.0.0.1", grpc_port), timeout=5):
         pass  # the viewer server listens, in its own process
+    children = subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True, text=True).stdout.split()
     proc.send_signal(signal.SIGKILL)  # no atexit: the kernel's parent-death signal must end it
     proc.communicate(timeout=30)
-    deadline = time.monotonic() + 20
-    while time.monotonic() < deadline:
-        try:
-            socket.create_connection(("127.0.0.1", grpc_port), timeout=1).close()
-        except OSError:
-            break  # gone
-        time.sleep(0.2)
-    else:
-        raise AssertionError(f"the viewer server on port {grpc_port} outlived a killed apf-gcs")
+    try:
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline:
+            try:
+                socket.create_connection(("127.0.0.1", grpc_port), timeout=1).close()
+            except OSError:
+                break  # gone
+            time.sleep(0.2)
+        else:
+            raise AssertionError(f"the viewer server on port {grpc_port} outlived a killed apf-gcs")
+    finally:  # (the bundled apf-sim, in lockstep, outlived a killed apf-gcs here: not this test's point, and no
+        # process of a test may outlive it)
+        for pid in children:
+            subprocess.run(["kill", pid], capture_output=True)
