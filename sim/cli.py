@@ -177,7 +177,9 @@ def main(argv: list[str] | None = None) -> int:
     # and showed as telemetry jitter.
     gc.freeze()
     if opts.exit_with_parent:
-        parent = os.getppid()
+        # the parent as it said itself (APF_PARENT_PID: apf-gcs's), else as we find it: one that died while we
+        # started has re-parented us already, and must not be taken for the parent
+        parent = int(os.environ.get("APF_PARENT_PID") or os.getppid())
         bridge.watchdog = lambda: os.getppid() == parent  # re-parented: our parent died
     try:
         bridge.run(opts.duration_s)

@@ -47,7 +47,7 @@ def start_bundled_sim(port: int, sysid: int, traj, speedup: float, sim_params: l
     # its own session: a Ctrl-C in the terminal reaches apf-gcs only, which then
     # ends the flight properly and stops the simulator itself
     return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err, stdin=subprocess.DEVNULL,
-                            start_new_session=True)
+                            start_new_session=True, env={**os.environ, "APF_PARENT_PID": str(os.getpid())})
 
 
 def sim_exit_reason(proc, log: Path) -> str | None:
