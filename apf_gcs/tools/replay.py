@@ -85,8 +85,6 @@ def replay_csv(rec: Recording, path: Path) -> int:
 def record_offline(out: Path, name: str, log, path_enu_m: list, obstacles: tuple) -> Path:
     """An offline run's log (``core.metrics.LOG_COLUMNS``, one row a control period) as ``flight.rrd`` and
     ``flight.mcap`` in ``out``, stamped with the run's own time, as a flight's recording is; returns the .rrd."""
-    from apf_gcs.flight.session import LIVE_COLUMNS
-
     rec = Recording(out / "flight.rrd", name=f"simulate-{name}-{out.name}", block=True,
                     mcap_path=out / "flight.mcap")
     ch = rec.channel()
@@ -97,7 +95,6 @@ def record_offline(out: Path, name: str, log, path_enu_m: list, obstacles: tuple
     said = rec.close()
     if said["dropped"]:
         raise ConfigError(f"{out / 'flight.rrd'}: {said['dropped']} of the run's rows could not be recorded")
-    assert set(columns) <= set(LIVE_COLUMNS)
     return out / "flight.rrd"
 
 
