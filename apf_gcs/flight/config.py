@@ -59,6 +59,7 @@ class FlightConfig:
     pose_max_delay_s: float = 0.25  # --vehicle-pose: a pose later than this behind the estimate lands (vehicle s)
     jump_quiet_s: float = 2.0  # vehicle s braked after a jump of the estimate
     prestream_s: float = 1.0  # PX4: setpoints streamed before OFFBOARD is asked for
+    signed: bool = False  # apf-gcs signs its frames (--signing-key; the bundled simulator's link always)
     command_attempts: int = 6  # sends of one command before giving up (timeouts grow 1.5x); before
     # take-off: until ready_timeout_s
     fence: Fence | None = None  # about the take-off point; the target is kept inside it

@@ -18,6 +18,14 @@ EKF_NO_POSITION = mavlink.EKF_CONST_POS_MODE
 ESTIMATOR_POSITION_OK = mavlink.ESTIMATOR_POS_HORIZ_ABS
 
 
+def signed_frame(msg) -> bool:
+    """Did the message come in a MAVLink 2 frame with a signature? (Without a key of ours it is read, its
+    signature unchecked: pymavlink's ``get_signed`` then says False.)"""
+    buf = getattr(msg, "_msgbuf", None)
+    return bool(buf) and len(buf) > 2 and buf[0] == mavlink.PROTOCOL_MARKER_V2 and bool(
+        buf[2] & mavlink.MAVLINK_IFLAG_SIGNED)
+
+
 def local_position(msg) -> tuple[tuple[float, float, float], tuple[float, float, float], float]:
     """LOCAL_POSITION_NED: (position NED m, velocity NED m/s, time s)."""
     return (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz), msg.time_boot_ms / 1000.0
@@ -53,7 +61,7 @@ def decode(msg) -> tm.Event | None:
         return tm.Attitude(msg.time_boot_ms, msg.yaw, msg.roll, msg.pitch)
     if kind == "HEARTBEAT":
         return tm.Heartbeat(msg.type, msg.autopilot, msg.custom_mode, bool(msg.base_mode & ARMED_FLAG),
-                            msg.system_status)
+                            msg.system_status, signed_frame(msg))
     if kind == "SYS_STATUS":
         volts = msg.voltage_battery / 1000.0 if msg.voltage_battery != 0xFFFF else math.nan
         return tm.SysStatus(bool(msg.onboard_control_sensors_health & PREARM_CHECK), float(msg.battery_remaining),

@@ -22,6 +22,7 @@ class Heartbeat:
     custom_mode: int
     armed: bool
     system_status: int  # MAV_STATE
+    signed: bool = False  # the frame carried a MAVLink 2 signature (checked or not)
 
 
 @dataclass(frozen=True, slots=True)

@@ -81,6 +81,7 @@ class FakeVehicle:
         self.statustext: list[str] = []
         self.telemetry_on = True
         self.gimbal_heartbeats = False
+        self.signs_frames = False  # its HEARTBEATs come in signed frames (MAVLink 2 signing set up)
         self.positions_nan = False
         self.velocity_bias_enu = (0.0, 0.0, 0.0)  # the reported velocity's error (PX4's SIH drifts like this)
         self.time_jump_s = 0.0
@@ -118,7 +119,7 @@ class FakeVehicle:
             if self.fence_status is not None:  # before the HEARTBEAT, as ArduCopter SITL sent them at a breach
                 out.append((self.fence_status, self.compid))
             out.append((tm.Heartbeat(mavlink.MAV_TYPE_QUADROTOR, self.profile.autopilot_id, self.mode, self.armed,
-                                     self.status()), self.compid))
+                                     self.status(), self.signs_frames), self.compid))
             if self.gimbal_heartbeats:
                 out.append((tm.Heartbeat(mavlink.MAV_TYPE_GIMBAL, mavlink.MAV_AUTOPILOT_INVALID, 0, False, 0), 154))
                 out.append((tm.Heartbeat(mavlink.MAV_TYPE_QUADROTOR, self.profile.autopilot_id, 0, False, 0), 42))

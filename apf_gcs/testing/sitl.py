@@ -7,7 +7,11 @@ falling back to ``../shared`` beside the repository:
   is used when there is one, as in ../shared/ardupilot-sitl/);
 * ``APF_PX4_SITL``: PX4's ``start.sh``, or the folder holding it.
 
-Each start is a cold boot in a fresh working directory.
+Each start is a cold boot in a fresh working directory. ArduCopter's boots at
+``BOOT_SPEEDUP`` until it is ready to arm (its EKF takes about 44 s of its own
+time to use the GPS), then runs at the test's speed-up (SIM_SPEEDUP): the same
+boot on the vehicle's clock, in a tenth of the wall time. A test that watches
+the boot itself (``watch_boot``) runs it at the test's speed-up.
 """
 
 from __future__ import annotations
@@ -95,15 +99,19 @@ class Sitl:
 
 @contextlib.contextmanager
 def start(kind: str, speedup: int, instance: int, observer: bool = False, params: dict[str, float] | None = None,
-          home: tuple[float, float, float] | None = None, sysid: int | None = None):
+          home: tuple[float, float, float] | None = None, sysid: int | None = None, watch_boot: bool = False):
     """Start a SITL. ArduPilot does not run until a client connects to SERIAL0:
     apf-gcs does (``connect``), or with ``observer`` the test does, and apf-gcs
     takes SERIAL1. PX4's offboard link is apf-gcs's; its GCS link (UDP 14550)
     is the observer's. ``params``: set at boot (ArduPilot: a second defaults file
     beside copter.parm; PX4: its PX4_PARAM_<NAME> environment variables); ``home``:
     where it boots, (lat, lon, alt MSL) (ArduPilot: --home; PX4: PX4_HOME_LAT/LON/ALT); ``sysid``: ArduPilot's
-    MAVLink system id (--sysid: MAV_SYSID, SYSID_THISMAV before 4.7; PX4's is its instance + 1)."""
+    MAVLink system id (--sysid: MAV_SYSID, SYSID_THISMAV before 4.7; PX4's is its instance + 1). ArduPilot boots at
+    ``BOOT_SPEEDUP`` until ready (``boot_until_ready``) unless ``watch_boot`` (or when it boots without a GPS: its
+    readiness then needs the external pose, which only the flight sends)."""
     logdir = Path(tempfile.mkdtemp(prefix=f"apf-{kind}-"))
+    fast = kind == "ardupilot" and not watch_boot and (params or {}).get("SIM_GPS1_ENABLE", 1) != 0
+    boot = BOOT_SPEEDUP if fast else speedup
     log = logdir / "sitl.log"
     out = log.open("w")
     env = dict(os.environ)
@@ -121,8 +129,8 @@ def start(kind: str, speedup: int, instance: int, observer: bool = False, params
             extra += ["--home", ",".join(f"{x:.9f}" for x in home) + ",353"]
         if sysid is not None:
             extra += ["--sysid", str(sysid)]
-        cmd = [str(script), str(speedup), str(instance), *extra] if script.exists() else [
-            str(binary), "--model", "+", "--speedup", str(speedup), "-I", str(instance), "-w",
+        cmd = [str(script), str(boot), str(instance), *extra] if script.exists() else [
+            str(binary), "--model", "+", "--speedup", str(boot), "-I", str(instance), "-w",
             "--home", "-35.363261,149.165230,584,353", *extra]
         base = 5760 + 10 * instance
         # SERIAL1 (base + 2) is the ship simulator's own when it is on: apf-gcs then takes SERIAL2
@@ -141,12 +149,48 @@ def start(kind: str, speedup: int, instance: int, observer: bool = False, params
     try:
         if kind == "ardupilot":
             wait_listening(5760 + 10 * instance, proc)
+            if fast:
+                boot_until_ready(f"tcp:127.0.0.1:{5760 + 10 * instance}", sitl.sysid, speedup)
         yield sitl
     finally:
         sitl.stop()
         out.close()
         if (work := sitl.workdir) is not None and work.name.startswith(("arducopter-sitl.", "px4-sitl.")):
             shutil.rmtree(work, ignore_errors=True)  # its eeprom, logs and dataflash: read them inside the with
+
+
+BOOT_SPEEDUP = 50  # ArduCopter SITL on the ground, on one loaded core: it runs as fast as it can up to this
+BOOT_TIMEOUT_S = 60.0  # wall seconds (about 2 at an idle machine's speed)
+
+
+def boot_until_ready(url: str, sysid: int, speedup: int) -> None:
+    """On a link of its own (SERIAL0, closed after), until ArduCopter is ready to arm as the flight's Ready phase
+    judges it (STANDBY, the pre-arm bit, LOCAL_POSITION_NED, the EKF's absolute position), then SIM_SPEEDUP to
+    ``speedup``, read back."""
+    obs = Observer(url, sysid)
+    try:
+        obs.wait(lambda o: "HEARTBEAT" in o.last, BOOT_TIMEOUT_S, "a heartbeat")
+        for name in ("SYS_STATUS", "LOCAL_POSITION_NED", "EKF_STATUS_REPORT"):
+            obs.request(name, 10)
+
+        def ready(o: Observer) -> bool:
+            m = o.last
+            return all(k in m for k in ("SYS_STATUS", "LOCAL_POSITION_NED", "EKF_STATUS_REPORT")) and (
+                m["HEARTBEAT"].system_status == mavutil.mavlink.MAV_STATE_STANDBY
+                and m["SYS_STATUS"].onboard_control_sensors_health & mavutil.mavlink.MAV_SYS_STATUS_PREARM_CHECK
+                and m["EKF_STATUS_REPORT"].flags & mavutil.mavlink.EKF_POS_HORIZ_ABS)
+        obs.wait(ready, BOOT_TIMEOUT_S, f"ArduCopter ready to arm at speed-up {BOOT_SPEEDUP}")
+
+        def slowed(o: Observer) -> bool:
+            p = o.last.get("PARAM_VALUE")
+            if p is not None and p.param_id == "SIM_SPEEDUP" and p.param_value == speedup:
+                return True
+            o.set_param("SIM_SPEEDUP", speedup)
+            time.sleep(0.1)
+            return False
+        obs.wait(slowed, 10, f"SIM_SPEEDUP {speedup} read back")
+    finally:
+        obs.close()
 
 
 STARVED = ("No valid data from",)  # PX4 SIH's sensors missed their deadlines: the machine was too busy
@@ -157,12 +201,13 @@ def starved(sitl: Sitl) -> bool:
     return sitl.kind == "px4" and any(s in sitl.log.read_text(errors="replace") for s in STARVED)
 
 
-def flown(kind: str, speedup: int, instance: int, fly, observer: bool = False, params: dict[str, float] | None = None):
+def flown(kind: str, speedup: int, instance: int, fly, observer: bool = False, params: dict[str, float] | None = None,
+          watch_boot: bool = False):
     """``fly(sitl)`` against a fresh SITL; if the SITL itself starved (PX4 SIH on a
     loaded machine), once more on a fresh one at half the speed-up, saying so.
     Returns what ``fly`` returned."""
     for attempt in (1, 2):
-        with start(kind, speedup, instance, observer, params) as sitl:
+        with start(kind, speedup, instance, observer, params, watch_boot=watch_boot) as sitl:
             result = fly(sitl)
         if attempt == 1 and starved(sitl):
             print(f"{kind} SITL starved of CPU at speed-up {speedup} (its log: {STARVED[0]!r}): "

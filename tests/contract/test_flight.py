@@ -111,6 +111,29 @@ def test_that_a_permanent_arm_refusal_is_exit_4_with_the_vehicles_words():
     assert f.outcome.reason == "refused: ARM MAV_RESULT_FAILED"
 
 
+@pytest.mark.parametrize("signed", [False, True], ids=["without a key", "with its key"])
+def test_that_a_signing_vehicle_that_ignores_unsigned_commands_is_said_at_once_to_need_the_key(signed):
+    v = FakeVehicle("ardupilot")
+    v.signs_frames = True
+    v.on_command = lambda vehicle, a: None if signed else LOST  # with the key it obeys; without, it ignores us
+    f = fly(Flight(config(signed=signed), StillTarget()), v, speedup=10)
+    if signed:
+        assert f.outcome.exit_code == 0, f.outcome
+        return
+    assert isinstance(f.outcome.error, VehicleNotReady) and f.outcome.exit_code == 4
+    assert str(f.outcome.error) == ("the vehicle signs its MAVLink (MAVLink 2 signing) and answered no unsigned "
+                                    "command (SET_MESSAGE_INTERVAL(LOCAL_POSITION_NED)): give its key with "
+                                    "--signing-key")
+    assert len(commands(v, "SET_MESSAGE_INTERVAL")) == 3  # the first request's three sends, then no more
+
+
+def test_that_an_unanswered_request_of_a_vehicle_that_does_not_sign_is_a_warning():
+    v = FakeVehicle("ardupilot")
+    v.on_command = lambda vehicle, a: LOST if a.name.startswith("SET_MESSAGE_INTERVAL") else None
+    f = fly(Flight(config(), StillTarget()), v, speedup=10)
+    assert f.outcome.exit_code == 0 and f.stats["optional_requests_failed"] == 6, f.outcome
+
+
 def test_that_a_refused_optional_request_is_a_warning_and_the_flight_goes_on():
     v = FakeVehicle("ardupilot")
     v.on_command = lambda vehicle, a: FAILED if a.name == "SET_MESSAGE_INTERVAL(HEARTBEAT)" else None

@@ -47,8 +47,11 @@ DEFAULT_BOUNDS_M = {"ardupilot": (0.1, 0.4), "px4": (0.25, 0.4)}
 def test_every_mission_flies_end_to_end_from_a_cold_boot_with_the_defaults(tmp_path, kind, mission, need_sitl):
     need_sitl(kind)
     end = "land" if mission in ("rectangle", "triangle") else "hold"
+    # the rectangle's flight reads the boot as it happens (ArduCopter's revert to STABILIZE as it ends); the
+    # other missions' ArduCopter boots at speed, ready to arm, when apf-gcs connects (testing/sitl.py)
     rc, summary, err = flown(kind, SPEEDUP[kind], 1, lambda sitl: finish(
-        fly_on(sitl, kind, tmp_path, "--end", end, "--duration", f"{TRACK_S:g}", mission=mission), timeout_s=240))
+        fly_on(sitl, kind, tmp_path, "--end", end, "--duration", f"{TRACK_S:g}", mission=mission), timeout_s=240),
+        watch_boot=mission == "rectangle")
     assert rc == 0, err
     assert summary["end_reason"] == "mission complete" and no_alarm(summary) == []
     assert summary["autopilot"] == ("ArduPilot" if kind == "ardupilot" else "PX4")
@@ -145,7 +148,7 @@ def test_a_mode_changed_by_someone_else_is_a_takeover(tmp_path, kind, need_sitl)
 
 def test_an_ardupilot_that_never_gets_a_position_is_never_armed(tmp_path, need_sitl):
     need_sitl("ardupilot")
-    with start("ardupilot", 10, instance=4, observer=True) as sitl:
+    with start("ardupilot", 10, instance=4, observer=True, watch_boot=True) as sitl:
         obs = Observer(sitl.observer_url)
         try:
             obs.wait(lambda o: "HEARTBEAT" in o.last, 30, "a heartbeat")
@@ -196,6 +199,9 @@ def test_mavlink2_signing_interoperates_with_ardupilot(tmp_path, need_sitl):
                                           "--speedup", "10", "--ready-timeout", "20", "--duration", "5",
                                           log_dir=tmp_path / "unsigned"), timeout_s=120)
             assert rc == 4 and not obs.armed_ever and ARDUPILOT.mode_number("GUIDED") not in obs.modes, err
+            # said at the first request's end, naming the flag (not a parameter that could not be read)
+            assert ("the vehicle signs its MAVLink (MAVLink 2 signing) and answered no unsigned command "
+                    "(SET_MESSAGE_INTERVAL(LOCAL_POSITION_NED)): give its key with --signing-key") in err, err
             rc, summary, err = finish(fly_on(sitl, "ardupilot", tmp_path / "signed", "--duration", "10",
                                              "--signing-key", str(tmp_path / "signing.key")), timeout_s=120)
         finally:
@@ -230,7 +236,7 @@ def test_check_reads_a_real_autopilots_readiness_until_ready_and_never_arms_it(t
                 break
         return reports
 
-    reports = flown(kind, SPEEDUP[kind], 6, checks)
+    reports = flown(kind, SPEEDUP[kind], 6, checks, watch_boot=True)  # not ready, then ready
     code, report = reports[-1]
     assert code == 0 and report["ready"], reports
     rows = {row["item"]: row for row in report["rows"]}

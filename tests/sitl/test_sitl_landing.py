@@ -28,9 +28,12 @@ def test_arducopter_lands_on_its_moving_ship_and_rides_the_deck(tmp_path, speed,
     landing = summary["landing"]
     assert summary["end_reason"] == "landed on the target" and landing["result"] == "landed", landing
     assert landing["disarmed"] and summary["final_armed"] is False
-    assert landing["touchdown"]["error_m"] < deck / 2, landing
     assert ride is not None and ride.on_deck(deck), ride  # ArduPilot's verdict: it rides the ship
     assert ride.touchdown_truth_m < deck / 2, ride  # the simulator's own position at touchdown (dataflash SIM)
+    # apf-gcs's own figure is its estimate against the beacon's, each a GPS's and the beacon a link's delay old:
+    # 0.09-0.19 m where the truth was 0.10-0.16 (3 m/s), and 0.26-0.28 on two loaded CI runs. It is the
+    # truth's to judge the deck; the report may not tell of another landing than the one flown
+    assert abs(landing["touchdown"]["error_m"] - ride.touchdown_truth_m) < deck / 2, (landing, ride)
 
 
 # PX4 SIH has no deck: its pad is virtual, a mission's (missions/pad.yaml: a robot's pad driving a 6 m

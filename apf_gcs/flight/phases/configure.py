@@ -1,8 +1,13 @@
 """Configure: telemetry rates (MAV_CMD_SET_MESSAGE_INTERVAL), the home position and
-the autopilot's version. All optional: a refusal or a silence is a warning."""
+the autopilot's version. All optional: a refusal or a silence is a warning. Except
+one silence: a vehicle that signs its frames (MAVLink 2 signing), to an apf-gcs
+without the key, that answers none of its commands, ignores unsigned ones (ArduPilot
+does on every link but SERIAL0): that is a VehicleNotReady naming --signing-key,
+at the first request's end, not a flight that fails later on a parameter."""
 
 from __future__ import annotations
 
+from apf_gcs.core.errors import VehicleNotReady
 from apf_gcs.mavlink.dialect import mavlink
 
 from ..actions import Say, SendCommand, SendParamRead
@@ -31,6 +36,7 @@ class Configure(Step):
         ask_envelope_params(f)
         f.pending = None
         self.tx: Transaction | None = None
+        self.answered = False  # has the vehicle answered any request
 
     def step(self, now: float) -> None:
         f = self.f
@@ -45,11 +51,20 @@ class Configure(Step):
             state = f.transact(self.tx, now)
             if state is TxState.PENDING:
                 return
+            self.answered |= state is not TxState.TIMEOUT
+            if state is TxState.TIMEOUT and not self.answered:
+                self._unsigned_and_ignored(self.tx.name)
             if state is not TxState.ACCEPTED:
                 what = result_name(self.tx.result) if state is TxState.REFUSED else "no answer"
                 f.stats["optional_requests_failed"] += 1
                 f.outbox.append(Say(f"warning: {self.tx.name}: {what}; going on", True))
             self.tx = None
+
+    def _unsigned_and_ignored(self, request: str) -> None:
+        hb = self.f.v.heartbeat
+        if hb is not None and hb.signed and not self.f.cfg.signed:
+            raise VehicleNotReady(f"the vehicle signs its MAVLink (MAVLink 2 signing) and answered no unsigned "
+                                  f"command ({request}): give its key with --signing-key")
 
 
 def ask_envelope_params(f) -> None:
