@@ -21,9 +21,8 @@ ESTIMATOR_POSITION_OK = mavlink.ESTIMATOR_POS_HORIZ_ABS
 def signed_frame(msg) -> bool:
     """Did the message come in a MAVLink 2 frame with a signature? (Without a key of ours it is read, its
     signature unchecked: pymavlink's ``get_signed`` then says False.)"""
-    buf = getattr(msg, "_msgbuf", None)
-    return bool(buf) and len(buf) > 2 and buf[0] == mavlink.PROTOCOL_MARKER_V2 and bool(
-        buf[2] & mavlink.MAVLINK_IFLAG_SIGNED)
+    buf = getattr(msg, "_msgbuf", None) or b""
+    return len(buf) > 2 and buf[0] == mavlink.PROTOCOL_MARKER_V2 and bool(buf[2] & mavlink.MAVLINK_IFLAG_SIGNED)
 
 
 def local_position(msg) -> tuple[tuple[float, float, float], tuple[float, float, float], float]:

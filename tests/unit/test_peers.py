@@ -75,3 +75,23 @@ def test_with_signing_unsigned_and_wrongly_signed_frames_are_refused(tmp_path):
     (tmp_path / "hex").write_text(key.hex() + "\n")
     (tmp_path / "raw").write_bytes(key)
     assert signing_key(str(tmp_path / "hex")) == signing_key(str(tmp_path / "raw")) == key
+
+
+def test_a_signed_heartbeat_read_without_a_key_is_known_to_be_signed():
+    from pymavlink.dialects.v10 import ardupilotmega as m1
+
+    from apf_gcs.mavlink.decode import decode
+
+    def read(frame: bytes, parser):
+        return decode(parser.parse_buffer(frame)[0])
+
+    enc = m2.MAVLink(None, 1, 1)
+    enc.signing.secret_key, enc.signing.sign_outgoing = signing_key("passphrase:apf"), True
+    signed = enc.heartbeat_encode(2, 3, 1, 4, 4).pack(enc)
+    assert read(signed, m2.MAVLink(None, 255, 190)).signed  # no key here: read, its signature unchecked
+    assert not read(heartbeat(), m2.MAVLink(None, 255, 190)).signed
+    v1 = m1.MAVLink(None, 1, 1)
+    v1.seq = 1
+    frame = v1.heartbeat_encode(2, 3, 1, 4, 4).pack(v1)
+    assert frame[2] & 1  # (byte 2 of a MAVLink 1 frame is its sequence: here odd, as a flag would be)
+    assert not read(frame, m2.MAVLink(None, 255, 190)).signed
