@@ -11,6 +11,7 @@ import io
 import os
 import re
 import shutil
+import signal
 import threading
 import time
 from pathlib import Path
@@ -36,11 +37,20 @@ ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--
 VIEWPORT = {"width": 1280, "height": 800}
 SCENE = (slice(70, 740), slice(10, 750))  # the 3-D view's pixels (rows, columns) in the blueprint's layout
 SHIP = ("SIM_SHIP_ENABLE=1", "SIM_SHIP_SPEED=0.5", "SIM_SHIP_PSIZE=40", "SIM_SHIP_DSIZE=0.75")
-FLIGHTS = {  # slow enough (speed-up 2, a formation 1) that the viewer is up well before the flight ends
+FLIGHTS = {  # slow enough that the viewer is up well before the flight ends (a landing ends by itself)
     "landing": ("--target", "mavlink:17", "--end", "land-on-target", "--duration", "30", "--pad-radius", "0.75",
                 "--speedup", "2", *(a for p in SHIP for a in ("--sim-param", p))),
-    "formation": ("formation", "figure_eight_three", "--speedup", "1", "--duration", "20"),
+    "formation": ("formation", "figure_eight_three", "--speedup", "3", "--duration", "120"),
 }
+# the flight is interrupted (Ctrl-C: its end action, then exit 130) once a screenshot has shown it: the view is
+# proven then. With APF_VIEW_SHOTS it flies to its end, for the docs' pictures of a whole flight
+WHOLE = bool(os.environ.get("APF_VIEW_SHOTS"))
+
+
+def shown(measure: tuple[float, int]) -> bool:
+    """Does a screenshot (``coloured_pixels``) show the flight: not blank, and the flight's colours in the scene?"""
+    spread, coloured = measure
+    return spread > 10.0 and coloured > 500
 
 
 def coloured_pixels(png: bytes) -> tuple[float, int]:
@@ -79,20 +89,24 @@ def test_headless_chromium_shows_the_flight_that_view_web_serves(tmp_path, fligh
                 png = page.screenshot()
                 if proc.poll() is None:  # (one taken after the flight's end shows the viewer's lost connection)
                     shots.append((coloured_pixels(png), png))
+                    if not WHOLE and shown(shots[-1][0]):
+                        proc.send_signal(signal.SIGINT)
+                        break
                 page.wait_for_timeout(1000)
         finally:
             browser.close()
     reader.join(120)
     assert ended, "the flight did not end"
     rc, summary, err = ended[0]
-    assert rc == 0, err
+    assert rc == (0 if WHOLE else 130), err
     assert summary["recording"]["url"] == url and summary["recording"]["dropped"] == 0, summary["recording"]
     assert shots, "no screenshot: the flight ended before the viewer had started"
     (spread, coloured), last = shots[-1]  # the flight's end, or nearly (a second before it)
     print(f"{flight}: {len(shots)} screenshots, coloured pixels in each {[c for (_, c), _ in shots]}; the last: "
           f"brightness spread {spread:.1f}")
     assert spread > 10.0, "the screenshot is blank"
-    assert coloured > 500, "the 3-D view shows none of the flight: the viewer did not connect, or was sent nothing"
+    assert shown((spread, coloured)), "the 3-D view shows none of the flight: the viewer did not connect, or was " \
+                                      "sent nothing"
     (tmp_path / f"{flight}.png").write_bytes(last)
     if os.environ.get("APF_VIEW_SHOTS"):
         keep = Path(os.environ["APF_VIEW_SHOTS"])
