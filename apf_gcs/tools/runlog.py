@@ -7,7 +7,6 @@ from pathlib import Path
 
 import numpy as np
 
-from .figures import plot_runs
 from apf_gcs.core.metrics import COL, LOG_COLUMNS
 
 
@@ -25,6 +24,8 @@ def write_figure(outdir: Path, name: str, log: np.ndarray, tracking_from_s: floa
     """``<outdir>/<name>.<fmt>`` from a log whose first columns are LOG_COLUMNS (``obstacles``: drawn)."""
     target = log[:, [COL["target_e_m"], COL["target_n_m"], COL["target_u_m"]]]
     drone = log[:, [COL["drone_e_m"], COL["drone_n_m"], COL["drone_u_m"]]]
+    from .figures import plot_runs  # (matplotlib: imported only by a run that draws)
+
     return plot_runs(Path(outdir) / f"{name}.{fmt}", title or f"{name}: target and drone", log[:, COL["t_s"]],
                      target, [drone], [log[:, COL["error_m"]]], ["drone"], tracking_from_s, obstacles)
 

@@ -29,7 +29,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import cont2discrete
+from scipy.linalg import expm
 
 N_LIN = 9
 TH1, TH2, U, PH1, PH2, V, PSI, W1, Z = range(N_LIN)
@@ -103,10 +103,14 @@ def angle_outputs(p: ModelParams) -> tuple[np.ndarray, np.ndarray]:
 
 
 def zoh(a: np.ndarray, b: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """The exact zero-order-hold discretisation (Ad, Bd), by scipy's ``cont2discrete``."""
+    """The exact zero-order-hold discretisation (Ad, Bd): the exponential of [[A, B], [0, 0]] dt is
+    [[Ad, Bd], [0, I]] (what scipy.signal's ``cont2discrete`` does for "zoh"; scipy.linalg alone is a quarter
+    of the import: every apf-sim starts sooner)."""
     n, m = b.shape
-    ad, bd, *_ = cont2discrete((a, b, np.zeros((1, n)), np.zeros((1, m))), dt_s, method="zoh")
-    return ad, bd
+    block = np.zeros((n + m, n + m))
+    block[:n, :n], block[:n, n:] = a, b
+    e = expm(block * dt_s)
+    return e[:n, :n], e[:n, n:]
 
 
 @dataclass(frozen=True, slots=True)
