@@ -46,7 +46,9 @@ DEFAULT_BOUNDS_M = {"ardupilot": (0.1, 0.4), "px4": (0.25, 0.4)}
 @pytest.mark.parametrize("kind", ["ardupilot", "px4"])
 def test_every_mission_flies_end_to_end_from_a_cold_boot_with_the_defaults(tmp_path, kind, mission, need_sitl):
     need_sitl(kind)
-    end = "land" if mission in ("rectangle", "triangle") else "hold"
+    # the ends that leave the vehicle to the autopilot: its landing, or its return to launch (the hold, BRAKE or
+    # LOITER, ends the feed's formation, the wind's flights and an aborted landing)
+    end = "land" if mission in ("rectangle", "triangle") else "rtl"
     # the rectangle's flight reads the boot as it happens (ArduCopter's revert to STABILIZE as it ends); the
     # other missions' ArduCopter boots at speed, ready to arm, when apf-gcs connects (testing/sitl.py)
     rc, summary, err = flown(kind, SPEEDUP[kind], 1, lambda sitl: finish(
@@ -61,8 +63,8 @@ def test_every_mission_flies_end_to_end_from_a_cold_boot_with_the_defaults(tmp_p
     profile = ARDUPILOT if kind == "ardupilot" else PX4
     if end == "land":  # landed and disarmed (PX4's HEARTBEAT may then read OFFBOARD again)
         assert summary["final_armed"] is False
-    else:
-        assert (summary["final_mode"], summary["final_armed"]) == (profile.hold_mode, True)
+    else:  # flying home on its own: apf-gcs commands no more
+        assert (summary["final_mode"], summary["final_armed"]) == (profile.rtl_mode, True)
     rms_bound, peak_bound = DEFAULT_BOUNDS_M[kind]
     assert summary["rms_error_m"] <= rms_bound, summary["rms_error_m"]
     assert summary["max_horizontal_error_m"] <= peak_bound, summary["max_horizontal_error_m"]
