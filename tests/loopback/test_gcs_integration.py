@@ -27,10 +27,9 @@ FLOWN = ([(m, "velocity") for m in ("rectangle", "triangle", "circle", "figure_e
 @pytest.mark.parametrize(("mission", "output"), FLOWN)
 def test_flight_tracks_like_the_offline_simulation(tmp_path, mission, output):
     path = MISSION_DIR / f"{mission}.yaml"
-    # attitude output is open loop on the tilt: every millisecond of wall latency is speed-up times
-    # as much vehicle time, so on a loaded machine it flies at half the speed-up of velocity output
-    speedup = SPEEDUP if output == "velocity" else "10"
-    rc, summary, err = finish(gcs("--mission", str(path), "--speedup", speedup, "--output", output,
+    # in lockstep with the bundled apf-sim, as fast as the cores allow: the vehicle waits for each setpoint, so
+    # neither output's result depends on the machine's load (open loop on the tilt, attitude output would)
+    rc, summary, err = finish(gcs("--mission", str(path), "--speedup", "max", "--output", output,
                                   "--duration", f"{TRACK_S:g}", log_dir=tmp_path))
     assert rc == 0, err
     assert summary["end_reason"] == "mission complete"
@@ -423,7 +422,7 @@ def test_a_flight_keeps_inside_its_fence_when_the_target_leaves_it(tmp_path):
     import math
 
     # the circle (radius 3 m about (0, 3)) leaves a 2 m fence about the take-off point (0, 0)
-    rc, summary, err = finish(gcs("--mission", "circle", "--speedup", SPEEDUP, "--duration", "80",
+    rc, summary, err = finish(gcs("--mission", "circle", "--speedup", "max", "--duration", "80",
                                   "--fence-radius", "2", "--fence-alt-max", "1.2", log_dir=tmp_path), timeout_s=180)
     assert rc == 0, err
     assert summary["flight_stats"]["target_outside_fence"] > 100

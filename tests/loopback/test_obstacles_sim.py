@@ -16,7 +16,7 @@ pytestmark = pytest.mark.integration
 
 def test_that_a_flight_goes_round_a_pole_on_its_path_and_reports_its_clearance(tmp_path):
     path = MISSION_DIR / "circle_pole.yaml"
-    rc, summary, err = finish(gcs("--mission", str(path), "--speedup", "10", "--duration", "60", log_dir=tmp_path))
+    rc, summary, err = finish(gcs("--mission", str(path), "--speedup", "max", "--duration", "60", log_dir=tmp_path))
     assert rc == 0 and summary["end_reason"] == "mission complete", err
     seen = summary["obstacles"]
     assert seen["count"] == len(load_mission(path).obstacles) == 1
@@ -32,7 +32,7 @@ def test_that_a_flight_that_was_inside_a_margin_is_not_a_success(tmp_path):
     mission = tmp_path / "beside_a_pole.yaml"
     mission.write_text("start_m: [2, 0, 1]\nduration_s: 15\npath: [{hold: {duration_s: 15}}]\n"
                        "obstacles: [{cylinder: {center_m: [0.3, 0], radius_m: 0.1, margin_m: 0.5}}]\n")
-    rc, summary, err = finish(gcs("--mission", str(mission), "--speedup", "10", log_dir=tmp_path / "flight"))
+    rc, summary, err = finish(gcs("--mission", str(mission), "--speedup", "max", log_dir=tmp_path / "flight"))
     assert rc == 12 and summary["exit_code"] == 12, err
     assert summary["end_reason"] == "mission complete" and "inside an obstacle's margin" in summary["error"]
     assert summary["obstacles"]["inside_margin_s"] > 0 and summary["obstacles"]["min_clearance_m"] < 0

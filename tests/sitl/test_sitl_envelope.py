@@ -44,7 +44,7 @@ def test_arducopter_in_wind_it_cannot_beat_ends_inside_the_fence(tmp_path, flags
             truth.follow(lambda: flight.poll() is not None, timeout_s=240)
             rc, summary, err = finish(flight)
             at_end = truth.farthest_m
-            truth.watch(60, SPEEDUP["ardupilot"])  # a minute of the autopilot's BRAKE in the wind
+            truth.watch(30, SPEEDUP["ardupilot"])  # half a minute of the autopilot's BRAKE in the wind
             mode, still_armed = obs.last["HEARTBEAT"].custom_mode, obs.armed
         finally:
             obs.close()

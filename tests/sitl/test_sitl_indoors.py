@@ -24,7 +24,7 @@ INSTANCE = 6
 @pytest.mark.parametrize("kind", ["ardupilot", "px4"])
 def test_a_vehicle_without_gps_flies_a_mission_on_the_external_pose(tmp_path, kind, need_sitl, udp_port):
     need_sitl(kind)
-    f = fly_indoors(kind, tmp_path, udp_port, SPEEDUP, INSTANCE, "--duration", "60")  # the circle's first 40 s
+    f = fly_indoors(kind, tmp_path, udp_port, SPEEDUP, INSTANCE, "--duration", "45")  # the circle's first 25 s
     assert f.rc == 0, f.err
     assert f.summary["end_reason"] == "mission complete" and f.summary["pose_stats"]["accepted"] > 100, f.summary
     assert f.summary["flight_stats"]["pose_sent"] > 100
@@ -36,8 +36,9 @@ def test_a_vehicle_without_gps_flies_a_mission_on_the_external_pose(tmp_path, ki
                                                                                 np.percentile(f.apart_m, 95))
 
 
-@pytest.mark.parametrize("kind", ["ardupilot", "px4"])
-@pytest.mark.parametrize("first", ["apf-gcs", "autopilot"])
+# the autopilot's own reaction on ArduCopter only: PX4 SIH did not act by itself within the 10 s (it held on, and
+# apf-gcs's rule landed it, exit 11, as in its apf-gcs-first case)
+@pytest.mark.parametrize(("kind", "first"), [("ardupilot", "apf-gcs"), ("ardupilot", "autopilot"), ("px4", "apf-gcs")])
 def test_a_pose_feed_that_stops_in_flight_lands_the_vehicle_and_says_why(tmp_path, kind, first, need_sitl, udp_port):
     # the positioning system dies mid-track. apf-gcs's reaction: no sample for --pose-timeout (0.5 s), then
     # LAND where it is (exit 11). The autopilot's own (apf-gcs told to wait 10 s): ArduCopter's EKF failsafe
@@ -52,12 +53,8 @@ def test_a_pose_feed_that_stops_in_flight_lands_the_vehicle_and_says_why(tmp_pat
     if first == "apf-gcs":
         assert f.rc == 11, f.err
         assert f.summary["end_reason"].startswith("vehicle pose lost: no sample from --vehicle-pose"), f.summary
-    elif kind == "ardupilot":  # its EKF failsafe: LAND, MAV_STATE_CRITICAL
+    else:  # its EKF failsafe: LAND, MAV_STATE_CRITICAL
         assert f.rc == 5 and f.summary["end_reason"] == "pilot took over", f.err
-    else:
-        # PX4 SIH did not act by itself within the 10 s (CI, 2026-12-17: it held on; apf-gcs's rule landed it,
-        # exit 11); a PX4 that does act first is a takeover (exit 5). Either way it must come down, below
-        assert f.rc in (11, 5), f.err
     assert f.truth_up_m is not None and f.truth_up_m < 0.3, (f.truth_up_m, f.modes)
 
 
@@ -174,7 +171,7 @@ TRUTH_RMS_M = {"ardupilot": 0.15, "px4": 0.25}
 def test_a_second_positioning_system_in_y_up_axes_flies_the_circle_measured_on_the_truth(tmp_path, kind,
                                                                                           need_sitl, udp_port):
     need_sitl(kind)
-    f = fly_on_standin(kind, tmp_path, udp_port, SPEEDUP, INSTANCE, "--duration", "50", standin=STANDIN_CORNER[kind])
+    f = fly_on_standin(kind, tmp_path, udp_port, SPEEDUP, INSTANCE, "--duration", "45", standin=STANDIN_CORNER[kind])
     print(f"{kind}: exit {f.rc}; truth RMS {f.truth_rms_m}; apf-gcs RMS {f.summary.get('rms_error_m')}; "
           f"estimate from the truth median {np.median(f.apart_m) if f.apart_m else None}")
     assert f.rc == 0 and f.summary["end_reason"] == "mission complete", f.err

@@ -90,18 +90,22 @@ def test_a_wall_second_stall_of_apf_gcs_mid_corner_in_attitude_output_is_no_fly_
     # wall time (GUID_TIMEOUT, COM_OF_LOSS_T 1 s of vehicle time), so the held tilt lasts no longer than that
     need_sitl(kind)
     speedup = 2
+    # the rectangle with its target waiting 5 s, not 20, at the start: the first corner comes at 13.6 s of the
+    # track, and the preview law turns into it from 12.8 s
+    mission = tmp_path / "rectangle.yaml"
+    mission.write_text((MISSION_DIR / "rectangle.yaml").read_text().replace("start_delay_s: 20", "start_delay_s: 5"))
     with start(kind, speedup, instance=6, observer=True) as sitl:
         obs = Observer(sitl.observer_url, sysid=sitl.sysid)
         try:
             truth = TruthLog(obs, kind)
             flight = gcs("--connect", sitl.connect, "--set-failsafe-params", "--sysid", str(sitl.sysid),
-                         "--mission", str(MISSION_DIR / "rectangle.yaml"), "--speedup", str(speedup),
-                         "--alt-offset", str(ALT_OFFSET[kind]), "--max-speed", str(MAX_SPEED), "--duration", "36",
-                         log_dir=tmp_path)
-            csv = tmp_path / "rectangle.csv"
+                         "--mission", str(mission), "--speedup", str(speedup),
+                         "--alt-offset", str(ALT_OFFSET[kind]), "--max-speed", str(MAX_SPEED), "--duration", "21",
+                         log_dir=tmp_path / "flight")
+            csv = tmp_path / "flight" / "rectangle.csv"
             truth.record(lambda: csv.exists() or flight.poll() is not None, 240)
-            # mission 27 s: the first corner is at 28.6 s, the preview law turns into it from 27.8 s
-            truth.record(lambda: csv.read_text().count("\n") > 540 or flight.poll() is not None, 120)
+            # stopped at 12 s of the track (a row each 50 ms), 0.8 s before the turn into the corner
+            truth.record(lambda: csv.read_text().count("\n") > 240 or flight.poll() is not None, 120)
             stopped_ms = obs.last["LOCAL_POSITION_NED"].time_boot_ms
             os.kill(flight.pid, signal.SIGSTOP)
             t_stop = time.monotonic()
