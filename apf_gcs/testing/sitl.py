@@ -204,18 +204,26 @@ def starved(sitl: Sitl) -> bool:
 def flown(kind: str, speedup: int, instance: int, fly, observer: bool = False, params: dict[str, float] | None = None,
           watch_boot: bool = False):
     """``fly(sitl)`` against a fresh SITL; if the SITL itself starved (PX4 SIH on a
-    loaded machine), once more on a fresh one at half the speed-up, saying so.
+    loaded machine), or apf-gcs said its own schedule slipped (exit 14: a loaded machine's
+    late periods, no measurement), once more on a fresh one at half the speed-up, saying so.
     Returns what ``fly`` returned."""
     for attempt in (1, 2):
         with start(kind, speedup, instance, observer, params, watch_boot=watch_boot) as sitl:
             result = fly(sitl)
-        if attempt == 1 and starved(sitl):
-            print(f"{kind} SITL starved of CPU at speed-up {speedup} (its log: {STARVED[0]!r}): "
-                  f"flying again on a fresh one at {max(1, speedup // 2)}")
+        why = (f"its log: {STARVED[0]!r}" if starved(sitl) else
+               "apf-gcs's schedule slipped, exit 14" if slipped(result) else None)
+        if attempt == 1 and why is not None:
+            print(f"{kind} SITL at speed-up {speedup}: the machine was too busy ({why}): flying again on a fresh "
+                  f"one at {max(1, speedup // 2)}")
             speedup = max(1, speedup // 2)
             continue
         return result
     raise AssertionError("unreachable")
+
+
+def slipped(result: Any) -> bool:
+    """Is a flight's result (``finish``'s (exit code, summary, stderr)) a slipped schedule's (exit 14)?"""
+    return isinstance(result, tuple) and bool(result) and result[0] == 14
 
 
 def wait_listening(port: int, proc: subprocess.Popen, timeout_s: float = 30.0) -> None:

@@ -39,7 +39,7 @@ SCENE = (slice(70, 740), slice(10, 750))  # the 3-D view's pixels (rows, columns
 SHIP = ("SIM_SHIP_ENABLE=1", "SIM_SHIP_SPEED=0.5", "SIM_SHIP_PSIZE=40", "SIM_SHIP_DSIZE=0.75")
 FLIGHTS = {  # slow enough that the viewer is up well before the flight ends (a landing ends by itself)
     "landing": ("--target", "mavlink:17", "--end", "land-on-target", "--duration", "30", "--pad-radius", "0.75",
-                "--speedup", "2", *(a for p in SHIP for a in ("--sim-param", p))),
+                "--speedup", "1", *(a for p in SHIP for a in ("--sim-param", p))),
     "formation": ("formation", "figure_eight_three", "--speedup", "3", "--duration", "120"),
 }
 # the flight is interrupted (Ctrl-C: its end action, then exit 130) once a screenshot has shown it: the view is
@@ -78,7 +78,7 @@ def test_headless_chromium_shows_the_flight_that_view_web_serves(tmp_path, fligh
     ended: list = []  # (rc, summary, stderr): read as the flight goes, so that its pipes never fill
     reader = threading.Thread(target=lambda: ended.append(finish(proc, timeout_s=400)), daemon=True)
     reader.start()
-    shots = []
+    shots, interrupted = [], False
     with playwright.sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=ARGS)
         try:
@@ -91,6 +91,7 @@ def test_headless_chromium_shows_the_flight_that_view_web_serves(tmp_path, fligh
                     shots.append((coloured_pixels(png), png))
                     if not WHOLE and shown(shots[-1][0]):
                         proc.send_signal(signal.SIGINT)
+                        interrupted = True
                         break
                 page.wait_for_timeout(1000)
         finally:
@@ -98,7 +99,7 @@ def test_headless_chromium_shows_the_flight_that_view_web_serves(tmp_path, fligh
     reader.join(120)
     assert ended, "the flight did not end"
     rc, summary, err = ended[0]
-    assert rc == (0 if WHOLE else 130), err
+    assert rc == (130 if interrupted else 0), err  # (a landing may end by itself before a screenshot shows it)
     assert summary["recording"]["url"] == url and summary["recording"]["dropped"] == 0, summary["recording"]
     assert shots, "no screenshot: the flight ended before the viewer had started"
     (spread, coloured), last = shots[-1]  # the flight's end, or nearly (a second before it)

@@ -204,8 +204,11 @@ def test_mavlink2_signing_interoperates_with_ardupilot(tmp_path, need_sitl):
             # said at the first request's end, naming the flag (not a parameter that could not be read)
             assert ("the vehicle signs its MAVLink (MAVLink 2 signing) and answered no unsigned command "
                     "(SET_MESSAGE_INTERVAL(LOCAL_POSITION_NED)): give its key with --signing-key") in err, err
+            # (--max-late 1: this flight's point is the signing; a loaded machine's late periods are the
+            # schedule's tests', which judge them)
             rc, summary, err = finish(fly_on(sitl, "ardupilot", tmp_path / "signed", "--duration", "10",
-                                             "--signing-key", str(tmp_path / "signing.key")), timeout_s=120)
+                                             "--signing-key", str(tmp_path / "signing.key"), "--max-late", "1"),
+                                      timeout_s=120)
         finally:
             obs.close()
     assert rc == 0 and summary["end_reason"] == "mission complete", err
