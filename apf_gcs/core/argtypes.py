@@ -136,3 +136,14 @@ def speedup_or_max(text: str) -> float:
 
 def show_speedup(value: float) -> str:
     return "max" if math.isinf(value) else f"{value:g}"
+
+
+def whole(lo: int, hi: int, text: str) -> int:
+    """A whole number in lo..hi (argparse's error otherwise)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if not lo <= value <= hi:
+        raise argparse.ArgumentTypeError(f"must be in {lo}..{hi}, got {value}")
+    return value

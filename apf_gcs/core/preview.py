@@ -61,6 +61,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from typing import Any, Protocol
 
 from .argtypes import require_non_negative
 from .fence import Fence
@@ -68,6 +69,16 @@ from .frames import Vec3, world_enu_to_body_flu
 from .law import Commands, LawOutput, LawParams, VehicleScales, _clip1, attraction, commands_of, shaped, track
 from .obstacles import ObstacleField
 from .kinds import LawName
+
+
+class Net(Protocol):
+    """A learned policy's safety net (``core.learned.SafetyNet``), as the law calls it: its ``features`` of a
+    period (what the policy sees), and its choice (the policy's V_C, or None: the law's own)."""
+
+    features: Callable[[float, Vec3, Vec3, Vec3, Vec3], Any]
+
+    def choose(self, t_s: float, x: Any, error_m: float, obstacle: bool) -> Vec3 | None: ...
+
 
 LAWS = ("paper", "preview")
 WINDOW_POINTS = 8  # midpoint-rule points per half window (the integrals above)
@@ -255,11 +266,12 @@ class TrackingLaw:
     ``lookahead`` (a mission: its position and velocity dt from now) or estimated from the samples."""
 
     def __init__(self, name: str, params: LawParams, preview: PreviewParams, scales: VehicleScales,
-                 fence: Fence | None = None, obstacles: ObstacleField | None = None) -> None:
+                 fence: Fence | None = None, obstacles: ObstacleField | None = None, net: Net | None = None) -> None:
         if name not in LAWS:
             raise ValueError(f"law must be one of {', '.join(LAWS)}, got {name!r}")
         self.name, self.params, self.scales, self.fence = name, params, scales, fence
         self.obstacles = obstacles
+        self.net = net  # a learned policy flying, this law its teacher and its net (core.learned)
         self.preview = PreviewLaw(params, preview, scales, fence, obstacles) if name == LawName.PREVIEW else None
 
     def set_obstacles(self, obstacles: ObstacleField | None) -> None:
@@ -282,13 +294,34 @@ class TrackingLaw:
         if fence is not None:
             p, v, outside = fence.clamp(p, v)  # tracked at the fence's edge
         if self.preview is None:
-            return track(drone_enu_m, yaw_enu_rad, p, v, self.params, self.scales, fence, self.obstacles,
-                         drone_vel_enu_m_s, t_s), outside
-        ref = (self.preview.known(lookahead) if lookahead is not None
-               else self.preview.estimated(t_s, target_enu_m, target_vel_enu_m_s))
-        if fence is not None:
-            ref = fenced(ref, fence)
-        return self.preview.step(t_s, drone_enu_m, drone_vel_enu_m_s, yaw_enu_rad, ref), outside
+            out = track(drone_enu_m, yaw_enu_rad, p, v, self.params, self.scales, fence, self.obstacles,
+                        drone_vel_enu_m_s, t_s)
+        else:
+            ref = (self.preview.known(lookahead) if lookahead is not None
+                   else self.preview.estimated(t_s, target_enu_m, target_vel_enu_m_s))
+            if fence is not None:
+                ref = fenced(ref, fence)
+            out = self.preview.step(t_s, drone_enu_m, drone_vel_enu_m_s, yaw_enu_rad, ref)
+        return (out if self.net is None else self._learned(t_s, drone_enu_m, drone_vel_enu_m_s, yaw_enu_rad,
+                                                             target_enu_m, target_vel_enu_m_s, out)), outside
+
+    def _learned(self, t_s: float, drone: Vec3, drone_v: Vec3, yaw: float, target: Vec3, target_v: Vec3,
+                 teacher: LawOutput) -> LawOutput:
+        """The policy's V_C through eqs. 15-20, or the teacher's output where the net says so."""
+        assert self.net is not None
+        x = self.net.features(t_s, drone, drone_v, target, target_v)
+        err = math.dist(drone, target)
+        av = teacher.avoidance
+        near = av is not None and any(c != 0.0 for c in (*av.repulsion_enu_m_s, *av.vortex_enu_m_s,
+                                                         *av.filtered_enu_m_s))
+        vc = self.net.choose(t_s, x, err, near)
+        if vc is None:
+            return teacher
+        if self.fence is not None:
+            vc = self.fence.limit(drone, vc)
+        out = commands_of(teacher.v_grad_enu_m_s, teacher.v_target_enu_m_s, vc, yaw, teacher.saturated,
+                          teacher.in_dead_zone, self.params, self.scales)
+        return replace(out, accel_ff_enu_m_s2=teacher.accel_ff_enu_m_s2)
 
 
 def fenced(ref: Reference, fence: Fence) -> Reference:

@@ -11,6 +11,7 @@ from apf_gcs.core.obstacles import AvoidParams, avoid_params_for
 from apf_gcs.core.shapes import Obstacle
 from apf_gcs.core.landing import LandingParams
 from apf_gcs.core.law import LawParams, VehicleScales
+from apf_gcs.core.learned import Policy
 from apf_gcs.core.preview import PreviewParams
 from apf_gcs.core.kinds import Airframe, LawName, Output
 
@@ -59,6 +60,7 @@ class FlightConfig:
     pose_max_delay_s: float = 0.25  # --vehicle-pose: a pose later than this behind the estimate lands (vehicle s)
     jump_quiet_s: float = 2.0  # vehicle s braked after a jump of the estimate
     prestream_s: float = 1.0  # PX4: setpoints streamed before OFFBOARD is asked for
+    policy: Policy | None = None  # --law learned:MODEL: the policy that flies, law_name its teacher and net
     signed: bool = False  # apf-gcs signs its frames (--signing-key; the bundled simulator's link always)
     command_attempts: int = 6  # sends of one command before giving up (timeouts grow 1.5x); before
     # take-off: until ready_timeout_s

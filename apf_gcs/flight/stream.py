@@ -27,6 +27,7 @@ from apf_gcs.core.airframe import MultirotorParams, MultirotorStage, for_law
 from apf_gcs.core.fence import Fence
 from apf_gcs.core.frames import Vec3
 from apf_gcs.core.law import Commands, LawOutput
+from apf_gcs.core.learned import SafetyNet
 from apf_gcs.core.limits import CommandLimiter, SpeedLimits
 from apf_gcs.core.metrics import log_row
 from apf_gcs.core.obstacles import Avoidance, ObstacleField
@@ -211,6 +212,7 @@ class SetpointStream:
         self._due_ms: float | None = None
         self.output: Output | None = None  # from tracking on
         self.law: TrackingLaw | None = None
+        self.net: SafetyNet | None = None  # a learned policy's (--law learned:MODEL)
         self._field: ObstacleField | None = None  # the mission's obstacles (None: it has none)
         self.mission_origin_enu_m: Vec3 = (0.0, 0.0, 0.0)  # where they are placed about (TargetSample's)
         self.mission_obstacles = cfg.obstacles  # the mission's obstacles in this flight's frame
@@ -245,7 +247,9 @@ class SetpointStream:
         self.limiter.reset(t_ms / 1000.0, self.v.velocity_enu_m_s)  # the ramp starts from how it flies now
         self.output = output_for(self.cfg, profile, self.v.params, self.limiter)
         field = ObstacleField(self.cfg.obstacles, self.cfg.avoid_params) if self.cfg.obstacles else None
-        self.law = TrackingLaw(self.cfg.law_name, self.cfg.law, self.cfg.preview, self.cfg.scales, fence, field)
+        self.net = SafetyNet(self.cfg.policy) if self.cfg.policy is not None else None
+        self.law = TrackingLaw(self.cfg.law_name, self.cfg.law, self.cfg.preview, self.cfg.scales, fence, field,
+                               self.net)
         self._field = field
 
     def _place_mission_obstacles(self, origin_enu_m: Vec3) -> None:

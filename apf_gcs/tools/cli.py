@@ -94,7 +94,8 @@ def cmd_simulate(argv: list[str]) -> int:
                                    obstacles=traj.obstacles)
     summary = {"mission": traj.name, **res.metrics.as_dict(), "csv": str(csv_path.resolve()),
                "png": str(png_path.resolve())}
-    if traj.obstacles:
+    if res.net is not None:  # --law learned:MODEL: who flew how much, and why the net took over
+        summary["learned"] = res.net
         DRONE_COLS = [COL["drone_e_m"], COL["drone_n_m"], COL["drone_u_m"]]  # noqa: N806
         summary["obstacles"] = {"count": len(traj.obstacles), "ignored": bool(opts.ignore_obstacles),
                                 **clearance_record(res.log[:, COL["t_s"]], res.log[:, DRONE_COLS], traj.obstacles)}
@@ -156,6 +157,18 @@ def cmd_tune(argv: list[str]) -> int:
     return tune_main(argv)
 
 
+def cmd_dataset(argv: list[str]) -> int:
+    from .dataset import main as dataset_main
+
+    return dataset_main(argv)
+
+
+def cmd_train(argv: list[str]) -> int:
+    from .train import main as train_main
+
+    return train_main(argv)
+
+
 def cmd_view(argv: list[str]) -> int:
     from .replay import cmd_view as view
 
@@ -165,7 +178,7 @@ def cmd_view(argv: list[str]) -> int:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     commands = {"simulate": cmd_simulate, "paper": cmd_paper, "missions": cmd_missions, "tune": cmd_tune,
-                "view": cmd_view}
+                "view": cmd_view, "dataset": cmd_dataset, "train": cmd_train}
     try:
         if argv and argv[0] in commands:
             return commands[argv[0]](argv[1:])

@@ -20,15 +20,18 @@ from pathlib import Path
 from apf_gcs.core.airframe import MultirotorParams, for_law
 from apf_gcs.core.envelope import BatteryRule, WatchdogParams
 from apf_gcs.core.landing import LandingParams
-from apf_gcs.core.argtypes import connection_string, in_range, mavlink_id, number, show_speedup, speedup_or_max
+from apf_gcs.core.argtypes import (connection_string, in_range, mavlink_id, number, show_speedup, speedup_or_max,
+                                   whole)
 from apf_gcs.core.errors import ConfigError
 from apf_gcs.core.fence import Fence
 from apf_gcs.core.law import LawParams, VehicleScales
+from apf_gcs.core.learned import Policy
 from apf_gcs.core.models.simparams import default_params
 from apf_gcs.core.options import Leaf, group, leaf_map, markdown_table, option
 from apf_gcs.core.preview import LAWS, PreviewParams
 from apf_gcs.flight.specs import MissionSpec, TargetSpec, parse_target
 
+from .learn_options import DatasetOptions, TrainOptions
 from .limit_options import LimitOptions
 from .pose_options import PoseOptions
 from apf_gcs.core.kinds import LawName
@@ -74,6 +77,17 @@ def _connection(text: str) -> str:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
+def _law(text: str) -> str:
+    """paper, preview, or learned:MODEL (a file that is there)."""
+    if text in LAWS:
+        return text
+    if text.startswith("learned:") and Path(text.split(":", 1)[1]).is_file():
+        return text
+    if text.startswith("learned:"):
+        raise argparse.ArgumentTypeError(f"no policy file {text.split(':', 1)[1]!r}")
+    raise argparse.ArgumentTypeError(f"not paper, preview or learned:MODEL: {text!r}")
+
+
 def _params_of(cls, **values):
     """One of the core's parameter types; a bad value is a one-line ConfigError."""
     try:
@@ -87,9 +101,10 @@ def _params_of(cls, **values):
 class LawOptions:
     """The tracking law (Kownacki 2024, eqs. 11-20), or the preview law built on it."""
 
-    law: str | None = option("--law", None, "the tracking law: paper (eqs. 11-20) or preview (the paper's field "
+    law: str | None = option("--law", None, "the tracking law: paper (eqs. 11-20), preview (the paper's field "
                              "closed on the measured velocity, the target's acceleration fed forward, a mission "
-                             "target looked ahead: docs/laws.md)", choices=LAWS,
+                             "target looked ahead: docs/laws.md) or learned:MODEL (a policy of apf-gcs train, its "
+                             "teacher law behind it as its net: docs/learning.md)", parse=_law,
                              default_doc="flying: preview on a vehicle of --connect, paper on the bundled AR Drone "
                                          "(and with --paper); simulate and tune: paper")
     lookahead_s: float = option("--lookahead", 0.8, "preview law: half-width of the window a mission target is "
@@ -111,8 +126,21 @@ class LawOptions:
                                    unit="m/s")
 
     def name(self, default: str = "paper") -> str:
-        """The law flown: as given, or ``default``."""
+        """The APF law flown: as given, or ``default``; under a learned policy, its teacher."""
+        if self.law is not None and self.law.startswith("learned:"):
+            policy = self.policy()
+            assert policy is not None
+            return policy.teacher
         return self.law or default
+
+    def policy(self) -> Policy | None:
+        """The learned policy of ``learned:MODEL`` (None: the law alone); a bad file is a one-line error."""
+        if self.law is None or not self.law.startswith("learned:"):
+            return None
+        try:
+            return Policy.load(Path(self.law.split(":", 1)[1]))
+        except ValueError as exc:
+            raise ConfigError(f"--law {self.law}: {exc}") from None
 
     def params(self) -> LawParams:
         return _params_of(LawParams, v_max_m_s=self.v_max_m_s, dead_zone_m=self.dead_zone_m, k_yaw=self.k_yaw,
@@ -358,10 +386,10 @@ class FlyOptions:
         """(law, output, why): as given, or the defaults for this vehicle. The bundled AR Drone flies the
         paper's law in velocity output, as does --paper; any other vehicle the preview law in attitude
         output (docs/real-vehicles.md measures the pairs)."""
-        if self.paper and self.law.law == LawName.PREVIEW:
-            raise ConfigError("--paper flies the paper's law: give --paper or --law preview, not both")
+        if self.paper and self.law.law is not None and self.law.law != LawName.PAPER:
+            raise ConfigError(f"--paper flies the paper's law: give --paper or --law {self.law.law}, not both")
         paper = self.paper or not self.connect
-        law = self.law.law or ("paper" if paper else "preview")
+        law = self.law.name("paper" if paper else "preview")
         output = self.output or ("velocity" if paper else "attitude")
         given = [w for w, v in (("--law", self.law.law), ("--output", self.output)) if v is not None]
         why = ("as given (" + ", ".join(given) + ")" if len(given) == 2 else
@@ -447,19 +475,8 @@ class PaperOptions:
     figure_format: str = option("--format", "png", "the figures' file format", choices=("png", "svg", "pdf"))
 
 
-def whole(lo: int, hi: int, text: str) -> int:
-    """A whole number in lo..hi (argparse's error otherwise)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
-    if not lo <= value <= hi:
-        raise argparse.ArgumentTypeError(f"must be in {lo}..{hi}, got {value}")
-    return value
-
-
 COMMANDS = {"apf-gcs": FlyOptions, "apf-gcs simulate": SimulateOptions, "apf-gcs tune": TuneOptions,
-            "apf-gcs paper": PaperOptions}
+            "apf-gcs paper": PaperOptions, "apf-gcs dataset": DatasetOptions, "apf-gcs train": TrainOptions}
 
 
 def elsewhere(cls: type) -> dict[str, Leaf]:

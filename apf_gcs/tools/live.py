@@ -91,7 +91,8 @@ def flight_target(opts: FlyOptions):
 
 
 # FlightConfig's fields that an option of the same name does not give as it is: made from the options below
-MADE_FIELDS = frozenset({"law", "output", "airframe", "takeoff_alt_m", "end_action", "set_failsafe_params", "signed"})
+MADE_FIELDS = frozenset({"law", "output", "airframe", "takeoff_alt_m", "end_action", "set_failsafe_params", "signed",
+                         "policy"})
 
 
 def copied_options(opts: FlyOptions) -> dict:
@@ -119,7 +120,7 @@ def flight_config(opts: FlyOptions, takeoff_alt_m: float, obstacles: tuple = (),
         **copied_options(opts),
         law=law.params(), scales=law.scales(), law_name=LawName(name), preview=opts.stage.preview(law, name),
         output=Output(output), airframe=Airframe(opts.airframe), bundled_sim=not opts.connect,
-        signed=opts.signing_key is not None or not opts.connect,
+        signed=opts.signing_key is not None or not opts.connect, policy=law.policy(),
         multirotor=opts.stage.multirotor(name), takeoff_alt_m=takeoff_alt_m, end_action=end_action(opts),
         fence=opts.fence.fence(), watchdog=env.watchdog(), battery=env.battery(),
         choice=f"law {name}, {output} output: {why}", landing=opts.landing.params(),

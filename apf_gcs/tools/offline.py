@@ -23,6 +23,7 @@ from apf_gcs.core.airframe import MultirotorParams, for_law
 from apf_gcs.core.fence import Fence
 from apf_gcs.core.frames import Vec3
 from apf_gcs.core.law import BatchParams, LawOutput, LawParams, VehicleScales, track_batch
+from apf_gcs.core.learned import Policy, SafetyNet
 from apf_gcs.core.metrics import Metrics, log_row, metrics
 from apf_gcs.core.mission import Trajectory
 from apf_gcs.core.obstacles import AvoidParams, ObstacleField, avoid_params_for
@@ -37,6 +38,8 @@ class SimResult:
     params: LawParams
     log: np.ndarray  # (steps, len(LOG_COLUMNS))
     metrics: Metrics
+    tilt_flu_rad: np.ndarray | None = None  # (steps, 2): the vehicle's (roll_left, pitch_forward) at each row
+    net: dict | None = None  # a learned policy's flight: who flew how many periods, the net's takeovers
 
 
 def _substeps(control_period_s: float, model_step_s: float) -> int:
@@ -100,12 +103,16 @@ class _Tracker:
 
     def __init__(self, traj: Trajectory, params: LawParams, scales: VehicleScales, law: str,
                  preview: PreviewParams, fence: Fence | None, d: Disturbances, rng: np.random.Generator,
-                 avoid: AvoidParams | None = None) -> None:
+                 avoid: AvoidParams | None = None, policy: Policy | None = None) -> None:
         self.traj, self.params, self.scales, self.d, self.rng = traj, params, scales, d, rng
         home_fence = fence.at(traj.drone_start_m[0], traj.drone_start_m[1]) if fence is not None else None
         field = ObstacleField(traj.obstacles, avoid) if traj.obstacles and avoid is not None else None
-        self.law = TrackingLaw(law, params, preview, scales, home_fence, field)
+        self.net = SafetyNet(policy) if policy is not None else None
+        self.law = TrackingLaw(law, params, preview, scales, home_fence, field, self.net)
         self.measured = VelocityEstimator() if d.target_noise_m > 0 else None
+
+    def net_summary(self) -> dict | None:
+        return self.net.summary() if self.net is not None else None
 
     def lost(self, k: int) -> bool:
         """Is control period k's telemetry lost (never the first)?"""
@@ -144,6 +151,7 @@ def simulate(
     disturbances: Disturbances = NO_DISTURBANCES,
     avoid: AvoidParams | None = None,
     ignore_obstacles: bool = False,
+    policy: Policy | None = None,
 ) -> SimResult:
     """Fly one mission offline with the scalar law (``fence``: about the drone's start, the
     target kept inside it, as in flight).
@@ -158,7 +166,8 @@ def simulate(
     law: "paper" (eqs. 11-20) or "preview" (``preview.py``); multirotor: the multirotor stage's
     parameters (None: the defaults, with the law's own K_v); disturbances: wind, target noise and
     telemetry loss (robustness runs); avoid: the obstacles' field and filter (None: the model's own,
-    ``obstacles.avoid_params_for``); ignore_obstacles: fly as if the mission had none (a comparison).
+    ``obstacles.avoid_params_for``); ignore_obstacles: fly as if the mission had none (a comparison);
+    policy: a learned policy flies, ``law`` its teacher behind its net (``core.learned``).
     """
     if output not in ("attitude", "velocity"):
         raise ValueError(f"output must be 'attitude' or 'velocity', got {output!r}")
@@ -166,7 +175,7 @@ def simulate(
     if ignore_obstacles:
         traj = replace(traj, obstacles=())
     avoid = avoid or avoid_params_for("multirotor" if model == "rigid-body" else "ardrone", traj.avoidance)
-    tracker = _Tracker(traj, params, scales, law, preview, fence, disturbances, rng, avoid)
+    tracker = _Tracker(traj, params, scales, law, preview, fence, disturbances, rng, avoid, policy)
     wind = _Wind(disturbances, model_step_s, rng)
     if model == "rigid-body":
         return _simulate_rigid_body(traj, tracker, control_period_s, model_step_s, output,
@@ -181,7 +190,7 @@ def simulate(
     drone = ArDroneModel(model_step_s, model_params)
     state = drone.initial(1, traj.drone_start_m)
     steps = int(math.floor(traj.duration_s / control_period_s + 1e-9)) + 1
-    rows = []
+    rows, tilts = [], []
     cmd = np.zeros((1, 4))
     sp = None
     integral = autopilot.NO_INTEGRAL  # of the onboard velocity loop (velocity output)
@@ -193,6 +202,8 @@ def simulate(
         if not tracker.lost(k):  # a lost period holds the last command
             out, tgt, tgt_v = tracker(t, pos, vel, yaw)
             rows.append(log_row(t, tgt, tgt_v, pos, vel, yaw, out))
+            pitch, roll = drone.pitch_roll_flu_rad(state)
+            tilts.append((float(roll[0]), float(pitch[0])))
             cmd[0] = out.commands.as_tuple()
             sp = out.velocity
         if output == Output.ATTITUDE:
@@ -209,7 +220,7 @@ def simulate(
                                                            float(state.lin[0, PSI]), ground, integral, model_step_s)
             state = drone.step(state, cmd, wind.step())
     log = np.asarray(rows)
-    return SimResult(traj, params, log, metrics(log, traj.start_delay_s))
+    return SimResult(traj, params, log, metrics(log, traj.start_delay_s), np.asarray(tilts), tracker.net_summary())
 
 
 def rigid_demand(sp, climb_m_s: float):
@@ -241,7 +252,7 @@ def _simulate_rigid_body(traj: Trajectory, tracker: _Tracker, control_period_s: 
     autopilot_loop = MultirotorStage(replace(mp, feed_forward=False), "climb-rate", model_step_s)
     state = rb.initial(traj.drone_start_m)
     steps = int(math.floor(traj.duration_s / control_period_s + 1e-9)) + 1
-    rows = []
+    rows, tilts = [], []
     no_wind = (0.0, 0.0, 0.0)
 
     def demand(sp) -> Demand:
@@ -258,6 +269,7 @@ def _simulate_rigid_body(traj: Trajectory, tracker: _Tracker, control_period_s: 
         if not tracker.lost(k):  # a lost period holds the last demand
             out, tgt, tgt_v = tracker(t, pos, vel, yaw)
             rows.append(log_row(t, tgt, tgt_v, pos, vel, yaw, out))
+            tilts.append(state.tilt_flu_rad)
             c, sp = out.commands, out.velocity
             if airframe == Airframe.ARDRONE:  # eqs. 17-20 as the bundled AR Drone reads them: a tilt per unit command
                 d = Demand(c.roll * scales.roll_angle_rad, c.pitch * scales.pitch_angle_rad,
@@ -275,7 +287,8 @@ def _simulate_rigid_body(traj: Trajectory, tracker: _Tracker, control_period_s: 
                                     state.yaw_enu_rad, sp.yaw_rate_enu_rad_s)
             state = advance(state, demand(a))
     log = np.asarray(rows)
-    return SimResult(traj, tracker.params, log, metrics(log, traj.start_delay_s))
+    return SimResult(traj, tracker.params, log, metrics(log, traj.start_delay_s), np.asarray(tilts),
+                     tracker.net_summary())
 
 
 @dataclass(frozen=True)
@@ -340,6 +353,6 @@ def simulate_options(traj: Trajectory, opts) -> SimResult:
                         output=opts.output or "attitude", fence=opts.fence.fence(), model=opts.model,
                         airframe=opts.airframe, law=name, preview=opts.stage.preview(law, name),
                         multirotor=opts.stage.multirotor(name), disturbances=opts.disturbances.disturbances(),
-                        ignore_obstacles=getattr(opts, "ignore_obstacles", False))
+                        ignore_obstacles=getattr(opts, "ignore_obstacles", False), policy=law.policy())
     except ValueError as exc:
         raise ConfigError(str(exc)) from None

@@ -42,6 +42,7 @@ def progress_summary(session: Session, name: str) -> dict[str, Any]:
             "schedule": f.schedule.summary(f.profile.setpoint_timeout_s(f.v.params) if f.profile else None),
             **({"limits": {**f.stream.limiter.summary(), "source": f.stream.limits_source}}
                if f.stream.limiter is not None else {}),
+            **({"learned": f.stream.net.summary()} if f.stream.net is not None else {}),
             **({"obstacles": {"count": len(f.cfg.obstacles), **f.stream.obstacles.summary()}}
                if f.cfg.obstacles or f.stream.obstacles.setpoints else {})}  # (a formation's: the others)
 
