@@ -139,9 +139,11 @@ class SafetyNet:
         """The reason the teacher flies this period, or None."""
         if obstacle:
             return "an obstacle shapes the command"
-        if not (np.isfinite(x).all() and ((x >= self.lo) & (x <= self.hi)).all()):
-            outside = [FEATURES[i] for i in np.flatnonzero(~((x >= self.lo) & (x <= self.hi)))]
-            return f"input outside the training data ({outside[0] if outside else 'not finite'})"
+        if not np.isfinite(x).all():
+            return "input outside the training data (not finite)"
+        outside = np.flatnonzero((x < self.lo) | (x > self.hi))
+        if len(outside):
+            return f"input outside the training data ({FEATURES[int(outside[0])]})"
         if not np.isfinite(vc).all() or float(np.linalg.norm(vc)) > self.p.vc_margin * self.policy.vc_max_m_s:
             return "output out of bounds"
         if error_m > self.p.max_error_m:

@@ -96,6 +96,7 @@ def cmd_simulate(argv: list[str]) -> int:
                "png": str(png_path.resolve())}
     if res.net is not None:  # --law learned:MODEL: who flew how much, and why the net took over
         summary["learned"] = res.net
+    if traj.obstacles:
         DRONE_COLS = [COL["drone_e_m"], COL["drone_n_m"], COL["drone_u_m"]]  # noqa: N806
         summary["obstacles"] = {"count": len(traj.obstacles), "ignored": bool(opts.ignore_obstacles),
                                 **clearance_record(res.log[:, COL["t_s"]], res.log[:, DRONE_COLS], traj.obstacles)}
