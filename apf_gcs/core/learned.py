@@ -32,9 +32,10 @@ import numpy as np
 
 from .frames import Vec3
 
-FEATURES = ("rel_e_m", "rel_n_m", "rel_u_m", "target_ve_m_s", "target_vn_m_s", "target_vu_m_s",
-            "target_ae_m_s2", "target_an_m_s2", "target_au_m_s2", "vehicle_ve_m_s", "vehicle_vn_m_s",
-            "vehicle_vu_m_s")
+# what the law tracked, its reference (the paper's law: the target, its acceleration estimated from its
+# velocities; the preview law: its look-ahead of a known path, or that estimate of a feed), less the vehicle
+FEATURES = ("ref_e_m", "ref_n_m", "ref_u_m", "ref_ve_m_s", "ref_vn_m_s", "ref_vu_m_s",
+            "ref_ae_m_s2", "ref_an_m_s2", "ref_au_m_s2", "vehicle_ve_m_s", "vehicle_vn_m_s", "vehicle_vu_m_s")
 TARGETS = ("vc_e_m_s", "vc_n_m_s", "vc_u_m_s")
 ACTIVATIONS: dict[str, Callable[[np.ndarray], np.ndarray]] = {"tanh": np.tanh, "relu": lambda z: np.maximum(z, 0.0)}
 
@@ -108,19 +109,20 @@ class NetParams:
 
 
 class Features:
-    """What the policy sees (FEATURES) of one period, the target's acceleration estimated from its velocities
-    as a flight estimates it (``core.preview.AccelerationEstimator``, as the data set's rows were)."""
+    """What the policy sees (FEATURES) of one period: the law's reference less the vehicle, the reference's
+    velocity and acceleration (where the law has none, as the paper's has not, estimated from the velocities as
+    a flight estimates a target's: ``core.preview.AccelerationEstimator``), the vehicle's velocity."""
 
     def __init__(self) -> None:
         from .preview import AccelerationEstimator
 
         self.accel = AccelerationEstimator()
 
-    def __call__(self, t_s: float, drone_enu_m: Vec3, drone_vel_enu_m_s: Vec3, target_enu_m: Vec3,
-                 target_vel_enu_m_s: Vec3) -> np.ndarray:
-        a = self.accel.add(t_s, target_vel_enu_m_s)
-        rel = [target_enu_m[i] - drone_enu_m[i] for i in range(3)]
-        return np.array([*rel, *target_vel_enu_m_s, *a, *drone_vel_enu_m_s], dtype=float)
+    def __call__(self, t_s: float, drone_enu_m: Vec3, drone_vel_enu_m_s: Vec3, ref_enu_m: Vec3,
+                 ref_vel_enu_m_s: Vec3, ref_accel_enu_m_s2: Vec3 | None = None) -> np.ndarray:
+        a = self.accel.add(t_s, ref_vel_enu_m_s) if ref_accel_enu_m_s2 is None else ref_accel_enu_m_s2
+        rel = [ref_enu_m[i] - drone_enu_m[i] for i in range(3)]
+        return np.array([*rel, *ref_vel_enu_m_s, *a, *drone_vel_enu_m_s], dtype=float)
 
 
 class SafetyNet:
@@ -131,7 +133,7 @@ class SafetyNet:
         self.policy, self.p = policy, params
         span = policy.x_hi - policy.x_lo
         self.lo, self.hi = policy.x_lo - params.input_margin * span, policy.x_hi + params.input_margin * span
-        self.features: Callable[[float, Vec3, Vec3, Vec3, Vec3], np.ndarray] = Features()
+        self.features: Callable[[float, Vec3, Vec3, Vec3, Vec3, Vec3 | None], np.ndarray] = Features()
         self.teacher_until_s = -math.inf
         self.stats: Counter = Counter()
 

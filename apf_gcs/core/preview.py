@@ -67,15 +67,17 @@ from .argtypes import require_non_negative
 from .fence import Fence
 from .frames import Vec3, world_enu_to_body_flu
 from .law import Commands, LawOutput, LawParams, VehicleScales, _clip1, attraction, commands_of, shaped, track
-from .obstacles import ObstacleField
+from .obstacles import Avoidance, ObstacleField
 from .kinds import LawName
+
+Chooser = Callable[[Vec3, "Avoidance | None"], Vec3]  # the law's V_C (and the obstacles' part) -> the one flown
 
 
 class Net(Protocol):
     """A learned policy's safety net (``core.learned.SafetyNet``), as the law calls it: its ``features`` of a
     period (what the policy sees), and its choice (the policy's V_C, or None: the law's own)."""
 
-    features: Callable[[float, Vec3, Vec3, Vec3, Vec3], Any]
+    features: Callable[[float, Vec3, Vec3, Vec3, Vec3, Vec3 | None], Any]
 
     def choose(self, t_s: float, x: Any, error_m: float, obstacle: bool) -> Vec3 | None: ...
 
@@ -227,15 +229,18 @@ class PreviewLaw:
         return estimated_reference(position_enu_m, velocity_enu_m_s, t_s, self.estimator)
 
     def step(self, t_s: float, drone_enu_m: Vec3, drone_vel_enu_m_s: Vec3, yaw_enu_rad: float,
-             ref: Reference) -> LawOutput:
+             ref: Reference, choose: Chooser | None = None) -> LawOutput:
         """One evaluation: the paper law's output (eqs. 15-20 on this V_C), with the AR Drone's roll
         and pitch from the model's inverse and ``accel_ff_enu_m_s2`` the reference's acceleration
-        (a multirotor stage's feed-forward)."""
+        (a multirotor stage's feed-forward). ``choose``: a learned policy's net, which may fly another V_C
+        through the same stage."""
         params, scales, fence = self.params, self.scales, self.fence
         v, saturated, in_dead_zone = attraction(drone_enu_m, ref.position_enu_m, params)
         vc = _add(ref.velocity_enu_m_s, v)  # eq. 14 on the reference
         vc, avoidance = shaped(drone_enu_m, vc, ref.position_enu_m, fence, self.obstacles, drone_vel_enu_m_s,
                                t_s=t_s)
+        if choose is not None:
+            vc = choose(vc, avoidance)
         a_ref = ref.accel_enu_m_s2
         if avoidance is not None:  # nothing fed forward toward a near obstacle either
             a_ref = self.obstacles.limit_accel(drone_enu_m, a_ref)  # type: ignore[union-attr]
@@ -294,34 +299,40 @@ class TrackingLaw:
         if fence is not None:
             p, v, outside = fence.clamp(p, v)  # tracked at the fence's edge
         if self.preview is None:
+            choose = self._chooser(t_s, drone_enu_m, drone_vel_enu_m_s, p, v, None) if self.net else None
             out = track(drone_enu_m, yaw_enu_rad, p, v, self.params, self.scales, fence, self.obstacles,
                         drone_vel_enu_m_s, t_s)
+            if choose is not None and (vc := choose(out.v_cmd_enu_m_s, out.avoidance)) is not out.v_cmd_enu_m_s:
+                out = commands_of(out.v_grad_enu_m_s, out.v_target_enu_m_s, vc, yaw_enu_rad, out.saturated,
+                                  out.in_dead_zone, self.params, self.scales)  # the policy's V_C, eqs. 15-20
         else:
             ref = (self.preview.known(lookahead) if lookahead is not None
                    else self.preview.estimated(t_s, target_enu_m, target_vel_enu_m_s))
             if fence is not None:
                 ref = fenced(ref, fence)
-            out = self.preview.step(t_s, drone_enu_m, drone_vel_enu_m_s, yaw_enu_rad, ref)
-        return (out if self.net is None else self._learned(t_s, drone_enu_m, drone_vel_enu_m_s, yaw_enu_rad,
-                                                             target_enu_m, target_vel_enu_m_s, out)), outside
+            choose = (self._chooser(t_s, drone_enu_m, drone_vel_enu_m_s, ref.position_enu_m, ref.velocity_enu_m_s,
+                                    ref.accel_enu_m_s2) if self.net else None)
+            out = self.preview.step(t_s, drone_enu_m, drone_vel_enu_m_s, yaw_enu_rad, ref, choose)
+        return out, outside
 
-    def _learned(self, t_s: float, drone: Vec3, drone_v: Vec3, yaw: float, target: Vec3, target_v: Vec3,
-                 teacher: LawOutput) -> LawOutput:
-        """The policy's V_C through eqs. 15-20, or the teacher's output where the net says so."""
-        assert self.net is not None
-        x = self.net.features(t_s, drone, drone_v, target, target_v)
-        err = math.dist(drone, target)
-        av = teacher.avoidance
-        near = av is not None and any(c != 0.0 for c in (*av.repulsion_enu_m_s, *av.vortex_enu_m_s,
-                                                         *av.filtered_enu_m_s))
-        vc = self.net.choose(t_s, x, err, near)
-        if vc is None:
-            return teacher
-        if self.fence is not None:
-            vc = self.fence.limit(drone, vc)
-        out = commands_of(teacher.v_grad_enu_m_s, teacher.v_target_enu_m_s, vc, yaw, teacher.saturated,
-                          teacher.in_dead_zone, self.params, self.scales)
-        return replace(out, accel_ff_enu_m_s2=teacher.accel_ff_enu_m_s2)
+    def _chooser(self, t_s: float, drone: Vec3, drone_v: Vec3, ref: Vec3, ref_v: Vec3,
+                 ref_a: Vec3 | None) -> Chooser:
+        """The net's choice of this period's V_C, given the law's own (and what the obstacles did to it): the
+        policy's (limited by the fence, as the law's is), or the law's. ``ref``: what the law tracks."""
+        net = self.net
+        assert net is not None
+        x = net.features(t_s, drone, drone_v, ref, ref_v, ref_a)
+        err = math.dist(drone, ref)
+
+        def choose(law_vc: Vec3, avoidance: Avoidance | None) -> Vec3:
+            near = avoidance is not None and any(c != 0.0 for c in (*avoidance.repulsion_enu_m_s,
+                                                                    *avoidance.vortex_enu_m_s,
+                                                                    *avoidance.filtered_enu_m_s))
+            vc = net.choose(t_s, x, err, near)
+            if vc is None:
+                return law_vc
+            return self.fence.limit(drone, vc) if self.fence is not None else vc
+        return choose
 
 
 def fenced(ref: Reference, fence: Fence) -> Reference:

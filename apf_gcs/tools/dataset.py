@@ -32,7 +32,7 @@ import numpy as np
 from apf_gcs import __version__
 from apf_gcs.core import options
 from apf_gcs.core.errors import ConfigError
-from .dataset_schema import ENU, SCHEMA, _arrow, columns_of, table_of
+from .dataset_schema import ENU, SCHEMA, _arrow, columns_of, references, table_of
 from .learn_options import DatasetOptions
 from .scenarios import Scenario, scenario
 
@@ -45,7 +45,8 @@ def fly_scenario(sc: Scenario, control_period_s: float = 0.05) -> dict[str, np.n
                    law=sc.law, disturbances=Disturbances(wind_m_s=sc.wind_m_s, wind_from_deg=sc.wind_from_deg,
                                                          gust_m_s=sc.gust_m_s, seed=sc.seed))
     assert res.tilt_flu_rad is not None
-    return columns_of(res.log, res.tilt_flu_rad, control_period_s)
+    refs = references(sc.law, res.trajectory, res.log[:, 0])
+    return columns_of(res.log, res.tilt_flu_rad, control_period_s, refs)
 
 
 def shard_seeds(first: int, count: int, size: int) -> list[list[int]]:

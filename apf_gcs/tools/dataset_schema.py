@@ -31,6 +31,12 @@ SCHEMA: tuple[Column, ...] = (
     *(Column(f"target_v{a}_m_s", "input", "m/s", f"the target's velocity, {ENU}") for a in "enu"),
     *(Column(f"target_a{a}_m_s2", "input", "m/s^2", f"the target's acceleration, {ENU}, estimated from its "
              "velocities as a flight estimates it (core.preview.AccelerationEstimator)") for a in "enu"),
+    *(Column(f"ref_{a}_m", "input", "m", f"what the law tracked, its reference, less the vehicle, {ENU}: the "
+             "target (the paper's law), or the preview law's look-ahead of the mission's path (its window's mean)")
+      for a in "enu"),
+    *(Column(f"ref_v{a}_m_s", "input", "m/s", f"the reference's velocity, {ENU}") for a in "enu"),
+    *(Column(f"ref_a{a}_m_s2", "input", "m/s^2", f"the reference's acceleration, {ENU} (the paper's law: the "
+             "target's, estimated as above)") for a in "enu"),
     *(Column(f"vehicle_v{a}_m_s", "input", "m/s", f"the vehicle's velocity, {ENU}") for a in "enu"),
     Column("vehicle_yaw_rad", "input", "rad", "the vehicle's heading, counter-clockwise from east"),
     Column("vehicle_roll_left_rad", "input", "rad", "the vehicle's tilt: roll, FLU (> 0 flies left)"),
@@ -57,8 +63,29 @@ def _arrow():
     return pa, pq
 
 
-def columns_of(log: np.ndarray, tilt_flu_rad: np.ndarray, dt_s: float) -> dict[str, np.ndarray]:
-    """A run's rows as the schema's columns (no keys): ``log`` of LOG_COLUMNS, ``tilt_flu_rad`` (rows, 2)."""
+def references(law: str, traj, t_s: np.ndarray) -> np.ndarray | None:
+    """(rows, 9): the preview law's reference of a known path at each time (position, velocity, acceleration,
+    ENU; ``PreviewLaw.known`` with the default look-ahead, as the offline loop flies it); None for the paper's
+    law (its reference is the target)."""
+    if law != "preview":
+        return None
+    from apf_gcs.core.law import LawParams, VehicleScales
+    from apf_gcs.core.preview import PreviewLaw, PreviewParams
+
+    known = PreviewLaw(LawParams(), PreviewParams(), VehicleScales()).known
+    out = []
+    for t in t_s:
+        def at(dt: float, t: float = float(t)):
+            return traj.at(t + dt)
+        r = known(at)
+        out.append((*r.position_enu_m, *r.velocity_enu_m_s, *r.accel_enu_m_s2))
+    return np.asarray(out, dtype=float).reshape(-1, 9)
+
+
+def columns_of(log: np.ndarray, tilt_flu_rad: np.ndarray, dt_s: float,
+               refs: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """A run's rows as the schema's columns (no keys): ``log`` of LOG_COLUMNS, ``tilt_flu_rad`` (rows, 2),
+    ``refs`` the law's reference at each row (``references``; None: the target, its acceleration estimated)."""
     def c(name: str) -> np.ndarray:
         return log[:, COL[name]]
 
@@ -76,6 +103,12 @@ def columns_of(log: np.ndarray, tilt_flu_rad: np.ndarray, dt_s: float) -> dict[s
         out[f"target_v{a}_m_s"] = c(f"target_v{a}_m_s")
     for i, a in enumerate("enu"):
         out[f"target_a{a}_m_s2"] = accel[:, i] if len(accel) else np.zeros(0)
+    if refs is None:
+        refs = np.column_stack([c("target_e_m"), c("target_n_m"), c("target_u_m"), c("target_ve_m_s"),
+                                c("target_vn_m_s"), c("target_vu_m_s"), accel if len(accel) else np.zeros((0, 3))])
+    for i, (a, name) in enumerate(zip("enu", ("e", "n", "u"), strict=True)):
+        out[f"ref_{a}_m"] = refs[:, i] - c(f"drone_{name}_m")
+        out[f"ref_v{a}_m_s"], out[f"ref_a{a}_m_s2"] = refs[:, 3 + i], refs[:, 6 + i]
     for a in "enu":
         out[f"vehicle_v{a}_m_s"] = c(f"drone_v{a}_m_s")
     out["vehicle_yaw_rad"] = c("drone_yaw_enu_rad")

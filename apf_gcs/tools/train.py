@@ -96,11 +96,14 @@ def teacher_labels(sc: Scenario, teacher: str, log: np.ndarray) -> tuple[np.ndar
     from apf_gcs.core.learned import Features
     from apf_gcs.core.metrics import COL
 
+    from .dataset_schema import references
+
     traj = sc.trajectory()
     law = TrackingLaw(teacher, LawParams(), PreviewParams(), VehicleScales())
+    refs = references(teacher, traj, log[:, COL["t_s"]])
     features = Features()
     xs, ys = [], []
-    for row in log:
+    for k, row in enumerate(log):
         t = float(row[COL["t_s"]])
         pos = (float(row[COL["drone_e_m"]]), float(row[COL["drone_n_m"]]), float(row[COL["drone_u_m"]]))
         vel = (float(row[COL["drone_ve_m_s"]]), float(row[COL["drone_vn_m_s"]]), float(row[COL["drone_vu_m_s"]]))
@@ -109,7 +112,11 @@ def teacher_labels(sc: Scenario, teacher: str, log: np.ndarray) -> tuple[np.ndar
         def ahead(dt: float, t: float = t):
             return traj.at(t + dt)
         out, _ = law(t, pos, vel, float(row[COL["drone_yaw_enu_rad"]]), tgt, tgt_v, ahead)
-        xs.append(features(t, pos, vel, tgt, tgt_v))
+        if refs is None:  # the paper's law: the target, its acceleration estimated
+            xs.append(features(t, pos, vel, tgt, tgt_v))
+        else:
+            r = refs[k]
+            xs.append(features(t, pos, vel, (r[0], r[1], r[2]), (r[3], r[4], r[5]), (r[6], r[7], r[8])))
         ys.append(out.v_cmd_enu_m_s)
     return np.asarray(xs), np.asarray(ys)
 

@@ -52,7 +52,7 @@ def test_the_net_flies_the_policy_inside_its_data_and_the_teacher_outside_it_hel
     assert net.choose(2.3, inside * np.nan, 0.4, False) is None  # not finite
     assert net.choose(3.4, inside, 0.4, True) is None  # an obstacle near
     s = net.summary()
-    assert s["takeovers"] == {"input outside the training data (rel_e_m)": 1, "tracking error above 1.5 m": 1,
+    assert s["takeovers"] == {"input outside the training data (ref_e_m)": 1, "tracking error above 1.5 m": 1,
                               "input outside the training data (not finite)": 1, "an obstacle shapes the command": 1}
     assert s["periods"] == 7 and s["policy_periods"] == 2 and s["teacher_periods"] == 5
 
