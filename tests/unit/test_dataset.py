@@ -45,7 +45,8 @@ def test_the_rows_are_what_the_law_saw_commanded_and_then_met():
     tilt = np.column_stack([np.full(n, 0.1), np.full(n, -0.2)])
     cols = columns_of(log, tilt, dt)
     assert cols["rel_e_m"][0] == pytest.approx(2.0) and cols["rel_n_m"][0] == pytest.approx(-1.5)
-    assert cols["ref_e_m"][0] == pytest.approx(2.0) and cols["ref_ae_m_s2"][-1] == pytest.approx(0.5, abs=0.05)  # (no law: the target)
+    # no law's reference given: the target, its acceleration estimated
+    assert cols["ref_e_m"][0] == pytest.approx(2.0) and cols["ref_ae_m_s2"][-1] == pytest.approx(0.5, abs=0.05)
     assert cols["target_ae_m_s2"][-1] == pytest.approx(0.5, abs=0.05)  # the estimator has settled on it
     assert cols["vehicle_roll_left_rad"][3] == 0.1 and cols["vehicle_pitch_forward_rad"][3] == -0.2
     assert cols["error_1s_m"][0] == 20 and cols["error_1s_m"][n - 21] == n - 1  # 20 periods of 50 ms on
