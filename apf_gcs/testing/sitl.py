@@ -7,10 +7,10 @@ falling back to ``../shared`` beside the repository:
   is used when there is one, as in ../shared/ardupilot-sitl/);
 * ``APF_PX4_SITL``: PX4's ``start.sh``, or the folder holding it.
 
-Each start is a cold boot in a fresh working directory. ArduCopter's boots at
+Each start is a cold boot in a fresh working directory. ArduCopter boots at
 ``BOOT_SPEEDUP`` until it is ready to arm (its EKF takes about 44 s of its own
 time to use the GPS), then runs at the test's speed-up (SIM_SPEEDUP): the same
-boot on the vehicle's clock, in a tenth of the wall time. A test that watches
+boot on the vehicle's clock, in a fifth of the wall time. A test that watches
 the boot itself (``watch_boot``) runs it at the test's speed-up.
 """
 
