@@ -31,7 +31,7 @@ from apf_gcs.core.options import Leaf, group, leaf_map, markdown_table, option
 from apf_gcs.core.preview import LAWS, PreviewParams
 from apf_gcs.flight.specs import MissionSpec, TargetSpec, parse_target
 
-from .learn_options import DatasetOptions, TrainOptions
+from .learn_options import DatasetOptions, TrainOptions, dask_option, dask_timeout_option, workers_option
 from .limit_options import LimitOptions
 from .pose_options import PoseOptions
 from apf_gcs.core.kinds import LawName
@@ -459,12 +459,9 @@ class TuneOptions(OfflineOptions):
                         "--disturbance-seed (more is useful with --gust, --target-noise or --telemetry-loss)",
                         parse=lambda t: whole(1, 1000, t))
     seed: int = option("--seed", 0, "of the random search", parse=lambda t: whole(0, 2 ** 32 - 1, t))
-    workers: int | None = option("--workers", None, "local processes", parse=lambda t: whole(1, 256, t),
-                                 default_doc="one per core")
-    dask: str | None = option("--dask", None, "run on this Dask scheduler (tcp://HOST:8786) instead of local "
-                              "processes")
-    dask_timeout_s: float = option("--dask-timeout", 10.0, "how long to try to reach the scheduler",
-                                   parse=in_range(0.1, 600.0, "s"), unit="s")
+    workers: int | None = workers_option()
+    dask: str | None = dask_option()
+    dask_timeout_s: float = dask_timeout_option()
 
 
 @dataclass(frozen=True)

@@ -10,6 +10,21 @@ from apf_gcs.core.argtypes import in_range, whole
 from apf_gcs.core.options import option
 
 
+def workers_option():
+    """Where the work runs (``tune``, ``dataset``): local processes..."""
+    return option("--workers", None, "local processes", parse=lambda t: whole(1, 256, t), default_doc="one per core")
+
+
+def dask_option():
+    """... or a Dask scheduler's workers."""
+    return option("--dask", None, "run on this Dask scheduler (tcp://HOST:8786) instead of local processes")
+
+
+def dask_timeout_option():
+    return option("--dask-timeout", 10.0, "how long to try to reach the scheduler", parse=in_range(0.1, 600.0, "s"),
+                  unit="s")
+
+
 @dataclass(frozen=True)
 class DatasetOptions:
     """``apf-gcs dataset OUT``: randomised offline flights of the law (or flown log folders) as Parquet shards."""
@@ -26,12 +41,9 @@ class DatasetOptions:
     from_logs: Path | None = option("--from-logs", None, "turn the flown log folders under this folder (each a "
                                     "CSV of apf-gcs's and its flight.tlog) into the same schema, instead",
                                     parse=Path, default_doc="none: randomised offline flights")
-    workers: int | None = option("--workers", None, "local processes", parse=lambda t: whole(1, 256, t),
-                                 default_doc="one per core")
-    dask: str | None = option("--dask", None, "run on this Dask scheduler (tcp://HOST:8786) instead of local "
-                              "processes")
-    dask_timeout_s: float = option("--dask-timeout", 10.0, "how long to try to reach the scheduler",
-                                   parse=in_range(0.1, 600.0, "s"), unit="s")
+    workers: int | None = workers_option()
+    dask: str | None = dask_option()
+    dask_timeout_s: float = dask_timeout_option()
     quiet: bool = option("--quiet", False, "no progress bar (it shows on a terminal's stderr)", switch=True)
 
 

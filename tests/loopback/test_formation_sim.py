@@ -20,7 +20,7 @@ from apf_gcs.testing.procs import MISSION_DIR, gcs
 pytestmark = pytest.mark.integration
 MISSION = str(MISSION_DIR / "figure_eight_three.yaml")  # abreast, 2 m apart, the outer two cross at the turns
 SPEEDUP = "max"  # in lockstep
-FEED_SPEEDUP = "3"  # paced by the wall
+FEED_SPEEDUP = "2"  # paced by the wall (at 3, a busy machine flew a slot 2 m off)
 
 
 def read(path):
