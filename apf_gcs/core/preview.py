@@ -303,8 +303,9 @@ class TrackingLaw:
             out = track(drone_enu_m, yaw_enu_rad, p, v, self.params, self.scales, fence, self.obstacles,
                         drone_vel_enu_m_s, t_s)
             if choose is not None and (vc := choose(out.v_cmd_enu_m_s, out.avoidance)) is not out.v_cmd_enu_m_s:
-                out = commands_of(out.v_grad_enu_m_s, out.v_target_enu_m_s, vc, yaw_enu_rad, out.saturated,
-                                  out.in_dead_zone, self.params, self.scales)  # the policy's V_C, eqs. 15-20
+                out = replace(commands_of(out.v_grad_enu_m_s, out.v_target_enu_m_s, vc, yaw_enu_rad, out.saturated,
+                                          out.in_dead_zone, self.params, self.scales),  # the policy's V_C, eqs. 15-20
+                              avoidance=out.avoidance)
         else:
             ref = (self.preview.known(lookahead) if lookahead is not None
                    else self.preview.estimated(t_s, target_enu_m, target_vel_enu_m_s))
