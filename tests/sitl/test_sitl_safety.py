@@ -127,8 +127,9 @@ def test_a_wall_second_stall_of_apf_gcs_mid_corner_in_attitude_output_is_no_fly_
     if kind == "ardupilot":  # GUID_TIMEOUT levelled it; apf-gcs braked, tracked on, and said the run slipped
         assert rc == 14 and summary["end_reason"] == "schedule slipped", err
         assert summary["schedule"]["stalls"] >= 1 and summary["schedule"]["stall_brakes"] >= 1
-    else:  # PX4's offboard loss (COM_OF_LOSS_T, set to 0.5 s of wall time) took it: a takeover, exit 5
-        assert rc == 5 and "the vehicle left OFFBOARD" in err, err
+    else:  # PX4's offboard loss (COM_OF_LOSS_T, set to 0.5 s of wall time) took it: a takeover, exit 5, said by
+        # the mode it left or by its own failsafe's STATUSTEXT, whichever came first
+        assert rc == 5 and ("the vehicle left OFFBOARD" in err or "Failsafe activated" in err), err
 
 
 def test_a_20_m_step_of_the_estimate_is_braked_in_place_re_referenced_and_flown_on(tmp_path, need_sitl):
