@@ -93,3 +93,19 @@ def test_bad_dataset_flags_are_one_line_errors(tmp_path, args, said):
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and said in r.stderr and len(r.stderr.strip().splitlines()) <= 2, r.stderr
     assert "Traceback" not in r.stderr
+
+
+def test_garbage_logs_a_garbage_policy_and_a_folder_that_is_no_data_set_are_one_line_errors(tmp_path):
+    folder = tmp_path / "logs" / "flight"
+    folder.mkdir(parents=True)
+    (folder / "summary.json").write_text('{"mission": "x"}')
+    (folder / "flight.tlog").write_bytes(bytes(range(256)) * 2)
+    (folder / "x.csv").write_text("a,b\n1,2\n")
+    (tmp_path / "bad.npz").write_text("nope")
+    cases = [(["dataset", str(tmp_path / "ds"), "--from-logs", str(tmp_path / "logs")], "not a flight's CSV"),
+             (["simulate", "circle", "--law", f"learned:{tmp_path / 'bad.npz'}"], "not a policy file of apf-gcs train"),
+             (["train", str(tmp_path / "logs"), str(tmp_path / "pol")], "no data/ folder")]
+    for args, said in cases:
+        r = subprocess.run([sys.executable, "-m", "apf_gcs", *args], capture_output=True, text=True, timeout=60)
+        assert r.returncode == 2 and said in r.stderr and "Traceback" not in r.stderr, (args, r.stderr)
+        assert len(r.stderr.strip().splitlines()) == 1, r.stderr
