@@ -13,7 +13,7 @@ from apf_gcs.core.landing import LandingParams
 from apf_gcs.core.law import LawParams, VehicleScales
 from apf_gcs.core.learned import Policy
 from apf_gcs.core.preview import PreviewParams
-from apf_gcs.core.kinds import Airframe, LawName, Output
+from apf_gcs.core.kinds import Airframe, EndAction, LawName, Output
 
 WALL_FLOOR_S = 0.5  # no wall-clock timeout is shorter: a loaded machine stalls that long
 
@@ -38,7 +38,7 @@ class FlightConfig:
     bundled_sim: bool = False  # the vehicle is the bundled apf-sim AR Drone (auto airframe: ardrone)
     rate_hz: float = 20.0
     takeoff_alt_m: float = 0.5
-    end_action: str = "hold"  # hold | land | rtl | land-on-target
+    end_action: EndAction = EndAction.HOLD
     landing: LandingParams = LandingParams()  # --end land-on-target
     vehicle_sysid: int = 1
     vehicle_compid: int | None = None  # the autopilot's component; None: the first autopilot heartbeat's

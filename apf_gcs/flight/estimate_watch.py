@@ -32,7 +32,7 @@ from apf_gcs.core.frames import Vec3
 from .actions import Say
 
 if TYPE_CHECKING:
-    from .machine import Flight
+    from .ports import EnvelopeView
 
 JUMPS_TO_END = 3
 JUMP_WINDOW_S = 30.0  # vehicle seconds
@@ -50,7 +50,7 @@ def _show3(p: Vec3) -> str:
 class EstimateWatch:
     """One flight's watch on its estimate; ``guard.Guard`` feeds it and asks it whether to brake."""
 
-    def __init__(self, flight: Flight) -> None:
+    def __init__(self, flight: EnvelopeView) -> None:
         self.f = flight
         cfg = flight.cfg
         self.agreement = (PoseAgreement(cfg.pose_agree_m, cfg.pose_agree_s, cfg.pose_recover_s)
@@ -78,20 +78,21 @@ class EstimateWatch:
                 size = math.sqrt(sum(c * c for c in jump))
                 how = "its frame re-referenced" if taken_out else "the pose's frame kept"
                 self.jumped(t_ms, f"the position estimate jumped {size:.2f} m ({how})", now)
-        if self.agreement is None or self.delay is None:
+        if self.agreement is None or self.delay is None or f.pose is None:
             return
         # the pose as forwarded now (the feed's newest sample, each forwarded as it came), at the vehicle's time
         # now; the estimate compared with the pose of its own time_boot_ms
-        pose = f.pose.sample(f.vehicle_time_s(now), now)
-        if pose is not None:
-            self.agreement.sent(f.vehicle_time_s(now), pose.position_enu_m)
+        newest = f.pose.sample(f.vehicle_time_s(now), now)
+        if newest is not None:
+            self.agreement.sent(f.vehicle_time_s(now), newest.position_enu_m)
         climbing = f.airborne and not active and f.ending is None and not f.current.ending  # the take-off's
         if self._late(t_ms / 1000.0, v.position_enu_m, active or climbing, now):
             return
         verdict = self.agreement.compare(t_ms / 1000.0, v.position_enu_m, vertical=climbing)
         if verdict is None or not (active or climbing):
             return
-        apart, pose, est = self.agreement.last  # type: ignore[misc]
+        assert self.agreement.last is not None  # (compared)
+        apart, pose, est = self.agreement.last
         if verdict == "brake" and not climbing:  # (a take-off flies itself: there is no brake but a landing)
             f.stats["pose_disagreement_brakes"] += 1
             self.first_pose_brake_ms = t_ms if self.first_pose_brake_ms is None else self.first_pose_brake_ms
@@ -101,12 +102,12 @@ class EstimateWatch:
         why = ""
         if climbing:  # a pose that lags the climb: say by how long (the window's measure needs longer)
             lag = self.delay.climb_lag(t_ms / 1000.0, pose[2])
-            newest = self.delay.delays_s[-1] if self.delay.delays_s else None
+            track_lag = self.delay.delays_s[-1] if self.delay.delays_s else None
             if lag is not None and lag > self.delay.max_delay_s:
                 why = f" in the take-off (the pose lags the climb by {lag:.2f} s: a late feed)"
-            elif newest is not None and newest > self.delay.max_delay_s:  # (an estimator that takes its height
+            elif track_lag is not None and track_lag > self.delay.max_delay_s:  # (an estimator that takes its height
                 # from the late pose lags with it: the climb's own lag is less, the tracks' still shows)
-                why = f" in the take-off (the pose's track lags the estimate's by {newest:.2f} s: a late feed)"
+                why = f" in the take-off (the pose's track lags the estimate's by {track_lag:.2f} s: a late feed)"
             else:
                 why = " in the take-off"
         text = (f"pose and estimate disagree: the pose at {_show(pose)}, the estimate at {_show(est)} (ENU m), "

@@ -36,18 +36,19 @@ import math
 from typing import TYPE_CHECKING
 
 from apf_gcs.core.envelope import BatteryRule, DivergenceWatchdog, VehicleFence
-from apf_gcs.core.errors import BatteryLow, FenceBreached, PoseLost, TrackingDiverged
+from apf_gcs.core.fence import Fence
+from apf_gcs.core.errors import BatteryLow, FenceBreached, LinkTimeout, PoseLost, TrackingDiverged
+from apf_gcs.core.kinds import EndAction, Output
 from apf_gcs.core.law import LawOutput
 from apf_gcs.mavlink.autopilots import is_failsafe
 from apf_gcs.mavlink.dialect import mavlink
 
 from .actions import Say
 from .estimate_watch import EstimateWatch
-from .phases.base import Phase
-from apf_gcs.core.kinds import Output
+from .ports import Phase
 
 if TYPE_CHECKING:
-    from .machine import Flight
+    from .ports import EnvelopeView
 
 FAILSAFE_TEXT_S = 5.0  # vehicle seconds: the STATUSTEXTs that explain a takeover
 FENCE_ACT_S = 1.0  # vehicle seconds an autopilot has to act on its own fence's breach before it "did not act"
@@ -56,7 +57,7 @@ FENCE_ACT_S = 1.0  # vehicle seconds an autopilot has to act on its own fence's 
 class Guard:
     """One flight's envelope: it reads the coordinator's state and ends the track through it."""
 
-    def __init__(self, flight: Flight) -> None:
+    def __init__(self, flight: EnvelopeView) -> None:
         self.f = flight
         cfg = flight.cfg
         self.watchdog = DivergenceWatchdog(cfg.watchdog) if cfg.watchdog is not None else None
@@ -77,6 +78,11 @@ class Guard:
         """Tracking begins: the fence is centred on the take-off point by now."""
         if self.f.fence is not None and self.f.cfg.vehicle_fence:
             self.vehicle_fence = VehicleFence(self.f.fence, margin_m=self.f.cfg.fence_margin_m)
+
+    def hold_to(self, fence: Fence) -> None:
+        """The fence from now on (a landing's floor opened over the pad, or closed again)."""
+        if self.vehicle_fence is not None:
+            self.vehicle_fence = VehicleFence(fence, margin_m=self.f.cfg.fence_margin_m)
 
     def describe(self) -> str:
         """The envelope in one line, said as a flight starts."""
@@ -103,13 +109,24 @@ class Guard:
         """In flight on an external pose (--vehicle-pose): one that stops leaves the autopilot blind, so the
         vehicle lands (exit 11)."""
         f = self.f
-        if f.pose.sample(f.vehicle_time_s(now), now) is not None:
+        if f.pose is None or f.pose.sample(f.vehicle_time_s(now), now) is not None:
             return
         age = (now - f.pose.last_rx_mono_s) * f.cfg.speedup
         text = (f"vehicle pose lost: no sample from --vehicle-pose for {age:.1f} s" if math.isfinite(age) else
                 "vehicle pose lost: --vehicle-pose never sent a sample")
         f.stats["pose_lost"] += 1
         f.finish(text, PoseLost(text), now)
+
+    def check_link(self, now: float) -> None:
+        """LOCAL_POSITION_NED and ATTITUDE keep coming (a LinkTimeout names each that went quiet); on a pose, a
+        position that stops while the attitude flows is the pose not taken (PoseLost)."""
+        f = self.f
+        lim = f.wall(f.cfg.link_timeout_s)
+        ages = (("LOCAL_POSITION_NED", now - f.v.position_rx_s), ("ATTITUDE", now - f.v.attitude_rx_s))
+        if f.pose is not None and f.airborne and ages[0][1] > lim >= ages[1][1]:
+            raise self.pose_not_taken(ages[0][1])
+        if any(age > lim for _, age in ages):  # name every stream that went quiet, not just the first
+            raise LinkTimeout(" and ".join(name for name, age in ages if age > 0.5 * lim) + " (link lost)", lim)
 
     def pose_not_taken(self, silent_wall_s: float) -> PoseLost:
         """On an external pose the vehicle still talks but sends no position: its EKF dropped (or rejects) the
@@ -176,7 +193,7 @@ class Guard:
         verdict = self.battery.verdict(pct)
         if verdict == "warn" or (verdict == "land" and not self.active):
             self.say_once("battery", f"warning: battery at {pct:.0f} % (--battery-warn {self.battery.warn_pct:g} %)")
-        elif verdict == "land" and f.cfg.end_action == "land-on-target":  # on the pad, not where it is
+        elif verdict == "land" and f.cfg.end_action == EndAction.LAND_ON_TARGET:  # on the pad, not where it is
             if f.current.phase is not Phase.LANDING_ON_TARGET:
                 f.stats["battery_land"] += 1
                 self.say_once("battery", f"battery low: {pct:.0f} % (--battery-land {self.battery.land_pct:g} %): "

@@ -43,7 +43,7 @@ from .actions import (SETPOINT_COLUMNS, Action, LogRow, Outcome, Say, SendAttitu
 from .commands import Transaction, TxState
 from .config import WALL_FLOOR_S, FlightConfig, wall_timeout_s
 from .phases.arm import Arm
-from .phases.base import Phase, Step
+from .phases.base import Step
 from .phases.configure import Configure
 from .phases.connect import Identify
 from .guard import Guard
@@ -55,6 +55,9 @@ from .phases.prestream import Prestream
 from .phases.ready import Ready
 from .phases.takeoff import TakeOff
 from .phases.track import Track
+from .ports import (Advance, Airborne, Answered, Armed, Ended, EndFailed, Enter, Fact, FenceIs, Finish, Grounded,
+                    HomeAt, Identified, LandingBegun, ModeConfirmed, Next, Phase, ReadyBy, StepView, TrackEntered,
+                    TrackStarts, Verdict)
 from .schedule import Schedule
 from .stream import SetpointStream
 from .targets import TargetSource
@@ -86,7 +89,7 @@ class Flight:
         self.stream = SetpointStream(cfg, self.v, self.outbox_append, self.stats)
         self.schedule = Schedule(1.0 / cfg.rate_hz, cfg.speedup, cfg.max_late, cfg.max_gap_s)
         self.outcome: Outcome | None = None
-        self.current: Step = Identify(self)
+        self.current: StepView = Identify(self)
         self.pending: Transaction | None = None  # the one command in flight: ACKs go to it
         self.airborne = False
         self.stop_requested = False
@@ -159,8 +162,8 @@ class Flight:
         return (self.profile or ARDUPILOT).mode_name(self.v.mode)
 
     @property
-    def altitude_m(self) -> float | None:
-        return self.v.position_enu_m[2] if self.v.position_enu_m is not None else None
+    def airframe(self) -> str:
+        return self.cfg.airframe_for
 
     @property
     def tracking_time_s(self) -> float | None:
@@ -168,14 +171,6 @@ class Flight:
         if self.track_t0_ms is None or self.v.time_boot_ms is None:
             return None
         return (self.v.time_boot_ms - self.track_t0_ms) / 1000.0
-
-    @property
-    def last_text(self) -> str:
-        return self.v.last_text
-
-    @property
-    def airframe(self) -> str:
-        return self.cfg.airframe_for
 
     # --- inputs ------------------------------------------------------------------------
     def start(self, now: float) -> None:
@@ -235,7 +230,7 @@ class Flight:
             # judged here, not per message: the adapter drains the socket before each tick,
             # so after a stall of our own the newest data is in before the verdict
             try:
-                self._check_link(now)
+                self.guard.check_link(now)
             except (LinkTimeout, PoseLost) as exc:
                 self.finish(str(exc), exc, now)
         if self.pose is not None and self.airborne and self.ending is None:
@@ -262,16 +257,10 @@ class Flight:
             if hb.system_status == mavlink.MAV_STATE_CRITICAL:
                 why += " (its failsafe: MAV_STATE_CRITICAL)"
             self.taken_over(why, now)
-        elif self.armed_seen and not hb.armed and self.current.armed_matters and not self.current.disarmed(now):
-            self.taken_over("the vehicle was disarmed", now)
-
-    def _check_link(self, now: float) -> None:
-        lim = self.wall(self.cfg.link_timeout_s)
-        ages = (("LOCAL_POSITION_NED", now - self.v.position_rx_s), ("ATTITUDE", now - self.v.attitude_rx_s))
-        if self.pose is not None and self.airborne and ages[0][1] > lim >= ages[1][1]:
-            raise self.guard.pose_not_taken(ages[0][1])
-        if any(age > lim for _, age in ages):  # name every stream that went quiet, not just the first
-            raise LinkTimeout(" and ".join(name for name, age in ages if age > 0.5 * lim) + " (link lost)", lim)
+        elif self.armed_seen and not hb.armed and self.current.armed_matters:
+            if (nxt := self.current.disarmed(now)) is None:  # not taken in the phase's stride
+                return self.taken_over("the vehicle was disarmed", now)
+            self._apply(nxt, now)
 
     def _stream(self, now: float) -> None:
         """A new position: the setpoint it calls for, if the phase streams and one is due."""
@@ -283,7 +272,7 @@ class Flight:
         # after a stall of ours, a jump of the estimate, a pose it does not follow: stop first
         if self.current.guarded and (self.schedule.braking(t_ms, now) or self.guard.estimate.braking(t_ms)):
             return self.stream.hold(t_ms)
-        self.current.setpoint(t_ms, now)
+        self._apply(self.current.setpoint(t_ms, now), now)
 
     # --- the plan ------------------------------------------------------------------------
     def _step(self, now: float) -> None:
@@ -293,13 +282,32 @@ class Flight:
             try:
                 if not before.ending and self.stop_requested and self.ending is None:
                     raise Interrupted("interrupted")
-                before.step(now)
+                self._apply(before.step(now), now)
             except ApfError as exc:
                 self.finish(str(exc), exc, now)
             if self.current is before or self.outcome is not None:
                 return
 
-    def goto(self, step: Step, now: float) -> None:
+    def tell(self, *facts: Fact) -> None:
+        """What a part found (``ports``' facts), applied here alone."""
+        for fact in facts:
+            apply_fact(self, fact)
+
+    def _apply(self, nxt: Next | None, now: float) -> None:
+        """Where a phase said the flight goes next (``ports``' transitions)."""
+        match nxt:
+            case Advance():
+                self.advance(now)
+            case Enter(step):
+                self.goto(step, now)
+            case Finish(reason, error):
+                self.finish(reason, error, now)
+            case Ended():
+                self.done()
+            case EndFailed(error):
+                self.end_failed(error)
+
+    def goto(self, step: StepView, now: float) -> None:
         self.current = step
         step.enter(now)
 
@@ -353,14 +361,50 @@ class Flight:
                                True))
         self.done()
 
-    def conclude(self, reason: str, error: ApfError | None) -> None:
-        """The end's verdict, decided by the phase that knows it (a landing: touched down, or aborted)."""
-        self.ending = (reason, error)
-
     def done(self) -> None:
         reason, error = self.guard.estimate.concluded(*(self.ending if self.ending is not None else ("stopped", None)))
         self.outcome = Outcome(reason, error)
         self.pending = None
+
+
+def apply_fact(f: Flight, fact: Fact) -> None:
+    """One fact a part told (``flight/ports.py``): the machine's own state, and the parts it moves."""
+    match fact:
+        case Identified(profile):
+            f.profile = profile
+        case Answered():
+            f.pending = None
+        case ReadyBy(deadline_s):
+            f.ready_deadline_s = deadline_s
+        case HomeAt(x_m, y_m):
+            f.home_xy_m = (x_m, y_m)
+            f.fence = f.cfg.fence.at(x_m, y_m) if f.cfg.fence is not None else None
+        case Airborne():
+            f.airborne = True
+            f.v.rereference = f.pose is None  # its jumps are taken out (on a pose, the pose's frame is the world)
+        case Grounded():
+            f.airborne, f.pending = False, None
+        case Armed():
+            f.armed_seen, f.pending = True, None
+        case ModeConfirmed(mode):
+            f.watch_mode, f.pending = mode, None
+        case TrackEntered():
+            f.stream.restart()
+            f.schedule.restart()
+            f.guard.start()
+        case TrackStarts(t_ms):
+            f.track_t0_ms = t_ms
+            f.stream.start_tracking(f.ap, f.fence, t_ms)
+            f.target.start(t_ms / 1000.0)
+        case LandingBegun(landing):
+            f.landing = landing
+            f.stream.restart()
+        case FenceIs(fence):
+            if f.stream.law is not None:
+                f.stream.law.set_fence(fence)
+            f.guard.hold_to(fence)
+        case Verdict(reason, error):
+            f.ending, f.watch_mode = (reason, error), None
 
 
 def end_reason(reason: str, error: ApfError | None, airborne: bool) -> str:

@@ -24,6 +24,7 @@ from typing import Protocol
 import numpy as np
 
 from apf_gcs.core.errors import ApfError, SimulatorExited
+from apf_gcs.core.kinds import EndAction
 from apf_gcs.core.metrics import LOG_COLUMNS
 from apf_gcs.mavlink import link as L
 from apf_gcs.mavlink.decode import decode
@@ -168,7 +169,7 @@ class Session:
                     if not self._scene_sent:  # the track began: home, and the fence about it, are known
                         self._scene_sent = True
                         self.recorder.scene(self.scene_path, f.fence, f.cfg.obstacles,
-                                            f.cfg.landing if f.cfg.end_action == "land-on-target" else None)
+                                            f.cfg.landing if f.cfg.end_action == EndAction.LAND_ON_TARGET else None)
                     self.recorder.row(RECORDED_COLUMNS, [*row, *f.v.tilt_rad, f.v.battery_pct])
                 vehicle_ms = a.values[len(LOG_COLUMNS)]
                 if vehicle_ms - self._flushed_vehicle_ms >= FLUSH_VEHICLE_MS:  # at any speed-up
@@ -287,9 +288,9 @@ class Session:
             phase = f"waiting for {f.detail}"
         elif f.detail:
             phase = f"{phase}: {f.detail}"
-        alt = f"{f.altitude_m:5.2f} m" if f.altitude_m is not None else "  -  "
+        alt = f"{f.v.position_enu_m[2]:5.2f} m" if f.v.position_enu_m is not None else "  -  "
         err = f"err {f.stream.last_error_m:4.2f} m " if math.isfinite(f.stream.last_error_m) else ""
-        text = f.last_text[:40]
+        text = f.v.last_text[:40]
         return (f"{f.mode_name:9} {'ARMED' if f.v.armed else 'disarmed':8} alt {alt} {err}{phase}"
                 + (f" | {text}" if text else ""))
 

@@ -6,7 +6,8 @@ schedule in vehicle time at the control rate (``next_due += period``; after a
 gap, from now). What it is depends on the phase: a hold (zero velocity, or a
 level attitude), PX4's take-off climb, or the law's command while tracking.
 
-Output stages (``--output``, ``--airframe``), each a small class:
+Output stages (``--output``, ``--airframe``), each a small class of the
+:class:`OutputStage` contract:
 
 * :class:`VelocityOutput`: SET_POSITION_TARGET_LOCAL_NED's velocity and yaw rate;
 * :class:`PaperAttitudeOutput`: the paper's eqs. 17-20 as an attitude (a tilt is a speed);
@@ -21,6 +22,7 @@ import math
 from collections import Counter, deque
 from collections.abc import Callable
 from dataclasses import astuple, dataclass, replace
+from typing import Protocol
 
 from apf_gcs.core import frames
 from apf_gcs.core.airframe import MultirotorParams, MultirotorStage, for_law
@@ -53,6 +55,20 @@ def level_attitude(t_ms: int, yaw_enu_rad: float | None) -> SendAttitude:
     """A level attitude at the current heading, thrust 0.5 (ArduPilot: hold the altitude)."""
     q = frames.euler_to_quaternion(0.0, 0.0, frames.yaw_enu_to_ned(yaw_enu_rad or 0.0))
     return SendAttitude(t_ms, q, 0.0, 0.5)
+
+
+class OutputStage(Protocol):
+    """What the stream asks of an output stage: a hold, and the law's output as a message. Each returns the
+    MAVLink action and the log row's setpoint columns (``actions.SETPOINT_COLUMNS``: vx, vy, vz NED m/s, the yaw
+    rate, roll, pitch, yaw NED rad, thrust; NaN where the stage sends none)."""
+
+    def hold(self, t_ms: int, v: VehicleState) -> Action:
+        """A setpoint that stops the vehicle where it is (a hold, a brake after a stall)."""
+        ...
+
+    def send(self, t_ms: int, out: LawOutput, v: VehicleState, yaw: float) -> tuple[Action, list[float]]:
+        """The law's output of vehicle time ``t_ms`` (``yaw``: the heading to hold, ENU rad)."""
+        ...
 
 
 class VelocityOutput:
@@ -133,10 +149,7 @@ class MultirotorAttitudeOutput:
             NAN, NAN, NAN, a.yaw_rate_rad_s, a.roll_rad, a.pitch_rad, a.yaw_rad, a.thrust]
 
 
-Output = VelocityOutput | PaperAttitudeOutput | MultirotorAttitudeOutput
-
-
-def output_for(cfg: FlightConfig, profile: Profile, params: dict, limit: CommandLimiter) -> Output:
+def output_for(cfg: FlightConfig, profile: Profile, params: dict, limit: CommandLimiter) -> OutputStage:
     if cfg.output == kinds.Output.VELOCITY:
         return VelocityOutput(limit)
     if cfg.airframe_for == kinds.Airframe.MULTIROTOR:
@@ -210,7 +223,7 @@ class SetpointStream:
     def __init__(self, cfg: FlightConfig, v: VehicleState, emit: Callable[[Action], None], stats: Counter) -> None:
         self.cfg, self.v, self.emit, self.stats = cfg, v, emit, stats
         self._due_ms: float | None = None
-        self.output: Output | None = None  # from tracking on
+        self.output: OutputStage | None = None  # from tracking on
         self.law: TrackingLaw | None = None
         self.net: SafetyNet | None = None  # a learned policy's (--law learned:MODEL)
         self._field: ObstacleField | None = None  # the mission's obstacles (None: it has none)

@@ -18,6 +18,8 @@ import contextlib
 import json
 import math
 import random
+import re
+import shutil
 import socket
 import threading
 import time
@@ -141,10 +143,47 @@ class Flown:
     at_land: tuple[float, float] | None = None
 
 
+SEA_LEVEL_RESET_M = 400.0  # a disagreement this large is PX4's height reset to the barometer's (home 489.4 m)
+
+
+def sea_level_reset(kind: str, summary: dict | None) -> bool:
+    """Did PX4 SIH reset its height to the barometer's height above the sea in the take-off (about 489 m below
+    the pose)? PX4's own estimator does so now and then on a GPS-free cold boot, before the test's own
+    perturbation; apf-gcs names it (exit 16, a disagreement in the take-off) and lands, as it should."""
+    reason = str((summary or {}).get("end_reason", ""))
+    found = re.search(r"([0-9.]+) m apart for over .* in the take-off", reason)
+    return kind == "px4" and found is not None and float(found.group(1)) > SEA_LEVEL_RESET_M
+
+
+def once_more_after_a_sea_level_reset(kind: str, tmp_path: Path, fly, untouched=lambda: True):
+    """``fly()``; once more, saying so, if PX4 met its height reset in the take-off (``sea_level_reset``) while
+    the test had changed nothing yet (``untouched()``)."""
+    out = fly()
+    if sea_level_reset(kind, out.summary) and untouched():
+        print(f"PX4 SIH reset its height to the sea level's in the take-off ({out.summary['end_reason']!r}): its "
+              "estimator's, not the test's; flying again on a fresh one")
+        for child in tmp_path.iterdir():
+            shutil.rmtree(child) if child.is_dir() else child.unlink()
+        out = fly()
+    return out
+
+
 def fly_indoors(kind: str, tmp_path: Path, udp_port: int, speedup: int, instance: int, *flags: str,
                 mission: str = "circle", stop_after_rows: int | None = None, gps: bool = False,
                 params: dict[str, float] | None = None, losses: Losses | None = None,
                 losses_after_rows: int = 0, params_with_losses: dict[str, float] | None = None, **standin) -> Flown:
+    """One GPS-free flight (``_fly_indoors``), flown again after PX4's height reset in its take-off."""
+    def fly() -> Flown:
+        return _fly_indoors(kind, tmp_path, udp_port, speedup, instance, *flags, mission=mission,
+                            stop_after_rows=stop_after_rows, gps=gps, params=params, losses=losses,
+                            losses_after_rows=losses_after_rows, params_with_losses=params_with_losses, **standin)
+    return once_more_after_a_sea_level_reset(kind, tmp_path, fly, lambda: losses is None or not losses.on)
+
+
+def _fly_indoors(kind: str, tmp_path: Path, udp_port: int, speedup: int, instance: int, *flags: str,
+                 mission: str = "circle", stop_after_rows: int | None = None, gps: bool = False,
+                 params: dict[str, float] | None = None, losses: Losses | None = None,
+                 losses_after_rows: int = 0, params_with_losses: dict[str, float] | None = None, **standin) -> Flown:
     """One GPS-free flight from a cold boot, the pose from a MocapStandin (``standin``: its rate, noise,
     latency, loss); ``stop_after_rows``: the pose feed dies once the track has logged this many rows, and the
     vehicle is watched until it is disarmed. ``gps``: the same flight with the simulator's GPS and the stock
@@ -250,6 +289,15 @@ def truth_rms_m(csv_path: Path, truth: list[tuple[float, float, float]], from_s:
 def fly_on_standin(kind: str, tmp_path: Path, udp_port: int, speedup: int, instance: int, *flags: str,
                    mission: str = "circle", standin: tuple[str, ...] = (),
                    params: dict[str, float] | None = None) -> StandinFlown:
+    """One flight on the second stand-in (``_fly_on_standin``), flown again after PX4's height reset in its
+    take-off."""
+    return once_more_after_a_sea_level_reset(kind, tmp_path, lambda: _fly_on_standin(
+        kind, tmp_path, udp_port, speedup, instance, *flags, mission=mission, standin=standin, params=params))
+
+
+def _fly_on_standin(kind: str, tmp_path: Path, udp_port: int, speedup: int, instance: int, *flags: str,
+                    mission: str = "circle", standin: tuple[str, ...] = (),
+                    params: dict[str, float] | None = None) -> StandinFlown:
     """One GPS-free flight from a cold boot, the pose from the second stand-in's own process on its own link
     (ArduPilot: SERIAL1, apf-gcs having SERIAL0; PX4: the GCS link), in Motive's axes (``--pose-frame yup``).
     ``standin``: its flags (``--rate``, ``--latency``, ``--noise``, ``--burst``, ``--no-attitude``); ``params``:

@@ -24,8 +24,18 @@ DOC = Path(__file__).resolve().parents[2] / "docs" / "reference.md"
 
 def options_reference() -> str:
     tables = {**COMMANDS, "apf-sim": SimOptions}
-    return "\n\n".join(f"### `{name}`\n\n{(cls.__doc__ or '').strip().splitlines()[0]}\n\n{markdown_table(cls)}"
-                       for name, cls in tables.items())
+    return "\n\n".join([f"### `{name}`\n\n{(cls.__doc__ or '').strip().splitlines()[0]}\n\n{markdown_table(cls)}"
+                        for name, cls in tables.items()] + [formation_reference()])
+
+
+def formation_reference() -> str:
+    """``apf-gcs formation``: its own arguments; every option of a flight applies to each vehicle."""
+    from apf_gcs.tools.formation_live import FORMATION_FLAGS, FORMATION_USE
+
+    rows = "\n".join(f"| `{flag}` | {text} |" for flag, text in FORMATION_FLAGS)
+    return (f"### `apf-gcs formation`\n\n`{FORMATION_USE.split(':')[0]}`: {FORMATION_USE.split(': ', 1)[1]}.\n\n"
+            f"| argument | meaning |\n|---|---|\n{rows}\n\nEvery option of `apf-gcs` above applies to every "
+            "vehicle; `--duration` is the formation's.")
 
 
 def exit_codes_reference() -> str:

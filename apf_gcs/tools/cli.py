@@ -15,7 +15,7 @@ from pathlib import Path
 
 from apf_gcs.core.argtypes import OneLineParser
 from apf_gcs.core.errors import ApfError, ConfigError
-from apf_gcs.core.kinds import Airframe, Output
+from apf_gcs.core.kinds import Airframe, EndAction, Output
 
 
 # --- simulate ------------------------------------------------------------------
@@ -69,10 +69,10 @@ def cmd_simulate(argv: list[str]) -> int:
     traj = load_mission(opts.mission)
     from .recording import INSTALL, available
 
-    if opts.view != "none" and (not available() or opts.end_action == "land-on-target" or traj.formation):
+    if opts.view != "none" and (not available() or opts.end_action == EndAction.LAND_ON_TARGET or traj.formation):
         raise ConfigError(f"--view {opts.view} needs Rerun's viewer: {INSTALL}" if not available() else
                           f"--view {opts.view}: a single run's (not a landing's or a formation's, yet)")
-    if opts.end_action == "land-on-target":
+    if opts.end_action == EndAction.LAND_ON_TARGET:
         return simulate_landing(traj, opts)
     if traj.formation is not None:
         from .formation_sim import simulate_formation_command

@@ -34,7 +34,7 @@ from apf_gcs.flight.specs import MissionSpec, TargetSpec, parse_target
 from .learn_options import DatasetOptions, TrainOptions, dask_option, dask_timeout_option, workers_option
 from .limit_options import LimitOptions
 from .pose_options import PoseOptions
-from apf_gcs.core.kinds import LawName
+from apf_gcs.core.kinds import MODE_ENDS, EndAction, LawName
 
 
 def _sender(text: str) -> tuple[str, int | None]:
@@ -196,7 +196,7 @@ class EnvelopeOptions:
     fence_action: str = option("--fence-action", "hold", "what a breach of the fence by the vehicle (or a predicted "
                                "one), or a divergence, does once the track is stopped: hold (ArduPilot's BRAKE, PX4's "
                                "AUTO.LOITER), land (LAND) or rtl (RTL), the autopilot's own modes",
-                               choices=("hold", "land", "rtl"))
+                               choices=tuple(MODE_ENDS))
     fence_margin_m: float = option("--fence-margin", 1.0, "how far beyond the fence the vehicle (or its stopping "
                                    "point) may be before it is a breach", parse=number(), unit="m")
     max_error_m: float = option("--max-error", 5.0, "the divergence watchdog: an error to the tracked point above "
@@ -339,7 +339,7 @@ class FlyOptions:
                              "sticks; PX4's AUTO.LOITER), land (until disarmed), rtl (the autopilot's return to "
                              "launch: RTL, AUTO.RTL; done once the mode is shown) or land-on-target (descend onto "
                              "the moving target, the pad, and touch down on it: docs/landing.md)",
-                             choices=("hold", "land", "rtl", "land-on-target"))
+                             choices=tuple(EndAction))
     vehicle_sysid: int = option("--sysid", 1, "the vehicle's system id", parse=mavlink_id)
     vehicle_compid: int | None = option("--target-compid", None, "the autopilot's component id", parse=mavlink_id,
                                         default_doc="the first component whose HEARTBEAT is an autopilot's")
@@ -432,7 +432,7 @@ class SimulateOptions(OfflineOptions):
                              "what touches down on it) for --land-after, then land on it, with the rigid-body "
                              "model and the flight's landing (docs/landing.md); exit 10 if it does not land. "
                              "none, hold and land (a flight's ends, as its params file has them): the mission "
-                             "to its end", choices=("none", "hold", "land", "rtl", "land-on-target"))
+                             "to its end", choices=("none", *EndAction))
     land_after_s: float = option("--land-after", 20.0, "with --end land-on-target: the track before the landing",
                                  parse=number(), unit="s")
     pad_latency_s: float = option("--pad-latency", 0.0, "with --end land-on-target: how late the pad's samples "

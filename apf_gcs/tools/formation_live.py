@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING, Any
 from apf_gcs import __version__
 from apf_gcs.core import frames, options
 from apf_gcs.core.errors import ApfError, ConfigError, FormationBroken, ObstacleMarginEntered, TargetLost
+from apf_gcs.core.kinds import EndAction
 from apf_gcs.flight.specs import MavlinkSpec, MissionSpec
 from apf_gcs.flight.stream import FALLBACK_LIMITS
 
@@ -39,12 +40,17 @@ from .summary import json_safe, margin_entered, write_json
 # without --connect: what the bundled formation flies (as offline: tools/formation_sim.py), unless given
 BUNDLED_DEFAULTS = (("--law", "preview"), ("--output", "attitude"), ("--airframe", "multirotor"))
 BUNDLED_MODEL = "rigid-body"
-FORMATION_HELP = ("apf-gcs formation MISSION [--connect URL ...] [--sysids A,B,...] [--formation-hold S] "
-                  "[flight options]: the mission's formation slots, one vehicle each (docs/formations.md). "
-                  "--connect: once per slot, in slot order (none: a bundled apf-sim per slot); --sysids: their "
-                  "system ids (default --sysid for all; bundled 1..N); --formation-hold: after a vehicle is "
-                  "lost, the others hold their slots this long (vehicle s, default 10), then end (exit 13). "
-                  "Every flight option below applies to every vehicle; --duration is the formation's.")
+FORMATION_FLAGS = (  # the formation's own arguments (split_vehicles), and what each means
+    ("MISSION", "the mission file (or a packaged mission's name) with a formation: its slots, one vehicle each"),
+    ("--connect URL", "once per slot, in slot order (none: a bundled apf-sim per slot)"),
+    ("--sysids A,B,...", "their system ids (default --sysid for all; bundled 1..N)"),
+    ("--formation-hold S", "after a vehicle is lost, the others hold their slots this long (vehicle s, default "
+                           "10), then end (exit 13)"),
+)
+FORMATION_USE = ("apf-gcs formation MISSION [--connect URL ...] [--sysids A,B,...] [--formation-hold S] "
+                 "[flight options]: the mission's formation slots, one vehicle each (docs/formations.md)")
+FORMATION_HELP = (f"{FORMATION_USE}. " + "; ".join(f"{flag.split()[0]}: {text}" for flag, text in FORMATION_FLAGS)
+                  + ". Every flight option below applies to every vehicle; --duration is the formation's.")
 CONDUCT_S = 0.02  # wall seconds between the conductor's looks at the vehicles
 SUMMARY_WALL_S = 2.0  # the formation's summary so far is rewritten this often (a kill -9 leaves it)
 
@@ -137,7 +143,7 @@ async def formation_command(argv: list[str]) -> int:
         raise ConfigError(f"{mission} has {n} slots and {len(urls)} --connect: give one per slot")
     if sysids is not None and len(sysids) != n:
         raise ConfigError(f"--sysids names {len(sysids)} system ids for {n} vehicles")
-    if opts.end_action == "land-on-target":
+    if opts.end_action == EndAction.LAND_ON_TARGET:
         raise ConfigError("--end land-on-target: a formation has no pad to land on (--end hold or land)")
     spec = flight_target(opts)
     if opts.pose.pose_source is not None:

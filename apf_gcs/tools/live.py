@@ -15,13 +15,14 @@ import math
 import secrets
 import sys
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 from apf_gcs import __version__
 from apf_gcs.core import options
 from apf_gcs.core.errors import ApfError, ConfigError, PilotTookOver
+from apf_gcs.core.kinds import EndAction
 from apf_gcs.flight.specs import LpsSpec, MavlinkSpec, MissionSpec, MocapSpec
 from apf_gcs.mavlink.peers import signing_key
 
@@ -64,19 +65,31 @@ async def fly_command(argv: list[str]) -> int:
     return code
 
 
-async def fly(mission: str | Path | None = None, **kwargs: Any) -> dict:
+async def fly(mission: str | Path | None = None, *, source=None, **kwargs: Any) -> dict:
     """Fly one tracking flight and return its summary (``summary.json``'s content,
     with ``exit_code``). ``kwargs`` are the command line's options, by key
     (``connect``, ``speedup``, ``v_max_m_s``, ``end_action``, ...; docs/reference.md);
-    without ``connect`` the bundled apf-sim is flown. A bad option raises
+    without ``connect`` the bundled apf-sim is flown. ``source``: a target source
+    of your own (``flight.targets.TargetSource``, docs/extending.md), flown as a
+    feed's target is, in place of ``--target``'s. A bad option raises
     :class:`ConfigError`; whatever happens in flight is in the summary."""
     opts = options.from_values(FlyOptions, kwargs, "a flight")
     if mission is not None:
         opts = replace(opts, mission=Path(mission))
     if "quiet" not in kwargs:
         opts = replace(opts, quiet=True)
-    _, summary = await run_flight(opts)
+    _, summary = await run_flight(opts, source)
     return summary
+
+
+@dataclass(frozen=True)
+class OwnSpec:
+    """A target source handed to ``fly``, by its name: a feed's target, as far as the flight goes."""
+
+    name: str
+
+    def __str__(self) -> str:
+        return self.name
 
 
 def flight_target(opts: FlyOptions):
@@ -130,14 +143,14 @@ def flight_config(opts: FlyOptions, takeoff_alt_m: float, obstacles: tuple = (),
         obstacles=tuple(translated(ob, (0.0, 0.0, opts.alt_offset_m)) for ob in obstacles), avoid_gains=avoid_gains)
 
 
-def end_action(opts: FlyOptions) -> str:
+def end_action(opts: FlyOptions) -> EndAction:
     """--end, except that on --vehicle-pose a hold becomes a landing: apf-gcs is then the vehicle's only
     source of position, and it stops forwarding it when it exits (a held vehicle would be left blind)."""
-    if opts.pose.pose_source is not None and opts.end_action == "hold":
+    if opts.pose.pose_source is not None and opts.end_action == EndAction.HOLD:
         print("apf-gcs: note: --vehicle-pose: the flight ends landed, not held (the pose stops with apf-gcs)",
               file=sys.stderr)
-        return "land"
-    return opts.end_action
+        return EndAction.LAND
+    return EndAction(opts.end_action)
 
 
 def feed_source(spec, link, opts: FlyOptions):
@@ -158,13 +171,19 @@ def feed_source(spec, link, opts: FlyOptions):
     return MavlinkTarget(link, spec.sysid, timeout, prefer=opts.target_message, clock_rate=opts.speedup)
 
 
-def target_source(spec, traj, link, opts: FlyOptions, cfg):
+def target_source(spec, traj, link, opts: FlyOptions, cfg, source=None):
+    """The flight's target: the mission's point, a feed's, or ``source`` (``fly``'s), lifted by --alt-offset and,
+    for a landing on it, flown the approach height above it."""
     from apf_gcs.flight.targets import AbovePad, MissionTarget, Offset, TargetSource
 
-    base: TargetSource = MissionTarget(traj) if isinstance(spec, MissionSpec) else feed_source(spec, link, opts)
+    base: TargetSource
+    if source is not None:
+        base = source
+    else:
+        base = MissionTarget(traj) if isinstance(spec, MissionSpec) else feed_source(spec, link, opts)
     if opts.alt_offset_m:
         base = Offset(base, (0.0, 0.0, opts.alt_offset_m))
-    return AbovePad(base, cfg.landing.approach_m) if cfg.end_action == "land-on-target" else base
+    return AbovePad(base, cfg.landing.approach_m) if cfg.end_action == EndAction.LAND_ON_TARGET else base
 
 
 def pose_source(opts: FlyOptions, target_spec):
@@ -186,9 +205,9 @@ def pose_source(opts: FlyOptions, target_spec):
     return MocapFeed(spec.system, spec.host, spec.body, timeout, clock_rate=opts.speedup, frame=frame)
 
 
-async def run_flight(opts: FlyOptions) -> tuple[int, dict]:
-    """Fly with resolved options; returns (exit code, summary). Writes the logs and
-    summary.json whatever the outcome."""
+async def run_flight(opts: FlyOptions, source=None) -> tuple[int, dict]:
+    """Fly with resolved options (and ``source``, a target source in place of --target's: ``fly``); returns
+    (exit code, summary). Writes the logs and summary.json whatever the outcome."""
     from apf_gcs.core.mission import load_mission
     from apf_gcs.flight.session import Session
     from apf_gcs.mavlink.link import Link
@@ -196,14 +215,14 @@ async def run_flight(opts: FlyOptions) -> tuple[int, dict]:
 
     from .summary import progress_summary, write_logs
 
-    spec = flight_target(opts)
+    spec = flight_target(opts) if source is None else OwnSpec(source.name)
     traj = load_mission(opts.mission) if opts.mission else None
     if isinstance(spec, MissionSpec) and traj is None:
         raise ConfigError("--mission FILE is needed to fly a virtual target (or give --target lps:... / mavlink:...)")
-    name = traj.name if traj else str(spec).split(":")[0]
+    name = traj.name if traj else str(spec).split(":")[0].replace(" ", "-")
     started = time.strftime("%Y%m%d-%H%M%S")
     log_dir = (opts.log_dir or Path("runs") / f"{name}-{started}").resolve()
-    on_pad = opts.end_action == "land-on-target"  # the vehicle flies the approach height above the target
+    on_pad = opts.end_action == EndAction.LAND_ON_TARGET  # the vehicle flies the approach height above the target
     start_z = traj.start_m[2] if traj is not None and isinstance(spec, MissionSpec) else (0.0 if on_pad else 1.0)
     lift = opts.alt_offset_m + (opts.landing.approach_m if on_pad else 0.0)
     takeoff = opts.takeoff_alt_m or max(0.3, start_z + lift)
@@ -239,7 +258,7 @@ async def run_flight(opts: FlyOptions) -> tuple[int, dict]:
         return exc.exit_code, summary
     if stations is not None:
         link.forward(stations, key)
-    target = target_source(spec, traj, link, opts, cfg)
+    target = target_source(spec, traj, link, opts, cfg, source)
     session = Session(link, cfg, target, traj.duration_s if traj is not None else None,
                       csv_path=log_dir / f"{name}.csv", quiet=opts.quiet, pose=pose,
                       pose_origin=opts.pose.pose_origin, lockstep=lockstep)

@@ -14,8 +14,9 @@
 
 ``apf_gcs/testing`` (the suite's and the benchmarks' helpers) may use any of
 them. Every import counts, those inside functions too (annotations under
-``TYPE_CHECKING`` are not imports), and no module imports itself back through
-others.
+``TYPE_CHECKING`` are not imports for the layers), and no module imports itself
+back through others, not even for its annotations: a part sees the flight
+machine through ``flight/ports.py``, never the machine itself.
 """
 
 import ast
@@ -54,20 +55,23 @@ def modules() -> dict[str, Path]:
     return found
 
 
-def _runtime_nodes(tree: ast.AST):
-    """Every node but those under ``if TYPE_CHECKING:`` (annotations only, never imported at run time)."""
+def _nodes(tree: ast.AST, typing: bool):
+    """Every node, but those under ``if TYPE_CHECKING:`` unless ``typing`` (annotations only, never imported at
+    run time)."""
     for node in ast.iter_child_nodes(tree):
-        if isinstance(node, ast.If) and isinstance(node.test, ast.Name) and node.test.id == "TYPE_CHECKING":
+        if (not typing and isinstance(node, ast.If) and isinstance(node.test, ast.Name)
+                and node.test.id == "TYPE_CHECKING"):
             continue
         yield node
-        yield from _runtime_nodes(node)
+        yield from _nodes(node, typing)
 
 
-def imports(name: str, path: Path) -> set[str]:
-    """Every module ``name`` imports at run time, as dotted names (relative ones resolved)."""
+def imports(name: str, path: Path, typing: bool = False) -> set[str]:
+    """Every module ``name`` imports at run time (and for its annotations too, if ``typing``), as dotted names
+    (relative ones resolved)."""
     package = name if path.name == "__init__.py" else name.rpartition(".")[0]
     out: set[str] = set()
-    for node in _runtime_nodes(ast.parse(path.read_text(encoding="utf-8"))):
+    for node in _nodes(ast.parse(path.read_text(encoding="utf-8")), typing):
         if isinstance(node, ast.Import):
             out |= {a.name for a in node.names}
         elif isinstance(node, ast.ImportFrom):
@@ -82,9 +86,10 @@ def imports(name: str, path: Path) -> set[str]:
     return out
 
 
-def project_imports() -> dict[str, set[str]]:
+def project_imports(typing: bool = False) -> dict[str, set[str]]:
     known = modules()
-    return {name: {m for m in imports(name, path) if m in known and m != name} for name, path in known.items()}
+    return {name: {m for m in imports(name, path, typing) if m in known and m != name}
+            for name, path in known.items()}
 
 
 def test_that_every_layer_imports_only_the_layers_below_it():
@@ -113,8 +118,8 @@ def test_that_only_the_dialect_module_imports_pymavlink():
         assert not any(m == "pymavlink" or m.startswith("pymavlink.") for m in imports(name, path)), name
 
 
-def test_that_no_module_imports_itself_back():
-    graph = project_imports()
+def test_that_no_module_imports_itself_back_not_even_for_its_annotations():
+    graph = project_imports(typing=True)
     state: dict[str, int] = {}
 
     def visit(mod: str, path: list[str]) -> None:

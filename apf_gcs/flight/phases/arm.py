@@ -13,6 +13,7 @@ from apf_gcs.mavlink.autopilots import is_temporary
 from apf_gcs.mavlink.dialect import mavlink
 
 from ..commands import ShownRequest, Verdict
+from ..ports import ADVANCE, Answered, Armed, Next
 from .base import Phase, Step
 
 
@@ -30,15 +31,14 @@ class Arm(Step):
     def streams(self) -> bool:
         return self.streams_before_mode()
 
-    def step(self, now: float) -> None:
+    def step(self, now: float) -> Next | None:
         f = self.f
         if f.v.armed:
-            f.armed_seen = True
-            f.pending = None
-            return f.advance(now)
+            f.tell(Armed())
+            return ADVANCE
         if self.request is None:
             if now < self.retry_s:
-                return
+                return None
             self.request = ShownRequest(lambda: f.ask("ARM", mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1),
                                         lambda: f.v.armed, f.wall(f.cfg.mode_timeout_s),
                                         give_up_s=f.ready_deadline_s, on_repeat=self._repeated)
@@ -51,15 +51,16 @@ class Arm(Step):
         if verdict is Verdict.REFUSED:
             text = f.recent_text(now)
             if not text and now < tx.deadline:
-                return  # the STATUSTEXT that explains a refusal may follow its ACK: give it a moment
+                return None  # the STATUSTEXT that explains a refusal may follow its ACK: give it a moment
             if is_temporary(text) and now < f.ready_deadline_s:
                 f.stats["arm_retries"] += 1
                 self.detail = f"retrying: {text}"
                 self.request = None
-                f.pending = None
+                f.tell(Answered())
                 self.retry_s = now + f.wall(2.0)
-                return
+                return None
             raise f.refused(tx, now)
+        return None
 
     def _repeated(self) -> None:
         self.f.stats["arm_requests_repeated"] += 1

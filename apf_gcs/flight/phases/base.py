@@ -3,37 +3,25 @@ exit reason (the error it raises), and, where it streams, its own setpoint.
 
 The coordinator (``flight.machine.Flight``) owns the shared parts (the
 vehicle's state, the one command in flight, the setpoint stream, the outbox)
-and chains the phases of its plan; a phase reads and uses them through it,
-and moves the flight on with ``flight.advance(now)`` or by raising an
-:class:`~apf_gcs.core.errors.ApfError`, which ends it (``flight.finish``).
+and chains the phases of its plan. A phase sees them through the read-only
+port ``flight.ports.FlightView``; it tells the machine what it found
+(``flight.tell(fact)``), and *returns* where the flight goes next (a
+``ports.Next``: on along the plan, into a given phase, the end) or raises an
+:class:`~apf_gcs.core.errors.ApfError`, which ends the flight. The machine alone
+applies either.
 """
 
 from __future__ import annotations
 
-import enum
 import math
 from typing import TYPE_CHECKING
 
+from ..ports import Phase
+
 if TYPE_CHECKING:
-    from ..machine import Flight
+    from ..ports import FlightView, Next
 
-
-class Phase(enum.Enum):
-    """Where a flight is, as the status line and the summary name it."""
-
-    CONNECTING = "connecting"
-    CONFIGURING = "asking for telemetry"
-    READYING = "getting ready"
-    PRESTREAMING = "streaming setpoints"
-    SWITCHING = "switching mode"
-    ARMING = "arming"
-    TAKING_OFF = "taking off"
-    TRACKING = "tracking"
-    HOLDING = "holding"
-    RETURNING = "returning"
-    LANDING = "landing"
-    LANDING_ON_TARGET = "landing on the target"
-    DONE = "done"
+__all__ = ["Phase", "Step"]
 
 
 class Step:
@@ -46,29 +34,31 @@ class Step:
     armed_matters = False  # a disarm now is someone else's doing (the takeover watch)
     guarded = False  # the envelope acts (flight/guard.py): the vehicle fence, the watchdog, the battery
 
-    def __init__(self, flight: Flight) -> None:
+    def __init__(self, flight: FlightView) -> None:
         self.f = flight
         self.detail = ""  # what it waits for, for the status line
         self.deadline_s = math.inf  # of its wait (wall)
 
     @classmethod
-    def applies(cls, flight: Flight) -> bool:
+    def applies(cls, flight: FlightView) -> bool:
         return True
 
     def enter(self, now: float) -> None:
         """It has just begun."""
 
-    def step(self, now: float) -> None:
-        """Advance as far as what has been seen allows."""
+    def step(self, now: float) -> Next | None:
+        """Advance as far as what has been seen allows; where the flight goes next (None: it stays here)."""
+        return None
 
-    def disarmed(self, now: float) -> bool:
-        """The HEARTBEAT shows the vehicle disarmed while ``armed_matters``: does this phase
-        take it in its stride (True), or is it someone else's doing, a takeover (False)?"""
-        return False
+    def disarmed(self, now: float) -> Next | None:
+        """The HEARTBEAT shows the vehicle disarmed while ``armed_matters``: None if it is someone else's
+        doing (a takeover), or where this phase goes on, taking it in its stride."""
+        return None
 
-    def setpoint(self, t_ms: int, now: float) -> None:
-        """A setpoint is due (only called when ``streams``)."""
+    def setpoint(self, t_ms: int, now: float) -> Next | None:
+        """A setpoint is due (only called when ``streams``); where the flight goes next (None: it stays here)."""
         self.f.stream.hold(t_ms)
+        return None
 
     @property
     def streams(self) -> bool:

@@ -12,6 +12,7 @@ from apf_gcs.mavlink.dialect import mavlink
 
 from ..actions import Say, SendCommand, SendParamRead
 from ..commands import Transaction, TxState, result_name
+from ..ports import ADVANCE, Answered, Next
 from .base import Phase, Step
 from .connect import ask_climb_params
 
@@ -34,23 +35,23 @@ class Configure(Step):
                            (mavlink.MAVLINK_MSG_ID_HOME_POSITION,)))
         ask_version(f)
         ask_envelope_params(f)
-        f.pending = None
+        f.tell(Answered())
         self.tx: Transaction | None = None
         self.answered = False  # has the vehicle answered any request
 
-    def step(self, now: float) -> None:
+    def step(self, now: float) -> Next | None:
         f = self.f
         while True:
             if self.tx is None:
                 if not self.queue:
                     ask_version(f)  # once more, in case the first was lost
                     ask_climb_params(f)
-                    return f.advance(now)
+                    return ADVANCE
                 name, cmd, params = self.queue.pop(0)
                 self.tx = f.ask(name, cmd, *params, attempts=3)
             state = f.transact(self.tx, now)
             if state is TxState.PENDING:
-                return
+                return None
             self.answered |= state is not TxState.TIMEOUT
             if state is TxState.TIMEOUT and not self.answered:
                 self._unsigned_and_ignored(self.tx.name)

@@ -9,6 +9,7 @@ from apf_gcs.mavlink.dialect import mavlink
 
 from ..actions import Say, SendParamRead
 from ..stream import CLIMB_PARAMS, multirotor_params
+from ..ports import ADVANCE, Identified, Next
 from .base import Phase, Step
 from apf_gcs.core.kinds import Airframe, Output
 
@@ -24,26 +25,26 @@ class Identify(Step):
         self.deadline_s = now + self.f.cfg.heartbeat_timeout_s  # wall: there is no vehicle clock yet
         self.detail = f"a heartbeat from system {self.f.cfg.vehicle_sysid}"
 
-    def step(self, now: float) -> None:
+    def step(self, now: float) -> Next | None:
         f = self.f
         if f.v.compid is None:
             if now >= self.deadline_s:
                 raise LinkTimeout(f"a heartbeat from system {f.cfg.vehicle_sysid}", f.cfg.heartbeat_timeout_s)
-            return
+            return None
         autopilot = f.v.autopilot if f.v.autopilot is not None else mavlink.MAV_AUTOPILOT_INVALID
         if f.profile is None:
             found = profile_for(autopilot)
             if found is None:
                 raise ConfigError(f"system {f.cfg.vehicle_sysid} runs {autopilot_name(autopilot)}; "
                                   "apf-gcs flies ArduPilot and PX4 (force one with --autopilot)")
-            f.profile = found
+            f.tell(Identified(found))
         f.outbox.append(Say(f"vehicle {f.cfg.vehicle_sysid}:{f.v.compid} is {f.ap.name} "
                             f"({autopilot_name(autopilot)}), mode {f.mode_name}"))
         if f.cfg.output == Output.ATTITUDE:
             self._attitude_output()
         if f.v.armed:
             raise VehicleNotReady("the vehicle is armed already: apf-gcs arms it itself, on the ground")
-        f.advance(now)
+        return ADVANCE
 
     def _attitude_output(self) -> None:
         f = self.f

@@ -8,9 +8,11 @@ no disarm) is a warning: the flight's own reason stands."""
 from __future__ import annotations
 
 from apf_gcs.core.errors import ApfError, LinkTimeout
+from apf_gcs.core.kinds import EndAction
 from apf_gcs.mavlink.dialect import mavlink
 
 from ..commands import Transaction, TxState
+from ..ports import ENDED, EndFailed, Enter, Next
 from .base import Phase, Step
 from .mode import mode_confirmed, request_mode
 
@@ -19,29 +21,33 @@ class EndMode(Step):
     """Ask for the end's mode and see it shown, within three mode timeouts and 2 s."""
 
     ending = True
-    mode_kind = "hold"
+
+    def end_mode(self) -> str:
+        """The autopilot's mode this end asks for (by its profile's name for it)."""
+        return self.f.ap.hold_mode
 
     def enter(self, now: float) -> None:
         f = self.f
-        self.mode = {"land": f.ap.land_mode, "rtl": f.ap.rtl_mode}.get(self.mode_kind, f.ap.hold_mode)
+        self.mode = self.end_mode()
         self.detail = self.mode
         self.request = request_mode(f, self.mode)
         self.deadline_s = now + f.wall(f.cfg.mode_timeout_s * 3 + 2.0)
 
-    def step(self, now: float) -> None:
+    def step(self, now: float) -> Next | None:
         f = self.f
         try:
             confirmed = mode_confirmed(f, self.request, now)
         except ApfError as exc:
-            return f.end_failed(exc)
+            return EndFailed(exc)
         if not confirmed:
             if now >= self.deadline_s:
-                f.end_failed(LinkTimeout(f"the vehicle to show {self.mode}", f.cfg.mode_timeout_s * 3))
-            return
-        self.shown(now)
+                return EndFailed(LinkTimeout(f"the vehicle to show {self.mode}", f.cfg.mode_timeout_s * 3))
+            return None
+        return self.shown()
 
-    def shown(self, now: float) -> None:
-        self.f.done()
+    def shown(self) -> Next:
+        """Where the end goes once its mode is shown: done (a hold, a return), or on to the disarm (a landing)."""
+        return ENDED
 
 
 class EndHold(EndMode):
@@ -52,15 +58,19 @@ class EndRtl(EndMode):
     """The autopilot's return to launch (RTL, AUTO.RTL): shown, then the autopilot flies it home and lands."""
 
     phase = Phase.RETURNING
-    mode_kind = "rtl"
+
+    def end_mode(self) -> str:
+        return self.f.ap.rtl_mode
 
 
 class EndLand(EndMode):
     phase = Phase.LANDING
-    mode_kind = "land"
 
-    def shown(self, now: float) -> None:
-        self.f.goto(UntilDisarmed(self.f), now)
+    def end_mode(self) -> str:
+        return self.f.ap.land_mode
+
+    def shown(self) -> Next:
+        return Enter(UntilDisarmed(self.f))
 
 
 class UntilDisarmed(Step):
@@ -74,11 +84,12 @@ class UntilDisarmed(Step):
         self.limit_s = self.f.cfg.takeoff_alt_m / 0.4 + 30.0
         self.deadline_s = now + self.f.wall(self.limit_s)
 
-    def step(self, now: float) -> None:
+    def step(self, now: float) -> Next | None:
         if not self.f.v.armed:
-            return self.f.done()
+            return ENDED
         if now >= self.deadline_s:
-            self.f.end_failed(LinkTimeout("the vehicle to land and disarm", self.limit_s))
+            return EndFailed(LinkTimeout("the vehicle to land and disarm", self.limit_s))
+        return None
 
 
 class Disarm(Step):
@@ -91,9 +102,12 @@ class Disarm(Step):
         self.detail = "disarming"
         self.tx: Transaction = self.f.ask("DISARM", mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, attempts=3)
 
-    def step(self, now: float) -> None:
+    def step(self, now: float) -> Next | None:
         if self.f.transact(self.tx, now) is not TxState.PENDING or not self.f.v.armed:
-            self.f.done()
+            return ENDED
+        return None
 
 
-END_PHASES: dict[str, type[EndMode]] = {"hold": EndHold, "land": EndLand, "rtl": EndRtl}
+END_PHASES: dict[str, type[Step]] = {EndAction.HOLD: EndHold, EndAction.LAND: EndLand, EndAction.RTL: EndRtl}
+"""The end's phase of each end action that is an autopilot's mode (``core.kinds.MODE_ENDS``; a landing on the
+target is its own phase of the plan, flown before the end)."""

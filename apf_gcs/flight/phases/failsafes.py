@@ -15,6 +15,7 @@ from __future__ import annotations
 from apf_gcs.core.errors import VehicleNotReady
 
 from ..actions import Say, SendParamRead, SendParamSet
+from ..ports import ADVANCE, Next
 from .base import Phase, Step
 from apf_gcs.core.kinds import Output
 
@@ -39,14 +40,14 @@ class Failsafes(Step):
         self.next_send_s = now
         self.asked_to_set = False
 
-    def step(self, now: float) -> None:
+    def step(self, now: float) -> Next | None:
         f, name = self.f, self.name
         bound = f.cfg.failsafe_bound_s
         value = f.ap.setpoint_timeout_s(f.v.params)
         if value is not None and value <= bound + 1e-6:
             if self.asked_to_set:
                 f.outbox.append(Say(f"{name} set to {value:g} s (it was more than {bound:g} s)"))
-            return f.advance(now)
+            return ADVANCE
         if value is not None and not f.cfg.set_failsafe_params:
             raise VehicleNotReady(f"attitude output needs {name} at most {bound:g} s, so that a stalled setpoint "
                                   f"stream leaves the vehicle tilted no longer; it is {value:g} s: set it, or give "
@@ -62,3 +63,4 @@ class Failsafes(Step):
             else:
                 self.asked_to_set = True
                 f.outbox.append(SendParamSet(name, bound))
+        return None

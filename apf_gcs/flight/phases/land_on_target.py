@@ -22,13 +22,14 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from apf_gcs.core.envelope import VehicleFence
 from apf_gcs.core.errors import LandingAborted, LinkTimeout
+from apf_gcs.core.kinds import EndAction
 from apf_gcs.core.landing import Guidance, Landing, Stage
 from apf_gcs.mavlink.dialect import mavlink
 
 from ..actions import Say
 from ..commands import Transaction, TxState
+from ..ports import ENDED, EndFailed, FenceIs, Finish, Grounded, LandingBegun, Next, Verdict
 from ..targets import TargetSample
 from .base import Phase, Step
 
@@ -44,25 +45,25 @@ class LandOnTarget(Step):
 
     @classmethod
     def applies(cls, flight) -> bool:
-        return flight.cfg.end_action == "land-on-target"
+        return flight.cfg.end_action == EndAction.LAND_ON_TARGET
 
     def enter(self, now: float) -> None:
         f = self.f
-        self.landing = f.landing = Landing(f.cfg.landing)
+        self.landing = Landing(f.cfg.landing)
+        f.tell(LandingBegun(self.landing))
         self.floor_open = False
         self.disarm: Transaction | None = None
         self.detail = "approach"
         self._pad_accepted, self._pad_new_s = -1, 0.0  # the feed's accepted samples, and when they last grew
-        f.stream.restart()
 
     @property
     def streams(self) -> bool:
         return True
 
-    def setpoint(self, t_ms: int, now: float) -> None:
+    def setpoint(self, t_ms: int, now: float) -> Next | None:
         f = self.f
         if f.stream.held_for_stale_attitude(t_ms):
-            return
+            return None
         assert f.v.position_enu_m is not None and f.track_t0_ms is not None
         t_s = t_ms / 1000.0
         pad = f.pad.sample(t_s, now)
@@ -88,7 +89,8 @@ class LandOnTarget(Step):
         elif self.landing.stage is Stage.FAILED and f.ending is None:
             self._floor(False)
             text = f"landing aborted: {self.landing.failure}"
-            f.finish(text, LandingAborted(text), now)
+            return Finish(text, LandingAborted(text))
+        return None
 
     def _stale(self, t_s: float) -> bool:
         """A feed's pad with no new sample for ``pad_max_age_s`` of the vehicle's time (the setpoints' clock:
@@ -115,43 +117,40 @@ class LandOnTarget(Step):
     def _floor(self, open_: bool) -> None:
         """The fence's floor opened down to below the pad (over it, inside the gate), or closed again."""
         f = self.f
-        if open_ == self.floor_open or f.fence is None or f.stream.law is None:
+        if open_ == self.floor_open or f.fence is None:
             return
         self.floor_open = open_
-        fence = replace(f.fence, alt_min_m=min(f.fence.alt_min_m, -1.0 + (self.landing.pad_z_m))) \
-            if open_ else f.fence
-        f.stream.law.set_fence(fence)
-        if f.guard.vehicle_fence is not None:
-            f.guard.vehicle_fence = VehicleFence(fence, margin_m=f.cfg.fence_margin_m)
+        f.tell(FenceIs(replace(f.fence, alt_min_m=min(f.fence.alt_min_m, -1.0 + self.landing.pad_z_m))
+                       if open_ else f.fence))
 
     def _touched_down(self, now: float) -> None:
         f = self.f
         td = self.landing.touchdown
         assert td is not None
-        f.outbox_append(Say(f"touchdown ({td.how}): {td.error_m:.2f} m from the pad's centre, "
+        f.outbox.append(Say(f"touchdown ({td.how}): {td.error_m:.2f} m from the pad's centre, "
                             f"{td.relative_speed_m_s:.2f} m/s relative to it, {td.vertical_speed_m_s:+.2f} m/s "
                             "vertically; disarming"))
         self.armed_matters = False  # the disarm is ours now
-        f.watch_mode = None
-        f.conclude("landed on the target", None)
+        f.tell(Verdict("landed on the target", None))  # (and the mode is no longer watched)
         self.disarm = f.ask("DISARM", mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, FORCE_DISARM, attempts=4)
         self.deadline_s = now + f.wall(DISARM_WAIT_S)
 
-    def step(self, now: float) -> None:
+    def step(self, now: float) -> Next | None:
         f = self.f
         if self.disarm is None:
-            return
+            return None
         state = f.transact(self.disarm, now)
         if not f.v.armed:
             self.landing.disarmed = True
-            f.airborne = False
+            f.tell(Grounded())
             if self.landing.failure is not None:  # down and disarmed, but off the pad: not a success
                 text = f"landing aborted: {self.landing.failure}"
-                f.conclude(text, LandingAborted(text))
-            return f.done()
+                f.tell(Verdict(text, LandingAborted(text)))
+            return ENDED
         if state is TxState.REFUSED or now >= self.deadline_s:
             why = (str(f.refused(self.disarm, now)) if state is TxState.REFUSED
                    else f"not shown within {DISARM_WAIT_S:g} s")
             text = f"landing aborted: touched down, but the disarm failed ({why})"
-            f.conclude(text, LandingAborted(text))  # not a success: the vehicle is still armed
-            f.end_failed(LinkTimeout("the vehicle to show itself disarmed after touchdown", DISARM_WAIT_S))
+            f.tell(Verdict(text, LandingAborted(text)))  # not a success: the vehicle is still armed
+            return EndFailed(LinkTimeout("the vehicle to show itself disarmed after touchdown", DISARM_WAIT_S))
+        return None

@@ -8,6 +8,7 @@ from apf_gcs.core.errors import CommandRejected, LinkTimeout
 from apf_gcs.mavlink.dialect import mavlink
 
 from ..commands import ShownRequest, Verdict
+from ..ports import ADVANCE, ModeConfirmed, Next
 from .base import Phase, Step
 
 
@@ -54,8 +55,9 @@ class SwitchMode(Step):
     def streams(self) -> bool:
         return self.streams_before_mode()
 
-    def step(self, now: float) -> None:
-        if mode_confirmed(self.f, self.request, now):
-            self.f.watch_mode = self.f.v.mode
-            self.f.pending = None
-            self.f.advance(now)
+    def step(self, now: float) -> Next | None:
+        if not mode_confirmed(self.f, self.request, now):
+            return None
+        assert self.f.v.mode is not None  # (shown)
+        self.f.tell(ModeConfirmed(self.f.v.mode))
+        return ADVANCE

@@ -3,6 +3,7 @@ OFFBOARD only while setpoints already stream, above 2 Hz)."""
 
 from __future__ import annotations
 
+from ..ports import ADVANCE, Next
 from .base import Phase, Step
 
 
@@ -23,11 +24,12 @@ class Prestream(Step):
     def streams(self) -> bool:
         return True
 
-    def step(self, now: float) -> None:
+    def step(self, now: float) -> Next | None:
         t_ms = self.f.v.time_boot_ms
         if t_ms is None:
-            return
+            return None
         if self.from_ms is None:
             self.from_ms = t_ms
         if t_ms - self.from_ms >= self.f.cfg.prestream_s * 1000:
-            self.f.advance(now)
+            return ADVANCE
+        return None

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from apf_gcs.core.errors import VehicleNotReady
 
+from ..ports import ADVANCE, Next, ReadyBy
 from .base import Phase, Step
 
 
@@ -21,17 +22,18 @@ class Ready(Step):
     phase = Phase.READYING
 
     def enter(self, now: float) -> None:
-        self.f.ready_deadline_s = now + self.f.wall(self.f.cfg.ready_timeout_s)
+        self.f.tell(ReadyBy(now + self.f.wall(self.f.cfg.ready_timeout_s)))
 
-    def step(self, now: float) -> None:
+    def step(self, now: float) -> Next | None:
         f = self.f
         missing = self.not_ready(now)
         if not missing:
-            return f.advance(now)
+            return ADVANCE
         self.detail = missing[0]
         if now >= f.ready_deadline_s:
             raise VehicleNotReady(f"not ready after {f.cfg.ready_timeout_s:g} s: waiting for {', '.join(missing)}"
-                                  + (f" (vehicle: {f.last_text})" if f.last_text else ""))
+                                  + (f" (vehicle: {f.v.last_text})" if f.v.last_text else ""))
+        return None
 
     def not_ready(self, now: float) -> list[str]:
         """What the vehicle still lacks before apf-gcs may ask for a mode."""
@@ -48,7 +50,7 @@ class Ready(Step):
 
     def _pose(self, now: float) -> list[str]:
         f = self.f
-        pose = f.pose.sample(f.vehicle_time_s(now), now)
+        pose = f.pose.sample(f.vehicle_time_s(now), now) if f.pose is not None else None
         if pose is None:
             return ["the vehicle's pose from --vehicle-pose"]
         est, watch = f.v.position_enu_m, f.guard.estimate.agreement

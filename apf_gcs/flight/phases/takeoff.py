@@ -26,6 +26,7 @@ from apf_gcs.mavlink.dialect import mavlink
 from ..actions import Say
 from ..commands import Transaction, TxState
 from .arm import Arm
+from ..ports import ADVANCE, Airborne, Answered, Enter, Finish, Grounded, HomeAt, Next
 from .base import Phase, Step
 
 
@@ -43,70 +44,66 @@ class TakeOff(Step):
         self.deadline_ms: float | None = None
         p = f.v.position_enu_m or (0.0, 0.0, 0.0)
         self.xy = (p[0], p[1])
-        f.home_xy_m = self.xy
+        f.tell(HomeAt(p[0], p[1]))  # home, and the fence's centre: here
         self.z0_m = p[2]
         self.refusal_wait_s: float | None = None
         self.at_alt_s: float | None = None  # vehicle time it reached the altitude
-        f.fence = f.cfg.fence.at(p[0], p[1]) if f.cfg.fence is not None else None  # home: here
         self.tx: Transaction | None = None
         if f.ap.takeoff_by_command:
             self.tx = f.ask("NAV_TAKEOFF", mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, f.cfg.takeoff_alt_m)
         else:
-            f.pending = None
-            f.airborne = True  # PX4 spools up and climbs on our setpoints from now on
-            f.v.rereference = f.pose is None  # its jumps are taken out (on a pose, the pose's frame is the world)
+            f.tell(Answered(), Airborne())  # PX4 spools up and climbs on our setpoints from now on
 
     @property
     def streams(self) -> bool:
         return self.streams_before_mode()
 
-    def setpoint(self, t_ms: int, now: float) -> None:
+    def setpoint(self, t_ms: int, now: float) -> Next | None:
         if self.f.airborne:
             self.f.stream.climb(t_ms, self.f.cfg.takeoff_alt_m, self.xy)
         else:
             self.f.stream.hold(t_ms)
+        return None
 
-    def disarmed(self, now: float) -> bool:
+    def disarmed(self, now: float) -> Next | None:
         """The autopilot's auto-disarm on the ground (module docstring): arm again, or,
         after ``REARMS`` of them, a failed take-off (exit 4) on a vehicle left disarmed."""
         f = self.f
         if self.leaving_ground():
-            return False  # a disarm in the climb is someone else's doing
-        f.airborne, f.pending = False, None
+            return None  # a disarm in the climb is someone else's doing
+        f.tell(Grounded())
         if f.stats["rearms_after_auto_disarm"] >= self.REARMS:
             exc = TakeoffFailed(f"the vehicle disarmed itself on the ground {self.REARMS + 1} times before its "
                                 "take-off (its auto-disarm: the take-off command did not get through in time)")
-            f.finish(str(exc), exc, now)
-            return True
+            return Finish(str(exc), exc)
         f.stats["rearms_after_auto_disarm"] += 1
         f.outbox.append(Say("warning: the vehicle disarmed itself on the ground before its take-off; arming again",
                             True))
-        f.goto(Arm(f), now)
-        return True
+        return Enter(Arm(f))
 
     def leaving_ground(self) -> bool:
         p = self.f.v.position_enu_m
         climbing = p is not None and p[2] > self.z0_m + 0.1
         return climbing or self.f.v.landed_state in (mavlink.MAV_LANDED_STATE_TAKEOFF, mavlink.MAV_LANDED_STATE_IN_AIR)
 
-    def step(self, now: float) -> None:
+    def step(self, now: float) -> Next | None:
         f = self.f
         if self.tx is not None and not f.airborne:
             if not self._commanded(now):
-                return
-            f.airborne = True
-            f.v.rereference = f.pose is None
+                return None
+            f.tell(Airborne())
         alt = f.cfg.takeoff_alt_m
         if f.v.position_enu_m is None or f.v.time_boot_ms is None:
-            return
+            return None
         if self.deadline_ms is None:
             self.deadline_ms = f.v.time_boot_ms + (alt / 0.3 + 20.0) * 1000.0
         if f.v.position_enu_m[2] >= alt - (0.05 if f.ap.takeoff_by_command else 0.15):
             if not self._feed_unjudged(f.v.time_boot_ms / 1000.0):
-                f.advance(now)
+                return ADVANCE
         elif f.v.time_boot_ms > self.deadline_ms:  # a slow climb is not a lost link
             raise TakeoffFailed(f"the vehicle did not climb to {alt:g} m within {alt / 0.3 + 20.0:g} s "
                                 f"(it is at {f.v.position_enu_m[2]:.2f} m)")
+        return None
 
     def _feed_unjudged(self, t_s: float) -> bool:
         """Must the vehicle hold at the altitude for the pose's delay to be measured (module docstring)?"""

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from apf_gcs.core.errors import TargetLost
 
+from ..ports import ADVANCE, Finish, Next, TrackEntered, TrackStarts
 from .base import Phase, Step
 
 
@@ -18,26 +19,23 @@ class Track(Step):
     guarded = True
 
     def enter(self, now: float) -> None:
-        self.f.stream.restart()
-        self.f.schedule.restart()
-        self.f.guard.start()
+        self.f.tell(TrackEntered())
         self.lost_since_ms: int | None = None
 
     @property
     def streams(self) -> bool:
         return True
 
-    def setpoint(self, t_ms: int, now: float) -> None:
+    def setpoint(self, t_ms: int, now: float) -> Next | None:
         f = self.f
         if f.stream.held_for_stale_attitude(t_ms):
-            return
+            return None
         if f.track_t0_ms is None:
-            f.track_t0_ms = t_ms
-            f.stream.start_tracking(f.ap, f.fence, t_ms)
-            f.target.start(t_ms / 1000.0)
+            f.tell(TrackStarts(t_ms))
+        assert f.track_t0_ms is not None
         mission_t = (t_ms - f.track_t0_ms) / 1000.0
         if mission_t >= f.duration_s:
-            return f.advance(now)
+            return ADVANCE
         sample = f.target.sample(t_ms / 1000.0, now)
         if sample is None:
             f.stream.hold(t_ms)
@@ -46,8 +44,9 @@ class Track(Step):
             f.stats["target_lost_ticks"] += 1
             if (t_ms - self.lost_since_ms) / 1000.0 > f.cfg.target_lost_end_s:
                 exc = TargetLost(f"no fresh target sample for {f.cfg.target_lost_end_s:g} s")
-                f.finish("target lost", exc, now)
-            return
+                return Finish("target lost", exc)
+            return None
         self.lost_since_ms = None
         out = f.stream.track(t_ms, mission_t, sample, f.target.lookahead)
         f.guard.on_law(t_ms / 1000.0, out, sample.position_enu_m, sample.velocity_enu_m_s, now)
+        return None
