@@ -22,7 +22,7 @@ holds on the policy's V_C as on the law's.
 from __future__ import annotations
 
 import math
-from collections import Counter
+from collections import Counter, deque
 from dataclasses import dataclass
 from collections.abc import Callable
 from pathlib import Path
@@ -103,7 +103,8 @@ class Policy:
 @dataclass(frozen=True)
 class NetParams:
     input_margin: float = 0.1  # of each feature's training span, beyond its range: outside
-    max_error_m: float = 1.5  # tracking error above which the teacher flies
+    max_error_m: float = 1.5  # tracking error above which, growing, the teacher flies
+    growth_window_s: float = 1.0  # "growing": above what it was this long before (a vehicle closing in is not)
     hold_s: float = 2.0  # the teacher's least time in control once it took over
     vc_margin: float = 1.2  # the policy's V_C may be this many times the training data's longest
 
@@ -136,8 +137,17 @@ class SafetyNet:
         self.features: Callable[[float, Vec3, Vec3, Vec3, Vec3, Vec3 | None], np.ndarray] = Features()
         self.teacher_until_s = -math.inf
         self.stats: Counter = Counter()
+        self._errors: deque[tuple[float, float]] = deque()  # (t_s, error_m) over the growth window
 
-    def why_not(self, x: np.ndarray, vc: np.ndarray, error_m: float, obstacle: bool) -> str | None:
+    def _growing_past(self, t_s: float, error_m: float) -> bool:
+        """Is the error above the bound and above what it was ``growth_window_s`` ago (or at the window's start)?"""
+        errors = self._errors
+        errors.append((t_s, error_m))
+        while len(errors) > 1 and errors[1][0] <= t_s - self.p.growth_window_s:
+            errors.popleft()
+        return error_m > self.p.max_error_m and (len(errors) == 1 or error_m > errors[0][1])
+
+    def why_not(self, x: np.ndarray, vc: np.ndarray, growing: bool, obstacle: bool) -> str | None:
         """The reason the teacher flies this period, or None."""
         if obstacle:
             return "an obstacle shapes the command"
@@ -148,14 +158,14 @@ class SafetyNet:
             return f"input outside the training data ({FEATURES[int(outside[0])]})"
         if not np.isfinite(vc).all() or float(np.linalg.norm(vc)) > self.p.vc_margin * self.policy.vc_max_m_s:
             return "output out of bounds"
-        if error_m > self.p.max_error_m:
-            return f"tracking error above {self.p.max_error_m:g} m"
+        if growing:
+            return f"tracking error growing past {self.p.max_error_m:g} m"
         return None
 
     def choose(self, t_s: float, x: np.ndarray, error_m: float, obstacle: bool) -> Vec3 | None:
         """The policy's V_C for this period, or None: the teacher's."""
         vc = self.policy(x)
-        why = self.why_not(x, vc, error_m, obstacle)
+        why = self.why_not(x, vc, self._growing_past(t_s, error_m), obstacle)
         self.stats["periods"] += 1
         if why is not None:
             if t_s >= self.teacher_until_s:

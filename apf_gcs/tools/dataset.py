@@ -129,7 +129,7 @@ def main(argv: list[str]) -> int:
         jobs = [(opts.out, i, seeds, opts.paper_share)
                 for i, seeds in enumerate(shard_seeds(opts.seed, opts.scenarios, opts.shard_size))]
         workers = opts.workers if opts.workers else (os.cpu_count() or 1)
-        pool = DaskPool(opts.dask, opts.dask_timeout_s) if opts.dask else LocalPool(min(workers, len(jobs)))
+        pool = DaskPool(opts.dask, opts.dask_timeout_s, workers) if opts.dask else LocalPool(min(workers, len(jobs)))
         bar = _progress_bar(len(jobs), sys.stderr.isatty() and not opts.quiet)
         try:
             shards = pool.map(jobs, bar.update, fn=make_shard)

@@ -17,7 +17,8 @@ def workers_option():
 
 def dask_option():
     """... or a Dask scheduler's workers."""
-    return option("--dask", None, "run on this Dask scheduler (tcp://HOST:8786) instead of local processes")
+    return option("--dask", None, "run on this Dask scheduler (tcp://HOST:8786) instead of local processes; "
+                  "local: on a Dask LocalCluster of --workers processes, started here (pip install 'apf-gcs[dask]')")
 
 
 def dask_timeout_option():

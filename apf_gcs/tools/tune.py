@@ -122,15 +122,24 @@ class LocalPool:
 
 
 class DaskPool:
-    """The same runs on a Dask distributed cluster."""
+    """The same runs on a Dask distributed cluster: a scheduler's (``address``), or ``"local"``: a LocalCluster
+    of ``workers`` single-threaded processes started here, and closed with the pool."""
 
-    def __init__(self, address: str, timeout_s: float = 10.0) -> None:
+    def __init__(self, address: str, timeout_s: float = 10.0, workers: int = 1) -> None:
         try:
-            from distributed import Client
+            from distributed import Client, LocalCluster
         except ImportError:
             raise ConfigError("--dask needs Dask distributed: pip install 'apf-gcs[dask]'") from None
+        self.cluster = None
         try:
-            self.client = Client(address, timeout=f"{timeout_s:g}s")
+            if address == "local":
+                import logging
+
+                self.cluster = LocalCluster(n_workers=max(1, workers), threads_per_worker=1, processes=True,
+                                            dashboard_address=None, silence_logs=logging.ERROR)
+                self.client = Client(self.cluster, timeout=f"{timeout_s:g}s")
+            else:
+                self.client = Client(address, timeout=f"{timeout_s:g}s")
         except (OSError, TimeoutError, ValueError) as exc:
             raise ConfigError(f"--dask {address}: cannot reach the scheduler: {exc}") from None
         self.workers = max(1, len(self.client.scheduler_info().get("workers", {})))
@@ -145,6 +154,8 @@ class DaskPool:
 
     def close(self) -> None:
         self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()
 
 
 @dataclass
@@ -256,7 +267,7 @@ def main(argv: list[str]) -> int:
     base = int(opts.disturbances.disturbance_seed)
     seeds = list(range(base, base + opts.seeds))
     workers = opts.workers if opts.workers else (os.cpu_count() or 1)
-    pool = DaskPool(opts.dask, opts.dask_timeout_s) if opts.dask else LocalPool(workers)
+    pool = DaskPool(opts.dask, opts.dask_timeout_s, workers) if opts.dask else LocalPool(workers)
     try:
         ev, wall_s = tune(problem, opts.search, opts.samples, opts.refine, seeds, pool, opts.seed,
                           sys.stderr.isatty() and not opts.json)

@@ -91,13 +91,17 @@ def main() -> None:
             f"{r[k]:.3f} | {r[k] / r['teacher']:.2f} | {100 * r[k + ' net']:.1f} %" for k in keys) + " |")
     random_rows: list[dict] = []
     offline(policies, held, random_rows)
+    teacher_worse = sum(1 for r in random_rows if r["teacher"] > r["paper"])
+    print(f"{len(random_rows)} random held-out paths: the teacher worse than the paper's law in {teacher_worse}")
     for k in keys:
         ratios = [r[k] / r["teacher"] for r in random_rows if r["teacher"] > 0]
         worse = sum(1 for r in random_rows if r[k] > r["paper"])
+        both = sum(1 for r in random_rows if r[k] > r["paper"] and r["teacher"] > r["paper"])
         nets = [r[k + " net"] for r in random_rows]
         print(f"{len(random_rows)} random held-out paths, {k}: ratio to the teacher median "
               f"{statistics.median(ratios):.2f}, p90 {sorted(ratios)[int(0.9 * len(ratios))]:.2f}, max "
-              f"{max(ratios):.2f}; worse than the paper's law in {worse}; the net's share median "
+              f"{max(ratios):.2f}; worse than the paper's law in {worse} ({both} where the teacher is too); the net's "
+              f"share median "
               f"{100 * statistics.median(nets):.2f} %, mean {100 * statistics.mean(nets):.2f} %")
     if a.sitl:
         print("| mission | law | exit | RMS (m) | net's share |\n|---|---|---:|---:|---:|")

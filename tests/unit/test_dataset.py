@@ -83,6 +83,19 @@ def test_a_dataset_is_parquet_with_its_cards_schema_kept_on_a_resume_and_made_ag
     assert "(1 kept from before)" in capsys.readouterr().out
 
 
+def test_a_dask_local_cluster_writes_the_shards_that_local_processes_do(tmp_path, capsys):
+    pytest.importorskip("distributed", reason="the dask extra (pip install 'apf-gcs[dask]')")
+    args = ["--scenarios", "2", "--shard-size", "1", "--workers", "2", "--seed", "7"]
+    assert main([str(tmp_path / "local"), *args]) == 0
+    assert main([str(tmp_path / "dask"), *args, "--dask", "local"]) == 0
+    for shard in ("shard-00000.parquet", "shard-00001.parquet"):
+        a, b = (pq.read_table(tmp_path / d / "data" / shard) for d in ("local", "dask"))
+        assert a.num_rows == b.num_rows > 0 and a.schema.equals(b.schema), shard
+        assert all(np.array_equal(np.asarray(a.column(n).to_pylist(), dtype=object if n in KEYS else float),
+                                  np.asarray(b.column(n).to_pylist(), dtype=object if n in KEYS else float),
+                                  equal_nan=n not in KEYS) for n in a.schema.names), shard
+
+
 @pytest.mark.parametrize(("args", "said"), [
     (["--from-logs", "/nonexistent"], "--from-logs /nonexistent: not a folder"),
     (["--scenarios", "0"], "--scenarios: must be in 1..10000000, got 0"),

@@ -48,13 +48,24 @@ def test_the_net_flies_the_policy_inside_its_data_and_the_teacher_outside_it_hel
     assert net.choose(0.05, outside, 0.4, False) is None
     assert net.choose(0.5, inside, 0.4, False) is None  # held for hold_s
     assert net.choose(1.1, inside, 0.4, False) is not None  # then given back
-    assert net.choose(1.2, inside, 2.0, False) is None  # an error above 1.5 m
+    assert net.choose(1.2, inside, 2.0, False) is None  # an error growing past 1.5 m (0.4 m a second before)
     assert net.choose(2.3, inside * np.nan, 0.4, False) is None  # not finite
     assert net.choose(3.4, inside, 0.4, True) is None  # an obstacle near
     s = net.summary()
-    assert s["takeovers"] == {"input outside the training data (ref_e_m)": 1, "tracking error above 1.5 m": 1,
+    assert s["takeovers"] == {"input outside the training data (ref_e_m)": 1, "tracking error growing past 1.5 m": 1,
                               "input outside the training data (not finite)": 1, "an obstacle shapes the command": 1}
     assert s["periods"] == 7 and s["policy_periods"] == 2 and s["teacher_periods"] == 5
+
+
+def test_an_error_past_the_bound_is_the_teachers_while_it_grows_and_the_policys_while_it_closes():
+    net = SafetyNet(linear_policy(lo=-2.0, hi=2.0), NetParams(hold_s=0.5, max_error_m=1.5, growth_window_s=1.0))
+    x = np.zeros(len(FEATURES))
+    assert net.choose(0.0, x, 3.0, False) is None  # nothing seen before: the teacher
+    assert net.choose(0.4, x, 3.2, False) is None  # growing (and held)
+    assert net.choose(1.6, x, 2.9, False) is not None  # past the bound, but below what it was 1 s before: closing
+    assert net.choose(2.0, x, 2.6, False) is not None
+    assert net.choose(3.0, x, 2.7, False) is None  # above what it was a second before (2.6): growing again
+    assert net.summary()["takeovers"] == {"tracking error growing past 1.5 m": 2}
 
 
 def test_the_learned_law_sends_the_policys_v_c_through_the_papers_equations_and_keeps_the_fence():
