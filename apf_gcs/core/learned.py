@@ -21,6 +21,7 @@ holds on the policy's V_C as on the law's.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections import Counter, deque
 from dataclasses import dataclass
@@ -73,6 +74,13 @@ class Policy:
                    "x_scale": self.x_scale, "x_lo": self.x_lo, "x_hi": self.x_hi,
                    "vc_max_m_s": np.array(self.vc_max_m_s), "features": np.array(FEATURES)}
         np.savez(path, **arrays)
+
+    @classmethod
+    def read(cls, path: Path) -> Policy:
+        """``load``, once for as long as the file is unchanged (a flight's start asks for its teacher, then for
+        the policy)."""
+        stat = path.stat()
+        return _read(str(path), stat.st_mtime_ns, stat.st_size)
 
     @classmethod
     def load(cls, path: Path) -> Policy:
@@ -185,3 +193,8 @@ class SafetyNet:
                 "takeovers": {k.split(": ", 1)[1]: v for k, v in sorted(self.stats.items())
                               if k.startswith("takeover: ")},
                 "weights": self.policy.weight_count, "teacher": self.policy.teacher}
+
+
+@functools.lru_cache(maxsize=8)
+def _read(path: str, mtime_ns: int, size: int) -> Policy:
+    return Policy.load(Path(path))

@@ -12,7 +12,6 @@ one-line ConfigError.
 from __future__ import annotations
 
 import argparse
-import functools
 import ipaddress
 import math
 from dataclasses import dataclass
@@ -78,12 +77,6 @@ def _connection(text: str) -> str:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
-@functools.lru_cache(maxsize=8)
-def _policy_file(path: str, mtime_ns: int, size: int) -> Policy:
-    """A policy file, read once for as long as it is unchanged (the teacher's name and the flight both ask)."""
-    return Policy.load(Path(path))
-
-
 def _law(text: str) -> str:
     """paper, preview, or learned:MODEL (a file that is there)."""
     if text in LAWS:
@@ -144,10 +137,8 @@ class LawOptions:
         """The learned policy of ``learned:MODEL`` (None: the law alone); a bad file is a one-line error."""
         if self.law is None or not self.law.startswith("learned:"):
             return None
-        path = Path(self.law.split(":", 1)[1])
         try:
-            stat = path.stat()
-            return _policy_file(str(path), stat.st_mtime_ns, stat.st_size)
+            return Policy.read(Path(self.law.split(":", 1)[1]))
         except (OSError, ValueError) as exc:
             raise ConfigError(f"--law {self.law}: {exc}") from None
 

@@ -30,7 +30,7 @@ def test_that_the_pages_csv_replay_flies_the_bundled_simulator(tmp_path):
     csv = write_replay(tmp_path / "replay.csv", [(0, 0, 0, 1), (2, 0, 0, 1), (12, 4, 0, 1), (17, 4, 2, 1),
                                                  (40, 4, 2, 1)])
     source = CsvReplay(csv)
-    summary = asyncio.run(fly(source=source, duration_s=22, speedup=10, log_dir=tmp_path / "fly"))
+    summary = asyncio.run(fly(source=source, duration_s=22, speedup=5, log_dir=tmp_path / "fly"))
     assert summary["exit_code"] == 0 and summary["end_reason"] == "mission complete", summary.get("error")
     assert summary["target_stats"]["accepted"] > 200  # one a period, from the track's start
     assert summary["rms_error_m"] < 0.5, summary["rms_error_m"]

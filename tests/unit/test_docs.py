@@ -55,3 +55,32 @@ def test_that_the_docs_hold_no_history_no_issues_ci_runs_dates_or_today():
             if (m := re.search(pattern, text)) is not None:
                 said[path.name] = text[max(0, m.start() - 40):m.end() + 40]
     assert not said, said
+
+
+def test_that_every_measured_table_is_the_one_its_benchmarks_json_renders_to():
+    from apf_gcs.testing import tables
+
+    found = tables.tables()
+    assert found, "no page holds a table written from a benchmark's JSON"
+    assert not tables.stale(), "stale tables (python -m apf_gcs.testing.tables --write): " + ", ".join(tables.stale())
+
+
+def test_that_a_table_whose_json_changed_is_found_stale_and_written_again(tmp_path):
+    import json
+
+    from apf_gcs.testing import tables
+
+    results = tmp_path / "results"
+    results.mkdir()
+    random = {"paths": 2, "teacher": "preview", "teacher_worse": 1, "policies": [
+        {"key": "policy", "label": "DAgger policy", "median": 1.0, "p90": 1.1, "max": 1.2, "worse": 1,
+         "both_worse": 1, "net_median": 0.05, "net_mean": 0.1}]}
+    (results / "learned-random.json").write_text(json.dumps(random))
+    page = tmp_path / "page.md"
+    page.write_text("Before.\n\n<!-- table learned-random: from its JSON -->\n| old |\n<!-- table end -->\n\nAfter.\n")
+    assert tables.stale([page], results) == ["page.md: learned-random"]
+    tables.write([page], results)
+    assert tables.stale([page], results) == []
+    text = page.read_text()
+    assert text.startswith("Before.") and text.endswith("After.\n")
+    assert "| DAgger policy | 1.00 | 1.10 | 1.20 | 1 of 2 (1) | 5.0 % (10.0 %) |" in text

@@ -1,0 +1,79 @@
+"""The suite's time: ``bash .ci/run`` (the README's test command, mypy, ruff, the wheel check) on a fresh clone
+of this repository's HEAD, quiet or beside busy loops, as docs/performance.md quotes it.
+
+    python benchmarks/perf/suite_time.py [--runs 1] [--busy 0] [--json benchmarks/results] [--keep DIR]
+
+``--busy N``: N busy loops (``python3 -c 'while 1: pass'``) on the cores for the whole run. Each run's tests
+passed and failed, pytest's seconds and the wall's, and the slowest tests, are printed, and with ``--json``
+appended to ``suite.json`` (a new commit's runs replace the older commit's), which docs/performance.md's table
+is written from (``python -m apf_gcs.testing.tables --write``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+SUMMARY = re.compile(r"^(?:(?P<failed>\d+) failed, )?(?P<passed>\d+) passed.* in (?P<s>[0-9.]+)s", re.M)
+SLOW = re.compile(r"^(?P<s>[0-9.]+)s call\s+(?P<test>\S+)", re.M)
+
+
+def one_run(busy: int, keep: Path | None) -> dict:
+    commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
+                            text=True, check=True).stdout.strip()
+    work = Path(tempfile.mkdtemp(prefix="apf-suite-"))
+    clone = work / "clone"
+    subprocess.run(["git", "clone", "-q", str(ROOT), str(clone)], check=True)
+    loops = [subprocess.Popen([sys.executable, "-c", "while 1: pass"]) for _ in range(busy)]
+    log = (keep or work) / f"suite-{commit}-busy{busy}-{int(time.time())}.log"
+    log.parent.mkdir(parents=True, exist_ok=True)
+    start = time.monotonic()
+    try:
+        with log.open("w") as out:
+            rc = subprocess.run(["bash", ".ci/run"], cwd=clone, stdout=out, stderr=subprocess.STDOUT,
+                                env={**os.environ, "CI": "true"}, timeout=7200).returncode
+    finally:
+        for p in loops:
+            p.kill()
+    wall = time.monotonic() - start
+    text = log.read_text(errors="replace")
+    found = SUMMARY.search(text)
+    run = {"commit": commit, "busy": busy, "rc": rc, "wall_s": round(wall, 1),
+           "passed": int(found["passed"]) if found else 0, "failed": int(found["failed"] or 0) if found else None,
+           "pytest_s": float(found["s"]) if found else None,
+           "failures": re.findall(r"^FAILED (\S+)", text, re.M),
+           "slowest": [{"test": m["test"], "s": float(m["s"])} for m in SLOW.finditer(text)][:5]}
+    if keep is None:
+        shutil.rmtree(work, ignore_errors=True)
+    return run
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--runs", type=int, default=1)
+    ap.add_argument("--busy", type=int, default=0, help="busy loops beside each run")
+    ap.add_argument("--json", type=Path, help="append the runs to DIR/suite.json")
+    ap.add_argument("--keep", type=Path, help="keep each run's log here")
+    a = ap.parse_args()
+    for _ in range(a.runs):
+        run = one_run(a.busy, a.keep)
+        print(json.dumps(run), flush=True)
+        if a.json is not None:
+            path = a.json / "suite.json"
+            old = json.loads(path.read_text()) if path.exists() else {"runs": []}
+            runs = [r for r in old["runs"] if r["commit"] == run["commit"]] + [run]
+            a.json.mkdir(parents=True, exist_ok=True)
+            path.write_text(json.dumps({"runs": runs}, indent=1) + "\n", encoding="utf-8")
+
+
+if __name__ == "__main__":
+    main()
