@@ -89,10 +89,13 @@ def _suite(r: dict) -> str:
     for run in r["runs"]:
         tests = f"{run['passed']} passed" + (f", {run['failed']} failed ({', '.join(run['failures'])})"
                                              if run["failed"] else "")
-        rows.append(["quiet" if not run["busy"] else f"beside {run['busy']} busy loops", tests,
+        if run.get("skipped"):
+            tests += f", {run['skipped']} skipped"
+        rows.append([run["commit"], "quiet" if not run["busy"] else f"beside {run['busy']} busy loops", tests,
                      f"{run['pytest_s']:.0f} s", f"{run['wall_s']:.0f} s" if run["wall_s"] is not None else "not timed",
                      "passed" if run["rc"] == 0 else "failed"])
-    return _md(["the machine", "tests", "pytest", "all of .ci/run", ".ci/run"], "---|---|---:|---:|---", rows)
+    return _md(["commit", "the machine", "tests", "pytest", "all of .ci/run", ".ci/run"], "---|---|---|---:|---:|---",
+               rows)
 
 
 class TableError(ValueError):

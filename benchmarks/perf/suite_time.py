@@ -5,8 +5,8 @@ of this repository's HEAD, quiet or beside busy loops, as docs/performance.md qu
 
 ``--busy N``: N busy loops (``python3 -c 'while 1: pass'``) on the cores for the whole run. Each run's tests
 passed and failed, pytest's seconds and the wall's, and the slowest tests, are printed, and with ``--json``
-appended to ``suite.json`` (a new commit's runs replace the older commit's), which docs/performance.md's table
-is written from (``python -m apf_gcs.testing.tables --write``).
+appended to ``suite.json`` (each with the commit it ran; prune the old ones by hand), which docs/performance.md's
+table is written from (``python -m apf_gcs.testing.tables --write``).
 """
 
 from __future__ import annotations
@@ -23,16 +23,24 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
-SUMMARY = re.compile(r"^(?:(?P<failed>\d+) failed, )?(?P<passed>\d+) passed.* in (?P<s>[0-9.]+)s", re.M)
+SUMMARY = re.compile(r"^(?:(?P<failed>\d+) failed, )?(?P<passed>\d+) passed(?:, (?P<skipped>\d+) skipped)?.* in "
+                     r"(?P<s>[0-9.]+)s", re.M)
 SLOW = re.compile(r"^(?P<s>[0-9.]+)s call\s+(?P<test>\S+)", re.M)
 
 
 def one_run(busy: int, keep: Path | None) -> dict:
     commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
                             text=True, check=True).stdout.strip()
-    work = Path(tempfile.mkdtemp(prefix="apf-suite-"))
-    clone = work / "clone"
+    # beside this repository, as CI's clean clone is: the SITL tier finds ../shared from there
+    work = Path(tempfile.mkdtemp(prefix="apf-suite-", dir=ROOT.parent))
+    clone = work / "repo"
     subprocess.run(["git", "clone", "-q", str(ROOT), str(clone)], check=True)
+    shared = ROOT.parent / "shared"
+    env = {**os.environ, "CI": "true"}
+    for var, where in (("APF_ARDUPILOT_SITL", shared / "ardupilot-sitl" / "arducopter"),
+                       ("APF_PX4_SITL", shared / "px4-sitl")):
+        if var not in env and where.exists():
+            env[var] = str(where)
     loops = [subprocess.Popen([sys.executable, "-c", "while 1: pass"]) for _ in range(busy)]
     log = (keep or work) / f"suite-{commit}-busy{busy}-{int(time.time())}.log"
     log.parent.mkdir(parents=True, exist_ok=True)
@@ -40,7 +48,7 @@ def one_run(busy: int, keep: Path | None) -> dict:
     try:
         with log.open("w") as out:
             rc = subprocess.run(["bash", ".ci/run"], cwd=clone, stdout=out, stderr=subprocess.STDOUT,
-                                env={**os.environ, "CI": "true"}, timeout=7200).returncode
+                                env=env, timeout=7200).returncode
     finally:
         for p in loops:
             p.kill()
@@ -49,7 +57,7 @@ def one_run(busy: int, keep: Path | None) -> dict:
     found = SUMMARY.search(text)
     run = {"commit": commit, "busy": busy, "rc": rc, "wall_s": round(wall, 1),
            "passed": int(found["passed"]) if found else 0, "failed": int(found["failed"] or 0) if found else None,
-           "pytest_s": float(found["s"]) if found else None,
+           "skipped": int(found["skipped"] or 0) if found else None, "pytest_s": float(found["s"]) if found else None,
            "failures": re.findall(r"^FAILED (\S+)", text, re.M),
            "slowest": [{"test": m["test"], "s": float(m["s"])} for m in SLOW.finditer(text)][:5]}
     if keep is None:
@@ -70,7 +78,7 @@ def main() -> None:
         if a.json is not None:
             path = a.json / "suite.json"
             old = json.loads(path.read_text()) if path.exists() else {"runs": []}
-            runs = [r for r in old["runs"] if r["commit"] == run["commit"]] + [run]
+            runs = old["runs"] + [run]
             a.json.mkdir(parents=True, exist_ok=True)
             path.write_text(json.dumps({"runs": runs}, indent=1) + "\n", encoding="utf-8")
 
