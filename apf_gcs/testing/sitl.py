@@ -222,8 +222,10 @@ def flown(kind: str, speedup: int, instance: int, fly, observer: bool = False, p
 
 
 def slipped(result: Any) -> bool:
-    """Is a flight's result (``finish``'s (exit code, summary, stderr)) a slipped schedule's (exit 14)?"""
-    return isinstance(result, tuple) and bool(result) and result[0] == 14
+    """Is a flight's result (``finish``'s (exit code, summary, stderr), or an object with its ``rc``) a slipped
+    schedule's (exit 14)?"""
+    rc = result[0] if isinstance(result, tuple) and result else getattr(result, "rc", None)
+    return rc == 14
 
 
 def wait_listening(port: int, proc: subprocess.Popen, timeout_s: float = 30.0) -> None:

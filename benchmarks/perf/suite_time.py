@@ -58,7 +58,7 @@ def one_run(busy: int, keep: Path | None) -> dict:
     run = {"commit": commit, "busy": busy, "rc": rc, "wall_s": round(wall, 1),
            "passed": int(found["passed"]) if found else 0, "failed": int(found["failed"] or 0) if found else None,
            "skipped": int(found["skipped"] or 0) if found else None, "pytest_s": float(found["s"]) if found else None,
-           "failures": re.findall(r"^FAILED (\S+)", text, re.M),
+           "failures": re.findall(r"^_+ (test\S+) _+$", text, re.M),
            "slowest": [{"test": m["test"], "s": float(m["s"])} for m in SLOW.finditer(text)][:5]}
     if keep is None:
         shutil.rmtree(work, ignore_errors=True)
