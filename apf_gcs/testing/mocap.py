@@ -155,13 +155,25 @@ def sea_level_reset(kind: str, summary: dict | None) -> bool:
     return kind == "px4" and found is not None and float(found.group(1)) > SEA_LEVEL_RESET_M
 
 
+def px4_take_off_trouble(kind: str, summary: dict | None) -> str | None:
+    """What PX4 SIH's own estimator did to a GPS-free take-off, before any test's perturbation, that apf-gcs
+    rightly landed on (exit 16), or None: its height reset to the sea level's (``sea_level_reset``), or a climb
+    whose estimate strays too far from the pose for the pose's delay to be ranked ("pose feed unclear": a good
+    feed, judged on PX4's estimate, 0.1-0.2 m from the pose on the climb)."""
+    if sea_level_reset(kind, summary):
+        return "PX4 SIH reset its height to the sea level's in the take-off"
+    if kind == "px4" and str((summary or {}).get("end_reason", "")).startswith("pose feed unclear"):
+        return "PX4 SIH's climb did not rank the pose's delay (its estimate strayed from the pose)"
+    return None
+
+
 def once_more_after_a_sea_level_reset(kind: str, tmp_path: Path, fly, untouched=lambda: True):
-    """``fly()``; once more, saying so, if PX4 met its height reset in the take-off (``sea_level_reset``) while
-    the test had changed nothing yet (``untouched()``)."""
+    """``fly()``; once more, saying so, if PX4's estimator troubled the take-off (``px4_take_off_trouble``)
+    while the test had changed nothing yet (``untouched()``)."""
     out = fly()
-    if sea_level_reset(kind, out.summary) and untouched():
-        print(f"PX4 SIH reset its height to the sea level's in the take-off ({out.summary['end_reason']!r}): its "
-              "estimator's, not the test's; flying again on a fresh one")
+    if (trouble := px4_take_off_trouble(kind, out.summary)) is not None and untouched():
+        print(f"{trouble} ({out.summary['end_reason']!r}): its estimator's, not the test's; flying again on a "
+              "fresh one")
         for child in tmp_path.iterdir():
             shutil.rmtree(child) if child.is_dir() else child.unlink()
         out = fly()
