@@ -133,11 +133,18 @@ def write(pages=PAGES, results: Path = RESULTS) -> None:
             page.write_text(new, encoding="utf-8")
 
 
-if __name__ == "__main__":
+def main(argv: list[str], pages=PAGES, results: Path = RESULTS) -> int:
+    """``--write``: every table into its page; then the stale ones, listed. A table that cannot be written is a
+    one-line error, exit 2, its page left as it was."""
     try:
-        if "--write" in sys.argv[1:]:
-            write()
-        print("\n".join(stale()) or "every table is what its JSON says")
+        if "--write" in argv:
+            write(pages, results)
+        print("\n".join(stale(pages, results)) or "every table is what its JSON says")
     except TableError as exc:
         print(f"tables: error: {exc}", file=sys.stderr)
-        sys.exit(2)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

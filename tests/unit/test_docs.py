@@ -84,3 +84,18 @@ def test_that_a_table_whose_json_changed_is_found_stale_and_written_again(tmp_pa
     text = page.read_text()
     assert text.startswith("Before.") and text.endswith("After.\n")
     assert "| DAgger policy | 1.00 | 1.10 | 1.20 | 1 of 2 (1) | 5.0 % (10.0 %) |" in text
+
+
+def test_that_a_table_with_no_json_or_a_wrong_one_is_a_one_line_error(tmp_path, capsys):
+    from apf_gcs.testing import tables
+
+    page = tmp_path / "page.md"
+    page.write_text("<!-- table learned-random: from its JSON -->\n| old |\n<!-- table end -->\n")
+    assert tables.main(["--write"], [page], tmp_path) == 2
+    said = capsys.readouterr().err
+    assert said.count("\n") == 1 and "learned-random.json: No such file" in said, said
+    (tmp_path / "learned-random.json").write_text('{"paths": 1}')
+    assert tables.main(["--write"], [page], tmp_path) == 2
+    said = capsys.readouterr().err
+    assert said.count("\n") == 1 and "not what the table reads" in said, said
+    assert page.read_text().count("| old |") == 1  # the page left as it was
