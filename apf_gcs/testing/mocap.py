@@ -167,7 +167,7 @@ def px4_take_off_trouble(kind: str, summary: dict | None) -> str | None:
     return None
 
 
-def once_more_after_a_sea_level_reset(kind: str, tmp_path: Path, fly, untouched=lambda: True):
+def once_more_after_px4_take_off_trouble(kind: str, tmp_path: Path, fly, untouched=lambda: True):
     """``fly()``; once more, saying so, if PX4's estimator troubled the take-off (``px4_take_off_trouble``)
     while the test had changed nothing yet (``untouched()``)."""
     out = fly()
@@ -189,7 +189,7 @@ def fly_indoors(kind: str, tmp_path: Path, udp_port: int, speedup: int, instance
         return _fly_indoors(kind, tmp_path, udp_port, speedup, instance, *flags, mission=mission,
                             stop_after_rows=stop_after_rows, gps=gps, params=params, losses=losses,
                             losses_after_rows=losses_after_rows, params_with_losses=params_with_losses, **standin)
-    return once_more_after_a_sea_level_reset(kind, tmp_path, fly, lambda: losses is None or not losses.on)
+    return once_more_after_px4_take_off_trouble(kind, tmp_path, fly, lambda: losses is None or not losses.on)
 
 
 def _fly_indoors(kind: str, tmp_path: Path, udp_port: int, speedup: int, instance: int, *flags: str,
@@ -303,7 +303,7 @@ def fly_on_standin(kind: str, tmp_path: Path, udp_port: int, speedup: int, insta
                    params: dict[str, float] | None = None) -> StandinFlown:
     """One flight on the second stand-in (``_fly_on_standin``), flown again after PX4's height reset in its
     take-off."""
-    return once_more_after_a_sea_level_reset(kind, tmp_path, lambda: _fly_on_standin(
+    return once_more_after_px4_take_off_trouble(kind, tmp_path, lambda: _fly_on_standin(
         kind, tmp_path, udp_port, speedup, instance, *flags, mission=mission, standin=standin, params=params))
 
 
