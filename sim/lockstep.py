@@ -48,6 +48,7 @@ class Stepped(Protocol):
     def wait_readable(self, timeout_s: float) -> None: ...
 
 MAX_EXCHANGES = 20  # of one step (each the answer to what the simulator said in the one before)
+RESEND_FIRST_S = 1.0  # until the controller has answered once, the request again this often (wall seconds)
 
 
 class Lockstep:
@@ -111,12 +112,17 @@ class Lockstep:
         b = self.bridge
         b.mav.timesync_send(0, ts1_ns)
         self.awaiting_ns = ts1_ns
-        deadline = time.monotonic() + (self.timeout_s if self.engaged else self.first_timeout_s)
+        sent_s = time.monotonic()
+        deadline = sent_s + (self.timeout_s if self.engaged else self.first_timeout_s)
         while True:
             b.drain()
-            left = deadline - time.monotonic()
+            now = time.monotonic()
+            left = deadline - now
             if self.awaiting_ns is None or left <= 0 or b.stopping:
                 break
+            if not self.engaged and now - sent_s >= RESEND_FIRST_S:  # (a listening link's first request went to
+                sent_s = now  # nobody: the controller's first heartbeat is what tells it where to send)
+                b.mav.timesync_send(0, ts1_ns)
             b.wait_readable(min(left, 0.05))
         if self.awaiting_ns is None:
             b.stats["lockstep_exchanges"] += 1

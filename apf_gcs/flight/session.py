@@ -93,6 +93,7 @@ class Session:
         self._vclock_s = 0.0
         self._vclock_wall_s = time.monotonic()
         self._handed = False  # a step was handed over
+        self._hello_wall_s = -math.inf  # the wall time of the last heartbeat sent before the first step
         self.barrier = None  # a formation's (flight/barrier.py): it answers the steps, all simulators together
         # a recording's channel (tools/recording.py): each row, each line said, and the scene (the mission's path,
         # ENU m, the fence and the obstacles) once the track begins; it only queues them, off the control path
@@ -252,6 +253,11 @@ class Session:
                 self.link.drain(limit=DRAIN_BEFORE_TICK)
                 if not self.lockstep:  # (in lockstep the machine's time passes with each step handed over)
                     f.tick(time.monotonic())
+                elif not self._handed and time.monotonic() - self._hello_wall_s >= 1.0:
+                    # until the first step, a heartbeat on the wall's clock: a simulator listening (udpin,
+                    # --connect --lockstep) learns from it where to send its steps
+                    self._hello_wall_s = time.monotonic()
+                    self.link.heartbeat()
             self.execute()
             try:
                 await asyncio.wait_for(self._done.wait(), TICK_S)

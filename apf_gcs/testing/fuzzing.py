@@ -312,8 +312,8 @@ def mission_path(n: int) -> Report:
 
     bases = [p.read_text() for p in sorted(MISSION_DIR.glob("*.yaml"))]
     rng = random.Random(1)
-    tmp = Path(tempfile.mkdtemp(prefix="apf-fuzz-"))
-    path = tmp / "m.yaml"
+    tmp = tempfile.TemporaryDirectory(prefix="apf-fuzz-")
+    path = Path(tmp.name) / "m.yaml"
 
     def inputs():
         for _ in range(n):
@@ -328,7 +328,8 @@ def mission_path(n: int) -> Report:
         pos, vel = traj.at(traj.duration_s / 2)
         return True, not _finite((*pos, *vel))
 
-    return run("mission files", inputs(), feed, n)
+    with tmp:
+        return run("mission files", inputs(), feed, n)
 
 
 def params_path(n: int) -> Report:
@@ -339,8 +340,8 @@ def params_path(n: int) -> Report:
     known = options.leaf_map(FlyOptions)
     keys = list(known) + [leaf.opt.flag[2:] for leaf in known.values() if leaf.opt.flag] + ["kyaw", "", "params"]
     rng = random.Random(2)
-    tmp = Path(tempfile.mkdtemp(prefix="apf-fuzz-"))
-    path = tmp / "p.yaml"
+    tmp = tempfile.TemporaryDirectory(prefix="apf-fuzz-")
+    path = Path(tmp.name) / "p.yaml"
     parser = options.parser(FlyOptions, "apf-gcs", "")
     others = elsewhere(FlyOptions)
 
@@ -360,7 +361,8 @@ def params_path(n: int) -> Report:
         nums = [v for v in values.values() if isinstance(v, float)]
         return True, any(math.isnan(v) for v in nums)
 
-    return run("params files", inputs(), feed, n)
+    with tmp:
+        return run("params files", inputs(), feed, n)
 
 
 PATHS = {"lps": lps_path, "gcs": gcs_mavlink_path, "sim": sim_mavlink_path, "mission": mission_path,

@@ -146,17 +146,21 @@ def start(kind: str, speedup: int, instance: int, observer: bool = False, params
     proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, cwd=logdir,
                             start_new_session=True, env=env)
     sitl = Sitl(kind, proc, connect, obs, log, (sysid or 1) if kind == "ardupilot" else instance + 1, speedup)
+    clean = False
     try:
         if kind == "ardupilot":
             wait_listening(5760 + 10 * instance, proc)
             if fast:
                 boot_until_ready(f"tcp:127.0.0.1:{5760 + 10 * instance}", sitl.sysid, speedup)
         yield sitl
+        clean = True  # (not reached when the with's body raised: its log is kept, for the failure's reader)
     finally:
         sitl.stop()
         out.close()
         if (work := sitl.workdir) is not None and work.name.startswith(("arducopter-sitl.", "px4-sitl.")):
             shutil.rmtree(work, ignore_errors=True)  # its eeprom, logs and dataflash: read them inside the with
+        if clean:
+            shutil.rmtree(logdir, ignore_errors=True)
 
 
 BOOT_SPEEDUP = 50  # ArduCopter SITL on the ground, on one loaded core: it runs as fast as it can up to this

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -61,6 +62,8 @@ def sim_exit_reason(proc, log: Path) -> str | None:
 def stop_process(proc, timeout_s: float = 5.0) -> None:
     if proc.poll() is None:
         proc.terminate()
+        with contextlib.suppress(ProcessLookupError):  # (a stopped one, SIGSTOP, handles the TERM once resumed)
+            proc.send_signal(signal.SIGCONT)
         try:
             proc.wait(timeout_s)
         except subprocess.TimeoutExpired:

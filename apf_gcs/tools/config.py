@@ -322,6 +322,8 @@ class FlyOptions:
     speedup: float = option("--speedup", 1.0, "bundled sim: at most this many times faster, in lockstep (max: as "
                             "fast as the cores allow); with --connect: the vehicle's own speed-up (SITL), for "
                             "timeouts", parse=speedup_or_max, show=show_speedup)
+    lockstep: bool = option("--lockstep", False, "with --connect to an apf-sim --lockstep: answer its steps and fly "
+                            "on its clock, as with the bundled one (never with an autopilot)", switch=True)
     autopilot: str = option("--autopilot", "auto", "the vehicle's autopilot (auto: from its HEARTBEAT; another "
                             "autopilot is an error)", choices=("auto", "ardupilot", "px4"))
     output: str | None = _output("attitude on a vehicle of --connect, velocity on the bundled AR Drone (and with "

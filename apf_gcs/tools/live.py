@@ -233,7 +233,9 @@ async def run_flight(opts: FlyOptions, source=None) -> tuple[int, dict]:
                         traj.avoidance if traj is not None else None)
     # the bundled simulator waits for us, and the machine runs on its clock; not about a feed (lps:, mocap:,
     # mavlink:, or --vehicle-pose), whose sender keeps the wall's
-    lockstep = opts.connect is None and isinstance(spec, MissionSpec) and pose is None
+    lockstep = (opts.connect is None or opts.lockstep) and isinstance(spec, MissionSpec) and pose is None
+    if opts.lockstep and not lockstep:
+        raise ConfigError("--lockstep is for a flight about a mission's target: a feed's sender keeps the wall clock")
     if lockstep:
         cfg = replace(cfg, speedup=1.0)
     elif math.isinf(opts.speedup):

@@ -271,6 +271,7 @@ def test_a_refused_connection_is_exit_3_with_a_summary(tmp_path):
     (["--mission", "missing.yaml"], "missing.yaml: no such file"),
     (["--connect", "bogus:x", "--mission", "missions/circle.yaml"], "'bogus:x': unknown form (accepted: "),
     (["--connect", "udpin:127.0.0.1:99999", "--mission", "missions/circle.yaml"], "the port '99999' is not in"),
+    (["--lockstep", "--target", "lps:127.0.0.1:9"], "--lockstep is for a flight about a mission's target"),
 ])
 def test_bad_flags_are_one_line_errors(tmp_path, args, message):
     r = subprocess.run([sys.executable, "-m", "apf_gcs", *args, "--log-dir", str(tmp_path), "--quiet"],
@@ -442,12 +443,13 @@ def test_the_rigid_body_simulator_flies_like_the_offline_rigid_body(tmp_path, ou
     # stage (the default for a vehicle apf-gcs did not start itself), and its own velocity loop is one
     # made for it. The offline loop (simulate --model rigid-body) flies the same body: a frame or
     # scaling slip between the two (thrust read as a climb rate, the tilt per command) shows here
+    # (a simulator of its own, in lockstep at full speed: apf-gcs answers its steps, --lockstep)
     port = free_udp_port()
-    vehicle = sim("--mavlink", f"udpin:127.0.0.1:{port}", "--speedup", "10", "--model", "rigid-body")
+    vehicle = sim("--mavlink", f"udpin:127.0.0.1:{port}", "--speedup", "max", "--lockstep", "--model", "rigid-body")
     try:
         # 80 s: two of the rectangle's corners and the altitude step at 60 s
-        rc, summary, err = finish(gcs("--connect", f"udpout:127.0.0.1:{port}", "--set-failsafe-params", "--mission",
-                                      str(MISSION_DIR / "rectangle.yaml"), "--speedup", "10", "--output", output,
+        rc, summary, err = finish(gcs("--connect", f"udpout:127.0.0.1:{port}", "--lockstep", "--set-failsafe-params",
+                                      "--mission", str(MISSION_DIR / "rectangle.yaml"), "--output", output,
                                       "--law", law, "--duration", "80", log_dir=tmp_path), timeout_s=180)
     finally:
         stop(vehicle)

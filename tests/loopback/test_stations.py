@@ -41,7 +41,7 @@ def until(conn, kind, cond, timeout_s: float, alive=lambda: True):
 def test_that_a_station_on_out_watches_the_flight_and_can_take_it_over(tmp_path):
     conn, port = station()
     try:
-        flight = gcs("--mission", str(MISSION_DIR / "circle.yaml"), "--speedup", "5",
+        flight = gcs("--mission", str(MISSION_DIR / "circle.yaml"), "--speedup", "20",
                      "--out", f"udpout:127.0.0.1:{port}", log_dir=tmp_path)
         alive = lambda: flight.poll() is None  # noqa: E731
         # it watches: the vehicle's own heartbeat in GUIDED, armed, then the vehicle in the air

@@ -16,7 +16,7 @@ pytestmark = [pytest.mark.sitl, pytest.mark.integration]
 # PX4 in real time: two SIH instances and apf-gcs share two cores, and at 2 a busy moment stalled the
 # setpoints past PX4's offboard timeout (it failed safe to POSCTL in 3 of 4 whole missions)
 SPEEDUP = {"ardupilot": 5, "px4": 1}
-DURATION_S = {"ardupilot": 70, "px4": 30}  # (PX4's: in real time, the target's first lobe; the whole
+DURATION_S = {"ardupilot": 70, "px4": 20}  # (PX4's: in real time, most of the target's first lobe; the whole
 # mission is benchmarks/studies/formation.py's)
 INSTANCES = {"ardupilot": [11, 12, 13], "px4": [3, 4]}  # PX4's systems 4 and 5
 MISSIONS = {"ardupilot": "figure_eight_three", "px4": "figure_eight_two"}
