@@ -13,7 +13,8 @@ ArduCopter lives here, as subclasses of the ArduCopter-like :class:`Vehicle` and
 * no NAV_TAKEOFF: it climbs on offboard setpoints after a spool-up and a ramp;
 * SET_ATTITUDE_TARGET's thrust is collective thrust about a hover of 0.5;
 * after a landing's auto-disarm, the HEARTBEAT reads OFFBOARD again with UNINIT;
-* ESTIMATOR_STATUS instead of EKF_STATUS_REPORT, and a fixed HEARTBEAT rate.
+* ESTIMATOR_STATUS instead of EKF_STATUS_REPORT, ODOMETRY of its estimate with the estimator's reset
+  counter (SIM_EKF_RESETS), and a fixed HEARTBEAT rate.
 """
 
 from __future__ import annotations

@@ -33,9 +33,11 @@ DEFAULT_INTERVALS = {
     "HOME_POSITION": 5.0,
     "EKF_STATUS_REPORT": 1.0,  # ArduPilot's
     "ESTIMATOR_STATUS": 1.0,  # PX4's
+    "ODOMETRY": 0.1,  # PX4's: its estimate, with the estimator's reset counter
     "SIM_STATE": 0.02,  # the simulator's truth, as ArduPilot SITL's: off until SET_MESSAGE_INTERVAL asks for it
 }
 OFF_UNTIL_ASKED = ("SIM_STATE",)
+ARDUPILOT_ONLY, PX4_ONLY = ("EKF_STATUS_REPORT",), ("ESTIMATOR_STATUS", "ODOMETRY")
 # EKF_STATUS_REPORT's flags as ArduCopter SITL sent them (0xA7 before the EKF uses GPS, 0x33F after)
 EKF_FLAGS_NO_POSITION = (mavlink.EKF_ATTITUDE | mavlink.EKF_VELOCITY_HORIZ | mavlink.EKF_VELOCITY_VERT
                          | mavlink.EKF_POS_VERT_ABS | mavlink.EKF_CONST_POS_MODE)
@@ -69,11 +71,11 @@ class Telemetry:
 
     def __init__(self, bridge, home: Home, estimator_message: str) -> None:
         self.bridge, self.vehicle, self.home = bridge, bridge.vehicle, home
-        other = "EKF_STATUS_REPORT" if estimator_message == "ESTIMATOR_STATUS" else "ESTIMATOR_STATUS"
+        others = ARDUPILOT_ONLY if estimator_message == "ESTIMATOR_STATUS" else PX4_ONLY
         self.intervals: dict[str, float | None] = {k: (None if k in OFF_UNTIL_ASKED else v)
-                                                   for k, v in DEFAULT_INTERVALS.items() if k != other}
+                                                   for k, v in DEFAULT_INTERVALS.items() if k not in others}
         self.next_due: dict[str, float] = {name: 0.0 for name in self.intervals}
-        self._senders = {name: getattr(self, f"send_{name.lower()}") for name in ON_REQUEST if name != other}
+        self._senders = {name: getattr(self, f"send_{name.lower()}") for name in ON_REQUEST if name not in others}
         self.stats: Counter[str] = bridge.stats
 
     @property
@@ -198,6 +200,19 @@ class Telemetry:
         sd = self.vehicle.p("SIM_POS_NOISE")
         self.mav.estimator_status_send(int(self.vehicle.t_s * 1e6), flags, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1,
                                        math.sqrt(2.0) * sd, sd)
+
+    def send_odometry(self) -> None:
+        v = self.vehicle
+        if not v.ekf_ok:
+            return  # (as its local position)
+        n, e, d = frames.enu_to_ned(v.noisy_position_enu_m())
+        vn, ve, vd = frames.enu_to_ned(v.velocity_enu_m_s)
+        roll, pitch = frames.tilt_flu_to_mavlink(*v.tilt_flu_rad)
+        q = frames.euler_to_quaternion(roll, pitch, frames.yaw_enu_to_ned(v.yaw_enu_rad))
+        nan21 = [math.nan] * 21
+        self.mav.odometry_send(int(v.t_s * 1e6), mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_FRD, n, e, d, q,
+                               vn, ve, vd, 0.0, 0.0, frames.yaw_rate_enu_to_ned(v.yaw_rate_enu_rad_s), nan21, nan21,
+                               int(v.p("SIM_EKF_RESETS")) % 256, mavlink.MAV_ESTIMATOR_TYPE_AUTOPILOT, 100)
 
     def send_ekf_status_report(self) -> None:
         flags = EKF_FLAGS_POSITION if self.vehicle.ekf_ok else EKF_FLAGS_NO_POSITION

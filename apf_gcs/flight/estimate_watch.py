@@ -2,7 +2,8 @@
 
 * **a jump** (a step its velocity cannot explain: an EKF reset, a lane switch, a glitch; found in
   ``VehicleState``, which re-references the flight's frame by it), or the autopilot's own word of a reset
-  (ArduPilot's "EKF3 lane switch" and "reset" STATUSTEXTs): the flight brakes, on stops of the output stage
+  (ArduPilot's "EKF3 lane switch" and "reset" STATUSTEXTs; PX4's ODOMETRY reset_counter, which EKF2 steps at each
+  reset of its position, velocity or attitude): the flight brakes, on stops of the output stage
   (zero velocity, or a level brake on the measured velocity), for ``jump_quiet_s`` of vehicle time without
   another, then tracks again. JUMPS_TO_END of them within JUMP_WINDOW_S end the track (exit 15) with
   ``--fence-action``: an estimate that keeps jumping is not one to fly on;
@@ -163,6 +164,14 @@ class EstimateWatch:
         low = text.lower()
         if active and "ekf" in low and any(w in low for w in RESET_WORDS) and self.f.v.time_boot_ms is not None:
             self.jumped(self.f.v.time_boot_ms, f"the autopilot reset its estimate ({text})", now)
+
+    def on_reset(self, active: bool, now: float) -> None:
+        """The estimator's reset counter stepped (PX4's ODOMETRY; VehicleState counts them): its own word of a
+        reset, braked on as a jump is, while tracking."""
+        v = self.f.v
+        if active and v.time_boot_ms is not None:
+            self.jumped(v.time_boot_ms, f"the autopilot reset its estimate (ODOMETRY reset_counter now "
+                                        f"{v.estimator_resets})", now)
 
     def jumped(self, t_ms: int, what: str, now: float) -> None:
         f = self.f

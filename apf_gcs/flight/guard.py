@@ -214,6 +214,9 @@ class Guard:
             said.insert(0, self._autopilot_fence[1])
         return "; ".join(said)
 
+    def on_estimator_reset(self, now: float) -> None:
+        self.estimate.on_reset(self.active, now)
+
     def on_statustext(self, now: float) -> None:
         """A failsafe's STATUSTEXT comes before the HEARTBEAT that shows what it did: it is judged there."""
         f = self.f

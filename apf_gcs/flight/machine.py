@@ -202,6 +202,8 @@ class Flight:
             self.guard.on_battery(now)
         elif seen is Seen.STATUSTEXT:
             self.guard.on_statustext(now)
+        elif seen is Seen.ESTIMATOR_RESET:
+            self.guard.on_estimator_reset(now)
         elif seen is Seen.FENCE_BREACH:
             self.guard.on_autopilot_fence(now)
         elif seen is Seen.PARAM:

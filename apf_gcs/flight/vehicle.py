@@ -58,6 +58,7 @@ class Seen(enum.Enum):
     STATUSTEXT = "statustext"
     BATTERY = "battery"
     FENCE_BREACH = "fence breach"  # the autopilot's own fence: a new breach
+    ESTIMATOR_RESET = "estimator reset"  # its estimator's reset counter stepped (PX4's ODOMETRY)
     PARAM = "param"
     OTHER = "other"
 
@@ -81,6 +82,7 @@ class VehicleState:
     battery_v: float = math.nan
     estimator_ok: bool | None = None  # None: the vehicle sends no estimator status
     horiz_accuracy_m: float = math.nan  # the estimator's own horizontal accuracy, m (NaN: not reported)
+    estimator_resets: int | None = None  # its reset counter, as last sent (None: not sent)
     landed_state: int = 0
     time_boot_ms: int | None = None  # of the newest accepted LOCAL_POSITION_NED
     position_enu_m: Vec3 | None = None
@@ -146,6 +148,11 @@ class VehicleState:
                 self.stats["rejected_accuracy"] += 1  # the last good one is kept
         elif isinstance(ev, tm.LandedState):
             self.landed_state = ev.landed_state
+        elif isinstance(ev, tm.EstimatorResets):
+            counted, self.estimator_resets = self.estimator_resets, ev.count
+            if counted is not None and ev.count != counted:
+                self.stats["estimator_resets"] += (ev.count - counted) % 256
+                return Seen.ESTIMATOR_RESET
         elif isinstance(ev, tm.StatusText):
             self.statustext.append((now, ev.text))
             if "prearm" in ev.text.lower().replace("-", ""):

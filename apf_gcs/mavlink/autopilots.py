@@ -61,6 +61,8 @@ class Profile:
     failsafe_params: tuple[str, ...]  # parameters a pre-flight check shows
     rtl_mode: str = "RTL"
     estimator_message: str = "ESTIMATOR_STATUS"  # what says whether the estimator has a position (PX4's)
+    # what carries the estimator's reset counter (PX4's ODOMETRY; ArduPilot's EKF says so in STATUSTEXT)
+    reset_message: str | None = "ODOMETRY"
     # the autopilot's own fence: (the parameter that enables it, its radius in m, its ceiling in m); a
     # value of 0 for the radius or the ceiling is "none" on both
     fence_params: tuple[str, str, str] = ("FENCE_ENABLE", "FENCE_RADIUS", "FENCE_ALT_MAX")
@@ -143,7 +145,7 @@ ARDUPILOT = Profile(
     name="ArduPilot", autopilot_id=mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, tracking_mode="GUIDED", hold_mode="BRAKE",
     land_mode="LAND", takeoff_by_command=True, stream_before_mode=False, attitude_thrust="climb-rate",
     setpoint_timeout_param="GUID_TIMEOUT", failsafe_params=("GUID_TIMEOUT", "FS_GCS_ENABLE", "DISARM_DELAY"),
-    estimator_message="EKF_STATUS_REPORT",
+    estimator_message="EKF_STATUS_REPORT", reset_message=None,
     limit_params=("LOIT_SPEED", "WPNAV_SPEED_UP", "WPNAV_SPEED_DN", "WPNAV_ACCEL"), limit_scale=0.01,
     extnav_params=(NavParam("VISO_TYPE", (1,), means="1 (MAVLink: VISION_POSITION_ESTIMATE)"),
                    NavParam("EK3_SRC1_POSXY", (6,), means="6 (ExternalNav)"),

@@ -16,6 +16,7 @@ EKF_POSITION_OK = mavlink.EKF_POS_HORIZ_ABS
 EKF_NO_POSITION = mavlink.EKF_CONST_POS_MODE
 # ESTIMATOR_STATUS (PX4)
 ESTIMATOR_POSITION_OK = mavlink.ESTIMATOR_POS_HORIZ_ABS
+ESTIMATOR_AUTOPILOT = mavlink.MAV_ESTIMATOR_TYPE_AUTOPILOT  # ODOMETRY of the autopilot's own estimate
 
 
 def signed_frame(msg) -> bool:
@@ -87,4 +88,6 @@ def decode(msg) -> tm.Event | None:
         return tm.ParamValue(name.rstrip("\x00"), msg.param_value, msg.param_type)
     if kind == "AUTOPILOT_VERSION":
         return tm.AutopilotVersion(msg.flight_sw_version)
+    if kind == "ODOMETRY" and msg.estimator_type == ESTIMATOR_AUTOPILOT:  # (not a vision system's loopback)
+        return tm.EstimatorResets(msg.reset_counter)
     return None

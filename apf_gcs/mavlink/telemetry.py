@@ -119,9 +119,17 @@ _INT_FORMATS = {1: "<B", 2: "<b", 3: "<H", 4: "<h", 5: "<I", 6: "<i"}
 
 
 @dataclass(frozen=True, slots=True)
+class EstimatorResets:
+    """PX4's ODOMETRY of its own estimator: ``reset_counter`` steps (mod 256) at each reset of the estimate
+    (its position, velocity or attitude: EKF2 sums its reset counts)."""
+
+    count: int
+
+
+@dataclass(frozen=True, slots=True)
 class AutopilotVersion:
     flight_sw_version: int  # major<<24 | minor<<16 | patch<<8 | FIRMWARE_VERSION_TYPE
 
 
 Event = (Heartbeat | SysStatus | Battery | EstimatorStatus | LocalPosition | Attitude | LandedState | StatusText
-         | FenceStatus | CommandAck | HomePosition | ParamValue | AutopilotVersion)
+         | FenceStatus | CommandAck | HomePosition | ParamValue | AutopilotVersion | EstimatorResets)

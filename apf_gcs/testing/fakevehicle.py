@@ -103,6 +103,7 @@ class FakeVehicle:
         self._param_answers: list[str] = []
         # what its estimator reports for where it truly is (t s, ENU m) -> ENU m: the truth, unless a test says
         self.estimate_of = lambda t, pos: pos
+        self.estimator_resets = 0  # PX4: its estimator's reset counter, in ODOMETRY (10 Hz); a test steps it
 
     # --- what it says ---------------------------------------------------------------
     def status(self) -> int:
@@ -134,6 +135,8 @@ class FakeVehicle:
                 ve, vn, vu = (x + b for x, b in zip(self.vel, self.velocity_bias_enu, strict=True))
                 out.append((tm.LocalPosition(ms, (n, e, d), (vn, ve, -vu)), self.compid))
             out.append((tm.Attitude(ms, self.yaw_ned, 0.0, 0.0), self.compid))  # (level: no tilt modelled)
+            if self.px4 and k % 10 == 0 and self.t >= self.boot_s + self.ekf_s:
+                out.append((tm.EstimatorResets(self.estimator_resets % 256), self.compid))
         for text in self.statustext:
             out.append((tm.StatusText(4, text), self.compid))
         self.statustext = []

@@ -214,7 +214,8 @@ def flown(kind: str, speedup: int, instance: int, fly, observer: bool = False, p
     for attempt in (1, 2):
         with start(kind, speedup, instance, observer, params, watch_boot=watch_boot) as sitl:
             result = fly(sitl)
-        why = (f"its log: {STARVED[0]!r}" if starved(sitl) else
+            broke = starved(sitl)  # (its log goes with it)
+        why = (f"its log: {STARVED[0]!r}" if broke else
                "apf-gcs's schedule slipped, exit 14" if slipped(result) else None)
         if attempt == 1 and why is not None:
             print(f"{kind} SITL at speed-up {speedup}: the machine was too busy ({why}): flying again on a fresh "

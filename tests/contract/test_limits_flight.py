@@ -9,7 +9,7 @@ import pytest
 from apf_gcs.core.fence import Fence
 from apf_gcs.core.errors import EstimateJumped, ScheduleSlipped, VehicleNotReady
 from apf_gcs.core.limits import SpeedLimits
-from apf_gcs.flight.machine import Flight, Phase, Say, SendAttitude, SendVelocity
+from apf_gcs.flight.machine import Flight, Phase, Say, SendAttitude, SendCommand, SendVelocity
 from apf_gcs.flight.stream import ARDRONE_LIMITS, FALLBACK_LIMITS, speed_limits
 from apf_gcs.mavlink.autopilots import ARDUPILOT, PX4
 from apf_gcs.testing.fakevehicle import FakeVehicle, MovingTarget, StillTarget, config, fly
@@ -202,6 +202,42 @@ def test_that_an_estimate_that_keeps_jumping_ends_the_track_with_its_own_exit_co
     assert isinstance(f.outcome.error, EstimateJumped) and f.outcome.exit_code == 15, f.outcome
     assert str(f.outcome.error).startswith("estimate jumping: the position estimate jumped 5.00 m")
     assert v.mode == v.profile.mode_number("BRAKE")  # --fence-action hold
+
+
+def px4_resetting(at_s: tuple[float, ...]) -> tuple[FakeVehicle, list]:
+    """A PX4 whose estimator resets (its ODOMETRY reset_counter steps) at these vehicle times, and where the
+    vehicle truly was at each."""
+    v, where = FakeVehicle("px4"), []
+
+    def estimate(t, pos):
+        while len(where) < len(at_s) and t >= at_s[len(where)]:
+            where.append(tuple(v.pos))
+            v.estimator_resets += 1
+        return pos
+
+    v.estimate_of = estimate
+    return v, where
+
+
+def test_that_px4s_word_of_an_estimator_reset_brakes_once_tracking_and_is_only_counted_before():
+    # EKF2 steps ODOMETRY's reset_counter at each reset of its position, velocity or attitude: the flight brakes
+    # on it as on a jump it saw, while it tracks; in the take-off (PX4's yaw alignment, 15 s in) it only counts
+    v, where = px4_resetting((12.0, 40.0))
+    f = fly(Flight(config(duration_s=40.0), MovingTarget(0.3)), v, speedup=10)
+    assert len(where) == 2 and f.outcome.exit_code == 0 and f.track_t0_ms > 12_000, (f.outcome, f.track_t0_ms)
+    assert f.stats["estimator_resets"] == 2 and f.stats["estimate_jump_brakes"] == 1, f.stats
+    said = [a.text for _, a in v.sent if isinstance(a, Say)]
+    assert "warning: the autopilot reset its estimate (ODOMETRY reset_counter now 2): braking for 2 s" in said
+    assert [t for t, a in v.sent if isinstance(a, SendCommand) and a.command == 511
+            and a.params[0] == 331] != []  # SET_MESSAGE_INTERVAL(ODOMETRY) asked for
+
+
+def test_that_px4s_estimator_resetting_three_times_in_30_s_ends_the_track_with_exit_15():
+    v, _ = px4_resetting((40.0, 45.0, 50.0))
+    f = fly(Flight(config(duration_s=60.0), StillTarget()), v, speedup=10)
+    assert isinstance(f.outcome.error, EstimateJumped) and f.outcome.exit_code == 15, f.outcome
+    assert str(f.outcome.error).startswith("estimate jumping: the autopilot reset its estimate (ODOMETRY "
+                                           "reset_counter now 3), the 3rd time in 10.")
 
 
 @pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])  # (PX4: the pose goes out as ODOMETRY)

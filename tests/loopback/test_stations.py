@@ -101,3 +101,30 @@ def test_that_a_bad_station_is_one_line_and_exit_2(tmp_path, url, message):
         assert r.returncode == 2, (cmd, r.stderr)
         lines = r.stderr.strip().splitlines()
         assert len(lines) == 1 and "--out" in lines[0] and message in lines[0], (cmd, r.stderr)
+
+
+@pytest.mark.integration
+def test_that_px4s_estimator_reset_in_its_odometry_brakes_the_flight_once_over_mavlink(tmp_path):
+    # apf-sim as PX4 sends ODOMETRY with its estimator's reset counter (SIM_EKF_RESETS), as EKF2 does; a station
+    # steps it mid-track, as a reset of PX4's estimate would: the flight brakes once, says so, and flies on
+    from apf_gcs.testing.procs import free_udp_port, sim, stop, wait_for_rows
+
+    conn, station_port = station()
+    port = free_udp_port()
+    vehicle = sim("--autopilot", "px4", "--mavlink", f"udpout:127.0.0.1:{port}", "--speedup", "6", "--lockstep",
+                  "--out", f"udpout:127.0.0.1:{station_port}")
+    try:
+        flight = gcs("--connect", f"udpin:127.0.0.1:{port}", "--lockstep", "--set-failsafe-params", "--mission",
+                     str(MISSION_DIR / "circle.yaml"), "--alt-offset", "2.5", "--duration", "50", "--end", "land",
+                     log_dir=tmp_path)
+        wait_for_rows(tmp_path / "circle.csv", 200, flight)  # 10 s into the track, 7 s of wall before its end
+        until(conn, "HEARTBEAT", lambda m: m.get_srcSystem() == 1, 10)  # (the station hears where apf-sim is)
+        conn.mav.param_set_send(1, 1, b"SIM_EKF_RESETS", 1.0, mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+        rc, summary, err = finish(flight, timeout_s=120)
+    finally:
+        conn.close()
+        stop(vehicle)
+    assert rc == 0 and summary["end_reason"] == "mission complete", err
+    assert summary["flight_stats"]["estimator_resets"] == 1, summary["flight_stats"]
+    assert summary["flight_stats"]["estimate_jump_brakes"] == 1, summary["flight_stats"]
+    assert "warning: the autopilot reset its estimate (ODOMETRY reset_counter now 1): braking for 2 s" in err

@@ -152,3 +152,22 @@ def test_that_a_climb_seen_late_in_the_pose_gives_its_lag_at_once():
     assert fd.climb_lag(2.95, climb_then_east(2.95 - 0.8)[2]) == pytest.approx(0.8, abs=0.01)  # the pose 0.8 s late
     assert fd.climb_lag(2.95, 0.6) == 0.0  # higher than the estimate: no lag
     assert fd.climb_lag(2.95, -0.1) is None  # lower than it ever was
+
+
+def test_that_px4s_odometry_reset_counter_is_counted_across_its_wrap_and_a_vision_loopback_is_not_read():
+    from apf_gcs.flight.vehicle import Seen, VehicleState
+    from apf_gcs.mavlink.decode import decode
+    from apf_gcs.mavlink.dialect import mavlink as m2
+
+    def odometry(counter, estimator=m2.MAV_ESTIMATOR_TYPE_AUTOPILOT):  # as PX4 SIH sent its own (type 8)
+        nan21 = [float("nan")] * 21
+        return decode(m2.MAVLink_odometry_message(0, m2.MAV_FRAME_LOCAL_NED, m2.MAV_FRAME_BODY_FRD, 1.0, 2.0, -3.0,
+                                                  [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, nan21, nan21,
+                                                  counter, estimator, 100))
+
+    assert odometry(7, m2.MAV_ESTIMATOR_TYPE_VISION) is None  # (PX4's MAV_ODOM_LP: the vision fed back)
+    v = VehicleState()
+    v.compid = 1
+    seen = [v.update(odometry(c), 1, 0.0) for c in (254, 254, 255, 1)]
+    assert seen == [Seen.OTHER, Seen.OTHER, Seen.ESTIMATOR_RESET, Seen.ESTIMATOR_RESET]
+    assert v.stats["estimator_resets"] == 3 and v.estimator_resets == 1  # 254 -> 255 -> 0 -> 1

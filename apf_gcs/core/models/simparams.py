@@ -36,6 +36,8 @@ def default_params() -> dict[str, Param]:
         "SIM_WIND_GUST": Param(0.0, 0.0, 5.0, "gust strength (std of a 2 s Gauss-Markov process), m/s"),
         "SIM_POS_NOISE": Param(0.0, 0.0, 1.0, "position noise std, m"),
         "SIM_ATT_NOISE": Param(0.0, 0.0, 0.2, "attitude noise std, rad"),
+        "SIM_EKF_RESETS": Param(0.0, 0.0, 255.0, "PX4: its estimator's reset count, sent as ODOMETRY's reset_counter "
+                                "(set it to step the counter, as EKF2 does at a reset)"),
         # start-up, as observed on the real autopilots (ArduCopter SITL 4.7, PX4 1.16 SIH)
         "SIM_BOOT_S": Param(1.5, 0.0, 60.0, "s in MAV_STATE_BOOT (ArduPilot; a mode set then reverts) or UNINIT"),
         "SIM_PREARM_S": Param(23.5, 0.0, 300.0, "s after boot until the pre-arm bit is set"),

@@ -17,6 +17,9 @@ from .base import Phase, Step
 from .connect import ask_climb_params
 
 
+RESET_HZ = 5.0  # the estimator's reset counter (PX4's ODOMETRY): a reset is braked on within 0.2 s
+
+
 class Configure(Step):
     """Each request in turn, three sends each; then on to readiness."""
 
@@ -25,12 +28,13 @@ class Configure(Step):
     def enter(self, now: float) -> None:
         f = self.f
         rate = f.cfg.rate_hz
-        estimator = f.ap.estimator_message
+        rates = [("LOCAL_POSITION_NED", rate), ("ATTITUDE", rate), ("EXTENDED_SYS_STATE", 2.0), ("SYS_STATUS", 2.0),
+                 ("HEARTBEAT", 1.0), (f.ap.estimator_message, 1.0)]
+        if f.ap.reset_message is not None:
+            rates.append((f.ap.reset_message, RESET_HZ))
         self.queue: list[tuple[str, int, tuple[float, ...]]] = [
             (f"SET_MESSAGE_INTERVAL({name})", mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
-             (getattr(mavlink, f"MAVLINK_MSG_ID_{name}"), 1e6 / hz))
-            for name, hz in (("LOCAL_POSITION_NED", rate), ("ATTITUDE", rate), ("EXTENDED_SYS_STATE", 2.0),
-                             ("SYS_STATUS", 2.0), ("HEARTBEAT", 1.0), (estimator, 1.0))]
+             (getattr(mavlink, f"MAVLINK_MSG_ID_{name}"), 1e6 / hz)) for name, hz in rates]
         self.queue.append(("REQUEST_MESSAGE(HOME_POSITION)", mavlink.MAV_CMD_REQUEST_MESSAGE,
                            (mavlink.MAVLINK_MSG_ID_HOME_POSITION,)))
         ask_version(f)
