@@ -1,8 +1,9 @@
 """A flight as it flies, in Rerun's viewer: ``flight.rrd`` in every log folder, and ``--view web|native`` live.
 
 **Off the control path.** The session hands each CSV row and each line it says to a ``Channel``, which only
-puts them on a bounded queue; one worker thread logs them to Rerun (``rerun-sdk``, the ``view`` extra). A full
-queue drops the frame and counts it (``dropped``), never a setpoint.
+puts them on a bounded queue; one worker thread logs them to Rerun (``rerun-sdk``, the ``view`` extra), each
+entity's rows as columns once a batch (``Recording.batch_s``). A full queue drops the frame and counts it
+(``dropped``), never a setpoint.
 
 **What it shows** (ENU metres in the flight's world frame, on the ``vehicle_time`` timeline; a formation's
 vehicles each under their own ``world/vehicle-N``):
@@ -33,7 +34,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections import deque
+from collections import defaultdict, deque
 from pathlib import Path
 
 from apf_gcs.core import frames
@@ -183,6 +184,8 @@ class Recording:
         # (8 ms: a chunk a row) grew apf-gcs's memory by chunks it never gave back; a live viewer gets them
         # every LIVE_FLUSH_S, a file every FILE_FLUSH_S
         tick = LIVE_FLUSH_S if view in ("web", "native") else FILE_FLUSH_S
+        self.batch_s = tick  # each channel's rows go out as one chunk per entity this often (vehicle time)
+        self.channels: list[Channel] = []
         self.rec = rr.RecordingStream("apf-gcs", recording_id=name,
                                       batcher_config=rr.ChunkBatcherConfig(flush_tick=tick))
         self.url: str | None = None
@@ -222,7 +225,9 @@ class Recording:
     def channel(self, prefix: str = "", origin=lambda: (0.0, 0.0, 0.0)) -> Channel:
         """A vehicle's part; ``origin()``: where its local frame's origin is in the world's (a formation's
         vehicles each fly in their own), read as each row is logged."""
-        return Channel(self, prefix, origin)
+        channel = Channel(self, prefix, origin)
+        self.channels.append(channel)
+        return channel
 
     def put(self, item: tuple) -> None:
         try:
@@ -234,6 +239,9 @@ class Recording:
         while True:
             item = self.queue.get()
             if item is None:
+                for channel in self.channels:  # what each has batched
+                    with contextlib.suppress(Exception):
+                        channel.flush()
                 return
             channel, kind, payload = item
             try:
@@ -275,6 +283,7 @@ class Channel:
         self.landing = False  # the scene has a pad (a flight that ends on the target)
         self._body_logged = False
         self._next_trail_s = -math.inf
+        self._batch: defaultdict[str, list] = defaultdict(list)  # the rows not yet sent, column by column
 
     # what the session calls (its thread): queue only
     def row(self, columns: tuple[str, ...], values: list) -> None:
@@ -291,7 +300,8 @@ class Channel:
 
     # the worker's
     def _log_row(self, payload) -> None:
-        rr, rec = self.rr, self.rec
+        """A row into the batch (sent as columns, one chunk per entity, every ``batch_s`` of vehicle time: a chunk
+        a row costs the SDK memory it never gives back, and a log call per entity per row a core's 5 %)."""
         columns, values = payload
         if not self.columns:
             self.columns = {name: k for k, name in enumerate(columns)}
@@ -302,36 +312,34 @@ class Channel:
 
         t = v("vehicle_time_ms") / 1000.0
         self.t_s = t
-        rec.set_time("vehicle_time", duration=t)
         o = self.origin() or (0.0, 0.0, 0.0)
         p = (v("drone_e_m") + o[0], v("drone_n_m") + o[1], v("drone_u_m") + o[2])
         yaw = v("drone_yaw_enu_rad")
         tilt = (v("roll_frd_rad"), v("pitch_frd_rad")) if "roll_frd_rad" in c else (math.nan, math.nan)
         if all(math.isfinite(x) for x in (*tilt, yaw)):  # the measured attitude (a live flight's)
             w, x, y, z = frames.attitude_ned_frd_to_enu_flu(*tilt, frames.yaw_enu_to_ned(yaw))
-            rotation: object = rr.Quaternion(xyzw=(x, y, z, w))
-        else:  # the heading alone (a CSV's row)
-            rotation = rr.RotationAxisAngle(axis=(0.0, 0.0, 1.0), radians=yaw if math.isfinite(yaw) else 0.0)
-        rec.log(f"{self.world}/vehicle", rr.Transform3D(translation=p, rotation=rotation))
-        if not self._body_logged:  # (the box moves with its parent's transform: logged once, static)
-            self._body_logged = True
-            rec.log(f"{self.world}/vehicle/body", rr.Boxes3D(half_sizes=[BODY_HALF_M], colors=[(60, 140, 255)]),
-                    static=True)
+        else:  # the heading alone (a CSV's row): about up
+            half = 0.5 * yaw if math.isfinite(yaw) else 0.0
+            w, x, y, z = math.cos(half), 0.0, 0.0, math.sin(half)
+        b = self._batch
+        b["t"].append(t)
+        b["p"].append(p)
+        b["q"].append((x, y, z, w))
         if not self.trail or t - self.trail[-1][0] >= TRAIL_STEP_S:
             self.trail.append((t, p))
         while self.trail and self.trail[0][0] < t - TRAIL_S:
             self.trail.popleft()
         if t >= self._next_trail_s:  # (the whole strip, twice a second: a recording's size stays a row's)
             self._next_trail_s = t + TRAIL_EVERY_S
-            rec.log(f"{self.world}/trail", rr.LineStrips3D([[q for _, q in self.trail] + [p]],
-                                                           colors=[(60, 140, 255)]))
+            b["trail_t"].append(t)
+            b["trail"].append([q for _, q in self.trail] + [p])
         target = (v("target_e_m") + o[0], v("target_n_m") + o[1], v("target_u_m") + o[2])
-        rec.log(f"{self.world}/target", rr.Points3D([target], radii=[0.08], colors=[(255, 80, 60)]))
-        if self.landing:  # the pad (and its gate) under the target, on the ground
-            rec.log(f"{self.world}/pad", rr.Transform3D(translation=(target[0], target[1], o[2])))
+        b["target"].append(target)
+        b["pad"].append((target[0], target[1], o[2]))  # the pad (and its gate) under the target, on the ground
         vc = (v("vc_e_m_s"), v("vc_n_m_s"), v("vc_u_m_s"))
         if all(math.isfinite(x) for x in vc):
-            rec.log(f"{self.world}/velocity", rr.Arrows3D(origins=[p], vectors=[vc], colors=[(80, 220, 120)]))
+            b["vc_t"].append(t)
+            b["vc"].append((p, vc))
         speed = math.sqrt(v("drone_ve_m_s") ** 2 + v("drone_vn_m_s") ** 2 + v("drone_vu_m_s") ** 2)
         if v("sp_sent") > 0:
             self.sent.append(t)
@@ -343,9 +351,43 @@ class Channel:
             scalars["battery_pct"] = v("battery_pct")
         for name, value in scalars.items():
             if math.isfinite(value):
-                rec.log(f"{self.status if name in STATUS else self.plots}/{name}", rr.Scalars(value))
+                b[f"{name}_t"].append(t)
+                b[name].append(value)
         if (mcap := self.recording.mcap) is not None:
             mcap.row(self.name, t, p, yaw, target, scalars)
+        if t - b["t"][0] >= self.recording.batch_s:
+            self.flush()
+
+    def flush(self) -> None:
+        """The batched rows, as columns on the ``vehicle_time`` timeline."""
+        b, rr, rec, w = self._batch, self.rr, self.rec, self.world
+        if not b["t"]:
+            return
+        self._batch = defaultdict(list)
+
+        def at(times: list) -> list:
+            return [rr.TimeColumn("vehicle_time", duration=times)]
+
+        n = len(b["t"])
+        if not self._body_logged:  # (the box moves with its parent's transform: logged once, static)
+            self._body_logged = True
+            rec.log(f"{w}/vehicle/body", rr.Boxes3D(half_sizes=[BODY_HALF_M], colors=[(60, 140, 255)]), static=True)
+        rec.send_columns(f"{w}/vehicle", at(b["t"]), rr.Transform3D.columns(translation=b["p"], quaternion=b["q"]))
+        rec.send_columns(f"{w}/target", at(b["t"]), rr.Points3D.columns(positions=b["target"], radii=[0.08] * n,
+                                                                         colors=[(255, 80, 60)] * n))
+        if self.landing:
+            rec.send_columns(f"{w}/pad", at(b["t"]), rr.Transform3D.columns(translation=b["pad"]))
+        if b["trail"]:
+            rec.send_columns(f"{w}/trail", at(b["trail_t"]), rr.LineStrips3D.columns(
+                strips=b["trail"], colors=[(60, 140, 255)] * len(b["trail"])))
+        if b["vc"]:
+            k = len(b["vc"])
+            rec.send_columns(f"{w}/velocity", at(b["vc_t"]), rr.Arrows3D.columns(
+                origins=[o for o, _ in b["vc"]], vectors=[d for _, d in b["vc"]], colors=[(80, 220, 120)] * k))
+        for name in SCALARS:
+            if b[name]:
+                rec.send_columns(f"{self.status if name in STATUS else self.plots}/{name}", at(b[f"{name}_t"]),
+                                 rr.Scalars.columns(scalars=b[name]))
 
     def _log_event(self, payload) -> None:
         text, t_s = payload
