@@ -3,7 +3,9 @@
 One flight of the circle at ``--rate 50`` against a standalone apf-sim in real time, ``--duration`` s of tracking
 (30 minutes by default), with ``--view web`` (the relay serving the stream, its memory limit set) and the
 recording (flight.rrd, flight.mcap). apf-gcs's resident memory is sampled every ``--every`` s; the table gives it
-at each tenth of the flight, and the growth over the second half, per 10 minutes.
+at each tenth of the flight, and the growth over the second half of the track, per 10 minutes: the slope of a
+least-squares line through the samples taken while the flight's CSV still grew (after it, the flight draws its
+figure, about 50 MB that is not the recording's).
 
     python benchmarks/perf/view_soak.py [--duration 1800] [--every 10]
 """
@@ -16,7 +18,9 @@ import subprocess
 import sys
 import tempfile
 import time
+from pathlib import Path
 
+import numpy as np
 import psutil
 
 
@@ -30,6 +34,8 @@ def main() -> int:
 
     samples: list[tuple[float, float]] = []
     server: list[tuple[float, float]] = []  # --view web's viewer server (Rerun's relay, a process of its own)
+    tracking: list[bool] = []  # did the CSV grow since the sample before (the flight tracking)
+    csv_size = 0
     with tempfile.TemporaryDirectory(prefix="apf-soak-") as tmp:
         port = free_udp_port()
         sim = subprocess.Popen([sys.executable, "-m", "apf_sim", "--mavlink", f"udpout:127.0.0.1:{port}",
@@ -45,6 +51,9 @@ def main() -> int:
             try:
                 t = time.monotonic() - t0
                 samples.append((t, ps.memory_info().rss / 2**20))
+                size = sum(f.stat().st_size for f in Path(tmp).glob("*.csv"))
+                tracking.append(size > csv_size)
+                csv_size = size
                 relay = sum(c.memory_info().rss for c in ps.children(recursive=True) if "rerun" in c.name()) / 2**20
                 server.append((t, relay))
                 print(f"{t:.0f} s: {samples[-1][1]:.0f} MB, its viewer server {relay:.0f} MB", file=sys.stderr,
@@ -64,10 +73,14 @@ def main() -> int:
     for k in range(11):
         i = min(len(samples) - 1, round(k * (len(samples) - 1) / 10))
         print(f"| {samples[i][0]:.0f} | {samples[i][1]:.0f} | {server[i][1]:.0f} |")
-    half = [s for s in samples if s[0] >= wall / 2]
+    flown = [(s, r) for s, r, on in zip(samples, server, tracking, strict=True) if on]
+    end = flown[-1][0][0] if flown else 0.0
+    half = [(s, r) for s, r in flown if s[0] >= end / 2]
     if len(half) >= 2:
-        per_10min = (half[-1][1] - half[0][1]) / (half[-1][0] - half[0][0]) * 600.0
-        print(f"second half: {half[0][1]:.0f} to {half[-1][1]:.0f} MB, {per_10min:+.1f} MB per 10 minutes")
+        t, rss, srv = (np.array(x) for x in zip(*[(s[0], s[1], r[1]) for s, r in half], strict=True))
+        fit, fit_srv = np.polyfit(t, rss, 1)[0] * 600.0, np.polyfit(t, srv, 1)[0] * 600.0
+        print(f"second half of the track: {rss[0]:.0f} to {rss[-1]:.0f} MB, {fit:+.1f} MB per 10 minutes (its viewer "
+              f"server {fit_srv:+.1f})")
     return 0 if proc.returncode == 0 else 1
 
 
