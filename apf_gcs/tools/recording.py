@@ -319,8 +319,7 @@ class Channel:
         if all(math.isfinite(x) for x in (*tilt, yaw)):  # the measured attitude (a live flight's)
             w, x, y, z = frames.attitude_ned_frd_to_enu_flu(*tilt, frames.yaw_enu_to_ned(yaw))
         else:  # the heading alone (a CSV's row): about up
-            half = 0.5 * yaw if math.isfinite(yaw) else 0.0
-            w, x, y, z = math.cos(half), 0.0, 0.0, math.sin(half)
+            w, x, y, z = frames.euler_to_quaternion(0.0, 0.0, yaw if math.isfinite(yaw) else 0.0)
         b = self._batch
         b["t"].append(t)
         b["p"].append(p)

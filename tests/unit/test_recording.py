@@ -62,6 +62,14 @@ def test_that_a_flights_rows_lines_and_scene_are_in_its_rrd_and_its_mcap(tmp_pat
         assert counts[entity] == 1, (entity, counts)
     topics = messages_per_topic(tmp_path / "flight.mcap")  # Foxglove's schemas, read with the mcap package
     assert topics == {"/vehicle/pose": 40, "/vehicle/target": 40, "/vehicle/scalars": 40, "/vehicle/events": 2}
+    # a CSV's row has no tilt: the vehicle turned about up by its heading (0.5 rad; row 3's is NaN: none)
+    from rerun.chunk import RrdReader
+
+    quats = [q[0] for chunk in RrdReader(tmp_path / "flight.rrd").stream().to_chunks()
+             if str(chunk.entity_path) == "/world/vehicle"
+             for q in chunk.to_record_batch().column("Transform3D:quaternion").to_pylist()]
+    assert len(quats) == 40 and quats[0] == pytest.approx([0.0, 0.0, math.sin(0.25), math.cos(0.25)], abs=1e-6)
+    assert quats[3] == pytest.approx([0.0, 0.0, 0.0, 1.0], abs=1e-9)
 
 
 def test_that_a_full_queue_drops_frames_and_counts_them(tmp_path, monkeypatch):
