@@ -38,10 +38,9 @@ VIEWPORT = {"width": 1280, "height": 800}
 SCENE = (slice(70, 740), slice(10, 750))  # the 3-D view's pixels (rows, columns) in the blueprint's layout
 SHIP = ("SIM_SHIP_ENABLE=1", "SIM_SHIP_SPEED=0.5", "SIM_SHIP_PSIZE=40", "SIM_SHIP_DSIZE=0.75")
 FLIGHTS = {  # slow enough that the viewer is up well before the flight ends (a landing ends by itself: at
-    # speed-up 2 its take-off, the first the view colours, is 10 s of wall in, its end over 30 s; the viewer's
-    # page is up in about 15 s)
+    # speed-up 2 it failed once beside two busy loops, where the viewer's page is slower than its 15 s)
     "landing": ("--target", "mavlink:17", "--end", "land-on-target", "--duration", "30", "--pad-radius", "0.75",
-                "--speedup", "2", *(a for p in SHIP for a in ("--sim-param", p))),
+                "--speedup", "1", *(a for p in SHIP for a in ("--sim-param", p))),
     "formation": ("formation", "figure_eight_three", "--speedup", "3", "--duration", "120"),
 }
 # the flight is interrupted (Ctrl-C: its end action, then exit 130) once a screenshot has shown it: the view is
