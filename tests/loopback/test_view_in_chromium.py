@@ -12,6 +12,7 @@ import os
 import re
 import shutil
 import signal
+import sys
 import threading
 import time
 from pathlib import Path
@@ -38,10 +39,10 @@ VIEWPORT = {"width": 1280, "height": 800}
 SCENE = (slice(70, 740), slice(10, 750))  # the 3-D view's pixels (rows, columns) in the blueprint's layout
 SHIP = ("SIM_SHIP_ENABLE=1", "SIM_SHIP_SPEED=0.5", "SIM_SHIP_PSIZE=40", "SIM_SHIP_DSIZE=0.75")
 FLIGHTS = {  # slow enough that the viewer is up well before the flight ends (a landing ends by itself: at
-    # speed-up 2 it failed once beside two busy loops, where the viewer's page is slower than its 15 s)
+    # speed-up 2 it failed once beside two busy loops; the formation at speed-up 3, 40 s, once on a busy machine)
     "landing": ("--target", "mavlink:17", "--end", "land-on-target", "--duration", "30", "--pad-radius", "0.75",
                 "--speedup", "1", *(a for p in SHIP for a in ("--sim-param", p))),
-    "formation": ("formation", "figure_eight_three", "--speedup", "3", "--duration", "120"),
+    "formation": ("formation", "figure_eight_three", "--speedup", "1", "--duration", "120"),
 }
 # the flight is interrupted (Ctrl-C: its end action, then exit 130) once a screenshot has shown it: the view is
 # proven then. With APF_VIEW_SHOTS it flies to its end, for the docs' pictures of a whole flight
@@ -67,23 +68,23 @@ def coloured_pixels(png: bytes) -> tuple[float, int]:
 
 @pytest.mark.parametrize("flight", list(FLIGHTS))
 def test_headless_chromium_shows_the_flight_that_view_web_serves(tmp_path, flight):
-    proc = gcs(*FLIGHTS[flight], "--view", "web", log_dir=tmp_path)
-    url = None
-    deadline = time.monotonic() + 120
-    for line in proc.stderr:  # the URL is said before the flight takes off
-        if (m := re.search(r"the live view: (http://\S+)", line)) is not None:
-            url = m[1]
-            break
-        assert time.monotonic() < deadline, "no URL said"
-    assert url is not None, "no URL said"
-    ended: list = []  # (rc, summary, stderr): read as the flight goes, so that its pipes never fill
-    reader = threading.Thread(target=lambda: ended.append(finish(proc, timeout_s=400)), daemon=True)
-    reader.start()
-    shots, interrupted = [], False
-    with playwright.sync_playwright() as pw:
+    shots, interrupted, proc = [], False, None
+    with playwright.sync_playwright() as pw:  # the browser is up before the flight starts: its start is no race
         browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=ARGS)
         try:
             page = browser.new_page(viewport=VIEWPORT)
+            proc = gcs(*FLIGHTS[flight], "--view", "web", log_dir=tmp_path)
+            url = None
+            deadline = time.monotonic() + 120
+            for line in proc.stderr:  # the URL is said before the flight takes off
+                if (m := re.search(r"the live view: (http://\S+)", line)) is not None:
+                    url = m[1]
+                    break
+                assert time.monotonic() < deadline, "no URL said"
+            assert url is not None, "no URL said"
+            ended: list = []  # (rc, summary, stderr): read as the flight goes, so that its pipes never fill
+            reader = threading.Thread(target=lambda: ended.append(finish(proc, timeout_s=400)), daemon=True)
+            reader.start()
             page.goto(url, timeout=60_000)
             page.wait_for_selector("canvas", timeout=60_000)  # the viewer's WebAssembly app started
             while reader.is_alive() and time.monotonic() < deadline + 300:  # the flight's stream, as it comes
@@ -97,6 +98,8 @@ def test_headless_chromium_shows_the_flight_that_view_web_serves(tmp_path, fligh
                 page.wait_for_timeout(1000)
         finally:
             browser.close()
+            if proc is not None and sys.exc_info()[0] is not None:  # the test failed: no flight is left behind
+                proc.kill()
     reader.join(120)
     assert ended, "the flight did not end"
     rc, summary, err = ended[0]
