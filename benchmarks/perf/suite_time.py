@@ -3,7 +3,8 @@ of this repository's HEAD, quiet or beside busy loops, as docs/performance.md qu
 
     python benchmarks/perf/suite_time.py [--runs 1] [--busy 0] [--json benchmarks/results] [--keep DIR]
 
-``--busy N``: N busy loops (``python3 -c 'while 1: pass'``) on the cores for the whole run. Each run's tests
+``--busy N``: N busy loops (``python3 -c 'while 1: pass'``) on the cores for the whole run. A failed run's log is
+kept (in ``--keep``, else the temporary folder's ``apf-suite-logs/``) and its path said. Each run's tests
 passed and failed, pytest's seconds and the wall's, and the slowest tests, are printed, and with ``--json``
 appended to ``suite.json`` (each with the commit it ran; prune the old ones by hand), which docs/performance.md's
 table is written from (``python -m apf_gcs.testing.tables --write``).
@@ -60,6 +61,13 @@ def one_run(busy: int, keep: Path | None) -> dict:
            "skipped": int(found["skipped"] or 0) if found else None, "pytest_s": float(found["s"]) if found else None,
            "failures": re.findall(r"^_+ (test\S+) _+$", text, re.M),
            "slowest": [{"test": m["test"], "s": float(m["s"])} for m in SLOW.finditer(text)][:5]}
+    if keep is None and rc != 0:  # a failed run's log is kept, always: it is the only word of why
+        kept = Path(tempfile.gettempdir()) / "apf-suite-logs"
+        kept.mkdir(exist_ok=True)
+        log = Path(shutil.move(str(log), str(kept / log.name)))
+    if rc != 0 or keep is not None:
+        run["log"] = str(log)
+        print(f"the run's log: {log}", file=sys.stderr)
     if keep is None:
         shutil.rmtree(work, ignore_errors=True)
     return run

@@ -1,7 +1,8 @@
 """Formations that assemble from where they boot and turn sharp corners, on the real autopilots (issue 32).
 
 Each case is a formation (abreast, a wedge or a column), the homes it boots from (in a line along the
-first leg of the course, across it, or closer together than the slots: 1.5 m apart, the minimum 1.2) and
+first leg of the course, across it, or closer together than the slots: 1.5 m apart on ArduCopter, 2.2 m on
+PX4 (``CLOSE_M``), the minimum 1.2) and
 a path with sharp turns (a 10 x 6 m rectangle's 90 deg corners, or an 8 m triangle's 120 deg turns, at
 0.8 m/s). The missions are
 written from ``MISSION`` below into a temporary folder. Three ArduCopter SITLs (speed-up 5) or two PX4
@@ -33,11 +34,15 @@ MIN_SEPARATION_M = 1.2
 SHAPES = {  # slots in the heading frame (x along the course, y to its left), m
     "ardupilot": {"abreast": [[0, 2], [0, 0], [0, -2]], "wedge": [[-1.5, 1.5], [0, 0], [-1.5, -1.5]],
                   "column": [[2, 0], [0, 0], [-2, 0]]},
-    "px4": {"abreast": [[0, 1.5], [0, -1.5]], "wedge": [[0, 0], [-1.5, -1.5]], "column": [[1.25, 0], [-1.25, 0]]},
+    "px4": {"abreast": [[0, 1.5], [0, -1.5]], "wedge": [[0, 0], [-2, -2]], "column": [[1.25, 0], [-1.25, 0]]},
 }
 HOMES = {  # (east, north) m from vehicle 1's home; the course's first leg runs east
     "along": [(0, 0), (4, 0), (8, 0)], "across": [(0, 0), (0, 4), (0, 8)], "close": [(0, 0), (1.5, 0), (3.0, 0)],
 }
+# PX4 SIH's estimate wanders 0.3-0.4 m from its truth in the boot and the climb, before apf-gcs flies (its GPS
+# placed a home 0.5 m off): its close homes are the minimum plus that wander for both, 2.2 m, still closer than
+# every PX4 slot pair (abreast 3 m, column 2.5 m, wedge 2.8 m)
+CLOSE_M = {"ardupilot": 1.5, "px4": 2.2}
 PATHS = {
     "rectangle": [[12, 1.5], [12, 7.5], [2, 7.5], [2, 1.5]],  # 10 x 6 m, 90 deg corners: 32 m, 40 s a lap
     "triangle": [[10, 1.5], [6, 8.428203], [2, 1.5]],  # 8 m sides, 120 deg turns: 24 m, 30 s a lap
@@ -61,6 +66,13 @@ def mission(folder: Path, kind: str, shape: str, path: str, start: tuple[float, 
     out = folder / f"{path}_{shape}.yaml"
     out.write_text(yaml.safe_dump(doc))
     return out
+
+
+def homes_m(kind: str, homes: str) -> list[tuple[float, float]]:
+    """The case's homes for this autopilot ("close": CLOSE_M apart along the first leg)."""
+    if homes == "close":
+        return [(k * CLOSE_M[kind], 0.0) for k in range(3)]
+    return HOMES[homes]
 
 
 def spin() -> None:
@@ -101,7 +113,7 @@ def main() -> None:
                         tmp = Path(tempfile.mkdtemp(prefix=f"corners-{a.kind}-"))
                         f = fly_formation(a.kind, m, INSTANCES[a.kind], SPEEDUP[a.kind], tmp,
                                           "--alt-offset", str(SITL_ALT_OFFSET_M[a.kind]),
-                                          home_offsets_enu_m=HOMES[homes][:n])
+                                          home_offsets_enu_m=homes_m(a.kind, homes)[:n])
                         s = f.summary
                         rms = ", ".join("-" if r is None else f"{r:.3f}" for r in s.get("slot_rms_m", []))
                         ok = (f.rc == 0 and f.truth_min_separation_m >= MIN_SEPARATION_M
