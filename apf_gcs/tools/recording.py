@@ -190,7 +190,9 @@ class Recording:
                                       batcher_config=rr.ChunkBatcherConfig(flush_tick=tick))
         self.url: str | None = None
         self.server: subprocess.Popen | None = None  # --view web's relay and viewer
-        sinks: list = [rr.FileSink(str(rrd_path))] if rrd_path is not None else []
+        # no footer: its manifest of every chunk is kept in memory until the end (a flight's memory grew by 8.8 MB
+        # per 10 minutes with one, and was flat without); the file is a whole RRD without it
+        sinks: list = [rr.FileSink(str(rrd_path), write_footer=False)] if rrd_path is not None else []
         if view == "web":  # the relay and the web viewer in their own process: their memory and CPU are not ours
             port, web = grpc_port or free_tcp_port(), web_port or free_tcp_port()
             uri = f"rerun+http://{bind}:{port}/relay"
@@ -262,7 +264,7 @@ class Recording:
                 self.mcap.close()
         if not self.url:  # (a viewer's relay lives as long as the recording: keep it for the process's life)
             with contextlib.suppress(Exception):
-                self.rec.disconnect()  # flight.rrd's footer: it is complete
+                self.rec.disconnect()  # flight.rrd is complete
         return {"logged": self.logged, "dropped": self.dropped, "url": self.url}
 
 

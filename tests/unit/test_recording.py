@@ -20,7 +20,7 @@ def rows_per_entity(path) -> Counter:
     from rerun.chunk import RrdReader
 
     counts: Counter = Counter()
-    for chunk in RrdReader(path).store().stream().to_chunks():
+    for chunk in RrdReader(path).stream().to_chunks():
         counts[str(chunk.entity_path)] += chunk.num_rows
     return counts
 
