@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import atexit
 import contextlib
+import os
 import math
 import queue
 import socket
@@ -47,6 +48,7 @@ INSTALL = "pip install 'apf-gcs[view]'"
 RELAY_MEMORY = "64MiB"
 LIVE_FLUSH_S, FILE_FLUSH_S = 0.2, 1.0  # seconds between the recording's batches (see Recording)
 SERVER_START_S = 20.0  # the longest --view web waits for its viewer server to listen
+OPTIMIZE_S = 60.0  # the longest the end of a flight waits for flight.rrd's compaction
 BLOCK_S = 5.0  # the longest a waiting recording waits for room on its queue (then the frame is dropped, counted)
 QUEUE_FRAMES = 500  # rows and lines waiting for the worker (25 s of a 20 Hz flight); beyond, a frame is dropped
 TRAIL_S = 20.0  # vehicle seconds of trail
@@ -90,14 +92,36 @@ LAUNCH = ("import ctypes, os, signal, sys\n"
           "os.execv(sys.argv[1], sys.argv[1:])")
 
 
+def rerun_exe() -> str:
+    """Rerun's own program, as the SDK's package ships it."""
+    import rerun_cli  # type: ignore[import-untyped]
+
+    return str(Path(rerun_cli.__file__).parent / ("rerun.exe" if sys.platform.startswith("win") else "rerun"))
+
+
+def finish_rrd(path: Path, timeout_s: float = OPTIMIZE_S) -> bool:
+    """The flight's ``flight.rrd``, written without a footer, compacted and given one once the flight has ended
+    (``rerun rrd optimize``: a 10 s flight's 111 chunks became 14, in 35 ms): random access, and ``rerun rrd
+    verify``, want it. False where it could not be (the file is then kept as written: still a whole RRD)."""
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        done = subprocess.run([rerun_exe(), "rrd", "optimize", str(path), "-o", str(tmp)], stdin=subprocess.DEVNULL,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, timeout=timeout_s)
+        if done.returncode == 0 and tmp.exists() and tmp.stat().st_size > 0:
+            os.replace(tmp, path)
+            return True
+    except (OSError, subprocess.SubprocessError):
+        pass
+    with contextlib.suppress(OSError):
+        tmp.unlink()
+    return False
+
+
 def serve_web(bind: str, port: int, web_port: int) -> subprocess.Popen:
     """Rerun's relay (gRPC on ``port``, keeping RELAY_MEMORY of the stream for late viewers) and its bundled web
     viewer (HTTP on ``web_port``), as their own process, which ends with ours (at exit, or by the kernel if we
     are killed). Returns once the relay listens, within SERVER_START_S."""
-    import rerun_cli  # type: ignore[import-untyped]
-
-    exe = str(Path(rerun_cli.__file__).parent / ("rerun.exe" if sys.platform.startswith("win") else "rerun"))
-    cmd = [exe, "--serve-web", "--bind", bind, "--port", str(port), "--web-viewer-port", str(web_port),
+    cmd = [rerun_exe(), "--serve-web", "--bind", bind, "--port", str(port), "--web-viewer-port", str(web_port),
            "--server-memory-limit", RELAY_MEMORY]
     proc = subprocess.Popen([sys.executable, "-c", LAUNCH, *cmd], stdin=subprocess.DEVNULL,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -189,9 +213,10 @@ class Recording:
         self.rec = rr.RecordingStream("apf-gcs", recording_id=name,
                                       batcher_config=rr.ChunkBatcherConfig(flush_tick=tick))
         self.url: str | None = None
+        self.rrd_path = rrd_path
         self.server: subprocess.Popen | None = None  # --view web's relay and viewer
-        # no footer: its manifest of every chunk is kept in memory until the end (a flight's memory grew by 8.8 MB
-        # per 10 minutes with one, and was flat without); the file is a whole RRD without it
+        # no footer while it flies: its manifest of every chunk is kept in memory until the end (a flight's memory
+        # grew by 8.8 MB per 10 minutes with one, and was flat without). close() compacts it and adds one
         sinks: list = [rr.FileSink(str(rrd_path), write_footer=False)] if rrd_path is not None else []
         if view == "web":  # the relay and the web viewer in their own process: their memory and CPU are not ours
             port, web = grpc_port or free_tcp_port(), web_port or free_tcp_port()
@@ -265,7 +290,8 @@ class Recording:
         if not self.url:  # (a viewer's relay lives as long as the recording: keep it for the process's life)
             with contextlib.suppress(Exception):
                 self.rec.disconnect()  # flight.rrd is complete
-        return {"logged": self.logged, "dropped": self.dropped, "url": self.url}
+        footer = self.rrd_path is not None and self.rrd_path.exists() and finish_rrd(self.rrd_path)
+        return {"logged": self.logged, "dropped": self.dropped, "url": self.url, "rrd_footer": footer}
 
 
 class Channel:

@@ -20,7 +20,7 @@ def rows_per_entity(path) -> Counter:
     from rerun.chunk import RrdReader
 
     counts: Counter = Counter()
-    for chunk in RrdReader(path).stream().to_chunks():
+    for chunk in RrdReader(path).store().stream().to_chunks():  # (.store() reads the footer close() added)
         counts[str(chunk.entity_path)] += chunk.num_rows
     return counts
 
@@ -51,7 +51,7 @@ def test_that_a_flights_rows_lines_and_scene_are_in_its_rrd_and_its_mcap(tmp_pat
     ch.event("tracking")
     ch.event("warning: the pose's delay ...")
     said = rec.close()
-    assert said["logged"] == 43 and said["dropped"] == 0
+    assert said["logged"] == 43 and said["dropped"] == 0 and said["rrd_footer"], said
     counts = rows_per_entity(tmp_path / "flight.rrd")
     assert counts["/world/trail"] == 4  # twice a vehicle second, over 2 s
     for entity in ("/world/vehicle", "/world/target", "/world/velocity", "/plots/error_m",
