@@ -57,6 +57,14 @@ def level_attitude(t_ms: int, yaw_enu_rad: float | None) -> SendAttitude:
     return SendAttitude(t_ms, q, 0.0, 0.5)
 
 
+def plain_hold(output: kinds.Output, t_ms: int, v: VehicleState) -> Action:
+    """A stop without a stage's own: zero velocity, or a level attitude at the heading (the hold before the
+    track, whose stage is not built yet, and the velocity and the paper's attitude stages' own)."""
+    if output == kinds.Output.VELOCITY:
+        return SendVelocity(t_ms, (0.0, 0.0, 0.0), 0.0)
+    return level_attitude(t_ms, v.yaw_enu_rad)
+
+
 class OutputStage(Protocol):
     """What the stream asks of an output stage: a hold, and the law's output as a message. Each returns the
     MAVLink action and the log row's setpoint columns (``actions.SETPOINT_COLUMNS``: vx, vy, vz NED m/s, the yaw
@@ -78,7 +86,7 @@ class VelocityOutput:
         self.limit = limit
 
     def hold(self, t_ms: int, v: VehicleState) -> Action:
-        return SendVelocity(t_ms, (0.0, 0.0, 0.0), 0.0)
+        return plain_hold(kinds.Output.VELOCITY, t_ms, v)
 
     def send(self, t_ms: int, out: LawOutput, v: VehicleState, yaw: float) -> tuple[Action, list[float]]:
         sp = out.velocity
@@ -99,7 +107,7 @@ class PaperAttitudeOutput:
         self.scales, self.limit = cfg.scales, limit
 
     def hold(self, t_ms: int, v: VehicleState) -> Action:
-        return level_attitude(t_ms, v.yaw_enu_rad)
+        return plain_hold(kinds.Output.ATTITUDE, t_ms, v)
 
     def send(self, t_ms: int, out: LawOutput, v: VehicleState, yaw: float) -> tuple[Action, list[float]]:
         c, s = self.limited(out.commands), self.scales
@@ -288,12 +296,8 @@ class SetpointStream:
     # --- what goes out -----------------------------------------------------------------
     def hold(self, t_ms: int) -> None:
         """A stop: zero velocity, or a level attitude holding altitude (a multirotor brakes)."""
-        if self.output is not None:
-            self.emit(self.output.hold(t_ms, self.v))
-        elif self.cfg.output == kinds.Output.VELOCITY:
-            self.emit(SendVelocity(t_ms, (0.0, 0.0, 0.0), 0.0))
-        else:
-            self.emit(level_attitude(t_ms, self.v.yaw_enu_rad))
+        self.emit(self.output.hold(t_ms, self.v) if self.output is not None
+                  else plain_hold(self.cfg.output, t_ms, self.v))
         self.stats["hold_setpoints"] += 1
         if self.limiter is not None:  # what comes after a stop ramps from how the vehicle flies then
             self.limiter.reset(t_ms / 1000.0, self.v.velocity_enu_m_s)
