@@ -19,12 +19,14 @@ which on a multirotor is an acceleration. Two things follow here:
   with it, and BRAKE_S after them, are stops on the measured velocity (the output stage's hold), so the
   vehicle never resumes a stale plan; the speed limit's ramp starts again from how it flies then.
 
-Pure: times in, verdicts out.
+Pure: times in (and the control thread's CPU clock, which a test gives), verdicts out.
 """
 
 from __future__ import annotations
 
 import math
+import time
+from collections.abc import Callable
 
 STALL_S = 0.5  # vehicle seconds between two computed setpoints that make a stall of our own loop
 BRAKE_S = 0.1  # vehicle seconds of stops after a stall's backlog
@@ -36,17 +38,21 @@ class Schedule:
     """One flight's schedule, from tracking on: ``period_s`` the control period, ``speedup`` the vehicle's
     time over wall time."""
 
-    def __init__(self, period_s: float, speedup: float, max_late: float, max_gap_s: float | None) -> None:
-        self.period_s, self.speedup = period_s, speedup
+    def __init__(self, period_s: float, speedup: float, max_late: float, max_gap_s: float | None,
+                 cpu_s: Callable[[], float] = time.thread_time) -> None:
+        self.period_s, self.speedup, self.cpu_s = period_s, speedup, cpu_s
         self.max_late, self.max_gap_s = max_late, max_gap_s
         self.periods = 0  # gaps between setpoints sent
         self.late = 0
         self.longest_gap_s = 0.0
         self.stalls = 0
         self.longest_stall_s = 0.0
+        # of the longest stall's wall time, the CPU time the control loop's thread had (near none: the machine's
+        # other work held it off the CPU, or it was blocked; near all of it: its own work)
+        self.longest_stall_cpu_s: float | None = None
         self.brakes = 0
         self._last_sent_ms: int | None = None
-        self._last_computed: tuple[int, float] | None = None  # (vehicle ms, wall s)
+        self._last_computed: tuple[int, float, float] | None = None  # (vehicle ms, wall s, thread CPU s)
         self._stall_wall_s = -math.inf
         self._brake_until_ms = -math.inf
 
@@ -69,12 +75,14 @@ class Schedule:
     # --- stalls --------------------------------------------------------------------------
     def braking(self, t_ms: int, now: float) -> bool:
         """Must the setpoint of vehicle time ``t_ms``, computed at wall time ``now``, be a stop?"""
-        last, self._last_computed = self._last_computed, (t_ms, now)
+        last, self._last_computed = self._last_computed, (t_ms, now, self.cpu_s())
         if last is not None:
             stalled_s = (now - last[1]) * self.speedup
             if stalled_s > STALL_S:
                 self.stalls += 1
-                self.longest_stall_s = max(self.longest_stall_s, stalled_s)
+                if stalled_s > self.longest_stall_s:
+                    self.longest_stall_s = stalled_s
+                    self.longest_stall_cpu_s = self._last_computed[2] - last[2]
                 self._stall_wall_s = now
         if now - self._stall_wall_s <= BACKLOG_WALL_S:
             self._brake_until_ms = t_ms + 1000.0 * BRAKE_S
@@ -95,15 +103,26 @@ class Schedule:
         if bound is not None and self.longest_gap_s >= bound:
             whose = "" if self.max_gap_s is not None else ", the autopilot's setpoint timeout"
             return (f"schedule slipped: the vehicle flew {self.longest_gap_s:.2f} s on one setpoint (bound "
-                    f"{bound:g} s{whose})")
+                    f"{bound:g} s{whose}){self.stall_cause()}")
         if self.late_fraction > self.max_late:
             return (f"schedule slipped: {self.late} of {self.periods} control periods late "
                     f"({100 * self.late_fraction:.0f} %, bound {100 * self.max_late:g} %)")
         return None
+
+    def stall_cause(self) -> str:
+        """Whose the longest stall was, from the control loop's CPU time in it ("" without a stall)."""
+        if self.longest_stall_cpu_s is None:
+            return ""
+        wall_s = self.longest_stall_s / self.speedup
+        ran = self.longest_stall_cpu_s
+        whose = ("held off the CPU by the machine's other work, or blocked" if ran < 0.25 * wall_s
+                 else "busy with its own work")
+        return f"; in its longest stall, {wall_s:.2f} s of wall time, apf-gcs's loop ran {ran:.2f} s: {whose}"
 
     def summary(self, autopilot_timeout_s: float | None) -> dict:
         max_gap_s = self.max_gap_s if self.max_gap_s is not None else autopilot_timeout_s
         return {"periods": self.periods, "late_periods": self.late, "late_fraction": round(self.late_fraction, 4),
                 "longest_gap_s": round(self.longest_gap_s, 3), "autopilot_timeout_s": autopilot_timeout_s,
                 "max_gap_s": max_gap_s, "max_late": self.max_late, "stalls": self.stalls,
-                "longest_stall_s": round(self.longest_stall_s, 3), "stall_brakes": self.brakes}
+                "longest_stall_s": round(self.longest_stall_s, 3), "stall_brakes": self.brakes,
+                "longest_stall_cpu_s": None if self.longest_stall_cpu_s is None else round(self.longest_stall_cpu_s, 3)}

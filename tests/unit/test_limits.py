@@ -4,6 +4,7 @@ what went out (flight/schedule.py)."""
 from __future__ import annotations
 
 import math
+import re
 
 import pytest
 from numpy.testing import assert_allclose
@@ -111,3 +112,28 @@ def test_that_the_governor_holds_the_acceleration_along_the_velocity_to_the_room
     assert governed((1.0, 0.0), (0.5, 0.0), 1.5) == (1.0, 0.0)
     assert governed((0.0, 0.0), (0.0, 2.0), 1.5)[1] == pytest.approx(-0.5 / GOVERNOR_LAG_S)
     assert governed((5.0, 5.0), (0.0, 0.0), 1.5) == (5.0, 5.0)  # at rest: no direction to hold
+
+
+@pytest.mark.parametrize("ran_s, whose", [(0.01, "held off the CPU by the machine's other work, or blocked"),
+                                          (0.95, "busy with its own work")])
+def test_that_a_slipped_schedule_says_whose_its_longest_stall_was_from_the_loops_cpu_time(ran_s, whose):
+    cpu = [0.0]
+    s = Schedule(0.05, 2.0, max_late=0.2, max_gap_s=None, cpu_s=lambda: cpu[0])
+    now, t = 10.0, 0
+    for _ in range(10):  # on time, each period's 1 ms of CPU
+        s.braking(t, now)
+        s.sent(t)
+        t, now, cpu[0] = t + 50, now + 0.025, cpu[0] + 0.001
+    now, cpu[0] = now + 1.0, cpu[0] + ran_s  # a wall second (2 s of vehicle time) with ran_s of CPU in it
+    t += 2000
+    s.braking(t, now)
+    s.sent(t, dropped=40)
+    assert s.stalls == 1 and s.longest_stall_cpu_s == pytest.approx(ran_s + 0.001, abs=1e-9)
+    assert s.summary(None)["longest_stall_cpu_s"] == round(ran_s + 0.001, 3)
+    said = s.slipped(autopilot_timeout_s=1.0)
+    assert said is not None and said.startswith("schedule slipped: the vehicle flew 2.05 s on one setpoint")
+    assert s.longest_stall_s == pytest.approx(2.05)  # vehicle s: the wall's 1.025 s at the speed-up 2
+    m = re.search(r"; in its longest stall, (\d+\.\d\d) s of wall time, apf-gcs's loop ran (\d+\.\d\d) s: (.*)$", said)
+    assert m is not None, said
+    assert float(m[1]) == pytest.approx(1.025, abs=0.006) and float(m[2]) == pytest.approx(ran_s, abs=0.006)
+    assert m[3] == whose
