@@ -110,6 +110,7 @@ def test_that_the_first_attitude_sent_after_a_stall_brakes_against_the_measured_
     assert a_e < -2.0 and abs(a_n) < 0.5  # it flew east at about 1 m/s: the first setpoint stops that
     sched = f.schedule.summary(3.0)
     assert sched["stalls"] == 1 and sched["stall_brakes"] >= 2 and 1.9 <= sched["longest_stall_s"] <= 2.2
+    assert 0.0 <= sched["longest_stall_cpu_s"] < 0.1, sched  # the loop slept through it: none of it was its work
     assert 1.9 <= sched["longest_gap_s"] < 3.0 and f.outcome.exit_code == 0, f.outcome  # within the bound
 
 
