@@ -27,8 +27,8 @@ from __future__ import annotations
 
 import atexit
 import contextlib
-import os
 import math
+import os
 import queue
 import socket
 import subprocess
