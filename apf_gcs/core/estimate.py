@@ -27,6 +27,11 @@ Two rules, both pure (times in vehicle seconds, positions ENU metres):
   than every lag within it, in ``DELAY_CONFIRM`` measurements in a row that agree, is a late feed (an estimate
   that drifts on its own fits no lag, and one lag does not stay). Where the distance rule above needs the vehicle to
   have flown (a feed late by 1 s is only speed x 1 s off), this one needs only a motion the estimate shows.
+* :class:`LiftOff`: the take-off's first ``RISE_M``, in the estimate and in the pose. The estimate leaves the
+  ground when the vehicle does (on its IMU); the pose, when the feed says so: the gap is the feed's delay, read
+  before either track has moved enough for a window. It names the delay where the distance rule lands a
+  take-off first (an estimator that takes its height from the late pose, as PX4's may, is held back with it, so
+  that the tracks' lag reads less and the climb's none).
 """
 
 from __future__ import annotations
@@ -54,6 +59,7 @@ DELAY_FIT = 0.4  # ... and at most this (of the window's spread): the lag explai
 DELAY_CONFIRM = 3  # late measurements in a row, within DELAY_AGREE_S of each other: a late feed
 DELAY_AGREE_S = 0.1
 DELAY_MIN_SAMPLES = 8
+RISE_M = 0.1  # above its height on the ground: a track has left it
 
 
 class JumpDetector:
@@ -272,3 +278,35 @@ class FeedDelay:
             out["late_s"] = round(self.late_s, 3)
 
         return out
+
+
+class LiftOff:
+    """When the estimate and the pose each first rose ``RISE_M`` above their heights on the ground (module
+    docstring). ``ground`` while the vehicle is down (each sample); ``climb`` once it is climbing on its take-off,
+    with the estimate of vehicle time ``t_s`` and the pose as forwarded at ``pose_t_s``."""
+
+    def __init__(self) -> None:
+        self._ground: tuple[float, float] | None = None  # the estimate's and the pose's heights (ENU up, m)
+        self.estimate_rose_s: float | None = None
+        self.pose_rose_s: float | None = None
+
+    def ground(self, estimate_up_m: float, pose_up_m: float) -> None:
+        self._ground, self.estimate_rose_s, self.pose_rose_s = (estimate_up_m, pose_up_m), None, None
+
+    def climb(self, t_s: float, estimate_up_m: float, pose_t_s: float, pose_up_m: float) -> None:
+        if self._ground is None:
+            return
+        if self.estimate_rose_s is None and estimate_up_m > self._ground[0] + RISE_M:
+            self.estimate_rose_s = t_s
+        if self.pose_rose_s is None and pose_up_m > self._ground[1] + RISE_M:
+            self.pose_rose_s = pose_t_s
+
+    def lag_s(self, t_s: float) -> tuple[float, bool] | None:
+        """The pose's rise behind the estimate's (s), and whether that is only the least it can be (the pose has
+        not risen by ``t_s``); None where the estimate has not risen, or the pose rose first."""
+        if self.estimate_rose_s is None:
+            return None
+        if self.pose_rose_s is None:
+            return t_s - self.estimate_rose_s, True
+        lag = self.pose_rose_s - self.estimate_rose_s
+        return (lag, False) if lag >= 0.0 else None

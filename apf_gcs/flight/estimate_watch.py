@@ -14,7 +14,9 @@
 * **a late pose** (``--vehicle-pose``): the lag that lines the pose's track up with the estimate's, measured
   wherever the estimate moves (``core.estimate.FeedDelay``), beyond ``pose_max_delay_s`` lands the vehicle
   (exit 16) with the delay in the reason. The take-off's climb shows it first, before the vehicle has flown
-  anywhere on the late pose;
+  anywhere on the late pose. Where the distance rule lands a take-off first, its reason names the lag it
+  found: the climb's, the tracks', or the lift-off's (``core.estimate.LiftOff``: the pose's rise behind the
+  estimate's);
 * **a fence breach of the estimate alone** (``--vehicle-pose``): the estimate beyond the vehicle's fence while
   the pose is inside ends the flight as a disagreement (exit 16), not as a breach (PX4, its height from
   vision, reset its height by the barometer's 489 m above sea level when the vision came back after 2 s).
@@ -27,7 +29,7 @@ from collections import deque
 from typing import TYPE_CHECKING
 
 from apf_gcs.core.errors import EstimateJumped, PoseDisagrees
-from apf_gcs.core.estimate import FeedDelay, PoseAgreement
+from apf_gcs.core.estimate import FeedDelay, LiftOff, PoseAgreement
 from apf_gcs.core.frames import Vec3
 
 from .actions import Say
@@ -57,6 +59,7 @@ class EstimateWatch:
         self.agreement = (PoseAgreement(cfg.pose_agree_m, cfg.pose_agree_s, cfg.pose_recover_s)
                           if flight.pose is not None else None)
         self.delay = FeedDelay(cfg.pose_max_delay_s) if flight.pose is not None else None
+        self.lift_off = LiftOff()
         self._brake_until_ms = -math.inf
         self.first_pose_brake_ms: int | None = None  # the vehicle time the pose's disagreement first braked
         self._jumps_seen = 0
@@ -84,9 +87,14 @@ class EstimateWatch:
         # the pose as forwarded now (the feed's newest sample, each forwarded as it came), at the vehicle's time
         # now; the estimate compared with the pose of its own time_boot_ms
         newest = f.pose.sample(f.vehicle_time_s(now), now)
+        climbing = f.airborne and not active and f.ending is None and not f.current.ending  # the take-off's
         if newest is not None:
             self.agreement.sent(f.vehicle_time_s(now), newest.position_enu_m)
-        climbing = f.airborne and not active and f.ending is None and not f.current.ending  # the take-off's
+            if not f.airborne:
+                self.lift_off.ground(v.position_enu_m[2], newest.position_enu_m[2])
+            elif climbing:
+                self.lift_off.climb(t_ms / 1000.0, v.position_enu_m[2], f.vehicle_time_s(now),
+                                    newest.position_enu_m[2])
         if self._late(t_ms / 1000.0, v.position_enu_m, active or climbing, now):
             return
         verdict = self.agreement.compare(t_ms / 1000.0, v.position_enu_m, vertical=climbing)
@@ -109,6 +117,11 @@ class EstimateWatch:
             elif track_lag is not None and track_lag > self.delay.max_delay_s:  # (an estimator that takes its height
                 # from the late pose lags with it: the climb's own lag is less, the tracks' still shows)
                 why = f" in the take-off (the pose's track lags the estimate's by {track_lag:.2f} s: a late feed)"
+            elif (rise := self.lift_off.lag_s(t_ms / 1000.0)) is not None and rise[0] > self.delay.max_delay_s:
+                # (... or is held back further than the pose: it rose when the vehicle did, and no more after)
+                rose = f"had not risen {rise[0]:.2f} s after the estimate had" if rise[1] else \
+                    f"rose {rise[0]:.2f} s after the estimate"
+                why = f" in the take-off (the pose {rose}: a late feed)"
             else:
                 why = " in the take-off"
         text = (f"pose and estimate disagree: the pose at {_show(pose)}, the estimate at {_show(est)} (ENU m), "

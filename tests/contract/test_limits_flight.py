@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 import pytest
 
@@ -346,6 +347,35 @@ def test_that_a_pose_feed_a_second_late_lands_in_the_take_off_naming_its_delay(c
     assert said in str(f.outcome.error), f.outcome
     assert f.track_t0_ms is None and not v.armed and v.pos[2] == 0.0  # it never tracked on the late pose: landed
     assert f.stats["pose_late"] == (1 if said.startswith("pose feed late") else 0)  # said once
+
+
+def test_that_an_estimate_held_back_with_a_late_pose_lands_in_the_take_off_naming_the_pose_rising_after_it():
+    # PX4 SITL on a pose 1 s late, its height from the pose: its estimate left the ground with the vehicle (its
+    # IMU), then held there, held back further than the pose. The tracks never line up (the estimate does not
+    # move) and the climb's lag is none (the pose overtakes the estimate); the pose rose 1 s after the estimate
+    from apf_gcs.core.errors import PoseDisagrees
+
+    v = FakeVehicle("px4")
+    v.estimate_of = lambda t, pos: (pos[0], pos[1], min(pos[2], 0.15))
+
+    class LateFeed(TruePose):  # every sample is where the vehicle was 1 s of vehicle time before
+        def __init__(self, vehicle):
+            super().__init__(vehicle)
+            self.past: list = []
+
+        def sample(self, vehicle_time_s, now_mono_s):
+            self.last_rx_mono_s = now_mono_s
+            self.past.append((self.vehicle.t, tuple(self.vehicle.pos)))
+            then = [p for t, p in self.past if t <= self.vehicle.t - 1.0]
+            return TargetSample(then[-1] if then else self.past[0][1], (0.0, 0.0, 0.0))
+
+    f = fly(Flight(config(takeoff_alt_m=3.0, end_action="land", duration_s=30.0), StillTarget((0.0, 0.0, 3.0)),
+                   pose=LateFeed(v)), v, speedup=10)
+    assert isinstance(f.outcome.error, PoseDisagrees) and f.outcome.exit_code == 16, f.outcome
+    said = re.search(r"in the take-off \(the pose rose ([0-9.]+) s after the estimate: a late feed\): landing$",
+                     str(f.outcome.error))
+    assert said and 0.9 <= float(said[1]) <= 1.1, f.outcome
+    assert f.track_t0_ms is None and not v.armed  # never tracked; landed
 
 
 def test_that_a_disagreement_in_the_take_off_names_the_delay_found_in_its_landing():

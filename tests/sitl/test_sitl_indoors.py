@@ -104,20 +104,21 @@ def test_a_pose_feed_a_second_late_is_found_in_the_take_off_and_lands_before_the
           f"{f.truth_from_home_m:.2f} m; {f.summary.get('estimate', {}).get('pose_delay')}")
     # ArduCopter (its height from the barometer): the lag that lines the two tracks up, always. PX4 (its height from
     # the pose, so that its estimate is held back with it): the lag of the tracks, or the 3-D take-off rule first,
-    # naming the climb's lag, or the tracks' found in the landing it began; in 2 runs of 12 none of them was
-    # beyond the bound when it landed, and the reason names the distance alone
+    # naming the climb's lag, the tracks', or the lift-off's (the pose rose after the estimate had); the reason
+    # names a delay every time (6 runs of 6: the tracks' 0.86-0.92 s, the lift-off's 0.70-0.90 s)
     reason = f.summary["end_reason"]
     assert f.rc == 16, f.err
     said = re.search(r"^pose feed late: the pose's track lags the estimate's by ([0-9.]+) s|"
-                     r"in the take-off \(the pose (?:lags the climb|'s track lags the estimate's) by ([0-9.]+) s: a "
-                     r"late feed\): landing$|^pose and estimate disagree: .* in the take-off: landing(?: \(the pose's "
+                     r"in the take-off \(the pose (?:lags the climb by|'s track lags the estimate's by|rose|had not "
+                     r"risen) ([0-9.]+) s(?: after the estimate(?: had)?)?: a late feed\): landing$|"
+                     r"^pose and estimate disagree: .* in the take-off: landing(?: \(the pose's "
                      r"track then found to lag the estimate's by ([0-9.]+) s: a late feed\))?$", reason)
     assert said, reason
     if kind == "ardupilot":  # the tracks lined up on the climb, before any distance rule acted: the feed's 1 s
         assert said[1] is not None and 0.8 <= float(said[1]) <= 1.2, reason
-    elif (named := next((g for g in said.groups() if g is not None), None)) is not None:
-        # (PX4's estimate lags with the late pose: the tracks' lag 0.76-1.02 s, the climb's 1.06-1.27 s)
-        assert 0.6 <= float(named) <= 1.5, reason
+    else:  # (PX4's estimate lags with the late pose: the tracks' lag 0.76-1.02 s, the climb's 1.06-1.27 s)
+        named = next((g for g in said.groups() if g is not None), None)
+        assert named is not None and 0.6 <= float(named) <= 1.5, reason
     # when it was sent to land, the estimate had been within 1 m of the truth (the issue's bound); on ArduCopter,
     # which is caught on the climb, the vehicle was within 1 m of home too. (PX4, its height from the late pose,
     # wanders as it climbs: 0.2-1.2 m from home when sent to land, the most on a loaded machine)

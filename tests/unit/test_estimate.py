@@ -6,7 +6,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from apf_gcs.core import frames
-from apf_gcs.core.estimate import FeedDelay, JumpDetector, PoseAgreement
+from apf_gcs.core.estimate import FeedDelay, JumpDetector, LiftOff, PoseAgreement
 
 
 def eastward(k: int) -> tuple[float, tuple[float, float, float], tuple[float, float, float]]:
@@ -171,3 +171,37 @@ def test_that_px4s_odometry_reset_counter_is_counted_across_its_wrap_and_a_visio
     seen = [v.update(odometry(c), 1, 0.0) for c in (254, 254, 255, 1)]
     assert seen == [Seen.OTHER, Seen.OTHER, Seen.ESTIMATOR_RESET, Seen.ESTIMATOR_RESET]
     assert v.stats["estimator_resets"] == 3 and v.estimator_resets == 1  # 254 -> 255 -> 0 -> 1
+
+
+def climb(lift: LiftOff, t0_s: float, t1_s: float, est_rose_s: float, pose_rose_s: float) -> None:
+    """The take-off from t0_s to t1_s at 50 Hz, each track rising 0.5 m/s from its rise time (the estimate 0.3 m
+    up on the ground, the pose 0.05 m: their grounds differ)."""
+    for k in range(round((t1_s - t0_s) * 50) + 1):
+        t = t0_s + 0.02 * k
+        lift.climb(t, 0.3 + 0.5 * max(0.0, t - est_rose_s), t, 0.05 + 0.5 * max(0.0, t - pose_rose_s))
+
+
+def test_that_the_pose_rising_after_the_estimate_gives_the_feeds_delay_and_its_least_before_it_rises():
+    # PX4 on a pose 1 s late: the estimate left the ground at 15.45 s, the pose at 16.4 s (each 0.1 m up 0.2 s on)
+    lift = LiftOff()
+    lift.ground(0.3, 0.05)
+    assert lift.lag_s(15.0) is None  # neither has risen
+    climb(lift, 15.0, 16.0, est_rose_s=15.45, pose_rose_s=16.4)
+    lag, least = lift.lag_s(16.0)
+    assert least and lag == pytest.approx(0.36, abs=0.021)  # only the least it can be: the pose is still down
+    climb(lift, 16.0, 17.0, est_rose_s=15.45, pose_rose_s=16.4)
+    lag, least = lift.lag_s(17.0)
+    assert not least and lag == pytest.approx(0.95, abs=0.021)
+    assert lift.lag_s(30.0) == (lag, False)  # the rise times stay
+    lift.ground(0.3, 0.05)  # down again: a new take-off
+    assert lift.lag_s(30.0) is None
+
+
+def test_that_a_pose_rising_first_or_a_climb_without_a_ground_gives_no_delay():
+    lift = LiftOff()
+    lift.ground(0.3, 0.05)
+    climb(lift, 15.0, 17.0, est_rose_s=16.0, pose_rose_s=15.5)  # the pose first (an estimator slow on its own)
+    assert lift.lag_s(17.0) is None
+    unseen = LiftOff()  # the take-off's climb with no ground seen before it: nothing to rise from
+    climb(unseen, 15.0, 17.0, est_rose_s=15.2, pose_rose_s=16.2)
+    assert unseen.lag_s(17.0) is None
