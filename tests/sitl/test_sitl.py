@@ -171,10 +171,12 @@ def test_an_arducopter_that_disarms_itself_while_its_take_off_is_lost_is_armed_a
     took over' there). Every take-off is lost until the vehicle has disarmed itself."""
     need_sitl("ardupilot")
     losses = TakeOffsLostUntilAutoDisarm()
-    with start("ardupilot", 5, instance=5) as sitl, Relay(sitl.connect, losses) as relay:
+    # speed-up 3: the relay's thread shares the cores with the SITL and apf-gcs (at 5, beside two soaks of
+    # apf-gcs, the flight's schedule slipped: 78 of 321 periods late, exit 14)
+    with start("ardupilot", 3, instance=5) as sitl, Relay(sitl.connect, losses) as relay:
         rc, summary, err = finish(gcs("--connect", relay.connect, *sitl.failsafe_flags,
                                       "--mission", str(MISSION_DIR / "circle.yaml"),
-                                      "--speedup", "5", "--duration", "30", log_dir=tmp_path), timeout_s=180)
+                                      "--speedup", "3", "--duration", "30", log_dir=tmp_path), timeout_s=180)
     assert losses.auto_disarmed and losses.lost >= 2, vars(losses)
     assert rc == 0 and summary["end_reason"] == "mission complete", err
     assert summary["flight_stats"]["rearms_after_auto_disarm"] == 1
