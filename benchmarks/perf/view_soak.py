@@ -24,6 +24,15 @@ import numpy as np
 import psutil
 
 
+def server_rss(child: psutil.Process) -> int:
+    """The viewer server's resident bytes, or 0 for any other child (the rrd's compaction after the flight,
+    ``rerun rrd optimize``, is a rerun process too; the server's Python launcher is not it)."""
+    try:
+        return child.memory_info().rss if "rerun" in child.name() and "--serve-web" in child.cmdline() else 0
+    except psutil.Error:  # (gone since it was listed)
+        return 0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=1800.0, help="seconds of tracking")
@@ -54,7 +63,7 @@ def main() -> int:
                 size = sum(f.stat().st_size for f in Path(tmp).glob("*.csv"))
                 tracking.append(size > csv_size)
                 csv_size = size
-                relay = sum(c.memory_info().rss for c in ps.children(recursive=True) if "rerun" in c.name()) / 2**20
+                relay = sum(server_rss(c) for c in ps.children(recursive=True)) / 2**20
                 server.append((t, relay))
                 print(f"{t:.0f} s: {samples[-1][1]:.0f} MB, its viewer server {relay:.0f} MB", file=sys.stderr,
                       flush=True)
