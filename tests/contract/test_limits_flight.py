@@ -302,6 +302,20 @@ class TruePose:
         return TargetSample(tuple(self.vehicle.pos), tuple(self.vehicle.vel))
 
 
+class LateFeed(TruePose):
+    """A pose feed where the vehicle was ``late_s`` of vehicle time before (a queue that holds every sample)."""
+
+    def __init__(self, vehicle: FakeVehicle, late_s: float) -> None:
+        super().__init__(vehicle)
+        self.late_s, self.past = late_s, []
+
+    def sample(self, vehicle_time_s, now_mono_s):
+        self.last_rx_mono_s = now_mono_s
+        self.past.append((self.vehicle.t, tuple(self.vehicle.pos)))
+        then = [p for t, p in self.past if t <= self.vehicle.t - self.late_s]
+        return TargetSample(then[-1] if then else self.past[0][1], (0.0, 0.0, 0.0))
+
+
 def test_that_a_pose_the_estimate_leaves_in_the_take_off_lands_it_there():
     from apf_gcs.core.errors import PoseDisagrees
 
@@ -330,19 +344,8 @@ def test_that_a_pose_feed_a_second_late_lands_in_the_take_off_naming_its_delay(c
 
     v = FakeVehicle("ardupilot")
 
-    class LateFeed(TruePose):  # every sample is where the vehicle was late_s of vehicle time before
-        def __init__(self, vehicle):
-            super().__init__(vehicle)
-            self.past: list = []
-
-        def sample(self, vehicle_time_s, now_mono_s):
-            self.last_rx_mono_s = now_mono_s
-            self.past.append((self.vehicle.t, tuple(self.vehicle.pos)))
-            then = [p for t, p in self.past if t <= self.vehicle.t - late_s]
-            return TargetSample(then[-1] if then else self.past[0][1], (0.0, 0.0, 0.0))
-
     f = fly(Flight(config(takeoff_alt_m=climb_m, end_action="land", duration_s=30.0), MovingTarget(0.5),
-                   pose=LateFeed(v)), v, speedup=10)
+                   pose=LateFeed(v, late_s)), v, speedup=10)
     assert isinstance(f.outcome.error, PoseDisagrees) and f.outcome.exit_code == 16, f.outcome
     assert said in str(f.outcome.error), f.outcome
     assert f.track_t0_ms is None and not v.armed and v.pos[2] == 0.0  # it never tracked on the late pose: landed
@@ -358,19 +361,8 @@ def test_that_an_estimate_held_back_with_a_late_pose_lands_in_the_take_off_namin
     v = FakeVehicle("px4")
     v.estimate_of = lambda t, pos: (pos[0], pos[1], min(pos[2], 0.15))
 
-    class LateFeed(TruePose):  # every sample is where the vehicle was 1 s of vehicle time before
-        def __init__(self, vehicle):
-            super().__init__(vehicle)
-            self.past: list = []
-
-        def sample(self, vehicle_time_s, now_mono_s):
-            self.last_rx_mono_s = now_mono_s
-            self.past.append((self.vehicle.t, tuple(self.vehicle.pos)))
-            then = [p for t, p in self.past if t <= self.vehicle.t - 1.0]
-            return TargetSample(then[-1] if then else self.past[0][1], (0.0, 0.0, 0.0))
-
     f = fly(Flight(config(takeoff_alt_m=3.0, end_action="land", duration_s=30.0), StillTarget((0.0, 0.0, 3.0)),
-                   pose=LateFeed(v)), v, speedup=10)
+                   pose=LateFeed(v, 1.0)), v, speedup=10)
     assert isinstance(f.outcome.error, PoseDisagrees) and f.outcome.exit_code == 16, f.outcome
     said = re.search(r"in the take-off \(the pose rose ([0-9.]+) s after the estimate: a late feed\): landing$",
                      str(f.outcome.error))
