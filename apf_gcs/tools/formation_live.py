@@ -359,6 +359,29 @@ async def conduct(hub, vehicles: list[Vehicle], progress=lambda: None, clock=tim
     return [v.code for v in vehicles]
 
 
+def formation_end(lost: list[tuple[str, str]], feed: bool, inside_s: float, min_separation_m: float,
+                  per: list[dict]) -> tuple[str, int, str | None]:
+    """The formation's end reason, exit code and error. A vehicle lost breaks the formation (exit 13); two
+    vehicles nearer than the minimum (exit 12) come next, whatever else ended the flight, even a feed's target
+    lost by every vehicle (exit 6, as a single flight ends); else the worst vehicle's own end. ``lost``: each
+    lost vehicle's name and why."""
+    said = [f"{name}: {why}" for name, why in lost]
+    target_lost = bool(lost) and feed and all(why.startswith("target lost") for _, why in lost)
+    if lost and not target_lost:
+        reason = "formation broken: " + "; ".join(said)
+        return reason, FormationBroken.exit_code, reason
+    if inside_s > 0:
+        err = ObstacleMarginEntered(f"two vehicles were nearer than {min_separation_m:g} m for {inside_s:.2f} s"
+                                    + ("; then the target was lost" if target_lost else ""))
+        return "separation entered", err.exit_code, str(err)
+    if target_lost:
+        return "target lost", TargetLost.exit_code, "; ".join(said)
+    worst = next((s for s in per if s["exit_code"] != 0), None)
+    if worst is None:
+        return per[0]["end_reason"], 0, None
+    return f"vehicle {worst['vehicle']}: {worst['end_reason']}", worst["exit_code"], worst.get("error")
+
+
 def formation_summary(hub, vehicles: list[Vehicle], codes: list[int], base: dict) -> dict:
     """Each vehicle's logs and summary, and the formation's own."""
     from .summary import write_logs
@@ -374,23 +397,8 @@ def formation_summary(hub, vehicles: list[Vehicle], codes: list[int], base: dict
         write_json(v.log_dir / "summary.json", s)
         per.append(s)
     fs = hub.summary()
-    lost = hub.lost
-    error: str | None
-    if lost and hub.feed is not None and all(str(m.lost).startswith("target lost") for m in lost):
-        # the feed's target was lost: every vehicle held and ended as a single flight does (exit 6)
-        reason, code = "target lost", TargetLost.exit_code
-        error = "; ".join(f"{m.name}: {m.lost}" for m in lost)
-    elif lost:
-        reason = "formation broken: " + "; ".join(f"{m.name}: {m.lost}" for m in lost)
-        code, error = FormationBroken.exit_code, reason
-    elif fs["inside_separation_s"] > 0:
-        err = ObstacleMarginEntered(f"two vehicles were nearer than {hub.params.min_separation_m:g} m for "
-                                    f"{fs['inside_separation_s']:.2f} s")
-        reason, code, error = "separation entered", err.exit_code, str(err)
-    else:
-        worst = next((s for s in per if s["exit_code"] != 0), None)
-        reason = per[0]["end_reason"] if worst is None else f"vehicle {worst['vehicle']}: {worst['end_reason']}"
-        code, error = (0, None) if worst is None else (worst["exit_code"], worst.get("error"))
+    reason, code, error = formation_end([(str(m.name), str(m.lost)) for m in hub.lost], hub.feed is not None,
+                                        fs["inside_separation_s"], hub.params.min_separation_m, per)
     return {**base, "end_reason": reason, "exit_code": code, "error": error, **fs,
             "per_vehicle": [{k: s.get(k) for k in ("vehicle", "sysid", "connect", "exit_code", "end_reason",
                                                    "autopilot", "final_mode", "final_armed", "log_dir")}

@@ -63,9 +63,23 @@ SHOWN_HEIGHT_M = 10.0  # an obstacle or fence without a top is drawn this high
 EYE_ENU_M, LOOK_AT_ENU_M = (-7.0, -9.0, 6.0), (1.0, 0.0, 0.5)  # where the 3-D view opens: the flight, not the fence
 
 
+# Rerun's warning that a file without a footer is slow to seek: ours gets its footer once the flight has ended
+# (finish_rrd), and the warning would break our one-line errors
+QUIET_FOOTER = "re_log_encoding::rrd::file_sink=error"
+
+
+def _rerun():
+    """The SDK, imported with that one warning muted: its Rust log reads RUST_LOG once, at import."""
+    if "rerun" not in sys.modules:
+        os.environ["RUST_LOG"] = f"{os.environ.get('RUST_LOG') or 'warn'},{QUIET_FOOTER}"
+    import rerun
+
+    return rerun
+
+
 def available() -> bool:
     try:
-        import rerun  # noqa: F401
+        _rerun()
     except ImportError:
         return False
     return True
@@ -201,8 +215,7 @@ class Recording:
     def __init__(self, rrd_path: Path | None, view: str = "none", bind: str = "127.0.0.1",
                  grpc_port: int | None = None, web_port: int | None = None, name: str = "apf-gcs",
                  block: bool = False, mcap_path: Path | None = None) -> None:
-        import rerun as rr
-
+        rr = _rerun()
         self.rr = rr
         # the batcher's tick: each tick's rows of an entity are one chunk, and at a flight's 50 Hz the default
         # (8 ms: a chunk a row) grew apf-gcs's memory by chunks it never gave back; a live viewer gets them

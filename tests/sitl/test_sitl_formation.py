@@ -16,6 +16,9 @@ pytestmark = [pytest.mark.sitl, pytest.mark.integration]
 # PX4 in real time: two SIH instances and apf-gcs share two cores, and at 2 a busy moment stalled the
 # setpoints past PX4's offboard timeout (it failed safe to POSCTL in 3 of 4 whole missions)
 SPEEDUP = {"ardupilot": 5, "px4": 1}
+# the feed's flight: at 5, beside the other worker's tests, apf-gcs was held off the CPU for 0.12 s of wall time
+# (0.6 s of vehicle time at full tilt, 2 m/s gained) and two vehicles came 0.70 m apart, against 1.0
+FEED_SPEEDUP = 3
 DURATION_S = {"ardupilot": 70, "px4": 20}  # (PX4's: in real time, most of the target's first lobe; the whole
 # mission is benchmarks/studies/formation.py's)
 INSTANCES = {"ardupilot": [11, 12, 13], "px4": [3, 4]}  # PX4's systems 4 and 5
@@ -62,7 +65,7 @@ def test_three_arducopters_follow_a_feeds_target_and_hold_when_it_goes_silent_th
 
     need_sitl("ardupilot")
     mission = MISSION_DIR / "figure_eight_three.yaml"
-    speedup = SPEEDUP["ardupilot"]
+    speedup = FEED_SPEEDUP
     sender = subprocess.Popen([sys.executable, str(ROOT / "examples" / "lps_sender.py"), "--port", str(udp_port),
                                "--mission", str(mission), "--speedup", str(speedup), "--duration", "100000"])
     stopped_at_s = []

@@ -248,3 +248,23 @@ def test_formation_help_exits_0_and_names_its_own_flags(capsys):
     out = capsys.readouterr().out
     assert out.startswith("usage: apf-gcs formation") and all(f in out for f in (
         "MISSION", "--connect URL", "--sysids", "--formation-hold", "--duration", "--speedup"))
+
+
+def test_a_formations_end_names_a_separation_entered_even_when_the_feeds_target_was_lost_after():
+    from apf_gcs.tools.formation_live import formation_end
+
+    fine = [{"vehicle": k, "exit_code": 6, "end_reason": "target lost"} for k in (1, 2, 3)]
+    target_lost = [(f"vehicle {k}", "target lost (no fresh target sample for 5 s)") for k in (1, 2, 3)]
+    # two vehicles 0.59 s inside the minimum, then the feed went silent: the breach is the end said (exit 12)
+    reason, code, error = formation_end(target_lost, True, 0.586, 1.0, fine)
+    assert (reason, code) == ("separation entered", 12)
+    assert error == "two vehicles were nearer than 1 m for 0.59 s; then the target was lost"
+    # the feed's target lost with the minimum kept: exit 6, as a single flight ends
+    assert formation_end(target_lost, True, 0.0, 1.0, fine)[:2] == ("target lost", 6)
+    # a mission's target is never "lost" by the feed: a vehicle lost breaks the formation, before all else
+    broken = formation_end([("vehicle 2", "link lost")], False, 0.586, 1.0, fine)
+    assert broken == ("formation broken: vehicle 2: link lost", 13, "formation broken: vehicle 2: link lost")
+    done = [{"vehicle": k, "exit_code": 0, "end_reason": "formation complete"} for k in (1, 2)]
+    assert formation_end([], False, 0.0, 1.0, done) == ("formation complete", 0, None)
+    worst = [done[0], {"vehicle": 2, "exit_code": 9, "end_reason": "battery low", "error": "battery 14 %"}]
+    assert formation_end([], False, 0.0, 1.0, worst) == ("vehicle 2: battery low", 9, "battery 14 %")
