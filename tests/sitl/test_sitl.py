@@ -172,10 +172,12 @@ def test_an_arducopter_that_disarms_itself_while_its_take_off_is_lost_is_armed_a
     need_sitl("ardupilot")
     losses = TakeOffsLostUntilAutoDisarm()
     # speed-up 3: the relay's thread shares the cores with the SITL and apf-gcs (at 5, beside two soaks of
-    # apf-gcs, the flight's schedule slipped: 78 of 321 periods late, exit 14)
+    # apf-gcs, the flight's schedule slipped: 78 of 321 periods late, exit 14). --max-late 1: on a busy machine
+    # the relay forwards in bursts (a fresh clone's suite: 97 of 472 periods late, exit 14): this test is of
+    # the re-arm, not of the schedule (test_sitl_safety.py's estimate jump says the same)
     with start("ardupilot", 3, instance=5) as sitl, Relay(sitl.connect, losses) as relay:
         rc, summary, err = finish(gcs("--connect", relay.connect, *sitl.failsafe_flags,
-                                      "--mission", str(MISSION_DIR / "circle.yaml"),
+                                      "--mission", str(MISSION_DIR / "circle.yaml"), "--max-late", "1",
                                       "--speedup", "3", "--duration", "30", log_dir=tmp_path), timeout_s=180)
     assert losses.auto_disarmed and losses.lost >= 2, vars(losses)
     assert rc == 0 and summary["end_reason"] == "mission complete", err
