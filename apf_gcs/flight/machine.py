@@ -318,10 +318,8 @@ class Flight:
         kind = type(self.current)
         rest = self.PLAN[self.PLAN.index(kind) + 1:] if kind in self.PLAN else ()
         nxt = next((k for k in rest if k.applies(self)), None)
-        if nxt is None:  # the end; flown, but no measurement if the schedule slipped
-            slipped = self.schedule.slipped(self.ap.setpoint_timeout_s(self.v.params))
-            error = ScheduleSlipped(slipped) if slipped else None
-            return self.finish("schedule slipped" if error else "mission complete", error, now)
+        if nxt is None:  # the end, flown
+            return self.finish("mission complete", None, now)
         self.goto(nxt(self), now)
 
     # --- the end -----------------------------------------------------------------------
@@ -342,9 +340,12 @@ class Flight:
         self.done()
 
     def finish(self, reason: str, error: ApfError | None, now: float) -> None:
-        """End the flight: stop, then hold or land (airborne) or disarm (on the ground)."""
+        """End the flight: stop, then hold or land (airborne) or disarm (on the ground). Without an error (the
+        job done: the mission's, or the formation's), no measurement if the schedule slipped."""
         if self.ending is not None:
             return
+        if error is None and (why := self.schedule.slipped(self.ap.setpoint_timeout_s(self.v.params))):
+            reason, error = "schedule slipped", ScheduleSlipped(why)
         self.ending = (end_reason(reason, error, self.airborne), error)
         self.watch_mode = None
         if self.profile is None or self.v.compid is None:

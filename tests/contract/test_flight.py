@@ -320,6 +320,28 @@ def test_that_after_a_stall_of_its_own_the_backlog_is_read_before_any_verdict():
     assert f.tracking_time_s >= 20.0 and f.stats["stale_attitude_holds"] == 0
 
 
+class Conducted(Flight):
+    """Ended from outside once it has tracked 25 s, without an error, as a formation's conductor ends each
+    vehicle when the formation is complete."""
+
+    def tick(self, now: float) -> None:
+        super().tick(now)
+        if self.phase is Phase.TRACKING and self.tracking_time_s >= 25.0 and self.ending is None:
+            self.finish("formation complete", None, now)
+
+
+def test_that_a_formations_complete_is_no_success_for_a_vehicle_whose_schedule_slipped():
+    # a formation beside two busy loops had ended "formation complete", exit 0, with 25 % of each vehicle's
+    # periods late and 8-12 s on one setpoint (slot RMS 4-8 m): a success claimed from outside is judged too
+    f = fly(Conducted(config(duration_s=60.0), StillTarget()), FakeVehicle("ardupilot"), speedup=10,
+            stall=stall_once(1.0))
+    assert f.outcome.reason == "schedule slipped" and f.outcome.exit_code == 14, f.outcome
+    assert str(f.outcome.error).startswith("schedule slipped: the vehicle flew 10.0")
+    f = fly(Conducted(config(duration_s=60.0), StillTarget()), FakeVehicle("ardupilot"), speedup=10)
+    assert f.outcome.reason == "formation complete" and f.outcome.exit_code == 0, f.outcome
+    assert 25.0 <= f.tracking_time_s < 26.0
+
+
 def test_that_a_lost_link_in_flight_is_exit_3_and_asks_for_the_hold():
     v = FakeVehicle("ardupilot")
 
