@@ -27,7 +27,7 @@ from apf_gcs.core.obstacles import ObstacleField
 from apf_gcs.mavlink.dialect import mavutil
 
 from .mocap import truth_of
-from .sitl import TRUTH_MESSAGE, Observer, start
+from .sitl import TRUTH_MESSAGE, Observer, slipped, start
 
 HOMES = {"ardupilot": (-35.363261, 149.165230, 584.0), "px4": (47.3977432, 8.5455942, 489.4)}
 
@@ -165,6 +165,19 @@ def fly_formation(kind: str, mission: Path, instances: list[int], speedup: int, 
     lines = stdout.strip().splitlines()
     out.rc, out.summary = proc.returncode, (json.loads(lines[-1]) if lines else {})
     return out
+
+
+
+def flown_formation(kind: str, mission: Path, instances: list[int], speedup: int, log_dir: Path,
+                    *args: str, **kwargs) -> FormationFlight:
+    """``fly_formation``, and once more on fresh SITLs at half the speed-up if apf-gcs said a vehicle's schedule
+    slipped (exit 14: a loaded machine's late periods, no measurement), saying so, as ``sitl.flown`` does."""
+    f = fly_formation(kind, mission, instances, speedup, log_dir, *args, **kwargs)
+    if not slipped(f):
+        return f
+    print(f"{kind} formation at speed-up {speedup}: the machine was too busy (apf-gcs's schedule slipped, exit 14): "
+          f"flying again on fresh SITLs at {max(1, speedup // 2)}")
+    return fly_formation(kind, mission, instances, max(1, speedup // 2), log_dir / "again", *args, **kwargs)
 
 
 def tracking_s(csv_path: Path) -> float:

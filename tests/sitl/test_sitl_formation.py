@@ -9,7 +9,7 @@ import math
 
 import pytest
 
-from apf_gcs.testing.formation_flights import fly_formation, spread_m
+from apf_gcs.testing.formation_flights import flown_formation, fly_formation, spread_m
 from apf_gcs.testing.procs import MISSION_DIR, SITL_ALT_OFFSET_M
 
 pytestmark = [pytest.mark.sitl, pytest.mark.integration]
@@ -33,8 +33,8 @@ SPREAD_M = {"ardupilot": (4.0, 0.05), "px4": (3.0, 0.8)}  # the homes' spread, a
 @pytest.mark.parametrize("kind", ["ardupilot", "px4"])
 def test_a_formation_flies_the_figure_eight_keeping_every_vehicle_apart_in_the_truth(tmp_path, kind, need_sitl):
     need_sitl(kind)
-    f = fly_formation(kind, MISSION_DIR / f"{MISSIONS[kind]}.yaml", INSTANCES[kind], SPEEDUP[kind], tmp_path,
-                      "--duration", str(DURATION_S[kind]), "--alt-offset", str(SITL_ALT_OFFSET_M[kind]))
+    f = flown_formation(kind, MISSION_DIR / f"{MISSIONS[kind]}.yaml", INSTANCES[kind], SPEEDUP[kind], tmp_path,
+                        "--duration", str(DURATION_S[kind]), "--alt-offset", str(SITL_ALT_OFFSET_M[kind]))
     s = f.summary
     assert f.rc == 0 and s["end_reason"] == "formation complete", f.err
     n = len(INSTANCES[kind])
