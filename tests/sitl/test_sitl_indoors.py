@@ -152,7 +152,10 @@ def test_vision_withheld_from_the_autopilot_for_2_s_in_flight_is_braked_before_t
     print(f"{kind}: exit {f.rc}, {f.summary.get('end_reason')!r}; lost {losses.lost} from {losses.first_ms} to "
           f"{losses.last_ms} ms; the estimate from the truth: max {apart.max():.2f} m, before the brake at "
           f"{brake_ms} ms {before.max():.2f} m; {agreement}")
-    assert losses.lost > 20 and losses.last_ms - losses.first_ms >= 1900, (losses.lost, losses.first_ms)
+    # (the relay reads the vehicle's clock from what it sends: on a loaded machine in steps of up to 0.2 s, so
+    # the last message lost can be 1.88 s after the first: a fresh clone's quiet suite)
+    assert losses.lost > 20 and losses.last_ms - losses.first_ms >= 1800, (losses.lost, losses.first_ms,
+                                                                            losses.last_ms)
     assert apart.max() > 0.5, "the estimate never drifted: nothing was tested"
     assert brake_ms is not None and before.max() < 1.0, (brake_ms, before.max())
     assert f.rc in (0, 16), f.err

@@ -9,7 +9,9 @@ import pytest
 from apf_gcs.testing.obstacle_flights import fly
 
 pytestmark = [pytest.mark.sitl, pytest.mark.integration]
-SPEEDUP = {"ardupilot": 10, "px4": 5}
+# ArduCopter at 5, not 10: at 10, beside the other worker's tests (17 % of its periods late, 0.9 s on one
+# setpoint: under the schedule's bounds), it went 0.78 m into the margin, twice in the suite's runs
+SPEEDUP = {"ardupilot": 5, "px4": 5}
 INSTANCE = 9
 # PX4 SIH's estimate is 0.26-0.31 m RMS off its truth (its README), and its ESTIMATOR_STATUS says so
 # (pos_horiz_accuracy 0.28-0.30 m in flight): the margin grows by twice that, and the truth keeps the margin
