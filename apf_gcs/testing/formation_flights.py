@@ -167,7 +167,6 @@ def fly_formation(kind: str, mission: Path, instances: list[int], speedup: int, 
     return out
 
 
-
 def flown_formation(kind: str, mission: Path, instances: list[int], speedup: int, log_dir: Path,
                     *args: str, **kwargs) -> FormationFlight:
     """``fly_formation``, and once more on fresh SITLs at half the speed-up if apf-gcs said a vehicle's schedule
