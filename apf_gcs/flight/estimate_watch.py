@@ -19,7 +19,8 @@
   estimate's);
 * **a fence breach of the estimate alone** (``--vehicle-pose``): the estimate beyond the vehicle's fence while
   the pose is inside ends the flight as a disagreement (exit 16), not as a breach (PX4, its height from
-  vision, reset its height by the barometer's 489 m above sea level when the vision came back after 2 s).
+  vision and given its origin's 489 m above the sea, reset its height by them when the vision came back after
+  2 s; it is given 0 m now: ``Profile.origin_altitude``).
 """
 
 from __future__ import annotations

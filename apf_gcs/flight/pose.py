@@ -21,6 +21,8 @@ SET_GPS_GLOBAL_ORIGIN (``--pose-origin``) goes out every ORIGIN_EVERY_S vehicle
 seconds, from the first pose forwarded, until the vehicle reports its
 GPS_GLOBAL_ORIGIN: ArduPilot's EKF has no local position without one, and PX4's
 EKF2 given an origin before any pose takes its height wrongly (see keep_origin).
+PX4 is given the origin at 0 m above the sea (``Profile.origin_altitude``): its
+EKF2 resets its height to the vision's as if the origin were at sea level.
 
 What the flight does with the feed's freshness (wait for it before arming, land
 when it stops in flight) is the flight machine's: ``machine.Flight.pose``.
@@ -137,8 +139,11 @@ class PoseForwarder:
                 if self.vehicle.v.armed:
                     self.stats["pose_origin_unanswered"] += 1
                     break
-                if self.vehicle.profile is not None and self.stats["pose_sent"] > 0:
-                    self.link.external_nav.origin(self.sysid, *self.origin)
+                profile = self.vehicle.profile
+                if profile is not None and self.stats["pose_sent"] > 0:
+                    lat_deg, lon_deg, alt_m = self.origin
+                    alt_m = alt_m if profile.origin_altitude else 0.0
+                    self.link.external_nav.origin(self.sysid, lat_deg, lon_deg, alt_m)
                     self.stats["pose_origin_sent"] += 1
                 try:
                     await sub.get(max(0.05, ORIGIN_EVERY_S / self.speedup))

@@ -78,6 +78,12 @@ class Profile:
     limit_scale: float = 1.0
     # what flying on an external position (--vehicle-pose) needs set (docs/indoors.md, docs/params/)
     extnav_params: tuple[NavParam, ...] = ()
+    # whether the estimator's origin (SET_GPS_GLOBAL_ORIGIN, --pose-origin) keeps its altitude above the sea.
+    # PX4 v1.16's EKF2, its height from vision, resets that height to the vision's as if its origin were at sea
+    # level: given the origin's 489.4 m (SIH's home), its estimate jumped 489 m down when the vision came back
+    # from a 2 s gap (3 of 3 runs), and given it before any pose it never got ready to arm. Given 0 m, it flew
+    # on (2 of 2). Indoors the altitude above the sea is used by nothing; the declination comes from the rest
+    origin_altitude: bool = True
 
     def extnav_missing(self, params: dict) -> list[str] | None:
         """The external-navigation parameters not set as needed ('NAME wanted (now V)'), or None if not all
@@ -160,6 +166,7 @@ PX4 = Profile(
     limit_params=("MPC_XY_VEL_MAX", "MPC_Z_VEL_MAX_UP", "MPC_Z_VEL_MAX_DN", "MPC_ACC_HOR"),
     extnav_params=(NavParam("EKF2_EV_CTRL", bits=3, means="with bits 0 and 1 (horizontal and vertical position)"),
                    NavParam("EKF2_HGT_REF", (1, 3), means="3 (vision) or 1 (baro)")),
+    origin_altitude=False,
 )
 PROFILES = {"ardupilot": ARDUPILOT, "px4": PX4}
 

@@ -38,7 +38,8 @@ class PoseOptions:
     pose_origin: tuple[float, float, float] = option(
         "--pose-origin", (-35.363261, 149.16523, 584.0), "the estimator's origin, LAT,LON,ALT (write "
         "--pose-origin=-35.4,... when it starts with a minus), sent with SET_GPS_GLOBAL_ORIGIN until the vehicle "
-        "has one: give your site's, since the compass's declination comes from it", parse=_pose_origin,
+        "has one (to PX4 at 0 m above the sea: its EKF2 resets its vision height as if the origin were there): give "
+        "your site's, since the compass's declination comes from it", parse=_pose_origin,
         show=lambda v: ",".join(str(x) for x in v), default_doc="ArduPilot SITL's home")
     pose_timeout_s: float = option("--pose-timeout", 0.5, "in flight, no pose sample this long (vehicle "
                                    "seconds, at least half a wall second): the pose is lost and the vehicle lands "

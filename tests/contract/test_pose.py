@@ -77,14 +77,17 @@ def test_that_samples_before_the_vehicle_is_known_are_counted_not_sent():
     assert sent == [] and fwd.stats["pose_before_heartbeat"] == 1
 
 
-def test_that_the_origin_goes_out_only_once_the_pose_flows_and_until_the_vehicle_reports_one():
+@pytest.mark.parametrize("profile, alt_m", [(PX4, 0.0), (ARDUPILOT, 400.0)])
+def test_that_the_origin_goes_out_only_once_the_pose_flows_and_until_the_vehicle_reports_one(profile, alt_m):
     # PX4's EKF2 given SET_GPS_GLOBAL_ORIGIN before any ODOMETRY put its height the origin's altitude below the
-    # pose (489.4 m on PX4 SIH, whose origin is 489.4 m up), and was never ready to arm
+    # pose (489.4 m on PX4 SIH, whose origin is 489.4 m up), and was never ready to arm. And it resets its vision
+    # height as if its origin were at sea level (given 489.4 m, its estimate jumped 489 m down when the vision
+    # came back from a gap): PX4 is given the origin at 0 m above the sea, ArduPilot at the one asked for
     import contextlib
 
     from apf_gcs.core.errors import LinkTimeout
 
-    fwd, feed, sent = forwarder(PX4)
+    fwd, feed, sent = forwarder(profile)
     answered = asyncio.Event()
 
     class Sub:
@@ -103,7 +106,7 @@ def test_that_the_origin_goes_out_only_once_the_pose_flows_and_until_the_vehicle
         feed.feed(b"1.0,1.0,2.0,3.0", now_mono_s=0.0)
         await asyncio.sleep(0.1)
         origins = [a for n, a in sent if n == "origin"]
-        assert origins and origins[0] == (1, 47.0, 8.0, 400.0), sent  # sent again until answered
+        assert len(origins) >= 2 and origins[0] == (1, 47.0, 8.0, alt_m), sent  # sent again until answered
         answered.set()
         await asyncio.sleep(0.1)
         n = len(sent)

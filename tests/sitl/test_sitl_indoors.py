@@ -109,8 +109,8 @@ def test_a_pose_feed_a_second_late_is_found_in_the_take_off_and_lands_before_the
     reason = f.summary["end_reason"]
     assert f.rc == 16, f.err
     said = re.search(r"^pose feed late: the pose's track lags the estimate's by ([0-9.]+) s|"
-                     r"in the take-off \(the pose (?:lags the climb by|'s track lags the estimate's by|rose|had not "
-                     r"risen) ([0-9.]+) s(?: after the estimate(?: had)?)?: a late feed\): landing$|"
+                     r"in the take-off \(the pose(?: lags the climb by|'s track lags the estimate's by| rose| had "
+                     r"not risen) ([0-9.]+) s(?: after the estimate(?: had)?)?: a late feed\): landing$|"
                      r"^pose and estimate disagree: .* in the take-off: landing(?: \(the pose's "
                      r"track then found to lag the estimate's by ([0-9.]+) s: a late feed\))?$", reason)
     assert said, reason
@@ -156,9 +156,11 @@ def test_vision_withheld_from_the_autopilot_for_2_s_in_flight_is_braked_before_t
     # the last message lost can be 1.88 s after the first: a fresh clone's quiet suite)
     assert losses.lost > 20 and losses.last_ms - losses.first_ms >= 1800, (losses.lost, losses.first_ms,
                                                                             losses.last_ms)
+    # braked before the estimate was 1 m off: it drifted past the agreement's 0.5 m (to 1.5-2.9 m, and once on
+    # PX4 to 0.70 m only, not 0.5 s long enough to brake on), and whatever of it came before a brake was under 1 m
     assert apart.max() > 0.5, "the estimate never drifted: nothing was tested"
-    assert brake_ms is not None and before.max() < 1.0, (brake_ms, before.max())
-    assert f.rc in (0, 16), f.err
+    assert before.max() < 1.0 and (brake_ms is not None or apart.max() < 1.0), (brake_ms, before.max())
+    assert f.rc == 0 and f.summary["end_reason"] == "mission complete", f.err
 
 
 # the second stand-in (its own process and link, Motive's y-up axes), at a hard corner of the feed matrix that
