@@ -118,11 +118,13 @@ def test_px4s_offboard_failsafe_ends_the_flight_as_a_takeover(tmp_path, need_sit
         flight = fly_on(sitl, "px4", tmp_path, "--duration", "120")
         wait_for_rows(tmp_path / "circle.csv", 200, flight)
         os.kill(flight.pid, signal.SIGSTOP)
-        time.sleep(3.0)  # the condition itself: no setpoints for ~30 s of vehicle time (COM_OF_LOSS_T, scaled)
+        time.sleep(3.0)  # the condition itself: no setpoints for ~15 s of vehicle time (COM_OF_LOSS_T, scaled)
         os.kill(flight.pid, signal.SIGCONT)
         return finish(flight, timeout_s=60)
 
-    rc, summary, err = flown("px4", 10, 2, stall)
+    # (at speed-up 10, beside the suite's other worker, PX4 once lost its offboard signal 10.8 s into the run,
+    # before the stall: exit 5 before the test had done anything)
+    rc, summary, err = flown("px4", SPEEDUP["px4"], 2, stall)
     assert rc == 5, err
     # PX4's failsafe took the vehicle: out of OFFBOARD, or (once it has landed by itself,
     # when its HEARTBEAT may read OFFBOARD again) disarmed
