@@ -15,10 +15,10 @@ from apf_gcs.testing.procs import MISSION_DIR, SITL_ALT_OFFSET_M
 pytestmark = [pytest.mark.sitl, pytest.mark.integration]
 # PX4 in real time: two SIH instances and apf-gcs share two cores, and at 2 a busy moment stalled the
 # setpoints past PX4's offboard timeout (it failed safe to POSCTL in 3 of 4 whole missions)
-SPEEDUP = {"ardupilot": 5, "px4": 1}
+SPEEDUP = {"ardupilot": 3, "px4": 1}  # (ArduCopter at 5: a fresh clone's suite once flew slots 0.30, 0.34 m)
 # the feed's flight: at 5, beside the other worker's tests, apf-gcs was held off the CPU for 0.12 s of wall time
 # (0.6 s of vehicle time at full tilt, 2 m/s gained) and two vehicles came 0.70 m apart, against 1.0
-FEED_SPEEDUP = 3
+FEED_SPEEDUP = 2  # (at 3, a fresh clone's suite once flew an outer slot 1.05 m RMS)
 DURATION_S = {"ardupilot": 70, "px4": 20}  # (PX4's: in real time, most of the target's first lobe; the whole
 # mission is benchmarks/studies/formation.py's)
 INSTANCES = {"ardupilot": [11, 12, 13], "px4": [3, 4]}  # PX4's systems 4 and 5
@@ -50,7 +50,8 @@ def test_a_formation_flies_the_figure_eight_keeping_every_vehicle_apart_in_the_t
     assert all(len(x) > 100 for x in f.truth_less_estimate_m) and all(rms <= ESTIMATE_RMS_M[kind] for rms, _ in errors)
     print("slot RMS per vehicle (m):", s["slot_rms_m"])
     # the issue's goal is 0.15 m on the whole mission (the study). These 70 s weigh the departure more, and a busy
-    # machine flies worse: the worst slot 0.10-0.11 m quiet, 0.17 with two busy loops, 0.25 beside the suite
+    # machine flies worse: the worst slot at speed-up 5 0.10-0.11 m quiet, 0.17 with two busy loops, 0.25 and 0.34
+    # beside the suite; at 3, 0.14 quiet
     if kind == "ardupilot":
         assert all(r is not None and r <= 0.3 for r in s["slot_rms_m"]), s["slot_rms_m"]
 

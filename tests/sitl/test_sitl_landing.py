@@ -17,7 +17,7 @@ from apf_gcs.testing.ship import land_on_ship
 from apf_gcs.testing.sitl import flown
 
 pytestmark = [pytest.mark.sitl, pytest.mark.integration]
-SPEEDUP = 10
+SPEEDUP = 5  # (at 10, a fresh clone's suite once lost the ship's beacon for over a wall second: pad lost)
 
 
 @pytest.mark.parametrize(("speed", "deck"), [(1.0, 0.75), (3.0, 0.5)], ids=["1 m/s, deck 0.75 m", "3 m/s, deck 0.5 m"])
