@@ -116,9 +116,11 @@ def test_a_pose_feed_a_second_late_is_found_in_the_take_off_and_lands_before_the
     assert said, reason
     if kind == "ardupilot":  # the tracks lined up on the climb, before any distance rule acted: the feed's 1 s
         assert said[1] is not None and 0.8 <= float(said[1]) <= 1.2, reason
-    else:  # (PX4's estimate lags with the late pose: the tracks' lag 0.76-1.02 s, the climb's 1.06-1.27 s)
+    else:  # (PX4's estimate lags with the late pose: the tracks' lag 0.76-1.02 s, the climb's 1.06-1.27 s; the
+        # lift-off's 0.30-0.90 s, the least the delay can be, for PX4's own rise is held back by the late pose too)
         named = next((g for g in said.groups() if g is not None), None)
-        assert named is not None and 0.6 <= float(named) <= 1.5, reason
+        least_s = 0.25 if " rose " in reason else 0.6
+        assert named is not None and least_s <= float(named) <= 1.5, reason
     # when it was sent to land, the estimate had been within 1 m of the truth (the issue's bound); on ArduCopter,
     # which is caught on the climb, the vehicle was within 1 m of home too. (PX4, its height from the late pose,
     # wanders as it climbs: 0.2-1.2 m from home when sent to land, the most on a loaded machine)
