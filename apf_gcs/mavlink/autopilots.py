@@ -81,8 +81,8 @@ class Profile:
     # whether the estimator's origin (SET_GPS_GLOBAL_ORIGIN, --pose-origin) keeps its altitude above the sea.
     # PX4 v1.16's EKF2, its height from vision, resets that height to the vision's as if its origin were at sea
     # level: given the origin's 489.4 m (SIH's home), its estimate jumped 489 m down when the vision came back
-    # from a 2 s gap (3 of 3 runs), and given it before any pose it never got ready to arm. Given 0 m, it flew
-    # on (2 of 2). Indoors the altitude above the sea is used by nothing; the declination comes from the rest
+    # from a 2 s gap (5 of 5 runs), and given it before any pose it never got ready to arm. Given 0 m, it flew
+    # on (5 of 5). Indoors the altitude above the sea is used by nothing; the declination comes from the rest
     origin_altitude: bool = True
 
     def extnav_missing(self, params: dict) -> list[str] | None:
