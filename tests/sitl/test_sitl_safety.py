@@ -134,7 +134,9 @@ def test_a_wall_second_stall_of_apf_gcs_mid_corner_in_attitude_output_is_no_fly_
 
 def test_a_20_m_step_of_the_estimate_is_braked_in_place_re_referenced_and_flown_on(tmp_path, need_sitl):
     need_sitl("ardupilot")
-    speedup = 5
+    # speed-up 3: the relay's bursts (below) are vehicle time at the last tilt, scaled by the speed-up (at 5, a
+    # fresh clone's suite: a 1.35 s gap, 21 % of the periods late, and the truth at 2.89 m/s after the jump)
+    speedup = 3
     offset = PositionOffset(north_m=20.0)
     with start("ardupilot", speedup, instance=6, observer=True) as sitl, Relay(sitl.connect, offset) as relay:
         obs = Observer(sitl.observer_url)
