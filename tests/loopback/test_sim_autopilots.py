@@ -172,11 +172,13 @@ def test_attitude_thrust_means_what_each_autopilot_means_by_it(autopilot, thrust
 
 
 def test_apf_gcs_flies_the_px4_emulation_end_to_end(tmp_path):
+    # speed-up 5, paced by the wall over a real link: at 10, beside the suite's SITL tier, the emulation's offboard
+    # timeout (--set-failsafe-params: half a wall second) once took the vehicle before the mission's end
     port = free_udp_port()
-    vehicle = sim("--autopilot", "px4", "--mavlink", f"udpout:127.0.0.1:{port}", "--speedup", "10")
+    vehicle = sim("--autopilot", "px4", "--mavlink", f"udpout:127.0.0.1:{port}", "--speedup", "5")
     try:
         rc, summary, err = finish(gcs("--connect", f"udpin:127.0.0.1:{port}", "--set-failsafe-params", "--mission",
-                                      str(MISSION_DIR / "circle.yaml"), "--speedup", "10", "--alt-offset", "2.5",
+                                      str(MISSION_DIR / "circle.yaml"), "--speedup", "5", "--alt-offset", "2.5",
                                       "--duration", "40", "--end", "land", log_dir=tmp_path))
     finally:
         stats = sim_stats(stop(vehicle))
