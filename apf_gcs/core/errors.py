@@ -151,8 +151,9 @@ class FormationBroken(EnvelopeError):
 
 
 class ScheduleSlipped(ApfError):
-    """The control schedule slipped past its bound (too many late periods, or one gap as long as the
-    autopilot's own timeout): the vehicle was flown, but the flight is no measurement (``flight/schedule.py``)."""
+    """The control schedule slipped past its bound (too many late periods, one gap as long as the autopilot's
+    own timeout, or a stretch of slow answers): the vehicle was flown, but the flight is no measurement
+    (``flight/schedule.py``)."""
 
     exit_code = 14
 
@@ -204,9 +205,9 @@ EXIT_CODES: dict[int, str] = {
     13: "`apf-gcs formation`: a vehicle was lost (its link, a takeover, its own envelope, a failed take-off); the "
         "others held their slots about the stopped target for `--formation-hold`, then ended with their end "
         "action ([formations](formations.md))",
-    14: "the schedule slipped: too many late control periods, or one gap between setpoints as long as the "
-        "autopilot's own setpoint timeout (`--max-late`, `--max-gap`): flown to the end, but not a measurement "
-        "([safety](safety.md))",
+    14: "the schedule slipped: too many late control periods, one gap between setpoints as long as the "
+        "autopilot's own setpoint timeout, or a stretch of setpoints sent over a period after their position "
+        "(`--max-late`, `--max-gap`, `--max-slow`): flown to the end, but not a measurement ([safety](safety.md))",
     15: "the position estimate kept jumping (three jumps in 30 s): `--fence-action` was carried out",
     16: "on `--vehicle-pose`, the estimate stayed away from the pose it was given: the vehicle landed "
         "([indoors](indoors.md))",

@@ -82,9 +82,11 @@ class FlightConfig:
     max_accel_m_s2: float | None = None  # of the horizontal command
     indoor: bool = False  # on --vehicle-pose: the limits no faster than an indoor flight's
     # the schedule's bounds (flight/schedule.py): the fraction of control periods late, the longest gap between
-    # setpoints (vehicle s; None: the autopilot's own setpoint timeout, as read)
+    # setpoints (vehicle s; None: the autopilot's own setpoint timeout, as read), the largest share of slow answers
+    # in any of its windows
     max_late: float = 0.2
     max_gap_s: float | None = None
+    max_slow: float = 0.15
     # attitude output's failsafe (phases/failsafes.py): the autopilot's setpoint timeout at most this (vehicle s,
     # times the speed-up above 1), set to it with --set-failsafe-params
     failsafe_timeout_s: float = 0.5

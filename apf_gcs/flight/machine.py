@@ -86,8 +86,8 @@ class Flight:
                               velocity_blend_s=cfg.velocity_blend_s, stats=self.stats)
         self.profile: Profile | None = PROFILES.get(cfg.autopilot)
         self.outbox: list[Action] = []
-        self.stream = SetpointStream(cfg, self.v, self.outbox_append, self.stats)
-        self.schedule = Schedule(1.0 / cfg.rate_hz, cfg.speedup, cfg.max_late, cfg.max_gap_s)
+        self.stream = SetpointStream(cfg, self.v, self.outbox.append, self.stats)
+        self.schedule = Schedule(1.0 / cfg.rate_hz, cfg.speedup, cfg.max_late, cfg.max_gap_s, max_slow=cfg.max_slow)
         self.outcome: Outcome | None = None
         self.current: StepView = Identify(self)
         self.pending: Transaction | None = None  # the one command in flight: ACKs go to it
@@ -104,9 +104,6 @@ class Flight:
         self._next_hb_vehicle_s = -math.inf
 
     # --- the parts' services -------------------------------------------------------------
-    def outbox_append(self, action: Action) -> None:
-        self.outbox.append(action)
-
     def wall(self, vehicle_s: float) -> float:
         return self.cfg.wall(vehicle_s)
 
@@ -160,10 +157,6 @@ class Flight:
     @property
     def mode_name(self) -> str:
         return (self.profile or ARDUPILOT).mode_name(self.v.mode)
-
-    @property
-    def airframe(self) -> str:
-        return self.cfg.airframe_for
 
     @property
     def tracking_time_s(self) -> float | None:
@@ -239,13 +232,18 @@ class Flight:
             self.guard.on_pose(now)
         self._step(now)
 
-    def sent(self, time_boot_ms: int, dropped: int = 0) -> None:
-        """The adapter sent the setpoint of this vehicle time, and dropped ``dropped`` before it: for the schedule."""
+    def sent(self, time_boot_ms: int, dropped: int = 0, answer_wall_s: float | None = None) -> None:
+        """The adapter sent the setpoint of this vehicle time, having dropped ``dropped`` before it, or (with
+        ``answer_wall_s``) logged how long after its position arrived it went out: for the schedule."""
         if self.track_t0_ms is not None and self.ending is None:
-            self.schedule.sent(time_boot_ms, dropped)
+            if answer_wall_s is None:
+                self.schedule.sent(time_boot_ms, dropped)
+            else:
+                self.schedule.answered(time_boot_ms, answer_wall_s)
 
     def take_outbox(self) -> list[Action]:
-        out, self.outbox = self.outbox, []
+        out = self.outbox.copy()
+        self.outbox.clear()  # (the same list: the stream appends to it)
         return out
 
     # --- watching ------------------------------------------------------------------------

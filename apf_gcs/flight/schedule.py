@@ -11,9 +11,17 @@ which on a multirotor is an acceleration. Two things follow here:
   setpoints were dropped is a late period of ours; a gap with nothing dropped is the link's (no position
   came: a lossy link, counted by the link), and only its length is judged. The summary
   gives the periods, the late ones, and the longest gap beside the autopilot's own setpoint timeout
-  (GUID_TIMEOUT, COM_OF_LOSS_T). A flight whose schedule slipped (more than ``max_late`` of its periods
-  late, or one gap as long as ``max_gap_s``) is not a measurement: it ends "schedule slipped" (exit 14),
-  never "mission complete".
+  (GUID_TIMEOUT, COM_OF_LOSS_T).
+* **Judged, answer by answer.** A setpoint that went out more than one control period of vehicle time
+  (the wall's time times the speed-up) after the position it answers arrived is a slow answer: the vehicle
+  flew that long on an older setpoint than the one the law had for it, though every position was answered
+  and none dropped. A loaded machine makes them in stretches, so their share is judged over every
+  SLOW_WINDOW_S of vehicle time, not over the whole flight. (In lockstep the vehicle waits for every answer:
+  none is slow.)
+
+A flight whose schedule slipped (more than ``max_late`` of its periods late, one gap as long as
+``max_gap_s``, or more than ``max_slow`` of the answers of some SLOW_WINDOW_S slow) is not a measurement: it
+ends "schedule slipped" (exit 14), never "mission complete".
 * **A stall ends in a brake.** A setpoint computed more than STALL_S of vehicle time (the wall clock
   times the speed-up) after the one before follows a stall: it and the rest of the backlog read at once
   with it, and BRAKE_S after them, are stops on the measured velocity (the output stage's hold), so the
@@ -26,12 +34,14 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from collections.abc import Callable
 
 STALL_S = 0.5  # vehicle seconds between two computed setpoints that make a stall of our own loop
 BRAKE_S = 0.1  # vehicle seconds of stops after a stall's backlog
 BACKLOG_WALL_S = 0.02  # wall seconds after a stall's first message in which the rest of its backlog is read
 LATE_FACTOR = 1.5  # a gap longer than this many periods makes a late period
+SLOW_WINDOW_S = 5.0  # vehicle seconds over which the share of slow answers is judged
 
 
 class Schedule:
@@ -39,9 +49,9 @@ class Schedule:
     time over wall time."""
 
     def __init__(self, period_s: float, speedup: float, max_late: float, max_gap_s: float | None,
-                 cpu_s: Callable[[], float] = time.thread_time) -> None:
+                 cpu_s: Callable[[], float] = time.thread_time, max_slow: float = 0.15) -> None:
         self.period_s, self.speedup, self.cpu_s = period_s, speedup, cpu_s
-        self.max_late, self.max_gap_s = max_late, max_gap_s
+        self.max_late, self.max_gap_s, self.max_slow = max_late, max_gap_s, max_slow
         self.periods = 0  # gaps between setpoints sent
         self.late = 0
         self.longest_gap_s = 0.0
@@ -51,6 +61,12 @@ class Schedule:
         # other work held it off the CPU, or it was blocked; near all of it: its own work)
         self.longest_stall_cpu_s: float | None = None
         self.brakes = 0
+        self.answers = 0  # setpoints sent whose answer time is known
+        self.slow = 0
+        self.slowest_answer_s = 0.0  # vehicle seconds
+        self.worst_slow = (0, 0)  # (slow answers, answers) of the SLOW_WINDOW_S with the largest share of them
+        self._window: deque[tuple[int, bool]] = deque()  # (vehicle ms, slow) of the last SLOW_WINDOW_S
+        self._window_slow = 0
         self._last_sent_ms: int | None = None
         self._last_computed: tuple[int, float, float] | None = None  # (vehicle ms, wall s, thread CPU s)
         self._stall_wall_s = -math.inf
@@ -67,6 +83,28 @@ class Schedule:
         self.periods += 1
         self.late += gap_s > LATE_FACTOR * self.period_s and dropped > 0
         self.longest_gap_s = max(self.longest_gap_s, gap_s)
+
+    def answered(self, t_ms: int, answer_wall_s: float) -> None:
+        """The setpoint of vehicle time ``t_ms`` went out ``answer_wall_s`` of wall time after the position that
+        made it arrived."""
+        answer_s = answer_wall_s * self.speedup
+        slow = answer_s > self.period_s
+        self.answers += 1
+        self.slow += slow
+        self.slowest_answer_s = max(self.slowest_answer_s, answer_s)
+        window = self._window
+        window.append((t_ms, slow))
+        self._window_slow += slow
+        while window[0][0] <= t_ms - 1000.0 * SLOW_WINDOW_S:
+            self._window_slow -= window.popleft()[1]
+        full = t_ms - window[0][0] >= 500.0 * SLOW_WINDOW_S  # (half a window: a flight's first seconds judged too)
+        if full and (not self.worst_slow[1] or self._window_slow / len(window) > self.worst_slow_fraction):
+            self.worst_slow = (self._window_slow, len(window))
+
+    @property
+    def worst_slow_fraction(self) -> float:
+        slow, answers = self.worst_slow
+        return slow / answers if answers else 0.0
 
     def restart(self) -> None:
         """The gap before the next setpoint is no one's (tracking begins after the take-off's holds)."""
@@ -107,6 +145,12 @@ class Schedule:
         if self.late_fraction > self.max_late:
             return (f"schedule slipped: {self.late} of {self.periods} control periods late "
                     f"({100 * self.late_fraction:.0f} %, bound {100 * self.max_late:g} %)")
+        if self.worst_slow_fraction > self.max_slow:
+            slow, answers = self.worst_slow
+            return (f"schedule slipped: in its worst {SLOW_WINDOW_S:g} s, {slow} of {answers} setpoints went out "
+                    f"more than one control period ({1000 * self.period_s:.0f} ms of vehicle time) after the "
+                    f"position they answer ({100 * self.worst_slow_fraction:.0f} %, bound {100 * self.max_slow:g} %)"
+                    f"; the slowest {self.slowest_answer_s:.2f} s")
         return None
 
     def stall_cause(self) -> str:
@@ -122,7 +166,10 @@ class Schedule:
     def summary(self, autopilot_timeout_s: float | None) -> dict:
         max_gap_s = self.max_gap_s if self.max_gap_s is not None else autopilot_timeout_s
         return {"periods": self.periods, "late_periods": self.late, "late_fraction": round(self.late_fraction, 4),
-                "longest_gap_s": round(self.longest_gap_s, 3), "autopilot_timeout_s": autopilot_timeout_s,
-                "max_gap_s": max_gap_s, "max_late": self.max_late, "stalls": self.stalls,
+                "longest_gap_s": round(self.longest_gap_s, 3), "answers": self.answers, "slow_answers": self.slow,
+                "worst_slow_fraction": round(self.worst_slow_fraction, 4), "max_slow": self.max_slow,
+                "slow_window_s": SLOW_WINDOW_S, "slowest_answer_s": round(self.slowest_answer_s, 3),
+                "autopilot_timeout_s": autopilot_timeout_s, "max_gap_s": max_gap_s, "max_late": self.max_late,
+                "stalls": self.stalls,
                 "longest_stall_s": round(self.longest_stall_s, 3), "stall_brakes": self.brakes,
                 "longest_stall_cpu_s": None if self.longest_stall_cpu_s is None else round(self.longest_stall_cpu_s, 3)}

@@ -166,13 +166,15 @@ class Session:
                 # and 0 keeps the CSV the same from run to run)
                 row = a.values + ([sent, 0.0, 0.0] if self.lockstep else [sent, (tx - a.rx_mono_s) * 1000.0, tx])
                 self.rows.append(row)
+                vehicle_ms = a.values[len(LOG_COLUMNS)]
+                if sent and not self.lockstep:
+                    f.sent(int(vehicle_ms), answer_wall_s=tx - a.rx_mono_s)
                 if self.recorder is not None:
                     if not self._scene_sent:  # the track began: home, and the fence about it, are known
                         self._scene_sent = True
                         self.recorder.scene(self.scene_path, f.fence, f.cfg.obstacles,
                                             f.cfg.landing if f.cfg.end_action == EndAction.LAND_ON_TARGET else None)
                     self.recorder.row(RECORDED_COLUMNS, [*row, *f.v.tilt_rad, f.v.battery_pct])
-                vehicle_ms = a.values[len(LOG_COLUMNS)]
                 if vehicle_ms - self._flushed_vehicle_ms >= FLUSH_VEHICLE_MS:  # at any speed-up
                     self._flushed_vehicle_ms = vehicle_ms
                     self.flush_logs()

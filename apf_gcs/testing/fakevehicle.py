@@ -279,7 +279,8 @@ class FakeVehicle:
 
 
 def fly(flight: Flight, vehicle: FakeVehicle, speedup: float, max_wall_s: float = 600.0,
-        until=None, wall_step_s: float = 0.01, stall=None, loss: float = 0.0, seed: int = 0) -> Flight:
+        until=None, wall_step_s: float = 0.01, stall=None, loss: float = 0.0, seed: int = 0,
+        answer=None) -> Flight:
     """Drive a machine against the fake vehicle on a virtual clock until it is done
     (or ``until(flight, vehicle)`` is true).
 
@@ -287,6 +288,8 @@ def fly(flight: Flight, vehicle: FakeVehicle, speedup: float, max_wall_s: float 
     process stops: the vehicle flies on, and what it sent meanwhile is then read as one backlog,
     acted on at its end (as the adapter does), before the next tick.
     ``loss``: each message, either way, is lost with this probability.
+    ``answer(flight)`` may return the wall seconds each setpoint sent took to go out after its position arrived
+    (a loaded machine's slow answers), as the adapter tells the machine from its log rows.
     """
     rng = random.Random(seed)
     kept = (lambda: rng.random() >= loss) if loss else (lambda: True)
@@ -305,23 +308,24 @@ def fly(flight: Flight, vehicle: FakeVehicle, speedup: float, max_wall_s: float 
             now += stall_s
             for ev, compid in backlog:
                 flight.handle(ev, vehicle.sysid, compid, now)
-            pump(flight, vehicle, now, newest_setpoint_only=True)
+            pump(flight, vehicle, now, newest_setpoint_only=True, answer=answer)
         for _ in range(steps):
             vehicle.physics(vehicle_dt)
             k += 1
             for ev, compid in vehicle.events(k):
                 if kept():
                     flight.handle(ev, vehicle.sysid, compid, now)
-                pump(flight, vehicle, now, kept)
+                pump(flight, vehicle, now, kept, answer=answer)
         now += wall_step_s
         flight.tick(now)
-        pump(flight, vehicle, now, kept)
+        pump(flight, vehicle, now, kept, answer=answer)
         if until is not None and until(flight, vehicle):
             break
     return flight
 
 
-def pump(flight: Flight, vehicle: FakeVehicle, now: float, kept=lambda: True, newest_setpoint_only=False) -> None:
+def pump(flight: Flight, vehicle: FakeVehicle, now: float, kept=lambda: True, newest_setpoint_only=False,
+         answer=None) -> None:
     """The machine's actions carried out, as the adapter does (``newest_setpoint_only``: a backlog's, of which
     only the newest setpoint goes out, the rest dropped), each lost with the link's ``kept``."""
     actions = flight.take_outbox()
@@ -334,6 +338,8 @@ def pump(flight: Flight, vehicle: FakeVehicle, now: float, kept=lambda: True, ne
                 dropped += 1
                 continue
             flight.sent(a.time_boot_ms, dropped)  # as the adapter tells it of each setpoint that went out
+            if answer is not None:
+                flight.sent(a.time_boot_ms, answer_wall_s=answer(flight))
             dropped = 0
         if not kept():
             continue  # lost on the way to the vehicle

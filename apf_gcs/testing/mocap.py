@@ -31,7 +31,7 @@ from apf_gcs.core.frames import Vec3
 
 from .procs import MISSION_DIR, SITL_ALT_OFFSET_M, finish, free_udp_port, gcs
 from .relay import Losses, Relay
-from .sitl import TRUTH_MESSAGE, Observer, start
+from .sitl import TRUTH_MESSAGE, Observer, slipped, start
 
 # where each simulator puts its vehicle: the estimator's origin, whose magnetic declination its compass needs
 ORIGIN = {"ardupilot": "-35.363261,149.16523,584", "px4": "47.3977432,8.5455942,489.4"}
@@ -167,29 +167,38 @@ def px4_take_off_trouble(kind: str, summary: dict | None) -> str | None:
     return None
 
 
-def once_more_after_px4_take_off_trouble(kind: str, tmp_path: Path, fly, untouched=lambda: True):
-    """``fly()``; once more, saying so, if PX4's estimator troubled the take-off (``px4_take_off_trouble``)
-    while the test had changed nothing yet (``untouched()``)."""
-    out = fly()
-    if (trouble := px4_take_off_trouble(kind, out.summary)) is not None and untouched():
+def once_more_if_unsound(kind: str, tmp_path: Path, speedup: int, fly, untouched=lambda: True):
+    """``fly(speedup)``; once more on a fresh SITL, saying so, while the test had changed nothing yet
+    (``untouched()``), if PX4's estimator troubled the take-off (``px4_take_off_trouble``), or apf-gcs said its own
+    schedule slipped (exit 14: a loaded machine's, no measurement; then at half the speed-up, as ``sitl.flown``)."""
+    out = fly(speedup)
+    if not untouched():
+        return out
+    if (trouble := px4_take_off_trouble(kind, out.summary)) is not None:
         print(f"{trouble} ({out.summary['end_reason']!r}): its estimator's, not the test's; flying again on a "
               "fresh one")
-        for child in tmp_path.iterdir():
-            shutil.rmtree(child) if child.is_dir() else child.unlink()
-        out = fly()
-    return out
+    elif slipped(out):
+        speedup = max(1, speedup // 2)
+        print(f"{kind} at speed-up {speedup * 2}: the machine was too busy ({(out.summary or {}).get('error')}): "
+              f"flying again on a fresh one at {speedup}")
+    else:
+        return out
+    for child in tmp_path.iterdir():
+        shutil.rmtree(child) if child.is_dir() else child.unlink()
+    return fly(speedup)
 
 
 def fly_indoors(kind: str, tmp_path: Path, udp_port: int, speedup: int, instance: int, *flags: str,
                 mission: str = "circle", stop_after_rows: int | None = None, gps: bool = False,
                 params: dict[str, float] | None = None, losses: Losses | None = None,
                 losses_after_rows: int = 0, params_with_losses: dict[str, float] | None = None, **standin) -> Flown:
-    """One GPS-free flight (``_fly_indoors``), flown again after PX4's height reset in its take-off."""
-    def fly() -> Flown:
-        return _fly_indoors(kind, tmp_path, udp_port, speedup, instance, *flags, mission=mission,
+    """One GPS-free flight (``_fly_indoors``), flown again after PX4's height reset in its take-off, or at half the
+    speed-up after a slipped schedule (``once_more_if_unsound``)."""
+    def fly(at: int) -> Flown:
+        return _fly_indoors(kind, tmp_path, udp_port, at, instance, *flags, mission=mission,
                             stop_after_rows=stop_after_rows, gps=gps, params=params, losses=losses,
                             losses_after_rows=losses_after_rows, params_with_losses=params_with_losses, **standin)
-    return once_more_after_px4_take_off_trouble(kind, tmp_path, fly, lambda: losses is None or not losses.on)
+    return once_more_if_unsound(kind, tmp_path, speedup, fly, lambda: losses is None or not losses.on)
 
 
 def _fly_indoors(kind: str, tmp_path: Path, udp_port: int, speedup: int, instance: int, *flags: str,
@@ -301,10 +310,9 @@ def truth_rms_m(csv_path: Path, truth: list[tuple[float, float, float]], from_s:
 def fly_on_standin(kind: str, tmp_path: Path, udp_port: int, speedup: int, instance: int, *flags: str,
                    mission: str = "circle", standin: tuple[str, ...] = (),
                    params: dict[str, float] | None = None) -> StandinFlown:
-    """One flight on the second stand-in (``_fly_on_standin``), flown again after PX4's height reset in its
-    take-off."""
-    return once_more_after_px4_take_off_trouble(kind, tmp_path, lambda: _fly_on_standin(
-        kind, tmp_path, udp_port, speedup, instance, *flags, mission=mission, standin=standin, params=params))
+    """One flight on the second stand-in (``_fly_on_standin``), flown again as ``fly_indoors``'s."""
+    return once_more_if_unsound(kind, tmp_path, speedup, lambda at: _fly_on_standin(
+        kind, tmp_path, udp_port, at, instance, *flags, mission=mission, standin=standin, params=params))
 
 
 def _fly_on_standin(kind: str, tmp_path: Path, udp_port: int, speedup: int, instance: int, *flags: str,

@@ -36,6 +36,10 @@ class LimitOptions:
                                      parse=number(minimum=0.05), unit="s",
                                      default_doc="the autopilot's own setpoint timeout, GUID_TIMEOUT or "
                                                  "COM_OF_LOSS_T, as read")
+    max_slow: float = option("--max-slow", 0.15, "the schedule: a flight in which more than this fraction of the "
+                             "setpoints of some 5 vehicle seconds went out more than one control period (in vehicle "
+                             "time) after the position they answer is no measurement, and ends 'schedule slipped' "
+                             "(exit 14); not judged in lockstep, where the vehicle waits", parse=in_range(0.0, 1.0))
     failsafe_timeout_s: float = option("--failsafe-timeout", 0.5, "attitude output flies only on an autopilot "
                                        "whose setpoint timeout (GUID_TIMEOUT, COM_OF_LOSS_T) is at most this "
                                        "(at a speed-up N, N times as many vehicle seconds: the same wall time), "

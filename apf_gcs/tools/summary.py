@@ -29,7 +29,7 @@ def progress_summary(session: Session, name: str) -> dict[str, Any]:
             "phase": f.phase.value, "autopilot": f.profile.name if f.profile is not None else None,
             "autopilot_version": f.v.version, "output": f.cfg.output, "law": f.cfg.law_name,
             "choice": f.cfg.choice,
-            "airframe": f.airframe if f.cfg.output == Output.ATTITUDE else None,
+            "airframe": f.cfg.airframe_for if f.cfg.output == Output.ATTITUDE else None,
             "final_mode": f.mode_name, "final_armed": f.v.armed,
             "farthest_from_home_m": f.guard.farthest_m if f.home_xy_m is not None else None,
             "landing": f.landing.summary() if f.landing is not None else None,
@@ -58,7 +58,7 @@ def write_logs(session: Session, log_dir: Path, name: str, tracking_from_s: floa
     if len(log):
         cfg, law = session.cfg, session.cfg.law
         flown = f"{f.profile.name} in {f.profile.tracking_mode}" if f.profile is not None else "the vehicle"
-        output = f"{cfg.output} output" + (f" ({f.airframe})" if cfg.output == Output.ATTITUDE else "")
+        output = f"{cfg.output} output" + (f" ({f.cfg.airframe_for})" if cfg.output == Output.ATTITUDE else "")
         title = f"{name}: {flown}, {output}, {describe(cfg.law_name, law, cfg.preview)}, speed-up {cfg.speedup:g}"
         png_path = write_figure(log_dir, name, log, tracking_from_s, title, session.figure_format,
                                 f.stream.mission_obstacles)

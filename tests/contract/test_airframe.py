@@ -79,7 +79,7 @@ def test_bad_stage_parameters_are_refused(bad):
 def test_that_px4_flies_attitude_output_as_a_multirotor_and_refuses_the_ardrone_stage():
     v = FakeVehicle("px4")
     f = fly(Flight(config(output="attitude", takeoff_alt_m=2.0), StillTarget((0.5, 0.5, 2.0))), v, speedup=10)
-    assert f.outcome.exit_code == 0 and f.airframe == "multirotor", f.outcome
+    assert f.outcome.exit_code == 0 and f.cfg.airframe_for == "multirotor", f.outcome
     assert f.stream.last_error_m < 0.05  # the loop closed on the fake's drag-free dynamics: it reached the target
     thrusts = [a.thrust for _, a in v.sent if isinstance(a, SendAttitude)]
     assert thrusts and all(0.05 <= x <= 0.95 for x in thrusts)
@@ -89,8 +89,8 @@ def test_that_px4_flies_attitude_output_as_a_multirotor_and_refuses_the_ardrone_
 
 
 def test_that_the_bundled_ar_drone_gets_the_papers_stage_and_any_other_vehicle_the_multirotors():
-    assert Flight(config(output="attitude", bundled_sim=True), StillTarget((0, 0, 1))).airframe == "ardrone"
-    assert Flight(config(output="attitude"), StillTarget((0, 0, 1))).airframe == "multirotor"
+    assert Flight(config(output="attitude", bundled_sim=True), StillTarget((0, 0, 1))).cfg.airframe_for == "ardrone"
+    assert Flight(config(output="attitude"), StillTarget((0, 0, 1))).cfg.airframe_for == "multirotor"
 
 
 def test_the_blend_takes_a_reported_velocitys_drift_from_the_position_rate_out():

@@ -141,6 +141,27 @@ def test_that_a_starved_run_says_how_late_it_was_and_is_no_measurement():
     assert f"{sched['late_periods']} of {sched['periods']} control periods late" in str(f.outcome.error)
 
 
+def test_that_a_run_answering_slowly_for_a_stretch_is_no_measurement_though_no_period_was_late():
+    # every position answered, none dropped, but for 6 s of the track each setpoint went out 30 ms of wall time
+    # (0.3 s of the vehicle's at speed-up 10: six periods) after its position came: the machine was loaded
+    v = FakeVehicle("ardupilot")
+
+    def loaded(flight) -> float:
+        t = flight.tracking_time_s
+        return 0.030 if t is not None and 5.0 <= t < 11.0 else 0.0005
+
+    f = fly(Flight(config(duration_s=20.0), MovingTarget(1.0)), v, speedup=10, answer=loaded)
+    assert isinstance(f.outcome.error, ScheduleSlipped) and f.outcome.exit_code == 14, f.outcome
+    sched = f.schedule.summary(None)
+    assert sched["late_periods"] == 0 and sched["longest_gap_s"] < 0.075, sched
+    assert sched["worst_slow_fraction"] == 1.0 and sched["slowest_answer_s"] == pytest.approx(0.3), sched
+    assert 0.2 < sched["slow_answers"] / sched["answers"] < 0.4, sched
+    assert "in its worst 5 s, 100 of 100 setpoints went out more than one control period" in str(f.outcome.error)
+    quiet = fly(Flight(config(duration_s=20.0), MovingTarget(1.0)), FakeVehicle("ardupilot"), speedup=10,
+                answer=lambda flight: 0.0005)  # the same flight answered in half a millisecond: sound
+    assert quiet.outcome.exit_code == 0 and quiet.schedule.slow == 0, quiet.outcome
+
+
 @pytest.mark.parametrize("kind, name, default", [("ardupilot", "GUID_TIMEOUT", 3.0), ("px4", "COM_OF_LOSS_T", 1.0)])
 def test_that_attitude_output_is_refused_on_a_slow_setpoint_timeout_naming_it_and_its_value(kind, name, default):
     v = FakeVehicle(kind)

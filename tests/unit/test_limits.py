@@ -82,6 +82,31 @@ def test_that_the_late_fraction_past_its_bound_is_a_slipped_schedule():
     assert s.late == 99 and s.slipped() == "schedule slipped: 99 of 99 control periods late (100 %, bound 10 %)"
 
 
+def test_that_answers_slower_than_a_period_in_one_stretch_are_a_slipped_schedule_however_few_in_all():
+    # at speed-up 5 a period of 50 ms of vehicle time is 10 ms of the wall's: a loaded machine's answers of
+    # 12-40 ms leave the vehicle that much longer on an older setpoint, though every position is answered
+    s = Schedule(0.05, 5.0, max_late=0.2, max_gap_s=None, max_slow=0.15)
+    for t in range(0, 60_000, 50):  # a minute: all answered in 2 ms of wall time, but for 2 s of it, in 30 ms
+        s.answered(t, 0.030 if 20_000 <= t < 22_000 else 0.002)
+    assert (s.answers, s.slow) == (1200, 40)  # 3 % of the flight
+    assert s.worst_slow == (40, 100) and s.slowest_answer_s == pytest.approx(0.15)  # 40 % of its worst 5 s
+    assert s.slipped() == ("schedule slipped: in its worst 5 s, 40 of 100 setpoints went out more than one "
+                           "control period (50 ms of vehicle time) after the position they answer (40 %, bound "
+                           "15 %); the slowest 0.15 s")
+    summary = s.summary(None)
+    assert (summary["slow_answers"], summary["worst_slow_fraction"], summary["slow_window_s"]) == (40, 0.4, 5.0)
+
+
+def test_that_answers_slow_now_and_then_are_no_slipped_schedule_and_a_flights_first_moment_is_not_judged_alone():
+    s = Schedule(0.05, 10.0, max_late=0.2, max_gap_s=None, max_slow=0.15)
+    s.answered(0, 0.2)  # the first answer slow: one of one, but no window is judged on a moment
+    s.answered(50, 0.001)
+    assert s.worst_slow == (0, 0) and s.slipped() is None
+    for k in range(2, 600):
+        s.answered(50 * k, 0.006 if k % 10 == 0 else 0.001)  # 60 ms of vehicle time, one answer in ten
+    assert s.slow == 60 and 0.1 <= s.worst_slow_fraction <= 0.12 and s.slipped() is None
+
+
 def test_that_a_stall_of_the_loop_brakes_its_backlog_and_then_a_little_more():
     s = Schedule(0.05, 10.0, max_late=0.2, max_gap_s=None)
     now, t = 100.0, 0

@@ -48,23 +48,24 @@ class Identify(Step):
 
     def _attitude_output(self) -> None:
         f = self.f
-        if f.airframe == Airframe.ARDRONE and f.ap.attitude_thrust == "collective":
+        if f.cfg.airframe_for == Airframe.ARDRONE and f.ap.attitude_thrust == "collective":
             raise ConfigError(f"--airframe ardrone needs a climb-rate thrust; {f.ap.name} reads thrust as "
                               "collective thrust: fly it with --airframe multirotor or --output velocity")
-        if f.airframe == Airframe.ARDRONE:
+        if f.cfg.airframe_for == Airframe.ARDRONE:
             how = "the paper's eqs. 17-20 (a tilt is a speed)"
         else:
             mp, tau = multirotor_params(f.cfg), f.cfg.velocity_blend_s
             blend = f", its drift from the position's rate taken out over {tau:g} s" if tau > 0 else ""
             how = (f"a velocity loop on the measured velocity (K_v {mp.k_v_1_s:g} 1/s{blend}), "
                    f"tilt <= {mp.tilt_max_deg:g} deg, {f.ap.attitude_thrust} thrust")
-        f.outbox.append(Say(f"attitude output for airframe {f.airframe}: {how}"))
+        f.outbox.append(Say(f"attitude output for airframe {f.cfg.airframe_for}: {how}"))
         ask_climb_params(f)
 
 
 def ask_climb_params(f) -> None:
     """WPNAV_SPEED_UP/DN, which scale a climb-rate thrust: needed by the multirotor stage only."""
-    if f.cfg.output != Output.ATTITUDE or f.airframe != Airframe.MULTIROTOR or f.ap.attitude_thrust != "climb-rate":
+    if (f.cfg.output != Output.ATTITUDE or f.cfg.airframe_for != Airframe.MULTIROTOR
+            or f.ap.attitude_thrust != "climb-rate"):
         return
     for name in CLIMB_PARAMS:
         if name not in f.v.params:
