@@ -17,6 +17,7 @@ import json
 import os
 import re
 import shutil
+import resource
 import subprocess
 import sys
 import tempfile
@@ -46,6 +47,7 @@ def one_run(busy: int, keep: Path | None) -> dict:
     log = (keep or work) / f"suite-{commit}-busy{busy}-{int(time.time())}.log"
     log.parent.mkdir(parents=True, exist_ok=True)
     start = time.monotonic()
+    cpu0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     try:
         with log.open("w") as out:
             rc = subprocess.run(["bash", ".ci/run"], cwd=clone, stdout=out, stderr=subprocess.STDOUT,
@@ -54,9 +56,12 @@ def one_run(busy: int, keep: Path | None) -> dict:
         for p in loops:
             p.kill()
     wall = time.monotonic() - start
+    cpu1 = resource.getrusage(resource.RUSAGE_CHILDREN)  # the run's processes, all reaped (not the busy loops)
+    cpu_s = (cpu1.ru_utime - cpu0.ru_utime) + (cpu1.ru_stime - cpu0.ru_stime)
     text = log.read_text(errors="replace")
     found = SUMMARY.search(text)
-    run = {"commit": commit, "busy": busy, "rc": rc, "wall_s": round(wall, 1),
+    run = {"commit": commit, "busy": busy, "rc": rc, "wall_s": round(wall, 1), "cpu_s": round(cpu_s, 1),
+           "cores_busy": round(cpu_s / wall, 2),  # the run's own CPU seconds per wall second (2 cores: at most 2)
            "passed": int(found["passed"]) if found else 0, "failed": int(found["failed"] or 0) if found else None,
            "skipped": int(found["skipped"] or 0) if found else None, "pytest_s": float(found["s"]) if found else None,
            "failures": re.findall(r"^_+ (test\S+) _+$", text, re.M),
