@@ -101,6 +101,7 @@ class Session:
         self._shown = ("", "")  # the phase and the mode the recording last showed
         self.scene_path: list = []
         self._scene_sent = False
+        self._recorded_ms = -math.inf  # the vehicle time of the recording's newest row
 
     @property
     def stats(self):
@@ -170,11 +171,9 @@ class Session:
                 if sent and not self.lockstep:
                     f.sent(int(vehicle_ms), answer_wall_s=tx - a.rx_mono_s)
                 if self.recorder is not None:
-                    if not self._scene_sent:  # the track began: home, and the fence about it, are known
-                        self._scene_sent = True
-                        self.recorder.scene(self.scene_path, f.fence, f.cfg.obstacles,
-                                            f.cfg.landing if f.cfg.end_action == EndAction.LAND_ON_TARGET else None)
+                    self._send_scene()
                     self.recorder.row(RECORDED_COLUMNS, [*row, *f.v.tilt_rad, f.v.battery_pct])
+                    self._recorded_ms = vehicle_ms
                 if vehicle_ms - self._flushed_vehicle_ms >= FLUSH_VEHICLE_MS:  # at any speed-up
                     self._flushed_vehicle_ms = vehicle_ms
                     self.flush_logs()
@@ -192,6 +191,9 @@ class Session:
                 if self.recorder is not None:
                     self.recorder.event(a.text, self._vehicle_s())
         if self.recorder is not None:
+            if f.home_xy_m is not None:  # the take-off point is known (and the fence about it): the scene, and
+                self._send_scene()       # the vehicle in it where no track row shows it (the take-off, the end)
+                self._record_pose()
             self._record_changes()
         if self.barrier is not None:  # after what the machine made of the step: the simulator takes the next
             self.barrier.release()
@@ -204,6 +206,31 @@ class Session:
         """The vehicle's time now, as the recording's rows stamp it (None before any position)."""
         t_ms = self.flight.v.time_boot_ms
         return t_ms / 1000.0 if t_ms is not None else None
+
+    def _send_scene(self) -> None:
+        """The recording's static scene, once: the path, the fence, the obstacles, the pad."""
+        f = self.flight
+        if self.recorder is not None and not self._scene_sent:
+            self._scene_sent = True
+            self.recorder.scene(self.scene_path, f.fence, f.cfg.obstacles,
+                                f.cfg.landing if f.cfg.end_action == EndAction.LAND_ON_TARGET else None)
+
+    def _record_pose(self) -> None:
+        """A row of the vehicle alone (no target, no command: NaN), for a position newer than the recording's
+        newest row."""
+        v, recorder = self.flight.v, self.recorder
+        if recorder is None or v.position_enu_m is None or v.time_boot_ms is None:
+            return
+        if v.time_boot_ms <= self._recorded_ms:
+            return
+        self._recorded_ms = v.time_boot_ms
+        values = dict.fromkeys(RECORDED_COLUMNS, math.nan)
+        values.update(zip(("drone_e_m", "drone_n_m", "drone_u_m"), v.position_enu_m, strict=True))
+        values.update(zip(("drone_ve_m_s", "drone_vn_m_s", "drone_vu_m_s"), v.velocity_enu_m_s, strict=True))
+        values.update(drone_yaw_enu_rad=v.yaw_enu_rad if v.yaw_enu_rad is not None else math.nan,
+                      vehicle_time_ms=v.time_boot_ms, sp_sent=0.0, roll_frd_rad=v.tilt_rad[0],
+                      pitch_frd_rad=v.tilt_rad[1], battery_pct=v.battery_pct)
+        recorder.row(RECORDED_COLUMNS, list(values.values()))
 
     def _record_changes(self) -> None:
         """The recording's events beside what was said: each new phase and autopilot mode, and the end."""

@@ -191,8 +191,10 @@ class McapLog:
         pose = m.Pose(position=m.Vector3(x=p[0], y=p[1], z=p[2]), orientation=m.Quaternion(x=qx, y=qy, z=qz, w=qw))
         self._channel(f"/{prefix}/pose", "PoseInFrame").log(m.PoseInFrame(timestamp=stamp, frame_id="world",
                                                                         pose=pose), log_time=ns)
-        self._channel(f"/{prefix}/target", "Point3InFrame").log(m.Point3InFrame(
-            timestamp=stamp, frame_id="world", point=m.Point3(x=target[0], y=target[1], z=target[2])), log_time=ns)
+        if target is not None:
+            self._channel(f"/{prefix}/target", "Point3InFrame").log(m.Point3InFrame(
+                timestamp=stamp, frame_id="world", point=m.Point3(x=target[0], y=target[1], z=target[2])),
+                log_time=ns)
         self._channel(f"/{prefix}/scalars", "scalars").log({k: v for k, v in scalars.items() if math.isfinite(v)},
                                                           log_time=ns)
 
@@ -373,9 +375,12 @@ class Channel:
             self._next_trail_s = t + TRAIL_EVERY_S
             b["trail_t"].append(t)
             b["trail"].append([q for _, q in self.trail] + [p])
-        target = (v("target_e_m") + o[0], v("target_n_m") + o[1], v("target_u_m") + o[2])
-        b["target"].append(target)
-        b["pad"].append((target[0], target[1], o[2]))  # the pad (and its gate) under the target, on the ground
+        aim = (v("target_e_m") + o[0], v("target_n_m") + o[1], v("target_u_m") + o[2])
+        target = aim if all(math.isfinite(x) for x in aim) else None  # (a row of the vehicle alone: none)
+        if target is not None:
+            b["target_t"].append(t)
+            b["target"].append(target)
+            b["pad"].append((target[0], target[1], o[2]))  # the pad (and its gate) under the target, on the ground
         vc = (v("vc_e_m_s"), v("vc_n_m_s"), v("vc_u_m_s"))
         if all(math.isfinite(x) for x in vc):
             b["vc_t"].append(t)
@@ -408,15 +413,16 @@ class Channel:
         def at(times: list) -> list:
             return [rr.TimeColumn("vehicle_time", duration=times)]
 
-        n = len(b["t"])
         if not self._body_logged:  # (the box moves with its parent's transform: logged once, static)
             self._body_logged = True
             rec.log(f"{w}/vehicle/body", rr.Boxes3D(half_sizes=[BODY_HALF_M], colors=[(60, 140, 255)]), static=True)
         rec.send_columns(f"{w}/vehicle", at(b["t"]), rr.Transform3D.columns(translation=b["p"], quaternion=b["q"]))
-        rec.send_columns(f"{w}/target", at(b["t"]), rr.Points3D.columns(positions=b["target"], radii=[0.08] * n,
-                                                                         colors=[(255, 80, 60)] * n))
-        if self.landing:
-            rec.send_columns(f"{w}/pad", at(b["t"]), rr.Transform3D.columns(translation=b["pad"]))
+        if b["target"]:
+            k = len(b["target"])
+            rec.send_columns(f"{w}/target", at(b["target_t"]), rr.Points3D.columns(
+                positions=b["target"], radii=[0.08] * k, colors=[(255, 80, 60)] * k))
+            if self.landing:
+                rec.send_columns(f"{w}/pad", at(b["target_t"]), rr.Transform3D.columns(translation=b["pad"]))
         if b["trail"]:
             rec.send_columns(f"{w}/trail", at(b["trail_t"]), rr.LineStrips3D.columns(
                 strips=b["trail"], colors=[(60, 140, 255)] * len(b["trail"])))

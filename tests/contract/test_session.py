@@ -2,6 +2,7 @@
 reader carries out, and a real UDP link's batches."""
 
 import asyncio
+import math
 
 from apf_gcs.mavlink.dialect import mavutil
 
@@ -66,3 +67,45 @@ def test_that_a_drain_reads_the_whole_backlog_then_ends_the_batch_once():
     finally:
         sender.close()
         link.conn.close()
+
+
+class SceneRecorder:
+    """What the session hands a recording, in order (``flight/session.py``'s Recorder)."""
+
+    def __init__(self) -> None:
+        self.calls: list[str] = []
+        self.rows: list[dict] = []
+
+    def row(self, columns, values) -> None:
+        self.calls.append("row")
+        self.rows.append(dict(zip(columns, values, strict=True)))
+
+    def event(self, text, t_s=None) -> None:
+        self.calls.append("event")
+
+    def scene(self, path_enu_m, fence, obstacles, landing=None) -> None:
+        self.calls.append(f"scene: fence {'about home' if fence is not None else 'none'}")
+
+
+def test_that_the_recordings_scene_goes_out_once_the_take_off_point_is_known_before_any_row():
+    # the take-off is watched in its scene (the path, the fence): it goes out with the batch that learns home,
+    # long before the track's first row, and once
+    from apf_gcs.core.fence import Fence
+    from apf_gcs.flight.machine import apply_fact
+    from apf_gcs.flight.ports import HomeAt
+
+    s = Session(RecordingLink(), FlightConfig(fence=Fence(radius_m=10.0)), StillTarget(), status_line=False)
+    s.recorder = rec = SceneRecorder()
+    s.execute()
+    assert not any(c.startswith("scene") for c in rec.calls)  # home not yet known: nothing to draw it about
+    apply_fact(s.flight, HomeAt(1.0, 2.0))
+    s.execute()
+    s.execute()
+    assert [c for c in rec.calls if c.startswith("scene")] == ["scene: fence about home"] and "row" not in rec.calls
+    v = s.flight.v  # climbing: each new position is a row of the vehicle alone, once
+    v.position_enu_m, v.time_boot_ms = (1.0, 2.0, 0.4), 5000
+    s.execute()
+    s.execute()
+    v.position_enu_m, v.time_boot_ms = (1.0, 2.0, 0.5), 5050
+    s.execute()
+    assert rec.calls.count("row") == 2 and rec.rows[0]["drone_u_m"] == 0.4 and math.isnan(rec.rows[0]["target_e_m"])

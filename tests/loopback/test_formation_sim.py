@@ -118,7 +118,7 @@ def test_the_missions_obstacle_is_where_the_mission_puts_it_for_every_vehicle_an
 def test_three_vehicles_about_a_local_positioning_feeds_target_hold_when_it_goes_silent_then_end_exit_6(tmp_path):
     # The target is a feed's (examples/lps_sender.py streams the mission's point, as a ground robot's
     # positioning would, in the world frame): the slots are about its samples, the heading frame follows
-    # its measured course. The sender stops at 45 s of its clock: every vehicle holds, then ends as a
+    # its measured course. The sender stops at 70 s of its clock: every vehicle holds, then ends as a
     # single flight does ("target lost", exit 6), in the air with its end action
     import subprocess
     import sys
@@ -129,7 +129,7 @@ def test_three_vehicles_about_a_local_positioning_feeds_target_hold_when_it_goes
     proc = gcs("formation", MISSION, "--target", f"lps:127.0.0.1:{port}", "--speedup", FEED_SPEEDUP, "--end", "hold",
                "--target-lost-end", "5", log_dir=tmp_path)
     sender = subprocess.Popen([sys.executable, str(ROOT / "examples" / "lps_sender.py"), "--port", str(port),
-                               "--mission", MISSION, "--speedup", FEED_SPEEDUP, "--duration", "45"])
+                               "--mission", MISSION, "--speedup", FEED_SPEEDUP, "--duration", "70"])
     try:
         out, err = proc.communicate(timeout=240)
     finally:

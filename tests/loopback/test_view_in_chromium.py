@@ -38,11 +38,13 @@ ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--
 VIEWPORT = {"width": 1280, "height": 800}
 SCENE = (slice(70, 740), slice(10, 750))  # the 3-D view's pixels (rows, columns) in the blueprint's layout
 SHIP = ("SIM_SHIP_ENABLE=1", "SIM_SHIP_SPEED=0.5", "SIM_SHIP_PSIZE=40", "SIM_SHIP_DSIZE=0.75")
+# the simulator ready at once: its boot's 15 s of wall time (the pre-arm checks, the EKF) are not this test's
+READY = tuple(a for p in ("SIM_BOOT_S=0", "SIM_PREARM_S=0", "SIM_EKF_S=0") for a in ("--sim-param", p))
 FLIGHTS = {  # slow enough that the viewer is up well before the flight ends (a landing ends by itself: at
     # speed-up 2 it failed once beside two busy loops; the formation at speed-up 3, 40 s, once on a busy machine)
     "landing": ("--target", "mavlink:17", "--end", "land-on-target", "--duration", "30", "--pad-radius", "0.75",
-                "--speedup", "1", *(a for p in SHIP for a in ("--sim-param", p))),
-    "formation": ("formation", "figure_eight_three", "--speedup", "1", "--duration", "120"),
+                "--speedup", "1", *(a for p in SHIP for a in ("--sim-param", p)), *READY),
+    "formation": ("formation", "figure_eight_three", "--speedup", "1", "--duration", "120", *READY),
 }
 # the flight is interrupted (Ctrl-C: its end action, then exit 130) once a screenshot has shown it: the view is
 # proven then. With APF_VIEW_SHOTS it flies to its end, for the docs' pictures of a whole flight

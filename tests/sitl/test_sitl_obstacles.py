@@ -9,11 +9,12 @@ import pytest
 from apf_gcs.testing.obstacle_flights import fly
 
 pytestmark = [pytest.mark.sitl, pytest.mark.integration]
-# ArduCopter at 5, not 10: at 10, beside the other worker's tests (17 % of its periods late, 0.9 s on one
-# setpoint: under the schedule's bounds), it went 0.78 m into the margin, twice in the suite's runs
+# ArduCopter at 3: at 10, beside the other worker's tests (17 % of its periods late, 0.9 s on one setpoint: under
+# the schedule's bounds then), it went 0.78 m into the margin, twice in the suite's runs; at 5, beside a fresh
+# clone's suite, 0.14 m for 0.9 s (exit 12; 0.28 m in the truth)
 # PX4 at 3, not 5: at 5, beside a fresh clone's suite, it went 0.28 m into the margin for 0.9 s (exit 12), its
 # tracking away from the pole 1.06 m RMS
-SPEEDUP = {"ardupilot": 5, "px4": 3}
+SPEEDUP = {"ardupilot": 3, "px4": 3}
 INSTANCE = 9
 # PX4 SIH's estimate is 0.26-0.31 m RMS off its truth (its README), and its ESTIMATOR_STATUS says so
 # (pos_horiz_accuracy 0.28-0.30 m in flight): the margin grows by twice that, and the truth keeps the margin

@@ -135,3 +135,22 @@ def test_that_a_landings_rows_show_the_measured_attitude_the_battery_and_the_pad
             break
     else:
         raise AssertionError("no /world/vehicle in the recording")
+
+
+def test_that_rows_of_the_vehicle_alone_show_it_and_its_trail_but_no_target(tmp_path):
+    # the take-off's and the end's rows (flight/session.py's _record_pose): the target and the commands NaN
+    pytest.importorskip("foxglove", reason="the view extra (foxglove-sdk) is not installed: pip install '.[view]'")
+    rec = recording.Recording(tmp_path / "flight.rrd", name="test", mcap_path=tmp_path / "flight.mcap")
+    ch = rec.channel()
+    for k in range(30):
+        row = dict(zip(LIVE_COLUMNS, a_row(k), strict=True))
+        if k < 20:  # climbing, before the track
+            row.update({c: math.nan for c in LIVE_COLUMNS if c.startswith(("target_", "v_", "vc_", "sp_", "cmd_"))},
+                       error_m=math.nan, sp_sent=0.0)
+        ch.row(LIVE_COLUMNS, [row[c] for c in LIVE_COLUMNS])
+    said = rec.close()
+    assert said["dropped"] == 0, said
+    counts = rows_per_entity(tmp_path / "flight.rrd")
+    assert counts["/world/vehicle"] == 30 and counts["/plots/height_m"] == 30 and counts["/world/trail"] >= 2
+    assert counts["/world/target"] == 10 and counts["/world/velocity"] == 10 and counts["/plots/error_m"] == 10
+    assert messages_per_topic(tmp_path / "flight.mcap")["/vehicle/target"] == 10
