@@ -32,17 +32,10 @@ def pytest_collection_modifyitems(config, items):
         tier = Path(str(item.fspath)).parent.name
         for mark in TIER_MARKS.get(tier, ()):
             item.add_marker(getattr(pytest.mark, mark))
-        if tier == "sitl":  # under pytest-xdist's --dist loadgroup, one worker flies each autopilot's, one at a
-            # time: its SITL instances have fixed ports, and every PX4 instance sends to the one GCS port 14550.
-            # The two autopilots' ports are apart (ArduPilot's TCP 5760 + 10 N, PX4's UDP 14540 + N and 14550)
-            item.add_marker(pytest.mark.xdist_group(f"sitl-{autopilot_of(item)}"))
-
-
-def autopilot_of(item) -> str:
-    """The autopilot a SITL test flies: its ``kind`` parameter, or the one its name says (ArduPilot's unless
-    PX4's)."""
-    kind = getattr(item, "callspec", None) and item.callspec.params.get("kind")
-    return kind or ("px4" if "px4" in item.name else "ardupilot")
+        if tier == "sitl":  # under pytest-xdist's --dist loadgroup, one worker flies them all, one at a time:
+            # their SITL instances have fixed ports, and every PX4 instance sends to the one GCS port 14550. (Two
+            # groups, ArduPilot's and PX4's, on three workers took 8 min, but a loaded machine failed 5 of them)
+            item.add_marker(pytest.mark.xdist_group("sitl"))
 
 
 @pytest.fixture()

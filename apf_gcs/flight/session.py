@@ -19,46 +19,30 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Protocol
 
 import numpy as np
 
 from apf_gcs.core.errors import ApfError, SimulatorExited
-from apf_gcs.core.kinds import EndAction
 from apf_gcs.core.metrics import LOG_COLUMNS
 from apf_gcs.mavlink import link as L
 from apf_gcs.mavlink.decode import decode
 
-from .actions import (SETPOINT_COLUMNS, SETPOINTS, LogRow, Outcome, Say, SendAttitude, SendCommand, SendHeartbeat,
+from .actions import (SETPOINTS, LogRow, Outcome, Say, SendAttitude, SendCommand, SendHeartbeat,
                       SendParamRead, SendParamSet, SendVelocity)
 from .config import FlightConfig
 from .machine import Flight, Phase
 from .pose import PoseForwarder
 from .rowlog import CsvStream, RowLog
+from .shown import LIVE_COLUMNS, Recorder, Shown
 
 __all__ = ["LIVE_COLUMNS", "Session"]
 
-# sp_sent: 1 if the setpoint went out, 0 if a newer one of the same read replaced it
-LIVE_COLUMNS = LOG_COLUMNS + ("vehicle_time_ms", *SETPOINT_COLUMNS, "sp_sent", "rx_to_tx_ms", "tx_mono_s")
-# the recording's rows: the CSV's, and what only a viewer shows (the measured tilt, MAVLink's roll and pitch of
-# body FRD in NED; the battery, -1 where unknown)
-RECORDED_COLUMNS = LIVE_COLUMNS + ("roll_frd_rad", "pitch_frd_rad", "battery_pct")
 TICK_S = 0.02  # wall seconds between the machine's ticks
 LOCKSTEP_STUCK_WALL_S = 10.0  # in lockstep, a simulator that hands over no step for this long has stopped
 FLUSH_VEHICLE_MS = 1000.0  # the CSV and .tlog are flushed every vehicle second (and every LOG_WALL_S)
 LOG_WALL_S = 0.5
 SUMMARY_WALL_S = 2.0  # the summary so far is rewritten this often (a kill -9 leaves it)
 DRAIN_BEFORE_TICK = 20_000  # messages read before a tick judges timeouts: a full UDP buffer, and bounded
-
-
-class Recorder(Protocol):
-    """What the session hands a recording (tools/recording.py's Channel): it only queues them."""
-
-    def row(self, columns: tuple[str, ...], values: list) -> None: ...
-
-    def event(self, text: str, t_s: float | None = None) -> None: ...
-
-    def scene(self, path_enu_m: list, fence, obstacles: tuple, landing=None) -> None: ...
 
 
 class Session:
@@ -95,13 +79,7 @@ class Session:
         self._handed = False  # a step was handed over
         self._hello_wall_s = -math.inf  # the wall time of the last heartbeat sent before the first step
         self.barrier = None  # a formation's (flight/barrier.py): it answers the steps, all simulators together
-        # a recording's channel (tools/recording.py): each row, each line said, and the scene (the mission's path,
-        # ENU m, the fence and the obstacles) once the track begins; it only queues them, off the control path
-        self.recorder: Recorder | None = None
-        self._shown = ("", "")  # the phase and the mode the recording last showed
-        self.scene_path: list = []
-        self._scene_sent = False
-        self._recorded_ms = -math.inf  # the vehicle time of the recording's newest row
+        self.shown: Shown | None = None  # a recording's (flight/shown.py), set with ``record``
 
     @property
     def stats(self):
@@ -170,10 +148,8 @@ class Session:
                 vehicle_ms = a.values[len(LOG_COLUMNS)]
                 if sent and not self.lockstep:
                     f.sent(int(vehicle_ms), answer_wall_s=tx - a.rx_mono_s)
-                if self.recorder is not None:
-                    self._send_scene()
-                    self.recorder.row(RECORDED_COLUMNS, [*row, *f.v.tilt_rad, f.v.battery_pct])
-                    self._recorded_ms = vehicle_ms
+                if self.shown is not None:
+                    self.shown.row(row, vehicle_ms)
                 if vehicle_ms - self._flushed_vehicle_ms >= FLUSH_VEHICLE_MS:  # at any speed-up
                     self._flushed_vehicle_ms = vehicle_ms
                     self.flush_logs()
@@ -188,13 +164,10 @@ class Session:
             elif isinstance(a, Say):
                 if a.warning or not self.quiet:
                     self._print_line(f"apf-gcs: {a.text}")
-                if self.recorder is not None:
-                    self.recorder.event(a.text, self._vehicle_s())
-        if self.recorder is not None:
-            if f.home_xy_m is not None:  # the take-off point is known (and the fence about it): the scene, and
-                self._send_scene()       # the vehicle in it where no track row shows it (the take-off, the end)
-                self._record_pose()
-            self._record_changes()
+                if self.shown is not None:
+                    self.shown.said(a.text)
+        if self.shown is not None:
+            self.shown.woke(self.end_reason)
         if self.barrier is not None:  # after what the machine made of the step: the simulator takes the next
             self.barrier.release()
         else:
@@ -202,47 +175,11 @@ class Session:
         if f.phase is Phase.DONE:
             self._done.set()
 
-    def _vehicle_s(self) -> float | None:
-        """The vehicle's time now, as the recording's rows stamp it (None before any position)."""
-        t_ms = self.flight.v.time_boot_ms
-        return t_ms / 1000.0 if t_ms is not None else None
-
-    def _send_scene(self) -> None:
-        """The recording's static scene, once: the path, the fence, the obstacles, the pad."""
-        f = self.flight
-        if self.recorder is not None and not self._scene_sent:
-            self._scene_sent = True
-            self.recorder.scene(self.scene_path, f.fence, f.cfg.obstacles,
-                                f.cfg.landing if f.cfg.end_action == EndAction.LAND_ON_TARGET else None)
-
-    def _record_pose(self) -> None:
-        """A row of the vehicle alone (no target, no command: NaN), for a position newer than the recording's
-        newest row."""
-        v, recorder = self.flight.v, self.recorder
-        if recorder is None or v.position_enu_m is None or v.time_boot_ms is None:
-            return
-        if v.time_boot_ms <= self._recorded_ms:
-            return
-        self._recorded_ms = v.time_boot_ms
-        values = dict.fromkeys(RECORDED_COLUMNS, math.nan)
-        values.update(zip(("drone_e_m", "drone_n_m", "drone_u_m"), v.position_enu_m, strict=True))
-        values.update(zip(("drone_ve_m_s", "drone_vn_m_s", "drone_vu_m_s"), v.velocity_enu_m_s, strict=True))
-        values.update(drone_yaw_enu_rad=v.yaw_enu_rad if v.yaw_enu_rad is not None else math.nan,
-                      vehicle_time_ms=v.time_boot_ms, sp_sent=0.0, roll_frd_rad=v.tilt_rad[0],
-                      pitch_frd_rad=v.tilt_rad[1], battery_pct=v.battery_pct)
-        recorder.row(RECORDED_COLUMNS, list(values.values()))
-
-    def _record_changes(self) -> None:
-        """The recording's events beside what was said: each new phase and autopilot mode, and the end."""
-        f, recorder = self.flight, self.recorder
-        assert recorder is not None
-        shown = (f.phase.value, f.mode_name)
-        if shown[0] != self._shown[0]:
-            recorder.event(f"phase: {shown[0]}" if f.phase is not Phase.DONE else f"the end: {self.end_reason}",
-                           self._vehicle_s())
-        if shown[1] != self._shown[1] and shown[1] not in ("", "-"):  # ("-": no mode heard yet)
-            recorder.event(f"mode: {shown[1]}", self._vehicle_s())
-        self._shown = shown
+    def record(self, recorder: Recorder, scene_path: list | None = None) -> Shown:
+        """Show the flight to a recording (``recorder``), with the mission's path (ENU m) in its scene."""
+        self.shown = Shown(recorder, self.flight)
+        self.shown.scene_path = scene_path or []
+        return self.shown
 
     # --- lockstep, as a formation's barrier sees it (flight/barrier.py: Stepped) ---------------
     @property

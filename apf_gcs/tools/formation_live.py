@@ -248,7 +248,7 @@ class Vehicle:
             self.barrier.join(s)
         if self.recording is not None:  # in the world frame: this vehicle's origin in it, once the hub knows it
             member = self.hub.members[self.index]
-            s.recorder = self.recording.channel(f"vehicle-{self.index + 1}", lambda: member.origin_enu_m)
+            s.record(self.recording.channel(f"vehicle-{self.index + 1}", lambda: member.origin_enu_m))
         self.hub.members[self.index].flight = s.flight
         summary_path, name = self.log_dir / "summary.json", self.traj.name
         s.progress = lambda: write_json(summary_path, {**progress_summary(s, name), "exit_code": None})

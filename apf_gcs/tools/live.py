@@ -268,8 +268,8 @@ async def run_flight(opts: FlyOptions, source=None) -> tuple[int, dict]:
     recording = (open_recording(opts.view, opts.view_bind, log_dir, name, lockstep)
                  if not (opts.no_record and opts.view == "none") else None)
     if recording is not None:
-        session.recorder = recording.channel()
-        session.scene_path = mission_path(traj, opts.alt_offset_m) if isinstance(spec, MissionSpec) else []
+        session.record(recording.channel(),
+                       mission_path(traj, opts.alt_offset_m) if isinstance(spec, MissionSpec) else [])
     session.progress = lambda: write_json(summary_path, {**base, **progress_summary(session, name), "exit_code": None})
     sim = None
     code = 0

@@ -95,7 +95,7 @@ def test_that_the_recordings_scene_goes_out_once_the_take_off_point_is_known_bef
     from apf_gcs.flight.ports import HomeAt
 
     s = Session(RecordingLink(), FlightConfig(fence=Fence(radius_m=10.0)), StillTarget(), status_line=False)
-    s.recorder = rec = SceneRecorder()
+    s.record(rec := SceneRecorder())
     s.execute()
     assert not any(c.startswith("scene") for c in rec.calls)  # home not yet known: nothing to draw it about
     apply_fact(s.flight, HomeAt(1.0, 2.0))

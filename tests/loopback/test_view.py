@@ -59,7 +59,8 @@ def test_a_flight_with_view_web_serves_the_viewer_and_its_rrd_has_every_rows_pos
     assert summary["recording"]["dropped"] == 0 and summary["recording"]["url"] == url
     counts = rows_per_entity(tmp_path / "flight.rrd")
     rows = csv_rows(tmp_path / "circle.csv")
-    assert rows > 100 and counts["/world/vehicle"] == rows and counts["/world/target"] == rows, (rows, counts)
+    # every track row's target, and the vehicle in each of them and in the take-off's and the end's positions
+    assert rows > 100 and counts["/world/target"] == rows and counts["/world/vehicle"] > rows, (rows, counts)
     assert counts["/world/path"] == 1 and counts["/world/fence"] == 1 and counts["/events"] >= 2
     events = event_texts(tmp_path / "flight.rrd")  # what was said, the phases and modes, and the end
     assert {"phase: taking off", "phase: tracking", "mode: GUIDED", "the end: mission complete"} <= set(events), events
@@ -67,7 +68,7 @@ def test_a_flight_with_view_web_serves_the_viewer_and_its_rrd_has_every_rows_pos
 
     with open(tmp_path / "flight.mcap", "rb") as fh:
         topics = Counter(channel.topic for _, channel, _ in make_reader(fh).iter_messages())
-    assert topics["/vehicle/pose"] == rows and topics["/vehicle/target"] == rows, (rows, topics)
+    assert topics["/vehicle/target"] == rows and topics["/vehicle/pose"] == counts["/world/vehicle"], (rows, topics)
 
 
 def test_view_replays_a_log_folders_csv_and_a_tlog(tmp_path):
@@ -82,7 +83,8 @@ def test_view_replays_a_log_folders_csv_and_a_tlog(tmp_path):
         assert r.returncode == 0, r.stderr
         return r.stdout
 
-    assert rows_per_entity(tmp_path / "flight" / "flight.rrd")["/world/vehicle"] == rows  # recorded as it flew
+    flown = rows_per_entity(tmp_path / "flight" / "flight.rrd")  # recorded as it flew: the take-off too
+    assert flown["/world/target"] == rows and flown["/world/vehicle"] > rows, (rows, flown)
     out = view(str(tmp_path / "flight"), "--out", str(tmp_path / "folder.rrd"))  # the folder: its flight.rrd
     assert str(tmp_path / "flight" / "flight.rrd") in out
     out = view(str(tmp_path / "flight" / "rectangle.csv"), "--out", str(tmp_path / "csv.rrd"))
@@ -108,7 +110,8 @@ def test_a_formation_in_lockstep_at_max_records_every_row_of_every_vehicle(tmp_p
     counts = rows_per_entity(tmp_path / "flight.rrd")
     for k in (1, 2, 3):
         rows = csv_rows(tmp_path / f"vehicle-{k}" / "figure_eight_three.csv")
-        assert rows > 500 and counts[f"/world/vehicle-{k}/vehicle"] == rows, (k, rows, counts)
+        assert rows > 500 and counts[f"/world/vehicle-{k}/target"] == rows, (k, rows, counts)
+        assert counts[f"/world/vehicle-{k}/vehicle"] > rows, (k, rows, counts)  # the take-off too
 
 
 def test_simulate_records_its_run_and_view_web_serves_it_until_interrupted(tmp_path):

@@ -114,7 +114,7 @@ def test_that_a_landings_rows_show_the_measured_attitude_the_battery_and_the_pad
 
     from apf_gcs.core import frames
     from apf_gcs.core.landing import LandingParams
-    from apf_gcs.flight.session import RECORDED_COLUMNS
+    from apf_gcs.flight.shown import RECORDED_COLUMNS
 
     rec = recording.Recording(tmp_path / "flight.rrd", name="landing")
     ch = rec.channel()
