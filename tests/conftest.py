@@ -16,6 +16,9 @@ and a pymavlink client of it), ``need_sitl`` (skip unless that SITL is here).
 
 from __future__ import annotations
 
+import json
+import os
+from collections import defaultdict
 from pathlib import Path
 
 import pytest
@@ -36,6 +39,24 @@ def pytest_collection_modifyitems(config, items):
             # their SITL instances have fixed ports, and every PX4 instance sends to the one GCS port 14550. (Two
             # groups, ArduPilot's and PX4's, on three workers took 8 min, but a loaded machine failed 5 of them)
             item.add_marker(pytest.mark.xdist_group("sitl"))
+
+
+# APF_DURATIONS=FILE: each test's time (setup, call and teardown) and the worker that ran it, written there at the
+# session's end (benchmarks/perf/suite_time.py sums them by tier and by worker)
+_DURATIONS: defaultdict[str, dict] = defaultdict(lambda: {"s": 0.0, "worker": None})
+
+
+def pytest_runtest_logreport(report):
+    if os.environ.get("APF_DURATIONS"):
+        entry = _DURATIONS[report.nodeid]
+        entry["s"] += report.duration
+        entry["worker"] = getattr(getattr(report, "node", None), "gateway", None) and report.node.gateway.id
+
+
+def pytest_sessionfinish(session):
+    if (path := os.environ.get("APF_DURATIONS")) and not hasattr(session.config, "workerinput"):  # the controller
+        Path(path).write_text(json.dumps({k: {"s": round(v["s"], 3), "worker": v["worker"]}
+                                          for k, v in _DURATIONS.items()}, indent=1))
 
 
 @pytest.fixture()

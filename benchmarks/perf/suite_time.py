@@ -38,7 +38,8 @@ def one_run(busy: int, keep: Path | None) -> dict:
     clone = work / "repo"
     subprocess.run(["git", "clone", "-q", str(ROOT), str(clone)], check=True)
     shared = ROOT.parent / "shared"
-    env = {**os.environ, "CI": "true"}
+    durations = work / "durations.json"  # each test's time and worker (tests/conftest.py)
+    env = {**os.environ, "CI": "true", "APF_DURATIONS": str(durations)}
     for var, where in (("APF_ARDUPILOT_SITL", shared / "ardupilot-sitl" / "arducopter"),
                        ("APF_PX4_SITL", shared / "px4-sitl")):
         if var not in env and where.exists():
@@ -66,6 +67,7 @@ def one_run(busy: int, keep: Path | None) -> dict:
            "skipped": int(found["skipped"] or 0) if found else None, "pytest_s": float(found["s"]) if found else None,
            "failures": re.findall(r"^_+ (test\S+) _+$", text, re.M),
            "slowest": [{"test": m["test"], "s": float(m["s"])} for m in SLOW.finditer(text)][:5]}
+    run.update(time_by_tier_and_worker(durations))
     if keep is None and rc != 0:  # a failed run's log is kept, always: it is the only word of why
         kept = Path(tempfile.gettempdir()) / "apf-suite-logs"
         kept.mkdir(exist_ok=True)
@@ -76,6 +78,21 @@ def one_run(busy: int, keep: Path | None) -> dict:
     if keep is None:
         shutil.rmtree(work, ignore_errors=True)
     return run
+
+
+def time_by_tier_and_worker(durations: Path) -> dict:
+    """The tests' seconds summed by tier (tests/<tier>/) and by pytest-xdist worker; {} without the file."""
+    try:
+        tests = json.loads(durations.read_text())
+    except (OSError, ValueError):
+        return {}
+    tiers: dict[str, float] = {}
+    workers: dict[str, float] = {}
+    for nodeid, t in tests.items():
+        tier = nodeid.split("/")[1] if nodeid.count("/") >= 2 else "other"
+        tiers[tier] = round(tiers.get(tier, 0.0) + t["s"], 1)
+        workers[str(t["worker"])] = round(workers.get(str(t["worker"]), 0.0) + t["s"], 1)
+    return {"tiers_s": tiers, "workers_s": workers}
 
 
 def main() -> None:
