@@ -65,6 +65,18 @@ def finish(proc: subprocess.Popen, timeout_s: float = 120.0) -> tuple[int, dict,
     return proc.returncode, summary, err
 
 
+def soundly(fly, speedup: int):
+    """``fly(speedup)``, a wall-paced flight's (exit code, summary, stderr); once more at half the speed-up, saying
+    so, if apf-gcs said its own schedule slipped (exit 14: a loaded machine's slow answers, no measurement), as
+    ``sitl.flown`` does for a SITL's."""
+    out = fly(speedup)
+    if out[0] == 14 and speedup > 1:
+        print(f"at speed-up {speedup} the machine was too busy ({out[1].get('error')}): flying again at "
+              f"{speedup // 2}")
+        out = fly(speedup // 2)
+    return out
+
+
 def sim(*args: str) -> subprocess.Popen:
     """A standalone apf-sim, its EKF as QUICK_EKF's unless an argument sets SIM_EKF_S."""
     quick = () if any(a.startswith("SIM_EKF_S=") for a in args) else ("--param", QUICK_EKF)

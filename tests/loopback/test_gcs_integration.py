@@ -10,7 +10,8 @@ import time
 import pytest
 
 from apf_gcs.testing.procs import (LONG, MISSION_DIR, ROOT, TRACK_S, fault_proxy, finish, free_udp_port, gcs,
-                                   offline_metrics, proxy_stats, sim, sim_stats, stop, tlog_messages, wait_for_rows)
+                                   offline_metrics, proxy_stats, sim, sim_stats, soundly, stop, tlog_messages,
+                                   wait_for_rows)
 
 pytestmark = pytest.mark.integration
 SPEEDUP = "20"
@@ -118,18 +119,22 @@ def test_lps_feed_is_tracked(tmp_path):
 
 
 def test_a_second_vehicle_is_tracked_over_mavlink(tmp_path):
-    port = free_udp_port()
-    target = sim("--sysid", "2", "--mission", str(MISSION_DIR / "circle_target.yaml"), "--mavlink",
-                 f"udpout:127.0.0.1:{port}", "--speedup", "10")
-    vehicle = sim("--sysid", "1", "--mavlink", f"udpout:127.0.0.1:{port}", "--speedup", "10")
-    try:
-        rc, summary, err = finish(gcs("--connect", f"udpin:127.0.0.1:{port}", "--set-failsafe-params",
-                                      "--target", "mavlink:2",
-                                      "--speedup", "10", "--duration", "60", "--metrics-from", "15",
-                                      log_dir=tmp_path))
-    finally:
-        stop(target)
-        vstats = sim_stats(stop(vehicle))
+    vstats: dict = {}
+
+    def fly(speedup: int):
+        port = free_udp_port()
+        target = sim("--sysid", "2", "--mission", str(MISSION_DIR / "circle_target.yaml"), "--mavlink",
+                     f"udpout:127.0.0.1:{port}", "--speedup", str(speedup))
+        vehicle = sim("--sysid", "1", "--mavlink", f"udpout:127.0.0.1:{port}", "--speedup", str(speedup))
+        try:
+            return finish(gcs("--connect", f"udpin:127.0.0.1:{port}", "--set-failsafe-params", "--target",
+                              "mavlink:2", "--speedup", str(speedup), "--duration", "60", "--metrics-from", "15",
+                              log_dir=tmp_path))
+        finally:
+            stop(target)
+            vstats.update(sim_stats(stop(vehicle)))
+
+    rc, summary, err = soundly(fly, 10)
     assert rc == 0, err
     # the target's velocity is a finite difference of its positions, as they arrive: the error grows
     # with the machine's load (0.56 m with a soak running beside); a frame or sign slip flies metres off

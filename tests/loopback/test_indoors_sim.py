@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from apf_gcs.testing.mocap import MocapStandin
-from apf_gcs.testing.procs import MISSION_DIR, finish, free_udp_port, gcs, sim, stop
+from apf_gcs.testing.procs import MISSION_DIR, finish, free_udp_port, gcs, sim, soundly, stop
 from apf_gcs.testing.sitl import Observer
 
 pytestmark = pytest.mark.integration
@@ -110,8 +110,10 @@ def test_a_pose_that_stops_in_flight_under_the_autopilots_faster_failsafe_is_its
 def test_a_motion_capture_body_is_a_target_too(tmp_path):
     # the same sources serve --target: libmotioncapture's mock system, one body 2 m east, 1 m north, 1.5 m up
     pytest.importorskip("motioncapture", reason="the motioncapture package (apf-gcs[mocap], in [test])")
-    rc, summary, err = finish(gcs("--target", "mocap:mock:pad(2,1,1.5,1,0,0,0):pad", "--duration", "20",
-                                  "--speedup", "10", log_dir=tmp_path))
+    # (a feed's target paces the flight by the wall: no lockstep)
+    rc, summary, err = soundly(lambda speedup: finish(gcs("--target", "mocap:mock:pad(2,1,1.5,1,0,0,0):pad",
+                                                          "--duration", "20", "--speedup", str(speedup),
+                                                          log_dir=tmp_path)), 10)
     assert rc == 0, err
     assert summary["end_reason"] == "mission complete" and summary["target_stats"]["accepted"] > 100
     rows = list(csv.DictReader((tmp_path / "mocap.csv").open()))

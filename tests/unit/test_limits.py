@@ -162,3 +162,25 @@ def test_that_a_slipped_schedule_says_whose_its_longest_stall_was_from_the_loops
     assert m is not None, said
     assert float(m[1]) == pytest.approx(1.025, abs=0.006) and float(m[2]) == pytest.approx(ran_s, abs=0.006)
     assert m[3] == whose
+
+
+def test_that_a_slipped_wall_paced_flight_is_flown_again_once_at_half_the_speed_up_and_a_sound_one_is_not(capsys):
+    # the tests' helper (testing.procs.soundly): a loaded machine's slipped flight is no measurement, so it is
+    # flown again, slower, saying so; a flight that failed otherwise is reported as it ended, never re-flown
+    from apf_gcs.testing.procs import soundly
+
+    asked: list[int] = []
+
+    def fly(ends):
+        def flight(speedup):
+            asked.append(speedup)
+            return ends.pop(0), {"error": "schedule slipped: ..."}, ""
+        return flight
+
+    assert soundly(fly([14, 0]), 10)[0] == 0 and asked == [10, 5]
+    said = capsys.readouterr().out
+    assert "at speed-up 10 the machine was too busy (schedule slipped: ...): flying again at 5" in said
+    asked.clear()
+    assert soundly(fly([14, 14]), 4)[0] == 14 and asked == [4, 2]  # once only
+    asked.clear()
+    assert soundly(fly([12]), 10)[0] == 12 and asked == [10]
