@@ -177,8 +177,7 @@ class Session:
 
     def record(self, recorder: Recorder, scene_path: list | None = None) -> Shown:
         """Show the flight to a recording (``recorder``), with the mission's path (ENU m) in its scene."""
-        self.shown = Shown(recorder, self.flight)
-        self.shown.scene_path = scene_path or []
+        self.shown = Shown(recorder, self.flight, scene_path or [])
         return self.shown
 
     # --- lockstep, as a formation's barrier sees it (flight/barrier.py: Stepped) ---------------

@@ -44,9 +44,9 @@ class Recorder(Protocol):
 class Shown:
     """One flight's recording, as far as it has been sent."""
 
-    def __init__(self, recorder: Recorder, flight: Flight) -> None:
+    def __init__(self, recorder: Recorder, flight: Flight, scene_path: list) -> None:
         self.recorder, self.f = recorder, flight
-        self.scene_path: list = []  # the mission's path (ENU m), when the target is a mission
+        self.scene_path = scene_path  # the mission's path (ENU m), when the target is a mission
         self._scene_sent = False
         self._recorded_ms = -math.inf  # the vehicle time of the newest row sent
         self._shown = ("", "")  # the phase and the mode last shown

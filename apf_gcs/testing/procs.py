@@ -17,6 +17,8 @@ from pathlib import Path
 from apf_gcs.core.mission import packaged_missions
 from apf_gcs.mavlink.dialect import connect
 
+from .sitl import slipped
+
 ROOT = Path(__file__).resolve().parents[2]  # the repository, for its examples (in an editable install)
 MISSION_DIR = packaged_missions()["rectangle"].parent  # the packaged missions (from a wheel too)
 MISSION_NAMES = ("rectangle", "triangle", "circle", "figure_eight")
@@ -70,7 +72,7 @@ def soundly(fly, speedup: int):
     so, if apf-gcs said its own schedule slipped (exit 14: a loaded machine's slow answers, no measurement), as
     ``sitl.flown`` does for a SITL's."""
     out = fly(speedup)
-    if out[0] == 14 and speedup > 1:
+    if slipped(out) and speedup > 1:
         print(f"at speed-up {speedup} the machine was too busy ({out[1].get('error')}): flying again at "
               f"{speedup // 2}")
         out = fly(speedup // 2)
