@@ -144,10 +144,11 @@ def test_a_20_m_step_of_the_estimate_is_braked_in_place_re_referenced_and_flown_
             truth = TruthLog(obs, "ardupilot")
             # --max-late 1: the relay's thread shares this test process with the observer's and the truth's, and
             # on a busy machine forwards the stream in bursts (a CI run: 23 % of the periods late, each burst's
-            # older setpoints replaced): this test is of the jump, not of the schedule
+            # older setpoints replaced); --max-slow 1: beside two busy loops apf-gcs's answers slipped too (exit
+            # 14). This test is of the jump, not of the schedule
             flight = gcs("--connect", relay.connect, *sitl.failsafe_flags, "--mission",
                          str(MISSION_DIR / "circle.yaml"), "--speedup", str(speedup), "--max-speed", str(MAX_SPEED),
-                         "--duration", "50", "--max-late", "1", log_dir=tmp_path)
+                         "--duration", "50", "--max-late", "1", "--max-slow", "1", log_dir=tmp_path)
             csv = tmp_path / "circle.csv"
             truth.record(lambda: (csv.exists() and csv.read_text().count("\n") > 600) or flight.poll() is not None,
                          240)
