@@ -24,6 +24,9 @@ from .machine import Flight, Phase
 
 __all__ = ["LIVE_COLUMNS", "RECORDED_COLUMNS", "Recorder", "Shown"]
 
+POSE_EVERY_MS = 100.0  # a row of the vehicle alone at most this often, and only this long after the newest row:
+# never between the track's rows (a period of 50 ms at 20 Hz), which show the vehicle already
+
 # sp_sent: 1 if the setpoint went out, 0 if a newer one of the same read replaced it
 LIVE_COLUMNS = LOG_COLUMNS + ("vehicle_time_ms", *SETPOINT_COLUMNS, "sp_sent", "rx_to_tx_ms", "tx_mono_s")
 # the recording's rows: the CSV's, and what only a viewer shows (the measured tilt, MAVLink's roll and pitch of
@@ -87,9 +90,9 @@ class Shown:
                                 f.cfg.landing if f.cfg.end_action == EndAction.LAND_ON_TARGET else None)
 
     def _pose(self) -> None:
-        """A row of the vehicle alone, for a position newer than the newest row sent."""
+        """A row of the vehicle alone, for a position POSE_EVERY_MS newer than the newest row sent."""
         v = self.f.v
-        if v.position_enu_m is None or v.time_boot_ms is None or v.time_boot_ms <= self._recorded_ms:
+        if v.position_enu_m is None or v.time_boot_ms is None or v.time_boot_ms < self._recorded_ms + POSE_EVERY_MS:
             return
         self._recorded_ms = v.time_boot_ms
         values = dict.fromkeys(RECORDED_COLUMNS, math.nan)

@@ -102,10 +102,8 @@ def test_that_the_recordings_scene_goes_out_once_the_take_off_point_is_known_bef
     s.execute()
     s.execute()
     assert [c for c in rec.calls if c.startswith("scene")] == ["scene: fence about home"] and "row" not in rec.calls
-    v = s.flight.v  # climbing: each new position is a row of the vehicle alone, once
-    v.position_enu_m, v.time_boot_ms = (1.0, 2.0, 0.4), 5000
-    s.execute()
-    s.execute()
-    v.position_enu_m, v.time_boot_ms = (1.0, 2.0, 0.5), 5050
-    s.execute()
-    assert rec.calls.count("row") == 2 and rec.rows[0]["drone_u_m"] == 0.4 and math.isnan(rec.rows[0]["target_e_m"])
+    v = s.flight.v  # climbing: a position is a row of the vehicle alone, once, and at most every POSE_EVERY_MS
+    for t_ms, up_m in ((5000, 0.4), (5000, 0.4), (5050, 0.45), (5100, 0.5)):
+        v.position_enu_m, v.time_boot_ms = (1.0, 2.0, up_m), t_ms
+        s.execute()
+    assert [r["drone_u_m"] for r in rec.rows] == [0.4, 0.5] and math.isnan(rec.rows[0]["target_e_m"])
