@@ -97,7 +97,9 @@ class Schedule:
         self._window_slow += slow
         while window[0][0] <= t_ms - 1000.0 * SLOW_WINDOW_S:
             self._window_slow -= window.popleft()[1]
-        full = t_ms - window[0][0] >= 500.0 * SLOW_WINDOW_S  # (half a window: a flight's first seconds judged too)
+        # judged on half a window's periods at least: a flight's first seconds too, never a sparse stretch's two
+        # answers (a landing's: one slow of two was 50 %)
+        full = len(window) >= 0.5 * SLOW_WINDOW_S / self.period_s
         if full and (not self.worst_slow[1] or self._window_slow / len(window) > self.worst_slow_fraction):
             self.worst_slow = (self._window_slow, len(window))
 

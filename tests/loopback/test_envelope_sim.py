@@ -8,7 +8,7 @@ import math
 import pytest
 
 from apf_gcs.mavlink.dialect import mavlink
-from apf_gcs.testing.procs import MISSION_DIR, finish, free_udp_port, gcs
+from apf_gcs.testing.procs import MISSION_DIR, finish, free_udp_port, gcs, soundly
 
 SPEEDUP = "20"
 ARDUCOPTER_BRAKE = 17
@@ -30,15 +30,21 @@ def watch_after(sim, vehicle_s: float) -> tuple[float, dict]:
 
 def fly_against(apf_sim, tmp_path, sim_params: tuple[str, ...], *flags: str):
     """apf-sim with these parameters (its own process, watched by the fixture's client); apf-gcs
-    connected to it through apf-sim's --out, flying the rectangle with these flags."""
-    port = free_udp_port()
-    params = [a for p in sim_params for a in ("--param", p)]
-    sim = apf_sim("--speedup", SPEEDUP, "--out", f"udpout:127.0.0.1:{port}", *params)
-    flight = gcs("--connect", f"udpin:127.0.0.1:{port}", "--set-failsafe-params",
-                 "--mission", "rectangle", "--speedup", SPEEDUP, *flags,
-                 log_dir=tmp_path)
-    rc, summary, err = finish(flight, timeout_s=180)
-    return sim, rc, summary, err
+    connected to it through apf-sim's --out, flying the rectangle with these flags (paced by the wall: flown
+    again at half the speed-up if its schedule slipped, ``soundly``)."""
+    sims = []
+
+    def fly(speedup: int):
+        port = free_udp_port()
+        params = [a for p in sim_params for a in ("--param", p)]
+        sims.append(apf_sim("--speedup", str(speedup), "--out", f"udpout:127.0.0.1:{port}", *params))
+        flight = gcs("--connect", f"udpin:127.0.0.1:{port}", "--set-failsafe-params",
+                     "--mission", "rectangle", "--speedup", str(speedup), *flags,
+                     log_dir=tmp_path)
+        return finish(flight, timeout_s=180)
+
+    rc, summary, err = soundly(fly, int(SPEEDUP))
+    return sims[-1], rc, summary, err
 
 
 # the issue's case: the paper's law in the AR Drone mapping against a 2 m/s wind it cannot beat

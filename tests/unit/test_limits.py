@@ -184,3 +184,12 @@ def test_that_a_slipped_wall_paced_flight_is_flown_again_once_at_half_the_speed_
     assert soundly(fly([14, 14]), 4)[0] == 14 and asked == [4, 2]  # once only
     asked.clear()
     assert soundly(fly([12]), 10)[0] == 12 and asked == [10]
+
+
+def test_that_a_sparse_stretch_of_answers_is_not_judged_on_a_few():
+    # a landing's last answers, seconds apart: one slow of two is no 50 % of a window (a fresh clone's suite)
+    s = Schedule(0.05, 10.0, max_late=0.2, max_gap_s=None, max_slow=0.15)
+    s.answered(0, 0.001)
+    s.answered(2600, 0.17)
+    s.answered(4900, 0.001)
+    assert s.worst_slow == (0, 0) and s.slipped() is None
