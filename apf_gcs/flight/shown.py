@@ -4,8 +4,8 @@ The session hands it each track row, each line said, and after each wake-up the 
 
 * the static scene (the mission's path, ENU m, the fence, the obstacles, the pad), once, as soon as the
   take-off point is known, so that the take-off is watched in it;
-* every track row, and for a position that no track row shows (the take-off, the end) a row of the vehicle
-  alone: its target and its command NaN;
+* every track row, and where no track row shows the vehicle (the take-off, the end) a row of the vehicle
+  alone every POSE_EVERY_MS: its target and its command NaN;
 * each line said, each new phase and autopilot mode, and the end.
 
 The recording only queues them, off the control path.
