@@ -136,7 +136,7 @@ def test_that_the_pose_options_read_back_as_given():
     (("--max-speed", "nan"), "--max-speed"), (("--max-speed", "0"), "--max-speed"),
     (("--max-vertical-speed", "-1"), "--max-vertical-speed"), (("--max-accel", "inf"), "--max-accel"),
     (("--max-late", "1.5"), "--max-late"), (("--max-gap", "0"), "--max-gap"),
-    (("--failsafe-timeout", "nan"), "--failsafe-timeout"), (("--speedup", "maximum"), "--speedup"),
+    (("--max-slow", "nan"), "--max-slow"), (("--max-slow", "-0.1"), "--max-slow"), (("--failsafe-timeout", "nan"), "--failsafe-timeout"), (("--speedup", "maximum"), "--speedup"),
     (("--speedup", "inf"), "--speedup"), (("--pose-agree-m", "0"), "--pose-agree-m"),
     (("--pose-agree-s", "inf"), "--pose-agree-s"), (("--pose-recover-s", "-2"), "--pose-recover-s")])
 def test_that_a_bad_limit_schedule_or_agreement_option_is_one_line_naming_it(argv, names, capsys):
@@ -169,7 +169,7 @@ def test_that_every_flag_a_flight_config_shares_by_name_reaches_it_as_given():
              "--pose-agree-m": ("pose_agree_m", 0.6), "--pose-agree-s": ("pose_agree_s", 0.8),
              "--pose-recover-s": ("pose_recover_s", 3.0), "--max-speed": ("max_speed_m_s", 3.0),
              "--max-vertical-speed": ("max_vertical_m_s", 1.0), "--max-accel": ("max_accel_m_s2", 2.0),
-             "--max-late": ("max_late", 0.3), "--max-gap": ("max_gap_s", 1.0),
+             "--max-late": ("max_late", 0.3), "--max-gap": ("max_gap_s", 1.0), "--max-slow": ("max_slow", 0.25),
              "--failsafe-timeout": ("failsafe_timeout_s", 0.4)}
     argv = ["--connect", "udpin:127.0.0.1:14540", "--mission", "circle"]
     for flag, (_, value) in given.items():
