@@ -136,7 +136,8 @@ def test_that_the_pose_options_read_back_as_given():
     (("--max-speed", "nan"), "--max-speed"), (("--max-speed", "0"), "--max-speed"),
     (("--max-vertical-speed", "-1"), "--max-vertical-speed"), (("--max-accel", "inf"), "--max-accel"),
     (("--max-late", "1.5"), "--max-late"), (("--max-gap", "0"), "--max-gap"),
-    (("--max-slow", "nan"), "--max-slow"), (("--max-slow", "-0.1"), "--max-slow"), (("--failsafe-timeout", "nan"), "--failsafe-timeout"), (("--speedup", "maximum"), "--speedup"),
+    (("--max-slow", "nan"), "--max-slow"), (("--max-slow", "-0.1"), "--max-slow"),
+    (("--failsafe-timeout", "nan"), "--failsafe-timeout"), (("--speedup", "maximum"), "--speedup"),
     (("--speedup", "inf"), "--speedup"), (("--pose-agree-m", "0"), "--pose-agree-m"),
     (("--pose-agree-s", "inf"), "--pose-agree-s"), (("--pose-recover-s", "-2"), "--pose-recover-s")])
 def test_that_a_bad_limit_schedule_or_agreement_option_is_one_line_naming_it(argv, names, capsys):
