@@ -68,6 +68,10 @@ def one_run(busy: int, keep: Path | None) -> dict:
            "failures": re.findall(r"^_+ (test\S+) _+$", text, re.M),
            "slowest": [{"test": m["test"], "s": float(m["s"])} for m in SLOW.finditer(text)][:5]}
     run.update(time_by_tier_and_worker(durations))
+    if durations.exists():  # every test's seconds, kept beside the logs: where a run's time went
+        kept = keep or Path(tempfile.gettempdir()) / "apf-suite-logs"
+        kept.mkdir(parents=True, exist_ok=True)
+        run["durations"] = shutil.copy(durations, kept / f"durations-{commit}-busy{busy}-{int(time.time())}.json")
     if keep is None and rc != 0:  # a failed run's log is kept, always: it is the only word of why
         kept = Path(tempfile.gettempdir()) / "apf-suite-logs"
         kept.mkdir(exist_ok=True)

@@ -173,13 +173,18 @@ STANDIN_CORNER = {"ardupilot": ("--latency", "0.05", "--rate", "20", "--noise", 
                                 "--no-attitude"),
                   "px4": ("--latency", "0.01", "--rate", "120", "--noise", "0.01", "--no-attitude")}
 TRUTH_RMS_M = {"ardupilot": 0.15, "px4": 0.25}
+# PX4 at speed-up 3: beside two busy loops at 5 its SIH flew this corner at 0.14-0.26 m in the truth (apf-gcs's own
+# schedule sound, slow answers at most 7 %), once 0.50 m through its estimate's jumps (apf-gcs braked 20 times),
+# and a CI run 0.35 m; at 3, beside the same loops, 0.125-0.158 m, as quiet at 5 (0.135-0.154 m)
+STANDIN_SPEEDUP = {"ardupilot": SPEEDUP, "px4": 3}
 
 
 @pytest.mark.parametrize("kind", ["ardupilot", "px4"])
 def test_a_second_positioning_system_in_y_up_axes_flies_the_circle_measured_on_the_truth(tmp_path, kind,
                                                                                           need_sitl, udp_port):
     need_sitl(kind)
-    f = fly_on_standin(kind, tmp_path, udp_port, SPEEDUP, INSTANCE, "--duration", "45", standin=STANDIN_CORNER[kind])
+    f = fly_on_standin(kind, tmp_path, udp_port, STANDIN_SPEEDUP[kind], INSTANCE, "--duration", "45",
+                       standin=STANDIN_CORNER[kind])
     print(f"{kind}: exit {f.rc}; truth RMS {f.truth_rms_m}; apf-gcs RMS {f.summary.get('rms_error_m')}; "
           f"estimate from the truth median {np.median(f.apart_m) if f.apart_m else None}")
     assert f.rc == 0 and f.summary["end_reason"] == "mission complete", f.err
