@@ -71,7 +71,7 @@ def one_run(busy: int, keep: Path | None) -> dict:
     if durations.exists():  # every test's seconds, kept beside the logs: where a run's time went
         kept = keep or Path(tempfile.gettempdir()) / "apf-suite-logs"
         kept.mkdir(parents=True, exist_ok=True)
-        run["durations"] = shutil.copy(durations, kept / f"durations-{commit}-busy{busy}-{int(time.time())}.json")
+        run["durations"] = str(shutil.copy(durations, kept / f"durations-{commit}-busy{busy}-{int(time.time())}.json"))
     if keep is None and rc != 0:  # a failed run's log is kept, always: it is the only word of why
         kept = Path(tempfile.gettempdir()) / "apf-suite-logs"
         kept.mkdir(exist_ok=True)

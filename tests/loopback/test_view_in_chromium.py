@@ -40,15 +40,19 @@ SCENE = (slice(70, 740), slice(10, 750))  # the 3-D view's pixels (rows, columns
 SHIP = ("SIM_SHIP_ENABLE=1", "SIM_SHIP_SPEED=0.5", "SIM_SHIP_PSIZE=40", "SIM_SHIP_DSIZE=0.75")
 # the simulator ready at once: its boot's 15 s of wall time (the pre-arm checks, the EKF) are not this test's
 READY = tuple(a for p in ("SIM_BOOT_S=0", "SIM_PREARM_S=0", "SIM_EKF_S=0") for a in ("--sim-param", p))
-FLIGHTS = {  # slow enough that the viewer is up well before the flight ends (a landing ends by itself: at
-    # speed-up 2 it failed once beside two busy loops; the formation at speed-up 3, 40 s, once on a busy machine)
-    "landing": ("--target", "mavlink:17", "--end", "land-on-target", "--duration", "30", "--pad-radius", "0.75",
-                "--speedup", "1", *(a for p in SHIP for a in ("--sim-param", p)), *READY),
-    "formation": ("formation", "figure_eight_three", "--speedup", "1", "--duration", "120", *READY),
-}
 # the flight is interrupted (Ctrl-C: its end action, then exit 130) once a screenshot has shown it: the view is
 # proven then. With APF_VIEW_SHOTS it flies to its end, for the docs' pictures of a whole flight
 WHOLE = bool(os.environ.get("APF_VIEW_SHOTS"))
+# long enough that no flight ends before the viewer is up, however long the browser takes to start it (a landing
+# ends by itself: tracking 30 s first at speed-up 1, a fresh clone's suite once landed it before the viewer's
+# canvas came, in 59 s); only for the docs' pictures does it fly the 30 s and land
+TRACK_S = "30" if WHOLE else "600"
+FLIGHTS = {
+    "landing": ("--target", "mavlink:17", "--end", "land-on-target", "--duration", TRACK_S, "--pad-radius", "0.75",
+                "--speedup", "1", *(a for p in SHIP for a in ("--sim-param", p)), *READY),
+    "formation": ("formation", "figure_eight_three", "--speedup", "1", "--duration", "120" if WHOLE else "600",
+                  *READY),
+}
 
 
 def shown(measure: tuple[float, int]) -> bool:
@@ -100,12 +104,13 @@ def test_headless_chromium_shows_the_flight_that_view_web_serves(tmp_path, fligh
                 page.wait_for_timeout(1000)
         finally:
             browser.close()
-            if proc is not None and sys.exc_info()[0] is not None:  # the test failed: no flight is left behind
-                proc.kill()
+            if proc is not None and (sys.exc_info()[0] is not None or not (interrupted or WHOLE)):
+                proc.kill()  # the test failed, or no screenshot showed the flight in time: no flight is left behind
     reader.join(120)
     assert ended, "the flight did not end"
     rc, summary, err = ended[0]
-    assert rc == (130 if interrupted else 0), err  # (a landing may end by itself before a screenshot shows it)
+    assert interrupted or WHOLE, "no screenshot showed the flight while it flew"
+    assert rc == (130 if interrupted else 0), err
     assert summary["recording"]["url"] == url and summary["recording"]["dropped"] == 0, summary["recording"]
     assert shots, "no screenshot: the flight ended before the viewer had started"
     (spread, coloured), last = shots[-1]  # the flight's end, or nearly (a second before it)
