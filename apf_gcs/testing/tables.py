@@ -24,6 +24,24 @@ BLOCK = re.compile(r"(<!-- table (?P<name>[a-z0-9-]+): [^>]*-->\n)(?P<body>.*?)(
 RENDER: dict[str, Callable[[dict], str]] = {}
 
 
+def save(name: str, figures: dict, results: Path, merge_key: str | None = None) -> Path:
+    """A benchmark's figures into ``results/NAME.json`` (with the commit measured), for its table; with
+    ``merge_key``, under that key of the file, the others kept (one table of two runs: the controller's two
+    outputs)."""
+    import subprocess
+
+    commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
+                            text=True).stdout.strip() or None
+    path = results / f"{name}.json"
+    body = {**figures, "commit": commit}
+    if merge_key is not None:
+        old = json.loads(path.read_text(encoding="utf-8")) if path.exists() else {}
+        body = {**old, merge_key: body}
+    results.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(body, indent=1) + "\n", encoding="utf-8")
+    return path
+
+
 def table(name: str):
     """Register the renderer of table ``name``: its JSON's content -> the markdown table."""
     def register(fn: Callable[[dict], str]) -> Callable[[dict], str]:
@@ -96,6 +114,53 @@ def _suite(r: dict) -> str:
                      "passed" if run["rc"] == 0 else "failed"])
     return _md(["commit", "the machine", "tests", "pytest", "all of .ci/run", ".ci/run"], "---|---|---|---:|---:|---",
                rows)
+
+
+@table("core")
+def _core(r: dict) -> str:
+    return _md(["what", "target", "measured"], "---|---|---", [
+        ["one law evaluation", "≤ 20 µs", f"{r['law_eval_us_median']:.2f} µs"],
+        ["one 200 s scenario, 0.01 s model step", "≤ 0.5 s",
+         f"{r['scenario_200s_wall_s_median']:.3f} s ({r['scenario_realtime_factor']:.0f}× real time)"],
+        ["256 parameter sets × 200 s, vectorised", "≤ 5 s", f"{r['sweep_256x200s_wall_s_median']:.2f} s"],
+        ["a learned policy's share of a period (its inputs, MLP and net)", "≤ 50 µs with its teacher law",
+         f"+{r['policy_us_median']:.1f} µs ({r['law_eval_us_median'] + r['policy_us_median']:.1f} µs in all)"]])
+
+
+@table("simulator")
+def _simulator(r: dict) -> str:
+    return _md(["what", "target", "measured"], "---|---|---", [
+        ["messages per wall second", f"{r['wanted_msgs_per_wall_s']:.0f}", f"{r['msgs_per_wall_s']:.0f}"],
+        ["rate error", "< 5 %", f"{r['rate_error_pct']:.2f} % (wall), {r['sim_time_rate_error_pct']:.2f} % (sim time)"],
+        ["simulator CPU", "< 50 % of a core", _pct(r["cpu_core_fraction"])]])
+
+
+@table("controller")
+def _controller(r: dict) -> str:
+    v, a = r["velocity"], r["attitude"]
+    return _md(["what", "target", "velocity output", "attitude output"], "---|---|---|---", [
+        ["latency, LOCAL_POSITION_NED in → setpoint out", "median ≤ 1 ms, p99 ≤ 3 ms",
+         *(f"median {x['latency_ms_median']:.3f} ms, p99 {x['latency_ms_p99']:.3f} ms" for x in (v, a))],
+        ["loop-period jitter", "p99 ≤ 2 ms",
+         *(f"p99 {x['jitter_ms_p99']:.3f} ms (median {x['jitter_ms_median']:.3f} ms)" for x in (v, a))],
+        ["apf-gcs CPU", "< 15 % of a core", *(_pct(x["cpu_core_fraction"]) for x in (v, a))]])
+
+
+@table("lockstep")
+def _lockstep(r: dict) -> str:
+    def spread(walls: list[float]) -> str:
+        med = sorted(walls)[len(walls) // 2]
+        return f"{med:.2f} s ({min(walls):.2f}–{max(walls):.2f})" if len(walls) > 1 else f"{med:.2f} s"
+    ratio = sorted(r["loaded_s"])[len(r["loaded_s"]) // 2] / sorted(r["quiet_s"])[len(r["quiet_s"]) // 2]
+    n = len(r["quiet_s"]) + len(r["loaded_s"]) + (r["cap_s"] is not None)
+    rows = [["wall seconds at `--speedup max`, quiet", "≤ 3 s", spread(r["quiet_s"])],
+            [f"the same, beside {r['busy']} busy loops", "", f"{spread(r['loaded_s'])}; loaded / quiet {ratio:.2f}"]]
+    if r["cap_s"] is not None:
+        rows.append([f"wall seconds at `--speedup {r['cap']}` (a cap), quiet", "", f"{r['cap_s']:.2f} s"])
+    rows.append(["the same summary figures and CSV (sha256) in every run", "every run",
+                 (f"all {n}" if r["same"] else "**not all**") + f": RMS {r['rms_error_m']:.4f} m, CSV "
+                 f"{r['csv_sha256']} ({r['commit']})"])
+    return _md(["what", "target", "measured"], "---|---|---", rows)
 
 
 class TableError(ValueError):

@@ -1,6 +1,6 @@
 """Benchmark of the tracking core (issue 2's performance targets).
 
-    python benchmarks/bench_core.py [--repeats N] [--json]
+    python benchmarks/perf/bench_core.py [--repeats N] [--json DIR]
 
 Medians over repeats, all measured in this one run:
 * one law evaluation (target <= 20 us);
@@ -8,12 +8,13 @@ Medians over repeats, all measured in this one run:
 * a sweep of 256 parameter sets over a 200 s scenario, vectorised (target <= 5 s);
 * what a learned policy adds to a period (``--law learned:``: its inputs, a 12-32-32-3 MLP of 1,571 weights and
   its net), and with the paper's law as its teacher (target <= 50 us).
+
+``--json DIR`` writes DIR/core.json, which docs/performance.md's table is written from.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import time
 from pathlib import Path
@@ -23,6 +24,7 @@ import numpy as np  # noqa: E402
 
 from apf_gcs.core.law import LawParams, VehicleScales, track  # noqa: E402
 from apf_gcs.core.mission import load_mission  # noqa: E402
+from apf_gcs.testing.tables import save  # noqa: E402
 from apf_gcs.tools.offline import simulate, simulate_batch  # noqa: E402
 
 MISSION = Path(__file__).resolve().parents[2] / "missions" / "rectangle.yaml"
@@ -61,7 +63,7 @@ def bench_policy(n: int = 20000) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--json", type=Path, help="write DIR/core.json (docs/performance.md's table)")
     args = ap.parse_args()
     traj = load_mission(MISSION)
     sweep = [LawParams(v_max_m_s=v, k_yaw=k, k_vh=h, dead_zone_m=r)
@@ -86,17 +88,16 @@ def main() -> None:
         "policy_us_median": statistics.median(policy_us),
         "repeats": args.repeats,
     }
-    if args.json:
-        print(json.dumps(result))
-    else:
-        print(f"law evaluation:        {result['law_eval_us_median']:.2f} us (target <= 20 us)")
-        print(f"200 s scenario:        {result['scenario_200s_wall_s_median']:.3f} s wall, "
-              f"{result['scenario_realtime_factor']:.0f}x real time (target <= 0.5 s)")
-        print(f"256-run sweep, 200 s:  {result['sweep_256x200s_wall_s_median']:.2f} s wall (target <= 5 s)")
-        both = result["law_eval_us_median"] + result["policy_us_median"]
-        print(f"learned policy:        +{result['policy_us_median']:.1f} us a period (its inputs, MLP and net); with "
-              f"the paper's law as its teacher {both:.1f} us (target <= 50 us)")
-        print(f"(medians of {args.repeats} repeats)")
+    if args.json is not None:
+        save("core", result, args.json)
+    print(f"law evaluation:        {result['law_eval_us_median']:.2f} us (target <= 20 us)")
+    print(f"200 s scenario:        {result['scenario_200s_wall_s_median']:.3f} s wall, "
+          f"{result['scenario_realtime_factor']:.0f}x real time (target <= 0.5 s)")
+    print(f"256-run sweep, 200 s:  {result['sweep_256x200s_wall_s_median']:.2f} s wall (target <= 5 s)")
+    both = result["law_eval_us_median"] + result["policy_us_median"]
+    print(f"learned policy:        +{result['policy_us_median']:.1f} us a period (its inputs, MLP and net); with "
+          f"the paper's law as its teacher {both:.1f} us (target <= 50 us)")
+    print(f"(medians of {args.repeats} repeats)")
 
 
 if __name__ == "__main__":

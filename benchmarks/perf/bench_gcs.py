@@ -1,20 +1,20 @@
 """Benchmark of apf-gcs against apf-sim on loopback (issue 4's targets).
 
-    python benchmarks/bench_gcs.py [--rate 50] [--seconds 30] [--repeats 5] [--output velocity]
+    python benchmarks/perf/bench_gcs.py [--rate 50] [--seconds 30] [--repeats 5] [--output velocity] [--json DIR]
 
 Each repeat starts apf-sim (real time) and apf-gcs (--connect, so apf-gcs has
 no child process) and tracks the circle for --seconds at --rate Hz. From the
 flight's own CSV: the latency from a LOCAL_POSITION_NED arriving to the
 setpoint that uses it leaving (median, p99), and the loop-period jitter (p99 of
 |period - 1/rate|). From /proc: the CPU apf-gcs used while tracking, as a
-fraction of one core. Medians over the repeats.
+fraction of one core. Medians over the repeats. ``--json DIR`` writes the output's figures into
+DIR/controller.json (docs/performance.md's table: run it once for each output).
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
-import json
 import statistics
 import subprocess
 import sys
@@ -27,6 +27,7 @@ import numpy as np
 from apf_gcs.testing.procs import cpu_s, free_udp_port  # noqa: E402
 
 from apf_gcs.testing.procs import MISSION_DIR  # noqa: E402
+from apf_gcs.testing.tables import save  # noqa: E402
 ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -78,13 +79,13 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=30.0)
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--output", choices=("velocity", "attitude"), default="velocity")
-    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--json", type=Path, help="write this output's figures into DIR/controller.json")
     a = ap.parse_args()
     runs = [one_run(a.rate, a.seconds, a.output) for _ in range(a.repeats)]
     med = {k: statistics.median(r[k] for r in runs) for k in runs[0]}
-    if a.json:
-        print(json.dumps({**med, "repeats": a.repeats}))
-        return
+    if a.json is not None:
+        save("controller", {**med, "rate_hz": a.rate, "seconds": a.seconds, "repeats": a.repeats}, a.json,
+             merge_key=a.output)
     print(f"apf-gcs at {a.rate:g} Hz ({a.output}) against apf-sim in real time, {a.seconds:g} s, "
           f"medians of {a.repeats}:")
     print(f"  latency LOCAL_POSITION_NED -> setpoint  median {med['latency_ms_median']:.3f} ms, "

@@ -1,26 +1,27 @@
 """Benchmark of apf-sim (issue 3's performance target).
 
-    python benchmarks/bench_sim.py [--speedup 20] [--hz 50] [--seconds 10] [--repeats 3]
+    python benchmarks/perf/bench_sim.py [--speedup 20] [--hz 50] [--seconds 10] [--repeats 3] [--json DIR]
 
 Starts apf-sim as a process, asks for LOCAL_POSITION_NED and ATTITUDE at
 --hz of sim time, and measures over --seconds of wall time: the messages per
 wall second received, the rate error against --hz x --speedup, and the CPU
 the simulator used (utime + stime from /proc, as a fraction of one core).
-Medians over --repeats runs.
+Medians over --repeats runs. ``--json DIR`` writes DIR/simulator.json (docs/performance.md's table).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 from apf_gcs.mavlink.dialect import connect, mavutil  # noqa: E402
 
 from apf_gcs.testing.procs import cpu_s  # noqa: E402
+from apf_gcs.testing.tables import save  # noqa: E402
 
 mavlink = mavutil.mavlink
 
@@ -70,13 +71,13 @@ def main() -> None:
     ap.add_argument("--hz", type=float, default=50)
     ap.add_argument("--seconds", type=float, default=10)
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--json", type=Path, help="write DIR/simulator.json (docs/performance.md's table)")
     a = ap.parse_args()
     runs = [one_run(a.speedup, a.hz, a.seconds) for _ in range(a.repeats)]
     med = {k: statistics.median(r[k] for r in runs) for k in runs[0]}
-    if a.json:
-        print(json.dumps({**med, "repeats": a.repeats}))
-        return
+    if a.json is not None:
+        save("simulator", {**med, "wanted_msgs_per_wall_s": 2 * a.hz * a.speedup, "speedup": a.speedup,
+                           "hz": a.hz, "seconds": a.seconds, "repeats": a.repeats}, a.json)
     print(f"apf-sim --speedup {a.speedup:g}, position + attitude at {a.hz:g} Hz sim time "
           f"(target {2 * a.hz * a.speedup:.0f} msg/s wall), medians of {a.repeats}:")
     print(f"  received         {med['msgs_per_wall_s']:.0f} msg/s of wall time")

@@ -17,14 +17,18 @@ from apf_gcs.testing.relay import VisionWithheld
 from apf_gcs.testing.sitl import Observer, start
 
 pytestmark = [pytest.mark.sitl, pytest.mark.integration]
-SPEEDUP = 5
+# PX4 SIH at 3: at 5, beside the suite's other worker or two busy loops, the stand-ins' poses came late (a fresh
+# clone's suite: exit 16, "the pose lags the climb by 1.25 s: a late feed", in the take-off) and its estimate
+# jumped (the second stand-in's corner at 0.14-0.50 m in the truth, once exit 15); at 3, beside two busy loops,
+# 0.118-0.158 m
+SPEEDUP = {"ardupilot": 5, "px4": 3}
 INSTANCE = 6
 
 
 @pytest.mark.parametrize("kind", ["ardupilot", "px4"])
 def test_a_vehicle_without_gps_flies_a_mission_on_the_external_pose(tmp_path, kind, need_sitl, udp_port):
     need_sitl(kind)
-    f = fly_indoors(kind, tmp_path, udp_port, SPEEDUP, INSTANCE, "--duration", "45")  # the circle's first 25 s
+    f = fly_indoors(kind, tmp_path, udp_port, SPEEDUP[kind], INSTANCE, "--duration", "45")  # the circle's first 25 s
     assert f.rc == 0, f.err
     assert f.summary["end_reason"] == "mission complete" and f.summary["pose_stats"]["accepted"] > 100, f.summary
     assert f.summary["flight_stats"]["pose_sent"] > 100
@@ -46,7 +50,7 @@ def test_a_pose_feed_that_stops_in_flight_lands_the_vehicle_and_says_why(tmp_pat
     # down and is disarmed, and the simulator's truth says it is on the ground
     need_sitl(kind)
     flags = ("--pose-timeout", "10") if first == "autopilot" else ()
-    f = fly_indoors(kind, tmp_path, udp_port, SPEEDUP, INSTANCE, *flags, stop_after_rows=200)
+    f = fly_indoors(kind, tmp_path, udp_port, SPEEDUP[kind], INSTANCE, *flags, stop_after_rows=200)
     print(f"{kind}, {first} first: exit {f.rc}, {f.summary.get('end_reason')!r} ({f.summary.get('error')}); "
           f"disarmed {f.disarmed_after_s} s (wall) after the feed stopped, the truth {f.truth_up_m} m up; "
           f"modes {f.modes}")
@@ -63,11 +67,11 @@ def test_check_shows_whether_the_autopilot_is_set_up_for_an_external_position(tm
     # with the documented parameter file and the pose streaming: set up, and --check forwards the pose while it
     # listens, so the estimate takes it (never arming); with the stock parameters (a GPS vehicle): not, naming them
     need_sitl(kind)
-    with start(kind, SPEEDUP, INSTANCE, observer=True, params=indoor_params(kind)) as sitl:
+    with start(kind, SPEEDUP[kind], INSTANCE, observer=True, params=indoor_params(kind)) as sitl:
         obs = Observer(sitl.observer_url, sysid=sitl.sysid)
         try:
             obs.wait(lambda o: "HEARTBEAT" in o.last, 30, "a heartbeat")
-            mocap = MocapStandin(obs, kind, udp_port, SPEEDUP)
+            mocap = MocapStandin(obs, kind, udp_port, SPEEDUP[kind])
             try:
                 rc, summary, err = finish(gcs("--connect", sitl.connect, *sitl.failsafe_flags,
                                               "--sysid", str(sitl.sysid), "--check",
@@ -82,7 +86,7 @@ def test_check_shows_whether_the_autopilot_is_set_up_for_an_external_position(tm
     assert rows["external navigation"]["state"] == "ok", rows["external navigation"]
     assert rows["vehicle pose"]["state"] == "ok", rows["vehicle pose"]  # the EKF took what --check forwarded
     assert not armed
-    with start(kind, SPEEDUP, INSTANCE) as sitl:
+    with start(kind, SPEEDUP[kind], INSTANCE) as sitl:
         rc, summary, err = finish(gcs("--connect", sitl.connect, *sitl.failsafe_flags,
                                       "--sysid", str(sitl.sysid), "--check",
                                       "--vehicle-pose", f"lps:127.0.0.1:{udp_port}", log_dir=tmp_path), timeout_s=120)
@@ -98,7 +102,7 @@ def test_a_pose_feed_a_second_late_is_found_in_the_take_off_and_lands_before_the
     # estimate, so the vehicle arms and climbs; the climb shows in the pose 1 s after the estimate, and apf-gcs
     # lands it there, before it has flown anywhere on the late pose
     need_sitl(kind)
-    f = fly_indoors(kind, tmp_path, udp_port, SPEEDUP, INSTANCE, "--duration", "60", latency_s=1.0)
+    f = fly_indoors(kind, tmp_path, udp_port, SPEEDUP[kind], INSTANCE, "--duration", "60", latency_s=1.0)
     print(f"{kind}: exit {f.rc}, {f.summary.get('end_reason')!r}; until the landing, the estimate from the truth "
           f"and the truth from home: {f.at_land}; in all, {max(f.apart_m or [0]):.2f} m and "
           f"{f.truth_from_home_m:.2f} m; {f.summary.get('estimate', {}).get('pose_delay')}")
@@ -144,7 +148,7 @@ def test_vision_withheld_from_the_autopilot_for_2_s_in_flight_is_braked_before_t
     need_sitl(kind)
     losses = VisionWithheld(hold_ms=2000)
     losses.on = False
-    f = fly_indoors(kind, tmp_path, udp_port, SPEEDUP, INSTANCE, "--duration", "40", losses=losses,
+    f = fly_indoors(kind, tmp_path, udp_port, SPEEDUP[kind], INSTANCE, "--duration", "40", losses=losses,
                     losses_after_rows=300, params_with_losses=IMU_BIAS[kind])
     agreement = f.summary.get("estimate", {}).get("pose_agreement", {})
     brake_ms = agreement.get("first_brake_ms")
@@ -173,17 +177,13 @@ STANDIN_CORNER = {"ardupilot": ("--latency", "0.05", "--rate", "20", "--noise", 
                                 "--no-attitude"),
                   "px4": ("--latency", "0.01", "--rate", "120", "--noise", "0.01", "--no-attitude")}
 TRUTH_RMS_M = {"ardupilot": 0.15, "px4": 0.25}
-# PX4 at speed-up 3: beside two busy loops at 5 its SIH flew this corner at 0.14-0.26 m in the truth (apf-gcs's own
-# schedule sound, slow answers at most 7 %), once 0.50 m through its estimate's jumps (apf-gcs braked 20 times),
-# and a CI run 0.35 m; at 3, beside the same loops, 0.125-0.158 m, as quiet at 5 (0.135-0.154 m)
-STANDIN_SPEEDUP = {"ardupilot": SPEEDUP, "px4": 3}
 
 
 @pytest.mark.parametrize("kind", ["ardupilot", "px4"])
 def test_a_second_positioning_system_in_y_up_axes_flies_the_circle_measured_on_the_truth(tmp_path, kind,
                                                                                           need_sitl, udp_port):
     need_sitl(kind)
-    f = fly_on_standin(kind, tmp_path, udp_port, STANDIN_SPEEDUP[kind], INSTANCE, "--duration", "45",
+    f = fly_on_standin(kind, tmp_path, udp_port, SPEEDUP[kind], INSTANCE, "--duration", "45",
                        standin=STANDIN_CORNER[kind])
     print(f"{kind}: exit {f.rc}; truth RMS {f.truth_rms_m}; apf-gcs RMS {f.summary.get('rms_error_m')}; "
           f"estimate from the truth median {np.median(f.apart_m) if f.apart_m else None}")

@@ -5,6 +5,8 @@ exists."""
 import re
 from pathlib import Path
 
+import pytest
+
 from apf_gcs.testing.reference import DOC, in_doc, options_reference
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -99,3 +101,21 @@ def test_that_a_table_with_no_json_or_a_wrong_one_is_a_one_line_error(tmp_path, 
     said = capsys.readouterr().err
     assert said.count("\n") == 1 and "not what the table reads" in said, said
     assert page.read_text().count("| old |") == 1  # the page left as it was
+
+
+def test_that_a_benchmarks_two_runs_saved_under_their_keys_make_one_table(tmp_path):
+    # bench_gcs.py runs once per output: each run's figures go under its own key of controller.json, the other's
+    # kept, and the table has both columns
+    from apf_gcs.testing import tables
+
+    results = tmp_path / "results"
+    figures = {"latency_ms_median": 0.2, "latency_ms_p99": 0.4, "jitter_ms_p99": 0.7, "jitter_ms_median": 0.04,
+               "cpu_core_fraction": 0.03}
+    tables.save("controller", figures, results, merge_key="velocity")
+    with pytest.raises(tables.TableError, match="not what the table reads"):  # one output of two
+        tables.rendered("controller", results)
+    tables.save("controller", {**figures, "latency_ms_median": 0.3}, results, merge_key="attitude")
+    body = tables.rendered("controller", results)
+    assert "| latency, LOCAL_POSITION_NED in → setpoint out | median ≤ 1 ms, p99 ≤ 3 ms | median 0.200 ms, p99 " \
+           "0.400 ms | median 0.300 ms, p99 0.400 ms |" in body, body
+    assert "| apf-gcs CPU | < 15 % of a core | 3.0 % | 3.0 % |" in body, body
