@@ -97,12 +97,14 @@ class FlightConfig:
         """A vehicle-time span as a wall timeout at this flight's speed-up."""
         return wall_timeout_s(vehicle_s, self.speedup)
 
-    @property
-    def failsafe_bound_s(self) -> float:
-        """The longest setpoint timeout attitude output flies on, vehicle s: --failsafe-timeout of wall time at
-        this speed-up (SITL at N runs N vehicle seconds a wall second, and PX4's start-up scripts scale its own
-        COM_OF_LOSS_T so: a loaded machine's stall is wall time)."""
-        return self.failsafe_timeout_s * max(1.0, self.speedup)
+    def failsafe_bound_s(self, fails_safe: bool) -> float:
+        """The longest setpoint timeout attitude output flies on, vehicle s. It bounds how long a stall of this
+        process leaves the vehicle tilted, and at a speed-up N a wall second of stall is N vehicle seconds: so a
+        timeout that only levels the vehicle (ArduCopter's GUID_TIMEOUT) is held to --failsafe-timeout of
+        vehicle time at any speed-up. One that is the autopilot's failsafe (PX4's COM_OF_LOSS_T, a mode change
+        that ends the flight) is --failsafe-timeout of wall time, N times that in vehicle seconds, as PX4's
+        own start-up scripts scale it: a loaded machine's stall is wall time, and no failure of the vehicle."""
+        return self.failsafe_timeout_s * (max(1.0, self.speedup) if fails_safe else 1.0)
 
     @property
     def avoid_params(self) -> AvoidParams:

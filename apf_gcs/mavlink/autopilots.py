@@ -58,6 +58,9 @@ class Profile:
     stream_before_mode: bool  # setpoints must already flow when the mode is asked for
     attitude_thrust: str  # what SET_ATTITUDE_TARGET.thrust means: "climb-rate" or "collective"
     setpoint_timeout_param: str  # the parameter that bounds a setpoint gap
+    # what the autopilot does at that timeout: True, a failsafe of its own (PX4's offboard loss: a mode change,
+    # which ends the flight); False, it levels the vehicle and holds its height in the same mode (ArduCopter)
+    setpoint_timeout_fails_safe: bool
     failsafe_params: tuple[str, ...]  # parameters a pre-flight check shows
     rtl_mode: str = "RTL"
     estimator_message: str = "ESTIMATOR_STATUS"  # what says whether the estimator has a position (PX4's)
@@ -150,7 +153,8 @@ class Profile:
 ARDUPILOT = Profile(
     name="ArduPilot", autopilot_id=mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, tracking_mode="GUIDED", hold_mode="BRAKE",
     land_mode="LAND", takeoff_by_command=True, stream_before_mode=False, attitude_thrust="climb-rate",
-    setpoint_timeout_param="GUID_TIMEOUT", failsafe_params=("GUID_TIMEOUT", "FS_GCS_ENABLE", "DISARM_DELAY"),
+    setpoint_timeout_param="GUID_TIMEOUT", setpoint_timeout_fails_safe=False,
+    failsafe_params=("GUID_TIMEOUT", "FS_GCS_ENABLE", "DISARM_DELAY"),
     estimator_message="EKF_STATUS_REPORT", reset_message=None,
     limit_params=("LOIT_SPEED", "WPNAV_SPEED_UP", "WPNAV_SPEED_DN", "WPNAV_ACCEL"), limit_scale=0.01,
     extnav_params=(NavParam("VISO_TYPE", (1,), means="1 (MAVLink: VISION_POSITION_ESTIMATE)"),
@@ -161,7 +165,8 @@ ARDUPILOT = Profile(
 PX4 = Profile(
     name="PX4", autopilot_id=mavlink.MAV_AUTOPILOT_PX4, tracking_mode="OFFBOARD", hold_mode="LOITER",
     land_mode="LAND", takeoff_by_command=False, stream_before_mode=True, attitude_thrust="collective",
-    setpoint_timeout_param="COM_OF_LOSS_T", failsafe_params=("COM_OF_LOSS_T", "COM_OBL_RC_ACT", "NAV_DLL_ACT"),
+    setpoint_timeout_param="COM_OF_LOSS_T", setpoint_timeout_fails_safe=True,
+    failsafe_params=("COM_OF_LOSS_T", "COM_OBL_RC_ACT", "NAV_DLL_ACT"),
     fence_params=("GF_ACTION", "GF_MAX_HOR_DIST", "GF_MAX_VER_DIST"), speed_param="MPC_XY_VEL_MAX",
     limit_params=("MPC_XY_VEL_MAX", "MPC_Z_VEL_MAX_UP", "MPC_Z_VEL_MAX_DN", "MPC_ACC_HOR"),
     extnav_params=(NavParam("EKF2_EV_CTRL", bits=3, means="with bits 0 and 1 (horizontal and vertical position)"),

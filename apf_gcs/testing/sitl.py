@@ -68,9 +68,10 @@ class Sitl:
     @property
     def failsafe_flags(self) -> tuple[str, ...]:
         """What attitude output needs of this autopilot (flight/phases/failsafes.py), as a user gives it:
-        ArduCopter's GUID_TIMEOUT (3 s) set to the bound; PX4 SITL's COM_OF_LOSS_T kept, which its start-up
-        scripts scale to a wall second at any speed-up (the bound is raised to that wall second: at half of it a
-        loaded machine's stall of our process would be PX4's failsafe, and this tier is no test of the machine)."""
+        ArduCopter's GUID_TIMEOUT (3 s) set to the bound, 0.5 s of vehicle time at any speed-up; PX4 SITL's
+        COM_OF_LOSS_T kept, which its start-up scripts scale to a wall second at any speed-up (the bound is raised
+        to that wall second: at half of it a loaded machine's stall of our process would be PX4's failsafe, and
+        this tier is no test of the machine)."""
         return ("--set-failsafe-params",) if self.kind == "ardupilot" else ("--failsafe-timeout", "1")
 
     @property

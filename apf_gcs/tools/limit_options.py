@@ -41,9 +41,10 @@ class LimitOptions:
                              "time) after the position they answer is no measurement, and ends 'schedule slipped' "
                              "(exit 14); not judged in lockstep, where the vehicle waits", parse=in_range(0.0, 1.0))
     failsafe_timeout_s: float = option("--failsafe-timeout", 0.5, "attitude output flies only on an autopilot "
-                                       "whose setpoint timeout (GUID_TIMEOUT, COM_OF_LOSS_T) is at most this "
-                                       "(at a speed-up N, N times as many vehicle seconds: the same wall time), "
-                                       "so that a stalled stream leaves the vehicle tilted no longer",
+                                       "whose setpoint timeout (GUID_TIMEOUT, COM_OF_LOSS_T) is at most this many "
+                                       "vehicle seconds, so that a stalled stream leaves the vehicle tilted no "
+                                       "longer (PX4's COM_OF_LOSS_T, a failsafe: at a speed-up N, N times as many, "
+                                       "the same wall time)",
                                        parse=in_range(0.1, 60.0, "s"), unit="s")
     set_failsafe_params: bool = option("--set-failsafe-params", False, "attitude output: set the autopilot's "
                                        "setpoint timeout to --failsafe-timeout where it is longer (without it, "

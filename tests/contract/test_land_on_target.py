@@ -81,7 +81,7 @@ def test_that_a_pad_that_speeds_up_in_the_descent_is_an_abort_a_climb_and_a_land
     # 0.5 m/s, then 3 m/s from 2 s into the landing: the vehicle falls behind, the gate is lost, it climbs
     # back to the approach height, catches up there, and lands on the second attempt (attitude output: velocity
     # output is held to 1 m/s by eqs. 17-18)
-    f, v = land(Pad(0.5, speed_up=(17.0, 3.0)), output="attitude", airframe="multirotor")
+    f, v = land(Pad(0.5, speed_up=(17.0, 3.0)), output="attitude", airframe="multirotor", set_failsafe_params=True)
     s = f.landing.summary()
     assert f.outcome.exit_code == 0 and f.outcome.reason == "landed on the target", (f.outcome, s)
     assert s["attempts"] == 2 and len(s["aborts"]) == 1 and "the gate was lost" in s["aborts"][0]["why"], s

@@ -100,11 +100,13 @@ def stall_after(wall_s: float, after_setpoints: int = 100):
 
 def test_that_the_first_attitude_sent_after_a_stall_brakes_against_the_measured_velocity():
     # attitude output on a drag-free multirotor: the last tilt accelerates it for the whole stall (2 s
-    # of vehicle time, inside GUID_TIMEOUT's 3 s); what comes after the stall must stop it, not resume
+    # of vehicle time, inside GUID_TIMEOUT's 3 s, flown with --failsafe-timeout 3); what comes after the stall
+    # must stop it, not resume
     v = FakeVehicle("ardupilot")
     v.params["GUID_TIMEOUT"] = 3.0
     v.stall_ended_t = math.inf
-    f = fly(Flight(config(output="attitude", law_name="preview", duration_s=40.0), MovingTarget(1.0)), v,
+    f = fly(Flight(config(output="attitude", law_name="preview", duration_s=40.0, failsafe_timeout_s=3.0),
+                   MovingTarget(1.0)), v,
             speedup=10, stall=stall_after(0.2))
     first = next(a for t, a in v.sent if isinstance(a, SendAttitude) and t >= v.stall_ended_t - 1e-9)
     a_e, a_n = world_accel(first.q_wxyz)
@@ -190,8 +192,21 @@ def test_that_a_timeout_that_cannot_be_read_is_no_attitude_output():
     assert isinstance(f.outcome.error, VehicleNotReady) and "could not read GUID_TIMEOUT" in str(f.outcome.error)
 
 
-def test_that_at_a_speed_up_the_bound_is_the_same_wall_time_and_velocity_output_needs_none():
-    assert (config(speedup=10.0).failsafe_bound_s, config(speedup=1.0).failsafe_bound_s) == (5.0, 0.5)
+@pytest.mark.parametrize("kind, name, kept", [("ardupilot", "GUID_TIMEOUT", False), ("px4", "COM_OF_LOSS_T", True)])
+def test_that_at_a_speed_up_a_levelling_timeout_is_bound_in_vehicle_time_and_a_failsafe_in_wall_time(kind, name,
+                                                                                                     kept):
+    # at 10x a wall second's stall is 10 vehicle seconds: ArduCopter's 3 s GUID_TIMEOUT would leave the vehicle
+    # tilted 3 s (a busy suite's SITL flight reached 11.8 m/s so), so it is set to 0.5 s of vehicle time; PX4's
+    # 1 s COM_OF_LOSS_T is a failsafe that ends the flight, bound by the wall (5 vehicle s at 10x), and kept
+    v = FakeVehicle(kind)
+    default = v.params[name]
+    f = fly(Flight(config(output="attitude", speedup=10.0, takeoff_alt_m=2.0, duration_s=5.0,
+                          set_failsafe_params=True), StillTarget((1.0, 0.4, 2.0))), v, speedup=10)
+    assert f.outcome.exit_code == 0, f.outcome
+    assert v.params[name] == (default if kept else 0.5)
+
+
+def test_that_velocity_output_needs_no_setpoint_timeout_bound():
     v = FakeVehicle("ardupilot")
     f = fly(Flight(config(speedup=1.0, duration_s=3.0), StillTarget()), v, speedup=1)  # velocity: GUID_TIMEOUT 3
     assert f.outcome.exit_code == 0 and v.params["GUID_TIMEOUT"] == 3.0, f.outcome

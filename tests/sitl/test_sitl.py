@@ -135,17 +135,26 @@ def test_px4s_offboard_failsafe_ends_the_flight_as_a_takeover(tmp_path, need_sit
 @pytest.mark.parametrize("kind", ["ardupilot", "px4"])
 def test_a_mode_changed_by_someone_else_is_a_takeover(tmp_path, kind, need_sitl):
     need_sitl(kind)
-    with start(kind, SPEEDUP[kind], instance=3, observer=True) as sitl:
+    profile = ARDUPILOT if kind == "ardupilot" else PX4
+
+    def fly(sitl):
         obs = Observer(sitl.observer_url, sysid=sitl.sysid)
+        log_dir = tmp_path / f"speedup-{sitl.speedup}"
         try:
-            flight = fly_on(sitl, kind, tmp_path, "--duration", "120")
-            wait_for_rows(tmp_path / "circle.csv", 200, flight)
-            profile = ARDUPILOT if kind == "ardupilot" else PX4
+            flight = fly_on(sitl, kind, log_dir, "--duration", "120")
+            try:
+                wait_for_rows(log_dir / "circle.csv", 200, flight)
+            except AssertionError:
+                if flight.returncode != 14:
+                    raise
+                return finish(flight, timeout_s=10)  # slipped before the mode change: flown again (flown)
             params = profile.set_mode_params(profile.hold_mode)
             obs.conn.mav.command_long_send(obs.sysid, 1, 176, 0, *params, 0, 0, 0, 0)  # the pilot: hold
-            rc, summary, err = finish(flight, timeout_s=60)
+            return finish(flight, timeout_s=60)
         finally:
             obs.close()
+
+    rc, summary, err = flown(kind, SPEEDUP[kind], 3, fly, observer=True)
     assert rc == 5, err
     assert f"left {profile.tracking_mode} for {profile.hold_mode}" in err
 
