@@ -5,8 +5,8 @@ A held attitude is an acceleration on a multirotor: if this process stalls (a bu
 the vehicle keeps its last tilt until the autopilot's setpoint timeout (ArduPilot's GUID_TIMEOUT, which then
 levels it; PX4's COM_OF_LOSS_T, which then fails safe to a hold). ArduCopter's default of 3 s at a 20 degree
 tilt is 10 m/s gained. So before anything else the timeout is read. At most ``cfg.failsafe_bound_s`` (0.5 s
-by default, of vehicle time where the timeout only levels the vehicle, ArduCopter's; where it is a failsafe,
-PX4's, at a speed-up N N times that: the same wall time, as PX4's own start-up scripts scale COM_OF_LOSS_T),
+by default: of vehicle time where the timeout only levels the vehicle, ArduCopter's; where it is a failsafe,
+PX4's, N times that at a speed-up N, the same wall time, as PX4's own start-up scripts scale COM_OF_LOSS_T),
 it is flown. Above it, ``--set-failsafe-params`` sets it to the bound (confirmed by the
 PARAM_VALUE that answers the PARAM_SET); without that flag the flight is refused (exit 4) with a line that
 names the parameter and its value. Velocity output needs none of this: a held velocity is a velocity."""
