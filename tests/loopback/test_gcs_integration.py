@@ -93,25 +93,28 @@ def test_mavlogdump_reads_the_tlog(tmp_path):
 
 
 def test_lps_feed_is_tracked(tmp_path):
-    port = free_udp_port()
-    flight = gcs("--target", f"lps:127.0.0.1:{port}", "--speedup", "10", "--duration", "60", "--metrics-from", "20",
-                 log_dir=tmp_path)
-    sender = subprocess.Popen([sys.executable, str(ROOT / "examples" / "lps_sender.py"), "--port", str(port),
-                               "--speedup", "10", "--start-delay", "20", "--duration", "200"])
-    try:
-        # garbage on the same port is rejected and counted, never fatal; sent once tracking
-        # has begun (the CSV has rows), so the feed's socket is surely bound
-        import socket
+    import socket
 
-        wait_for_rows(tmp_path / "lps.csv", 5, flight)
-        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        for junk in (b"\xff\xfe", b"{not json", b'{"t": 1, "x": "nan"}', b"1,2,3",
-                     b'{"t": NaN, "x": 1, "y": 2, "z": 3}', b"5,1e999,0,0", b"[1,2,3,4]"):
-            s.sendto(junk, ("127.0.0.1", port))
-        rc, summary, err = finish(flight)
-    finally:
-        sender.kill()
-        sender.wait()
+    def fly(speedup: int):
+        port, log_dir = free_udp_port(), tmp_path / f"speedup-{speedup}"
+        flight = gcs("--target", f"lps:127.0.0.1:{port}", "--speedup", str(speedup), "--duration", "60",
+                     "--metrics-from", "20", log_dir=log_dir)
+        sender = subprocess.Popen([sys.executable, str(ROOT / "examples" / "lps_sender.py"), "--port", str(port),
+                                   "--speedup", str(speedup), "--start-delay", "20", "--duration", "200"])
+        try:
+            # garbage on the same port is rejected and counted, never fatal; sent once tracking
+            # has begun (the CSV has rows), so the feed's socket is surely bound
+            wait_for_rows(log_dir / "lps.csv", 5, flight)
+            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            for junk in (b"\xff\xfe", b"{not json", b'{"t": 1, "x": "nan"}', b"1,2,3",
+                         b'{"t": NaN, "x": 1, "y": 2, "z": 3}', b"5,1e999,0,0", b"[1,2,3,4]"):
+                s.sendto(junk, ("127.0.0.1", port))
+            return finish(flight)
+        finally:
+            sender.kill()
+            sender.wait()
+
+    rc, summary, err = soundly(fly, 10)  # flown again at half the speed-up if its schedule slipped
     assert rc == 0, err
     assert summary["rms_error_m"] < 0.5
     rejected = sum(v for k, v in summary["target_stats"].items() if k.startswith("rejected"))
