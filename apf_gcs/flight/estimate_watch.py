@@ -5,8 +5,9 @@
   (ArduPilot's "EKF3 lane switch" and "reset" STATUSTEXTs; PX4's ODOMETRY reset_counter, which EKF2 steps at each
   reset of its position, velocity or attitude): the flight brakes, on stops of the output stage
   (zero velocity, or a level brake on the measured velocity), for ``jump_quiet_s`` of vehicle time without
-  another, then tracks again. JUMPS_TO_END of them within JUMP_WINDOW_S end the track (exit 15) with
-  ``--fence-action``: an estimate that keeps jumping is not one to fly on;
+  another, then tracks again (a word and a step within SAME_RESET_S are one reset). JUMPS_TO_END of them
+  within JUMP_WINDOW_S end the track (exit 15) with ``--fence-action``: an estimate that keeps jumping is not
+  one to fly on;
 * **a pose the estimate does not follow** (``--vehicle-pose``): apart by more than ``pose_agree_m`` for
   ``pose_agree_s``, the flight brakes while they stay apart; apart for ``pose_recover_s`` more, it lands
   (exit 16), quoting both positions. In the take-off, which the autopilot flies by itself, there is no brake:
@@ -40,6 +41,9 @@ if TYPE_CHECKING:
 
 JUMPS_TO_END = 3
 JUMP_WINDOW_S = 30.0  # vehicle seconds
+# the autopilot's word of a reset and the step it made of its position, this near in vehicle time, are one
+# reset (PX4 SIH, its vision regained after 2 s: ODOMETRY's reset_counter 12 to 14, and a 1.33 m step 36 ms later)
+SAME_RESET_S = 1.0
 RESET_WORDS = ("lane switch", "reset")  # an EKF's STATUSTEXT of its own reset (with "ekf" in it)
 
 
@@ -65,6 +69,7 @@ class EstimateWatch:
         self.first_pose_brake_ms: int | None = None  # the vehicle time the pose's disagreement first braked
         self._jumps_seen = 0
         self._events_ms: deque[int] = deque(maxlen=JUMPS_TO_END)
+        self._last: tuple[int, bool] | None = None  # the last jump's vehicle time, and whether it was one seen
 
     def braking(self, t_ms: int) -> bool:
         """Must the setpoint of vehicle time ``t_ms`` be a stop?"""
@@ -82,7 +87,7 @@ class EstimateWatch:
             if active:
                 size = math.sqrt(sum(c * c for c in jump))
                 how = "its frame re-referenced" if taken_out else "the pose's frame kept"
-                self.jumped(t_ms, f"the position estimate jumped {size:.2f} m ({how})", now)
+                self.jumped(t_ms, f"the position estimate jumped {size:.2f} m ({how})", now, seen=True)
         if self.agreement is None or self.delay is None or f.pose is None:
             return
         # the pose as forwarded now (the feed's newest sample, each forwarded as it came), at the vehicle's time
@@ -187,10 +192,17 @@ class EstimateWatch:
             self.jumped(v.time_boot_ms, f"the autopilot reset its estimate (ODOMETRY reset_counter now "
                                         f"{v.estimator_resets})", now)
 
-    def jumped(self, t_ms: int, what: str, now: float) -> None:
+    def jumped(self, t_ms: int, what: str, now: float, seen: bool = False) -> None:
+        """A jump: ``seen`` in the estimate, or else the autopilot's word of a reset. The one and the other within
+        SAME_RESET_S are the same reset: it brakes on, counted once."""
         f = self.f
+        last, self._last = self._last, (t_ms, seen)
+        self._brake_until_ms = max(self._brake_until_ms, t_ms + 1000.0 * f.cfg.jump_quiet_s)
+        if last is not None and last[1] != seen and abs(t_ms - last[0]) <= 1000.0 * SAME_RESET_S:
+            self._last = None  # (a third sign is a reset of its own)
+            f.stats["estimate_jumps_said_and_seen"] += 1
+            return
         f.stats["estimate_jump_brakes"] += 1
-        self._brake_until_ms = t_ms + 1000.0 * f.cfg.jump_quiet_s
         self._events_ms.append(t_ms)
         ev = self._events_ms
         if len(ev) == JUMPS_TO_END and ev[-1] - ev[0] <= 1000.0 * JUMP_WINDOW_S:

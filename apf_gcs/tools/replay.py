@@ -174,4 +174,6 @@ def cmd_view(argv: list[str]) -> int:
             time.sleep(min(0.5, max(0.0, end - time.monotonic())))
     except KeyboardInterrupt:
         pass
+    finally:
+        rec.release()
     return 0 if said["dropped"] == 0 else 1

@@ -242,16 +242,16 @@ def test_that_an_estimate_that_keeps_jumping_ends_the_track_with_its_own_exit_co
     assert v.mode == v.profile.mode_number("BRAKE")  # --fence-action hold
 
 
-def px4_resetting(at_s: tuple[float, ...]) -> tuple[FakeVehicle, list]:
-    """A PX4 whose estimator resets (its ODOMETRY reset_counter steps) at these vehicle times, and where the
-    vehicle truly was at each."""
+def px4_resetting(at_s: tuple[float, ...], step_m: float = 0.0) -> tuple[FakeVehicle, list]:
+    """A PX4 whose estimator resets (its ODOMETRY reset_counter steps) at these vehicle times, its position
+    estimate stepping ``step_m`` east at each, and where the vehicle truly was at each."""
     v, where = FakeVehicle("px4"), []
 
     def estimate(t, pos):
         while len(where) < len(at_s) and t >= at_s[len(where)]:
             where.append(tuple(v.pos))
             v.estimator_resets += 1
-        return pos
+        return (pos[0] + step_m * len(where), pos[1], pos[2])
 
     v.estimate_of = estimate
     return v, where
@@ -270,12 +270,24 @@ def test_that_px4s_word_of_an_estimator_reset_brakes_once_tracking_and_is_only_c
             and a.params[0] == 331] != []  # SET_MESSAGE_INTERVAL(ODOMETRY) asked for
 
 
-def test_that_px4s_estimator_resetting_three_times_in_30_s_ends_the_track_with_exit_15():
-    v, _ = px4_resetting((40.0, 45.0, 50.0))
+@pytest.mark.parametrize("step_m", [0.0, 1.5])
+def test_that_px4s_estimator_resetting_three_times_in_30_s_ends_the_track_with_exit_15(step_m):
+    v, _ = px4_resetting((40.0, 45.0, 50.0), step_m)
     f = fly(Flight(config(duration_s=60.0), StillTarget()), v, speedup=10)
     assert isinstance(f.outcome.error, EstimateJumped) and f.outcome.exit_code == 15, f.outcome
-    assert str(f.outcome.error).startswith("estimate jumping: the autopilot reset its estimate (ODOMETRY "
-                                           "reset_counter now 3), the 3rd time in 10.")
+    assert re.match(r"estimate jumping: .*, the 3rd time in 10\.", str(f.outcome.error)), f.outcome.error
+    if not step_m:
+        assert "(ODOMETRY reset_counter now 3)" in str(f.outcome.error)
+
+
+def test_that_px4s_word_of_a_reset_and_the_step_it_made_are_one_reset():
+    # PX4 SIH, its vision regained after 2 s: reset_counter stepped, and its position 1.33 m, 36 ms apart; two
+    # such resets, each said and seen, were counted as four and ended the track (exit 15) on the "3rd"
+    v, where = px4_resetting((30.0, 40.0), step_m=1.5)
+    f = fly(Flight(config(duration_s=50.0), MovingTarget(0.3)), v, speedup=10)
+    assert len(where) == 2 and f.outcome.exit_code == 0, f.outcome
+    assert f.stats["estimate_jump_brakes"] == 2 and f.stats["estimate_jumps_said_and_seen"] == 2, f.stats
+    assert f.stats["estimate_jumps"] == 2 and f.stats["estimator_resets"] == 2, f.stats
 
 
 @pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])  # (PX4: the pose goes out as ODOMETRY)
