@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from apf_gcs.core.airframe import MultirotorStage, for_law
+from apf_gcs.core.airframe import for_law
 from apf_gcs.core.formation import Formation, FormationParams, KnownCourse, neighbours, slot_point
 from apf_gcs.core.law import LawParams, VehicleScales
 from apf_gcs.core.mission import Trajectory
@@ -22,7 +22,7 @@ from apf_gcs.core.models.rigidbody import RigidBodyModel
 from apf_gcs.core.obstacles import ObstacleField, avoid_params_for
 from apf_gcs.core.preview import PreviewParams, TrackingLaw
 
-from .offline import NO_DISTURBANCES, Disturbances, _substeps, _Wind, rigid_demand
+from .offline import NO_DISTURBANCES, Disturbances, MultirotorPilot, _substeps, _Wind
 from apf_gcs.core.kinds import LawName
 
 
@@ -87,13 +87,11 @@ def simulate_formation(traj: Trajectory, slots_m: list, params: FormationParams 
         raise ValueError(f"{n} slots and {len(starts_enu_m)} start positions")
     sub = _substeps(control_period_s, model_step_s)
     rb = RigidBodyModel(model_step_s)
-    climb = rb.p.climb_max_m_s
-    mp = replace(for_law("preview", preview), climb_up_m_s=climb, climb_down_m_s=climb)
     scales = VehicleScales()
     avoid = avoid_params_for("multirotor", traj.avoidance)
     base = [ObstacleField(traj.obstacles, avoid) for _ in range(n)]
     laws = [TrackingLaw("preview", law_params, preview, scales, None, base[i]) for i in range(n)]
-    stages = [MultirotorStage(mp, "climb-rate", control_period_s) for _ in range(n)]
+    pilots = [MultirotorPilot(for_law("preview", preview), rb, control_period_s, scales) for _ in range(n)]
     states = [rb.initial(p) for p in starts_enu_m]
     winds = [_Wind(replace(disturbances, seed=disturbances.seed + i), model_step_s,
                    np.random.default_rng(disturbances.seed + i)) for i in range(n)]
@@ -120,10 +118,7 @@ def simulate_formation(traj: Trajectory, slots_m: list, params: FormationParams 
                 return slot_point(p, course(t + dt), offset, params.frame), v
 
             out, _ = laws[i](t, s.position_enu_m, s.velocity_enu_m_s, s.yaw_enu_rad, aims[i][0], aims[i][1], ahead)
-            c = out.commands
-            sp = stages[i].step(t, out.v_cmd_enu_m_s, s.velocity_enu_m_s, s.yaw_enu_rad,
-                                c.yaw_rate * scales.yaw_rate_rad_s, out.accel_ff_enu_m_s2)
-            demands.append(rigid_demand(sp, climb))
+            demands.append(pilots[i].demand(t, out, s.velocity_enu_m_s, s.yaw_enu_rad))
         for _ in range(sub):
             for i in range(n):
                 w = winds[i].step()

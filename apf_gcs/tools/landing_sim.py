@@ -23,8 +23,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from apf_gcs.core import frames
-from apf_gcs.core.airframe import MultirotorStage, for_law
+from apf_gcs.core.airframe import for_law
 from apf_gcs.core.landing import Landing, LandingParams, Stage
 from apf_gcs.core.law import LawParams, VehicleScales
 from apf_gcs.core.mission import Trajectory
@@ -32,6 +31,8 @@ from apf_gcs.core.models.rigidbody import Demand, RigidBodyModel
 from apf_gcs.core.models.wind import wind_step
 from apf_gcs.core.preview import PreviewParams, TrackingLaw
 from apf_gcs.flight.targets import VelocityEstimator
+
+from .offline import MultirotorPilot
 
 
 @dataclass(frozen=True, slots=True)
@@ -78,9 +79,8 @@ def land_offline(pad: Trajectory, case: LandingCase = CALM, landing: LandingPara
     rng = np.random.default_rng(case.seed)
     rb = RigidBodyModel(model_step_s)
     preview = PreviewParams()
-    scales, climb = VehicleScales(), rb.p.climb_max_m_s
-    mp = replace(for_law(law, preview), climb_up_m_s=climb, climb_down_m_s=climb)
-    stage = MultirotorStage(mp, "climb-rate", control_period_s)
+    scales = VehicleScales()
+    pilot = MultirotorPilot(for_law(law, preview), rb, control_period_s, scales)
     tracking = TrackingLaw(law, law_params, preview, scales, None)
     seen = VelocityEstimator(tau_s=0.3)
     p0, _ = pad.at(0.0)
@@ -111,10 +111,7 @@ def land_offline(pad: Trajectory, case: LandingCase = CALM, landing: LandingPara
             g = machine.step(t, pos, vel, pad_seen, v_pad)
             target, target_v = g.target_enu_m, g.target_vel_enu_m_s
         out, _ = tracking(t, pos, vel, yaw, target, target_v, None)
-        sp = stage.step(t, out.v_cmd_enu_m_s, vel, yaw, out.commands.yaw_rate * scales.yaw_rate_rad_s,
-                        out.accel_ff_enu_m_s2)
-        roll_left, pitch_fwd = frames.tilt_mavlink_to_flu(sp.roll_rad, sp.pitch_rad)
-        d = Demand(roll_left, pitch_fwd, frames.yaw_rate_ned_to_enu(sp.yaw_rate_rad_s), (sp.thrust - 0.5) / 0.5 * climb)
+        d = pilot.demand(t, out, vel, yaw)
         for _ in range(sub):
             wind, gust = wind_step(gust, case.wind_m_s, case.wind_from_deg, case.gust_m_s, model_step_s, rng)
             before_vz = state.velocity_enu_m_s[2]

@@ -233,6 +233,25 @@ def rigid_demand(sp, climb_m_s: float):
                   (sp.thrust - 0.5) / 0.5 * climb_m_s)
 
 
+class MultirotorPilot:
+    """The law's output flown as the live attitude output flies it: through the multirotor stage, to the rigid
+    body's demand. Every offline loop of the rigid body has one (a run's vehicle, a formation's vehicles, a
+    landing's), so each flies the stage that the real vehicles fly."""
+
+    def __init__(self, multirotor: MultirotorParams, body, control_period_s: float, scales: VehicleScales) -> None:
+        from apf_gcs.core.airframe import MultirotorStage
+
+        self.climb_m_s, self.scales = body.p.climb_max_m_s, scales  # (the body's own climb: ArduPilot's reading)
+        self.params = replace(multirotor, climb_up_m_s=self.climb_m_s, climb_down_m_s=self.climb_m_s)
+        self.stage = MultirotorStage(self.params, "climb-rate", control_period_s)
+
+    def demand(self, t: float, out: LawOutput, vel: Vec3, yaw: float):
+        """Period ``t``'s demand, from the law's output and the vehicle's velocity and yaw (ENU)."""
+        sp = self.stage.step(t, out.v_cmd_enu_m_s, vel, yaw, out.commands.yaw_rate * self.scales.yaw_rate_rad_s,
+                             out.accel_ff_enu_m_s2)
+        return rigid_demand(sp, self.climb_m_s)
+
+
 def _simulate_rigid_body(traj: Trajectory, tracker: _Tracker, control_period_s: float, model_step_s: float,
                          output: str, airframe: str, multirotor: MultirotorParams, wind: _Wind) -> SimResult:
     """The same loop against the rigid-body multirotor. Attitude output: the law's V_C through the
@@ -245,11 +264,10 @@ def _simulate_rigid_body(traj: Trajectory, tracker: _Tracker, control_period_s: 
 
     sub = _substeps(control_period_s, model_step_s)
     rb = RigidBodyModel(model_step_s)
-    climb = rb.p.climb_max_m_s
     scales = tracker.scales
-    mp = replace(multirotor, climb_up_m_s=climb, climb_down_m_s=climb)
-    stage = MultirotorStage(mp, "climb-rate", control_period_s)
-    autopilot_loop = MultirotorStage(replace(mp, feed_forward=False), "climb-rate", model_step_s)
+    pilot = MultirotorPilot(multirotor, rb, control_period_s, scales)
+    climb = pilot.climb_m_s
+    autopilot_loop = MultirotorStage(replace(pilot.params, feed_forward=False), "climb-rate", model_step_s)
     state = rb.initial(traj.drone_start_m)
     steps = int(math.floor(traj.duration_s / control_period_s + 1e-9)) + 1
     rows, tilts = [], []
@@ -275,8 +293,7 @@ def _simulate_rigid_body(traj: Trajectory, tracker: _Tracker, control_period_s: 
                 d = Demand(c.roll * scales.roll_angle_rad, c.pitch * scales.pitch_angle_rad,
                            c.yaw_rate * scales.yaw_rate_rad_s, c.vertical * scales.climb_speed_m_s)
             else:
-                d = demand(stage.step(t, out.v_cmd_enu_m_s, vel, yaw, c.yaw_rate * scales.yaw_rate_rad_s,
-                                      out.accel_ff_enu_m_s2))
+                d = pilot.demand(t, out, vel, yaw)
         assert d is not None and sp is not None
         if output == Output.ATTITUDE:
             for _ in range(sub):
