@@ -174,4 +174,6 @@ class Schedule:
                 "autopilot_timeout_s": autopilot_timeout_s, "max_gap_s": max_gap_s, "max_late": self.max_late,
                 "stalls": self.stalls,
                 "longest_stall_s": round(self.longest_stall_s, 3), "stall_brakes": self.brakes,
-                "longest_stall_cpu_s": None if self.longest_stall_cpu_s is None else round(self.longest_stall_cpu_s, 3)}
+                "longest_stall_cpu_s": None if self.longest_stall_cpu_s is None else round(self.longest_stall_cpu_s, 3),
+                # whatever ended the flight (a lost target's exit 6 too): its figures are no measurement's
+                "slipped": self.slipped(autopilot_timeout_s)}

@@ -67,15 +67,20 @@ def finish(proc: subprocess.Popen, timeout_s: float = 120.0) -> tuple[int, dict,
     return proc.returncode, summary, err
 
 
-def soundly(fly, speedup: int):
-    """``fly(speedup)``, a wall-paced flight's (exit code, summary, stderr); once more at half the speed-up, saying
-    so, if apf-gcs said its own schedule slipped (exit 14: a loaded machine's slow answers, no measurement), as
-    ``sitl.flown`` does for a SITL's."""
+def soundly(fly, speedup: int, flights: int = 3):
+    """``fly(speedup)``, a wall-paced flight's (exit code, summary, stderr); again at half the speed-up, saying so,
+    while apf-gcs says its own schedule slipped (a loaded machine's slow answers: no measurement, whatever ended
+    the flight), ``flights`` in all at most, as ``sitl.flown`` does for a SITL's."""
     out = fly(speedup)
-    if slipped(out) and speedup > 1:
-        print(f"at speed-up {speedup} the machine was too busy ({out[1].get('error')}): flying again at "
-              f"{speedup // 2}")
-        out = fly(speedup // 2)
+    for _ in range(flights - 1):
+        if not slipped(out) or speedup <= 1:
+            break
+        s = out[1]
+        why = s.get("error") if out[0] == 14 else ((s.get("schedule") or {}).get("slipped")
+                                                   or f"vehicle {s.get('schedule_slipped')}'s schedule slipped")
+        print(f"at speed-up {speedup} the machine was too busy ({why}): flying again at {speedup // 2}")
+        speedup //= 2
+        out = fly(speedup)
     return out
 
 

@@ -190,7 +190,9 @@ async def formation_command(argv: list[str]) -> int:
         print(json.dumps(json_safe(summary), allow_nan=False))
     else:
         rms = ", ".join("-" if r is None else f"{r:.3f}" for r in summary["slot_rms_m"])
-        print(f"{traj.name}: formation of {n}: {summary['end_reason']}; slot RMS {rms} m; nearest two "
+        slipped = summary["schedule_slipped"]
+        caveat = f" (not a measurement: vehicle {', '.join(map(str, slipped))}'s schedule slipped)" if slipped else ""
+        print(f"{traj.name}: formation of {n}: {summary['end_reason']}; slot RMS {rms} m{caveat}; nearest two "
               f"{summary['min_separation_m']:.2f} m (min {params.min_separation_m:g} m, "
               f"{summary['inside_separation_s']:.1f} s nearer)\n  logs in {log_dir}")
     if summary.get("error"):
@@ -399,7 +401,8 @@ def formation_summary(hub, vehicles: list[Vehicle], codes: list[int], base: dict
     fs = hub.summary()
     reason, code, error = formation_end([(str(m.name), str(m.lost)) for m in hub.lost], hub.feed is not None,
                                         fs["inside_separation_s"], hub.params.min_separation_m, per)
-    return {**base, "end_reason": reason, "exit_code": code, "error": error, **fs,
+    slipped = [s["vehicle"] for s in per if (s.get("schedule") or {}).get("slipped")]
+    return {**base, "end_reason": reason, "exit_code": code, "error": error, **fs, "schedule_slipped": slipped,
             "per_vehicle": [{k: s.get(k) for k in ("vehicle", "sysid", "connect", "exit_code", "end_reason",
                                                    "autopilot", "final_mode", "final_armed", "log_dir")}
                             | {"summary": str(v.log_dir / "summary.json")} for s, v in zip(per, vehicles, strict=True)]}

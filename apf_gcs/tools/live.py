@@ -55,7 +55,7 @@ async def fly_command(argv: list[str]) -> int:
     elif "rms_error_m" in summary:
         sched = summary.get("schedule") or {}
         late = f", {sched['late_periods']} of {sched['periods']} periods late" if sched.get("periods") else ""
-        caveat = " (not a measurement: the schedule slipped)" if summary["end_reason"] == "schedule slipped" else ""
+        caveat = " (not a measurement: the schedule slipped)" if sched.get("slipped") else ""
         print(f"{name}: {summary['end_reason']}; RMS {summary['rms_error_m']:.3f} m, p95 "
               f"{summary['p95_error_m']:.3f} m, max {summary['max_error_m']:.3f} m over "
               f"{summary['duration_s']:.0f} s (from {summary['window_from_s']:g} s of tracking){caveat}; "

@@ -14,8 +14,10 @@ import time
 
 import pytest
 
+from pathlib import Path
+
 from apf_gcs.testing.formation_flights import tracking_s
-from apf_gcs.testing.procs import MISSION_DIR, gcs
+from apf_gcs.testing.procs import MISSION_DIR, gcs, soundly
 
 pytestmark = pytest.mark.integration
 MISSION = str(MISSION_DIR / "figure_eight_three.yaml")  # abreast, 2 m apart, the outer two cross at the turns
@@ -125,18 +127,25 @@ def test_three_vehicles_about_a_local_positioning_feeds_target_hold_when_it_goes
 
     from apf_gcs.testing.procs import ROOT, free_udp_port
 
-    port = free_udp_port()
-    proc = gcs("formation", MISSION, "--target", f"lps:127.0.0.1:{port}", "--speedup", FEED_SPEEDUP, "--end", "hold",
-               "--target-lost-end", "5", log_dir=tmp_path)
-    sender = subprocess.Popen([sys.executable, str(ROOT / "examples" / "lps_sender.py"), "--port", str(port),
-                               "--mission", MISSION, "--speedup", FEED_SPEEDUP, "--duration", "70"])
-    try:
-        out, err = proc.communicate(timeout=240)
-    finally:
-        sender.kill()
-        sender.wait()
-    s = json.loads(out.strip().splitlines()[-1])
-    assert proc.returncode == 6 and s["exit_code"] == 6 and s["end_reason"] == "target lost", (s.get("error"), err)
+    def fly(speedup: int):
+        port = free_udp_port()
+        proc = gcs("formation", MISSION, "--target", f"lps:127.0.0.1:{port}", "--speedup", str(speedup), "--end",
+                   "hold", "--target-lost-end", "5", log_dir=tmp_path / f"at-{speedup}")
+        sender = subprocess.Popen([sys.executable, str(ROOT / "examples" / "lps_sender.py"), "--port", str(port),
+                                   "--mission", MISSION, "--speedup", str(speedup), "--duration", "70"])
+        try:
+            out, err = proc.communicate(timeout=120 * 2 / speedup + 120)
+        finally:
+            sender.kill()
+            sender.wait()
+        return proc.returncode, json.loads(out.strip().splitlines()[-1]), err
+
+    # (beside two busy loops and the SITL tier, the vehicles' setpoints stalled up to 0.85 s of vehicle time, and
+    # a slot flew 1.06 m RMS: the schedule slipped, so it is flown again slower)
+    rc, s, err = soundly(fly, int(FEED_SPEEDUP))
+    tmp_path = Path(s["log_dir"])
+    assert rc == 6 and s["exit_code"] == 6 and s["end_reason"] == "target lost", (s.get("error"), err)
+    assert s["schedule_slipped"] == [], s["schedule_slipped"]
     assert s["min_separation_m"] >= 1.0 and s["inside_separation_s"] == 0.0, s
     print("slot RMS per vehicle (m):", s["slot_rms_m"], s["target_stats"])
     # the heading frame on the measured course, led by its estimate's lag, its turn rate smoothed: 0.18-0.20,
@@ -153,3 +162,56 @@ def test_three_vehicles_about_a_local_positioning_feeds_target_hold_when_it_goes
         # it flew the figure eight with the target (its slot moved over 10 m), not only where it took off
         path = [(float(r["target_e_m"]), float(r["target_n_m"])) for r in rows]
         assert sum(math.dist(a, b) for a, b in zip(path[:-1], path[1:], strict=True)) > 10.0
+
+
+def test_a_wall_second_stall_of_apf_gcs_over_a_formation_in_attitude_output_keeps_it_apart_and_is_said(tmp_path):
+    # One apf-gcs flies all three, so a wall second off the CPU (SIGSTOP) is 2 s of every vehicle's time at
+    # speed-up 2 with no setpoint. Each vehicle's last tilt lasts its GUID_TIMEOUT (0.5 s of vehicle time, as its
+    # Failsafes phase set it), then apf-sim levels it; apf-gcs brakes the backlog, flies on, and ends on the
+    # slipped schedule (exit 14), not as a measurement. The vehicles never close, nor speed away
+    import subprocess
+    import sys
+
+    from apf_gcs.testing.procs import ROOT, free_udp_port
+
+    port = free_udp_port()
+    proc = gcs("formation", MISSION, "--target", f"lps:127.0.0.1:{port}", "--speedup", FEED_SPEEDUP,
+               "--duration", "45", log_dir=tmp_path)
+    sender = subprocess.Popen([sys.executable, str(ROOT / "examples" / "lps_sender.py"), "--port", str(port),
+                               "--mission", MISSION, "--speedup", FEED_SPEEDUP, "--duration", "120"])
+    try:
+        deadline = time.monotonic() + 180
+        while tracking_s(tmp_path / "vehicle-1" / "figure_eight_three.csv") < 30.0:  # the target moving, turning
+            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()[1]
+            time.sleep(0.1)
+        os.kill(proc.pid, signal.SIGSTOP)
+        stopped = time.monotonic()
+        while time.monotonic() - stopped < 1.0:  # (the stall itself: a wall second)
+            time.sleep(0.05)
+        os.kill(proc.pid, signal.SIGCONT)
+        out, err = proc.communicate(timeout=240)
+    finally:
+        sender.kill()
+        sender.wait()
+    s = json.loads(out.strip().splitlines()[-1])
+    assert proc.returncode == 14 and s["exit_code"] == 14 and "schedule slipped" in s["end_reason"], (s["end_reason"],
+                                                                                                       err)
+    assert s["min_separation_m"] >= 1.0 and s["inside_separation_s"] == 0.0, s
+    for k in (1, 2, 3):
+        v = read(tmp_path / f"vehicle-{k}" / "summary.json")
+        assert v["schedule"]["stalls"] >= 1, (k, v["schedule"])
+        rows = [{c: float(x) for c, x in r.items()} for r in
+                csv.DictReader((tmp_path / f"vehicle-{k}" / "figure_eight_three.csv").open())]
+        gap, at = max((b["t_s"] - a["t_s"], i) for i, (a, b) in enumerate(zip(rows[:-1], rows[1:], strict=True)))
+        assert gap >= 1.5, (k, gap)  # the stall, in the vehicle's time
+        moved = math.dist((rows[at]["drone_e_m"], rows[at]["drone_n_m"]),
+                          (rows[at + 1]["drone_e_m"], rows[at + 1]["drone_n_m"]))
+        before, after = (math.hypot(rows[i]["drone_ve_m_s"], rows[i]["drone_vn_m_s"]) for i in (at, at + 1))
+        fastest = max(math.hypot(r["drone_ve_m_s"], r["drone_vn_m_s"]) for r in rows)
+        print(f"vehicle {k}: a {gap:.2f} s gap, {moved:.2f} m moved over it, from {before:.2f} to {after:.2f} m/s; "
+              f"fastest {fastest:.2f} m/s (limit {v['limits']['max_speed_m_s']} m/s)")
+        # its last tilt held 0.5 s, then levelled: the outer slot at the turn went from 1.41 to 0.21 m/s and 0.70 m
+        # over the gap. With GUID_TIMEOUT left at 3 s (--failsafe-timeout 3) it flew on at the tilt: 1.43 to
+        # 1.54 m/s, 3.33 m. Then it caught up, within the speed limit
+        assert after <= 0.5 * before + 0.3 and moved <= before + 0.5, (k, moved, before, after)
+        assert fastest <= v["limits"]["max_speed_m_s"] + 0.25, (k, fastest, v["limits"])

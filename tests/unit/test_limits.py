@@ -164,9 +164,10 @@ def test_that_a_slipped_schedule_says_whose_its_longest_stall_was_from_the_loops
     assert m[3] == whose
 
 
-def test_that_a_slipped_wall_paced_flight_is_flown_again_once_at_half_the_speed_up_and_a_sound_one_is_not(capsys):
+def test_that_a_slipped_wall_paced_flight_is_flown_again_at_half_the_speed_up_and_a_sound_one_is_not(capsys):
     # the tests' helper (testing.procs.soundly): a loaded machine's slipped flight is no measurement, so it is
-    # flown again, slower, saying so; a flight that failed otherwise is reported as it ended, never re-flown
+    # flown again, slower, saying so, three flights at most; a flight that failed otherwise is reported as it
+    # ended, never re-flown, unless its summary says its schedule slipped (a lost target's, a formation's)
     from apf_gcs.testing.procs import soundly
 
     asked: list[int] = []
@@ -174,16 +175,28 @@ def test_that_a_slipped_wall_paced_flight_is_flown_again_once_at_half_the_speed_
     def fly(ends):
         def flight(speedup):
             asked.append(speedup)
-            return ends.pop(0), {"error": "schedule slipped: ..."}, ""
+            rc = ends.pop(0)
+            return rc, {"error": "schedule slipped: ..."} if rc == 14 else {"error": "other", **extra.pop(0)}, ""
         return flight
 
+    extra: list[dict] = [{}]
     assert soundly(fly([14, 0]), 10)[0] == 0 and asked == [10, 5]
     said = capsys.readouterr().out
     assert "at speed-up 10 the machine was too busy (schedule slipped: ...): flying again at 5" in said
     asked.clear()
-    assert soundly(fly([14, 14]), 4)[0] == 14 and asked == [4, 2]  # once only
+    assert soundly(fly([14, 14, 14]), 8)[0] == 14 and asked == [8, 4, 2]  # three flights at most
     asked.clear()
+    assert soundly(fly([14, 14]), 2)[0] == 14 and asked == [2, 1]  # and never below speed-up 1
+    asked.clear()
+    extra[:] = [{}]
     assert soundly(fly([12]), 10)[0] == 12 and asked == [10]
+    asked.clear()
+    extra[:] = [{"schedule": {"slipped": "schedule slipped: 9 of 10 control periods late"}}, {"schedule_slipped": [2]},
+                {}]
+    assert soundly(fly([6, 6, 6]), 8)[0] == 6 and asked == [8, 4, 2]
+    said = capsys.readouterr().out
+    assert "at speed-up 8 the machine was too busy (schedule slipped: 9 of 10 control periods late)" in said
+    assert "at speed-up 4 the machine was too busy (vehicle [2]'s schedule slipped)" in said
 
 
 def test_that_a_sparse_stretch_of_answers_is_not_judged_on_a_few():
