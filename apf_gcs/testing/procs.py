@@ -67,13 +67,14 @@ def finish(proc: subprocess.Popen, timeout_s: float = 120.0) -> tuple[int, dict,
     return proc.returncode, summary, err
 
 
-def soundly(fly, speedup: int, flights: int = 3):
+def soundly(fly, speedup: int, flights: int = 3, judge=slipped):
     """``fly(speedup)``, a wall-paced flight's (exit code, summary, stderr); again at half the speed-up, saying so,
-    while apf-gcs says its own schedule slipped (a loaded machine's slow answers: no measurement, whatever ended
-    the flight), ``flights`` in all at most, as ``sitl.flown`` does for a SITL's."""
+    while apf-gcs says its own schedule slipped (exit 14: a loaded machine's slow answers, no measurement; with
+    ``judge=sitl.said_slipped``, whatever else ended the flight), ``flights`` in all at most, as ``sitl.flown``
+    does for a SITL's."""
     out = fly(speedup)
     for _ in range(flights - 1):
-        if not slipped(out) or speedup <= 1:
+        if not judge(out) or speedup <= 1:
             break
         s = out[1]
         why = s.get("error") if out[0] == 14 else ((s.get("schedule") or {}).get("slipped")

@@ -217,7 +217,7 @@ def flown(kind: str, speedup: int, instance: int, fly, observer: bool = False, p
             result = fly(sitl)
             broke = starved(sitl)  # (its log goes with it)
         why = (f"its log: {STARVED[0]!r}" if broke else
-               "apf-gcs's schedule slipped" if slipped(result) else None)
+               "apf-gcs's schedule slipped, exit 14" if slipped(result) else None)
         if attempt == 1 and why is not None:
             print(f"{kind} SITL at speed-up {speedup}: the machine was too busy ({why}): flying again on a fresh "
                   f"one at {max(1, speedup // 2)}")
@@ -229,13 +229,17 @@ def flown(kind: str, speedup: int, instance: int, fly, observer: bool = False, p
 
 def slipped(result: Any) -> bool:
     """Is a flight's result (``finish``'s (exit code, summary, stderr), or an object with its ``rc``) a slipped
-    schedule's: exit 14, or a schedule that its summary says slipped (a flight's, or any of a formation's
-    vehicles', whatever else ended it)?"""
+    schedule's (exit 14)?"""
     rc = result[0] if isinstance(result, tuple) and result else getattr(result, "rc", None)
-    summary = result[1] if isinstance(result, tuple) and len(result) > 1 else getattr(result, "summary", None)
-    said = isinstance(summary, dict) and bool((summary.get("schedule") or {}).get("slipped")
-                                              or summary.get("schedule_slipped"))
-    return rc == 14 or said
+    return rc == 14
+
+
+def said_slipped(result: tuple) -> bool:
+    """Did a flight's summary say its schedule slipped, whatever else ended it (a flight's ``schedule``, or any
+    of a formation's vehicles')? For a test whose flight should end otherwise (a lost target's exit 6), and is
+    no measurement then; not for one whose own stall is the point."""
+    summary = result[1] if len(result) > 1 and isinstance(result[1], dict) else {}
+    return slipped(result) or bool((summary.get("schedule") or {}).get("slipped") or summary.get("schedule_slipped"))
 
 
 def wait_listening(port: int, proc: subprocess.Popen, timeout_s: float = 30.0) -> None:

@@ -18,6 +18,7 @@ from pathlib import Path
 
 from apf_gcs.testing.formation_flights import tracking_s
 from apf_gcs.testing.procs import MISSION_DIR, gcs, soundly
+from apf_gcs.testing.sitl import said_slipped
 
 pytestmark = pytest.mark.integration
 MISSION = str(MISSION_DIR / "figure_eight_three.yaml")  # abreast, 2 m apart, the outer two cross at the turns
@@ -142,7 +143,7 @@ def test_three_vehicles_about_a_local_positioning_feeds_target_hold_when_it_goes
 
     # (beside two busy loops and the SITL tier, the vehicles' setpoints stalled up to 0.85 s of vehicle time, and
     # a slot flew 1.06 m RMS: the schedule slipped, so it is flown again slower)
-    rc, s, err = soundly(fly, int(FEED_SPEEDUP))
+    rc, s, err = soundly(fly, int(FEED_SPEEDUP), judge=said_slipped)
     tmp_path = Path(s["log_dir"])
     assert rc == 6 and s["exit_code"] == 6 and s["end_reason"] == "target lost", (s.get("error"), err)
     assert s["schedule_slipped"] == [], s["schedule_slipped"]

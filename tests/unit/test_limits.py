@@ -167,8 +167,10 @@ def test_that_a_slipped_schedule_says_whose_its_longest_stall_was_from_the_loops
 def test_that_a_slipped_wall_paced_flight_is_flown_again_at_half_the_speed_up_and_a_sound_one_is_not(capsys):
     # the tests' helper (testing.procs.soundly): a loaded machine's slipped flight is no measurement, so it is
     # flown again, slower, saying so, three flights at most; a flight that failed otherwise is reported as it
-    # ended, never re-flown, unless its summary says its schedule slipped (a lost target's, a formation's)
+    # ended, never re-flown, unless its test judges it by what its summary says (said_slipped: a lost target's
+    # exit 6 whose schedule slipped, a formation's vehicle's)
     from apf_gcs.testing.procs import soundly
+    from apf_gcs.testing.sitl import said_slipped
 
     asked: list[int] = []
 
@@ -191,9 +193,12 @@ def test_that_a_slipped_wall_paced_flight_is_flown_again_at_half_the_speed_up_an
     extra[:] = [{}]
     assert soundly(fly([12]), 10)[0] == 12 and asked == [10]
     asked.clear()
+    extra[:] = [{"schedule": {"slipped": "schedule slipped: 9 of 10 control periods late"}}]
+    assert soundly(fly([6]), 8)[0] == 6 and asked == [8]  # an exit 6 is its own end
+    asked.clear()
     extra[:] = [{"schedule": {"slipped": "schedule slipped: 9 of 10 control periods late"}}, {"schedule_slipped": [2]},
                 {}]
-    assert soundly(fly([6, 6, 6]), 8)[0] == 6 and asked == [8, 4, 2]
+    assert soundly(fly([6, 6, 6]), 8, judge=said_slipped)[0] == 6 and asked == [8, 4, 2]  # unless said slipped
     said = capsys.readouterr().out
     assert "at speed-up 8 the machine was too busy (schedule slipped: 9 of 10 control periods late)" in said
     assert "at speed-up 4 the machine was too busy (vehicle [2]'s schedule slipped)" in said
