@@ -237,7 +237,7 @@ class Flight:
         ``answer_wall_s``) logged how long after its position arrived it went out: for the schedule."""
         if self.track_t0_ms is not None and self.ending is None:
             if answer_wall_s is None:
-                self.schedule.sent(time_boot_ms, dropped)
+                self.schedule.sent(time_boot_ms, dropped, self.stream.near_bound_s)
             else:
                 self.schedule.answered(time_boot_ms, answer_wall_s)
 

@@ -12,6 +12,12 @@ which on a multirotor is an acceleration. Two things follow here:
   came: a lossy link, counted by the link), and only its length is judged. The summary
   gives the periods, the late ones, and the longest gap beside the autopilot's own setpoint timeout
   (GUID_TIMEOUT, COM_OF_LOSS_T).
+* **Judged near an obstacle, on the filter's own premise.** The safety filter lets the vehicle close on a
+  margin only as fast as it could still stop after reacting for its ``react_s`` (``obstacles.py``, point 3).
+  Within an obstacle's reach (another vehicle's too), a gap between two setpoints as long as that is a
+  reaction the filter did not plan for: the setpoint before it could not have been the one that stops the
+  vehicle in time. A loaded machine beside a SITL run faster than real time makes such gaps (0.29 wall s
+  at speed-up 3 is 0.88 vehicle s) where a real vehicle would have had 0.29 s.
 * **Judged, answer by answer.** A setpoint that went out more than one control period of vehicle time
   (the wall's time times the speed-up) after the position it answers arrived is a slow answer: the vehicle
   flew that long on an older setpoint than the one the law had for it, though every position was answered
@@ -20,7 +26,8 @@ which on a multirotor is an acceleration. Two things follow here:
   none is slow.)
 
 A flight whose schedule slipped (more than ``max_late`` of its periods late, one gap as long as
-``max_gap_s``, or more than ``max_slow`` of the answers of some SLOW_WINDOW_S slow) is not a measurement: it
+``max_gap_s``, one near an obstacle as long as the filter's reaction time, or more than ``max_slow`` of the
+answers of some SLOW_WINDOW_S slow) is not a measurement: it
 ends "schedule slipped" (exit 14), never "mission complete".
 * **A stall ends in a brake.** A setpoint computed more than STALL_S of vehicle time (the wall clock
   times the speed-up) after the one before follows a stall: it and the rest of the backlog read at once
@@ -55,6 +62,7 @@ class Schedule:
         self.periods = 0  # gaps between setpoints sent
         self.late = 0
         self.longest_gap_s = 0.0
+        self.near_gap = (0.0, math.inf)  # (gap s, its bound s) of the gap within an obstacle's reach nearest its bound
         self.stalls = 0
         self.longest_stall_s = 0.0
         # of the longest stall's wall time, the CPU time the control loop's thread had (near none: the machine's
@@ -73,9 +81,10 @@ class Schedule:
         self._brake_until_ms = -math.inf
 
     # --- what went out -------------------------------------------------------------------
-    def sent(self, t_ms: int, dropped: int = 0) -> None:
+    def sent(self, t_ms: int, dropped: int = 0, near_bound_s: float | None = None) -> None:
         """A setpoint computed at vehicle time ``t_ms`` went out, ``dropped`` setpoints computed since the last
-        one not."""
+        one not; ``near_bound_s``: the vehicle is within an obstacle's reach, and this is the safety filter's
+        reaction time (None: no obstacle near)."""
         last, self._last_sent_ms = self._last_sent_ms, t_ms
         if last is None or t_ms <= last:
             return
@@ -83,6 +92,8 @@ class Schedule:
         self.periods += 1
         self.late += gap_s > LATE_FACTOR * self.period_s and dropped > 0
         self.longest_gap_s = max(self.longest_gap_s, gap_s)
+        if near_bound_s is not None and gap_s / near_bound_s > self.near_gap[0] / self.near_gap[1]:
+            self.near_gap = (gap_s, near_bound_s)
 
     def answered(self, t_ms: int, answer_wall_s: float) -> None:
         """The setpoint of vehicle time ``t_ms`` went out ``answer_wall_s`` of wall time after the position that
@@ -144,6 +155,10 @@ class Schedule:
             whose = "" if self.max_gap_s is not None else ", the autopilot's setpoint timeout"
             return (f"schedule slipped: the vehicle flew {self.longest_gap_s:.2f} s on one setpoint (bound "
                     f"{bound:g} s{whose}){self.stall_cause()}")
+        near_s, near_bound_s = self.near_gap
+        if near_s >= near_bound_s:
+            return (f"schedule slipped: within an obstacle's reach the vehicle flew {near_s:.2f} s on one setpoint "
+                    f"(bound {near_bound_s:g} s, the safety filter's reaction time){self.stall_cause()}")
         if self.late_fraction > self.max_late:
             return (f"schedule slipped: {self.late} of {self.periods} control periods late "
                     f"({100 * self.late_fraction:.0f} %, bound {100 * self.max_late:g} %)")
@@ -168,7 +183,10 @@ class Schedule:
     def summary(self, autopilot_timeout_s: float | None) -> dict:
         max_gap_s = self.max_gap_s if self.max_gap_s is not None else autopilot_timeout_s
         return {"periods": self.periods, "late_periods": self.late, "late_fraction": round(self.late_fraction, 4),
-                "longest_gap_s": round(self.longest_gap_s, 3), "answers": self.answers, "slow_answers": self.slow,
+                "longest_gap_s": round(self.longest_gap_s, 3),
+                "longest_gap_near_obstacle_s": round(self.near_gap[0], 3),
+                "near_obstacle_bound_s": self.near_gap[1] if math.isfinite(self.near_gap[1]) else None,
+                "answers": self.answers, "slow_answers": self.slow,
                 "worst_slow_fraction": round(self.worst_slow_fraction, 4), "max_slow": self.max_slow,
                 "slow_window_s": SLOW_WINDOW_S, "slowest_answer_s": round(self.slowest_answer_s, 3),
                 "autopilot_timeout_s": autopilot_timeout_s, "max_gap_s": max_gap_s, "max_late": self.max_late,

@@ -239,6 +239,9 @@ class SetpointStream:
         self.mission_obstacles = cfg.obstacles  # the mission's obstacles in this flight's frame
         self.last_error_m = math.nan
         self.obstacles = Clearances()
+        # the safety filter's reaction time while the vehicle is within an obstacle's reach (the schedule judges
+        # the gaps there by it), else None
+        self.near_bound_s: float | None = None
         self.loop_hz = 0.0
         self._ticks_ms: deque[int] = deque(maxlen=21)
         self.limiter: CommandLimiter | None = None  # from tracking on
@@ -347,6 +350,9 @@ class SetpointStream:
         self.last_error_m = row[-1]
         if out.avoidance is not None:
             self.obstacles.add(t_s, out.avoidance, pad_m if self.mission_obstacles else 0.0)
+        near = self._field is not None and out.avoidance is not None and (
+            out.avoidance.clearance_m - pad_m < self._field.params.influence_m)
+        self.near_bound_s = self._field.params.react_s if near and self._field is not None else None
         self._ticks_ms.append(t_ms)
         if len(self._ticks_ms) > 1 and self._ticks_ms[-1] > self._ticks_ms[0]:
             self.loop_hz = (len(self._ticks_ms) - 1) / ((self._ticks_ms[-1] - self._ticks_ms[0]) / 1000.0)

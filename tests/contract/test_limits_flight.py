@@ -10,6 +10,7 @@ import pytest
 from apf_gcs.core.fence import Fence
 from apf_gcs.core.errors import EstimateJumped, ScheduleSlipped, VehicleNotReady
 from apf_gcs.core.limits import SpeedLimits
+from apf_gcs.core.shapes import cylinder
 from apf_gcs.flight.machine import Flight, Phase, Say, SendAttitude, SendCommand, SendVelocity
 from apf_gcs.flight.stream import ARDRONE_LIMITS, FALLBACK_LIMITS, speed_limits
 from apf_gcs.mavlink.autopilots import ARDUPILOT, PX4
@@ -454,3 +455,26 @@ def test_that_a_fresh_pose_is_measured_on_the_climb_then_tracked_and_a_climb_too
     assert f.guard.estimate.summary()["pose_delay"]["measured"] == 0
     assert any(t.startswith(f"warning: the pose's delay behind the estimate was not measured in "
                             f"{TakeOff.FEED_JUDGE_S:g} s at the altitude") for t in said), said
+
+
+@pytest.mark.parametrize("pole_north_m, slipped", [(1.0, True), (4.0, False)])
+def test_that_a_stall_within_an_obstacles_reach_longer_than_the_filters_reaction_is_no_measurement(pole_north_m,
+                                                                                                 slipped):
+    # 0.08 wall s at speed-up 10: 0.8 s of the vehicle's on one setpoint, far inside GUID_TIMEOUT's 3 s, but
+    # longer than the 0.6 s the safety filter lets a multirotor react in: near the pole (0.4 m from its margin,
+    # inside the field's 0.7 m reach) its premise broke; 3 m from the margin nothing depended on it
+    v = FakeVehicle("ardupilot")
+    v.params["GUID_TIMEOUT"] = 3.0
+    pole = cylinder((1.0, 0.4 + pole_north_m), 0.3, margin_m=0.3)
+    f = fly(Flight(config(duration_s=20.0, obstacles=(pole,)), StillTarget()), v, speedup=10,
+            stall=stall_after(0.08, after_setpoints=200))
+    sched = f.schedule.summary(3.0)
+    assert 0.75 <= sched["longest_gap_s"] < 0.9, sched
+    if slipped:
+        assert isinstance(f.outcome.error, ScheduleSlipped) and f.outcome.exit_code == 14, f.outcome
+        assert str(f.outcome.error).startswith("schedule slipped: within an obstacle's reach the vehicle flew 0.8")
+        assert "(bound 0.6 s, the safety filter's reaction time)" in str(f.outcome.error)
+        assert sched["near_obstacle_bound_s"] == 0.6 and sched["longest_gap_near_obstacle_s"] >= 0.75, sched
+    else:
+        assert f.outcome.exit_code == 0 and sched["slipped"] is None, (f.outcome, sched)
+        assert sched["near_obstacle_bound_s"] is None and sched["longest_gap_near_obstacle_s"] == 0.0, sched

@@ -211,3 +211,17 @@ def test_that_a_sparse_stretch_of_answers_is_not_judged_on_a_few():
     s.answered(2600, 0.17)
     s.answered(4900, 0.001)
     assert s.worst_slow == (0, 0) and s.slipped() is None
+
+
+def test_that_a_gap_within_an_obstacles_reach_is_judged_by_the_filters_reaction_time_and_elsewhere_not():
+    s = Schedule(0.05, 10.0, max_late=0.2, max_gap_s=None)
+    for t in range(0, 1000, 50):
+        s.sent(t, near_bound_s=0.6 if t >= 500 else None)
+    s.sent(1700, dropped=10)  # 0.75 s on one setpoint, far from any obstacle: within the autopilot's 3 s
+    assert s.near_gap == (0.05, 0.6) and s.slipped(autopilot_timeout_s=3.0) is None
+    s.sent(2300, dropped=10, near_bound_s=0.6)  # 0.6 s of it within an obstacle's reach: as long as the bound
+    assert s.slipped(autopilot_timeout_s=3.0) == ("schedule slipped: within an obstacle's reach the vehicle flew "
+                                                  "0.60 s on one setpoint (bound 0.6 s, the safety filter's "
+                                                  "reaction time)")
+    summary = s.summary(3.0)
+    assert (summary["longest_gap_near_obstacle_s"], summary["near_obstacle_bound_s"]) == (0.6, 0.6)
