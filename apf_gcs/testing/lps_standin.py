@@ -8,7 +8,8 @@ attitude at all, and it can hold samples back and send them in bursts, as a Wi-F
         --speedup 5 --rate 30 --latency 0.02 --noise 0.005 --burst 3 --log truth.jsonl
 
 Its connection is a ground station's: it asks the simulator for its truth (ArduPilot SITL's SIM_STATE, PX4
-SIH's HIL_STATE_QUATERNION) and the autopilot's estimate (LOCAL_POSITION_NED) at 50 Hz, and with ``--log``
+SIH's HIL_STATE_QUATERNION) at twice ``--rate`` (50 Hz at least) and the autopilot's estimate
+(LOCAL_POSITION_NED) at 50 Hz, and with ``--log``
 writes both as they come (JSON lines: ``{"truth": [e, n, u]}`` about the first truth, ``{"estimate": [e, n,
 u]}``, each with its arrival's wall time), so that a study measures the flight against the truth without a
 second client. Times: ``--rate`` samples per vehicle second and ``--latency`` vehicle seconds; the sender's
@@ -70,6 +71,9 @@ class Standin:
         self.to = (host, int(port))
         self.log = open(args.log, "w") if args.log else None  # noqa: SIM115 (closed in run's finally)
         self.next_t = -math.inf
+        # the truth at twice the sample rate (at least 50 Hz, of the vehicle's time): a sample is the newest truth
+        # at its tick, so a truth only as fast as the samples would drop one at every jitter of the stream
+        self.truth_interval_us = int(min(20_000, 1e6 / (2 * args.rate)))
         self.sent = 0
         self.stop = False
 
@@ -125,9 +129,9 @@ class Standin:
                     asked = now  # autopilot may not hear the first)
                     mav = mavutil.mavlink
                     conn.mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-                    for name in (TRUTH[a.kind], "LOCAL_POSITION_NED"):
+                    for name, interval_us in ((TRUTH[a.kind], self.truth_interval_us), ("LOCAL_POSITION_NED", 20_000)):
                         conn.mav.command_long_send(a.target_system, 1, mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
-                                                   0, TRUTH_ID[name], 20_000, 0, 0, 0, 0, 0)
+                                                   0, TRUTH_ID[name], interval_us, 0, 0, 0, 0, 0)
                 m = conn.recv_match(type=[TRUTH[a.kind], "LOCAL_POSITION_NED"], blocking=True, timeout=0.002)
                 now = time.monotonic()
                 if m is not None and m.get_srcSystem() == a.target_system:
@@ -158,7 +162,10 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--duration", type=float, default=3600.0, help="wall seconds")
     p.add_argument("--log", help="JSON lines of the truth and the estimate, as they come")
-    standin = Standin(p.parse_args(argv))
+    args = p.parse_args(argv)
+    if not (0 < args.rate < math.inf):
+        p.error(f"--rate: {args.rate:g} is not a positive, finite number of samples per second")
+    standin = Standin(args)
 
     def stop(*_) -> None:
         standin.stop = True
