@@ -22,6 +22,7 @@ RESULTS = ROOT / "benchmarks" / "results"
 PAGES = (ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md")))
 BLOCK = re.compile(r"(<!-- table (?P<name>[a-z0-9-]+): [^>]*-->\n)(?P<body>.*?)(<!-- table end -->)", re.S)
 RENDER: dict[str, Callable[[dict], str]] = {}
+SOURCE: dict[str, str] = {}  # a table written from another's JSON (two views of one study): its JSON's name
 
 
 def save(name: str, figures: dict, results: Path, merge_key: str | None = None) -> Path:
@@ -42,10 +43,13 @@ def save(name: str, figures: dict, results: Path, merge_key: str | None = None) 
     return path
 
 
-def table(name: str):
-    """Register the renderer of table ``name``: its JSON's content -> the markdown table."""
+def table(name: str, source: str | None = None):
+    """Register the renderer of table ``name``: its JSON's content (``results/NAME.json``, or ``SOURCE.json``)
+    -> the markdown table."""
     def register(fn: Callable[[dict], str]) -> Callable[[dict], str]:
         RENDER[name] = fn
+        if source is not None:
+            SOURCE[name] = source
         return fn
     return register
 
@@ -163,6 +167,62 @@ def _lockstep(r: dict) -> str:
     return _md(["what", "target", "measured"], "---|---|---", rows)
 
 
+AUTOPILOTS = {"ardupilot": "ArduCopter SITL", "px4": "PX4 SIH"}
+
+
+def _matrix_configs(r: dict) -> list[dict]:
+    return [v for k, v in r.items() if k != "commit" and isinstance(v, dict)]
+
+
+def _matrix_setup(c: dict) -> str:
+    """A configuration of the matrix: the documented files, and what was set over them."""
+    over = [f"`{k} {v:g}`" for k, v in c["params"].items()] + (["the delay at the feed's latency"]
+                                                                  if c["match_delay"] else [])
+    return "the documented file" + (f", {', '.join(over)}" if over else "")
+
+
+def _range(xs: list[float]) -> str:
+    return f"{min(xs):.3f}–{max(xs):.3f} m" if xs else "none"
+
+
+@table("indoor-matrix")
+def _indoor_matrix(r: dict) -> str:
+    rows = []
+    for c in _matrix_configs(r):
+        for kind in dict.fromkeys(x["kind"] for x in c["corners"]):
+            corners = [x for x in c["corners"] if x["kind"] == kind]
+            runs = [run for x in corners for run in x["runs"]]
+            rows.append([AUTOPILOTS.get(kind, kind), _matrix_setup(c), f"{len(corners)} × {len(corners[0]['runs'])}",
+                         str(sum(run["rc"] == 0 for run in runs)),
+                         f"**{sum(x['passed'] == len(x['runs']) for x in corners)}**",
+                         _range([t for x in corners for t in x["truth_rms"] if t is not None]),
+                         _range([run["rms"] for run in runs if run["rms"] is not None]),
+                         _range([run["apart_median"] for run in runs if run["apart_median"] is not None])])
+    goal = _matrix_configs(r)[0]["goal_m"]
+    return _md(["autopilot", "parameters", "corners × runs", "runs at exit 0", f"corners passing every run "
+                f"(exit 0, truth RMS at most {goal:g} m)", "truth RMS", "apf-gcs's RMS (in its estimate)",
+                "the estimate from the truth, median"], "---|---|---:|---:|---:|---:|---:|---:", rows)
+
+
+@table("indoor-matrix-corners", source="indoor-matrix")
+def _indoor_matrix_corners(r: dict) -> str:
+    rows = []
+    for c in _matrix_configs(r):
+        for x in c["corners"]:
+            runs = x["runs"]
+            bad = "; ".join(sorted({f"exit {run['rc']}: {run['end']}" for run in runs if run["rc"] != 0}))
+            truth = [t for t in x["truth_rms"] if t is not None]
+            rms = [run["rms"] for run in runs if run["rms"] is not None]
+            meds = sorted(run["apart_median"] for run in runs if run["apart_median"] is not None)
+            rows.append([AUTOPILOTS.get(x["kind"], x["kind"]), _matrix_setup(c), str(x["corner"]), x["feed"],
+                         f"{x['passed']}/{len(runs)}" + (f" ({bad})" if bad else ""),
+                         f"{max(truth):.3f}" if truth else "none", f"{max(rms):.3f}" if rms else "none",
+                         f"{meds[len(meds) // 2]:.3f}" if meds else "none"])
+    return _md(["autopilot", "parameters", "#", "feed", "runs passing", "truth RMS, worst (m)",
+                "apf-gcs's RMS, worst (m)", "the estimate from the truth, median (m)"],
+               "---|---|---:|---|---|---:|---:|---:", rows)
+
+
 class TableError(ValueError):
     """A table that cannot be written: no renderer, or its JSON missing or not what the renderer reads."""
 
@@ -170,7 +230,7 @@ class TableError(ValueError):
 def rendered(name: str, results: Path = RESULTS) -> str:
     if name not in RENDER:
         raise TableError(f"table {name}: no renderer of that name (apf_gcs/testing/tables.py)")
-    path = results / f"{name}.json"
+    path = results / f"{SOURCE.get(name, name)}.json"
     try:
         return RENDER[name](json.loads(path.read_text(encoding="utf-8")))
     except OSError as exc:

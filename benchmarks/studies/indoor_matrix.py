@@ -14,7 +14,7 @@ the estimate); the estimate's median distance from the truth. A corner passes a 
 at most ``--goal`` (0.15 m).
 
     python benchmarks/studies/indoor_matrix.py [--kinds ardupilot,px4] [--runs N] [--corners 0,5,...]
-        [--first] [--speedup 5] [--duration 50] [--param NAME=VALUE ...]
+        [--first] [--speedup 5] [--duration 50] [--param NAME=VALUE ...] [--match-delay] [--json DIR --label NAME]
 """
 
 from __future__ import annotations
@@ -34,6 +34,7 @@ INSTANCE = 6
 AXES = {"latency_s": (0.01, 0.05), "rate_hz": (20.0, 120.0), "noise_m": (0.001, 0.01), "attitude": (True, False),
         "burst": (1, 3)}
 FIRST_AXES = ("latency_s", "rate_hz", "noise_m")
+DELAY_PARAM = {"ardupilot": "VISO_DELAY_MS", "px4": "EKF2_EV_DELAY"}  # the latency each autopilot allows for, ms
 
 
 def corners(first: bool) -> list[dict]:
@@ -54,7 +55,7 @@ def fly(kind: str, c: dict, first: bool, speedup: int, duration: float, seed: in
         if first:
             f = fly_indoors(kind, Path(tmp), free_udp_port(), speedup, INSTANCE, *flags, seed=seed, params=params,
                             **c)
-            summary = f.summary or {}
+            rc, summary = f.rc, f.summary or {}
             rms_truth = None  # (the first stand-in's truth is paired by arrival: see apart)
             apart = f.apart_m or []
         else:
@@ -62,8 +63,8 @@ def fly(kind: str, c: dict, first: bool, speedup: int, duration: float, seed: in
                        "--burst", str(c["burst"]), "--seed", str(seed), *(() if c["attitude"] else ("--no-attitude",)))
             g = fly_on_standin(kind, Path(tmp), free_udp_port(), speedup, INSTANCE, *flags, standin=standin,
                                params=params)
-            f, summary, rms_truth, apart = g, g.summary or {}, g.truth_rms_m, g.apart_m
-    return {"rc": f.rc, "end": summary.get("end_reason"), "rms": summary.get("rms_error_m"),
+            rc, summary, rms_truth, apart = g.rc, g.summary or {}, g.truth_rms_m, g.apart_m
+    return {"rc": rc, "end": summary.get("end_reason"), "rms": summary.get("rms_error_m"),
             "rms_truth": rms_truth, "apart_median": statistics.median(apart) if apart else None}
 
 
@@ -78,14 +79,23 @@ def main() -> int:
     p.add_argument("--goal", type=float, default=0.15)
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="an autopilot parameter over the documented file (repeatable)")
+    p.add_argument("--match-delay", action="store_true",
+                   help="the delay parameter (VISO_DELAY_MS, EKF2_EV_DELAY) at each corner's latency, not at 20 ms")
+    p.add_argument("--json", type=Path, metavar="DIR", help="the figures into DIR/indoor-matrix.json, under --label "
+                   "(docs/indoors.md's tables: python -m apf_gcs.testing.tables --write)")
+    p.add_argument("--label", default="documented", help="what this configuration is called in the tables")
     a = p.parse_args()
-    params = {k: float(v) for k, v in (x.split("=", 1) for x in a.param)}
+    try:
+        params = {k: float(v) for k, v in (x.split("=", 1) for x in a.param)}
+    except ValueError:
+        p.error(f"--param: each is NAME=VALUE with a number for VALUE (given {a.param})")
     all_corners = corners(a.first)
     chosen = [int(i) for i in a.corners.split(",")] if a.corners else range(len(all_corners))
     print(f"| autopilot | # | feed | runs at exit 0 and truth RMS <= {a.goal:g} m | truth RMS (worst) | apf-gcs RMS "
           "(worst) | estimate from the truth (median of medians) |", flush=True)
     print("|---|---|---|---|---|---|---|", flush=True)
     failed = 0
+    flown: list[dict] = []
     for kind in a.kinds.split(","):
         if (why := sitl_missing(kind)) is not None:
             print(f"{kind}: skipped ({why})", file=sys.stderr)
@@ -93,7 +103,8 @@ def main() -> int:
         for i in chosen:
             c = all_corners[i]
             t0 = time.monotonic()
-            runs = [fly(kind, c, a.first, a.speedup, a.duration, seed, params) for seed in range(a.runs)]
+            at = params | ({DELAY_PARAM[kind]: round(c["latency_s"] * 1000)} if a.match_delay else {})
+            runs = [fly(kind, c, a.first, a.speedup, a.duration, seed, at) for seed in range(a.runs)]
             truth = [r["rms_truth"] if r["rms_truth"] is not None else r["rms"] for r in runs]
             ok = sum(r["rc"] == 0 and t is not None and t <= a.goal for r, t in zip(runs, truth, strict=True))
             failed += ok < len(runs)
@@ -104,6 +115,14 @@ def main() -> int:
             print(f"| {kind} | {i} | {label(c)} | {ok}/{len(runs)}{f' ({bad})' if bad else ''} | {worst:.3f} | "
                   f"{rms:.3f} | {statistics.median(meds) if meds else float('nan'):.3f} |", flush=True)
             print(f"  ({time.monotonic() - t0:.0f} s)", file=sys.stderr, flush=True)
+            flown.append({"kind": kind, "corner": i, "feed": label(c), "runs": runs, "truth_rms": truth,
+                          "passed": ok})
+    if a.json is not None and flown:
+        from apf_gcs.testing.tables import save
+
+        save("indoor-matrix", {"label": a.label, "stand_in": "first" if a.first else "second", "speedup": a.speedup,
+                               "duration_s": a.duration, "goal_m": a.goal, "params": params,
+                               "match_delay": a.match_delay, "corners": flown}, a.json, merge_key=a.label)
     return 1 if failed else 0
 
 

@@ -119,3 +119,36 @@ def test_that_a_benchmarks_two_runs_saved_under_their_keys_make_one_table(tmp_pa
     assert "| latency, LOCAL_POSITION_NED in → setpoint out | median ≤ 1 ms, p99 ≤ 3 ms | median 0.200 ms, p99 " \
            "0.400 ms | median 0.300 ms, p99 0.400 ms |" in body, body
     assert "| apf-gcs CPU | < 15 % of a core | 3.0 % | 3.0 % |" in body, body
+
+
+def test_that_the_indoor_matrixs_two_tables_come_from_its_one_json_each_configuration_under_its_label(tmp_path):
+    # indoor_matrix.py saves each configuration it flew under its --label; the summary and the every-corner table
+    # are both written from indoor-matrix.json
+    from apf_gcs.testing import tables
+
+    results = tmp_path / "results"
+
+    def flown(kind, corner, rc, truth, rms, apart):
+        return {"kind": kind, "corner": corner, "feed": f"feed {corner}", "truth_rms": [truth],
+                "passed": int(rc == 0 and truth <= 0.15),
+                "runs": [{"rc": rc, "end": "mission complete" if rc == 0 else "estimate jumping", "rms": rms,
+                          "rms_truth": truth, "apart_median": apart}]}
+    setup = {"stand_in": "second", "speedup": 5, "duration_s": 50.0, "goal_m": 0.15}
+    tables.save("indoor-matrix", {**setup, "label": "documented", "params": {}, "match_delay": False, "corners": [
+        flown("ardupilot", 0, 0, 0.03, 0.015, 0.012), flown("px4", 0, 0, 0.2, 0.08, 0.12),
+        flown("px4", 1, 15, 0.5, 0.3, 0.2)]}, results, merge_key="documented")
+    tables.save("indoor-matrix", {**setup, "label": "tuned", "params": {"EKF2_EVP_NOISE": 0.02}, "match_delay": True,
+                                  "corners": [flown("px4", 0, 0, 0.1, 0.08, 0.05)]}, results, merge_key="tuned")
+    page = tmp_path / "page.md"
+    page.write_text("<!-- table indoor-matrix: its JSON -->\n<!-- table end -->\n\n"
+                    "<!-- table indoor-matrix-corners: the same JSON -->\n<!-- table end -->\n")
+    tables.write([page], results)
+    text = page.read_text()
+    assert tables.stale([page], results) == []
+    assert ("| ArduCopter SITL | the documented file | 1 × 1 | 1 | **1** | 0.030–0.030 m | 0.015–0.015 m | "
+            "0.012–0.012 m |") in text, text
+    assert "| PX4 SIH | the documented file | 2 × 1 | 1 | **0** | 0.200–0.500 m |" in text, text
+    assert ("| PX4 SIH | the documented file, `EKF2_EVP_NOISE 0.02`, the delay at the feed's latency | 1 × 1 | 1 | "
+            "**1** |") in text, text
+    assert "| PX4 SIH | the documented file | 1 | feed 1 | 0/1 (exit 15: estimate jumping) | 0.500 | 0.300 | " \
+           "0.200 |" in text, text
