@@ -17,8 +17,11 @@ of opening a viewer; ``--serve-s`` keeps a web viewer up that long (default: unt
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import math
+import signal
+import threading
 import time
 from collections import Counter
 from pathlib import Path
@@ -167,13 +170,27 @@ def cmd_view(argv: list[str]) -> int:
     print(f"apf-gcs view: {what}" + (f"; written to {args.out}" if args.out is not None else ""), flush=True)
     serving = args.out is None and args.view == "web"
     end = time.monotonic() + args.serve_s
-    try:
-        if rec.url is not None:  # (once all of it is in the viewer's relay: a viewer that connects now sees it all)
-            print(f"apf-gcs: the view: {rec.url}" + (" (Ctrl-C to stop)" if serving else ""), flush=True)
-        while serving and time.monotonic() < end:
-            time.sleep(min(0.5, max(0.0, end - time.monotonic())))
-    except KeyboardInterrupt:
-        pass
-    finally:
-        rec.release()
+    with stopped_by_signals() as stop:
+        try:
+            if rec.url is not None:  # (once all of it is in the viewer's relay: a viewer that connects now sees it)
+                print(f"apf-gcs: the view: {rec.url}" + (" (Ctrl-C to stop)" if serving else ""), flush=True)
+            while serving and not stop.is_set() and time.monotonic() < end:
+                stop.wait(min(0.5, max(0.0, end - time.monotonic())))
+        finally:
+            rec.release()
     return 0 if said["dropped"] == 0 else 1
+
+
+@contextlib.contextmanager
+def stopped_by_signals():
+    """An event set by SIGINT or SIGTERM while inside: the web viewer is served until Ctrl-C (or a service
+    manager's stop), also where apf-gcs was started with SIGINT ignored (a non-interactive shell's background
+    job), as a flight's are (``flight/session.py``). Their handlers before are put back after."""
+    stop = threading.Event()
+    signals = (signal.SIGINT, signal.SIGTERM) if threading.current_thread() is threading.main_thread() else ()
+    before = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in signals}
+    try:
+        yield stop
+    finally:
+        for sig, handler in before.items():
+            signal.signal(sig, handler)

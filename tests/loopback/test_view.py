@@ -117,8 +117,11 @@ def test_a_formation_in_lockstep_at_max_records_every_row_of_every_vehicle(tmp_p
 def test_simulate_records_its_run_and_view_web_serves_it_until_interrupted(tmp_path):
     import signal
 
+    # started as a non-interactive shell's background job is (`cmd &`: SIGINT ignored, which Python keeps): it
+    # stops on Ctrl-C all the same. (Without its own handler it served on: a suite started so failed here)
     proc = subprocess.Popen([sys.executable, "-m", "apf_gcs", "simulate", "circle", "--out", str(tmp_path / "run"),
-                             "--view", "web"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                             "--view", "web"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
     url = None
     for line in proc.stdout:  # said once the run is flown and recorded
         if (m := re.search(r"the view: (http://\S+)", line)) is not None:
@@ -128,7 +131,12 @@ def test_simulate_records_its_run_and_view_web_serves_it_until_interrupted(tmp_p
     page = urllib.request.urlopen(url.split("?")[0], timeout=10).read().decode(errors="replace")
     assert "<html" in page.lower() and "rerun" in page.lower(), page[:200]
     proc.send_signal(signal.SIGINT)  # serving until Ctrl-C
-    out, err = proc.communicate(timeout=60)
+    try:
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:  # (not left serving on: its viewer server ends with it)
+            proc.kill()
+            proc.communicate()
     assert proc.returncode == 0, err
     rows = csv_rows(tmp_path / "run" / "circle.csv")
     counts = rows_per_entity(tmp_path / "run" / "flight.rrd")
